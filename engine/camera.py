@@ -1,0 +1,119 @@
+"""The pinhole camera of DESIGN.md "Conventions".
+
+forward f = normalize(look_at - eye), right r = normalize(f x up),
+up' = r x f.  View coordinates of P: x = (P-eye).r, y = (P-eye).up',
+z = (P-eye).f.  The image plane is z = 1 with half-width a = tan(fov/2),
+pixel size s = 2a/width and half-height b = s*height/2; pixel (i, j) has
+its centre at x = -a + (i + 0.5) s, y = b - (j + 0.5) s.
+
+A guard band widens the *store's* view by ``guard_x`` / ``guard_y`` pixels on
+each side at the same pixel density; the image is the central
+``width`` x ``height`` part.  Store pixel (I, J) is image pixel
+(I - guard_x, J - guard_y).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def _unit(v):
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v)
+
+
+@dataclass(frozen=True)
+class View:
+    """A camera resolved into the numbers that kernels use.
+
+    Attributes
+    ----------
+    eye : ndarray of shape (3,), float64
+    basis : ndarray of shape (3, 3), float64
+        Rows r, up', f: ``basis @ (P - eye)`` gives view coordinates.
+    a, b, s : float
+        Image half-width, half-height on the plane z = 1, pixel size.
+    width, height : int
+        Image size in pixels.
+    guard_x, guard_y : int
+        Store pixels beyond the image on each side.
+    """
+
+    eye: np.ndarray
+    basis: np.ndarray
+    a: float
+    b: float
+    s: float
+    width: int
+    height: int
+    guard_x: int = 0
+    guard_y: int = 0
+
+    @property
+    def store_width(self) -> int:
+        return self.width + 2 * self.guard_x
+
+    @property
+    def store_height(self) -> int:
+        return self.height + 2 * self.guard_y
+
+    @property
+    def store_a(self) -> float:
+        """Half-width of the store's view on the plane z = 1."""
+        return self.a + self.guard_x * self.s
+
+    @property
+    def store_b(self) -> float:
+        return self.b + self.guard_y * self.s
+
+    def to_view(self, points):
+        """World points (..., 3) -> view coordinates (..., 3), float64."""
+        p = np.asarray(points, dtype=np.float64) - self.eye
+        return p @ self.basis.T
+
+    def project(self, view_points):
+        """View coordinates (..., 3), z > 0 -> continuous image pixel coords (..., 2)."""
+        v = np.asarray(view_points, dtype=np.float64)
+        x = v[..., 0] / v[..., 2]
+        y = v[..., 1] / v[..., 2]
+        return np.stack([(x + self.a) / self.s, (self.b - y) / self.s], axis=-1)
+
+    def pixel_directions(self, store: bool = False):
+        """Unnormalised view-space ray directions (x, y, 1) of pixel centres.
+
+        Returns an array of shape (height, width, 3), float64 (the store's
+        size when ``store`` is true).
+        """
+        if store:
+            w, h, a, b = self.store_width, self.store_height, self.store_a, self.store_b
+        else:
+            w, h, a, b = self.width, self.height, self.a, self.b
+        x = -a + (np.arange(w) + 0.5) * self.s
+        y = b - (np.arange(h) + 0.5) * self.s
+        d = np.empty((h, w, 3))
+        d[..., 0] = x[None, :]
+        d[..., 1] = y[:, None]
+        d[..., 2] = 1.0
+        return d
+
+    def world_directions(self, store: bool = False):
+        """Unit world-space directions of the pixel-centre rays, (h, w, 3)."""
+        d = self.pixel_directions(store) @ self.basis
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def make_view(eye, look_at, up, fov, width, height, guard_band: float = 0.0) -> View:
+    """Build a :class:`View` from camera fields (see SCENE_FORMAT.md ``[camera]``)."""
+    eye = np.asarray(eye, dtype=np.float64)
+    f = _unit(np.asarray(look_at, dtype=np.float64) - eye)
+    r = _unit(np.cross(f, np.asarray(up, dtype=np.float64)))
+    u = np.cross(r, f)
+    a = math.tan(math.radians(fov) / 2.0)
+    s = 2.0 * a / width
+    b = s * height / 2.0
+    gx = int(round(guard_band * width))
+    gy = int(round(guard_band * height))
+    return View(eye, np.stack([r, u, f]), a, b, s, int(width), int(height), gx, gy)

@@ -1,0 +1,175 @@
+"""The scene model: plain, immutable dataclasses (SCENE_FORMAT.md, version 1).
+
+A :class:`Scene` holds the base values of every field plus animation
+``keys``; :func:`engine.scene.Scene.at` is not here on purpose: evaluating a
+scene at a time is the timeline's job (``anim.timeline``).  Python scene
+modules build these objects directly; TOML files go through
+:func:`engine.loader.load_scene`, which validates and then builds the same
+objects.
+
+Vectors are tuples of floats so that states compare with ``==`` (the driver
+diffs consecutive frames that way).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, Mapping
+
+Vec3 = tuple[float, float, float]
+
+#: Surface kinds and their geometry fields (all required), SCENE_FORMAT.md.
+KIND_FIELDS: dict[str, tuple[str, ...]] = {
+    "sphere": ("center", "radius"),
+    "rectangle": ("corner", "edge_u", "edge_v"),
+    "box": ("center", "size"),
+    "disk": ("center", "normal", "radius"),
+    "cylinder": ("base", "axis", "radius", "caps"),
+    "torus": ("center", "axis", "major", "minor"),
+    "bezier": ("control",),
+    "hair": ("strands", "radius"),
+}
+#: Geometry fields that have a default.
+KIND_DEFAULTS: dict[str, dict[str, Any]] = {"cylinder": {"caps": True}}
+
+SHADINGS = ("unlit", "lambert", "phong")
+EASES = ("linear", "smooth", "step")
+DEFAULT_RESOLUTION = (32, 16)
+
+
+@dataclass(frozen=True)
+class Checker:
+    """Checker pattern: cell (floor(u*cu) + floor(v*cv)) odd takes ``color``."""
+
+    checks: tuple[int, int] = (8, 8)
+    color: Vec3 = (0.1, 0.1, 0.1)
+
+
+@dataclass(frozen=True)
+class Material:
+    color: Vec3 = (1.0, 1.0, 1.0)
+    opacity: float = 1.0  # the paper's t: 1 opaque, 0 fully transparent
+    ior: float = 1.5
+    shading: str = "phong"
+    specular: float = 0.5
+    shininess: float = 32.0
+    checker: Checker | None = None
+
+
+@dataclass(frozen=True)
+class Key:
+    """Fields set at ``time`` (seconds); ``ease`` says how they are reached.
+
+    ``values`` maps a field path to its value: geometry and transform fields
+    (``"center"``, ``"rotate"``, ...), ``"visible"``, ``"resolution"`` and
+    ``"material.<field>"`` for surfaces; camera and light fields for those.
+    """
+
+    time: float
+    values: Mapping[str, Any]
+    ease: str = "linear"
+
+
+#: A Python scene module may animate a field with a function of time.
+Animator = Callable[[float], Any]
+
+
+@dataclass(frozen=True)
+class Surface:
+    id: str
+    kind: str
+    geometry: Mapping[str, Any]
+    resolution: tuple[int, int] = DEFAULT_RESOLUTION
+    visible: bool = True
+    scale: Vec3 = (1.0, 1.0, 1.0)
+    rotate: Vec3 = (0.0, 0.0, 0.0)  # degrees about x, then y, then z, around pivot
+    translate: Vec3 = (0.0, 0.0, 0.0)
+    pivot: Vec3 = (0.0, 0.0, 0.0)
+    material: Material = field(default_factory=Material)
+    keys: tuple[Key, ...] = ()
+    animators: Mapping[str, Animator] = field(default_factory=dict)
+
+    def geometry_state(self):
+        """Everything that decides this surface's points (not its material)."""
+        return (self.kind, _freeze(self.geometry), self.resolution, self.visible,
+                self.scale, self.rotate, self.translate, self.pivot)
+
+
+@dataclass(frozen=True)
+class Camera:
+    eye: Vec3 = (0.0, 0.0, 0.0)
+    look_at: Vec3 = (0.0, 0.0, -1.0)
+    up: Vec3 = (0.0, 1.0, 0.0)
+    fov: float = 40.0
+    width: int = 640
+    height: int = 480
+    keys: tuple[Key, ...] = ()
+    animators: Mapping[str, Animator] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Light:
+    kind: str = "directional"  # "directional" | "point"
+    direction: Vec3 = (-1.0, -1.0, -1.0)  # the way the light travels
+    position: Vec3 = (0.0, 5.0, 0.0)
+    color: Vec3 = (1.0, 1.0, 1.0)
+    intensity: float = 1.0
+    keys: tuple[Key, ...] = ()
+    animators: Mapping[str, Animator] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Environment:
+    """What rays that find nothing see.  ``kind`` is "gradient" or "image"."""
+
+    kind: str
+    zenith: Vec3 = (0.3, 0.5, 0.9)
+    horizon: Vec3 = (0.9, 0.9, 1.0)
+    nadir: Vec3 = (0.2, 0.2, 0.2)
+    path: str = ""  # image: absolute, or relative to the scene file (resolved by the loader)
+    rotate: float = 0.0  # degrees about +y
+
+
+@dataclass(frozen=True)
+class Scene:
+    camera: Camera = field(default_factory=Camera)
+    surfaces: tuple[Surface, ...] = ()
+    lights: tuple[Light, ...] = ()
+    name: str = ""
+    fps: float = 24.0
+    duration: float = 0.0
+    background: Vec3 = (0.0, 0.0, 0.0)
+    ambient_ior: float = 1.0
+    ambient: float = 0.1
+    max_depth: int = 8
+    guard_band: float = 0.0
+    environment: Environment | None = None
+    shadows: bool = False
+    source: str = "<python>"  # file the scene came from, for messages
+
+    @property
+    def frame_count(self) -> int:
+        return max(1, round(self.duration * self.fps))
+
+    def frame_time(self, k: int) -> float:
+        return k / self.fps
+
+    def surface(self, sid: str) -> Surface:
+        for s in self.surfaces:
+            if s.id == sid:
+                return s
+        raise KeyError(sid)
+
+    def with_size(self, width: int, height: int) -> "Scene":
+        return replace(self, camera=replace(self.camera, width=int(width), height=int(height)))
+
+
+def _freeze(value):
+    """Nested lists/dicts -> tuples, so geometry compares and hashes."""
+    if isinstance(value, Mapping):
+        return tuple(sorted((k, _freeze(v)) for k, v in value.items()))
+    if isinstance(value, (list, tuple)):
+        return tuple(_freeze(v) for v in value)
+    if hasattr(value, "tolist"):
+        return _freeze(value.tolist())
+    return value

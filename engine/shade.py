@@ -1,0 +1,137 @@
+"""Lighting of one point (SCENE_FORMAT.md "Shading of one point").
+
+Kernels read two flat tables built here:
+
+``materials`` : ndarray of shape (M, MAT_COLS), float64
+    One row per material: colour, opacity, ior, shading code, specular,
+    shininess, checker counts and checker colour.
+``lights`` : ndarray of shape (L, LIGHT_COLS), float64
+    kind (0 directional, 1 point), direction or position, and
+    E = intensity * colour.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from engine._jit import njit
+from engine.scene import SHADINGS, Light, Material
+
+# materials table columns
+M_R, M_G, M_B, M_OPACITY, M_IOR, M_SHADING, M_SPECULAR, M_SHININESS = range(8)
+M_CHECK_U, M_CHECK_V, M_CK_R, M_CK_G, M_CK_B = range(8, 13)
+MAT_COLS = 13
+# lights table columns
+L_KIND, L_X, L_Y, L_Z, L_R, L_G, L_B = range(7)
+LIGHT_COLS = 7
+UNLIT, LAMBERT, PHONG = 0, 1, 2
+
+
+def material_row(m: Material) -> np.ndarray:
+    row = np.zeros(MAT_COLS)
+    row[M_R:M_B + 1] = m.color
+    row[M_OPACITY] = m.opacity
+    row[M_IOR] = m.ior
+    row[M_SHADING] = SHADINGS.index(m.shading)
+    row[M_SPECULAR] = m.specular
+    row[M_SHININESS] = m.shininess
+    if m.checker is not None:
+        row[M_CHECK_U], row[M_CHECK_V] = m.checker.checks
+        row[M_CK_R:M_CK_B + 1] = m.checker.color
+    return row
+
+
+def material_table(materials) -> np.ndarray:
+    rows = [material_row(m) for m in materials]
+    return np.ascontiguousarray(np.array(rows, dtype=np.float64).reshape(-1, MAT_COLS))
+
+
+def light_table(lights: tuple[Light, ...]) -> np.ndarray:
+    table = np.zeros((len(lights), LIGHT_COLS))
+    for k, light in enumerate(lights):
+        if light.kind == "directional":
+            d = np.asarray(light.direction, dtype=np.float64)
+            table[k, L_KIND] = 0.0
+            table[k, L_X:L_Z + 1] = -d / np.linalg.norm(d)  # towards the light
+        else:
+            table[k, L_KIND] = 1.0
+            table[k, L_X:L_Z + 1] = light.position
+        table[k, L_R:L_B + 1] = light.intensity * np.asarray(light.color, dtype=np.float64)
+    return table
+
+
+@njit
+def surface_color(materials, mat, u, v):
+    """Material colour at (u, v), checker included (u = 1 is the last cell)."""
+    cu = materials[mat, M_CHECK_U]
+    cv = materials[mat, M_CHECK_V]
+    if cu > 0.0 and cv > 0.0:
+        iu = min(math.floor(u * cu), cu - 1.0)
+        iv = min(math.floor(v * cv), cv - 1.0)
+        if (int(iu) + int(iv)) % 2 == 1:
+            return materials[mat, M_CK_R], materials[mat, M_CK_G], materials[mat, M_CK_B]
+    return materials[mat, M_R], materials[mat, M_G], materials[mat, M_B]
+
+
+@njit
+def shade(materials, lights, ambient, mat, cr, cg, cb, px, py, pz, nx, ny, nz, vx, vy, vz):
+    """Shaded colour of a point.
+
+    Parameters
+    ----------
+    mat : int
+        Row of ``materials``.
+    cr, cg, cb : float
+        The point's colour C (material or checker colour at its (u, v)).
+    px, py, pz : float
+        World position.
+    nx, ny, nz : float
+        Unit normal (either orientation; it is turned to face V here).
+    vx, vy, vz : float
+        Unit vector from the point back along the arriving ray.
+    """
+    code = int(materials[mat, M_SHADING])
+    if code == UNLIT:
+        return cr, cg, cb
+    if nx * vx + ny * vy + nz * vz < 0.0:
+        nx, ny, nz = -nx, -ny, -nz
+    dr = ambient
+    dg = ambient
+    db = ambient
+    sr = 0.0
+    sg = 0.0
+    sb = 0.0
+    spec = materials[mat, M_SPECULAR]
+    shin = materials[mat, M_SHININESS]
+    for k in range(lights.shape[0]):
+        if lights[k, L_KIND] == 0.0:
+            lx, ly, lz = lights[k, L_X], lights[k, L_Y], lights[k, L_Z]
+        else:
+            lx = lights[k, L_X] - px
+            ly = lights[k, L_Y] - py
+            lz = lights[k, L_Z] - pz
+            ln = math.sqrt(lx * lx + ly * ly + lz * lz)
+            if ln == 0.0:
+                continue
+            lx /= ln
+            ly /= ln
+            lz /= ln
+        ndl = nx * lx + ny * ly + nz * lz
+        er, eg, eb = lights[k, L_R], lights[k, L_G], lights[k, L_B]
+        if ndl > 0.0:
+            dr += er * ndl
+            dg += eg * ndl
+            db += eb * ndl
+        if code == PHONG:
+            rx = 2.0 * ndl * nx - lx
+            ry = 2.0 * ndl * ny - ly
+            rz = 2.0 * ndl * nz - lz
+            rdv = rx * vx + ry * vy + rz * vz
+            if rdv > 0.0:
+                w = rdv ** shin
+                sr += er * w
+                sg += eg * w
+                sb += eb * w
+    return cr * dr + spec * sr * (code == PHONG), cg * dg + spec * sg * (code == PHONG), cb * db + spec * sb * (code == PHONG)
