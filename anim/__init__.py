@@ -1,0 +1,1 @@
+"""Animation: timeline (keys, interpolation), driver (frame loop), video and progress output."""

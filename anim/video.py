@@ -1,0 +1,336 @@
+"""Frames out: MP4 (H.264, yuv420p) and PNG, written atomically.
+
+Every writer puts its output in a temporary file beside the target (same
+folder, so the final ``os.replace`` is an atomic rename) and renames it only
+when the output is complete: a crash or an error never leaves a half-written
+file under the target's name.
+
+imageio notes (DESIGN.md, "Measured facts"): frames go to ffmpeg one by one
+through ``imageio_ffmpeg.write_frames`` (``imageio.v3.imopen(...).write``
+would rewrite the file per frame); ``macro_block_size=1`` so that imageio
+never rescales; frames are uint8 before they reach imageio (it rescales float
+frames per frame).  libx264 with yuv420p needs even sides, so an odd side is
+padded with one edge-replicated column or row, and the writer says so.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "OutputPathError",
+    "PngSequenceWriter",
+    "VideoWriter",
+    "check_writable",
+    "even_size",
+    "to_uint8",
+    "write_png",
+]
+
+
+class OutputPathError(ValueError):
+    """The output path cannot be written (bad folder, permissions or extension)."""
+
+
+def check_writable(path, suffixes: tuple[str, ...] = (".mp4",)) -> Path:
+    """Check, before rendering starts, that ``path`` can be written.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The output file.
+    suffixes : tuple of str
+        Accepted extensions (case-insensitive).
+
+    Returns
+    -------
+    Path
+        ``path`` as a Path.
+
+    Raises
+    ------
+    OutputPathError
+        With a one-line message naming the path: wrong extension, the folder
+        does not exist or is not a folder, the folder is not writable, or the
+        path is an existing folder.
+    """
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        want = " or ".join(suffixes)
+        raise OutputPathError(f"{p}: output must be a {want} file, got extension {p.suffix or '(none)'!r}")
+    folder = p.parent
+    if not folder.exists():
+        raise OutputPathError(f"{p}: folder {str(folder)!r} does not exist")
+    if not folder.is_dir():
+        raise OutputPathError(f"{p}: {str(folder)!r} is not a folder")
+    if p.is_dir():
+        raise OutputPathError(f"{p}: is a folder, not a file")
+    # os.access says yes to root for read-only folders; creating a file is the real test.
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=f".{p.name}.probe-")
+    except OSError as err:
+        raise OutputPathError(f"{p}: folder {str(folder)!r} is not writable ({err.strerror})") from None
+    os.close(fd)
+    os.unlink(probe)
+    return p
+
+
+def to_uint8(image) -> np.ndarray:
+    """round(clip(c, 0, 1) * 255) per channel as uint8 (DESIGN.md, "Conventions").
+
+    Parameters
+    ----------
+    image : ndarray of float (any shape, typically (H, W, 3))
+
+    Returns
+    -------
+    ndarray of the same shape, uint8
+        Rounded half to even (``np.rint``, like Python's ``round``).  The
+        product is taken in float64, so for float32 input it is exact and
+        the result does not depend on the input's precision.  NaN becomes 0.
+    """
+    x = np.clip(np.asarray(image, dtype=np.float64), 0.0, 1.0)
+    x *= 255.0
+    np.rint(x, out=x)
+    nan = np.isnan(x)
+    if nan.any():
+        x[nan] = 0.0
+    return x.astype(np.uint8)
+
+
+def even_size(width: int, height: int) -> tuple[int, int, str | None]:
+    """The size libx264 yuv420p accepts for a width x height frame, and a note if it differs.
+
+    Returns
+    -------
+    (encoded_width, encoded_height, note)
+        Each odd side grows by one (an edge-replicated column at the right,
+        row at the bottom); ``note`` says so, or is None when nothing is padded.
+    """
+    w, h = width + width % 2, height + height % 2
+    added = [what for what, odd in (("a column at the right", w != width),
+                                    ("a row at the bottom", h != height)) if odd]
+    if not added:
+        return w, h, None
+    return w, h, (f"note: {width}x{height} has an odd side and H.264 yuv420p needs even "
+                  f"sides; the video is {w}x{h}, with {' and '.join(added)} "
+                  f"copied from the edge")
+
+
+def _check_frame(frame, width: int, height: int) -> np.ndarray:
+    frame = np.asarray(frame)
+    if frame.dtype != np.uint8:
+        raise ValueError(f"frame must be uint8 (convert with to_uint8), got {frame.dtype}")
+    if frame.shape != (height, width, 3):
+        raise ValueError(f"frame must have shape ({height}, {width}, 3), got {frame.shape}")
+    return frame
+
+
+def _partial(target: Path, suffix: str) -> Path:
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.partial-", suffix=suffix)
+    os.close(fd)
+    return Path(tmp)
+
+
+class VideoWriter:
+    """Write frames to an MP4 file (H.264, yuv420p), frame by frame.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The target ``.mp4``; checked with :func:`check_writable`.
+    fps : float
+        Frames per second.
+    width, height : int
+        Frame size in pixels.  An odd side is padded by one edge-replicated
+        column / row (see :func:`even_size`); the note is in ``self.note`` and
+        is printed to stderr unless ``quiet``.
+    crf : int
+        libx264 constant rate factor (0-51, lower is better; 18 looks lossless).
+    quiet : bool
+        Print nothing.
+
+    Notes
+    -----
+    Frames go to ``.<name>.partial-XXXX.mp4`` beside the target, renamed to
+    the target by ``close()``.  As a context manager, an exception inside the
+    ``with`` block discards the partial file unless ``close(keep=True)`` was
+    called first; an interrupted render keeps what it has by finishing the
+    frame in hand and then calling ``close(keep=True)``.
+
+    ffmpeg starts with the first frame, so a writer closed before any frame
+    produces no file.  ffmpeg runs in its own process group (imageio-ffmpeg),
+    so Ctrl-C reaches Python only and the frames written so far can be kept.
+    """
+
+    def __init__(self, path, fps: float, width: int, height: int, *, crf: int = 18,
+                 quiet: bool = False):
+        self.path = check_writable(path)
+        if not fps > 0:
+            raise ValueError(f"{self.path}: fps must be > 0, got {fps}")
+        if width < 1 or height < 1:
+            raise ValueError(f"{self.path}: frame size must be at least 1x1, got {width}x{height}")
+        self.fps = fps
+        self.width, self.height = int(width), int(height)
+        self.encoded_width, self.encoded_height, self.note = even_size(self.width, self.height)
+        if self.note and not quiet:
+            print(f"{self.path}: {self.note}", file=sys.stderr)
+        self.crf = int(crf)
+        self.frames_written = 0
+        self.closed = False
+        self._kept = False
+        self._tmp: Path | None = None
+        self._gen = None
+
+    def _start(self):
+        import imageio_ffmpeg
+
+        self._tmp = _partial(self.path, ".mp4")
+        self._gen = imageio_ffmpeg.write_frames(
+            str(self._tmp), (self.encoded_width, self.encoded_height),
+            fps=self.fps, codec="libx264", pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
+            quality=None, macro_block_size=1, ffmpeg_log_level="error",
+            output_params=["-crf", str(self.crf), "-movflags", "+faststart"],
+        )
+        self._gen.send(None)  # runs up to the first yield: ffmpeg is started
+
+    def write(self, frame) -> None:
+        """Append one frame: ndarray of shape (height, width, 3), uint8."""
+        if self.closed:
+            raise ValueError(f"{self.path}: write to a closed VideoWriter")
+        frame = _check_frame(frame, self.width, self.height)
+        pad_w, pad_h = self.encoded_width - self.width, self.encoded_height - self.height
+        if pad_w or pad_h:
+            frame = np.pad(frame, ((0, pad_h), (0, pad_w), (0, 0)), mode="edge")
+        if self._gen is None:
+            self._start()
+        self._gen.send(np.ascontiguousarray(frame))
+        self.frames_written += 1
+
+    def close(self, keep: bool = True) -> Path | None:
+        """Finish the file.
+
+        Parameters
+        ----------
+        keep : bool
+            True: finalise the frames written so far and rename the file to
+            the target.  False: discard them (the partial file is deleted).
+
+        Returns
+        -------
+        Path or None
+            The target, or None if nothing was kept (no frame written, or
+            ``keep=False``).  Closing twice does nothing.
+        """
+        if self.closed:
+            return self.path if self._kept else None
+        self.closed = True
+        self._kept = False
+        gen, tmp, self._gen = self._gen, self._tmp, None
+        try:
+            if gen is not None:
+                gen.close()  # ffmpeg finishes encoding and exits
+        except BaseException:
+            keep = False
+            raise
+        finally:
+            if tmp is not None:
+                if keep and self.frames_written:
+                    os.replace(tmp, self.path)
+                    self._kept = True
+                else:
+                    tmp.unlink(missing_ok=True)
+        return self.path if self._kept else None
+
+    def abort(self) -> None:
+        """Discard the output: same as ``close(keep=False)``."""
+        self.close(keep=False)
+
+    def __enter__(self) -> "VideoWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(keep=exc_type is None)
+
+    def __del__(self):
+        # A writer dropped without close(): do not leave the partial file behind.
+        if getattr(self, "closed", True) is False and self._tmp is not None:
+            try:
+                self.close(keep=False)
+            except Exception:
+                pass
+
+
+def write_png(path, frame) -> Path:
+    """Write one frame as PNG atomically (temporary file beside it, then rename).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        Target ``.png``.
+    frame : ndarray of shape (H, W, 3), uint8
+    """
+    import imageio.v3 as iio
+
+    path = Path(path)
+    frame = np.asarray(frame)
+    if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
+        raise ValueError(f"{path}: frame must be uint8 of shape (H, W, 3), got "
+                         f"{frame.dtype} of shape {frame.shape}")
+    tmp = _partial(path, ".png")
+    try:
+        iio.imwrite(tmp, frame, extension=".png")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+class PngSequenceWriter:
+    """Write frames as ``<dir>/frame_0000.png``, ``frame_0001.png``, ... (each atomically).
+
+    Same interface as :class:`VideoWriter` (``write``, ``close``, context
+    manager); the folder is created if missing.  Frames already written stay
+    on any exit, since each is a complete file.
+    """
+
+    def __init__(self, folder, pattern: str = "frame_{:04d}.png", start: int = 0):
+        self.folder = Path(folder)
+        if self.folder.exists() and not self.folder.is_dir():
+            raise OutputPathError(f"{self.folder}: exists and is not a folder")
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise OutputPathError(f"{self.folder}: cannot create folder ({err.strerror})") from None
+        check_writable(self.folder / pattern.format(start), suffixes=(".png",))
+        self.pattern = pattern
+        self.index = start
+        self.frames_written = 0
+        self.closed = False
+
+    def path_of(self, k: int) -> Path:
+        return self.folder / self.pattern.format(k)
+
+    def write(self, frame) -> Path:
+        if self.closed:
+            raise ValueError(f"{self.folder}: write to a closed PngSequenceWriter")
+        out = write_png(self.path_of(self.index), frame)
+        self.index += 1
+        self.frames_written += 1
+        return out
+
+    def close(self, keep: bool = True) -> Path:
+        self.closed = True
+        return self.folder
+
+    def __enter__(self) -> "PngSequenceWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close()

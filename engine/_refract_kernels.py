@@ -1,0 +1,404 @@
+"""numba kernels of the paper's transparency-refraction trace (section 2).
+
+For a pixel whose first point is transparent: refract (Snell, with the
+square of eta; total internal reflection as a mirror), project the refracted
+ray L1 to its *checking line segment* on the store's screen (2.3), visit the
+pixels it crosses in order (a grid traversal that misses none), test their
+sequences' points against L1 (2.4), and repeat from the nearest hit; the
+chain is composited front to back, which equals the paper's back-to-front
+I = t I_near + (1 - t) I_far (2.5).
+
+Two hit tests:
+
+``HIT_PAPER``
+    the point's distance to L1 is below its dynamic threshold: half the
+    smallest distance from the point to the view rays of the neighbours of
+    its pixel that the segment heads towards (2.4).
+``HIT_SURFEL``
+    L1 crosses the point's tangent plane inside the point's pixel footprint
+    (the pixel's view cone); the crossing itself becomes the next point.
+
+All 3-vector arithmetic is scalar: small array temporaries in these loops
+cost an order of magnitude.
+"""
+
+import math
+
+import numpy as np
+
+from engine._jit import njit, pjit, prange
+from engine.environment import environment_color
+from engine.shade import M_IOR, M_OPACITY, shade, surface_color
+
+HIT_PAPER = 0
+HIT_SURFEL = 1
+NEAR = 1e-3
+# chain record columns (trace_pixel)
+C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, C_PJ = range(12)
+CHAIN_COLS = 12
+
+
+@njit
+def _to_view(basis, eye, px, py, pz):
+    dx = px - eye[0]
+    dy = py - eye[1]
+    dz = pz - eye[2]
+    return (basis[0, 0] * dx + basis[0, 1] * dy + basis[0, 2] * dz,
+            basis[1, 0] * dx + basis[1, 1] * dy + basis[1, 2] * dz,
+            basis[2, 0] * dx + basis[2, 1] * dy + basis[2, 2] * dz)
+
+
+@njit
+def _dir_to_view(basis, dx, dy, dz):
+    return (basis[0, 0] * dx + basis[0, 1] * dy + basis[0, 2] * dz,
+            basis[1, 0] * dx + basis[1, 1] * dy + basis[1, 2] * dz,
+            basis[2, 0] * dx + basis[2, 1] * dy + basis[2, 2] * dz)
+
+
+@njit
+def pixel_ray(basis, A, B, s, i, j):
+    """Unit world direction of store pixel (i, j)'s centre ray."""
+    x = -A + (i + 0.5) * s
+    y = B - (j + 0.5) * s
+    dx = basis[0, 0] * x + basis[1, 0] * y + basis[2, 0]
+    dy = basis[0, 1] * x + basis[1, 1] * y + basis[2, 1]
+    dz = basis[0, 2] * x + basis[1, 2] * y + basis[2, 2]
+    n = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return dx / n, dy / n, dz / n
+
+
+@njit
+def refract(dx, dy, dz, nx, ny, nz, ior, ambient_ior):
+    """Direction after the surface with outward normal N, for arriving D (unit).
+
+    Entering (D.N < 0): eta = ambient_ior / ior; leaving: ior / ambient_ior.
+    Returns T (unit) and whether it was a total internal reflection.
+    """
+    vx, vy, vz = -dx, -dy, -dz
+    c = nx * vx + ny * vy + nz * vz
+    if c < 0.0:  # turn N to face V
+        nx, ny, nz, c = -nx, -ny, -nz, -c
+        eta = ior / ambient_ior  # D.N_outward > 0: leaving
+    else:
+        eta = ambient_ior / ior
+    k = 1.0 - eta * eta * (1.0 - c * c)
+    if k < 0.0:
+        tx = 2.0 * c * nx - vx
+        ty = 2.0 * c * ny - vy
+        tz = 2.0 * c * nz - vz
+        tir = True
+    else:
+        f = eta * c - math.sqrt(k)
+        tx = -eta * vx + f * nx
+        ty = -eta * vy + f * ny
+        tz = -eta * vz + f * nz
+        tir = False
+    n = math.sqrt(tx * tx + ty * ty + tz * tz)
+    return tx / n, ty / n, tz / n, tir
+
+
+@njit
+def _ray_line_dist(basis, A, B, s, qi, qj, ex, ey, ez):
+    """Distance from point (ex, ey, ez) (relative to the eye, world) to pixel
+    (qi, qj)'s view ray."""
+    dx, dy, dz = pixel_ray(basis, A, B, s, qi, qj)
+    cx = ey * dz - ez * dy
+    cy = ez * dx - ex * dz
+    cz = ex * dy - ey * dx
+    return math.sqrt(cx * cx + cy * cy + cz * cz)
+
+
+@njit
+def threshold(basis, eye, A, B, s, W, H, qi, qj, px, py, pz, gx, gy):
+    """The paper's dynamic threshold (2.4) of a point in pixel (qi, qj).
+
+    Half the smallest distance from the point to the view rays of those
+    neighbours of (qi, qj) that the checking segment (direction gx, gy on
+    the screen) heads towards; all eight if the direction is zero.
+    """
+    ex = px - eye[0]
+    ey = py - eye[1]
+    ez = pz - eye[2]
+    best = 1e300
+    for dj in range(-1, 2):
+        for di in range(-1, 2):
+            if di == 0 and dj == 0:
+                continue
+            if gx * di + gy * dj <= 0.0 and (gx != 0.0 or gy != 0.0):
+                continue
+            d = _ray_line_dist(basis, A, B, s, qi + di, qj + dj, ex, ey, ez)
+            if d < best:
+                best = d
+    return 0.5 * best
+
+
+@njit
+def _clip(sx, sy, ex, ey, W, H):
+    """Liang-Barsky: parameter range [0, t1] of s + t (e - s) inside [0,W]x[0,H]."""
+    t0 = 0.0
+    t1 = 1.0
+    dx = ex - sx
+    dy = ey - sy
+    for k in range(4):
+        if k == 0:
+            p, q = -dx, sx
+        elif k == 1:
+            p, q = dx, W - sx
+        elif k == 2:
+            p, q = -dy, sy
+        else:
+            p, q = dy, H - sy
+        if p == 0.0:
+            if q < 0.0:
+                return -1.0
+        else:
+            r = q / p
+            if p < 0.0:
+                t0 = max(t0, r)
+            else:
+                t1 = min(t1, r)
+    if t0 > t1:
+        return -1.0
+    return t1
+
+
+@njit
+def march(seq, seq_start, seq_len, pos, nrm, basis, eye, A, B, s, W, H,
+          px, py, pz, tx, ty, tz, cur, hit_test):
+    """First point along L1 = P + lam T (T unit), found on its checking segment.
+
+    Returns (handle or -1, lam, hit x, y, z, threshold used, pixel i, j).
+    """
+    vx, vy, vz = _to_view(basis, eye, px, py, pz)
+    wx, wy, wz = _dir_to_view(basis, tx, ty, tz)
+    sx = (vx / vz + A) / s
+    sy = (B - vy / vz) / s
+    if wz > 1e-12:
+        # the parallel ray through the eye meets the screen: vanishing point
+        ex = (wx / wz + A) / s
+        ey = (B - wy / wz) / s
+    else:
+        # through the projection of a point Q of L1 in front of the eye, to the border
+        lq = 1.0 if wz == 0.0 else 0.5 * (vz - NEAR) / (-wz)
+        qx = vx + lq * wx
+        qy = vy + lq * wy
+        qz = vz + lq * wz
+        bx = (qx / qz + A) / s
+        by = (B - qy / qz) / s
+        gx = bx - sx
+        gy = by - sy
+        gl = math.sqrt(gx * gx + gy * gy)
+        if gl > 0.0:
+            ex = sx + gx / gl * 4.0 * (W + H)
+            ey = sy + gy / gl * 4.0 * (W + H)
+        else:
+            ex = sx
+            ey = sy
+    t1 = _clip(sx, sy, ex, ey, W, H)
+    if t1 < 0.0:
+        t1 = 0.0
+    ex = sx + t1 * (ex - sx)
+    ey = sy + t1 * (ey - sy)
+    dx = ex - sx
+    dy = ey - sy
+    # grid traversal (Amanatides & Woo) from the cell of s to the cell of e
+    ci = min(max(int(math.floor(sx)), 0), W - 1)
+    cj = min(max(int(math.floor(sy)), 0), H - 1)
+    ei = min(max(int(math.floor(ex)), 0), W - 1)
+    ej = min(max(int(math.floor(ey)), 0), H - 1)
+    stepi = 1 if dx > 0.0 else -1
+    stepj = 1 if dy > 0.0 else -1
+    if dx != 0.0:
+        nxt = ci + 1.0 if dx > 0.0 else ci * 1.0
+        tmaxi = (nxt - sx) / dx
+        tdi = abs(1.0 / dx)
+    else:
+        tmaxi = 1e300
+        tdi = 1e300
+    if dy != 0.0:
+        nxt = cj + 1.0 if dy > 0.0 else cj * 1.0
+        tmaxj = (nxt - sy) / dy
+        tdj = abs(1.0 / dy)
+    else:
+        tmaxj = 1e300
+        tdj = 1e300
+    eps = 0.05 * s * vz  # a twentieth of a pixel footprint at P
+    best = -1
+    best_lam = 1e300
+    best_x = 0.0
+    best_y = 0.0
+    best_z = 0.0
+    best_thr = 0.0
+    best_i = -1
+    best_j = -1
+    extra = -1  # cells still to visit after the first hit
+    steps = 0
+    while True:
+        p = cj * W + ci
+        s0 = seq_start[p]
+        for k in range(seq_len[p]):
+            g = seq[s0 + k]
+            if g == cur:
+                continue
+            qx = pos[g, 0]
+            qy = pos[g, 1]
+            qz = pos[g, 2]
+            rx = qx - px
+            ry = qy - py
+            rz = qz - pz
+            if hit_test == HIT_PAPER:
+                lam = rx * tx + ry * ty + rz * tz
+                if lam <= eps or lam >= best_lam:
+                    continue
+                d2 = rx * rx + ry * ry + rz * rz - lam * lam
+                # cheap reject: the threshold never exceeds a pixel footprint
+                qvz = basis[2, 0] * (qx - eye[0]) + basis[2, 1] * (qy - eye[1]) + basis[2, 2] * (qz - eye[2])
+                foot = 1.5 * s * qvz
+                if d2 >= foot * foot:
+                    continue
+                thr = threshold(basis, eye, A, B, s, W, H, ci, cj, qx, qy, qz, dx, dy)
+                if d2 < thr * thr:
+                    best = g
+                    best_lam = lam
+                    best_x, best_y, best_z = qx, qy, qz
+                    best_thr = thr
+                    best_i = ci
+                    best_j = cj
+            else:
+                nx = nrm[g, 0]
+                ny = nrm[g, 1]
+                nz = nrm[g, 2]
+                den = tx * nx + ty * ny + tz * nz
+                if den == 0.0:
+                    continue
+                lam = (rx * nx + ry * ny + rz * nz) / den
+                if lam <= eps or lam >= best_lam:
+                    continue
+                cx = px + lam * tx
+                cy = py + lam * ty
+                cz = pz + lam * tz
+                uvx, uvy, uvz = _to_view(basis, eye, cx, cy, cz)
+                if uvz <= NEAR:
+                    continue
+                X = (uvx / uvz + A) / s
+                Y = (B - uvy / uvz) / s
+                if X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0:
+                    best = g
+                    best_lam = lam
+                    best_x, best_y, best_z = cx, cy, cz
+                    best_thr = 0.5 * s * uvz
+                    best_i = ci
+                    best_j = cj
+        if best >= 0 and extra < 0:
+            extra = 1
+        if extra == 0:
+            break
+        if extra > 0:
+            extra -= 1
+        if ci == ei and cj == ej:
+            break
+        steps += 1
+        if steps > 4 * (W + H):
+            break
+        if tmaxi < tmaxj:
+            if tmaxi > 1.0:
+                break
+            ci += stepi
+            tmaxi += tdi
+        else:
+            if tmaxj > 1.0:
+                break
+            cj += stepj
+            tmaxj += tdj
+        if ci < 0 or ci >= W or cj < 0 or cj >= H:
+            break
+    return best, best_lam, best_x, best_y, best_z, best_thr, best_i, best_j
+
+
+@njit
+def trace_chain(si, sj, seq, seq_start, seq_len, pos, nrm, uv, sid, mat_of,
+                materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
+                eye, basis, A, B, s, W, H, hit_test, chain, record):
+    """Colour of store pixel (si, sj); the chain's points go to ``chain`` if
+    ``record``.  Returns (r, g, b, number of chain points)."""
+    dx, dy, dz = pixel_ray(basis, A, B, s, si, sj)
+    p = sj * W + si
+    if seq_len[p] == 0:
+        r, g, b = environment_color(env_params, env_image, dx, dy, dz)
+        return r, g, b, 0
+    cur = seq[seq_start[p]]
+    px = float(pos[cur, 0])
+    py = float(pos[cur, 1])
+    pz = float(pos[cur, 2])
+    nx = float(nrm[cur, 0])
+    ny = float(nrm[cur, 1])
+    nz = float(nrm[cur, 2])
+    thr = 0.0
+    ci = si
+    cj = sj
+    acc_r = 0.0
+    acc_g = 0.0
+    acc_b = 0.0
+    w = 1.0
+    depth = 0
+    while True:
+        m = mat_of[sid[cur]]
+        t = materials[m, M_OPACITY]
+        cr, cg, cb = surface_color(materials, m, uv[cur, 0], uv[cur, 1])
+        ir, ig, ib = shade(materials, lights, ambient, m, cr, cg, cb,
+                           px, py, pz, nx, ny, nz, -dx, -dy, -dz)
+        if record:
+            chain[depth, C_X] = px
+            chain[depth, C_Y] = py
+            chain[depth, C_Z] = pz
+            chain[depth, C_SID] = sid[cur]
+            chain[depth, C_OPACITY] = t
+            chain[depth, C_NX] = nx
+            chain[depth, C_NY] = ny
+            chain[depth, C_NZ] = nz
+            chain[depth, C_THRESHOLD] = thr
+            chain[depth, C_HANDLE] = cur
+            chain[depth, C_PI] = ci
+            chain[depth, C_PJ] = cj
+        depth += 1
+        acc_r += w * t * ir
+        acc_g += w * t * ig
+        acc_b += w * t * ib
+        if t >= 1.0:
+            return acc_r, acc_g, acc_b, depth
+        w *= 1.0 - t
+        tx, ty, tz, tir = refract(dx, dy, dz, nx, ny, nz, materials[m, M_IOR], ambient_ior)
+        if depth < max_depth:
+            h, lam, hx, hy, hz, thr, ci, cj = march(seq, seq_start, seq_len, pos, nrm, basis, eye,
+                                                    A, B, s, W, H, px, py, pz, tx, ty, tz,
+                                                    cur, hit_test)
+        else:
+            h = -1
+        if h < 0:
+            r, g, b = environment_color(env_params, env_image, tx, ty, tz)
+            return acc_r + w * r, acc_g + w * g, acc_b + w * b, depth
+        cur = h
+        px, py, pz = hx, hy, hz
+        nx = float(nrm[cur, 0])
+        ny = float(nrm[cur, 1])
+        nz = float(nrm[cur, 2])
+        dx, dy, dz = tx, ty, tz
+
+
+@pjit
+def trace_image(seq, seq_start, seq_len, pos, nrm, uv, sid, mat_of,
+                materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
+                eye, basis, A, B, s, W, H, gx, gy, hit_test, out, depth_out):
+    """Every image pixel: ``out`` (h, w, 3) float32, ``depth_out`` (h, w) int32."""
+    h_img, w_img = out.shape[0], out.shape[1]
+    for j in prange(h_img):
+        chain = np.zeros((1, CHAIN_COLS))
+        for i in range(w_img):
+            r, g, b, n = trace_chain(i + gx, j + gy, seq, seq_start, seq_len, pos, nrm, uv, sid,
+                                     mat_of, materials, lights, ambient, ambient_ior, max_depth,
+                                     env_params, env_image, eye, basis, A, B, s, W, H,
+                                     hit_test, chain, False)
+            out[j, i, 0] = r
+            out[j, i, 1] = g
+            out[j, i, 2] = b
+            depth_out[j, i] = n

@@ -1,0 +1,198 @@
+"""numba kernels of the point store (paper 1.3): per-pixel sorted sequences.
+
+A sequence is a run ``seq[start : start + length]`` of handles into the
+point pool, sorted by the key (z, surface id, point index), nearest first.
+Each pixel owns ``cap >= length`` slots; a pixel that overflows moves to the
+tail of ``seq`` with a larger capacity (its old slots become dead space,
+reclaimed by :func:`compact`).
+"""
+
+import numpy as np
+
+from engine._jit import njit, pjit, prange
+
+
+@njit
+def key_less(z, sid, idx, h, g):
+    """Store order of pool handles h < g."""
+    if z[h] != z[g]:
+        return z[h] < z[g]
+    if sid[h] != sid[g]:
+        return sid[h] < sid[g]
+    return idx[h] < idx[g]
+
+
+@njit
+def _sort_run(seq, lo, hi, z, sid, idx):
+    # insertion sort: sequences are short and mostly sorted
+    for k in range(lo + 1, hi):
+        h = seq[k]
+        m = k - 1
+        while m >= lo and key_less(z, sid, idx, h, seq[m]):
+            seq[m + 1] = seq[m]
+            m -= 1
+        seq[m + 1] = h
+
+
+@njit
+def group_starts(sorted_pix):
+    """Start offsets of equal-pixel runs in a pixel-sorted array, plus the end."""
+    n = sorted_pix.shape[0]
+    count = 0
+    for k in range(n):
+        if k == 0 or sorted_pix[k] != sorted_pix[k - 1]:
+            count += 1
+    starts = np.empty(count + 1, np.int64)
+    c = 0
+    for k in range(n):
+        if k == 0 or sorted_pix[k] != sorted_pix[k - 1]:
+            starts[c] = k
+            c += 1
+    starts[count] = n
+    return starts
+
+
+@njit
+def relocation_need(batch_pix, starts, seq_len, seq_cap):
+    """Slots needed at the tail for pixels that the batch makes overflow."""
+    need = 0
+    for g in range(starts.shape[0] - 1):
+        p = batch_pix[starts[g]]
+        m = starts[g + 1] - starts[g]
+        total = seq_len[p] + m
+        if total > seq_cap[p]:
+            need += total + (total >> 1) + 1
+    return need
+
+
+@pjit
+def insert_groups(batch, batch_pix, starts, seq, seq_start, seq_len, seq_cap, tail0,
+                  z, sid, idx):
+    """Merge pre-sorted per-pixel runs of new handles into their sequences.
+
+    ``batch`` holds new pool handles grouped by pixel (``starts`` from
+    :func:`group_starts`) and sorted by key inside each group.  Pixels that
+    overflow are moved to fresh slots at ``tail0`` onwards; the caller made
+    room (``relocation_need``).  Returns the number of sequence entries read
+    or written (the work).
+    """
+    ngroups = starts.shape[0] - 1
+    # tail offsets for relocated pixels, in group order (deterministic)
+    reloc = np.full(ngroups, -1, np.int64)
+    t = tail0
+    for g in range(ngroups):
+        p = batch_pix[starts[g]]
+        total = seq_len[p] + (starts[g + 1] - starts[g])
+        if total > seq_cap[p]:
+            reloc[g] = t
+            t += total + (total >> 1) + 1
+    work = np.zeros(ngroups, np.int64)
+    for g in prange(ngroups):
+        p = batch_pix[starts[g]]
+        m = starts[g + 1] - starts[g]
+        n = seq_len[p]
+        s0 = seq_start[p]
+        if reloc[g] >= 0:
+            total = n + m
+            s1 = reloc[g]
+            for k in range(n):
+                seq[s1 + k] = seq[s0 + k]
+            seq_start[p] = s1
+            seq_cap[p] = total + (total >> 1) + 1
+            s0 = s1
+        # merge from the back, in place
+        a = n - 1
+        bk = m - 1
+        w = n + m - 1
+        while bk >= 0:
+            hb = batch[starts[g] + bk]
+            if a >= 0 and key_less(z, sid, idx, hb, seq[s0 + a]):
+                seq[s0 + w] = seq[s0 + a]
+                a -= 1
+            else:
+                seq[s0 + w] = hb
+                bk -= 1
+            w -= 1
+        seq_len[p] = n + m
+        work[g] = n + m
+    return t, work.sum()
+
+
+@pjit
+def remove_surface(pixels, target, seq, seq_start, seq_len, sid):
+    """Drop every entry of surface ``target`` from the given (unique) pixels."""
+    work = np.zeros(pixels.shape[0], np.int64)
+    for g in prange(pixels.shape[0]):
+        p = pixels[g]
+        s0 = seq_start[p]
+        n = seq_len[p]
+        w = 0
+        for k in range(n):
+            h = seq[s0 + k]
+            if sid[h] != target:
+                seq[s0 + w] = h
+                w += 1
+        seq_len[p] = w
+        work[g] = n
+    return work.sum()
+
+
+@njit
+def layout(counts, slack, seq_start, seq_cap):
+    """Contiguous layout in pixel order with ``slack`` spare slots per pixel."""
+    t = 0
+    for p in range(counts.shape[0]):
+        seq_start[p] = t
+        c = counts[p] + slack if counts[p] > 0 else 0
+        seq_cap[p] = c
+        t += c
+    return t
+
+
+@pjit
+def fill_sorted(handles, pix, seq, seq_start, seq_len, z, sid, idx):
+    """Place handles (in any order) into their pixels, then sort each sequence.
+
+    Filling is serial (its order decides nothing: each run is then sorted by
+    the total key); sorting is parallel over pixels.
+    """
+    for k in range(handles.shape[0]):
+        h = handles[k]
+        p = pix[h]
+        seq[seq_start[p] + seq_len[p]] = h
+        seq_len[p] += 1
+    for p in prange(seq_len.shape[0]):
+        if seq_len[p] > 1:
+            _sort_run(seq, seq_start[p], seq_start[p] + seq_len[p], z, sid, idx)
+
+
+@njit
+def compact(seq, seq_start, seq_len, seq_cap, slack, out):
+    """Copy every sequence into ``out`` in pixel order; returns the used length."""
+    t = 0
+    for p in range(seq_len.shape[0]):
+        n = seq_len[p]
+        s0 = seq_start[p]
+        for k in range(n):
+            out[t + k] = seq[s0 + k]
+        seq_start[p] = t
+        c = n + slack if n > 0 else 0
+        seq_cap[p] = c
+        t += c
+    return t
+
+
+@njit
+def canonical_order(seq, seq_start, seq_len):
+    """All handles in canonical order: pixel by pixel, each sequence in key order."""
+    total = 0
+    for p in range(seq_len.shape[0]):
+        total += seq_len[p]
+    out = np.empty(total, np.int32)
+    t = 0
+    for p in range(seq_len.shape[0]):
+        s0 = seq_start[p]
+        for k in range(seq_len[p]):
+            out[t] = seq[s0 + k]
+            t += 1
+    return out

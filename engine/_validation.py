@@ -1,0 +1,690 @@
+"""Checks of scene values, shared by TOML files and Python scene modules.
+
+Every check takes a :class:`Where` (the file and the table, for messages), the
+name of the field (its dotted path inside the table: ``"material.ior"``,
+``"keys[1].time"``) and the value; it returns the value normalised (floats,
+tuples) or raises :class:`SceneError` with a message such as::
+
+    glass.toml: surface "ball": material.ior must be > 0, got -1.5
+
+:func:`check_scene` applies every check to a :class:`engine.scene.Scene` and
+returns a normalised copy.  ``engine.loader`` turns a TOML document into the
+same model objects (checking only what the model cannot hold: unknown keys,
+missing keys, tables) and then calls :func:`check_scene`, so that files and
+Python scenes cannot drift apart.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+import numbers
+import os
+from dataclasses import dataclass, replace
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+from engine.scene import (EASES, KIND_DEFAULTS, KIND_FIELDS, SHADINGS, Camera, Checker,
+                          Environment, Key, Light, Material, Scene, Surface)
+
+LIGHT_KINDS = ("directional", "point")
+ENVIRONMENT_KINDS = ("gradient", "image")
+#: Sine of the angle under which two directions count as parallel.
+PARALLEL_SINE = 1e-6
+_MAX_SHOWN = 80  # characters of a value shown in a message
+
+
+class SceneError(ValueError):
+    """A scene file or scene object breaks SCENE_FORMAT.md.
+
+    The message names the file, the table, the key and the value.
+    """
+
+
+# ---------------------------------------------------------------- messages
+
+def show(value: Any) -> str:
+    """A value as a message shows it: TOML-like, cut when long."""
+    text = _show(_plain(value))
+    if len(text) > _MAX_SHOWN:
+        text = text[:_MAX_SHOWN - 3] + "..."
+    return text
+
+
+def _show(v: Any) -> str:
+    if v is None:
+        return "nothing"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, Mapping):
+        return "{" + ", ".join(f"{k} = {_show(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_show(x) for x in v) + "]"
+    return repr(v)
+
+
+@dataclass(frozen=True)
+class Where:
+    """Where a value lives: the file (``source``, shown by its basename) and the
+    table (``'camera'``, ``'surface "ball"'``, ``'light 2'``; ``''`` at the top)."""
+
+    source: str
+    table: str = ""
+
+    def at(self, table: str) -> "Where":
+        return Where(self.source, table)
+
+    def error(self, message: str) -> SceneError:
+        head = os.path.basename(str(self.source)) or str(self.source)
+        if self.table:
+            head += ": " + self.table
+        return SceneError(f"{head}: {message}")
+
+
+def _plain(v: Any) -> Any:
+    """numpy scalars and arrays -> Python numbers and lists."""
+    if hasattr(v, "tolist") and not isinstance(v, (list, tuple, str, bytes)):
+        try:
+            return v.tolist()
+        except TypeError:  # a class, not an instance
+            return v
+    return v
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _is_seq(v: Any) -> bool:
+    return isinstance(v, (list, tuple))
+
+
+def _bounds_text(gt=None, ge=None, lt=None, le=None) -> str:
+    lo = hi = None
+    if gt is not None:
+        lo = f"({_show(gt)}"
+    elif ge is not None:
+        lo = f"[{_show(ge)}"
+    if lt is not None:
+        hi = f"{_show(lt)})"
+    elif le is not None:
+        hi = f"{_show(le)}]"
+    if lo and hi:
+        return f"in {lo}, {hi}"
+    if gt is not None:
+        return f"> {_show(gt)}"
+    if ge is not None:
+        return f">= {_show(ge)}"
+    if lt is not None:
+        return f"< {_show(lt)}"
+    return f"<= {_show(le)}"
+
+
+def _in_bounds(x: float, gt=None, ge=None, lt=None, le=None) -> bool:
+    return ((gt is None or x > gt) and (ge is None or x >= ge)
+            and (lt is None or x < lt) and (le is None or x <= le))
+
+
+def suggestion(name: str, choices: Iterable[str], cutoff: float = 0.6) -> str:
+    """``' (did you mean "x"?)'`` when a choice is close to ``name``, else ``''``."""
+    close = difflib.get_close_matches(str(name), list(choices), n=1, cutoff=cutoff)
+    return f' (did you mean "{close[0]}"?)' if close else ""
+
+
+# ---------------------------------------------------------------- checkers
+
+def number(where: Where, name: str, value: Any, *, gt=None, ge=None, lt=None, le=None) -> float:
+    """A finite real number (not a bool) within the given bounds, as float."""
+    value = _plain(value)
+    if not _is_number(value):
+        raise where.error(f"{name} must be a number, got {show(value)}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise where.error(f"{name} must be finite, got {show(value)}")
+    if not _in_bounds(x, gt, ge, lt, le):
+        raise where.error(f"{name} must be {_bounds_text(gt, ge, lt, le)}, got {show(value)}")
+    return x
+
+
+def integer(where: Where, name: str, value: Any, *, ge=None) -> int:
+    """An integer (not a bool, not a float) >= ``ge``."""
+    value = _plain(value)
+    if not isinstance(value, numbers.Integral) or isinstance(value, bool):
+        raise where.error(f"{name} must be an integer, got {show(value)}")
+    if ge is not None and value < ge:
+        raise where.error(f"{name} must be >= {ge}, got {show(value)}")
+    return int(value)
+
+
+def boolean(where: Where, name: str, value: Any) -> bool:
+    value = _plain(value)
+    if not isinstance(value, bool):
+        raise where.error(f"{name} must be true or false, got {show(value)}")
+    return value
+
+
+def string(where: Where, name: str, value: Any, *, nonempty: bool = False) -> str:
+    value = _plain(value)
+    if not isinstance(value, str):
+        raise where.error(f"{name} must be a string, got {show(value)}")
+    if nonempty and not value:
+        raise where.error(f"{name} must not be empty, got {show(value)}")
+    return value
+
+
+def enum(where: Where, name: str, value: Any, choices: Sequence[str]) -> str:
+    """One of ``choices`` (strings)."""
+    value = _plain(value)
+    if isinstance(value, str) and value in choices:
+        return value
+    quoted = [f'"{c}"' for c in choices]
+    allowed = " or ".join(quoted) if len(quoted) == 2 else "one of " + ", ".join(quoted)
+    # the choices are listed, so suggest only near-certain typos ("lamber")
+    hint = suggestion(value, choices, cutoff=0.75) if isinstance(value, str) else ""
+    raise where.error(f"{name} must be {allowed}, got {show(value)}{hint}")
+
+
+def vec3(where: Where, name: str, value: Any, *, nonzero: bool = False,
+         gt=None, ge=None, le=None) -> tuple[float, float, float]:
+    """Three finite numbers, optionally not all zero, each within bounds."""
+    value = _plain(value)
+    if not _is_seq(value) or len(value) != 3 or not all(_is_number(_plain(x)) for x in value):
+        raise where.error(f"{name} must be 3 numbers, got {show(value)}")
+    v = tuple(float(_plain(x)) for x in value)
+    if not all(math.isfinite(x) for x in v):
+        raise where.error(f"{name} must be finite, got {show(value)}")
+    if not all(_in_bounds(x, gt=gt, ge=ge, le=le) for x in v):
+        raise where.error(
+            f"{name} must have each component {_bounds_text(gt=gt, ge=ge, le=le)}, got {show(value)}")
+    if nonzero and math.hypot(*v) == 0.0:
+        raise where.error(f"{name} must be non-zero, got {show(value)}")
+    return v
+
+
+def colour(where: Where, name: str, value: Any, *, hdr: bool = False) -> tuple[float, float, float]:
+    """An RGB colour: finite, each channel in [0, 1] (``hdr``: only >= 0)."""
+    return vec3(where, name, value, ge=0, le=None if hdr else 1)
+
+
+def int_pair(where: Where, name: str, value: Any, *, ge: int = 1) -> tuple[int, int]:
+    """Two integers, each >= ``ge`` (``resolution``, ``checks``)."""
+    value = _plain(value)
+    if (not _is_seq(value) or len(value) != 2
+            or not all(isinstance(_plain(x), numbers.Integral) and not isinstance(_plain(x), bool)
+                       for x in value)):
+        raise where.error(f"{name} must be 2 integers, got {show(value)}")
+    pair = (int(_plain(value[0])), int(_plain(value[1])))
+    if min(pair) < ge:
+        raise where.error(f"{name} must have each component >= {ge}, got {show(value)}")
+    return pair
+
+
+def scale3(where: Where, name: str, value: Any) -> tuple[float, float, float]:
+    """A number > 0 (uniform) or 3 numbers > 0, as a 3-tuple."""
+    value = _plain(value)
+    if _is_seq(value):
+        return vec3(where, name, value, gt=0)
+    if not _is_number(value):
+        raise where.error(f"{name} must be a number or 3 numbers, got {show(value)}")
+    s = number(where, name, value, gt=0)
+    return (s, s, s)
+
+
+def table(where: Where, name: str, value: Any) -> Mapping:
+    """A table (mapping with string keys)."""
+    if not isinstance(value, Mapping):
+        raise where.error(f"{name} must be a table, got {show(value)}")
+    return value
+
+
+def array_of_tables(where: Where, name: str, value: Any, toml_header: str) -> list:
+    if isinstance(value, Mapping):
+        raise where.error(f"{name} must be an array of tables ({toml_header}), got a single table")
+    if not _is_seq(value) or not all(isinstance(x, Mapping) for x in value):
+        raise where.error(f"{name} must be an array of tables ({toml_header}), got {show(value)}")
+    return list(value)
+
+
+def no_unknown_keys(where: Where, mapping: Mapping, allowed: Iterable[str], *,
+                    prefix: str = "", note: str = "", suggest: Iterable[str] | None = None) -> None:
+    """Every key of ``mapping`` is in ``allowed``; else name it and suggest one
+    of ``suggest`` (default ``allowed``)."""
+    allowed = list(allowed)
+    suggest = allowed if suggest is None else list(suggest)
+    for k in mapping:
+        if k not in allowed:
+            hint = suggestion(k, suggest)
+            hint = hint.replace('"', f'"{prefix}', 1) if hint else ""
+            raise where.error(f'unknown key "{prefix}{k}"{note}{hint}')
+
+
+def required(where: Where, mapping: Mapping, names: Iterable[str], *, prefix: str = "") -> None:
+    for k in names:
+        if k not in mapping:
+            raise where.error(f'missing required key "{prefix}{k}"')
+
+
+def parallel(a: Sequence[float], b: Sequence[float]) -> bool:
+    """Whether two vectors are parallel (or one is zero)."""
+    cx = a[1] * b[2] - a[2] * b[1]
+    cy = a[2] * b[0] - a[0] * b[2]
+    cz = a[0] * b[1] - a[1] * b[0]
+    na, nb = math.hypot(*a), math.hypot(*b)
+    if na == 0.0 or nb == 0.0:
+        return True
+    return math.hypot(cx, cy, cz) / na / nb < PARALLEL_SINE
+
+
+# ---------------------------------------------------------------- fields
+
+Checker_ = Callable[[Where, str, Any], Any]
+
+
+def _pos(w, n, v):
+    return number(w, n, v, gt=0)
+
+
+def _nonneg(w, n, v):
+    return number(w, n, v, ge=0)
+
+
+def _point(w, n, v):
+    return vec3(w, n, v)
+
+
+def _direction(w, n, v):
+    return vec3(w, n, v, nonzero=True)
+
+
+def _control(w: Where, n: str, v: Any):
+    v = _plain(v)
+    if not _is_seq(v) or len(v) != 4:
+        got = f"{len(v)} rows" if _is_seq(v) else show(v)
+        raise w.error(f"{n} must be 4 x 4 points (4 rows of 4), got {got}")
+    rows = []
+    for i, row in enumerate(v):
+        row = _plain(row)
+        if not _is_seq(row) or len(row) != 4:
+            got = f"{len(row)} points" if _is_seq(row) else show(row)
+            raise w.error(f"{n}[{i}] must be 4 points, got {got}")
+        rows.append(tuple(vec3(w, f"{n}[{i}][{j}]", p) for j, p in enumerate(row)))
+    return tuple(rows)
+
+
+def _strands(w: Where, n: str, v: Any):
+    v = _plain(v)
+    if not _is_seq(v):
+        raise w.error(f"{n} must be a list of polylines, got {show(v)}")
+    if not v:
+        raise w.error(f"{n} must hold at least one strand, got []")
+    out = []
+    for i, strand in enumerate(v):
+        strand = _plain(strand)
+        if not _is_seq(strand):
+            raise w.error(f"{n}[{i}] must be a list of points, got {show(strand)}")
+        if len(strand) < 2:
+            raise w.error(f"{n}[{i}] must have at least 2 points, got {len(strand)}")
+        out.append(tuple(vec3(w, f"{n}[{i}][{j}]", p) for j, p in enumerate(strand)))
+    return tuple(out)
+
+
+#: Check of each geometry field, by name (the same for every kind that has it).
+GEOMETRY_CHECKS: dict[str, Checker_] = {
+    "center": _point,
+    "corner": _point,
+    "base": _point,
+    "edge_u": _direction,
+    "edge_v": _direction,
+    "normal": _direction,
+    "axis": _direction,
+    "radius": _pos,
+    "size": lambda w, n, v: vec3(w, n, v, gt=0),
+    "caps": boolean,
+    "major": _pos,
+    "minor": _pos,
+    "control": _control,
+    "strands": _strands,
+}
+assert set(GEOMETRY_CHECKS) == {f for fs in KIND_FIELDS.values() for f in fs}
+
+SURFACE_CHECKS: dict[str, Checker_] = {
+    "resolution": int_pair,
+    "visible": boolean,
+    "scale": scale3,
+    "rotate": _point,
+    "translate": _point,
+    "pivot": _point,
+}
+MATERIAL_CHECKS: dict[str, Checker_] = {
+    "color": colour,
+    "opacity": lambda w, n, v: number(w, n, v, ge=0, le=1),
+    "ior": _pos,
+    "shading": lambda w, n, v: enum(w, n, v, SHADINGS),
+    "specular": _nonneg,
+    "shininess": _pos,
+}
+CAMERA_CHECKS: dict[str, Checker_] = {
+    "eye": _point,
+    "look_at": _point,
+    "up": _direction,
+    "fov": lambda w, n, v: number(w, n, v, gt=0, lt=180),
+}
+LIGHT_CHECKS: dict[str, Checker_] = {
+    "direction": _direction,
+    "position": _point,
+    "color": lambda w, n, v: colour(w, n, v, hdr=True),
+    "intensity": _nonneg,
+}
+#: A surface table's keys besides its kind's geometry fields.
+SURFACE_FIELDS = ("id", "kind", *SURFACE_CHECKS, "material", "keys")
+
+
+def surface_keyable(kind: str) -> dict[str, Checker_]:
+    checks = {f: GEOMETRY_CHECKS[f] for f in KIND_FIELDS.get(kind, ())}
+    checks.update(SURFACE_CHECKS)
+    checks.update({f"material.{m}": c for m, c in MATERIAL_CHECKS.items()})
+    return checks
+
+
+# ---------------------------------------------------------------- keys
+
+def flatten_values(where: Where, name: str, values: Any) -> dict[str, Any]:
+    """Key values with ``{"material": {"opacity": x}}`` flattened to
+    ``"material.opacity"`` (a TOML dotted key inside ``[[surface.keys]]``)."""
+    table(where, name, values)
+    flat: dict[str, Any] = {}
+    for k, v in values.items():
+        if k == "material" and isinstance(v, Mapping):
+            items = [(f"material.{m}", x) for m, x in v.items()]
+        else:
+            items = [(str(k), v)]
+        for fk, x in items:
+            if fk in flat:
+                raise where.error(f"{name} sets {fk} twice")
+            flat[fk] = x
+    return flat
+
+
+def check_keys(where: Where, keys: Any, checks: Mapping[str, Checker_], *,
+               not_keyable: Iterable[str] = ()) -> tuple[Key, ...]:
+    """Each key's time, ease and values; no two keys set a field at one time.
+
+    Returns the keys normalised and sorted by time (stable).
+    """
+    keys = _plain(keys)
+    if not _is_seq(keys):
+        raise where.error(f"keys must be a list of keys, got {show(keys)}")
+    not_keyable = set(not_keyable)
+    out: list[tuple[Key, int]] = []
+    seen: dict[tuple[float, str], int] = {}
+    for i, key in enumerate(keys):
+        name = f"keys[{i}]"
+        if not isinstance(key, Key):
+            raise where.error(f"{name} must be a Key, got {show(key)}")
+        time = number(where, f"{name}.time", key.time, ge=0)
+        ease = enum(where, f"{name}.ease", key.ease, EASES)
+        values = {}
+        for field, value in flatten_values(where, name, key.values).items():
+            if field not in checks:
+                if field in not_keyable:
+                    raise where.error(f"{name}.{field} cannot be keyed")
+                hint = suggestion(field, checks)
+                hint = hint.replace('"', f'"{name}.', 1) if hint else ""
+                raise where.error(f'unknown key "{name}.{field}"{hint}')
+            values[field] = checks[field](where, f"{name}.{field}", value)
+            if (time, field) in seen:
+                raise where.error(f"keys[{seen[time, field]}] and {name} both set {field} "
+                                  f"at time {show(key.time)}")
+            seen[time, field] = i
+        out.append((Key(time=time, values=values, ease=ease), i))
+    out.sort(key=lambda ki: ki[0].time)
+    return tuple(k for k, _ in out)
+
+
+def check_animators(where: Where, animators: Any, checks: Mapping[str, Any]) -> dict:
+    table(where, "animators", animators)
+    for field, fn in animators.items():
+        if field not in checks:
+            raise where.error(f'animators: unknown field "{field}"{suggestion(field, checks)}')
+        if not callable(fn):
+            raise where.error(f"animators[{field}] must be a function of time, got {show(fn)}")
+    return dict(animators)
+
+
+def _ease(ease: str, w: float) -> float:
+    if ease == "step":
+        return 0.0
+    if ease == "smooth":
+        return w * w * (3.0 - 2.0 * w)
+    return w
+
+
+def _lerp(a, b, w):
+    if w == 0.0:
+        return a
+    if isinstance(a, float) and isinstance(b, float):
+        return a + (b - a) * w
+    if (isinstance(a, tuple) and isinstance(b, tuple) and len(a) == len(b) == 3
+            and all(isinstance(x, float) for x in a + b)):
+        return tuple(x + (y - x) * w for x, y in zip(a, b))
+    return a  # booleans, strings, ints and nested shapes step
+
+
+def states(base: Mapping[str, Any], keys: Sequence[Key]):
+    """``(time, label, values)`` at time 0 and at each key time.
+
+    A field's base value is its key at time 0 unless a key at time 0 sets it;
+    between keys the later key's ease applies; after its last key it holds
+    (SCENE_FORMAT.md "Animation").  Used only to check relations between
+    fields (``major > minor``, ...) at the times where they are exact.
+    """
+    tracks: dict[str, list[tuple[float, Any, str]]] = {f: [(0.0, v, "linear")] for f, v in base.items()}
+    for key in keys:
+        for f, v in key.values.items():
+            if f not in tracks:
+                continue
+            track = tracks[f]
+            if key.time == 0.0 and track and track[0][0] == 0.0 and len(track) == 1:
+                track[0] = (0.0, v, key.ease)
+            else:
+                track.append((key.time, v, key.ease))
+
+    def value_at(track, t):
+        prev = track[0]
+        for nxt in track[1:]:
+            if nxt[0] > t:
+                w = (t - prev[0]) / (nxt[0] - prev[0])
+                return _lerp(prev[1], nxt[1], _ease(nxt[2], w))
+            prev = nxt
+        return prev[1]
+
+    yield 0.0, "", dict(base) | {f: value_at(tr, 0.0) for f, tr in tracks.items()}
+    done = {0.0}
+    for i, key in enumerate(keys):
+        if key.time in done:
+            continue
+        done.add(key.time)
+        yield key.time, f"at time {show(key.time)}: ", {f: value_at(tr, key.time) for f, tr in tracks.items()}
+
+
+# ---------------------------------------------------------------- objects
+
+def check_material(where: Where, m: Any) -> Material:
+    if not isinstance(m, Material):
+        raise where.error(f"material must be a Material, got {show(m)}")
+    fields = {k: c(where, f"material.{k}", getattr(m, k)) for k, c in MATERIAL_CHECKS.items()}
+    checker = m.checker
+    if checker is not None:
+        if not isinstance(checker, Checker):
+            raise where.error(f"material.checker must be a Checker, got {show(checker)}")
+        checker = Checker(checks=int_pair(where, "material.checker.checks", checker.checks),
+                          color=colour(where, "material.checker.color", checker.color))
+    return Material(**fields, checker=checker)
+
+
+def surface_label(s: Any, index: int) -> str:
+    sid = getattr(s, "id", None)
+    return f'surface "{sid}"' if isinstance(sid, str) and sid else f"surface {index + 1}"
+
+
+def _surface_relations(where: Where, kind: str, g: Mapping[str, Any], label: str) -> None:
+    if kind == "rectangle" and parallel(g["edge_u"], g["edge_v"]):
+        raise where.error(f"{label}edge_u and edge_v must not be parallel, got "
+                          f"edge_u = {show(g['edge_u'])}, edge_v = {show(g['edge_v'])}")
+    if kind == "torus" and not g["major"] > g["minor"]:
+        raise where.error(f"{label}major must be > minor, got "
+                          f"major = {show(g['major'])}, minor = {show(g['minor'])}")
+
+
+def _strand_shape(strands) -> list[int]:
+    return [len(s) for s in strands]
+
+
+def check_surface(where: Where, s: Any, index: int) -> Surface:
+    where = where.at(surface_label(s, index))
+    if not isinstance(s, Surface):
+        raise where.error(f"must be a Surface, got {show(s)}")
+    sid = string(where, "id", s.id, nonempty=True)
+    kind = enum(where, "kind", s.kind, tuple(KIND_FIELDS))
+    table(where, "geometry", s.geometry)
+    fields = KIND_FIELDS[kind]
+    geometry = dict(KIND_DEFAULTS.get(kind, {})) | dict(s.geometry)
+    for k in geometry:
+        if k not in fields and k in GEOMETRY_CHECKS:  # a field of another kind
+            raise where.error(f'unknown key "{k}" for kind "{kind}"'
+                              f' (its fields: {", ".join(fields)})')
+    no_unknown_keys(where, geometry, fields, suggest=(*fields, *SURFACE_FIELDS))
+    required(where, geometry, fields)
+    geometry = {f: GEOMETRY_CHECKS[f](where, f, geometry[f]) for f in fields}
+    common = {f: c(where, f, getattr(s, f)) for f, c in SURFACE_CHECKS.items()}
+    material = check_material(where, s.material)
+
+    checks = surface_keyable(kind)
+    keys = check_keys(where, s.keys, checks, not_keyable=("id", "kind", "keys", "material", "material.checker"))
+    if kind == "hair":
+        shape = _strand_shape(geometry["strands"])
+        for i, key in enumerate(s.keys):
+            flat = flatten_values(where, f"keys[{i}]", key.values)
+            if "strands" in flat and _strand_shape(flat["strands"]) != shape:
+                raise where.error(
+                    f"keys[{i}].strands must have as many strands and points as strands "
+                    f"(points per strand {shape}), got {_strand_shape(flat['strands'])}")
+    for _, label, g in states(geometry, keys):
+        _surface_relations(where, kind, g, label)
+    animators = check_animators(where, s.animators, checks)
+    return Surface(id=sid, kind=kind, geometry=geometry, material=material, keys=keys,
+                   animators=animators, **common)
+
+
+def check_camera(where: Where, c: Any) -> Camera:
+    where = where.at("camera")
+    if not isinstance(c, Camera):
+        raise where.error(f"must be a Camera, got {show(c)}")
+    fields = {f: chk(where, f, getattr(c, f)) for f, chk in CAMERA_CHECKS.items()}
+    width = integer(where, "width", c.width, ge=1)
+    height = integer(where, "height", c.height, ge=1)
+    keys = check_keys(where, c.keys, CAMERA_CHECKS, not_keyable=("width", "height", "keys"))
+    for _, label, f in states(fields, keys):
+        if f["eye"] == f["look_at"]:
+            raise where.error(f"{label}eye and look_at must differ, got {show(f['eye'])} for both")
+        view = tuple(b - a for a, b in zip(f["eye"], f["look_at"]))
+        if parallel(view, f["up"]):
+            raise where.error(f"{label}up must not be parallel to the view direction "
+                              f"look_at - eye = {show(view)}, got {show(f['up'])}")
+    animators = check_animators(where, c.animators, CAMERA_CHECKS)
+    return Camera(**fields, width=width, height=height, keys=keys, animators=animators)
+
+
+def check_light(where: Where, light: Any, index: int) -> Light:
+    where = where.at(f"light {index + 1}")
+    if not isinstance(light, Light):
+        raise where.error(f"must be a Light, got {show(light)}")
+    kind = enum(where, "kind", light.kind, LIGHT_KINDS)
+    fields = {f: chk(where, f, getattr(light, f)) for f, chk in LIGHT_CHECKS.items()}
+    keys = check_keys(where, light.keys, LIGHT_CHECKS, not_keyable=("kind", "keys"))
+    animators = check_animators(where, light.animators, LIGHT_CHECKS)
+    return Light(kind=kind, **fields, keys=keys, animators=animators)
+
+
+def _base_dir(source: str) -> str:
+    """The folder of the scene file (the working folder for ``<python>`` etc.)."""
+    if source.startswith("<"):
+        return os.getcwd()
+    return os.path.dirname(os.path.abspath(source))
+
+
+def check_environment(where: Where, env: Any, base_dir: str) -> Environment | None:
+    if env is None:
+        return None
+    if not isinstance(env, Environment):
+        raise where.error(f"environment must be an Environment, got {show(env)}")
+    kind = enum(where, "environment.kind", env.kind, ENVIRONMENT_KINDS)
+    zenith = colour(where, "environment.zenith", env.zenith)
+    horizon = colour(where, "environment.horizon", env.horizon)
+    nadir = colour(where, "environment.nadir", env.nadir)
+    rotate = number(where, "environment.rotate", env.rotate)
+    path = string(where, "environment.path", env.path)
+    if kind == "image":
+        if not path:
+            raise where.error('environment.path must name an image file, got ""')
+        full = os.path.normpath(os.path.join(base_dir, path))
+        if not os.path.isfile(full):
+            raise where.error(f"environment.path must name an existing file, got {show(path)} "
+                              f"(looked for {full})")
+        path = full
+    return Environment(kind=kind, zenith=zenith, horizon=horizon, nadir=nadir, path=path,
+                       rotate=rotate)
+
+
+def check_scene(scene: Any, base_dir: str | None = None) -> Scene:
+    """Every check of SCENE_FORMAT.md on a model scene; a normalised copy.
+
+    ``base_dir`` is the folder relative image paths start from (default: the
+    folder of ``scene.source``).
+    """
+    if not isinstance(scene, Scene):
+        raise SceneError(f"<python>: must be a Scene, got {show(scene)}")
+    source = scene.source if isinstance(scene.source, str) else str(scene.source)
+    top = Where(source)
+    where = top.at("scene")
+    settings = dict(
+        name=string(where, "name", scene.name),
+        fps=number(where, "fps", scene.fps, gt=0),
+        duration=number(where, "duration", scene.duration, ge=0),
+        background=colour(where, "background", scene.background),
+        ambient_ior=number(where, "ambient_ior", scene.ambient_ior, gt=0),
+        ambient=number(where, "ambient", scene.ambient, ge=0),
+        max_depth=integer(where, "max_depth", scene.max_depth, ge=1),
+        guard_band=number(where, "guard_band", scene.guard_band, ge=0, le=1),
+        environment=check_environment(where, scene.environment,
+                                      base_dir if base_dir is not None else _base_dir(source)),
+        shadows=boolean(where, "shadows", scene.shadows),
+    )
+    camera = check_camera(top, scene.camera)
+    lights = _plain(scene.lights)
+    if not _is_seq(lights):
+        raise top.error(f"lights must be a list of lights, got {show(lights)}")
+    lights = tuple(check_light(top, light, i) for i, light in enumerate(lights))
+    surfaces = _plain(scene.surfaces)
+    if not _is_seq(surfaces):
+        raise top.error(f"surfaces must be a list of surfaces, got {show(surfaces)}")
+    if not surfaces:
+        raise top.error("a scene needs at least one surface ([[surface]]), got none")
+    surfaces = tuple(check_surface(top, s, i) for i, s in enumerate(surfaces))
+    ids: set[str] = set()
+    for s in surfaces:
+        if s.id in ids:
+            raise top.error(f'duplicate surface id "{s.id}"')
+        ids.add(s.id)
+    return replace(scene, camera=camera, lights=lights, surfaces=surfaces, source=source,
+                   **settings)

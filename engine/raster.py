@@ -1,0 +1,84 @@
+"""Back-projection of tessellated surfaces into store points (paper 1.2).
+
+Each quad (i, j), (i+1, j), (i+1, j+1), (i, j+1) of a patch grid is split
+along its (i, j)-(i+1, j+1) diagonal into two triangles; every store pixel
+whose centre ray meets a triangle gets one point, the exact intersection of
+that ray with the triangle, with normal and (u, v) interpolated from the
+vertices (see ``engine/_raster_kernels.py`` for the watertight rule).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from engine import _raster_kernels as K
+from engine.camera import View
+from engine.store import PointBatch, empty_batch
+
+NEAR = 1e-3  # near plane, view-space z: points closer than this are clipped
+
+
+def _grid_triangles(nu: int, nv: int, base: int) -> np.ndarray:
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    v00 = base + i * (nv + 1) + j
+    v10 = v00 + (nv + 1)
+    v11 = v10 + 1
+    v01 = v00 + 1
+    t1 = np.stack([v00, v10, v11], axis=-1)
+    t2 = np.stack([v00, v11, v01], axis=-1)
+    return np.stack([t1, t2], axis=2).reshape(-1, 3)
+
+
+def mesh_arrays(patches):
+    """Flatten patch grids into vertex arrays and triangles.
+
+    Returns
+    -------
+    pos, nrm : ndarray of shape (V, 3), float64
+    uv : ndarray of shape (V, 2), float64
+    tris : ndarray of shape (T, 3), int32
+    """
+    pos, nrm, uv, tris = [], [], [], []
+    base = 0
+    for p in patches:
+        nu, nv = p.positions.shape[0] - 1, p.positions.shape[1] - 1
+        pos.append(p.positions.reshape(-1, 3))
+        nrm.append(p.normals.reshape(-1, 3))
+        uv.append(p.uv.reshape(-1, 2))
+        tris.append(_grid_triangles(nu, nv, base))
+        base += (nu + 1) * (nv + 1)
+    if not pos:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 3), np.int32)
+    return (np.ascontiguousarray(np.concatenate(pos), np.float64),
+            np.ascontiguousarray(np.concatenate(nrm), np.float64),
+            np.ascontiguousarray(np.concatenate(uv), np.float64),
+            np.ascontiguousarray(np.concatenate(tris), np.int32))
+
+
+def to_view_elementwise(view: View, pos: np.ndarray) -> np.ndarray:
+    """View coordinates with elementwise arithmetic (no BLAS), so equal input
+    vertices give bit-identical output wherever they sit in the array."""
+    d = pos - view.eye
+    out = np.empty_like(d)
+    for r in range(3):
+        out[:, r] = d[:, 0] * view.basis[r, 0] + d[:, 1] * view.basis[r, 1] + d[:, 2] * view.basis[r, 2]
+    return out
+
+
+def backproject(view: View, patches) -> PointBatch:
+    """All store points of one surface (its patches) as seen by ``view``."""
+    pos, nrm, uv, tris = mesh_arrays(patches)
+    if tris.shape[0] == 0:
+        return empty_batch()
+    v = np.ascontiguousarray(to_view_elementwise(view, pos))
+    args = (v, tris, view.store_a, view.store_b, view.s, view.store_width, view.store_height, NEAR)
+    counts = np.zeros(tris.shape[0], np.int64)
+    K.count_points(*args, counts)
+    offsets = np.zeros(tris.shape[0], np.int64)
+    np.cumsum(counts[:-1], out=offsets[1:])
+    n = int(counts.sum())
+    out = PointBatch(np.empty(n, np.int32), np.empty(n, np.float32), np.empty((n, 3), np.float32),
+                     np.empty((n, 3), np.float32), np.empty((n, 2), np.float32), np.empty(n, np.uint8))
+    K.emit_points(*args, offsets, pos, nrm, uv, np.ascontiguousarray(view.eye, np.float64),
+                  out.pix, out.z, out.pos, out.nrm, out.uv, out.flags)
+    return out

@@ -1,0 +1,143 @@
+"""A scene's point store and frames: the engine's public rendering API.
+
+:class:`Renderer` owns the store of one camera and updates it one surface
+at a time (the paper's free insertion and deletion of surfaces, 1.4); every
+frame is then the first point of each sequence, or the refraction trace
+where that point is transparent (``engine/_refract_kernels.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from engine import _refract_kernels as RK
+from engine.camera import View, make_view
+from engine.environment import environment_arrays
+from engine.raster import backproject
+from engine.scene import Camera, Scene, Surface
+from engine.shade import light_table, material_table
+from engine.store import Store
+from engine.tessellate import tessellate
+
+HIT_TESTS = {"paper": RK.HIT_PAPER, "surfel": RK.HIT_SURFEL}
+DEFAULT_HIT_TEST = "surfel"  # the more accurate one on tools/accuracy (README)
+
+
+def view_of(camera: Camera, guard_band: float = 0.0) -> View:
+    return make_view(camera.eye, camera.look_at, camera.up, camera.fov,
+                     camera.width, camera.height, guard_band)
+
+
+def surface_points(view: View, surface: Surface):
+    """Back-projected points of one surface (an empty batch if invisible)."""
+    return backproject(view, tessellate(surface) if surface.visible else [])
+
+
+@dataclass(frozen=True)
+class ChainPoint:
+    """One point a pixel's refraction chain found (see :meth:`Renderer.trace_pixel`)."""
+
+    position: tuple[float, float, float]
+    surface: int  # index of the surface in the scene
+    surface_id: str
+    opacity: float
+    normal: tuple[float, float, float]
+    threshold: float  # the hit test's tolerance at this point (0 for the first)
+    handle: int
+    pixel: tuple[int, int]  # store pixel whose sequence held the point
+
+
+class Renderer:
+    """The store of a static scene state plus the tables that shade it.
+
+    Parameters
+    ----------
+    scene : Scene
+        A static scene (timeline already evaluated).
+    hit_test : {"paper", "surfel"}
+    """
+
+    def __init__(self, scene: Scene, hit_test: str = DEFAULT_HIT_TEST):
+        if hit_test not in HIT_TESTS:
+            raise ValueError(f"hit test must be one of {sorted(HIT_TESTS)}, got {hit_test!r}")
+        self.hit_test = hit_test
+        self.scene = scene
+        self.view = view_of(scene.camera, scene.guard_band)
+        self.store = Store(self.view.store_width, self.view.store_height)
+        self.set_tables(scene)
+        self.rebuild(scene)
+
+    # -- state --------------------------------------------------------------
+    def set_tables(self, scene: Scene) -> None:
+        """Materials, lights, environment: everything that touches no point."""
+        self.scene = scene
+        self.materials = material_table([s.material for s in scene.surfaces])
+        self.mat_of = np.arange(max(len(scene.surfaces), 1), dtype=np.int32)
+        self.lights = light_table(scene.lights)
+        self.env_params, self.env_image = environment_arrays(scene)
+
+    def rebuild(self, scene: Scene) -> None:
+        """Full build: every visible surface, the store from scratch."""
+        self.scene = scene
+        self.view = view_of(scene.camera, scene.guard_band)
+        if (self.store.width, self.store.height) != (self.view.store_width, self.view.store_height):
+            self.store = Store(self.view.store_width, self.view.store_height)
+        batches = {k: surface_points(self.view, s) for k, s in enumerate(scene.surfaces) if s.visible}
+        self.store.build(batches)
+
+    def update_surface(self, index: int, surface: Surface) -> tuple[int, int]:
+        """Re-tessellate one surface and replace its points; (removed, inserted)."""
+        removed = 0
+        if index in self.store.surfaces:
+            removed = int(self.store.surfaces[index][0].size)
+            self.store.remove(index)
+        inserted = 0
+        if surface.visible:
+            batch = surface_points(self.view, surface)
+            self.store.insert(index, batch)
+            inserted = len(batch)
+        return removed, inserted
+
+    # -- frames -------------------------------------------------------------
+    def _kernel_args(self):
+        st, v = self.store, self.view
+        sc = self.scene
+        return (st.seq, st.seq_start, st.seq_len, st.pos, st.nrm, st.uv, st.sid, self.mat_of,
+                self.materials, self.lights, float(sc.ambient), float(sc.ambient_ior),
+                int(sc.max_depth), self.env_params, self.env_image,
+                np.ascontiguousarray(v.eye), np.ascontiguousarray(v.basis),
+                v.store_a, v.store_b, v.s, v.store_width, v.store_height)
+
+    def render(self) -> np.ndarray:
+        """The frame as linear colours, (height, width, 3) float32."""
+        v = self.view
+        out = np.zeros((v.height, v.width, 3), np.float32)
+        self.last_depth = np.zeros((v.height, v.width), np.int32)
+        RK.trace_image(*self._kernel_args(), v.guard_x, v.guard_y, HIT_TESTS[self.hit_test],
+                       out, self.last_depth)
+        return out
+
+    def trace_pixel(self, x: int, y: int) -> tuple[tuple[float, float, float], list[ChainPoint]]:
+        """The colour of image pixel (x, y) and the chain of points its trace found."""
+        v = self.view
+        if not (0 <= x < v.width and 0 <= y < v.height):
+            raise ValueError(f"pixel ({x}, {y}) is outside the {v.width}x{v.height} image")
+        depth = max(int(self.scene.max_depth), 1)
+        chain = np.zeros((depth, RK.CHAIN_COLS))
+        args = self._kernel_args()
+        r, g, b, n = RK.trace_chain(x + v.guard_x, y + v.guard_y, *args[:-6], *args[-6:],
+                                    HIT_TESTS[self.hit_test], chain, True)
+        ids = [s.id for s in self.scene.surfaces]
+        points = [ChainPoint(tuple(c[RK.C_X:RK.C_Z + 1]), int(c[RK.C_SID]), ids[int(c[RK.C_SID])],
+                             float(c[RK.C_OPACITY]), tuple(c[RK.C_NX:RK.C_NZ + 1]),
+                             float(c[RK.C_THRESHOLD]), int(c[RK.C_HANDLE]),
+                             (int(c[RK.C_PI]), int(c[RK.C_PJ])))
+                  for c in chain[:n]]
+        return (r, g, b), points
+
+
+def render(scene: Scene, hit_test: str = DEFAULT_HIT_TEST) -> np.ndarray:
+    """One static scene to a linear float32 image (height, width, 3)."""
+    return Renderer(scene, hit_test).render()

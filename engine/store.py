@@ -1,0 +1,264 @@
+"""The persistent point store (paper 1.3, 1.4; DESIGN.md "The store").
+
+Every store pixel owns a *sequence*: the handles of all surface points on
+its view ray, sorted by the key (z, surface id, point index).  Point
+attributes live in a pool (structure of arrays) with free-slot reuse; each
+surface remembers its handles, so inserting or removing one surface costs in
+proportion to that surface's points and the sequences they sit in, never to
+the whole store.  The key is a total order, so the logical content (and the
+:meth:`Store.digest`) does not depend on the order of insertions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from typing import NamedTuple
+
+import numpy as np
+
+from engine import _store_kernels as K
+
+SLACK = 2  # spare slots per pixel after a full build or a compaction
+
+
+class PointBatch(NamedTuple):
+    """One surface's back-projected points, in the surface's own point order.
+
+    Attributes
+    ----------
+    pix : ndarray of shape (N,), int32
+        Store pixel index j * store_width + i.
+    z : ndarray of shape (N,), float32
+        View-space depth.
+    pos, nrm : ndarray of shape (N, 3), float32
+        World position and unit normal (the surface's own orientation).
+    uv : ndarray of shape (N, 2), float32
+    flags : ndarray of shape (N,), uint8
+        Bit 0: front face (the eye sees the side the normal points to).
+    """
+
+    pix: np.ndarray
+    z: np.ndarray
+    pos: np.ndarray
+    nrm: np.ndarray
+    uv: np.ndarray
+    flags: np.ndarray
+
+    def __len__(self):
+        return self.pix.shape[0]
+
+
+def empty_batch() -> PointBatch:
+    return PointBatch(np.zeros(0, np.int32), np.zeros(0, np.float32), np.zeros((0, 3), np.float32),
+                      np.zeros((0, 3), np.float32), np.zeros((0, 2), np.float32), np.zeros(0, np.uint8))
+
+
+class Store:
+    """Per-pixel depth-sorted sequences of surface points.
+
+    Parameters
+    ----------
+    width, height : int
+        Store size in pixels (the image plus any guard band).
+    """
+
+    def __init__(self, width: int, height: int, capacity: int = 1 << 16):
+        self.width = int(width)
+        self.height = int(height)
+        npix = self.width * self.height
+        self.seq_start = np.zeros(npix, np.int64)
+        self.seq_len = np.zeros(npix, np.int32)
+        self.seq_cap = np.zeros(npix, np.int32)
+        self.seq = np.zeros(max(capacity, 16), np.int32)
+        self.tail = 0
+        self._alloc_pool(max(capacity, 16))
+        self.surfaces: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # sid -> (handles, pixels)
+        self.last_work = 0
+
+    # -- pool ---------------------------------------------------------------
+    def _alloc_pool(self, cap):
+        self.z = np.zeros(cap, np.float32)
+        self.pos = np.zeros((cap, 3), np.float32)
+        self.nrm = np.zeros((cap, 3), np.float32)
+        self.uv = np.zeros((cap, 2), np.float32)
+        self.sid = np.full(cap, -1, np.int32)
+        self.idx = np.zeros(cap, np.int32)
+        self.pix = np.zeros(cap, np.int32)
+        self.flags = np.zeros(cap, np.uint8)
+        self.free = np.arange(cap - 1, -1, -1, dtype=np.int32)  # a stack: pop from the end
+        self.nfree = cap
+
+    def _grow_pool(self, need):
+        old = self.z.shape[0]
+        cap = max(2 * old, old + need)
+        for name in ("z", "pos", "nrm", "uv", "sid", "idx", "pix", "flags"):
+            a = getattr(self, name)
+            b = np.zeros((cap,) + a.shape[1:], a.dtype)
+            if name == "sid":
+                b[:] = -1
+            b[:old] = a
+            setattr(self, name, b)
+        free = np.empty(cap, np.int32)
+        free[: self.nfree] = self.free[: self.nfree]
+        extra = np.arange(cap - 1, old - 1, -1, dtype=np.int32)
+        free[self.nfree: self.nfree + extra.size] = extra
+        self.free = free
+        self.nfree += extra.size
+
+    def _take(self, n) -> np.ndarray:
+        if n > self.nfree:
+            self._grow_pool(n - self.nfree)
+        handles = self.free[self.nfree - n: self.nfree][::-1].copy()
+        self.nfree -= n
+        return handles
+
+    @property
+    def capacity(self) -> int:
+        return self.z.shape[0]
+
+    @property
+    def npoints(self) -> int:
+        return self.capacity - self.nfree
+
+    # -- surfaces -----------------------------------------------------------
+    def _write(self, handles, sid, batch):
+        self.z[handles] = batch.z
+        self.pos[handles] = batch.pos
+        self.nrm[handles] = batch.nrm
+        self.uv[handles] = batch.uv
+        self.sid[handles] = sid
+        self.idx[handles] = np.arange(len(batch), dtype=np.int32)
+        self.pix[handles] = batch.pix
+        self.flags[handles] = batch.flags
+
+    def insert(self, sid: int, batch: PointBatch) -> int:
+        """Insert one surface's points; returns the sequence entries touched."""
+        sid = int(sid)
+        if sid in self.surfaces:
+            raise ValueError(f"surface {sid} is already in the store")
+        n = len(batch)
+        handles = self._take(n)
+        self._write(handles, sid, batch)
+        # group by pixel, key order inside a group: (pix, z, idx) since sid is constant
+        order = np.lexsort((np.arange(n), batch.z, batch.pix))
+        grouped = np.ascontiguousarray(handles[order])
+        gpix = np.ascontiguousarray(batch.pix[order])
+        starts = K.group_starts(gpix)
+        need = K.relocation_need(gpix, starts, self.seq_len, self.seq_cap)
+        if self.tail + need > self.seq.shape[0]:
+            self._make_room(need)
+        self.tail, work = K.insert_groups(grouped, gpix, starts, self.seq, self.seq_start,
+                                          self.seq_len, self.seq_cap, self.tail,
+                                          self.z, self.sid, self.idx)
+        pixels = gpix[starts[:-1]]
+        self.surfaces[sid] = (handles, pixels)
+        self.last_work = int(work)
+        return self.last_work
+
+    def remove(self, sid: int) -> int:
+        """Remove one surface's points; returns the sequence entries touched."""
+        handles, pixels = self.surfaces.pop(int(sid))
+        work = K.remove_surface(pixels, np.int32(sid), self.seq, self.seq_start, self.seq_len, self.sid)
+        self.sid[handles] = -1
+        self.free[self.nfree: self.nfree + handles.size] = handles[::-1]
+        self.nfree += handles.size
+        self.last_work = int(work)
+        return self.last_work
+
+    def replace(self, sid: int, batch: PointBatch) -> int:
+        work = self.remove(sid) if int(sid) in self.surfaces else 0
+        return work + self.insert(sid, batch)
+
+    def build(self, batches: dict[int, PointBatch]) -> None:
+        """Replace the whole content by these surfaces (a full rebuild)."""
+        total = sum(len(b) for b in batches.values())
+        if total > self.capacity:
+            self._alloc_pool(total + total // 4 + 16)
+        else:
+            self.sid[:] = -1
+        self.surfaces = {}
+        start = 0
+        for sid in sorted(batches):
+            b = batches[sid]
+            h = np.arange(start, start + len(b), dtype=np.int32)
+            self._write(h, int(sid), b)
+            start += len(b)
+        self.free = np.arange(self.capacity - 1, total - 1, -1, dtype=np.int32)
+        self.free = np.concatenate([self.free, np.zeros(total, np.int32)])
+        self.nfree = self.capacity - total
+        counts = np.bincount(self.pix[:total], minlength=self.seq_len.size).astype(np.int32)
+        need = int(counts.sum()) + SLACK * int(np.count_nonzero(counts))
+        if need > self.seq.shape[0]:
+            self.seq = np.zeros(need + need // 4, np.int32)
+        self.tail = K.layout(counts, SLACK, self.seq_start, self.seq_cap)
+        self.seq_len[:] = 0
+        K.fill_sorted(np.arange(total, dtype=np.int32), self.pix, self.seq, self.seq_start,
+                      self.seq_len, self.z, self.sid, self.idx)
+        start = 0
+        for sid in sorted(batches):
+            n = len(batches[sid])
+            h = np.arange(start, start + n, dtype=np.int32)
+            self.surfaces[int(sid)] = (h, np.unique(batches[sid].pix))
+            start += n
+
+    def clear(self) -> None:
+        self.build({})
+
+    def _make_room(self, need):
+        live = int(self.seq_len.sum()) + SLACK * int(np.count_nonzero(self.seq_len))
+        size = max(self.seq.shape[0], 2 * (live + need))
+        out = np.zeros(size, np.int32)
+        self.tail = K.compact(self.seq, self.seq_start, self.seq_len, self.seq_cap, SLACK, out)
+        self.seq = out
+
+    # -- reading ------------------------------------------------------------
+    def sequence(self, i: int, j: int) -> np.ndarray:
+        """Handles of store pixel (i, j), nearest first."""
+        p = j * self.width + i
+        s = self.seq_start[p]
+        return self.seq[s: s + self.seq_len[p]].copy()
+
+    def canonical(self) -> dict[str, np.ndarray]:
+        """Dense copy of the logical content in canonical order (pixel, then key)."""
+        h = K.canonical_order(self.seq, self.seq_start, self.seq_len)
+        return {
+            "pix": self.pix[h], "z": self.z[h], "sid": self.sid[h], "idx": self.idx[h],
+            "pos": self.pos[h], "nrm": self.nrm[h], "uv": self.uv[h], "flags": self.flags[h],
+            "layer": _layers(self.seq_len),
+        }
+
+    def digest(self) -> str:
+        """SHA-256 of the logical content (independent of insertion order and layout)."""
+        c = self.canonical()
+        sha = hashlib.sha256()
+        sha.update(np.int64([self.width, self.height]).tobytes())
+        for name in ("pix", "z", "sid", "idx", "pos", "nrm", "uv", "flags"):
+            sha.update(np.ascontiguousarray(c[name]).tobytes())
+        return sha.hexdigest()
+
+    def stats(self) -> dict:
+        n = self.npoints
+        bytes_pool = sum(getattr(self, a).nbytes for a in ("z", "pos", "nrm", "uv", "sid", "idx", "pix", "flags"))
+        bytes_total = bytes_pool + self.seq.nbytes + self.seq_start.nbytes + self.seq_len.nbytes + self.seq_cap.nbytes
+        per_point = (4 + 12 + 12 + 8 + 4 + 4 + 4 + 1) + 4  # pool attributes + one handle
+        hist = np.bincount(self.seq_len)
+        return {
+            "points": int(n),
+            "surfaces": len(self.surfaces),
+            "bytes": int(bytes_total),
+            "bytes_per_point": per_point,
+            "bytes_allocated_per_point": bytes_total / max(n, 1),
+            "mean_sequence": float(self.seq_len[self.seq_len > 0].mean()) if n else 0.0,
+            "max_sequence": int(self.seq_len.max()) if self.seq_len.size else 0,
+            "sequence_histogram": hist.tolist(),
+        }
+
+
+def _layers(seq_len):
+    """Position of every canonical entry inside its sequence."""
+    total = int(seq_len.sum())
+    if total == 0:
+        return np.zeros(0, np.int32)
+    lens = seq_len[seq_len > 0]
+    starts = np.repeat(np.cumsum(lens) - lens, lens)
+    return (np.arange(total) - starts).astype(np.int32)

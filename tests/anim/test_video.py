@@ -1,0 +1,210 @@
+"""anim.video: MP4 and PNG output, checked by what a reader decodes (STYLE.md, "Tests")."""
+
+import os
+import warnings
+
+import imageio.v2 as iio2
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from anim.video import (OutputPathError, PngSequenceWriter, VideoWriter, check_writable,
+                        even_size, to_uint8, write_png)
+
+W, H = 64, 48
+
+
+def frames(n, width=W, height=H):
+    """Flat grey frames 0, 20, 40, ... with a white right half, so padding is visible."""
+    out = []
+    for k in range(n):
+        f = np.full((height, width, 3), 20 * k, np.uint8)
+        f[:, width // 2:] = 255
+        out.append(f)
+    return out
+
+
+def read_video(path):
+    """(meta, frames) as imageio's ffmpeg plugin decodes them."""
+    with warnings.catch_warnings():
+        # imageio-ffmpeg's read_frames does not close ffmpeg's stdin/stdout pipes
+        # when ffmpeg has already exited at the end of the file, so they are
+        # garbage-collected with a ResourceWarning (the -W error setting turns
+        # it into an unraisable exception).  Harmless for these tests.
+        warnings.filterwarnings("ignore", "unclosed file", ResourceWarning)
+        with iio2.get_reader(path, format="FFMPEG") as reader:
+            meta = reader.get_meta_data()
+            decoded = [np.asarray(f) for f in reader]
+    return meta, decoded
+
+
+def leftovers(folder):
+    return sorted(n for n in os.listdir(folder) if ".partial-" in n or ".probe-" in n)
+
+
+def test_mp4_frame_count_size_and_fps(tmp_path):
+    out = tmp_path / "clip.mp4"
+    with VideoWriter(out, 24, W, H) as writer:
+        for f in frames(5):
+            writer.write(f)
+    assert writer.note is None
+    meta, decoded = read_video(out)
+    assert len(decoded) == 5
+    assert meta["size"] == (W, H) and decoded[0].shape == (H, W, 3)
+    assert meta["fps"] == 24.0
+    # yuv420p H.264 is lossy: compare flat regions loosely.
+    for k, f in enumerate(decoded):
+        assert abs(float(f[:, : W // 2 - 4].mean()) - 20 * k) < 3
+    assert leftovers(tmp_path) == []
+
+
+def test_fractional_fps(tmp_path):
+    out = tmp_path / "ntsc.mp4"
+    with VideoWriter(out, 30000 / 1001, W, H) as writer:
+        for f in frames(3):
+            writer.write(f)
+    meta, decoded = read_video(out)
+    assert len(decoded) == 3 and meta["fps"] == pytest.approx(29.97, abs=0.01)
+
+
+def test_odd_size_is_padded_with_edge_pixels(tmp_path, capsys):
+    out = tmp_path / "odd.mp4"
+    w, h = 63, 47
+    assert even_size(w, h)[:2] == (64, 48)
+    with VideoWriter(out, 12, w, h) as writer:
+        for f in frames(3, w, h):
+            writer.write(f)
+    assert "63x47" in writer.note and "64x48" in writer.note
+    assert "odd side" in capsys.readouterr().err
+    meta, decoded = read_video(out)
+    assert len(decoded) == 3 and meta["size"] == (64, 48) and meta["fps"] == 12.0
+    last = decoded[0]
+    assert last[:, 63].mean() > 250  # the replicated white right edge, not black or scaled
+    assert abs(float(last[47, :20].mean()) - 0) < 3  # the replicated bottom row of the dark half
+
+
+def test_quiet_prints_no_note(tmp_path, capsys):
+    VideoWriter(tmp_path / "odd.mp4", 12, 63, 48, quiet=True).close()
+    assert capsys.readouterr().err == ""
+
+
+def test_exception_leaves_no_file(tmp_path):
+    out = tmp_path / "broken.mp4"
+    with pytest.raises(RuntimeError, match="render failed"):
+        with VideoWriter(out, 24, W, H) as writer:
+            for f in frames(2):
+                writer.write(f)
+            raise RuntimeError("render failed")
+    assert not out.exists()
+    assert leftovers(tmp_path) == []
+
+
+def test_keep_finalises_frames_written_so_far(tmp_path):
+    out = tmp_path / "interrupted.mp4"
+    with pytest.raises(KeyboardInterrupt):
+        with VideoWriter(out, 24, W, H) as writer:
+            try:
+                for k, f in enumerate(frames(10)):
+                    writer.write(f)
+                    if k == 2:
+                        raise KeyboardInterrupt  # what Ctrl-C looks like to the driver
+            except KeyboardInterrupt:
+                assert writer.close(keep=True) == out
+                raise
+    meta, decoded = read_video(out)
+    assert len(decoded) == 3 and meta["size"] == (W, H)
+    assert leftovers(tmp_path) == []
+
+
+def test_no_frames_no_file(tmp_path):
+    out = tmp_path / "empty.mp4"
+    writer = VideoWriter(out, 24, W, H)
+    assert writer.close() is None
+    assert os.listdir(tmp_path) == []
+
+
+def test_existing_target_replaced_only_on_success(tmp_path):
+    out = tmp_path / "clip.mp4"
+    out.write_bytes(b"old")
+    with pytest.raises(RuntimeError):
+        with VideoWriter(out, 24, W, H) as writer:
+            writer.write(frames(1)[0])
+            raise RuntimeError
+    assert out.read_bytes() == b"old"
+    with VideoWriter(out, 24, W, H) as writer:
+        writer.write(frames(1)[0])
+    assert len(read_video(out)[1]) == 1
+
+
+@pytest.mark.parametrize("frame, message", [
+    (np.zeros((H, W, 3), np.float32), "uint8"),
+    (np.zeros((W, H, 3), np.uint8), "shape"),
+])
+def test_bad_frames_are_rejected(tmp_path, frame, message):
+    with pytest.raises(ValueError, match=message):
+        with VideoWriter(tmp_path / "x.mp4", 24, W, H) as writer:
+            writer.write(frame)
+    assert os.listdir(tmp_path) == []
+
+
+def test_check_writable(tmp_path):
+    assert check_writable(tmp_path / "ok.mp4") == tmp_path / "ok.mp4"
+    assert check_writable(tmp_path / "ok.MP4")
+    with pytest.raises(OutputPathError, match=r"out\.avi: output must be a \.mp4 file"):
+        check_writable(tmp_path / "out.avi")
+    with pytest.raises(OutputPathError, match="does not exist"):
+        check_writable(tmp_path / "missing" / "out.mp4")
+    (tmp_path / "file").write_text("")
+    with pytest.raises(OutputPathError, match="is not a folder"):
+        check_writable(tmp_path / "file" / "out.mp4")
+    (tmp_path / "dir.mp4").mkdir()
+    with pytest.raises(OutputPathError, match="is a folder"):
+        check_writable(tmp_path / "dir.mp4")
+    with pytest.raises(OutputPathError, match="does not exist"):
+        VideoWriter(tmp_path / "missing" / "out.mp4", 24, W, H)
+    assert leftovers(tmp_path) == []
+    assert isinstance(OutputPathError("x"), ValueError)
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0,
+                    reason="root can write to read-only folders")
+def test_check_writable_read_only_folder(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        with pytest.raises(OutputPathError, match="not writable"):
+            check_writable(ro / "out.mp4")
+    finally:
+        ro.chmod(0o755)
+
+
+def test_to_uint8_rounds_exactly():
+    c = np.array([-0.5, 0.0, 0.5 / 255, 1.5 / 255, 0.5, 1.0 / 3.0, 254.5 / 255, 1.0, 7.0, np.nan])
+    got = to_uint8(c)
+    assert got.dtype == np.uint8
+    expected = [round(min(max(x, 0.0), 1.0) * 255) if x == x else 0 for x in c.tolist()]
+    assert got.tolist() == expected
+    # float32 input: the product is exact in float64, so the same rule holds
+    c32 = np.random.default_rng(1).random((48, 64, 3), dtype=np.float32)
+    ref = np.array([round(float(x) * 255) for x in c32.ravel()], np.uint8).reshape(c32.shape)
+    assert np.array_equal(to_uint8(c32), ref)
+
+
+def test_write_png_roundtrip_and_atomic(tmp_path):
+    img = np.random.default_rng(0).integers(0, 256, (H, W, 3), dtype=np.uint8)
+    out = write_png(tmp_path / "f.png", img)
+    assert np.array_equal(iio.imread(out), img)
+    assert leftovers(tmp_path) == []
+    with pytest.raises(ValueError, match="uint8"):
+        write_png(tmp_path / "g.png", img.astype(np.float64))
+    assert sorted(os.listdir(tmp_path)) == ["f.png"]
+
+
+def test_png_sequence(tmp_path):
+    folder = tmp_path / "seq"
+    with PngSequenceWriter(folder) as writer:
+        for f in frames(3):
+            writer.write(f)
+    assert sorted(os.listdir(folder)) == ["frame_0000.png", "frame_0001.png", "frame_0002.png"]
+    assert np.array_equal(iio.imread(folder / "frame_0002.png"), frames(3)[2])
