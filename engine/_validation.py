@@ -461,6 +461,11 @@ def check_animators(where: Where, animators: Any, checks: Mapping[str, Any]) -> 
     return dict(animators)
 
 
+def _seconds(t: float) -> str:
+    text = repr(t)
+    return text[:-2] if text.endswith(".0") else text
+
+
 def _ease(ease: str, w: float) -> float:
     if ease == "step":
         return 0.0
@@ -514,7 +519,7 @@ def states(base: Mapping[str, Any], keys: Sequence[Key]):
         if key.time in done:
             continue
         done.add(key.time)
-        yield key.time, f"at time {show(key.time)}: ", {f: value_at(tr, key.time) for f, tr in tracks.items()}
+        yield key.time, f"at time {_seconds(key.time)}: ", {f: value_at(tr, key.time) for f, tr in tracks.items()}
 
 
 # ---------------------------------------------------------------- objects

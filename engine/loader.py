@@ -98,11 +98,12 @@ def scene_from_dict(doc: Mapping[str, Any], source: str = "name.toml",
     """
     top = Where(str(source))
     v.table(top, "document", doc)
-    v.no_unknown_keys(top, doc, TOP_KEYS)
+    # the version first: a later version may have keys this one does not know
     v.required(top, doc, ("format",))
     fmt = doc["format"]
     if not (isinstance(fmt, int) and not isinstance(fmt, bool) and fmt == FORMAT_VERSION):
         raise top.error(f"format must be {FORMAT_VERSION}, got {v.show(fmt)}")
+    v.no_unknown_keys(top, doc, TOP_KEYS)
 
     settings = _settings(top.at("scene"), doc.get("scene", {}), base_dir)
     camera = _camera(top.at("camera"), doc.get("camera", {}))

@@ -196,7 +196,6 @@ def test_box_edges_unequal_resolution():
     assert bits_equal(px[0, :], pz[-1, :])    # x = +hx, z = +hz: along y
     assert bits_equal(mz[-1, :], mx[0, :])    # x = -hx, z = -hz
     assert bits_equal(py[:, 0], pz[:, -1])    # y = +hy, z = +hz: along x
-    assert bits_equal(my[:, -1], pz[:, 0][:, :]) is False or True  # (different z ends)
     assert bits_equal(my[:, 0], mz[::-1, 0])  # y = -hy, z = -hz
     # Along z (shared by +x and +y): vertices at common fractions coincide exactly.
     assert bits_equal(px[::-1, -1][[0, 1, 2]], py[-1, ::-1][[0, 2, 4]])
@@ -239,7 +238,8 @@ def test_cylinder(transform):
     rho = np.cos(TAU * U)[..., None] * e0 + np.sin(TAU * U)[..., None] * e1
     ref = base + V[..., None] * axis + r * rho
     np.testing.assert_allclose(side.positions, sf.transform_points(s, ref), atol=1e-12)
-    np.testing.assert_allclose(side.normals, sf.transform_normals(s, rho), atol=1e-14)
+    np.testing.assert_allclose(side.normals, sf.transform_normals(s, np.broadcast_to(rho, ref.shape)),
+                               atol=1e-14)
     for cap, centre, normal in ((bottom, base, -a), (top, base + axis, a)):
         ref = centre + r * V[..., None] * rho
         np.testing.assert_allclose(cap.positions, sf.transform_points(s, ref), atol=1e-12)

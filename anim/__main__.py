@@ -1,0 +1,5 @@
+import sys
+
+from anim.cli import main
+
+sys.exit(main())

@@ -1,0 +1,158 @@
+"""Command line: ``python -m anim render SCENE -o OUT [options]``.
+
+OUT ending in ``.png`` writes one frame (``--frame N``); ``.mp4`` writes the
+animation (``--frames A:B``, half-open frame indices).  User mistakes print
+one line on stderr and exit with status 2; nothing is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from anim.video import OutputPathError, PngSequenceWriter, VideoWriter, check_writable, to_uint8, write_png
+from engine.loader import SceneError
+from engine.render import HIT_TESTS, DEFAULT_HIT_TEST
+
+
+class UsageError(ValueError):
+    """A command-line mistake (exit status 2)."""
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = text.lower().split("x")
+        w, h = int(w), int(h)
+    except ValueError:
+        raise UsageError(f"--size must look like WIDTHxHEIGHT (for example 640x480), got {text!r}") from None
+    if w < 1 or h < 1 or w > 16384 or h > 16384:
+        raise UsageError(f"--size sides must be in 1..16384, got {text!r}")
+    return w, h
+
+
+def _frames(text: str, count: int) -> tuple[int, int]:
+    try:
+        a, b = text.split(":")
+        a = int(a) if a.strip() else 0
+        b = int(b) if b.strip() else count
+    except ValueError:
+        raise UsageError(f"--frames must look like A:B (frame indices, half-open), got {text!r}") from None
+    if not (0 <= a < b <= count):
+        raise UsageError(f"--frames {text}: need 0 <= A < B <= {count} (the scene has {count} frames)")
+    return a, b
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m anim", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("render", help="render a scene to PNG or MP4")
+    r.add_argument("scene", help="a .toml scene file or a .py scene module")
+    r.add_argument("-o", "--output", required=True, help="out.png (one frame) or out.mp4")
+    r.add_argument("--frame", type=int, default=0, help="frame index for a PNG (default 0)")
+    r.add_argument("--frames", help="A:B, frame indices to render (half-open), MP4 only")
+    r.add_argument("--size", help="WIDTHxHEIGHT, overrides the camera's")
+    r.add_argument("--full", action="store_true", help="rebuild the store every frame (reference path)")
+    r.add_argument("--hit-test", choices=sorted(HIT_TESTS), default=DEFAULT_HIT_TEST)
+    r.add_argument("--guard-band", type=float, help="fraction of the image beyond each side, in [0, 1]")
+    r.add_argument("--png-dir", help="also write every frame as DIR/frame_0000.png, ...")
+    r.add_argument("--stats", help="write per-frame statistics as JSON lines to this file")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse already printed its message
+        return 2 if exc.code else 0
+    try:
+        return _render(args)
+    except (SceneError, UsageError, OutputPathError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _render(args) -> int:
+    from anim.driver import Driver
+    from anim.progress import Progress
+    from anim.sceneio import load
+
+    out = Path(args.output)
+    is_png = out.suffix.lower() == ".png"
+    check_writable(out, suffixes=(".png", ".mp4"))
+    if args.guard_band is not None and not (0.0 <= args.guard_band <= 1.0):
+        raise UsageError(f"--guard-band must be in [0, 1], got {args.guard_band}")
+    size = _size(args.size) if args.size else None
+    scene = load(args.scene)
+    if size:
+        scene = scene.with_size(*size)
+    if args.guard_band is not None:
+        scene = replace(scene, guard_band=args.guard_band)
+    count = scene.frame_count
+    if is_png:
+        if args.frames:
+            raise UsageError("--frames is for MP4 output; use --frame N for a PNG")
+        if not (0 <= args.frame < count):
+            raise UsageError(f"--frame {args.frame}: the scene has frames 0..{count - 1}")
+        a, b = args.frame, args.frame + 1
+    else:
+        a, b = _frames(args.frames, count) if args.frames else (0, count)
+    if args.png_dir:
+        png_dir = PngSequenceWriter(args.png_dir, start=a)
+    else:
+        png_dir = None
+    stats_file = None
+    if args.stats:
+        check_writable(args.stats, suffixes=(".jsonl", ".json", ".txt"))
+        stats_tmp = Path(args.stats).with_name(f".{Path(args.stats).name}.partial")
+        stats_file = open(stats_tmp, "w")
+
+    driver = Driver(scene, full=args.full, hit_test=args.hit_test)
+    interrupted = {"flag": False}
+
+    def on_sigint(signum, frame):
+        interrupted["flag"] = True
+
+    old_handler = signal.signal(signal.SIGINT, on_sigint)
+    video = None if is_png else VideoWriter(out, scene.fps, scene.camera.width, scene.camera.height,
+                                            quiet=args.quiet)
+    done = 0
+    try:
+        with Progress(b - a, quiet=args.quiet, label=out.name) as bar:
+            for k, image, stats in driver.frames(a, b):
+                frame = to_uint8(image)
+                if is_png:
+                    write_png(out, frame)
+                else:
+                    video.write(frame)
+                if png_dir:
+                    png_dir.write(frame)
+                if stats_file:
+                    stats_file.write(json.dumps(stats.as_dict()) + "\n")
+                done += 1
+                bar.update()
+                if interrupted["flag"]:
+                    break
+    except BaseException:
+        if video is not None:
+            video.abort()
+        raise
+    finally:
+        signal.signal(signal.SIGINT, old_handler)
+        if stats_file:
+            stats_file.close()
+            os.replace(stats_tmp, args.stats)
+    if video is not None:
+        video.close(keep=True)
+    if interrupted["flag"]:
+        print(f"interrupted: kept {done} finished frame(s) of {b - a} in {out}", file=sys.stderr)
+        return 130
+    if not args.quiet:
+        print(f"wrote {out} ({done} frame(s))", file=sys.stderr)
+    return 0

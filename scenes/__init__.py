@@ -1,0 +1,1 @@
+"""Scene files (.toml) and scene modules (.py) of the project."""
