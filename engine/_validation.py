@@ -287,7 +287,8 @@ def parallel(a: Sequence[float], b: Sequence[float]) -> bool:
 
 # ---------------------------------------------------------------- fields
 
-Checker_ = Callable[[Where, str, Any], Any]
+#: ``check(where, name, value) -> normalised value``, raising SceneError.
+FieldCheck = Callable[[Where, str, Any], Any]
 
 
 def _pos(w, n, v):
@@ -339,7 +340,7 @@ def _strands(w: Where, n: str, v: Any):
 
 
 #: Check of each geometry field, by name (the same for every kind that has it).
-GEOMETRY_CHECKS: dict[str, Checker_] = {
+GEOMETRY_CHECKS: dict[str, FieldCheck] = {
     "center": _point,
     "corner": _point,
     "base": _point,
@@ -355,9 +356,8 @@ GEOMETRY_CHECKS: dict[str, Checker_] = {
     "control": _control,
     "strands": _strands,
 }
-assert set(GEOMETRY_CHECKS) == {f for fs in KIND_FIELDS.values() for f in fs}
 
-SURFACE_CHECKS: dict[str, Checker_] = {
+SURFACE_CHECKS: dict[str, FieldCheck] = {
     "resolution": int_pair,
     "visible": boolean,
     "scale": scale3,
@@ -365,7 +365,7 @@ SURFACE_CHECKS: dict[str, Checker_] = {
     "translate": _point,
     "pivot": _point,
 }
-MATERIAL_CHECKS: dict[str, Checker_] = {
+MATERIAL_CHECKS: dict[str, FieldCheck] = {
     "color": colour,
     "opacity": lambda w, n, v: number(w, n, v, ge=0, le=1),
     "ior": _pos,
@@ -373,13 +373,13 @@ MATERIAL_CHECKS: dict[str, Checker_] = {
     "specular": _nonneg,
     "shininess": _pos,
 }
-CAMERA_CHECKS: dict[str, Checker_] = {
+CAMERA_CHECKS: dict[str, FieldCheck] = {
     "eye": _point,
     "look_at": _point,
     "up": _direction,
     "fov": lambda w, n, v: number(w, n, v, gt=0, lt=180),
 }
-LIGHT_CHECKS: dict[str, Checker_] = {
+LIGHT_CHECKS: dict[str, FieldCheck] = {
     "direction": _direction,
     "position": _point,
     "color": lambda w, n, v: colour(w, n, v, hdr=True),
@@ -389,7 +389,7 @@ LIGHT_CHECKS: dict[str, Checker_] = {
 SURFACE_FIELDS = ("id", "kind", *SURFACE_CHECKS, "material", "keys")
 
 
-def surface_keyable(kind: str) -> dict[str, Checker_]:
+def surface_keyable(kind: str) -> dict[str, FieldCheck]:
     checks = {f: GEOMETRY_CHECKS[f] for f in KIND_FIELDS.get(kind, ())}
     checks.update(SURFACE_CHECKS)
     checks.update({f"material.{m}": c for m, c in MATERIAL_CHECKS.items()})
@@ -415,7 +415,7 @@ def flatten_values(where: Where, name: str, values: Any) -> dict[str, Any]:
     return flat
 
 
-def check_keys(where: Where, keys: Any, checks: Mapping[str, Checker_], *,
+def check_keys(where: Where, keys: Any, checks: Mapping[str, FieldCheck], *,
                not_keyable: Iterable[str] = ()) -> tuple[Key, ...]:
     """Each key's time, ease and values; no two keys set a field at one time.
 
@@ -491,7 +491,8 @@ def states(base: Mapping[str, Any], keys: Sequence[Key]):
     A field's base value is its key at time 0 unless a key at time 0 sets it;
     between keys the later key's ease applies; after its last key it holds
     (SCENE_FORMAT.md "Animation").  Used only to check relations between
-    fields (``major > minor``, ...) at the times where they are exact.
+    fields (``major > minor``, ``eye != look_at``, ...): they are checked at
+    these times, not in between.
     """
     tracks: dict[str, list[tuple[float, Any, str]]] = {f: [(0.0, v, "linear")] for f, v in base.items()}
     for key in keys:
@@ -515,7 +516,7 @@ def states(base: Mapping[str, Any], keys: Sequence[Key]):
 
     yield 0.0, "", dict(base) | {f: value_at(tr, 0.0) for f, tr in tracks.items()}
     done = {0.0}
-    for i, key in enumerate(keys):
+    for key in keys:
         if key.time in done:
             continue
         done.add(key.time)

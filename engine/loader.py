@@ -34,13 +34,13 @@ SCENE_KEYS = ("name", "fps", "duration", "background", "ambient_ior", "ambient",
               "guard_band", "environment", "shadows")
 ENVIRONMENT_KEYS = {"gradient": ("kind", "zenith", "horizon", "nadir"),
                     "image": ("kind", "path", "rotate")}
-CAMERA_KEYS = ("eye", "look_at", "up", "fov", "width", "height", "keys")
-LIGHT_KEYS = ("kind", "direction", "position", "color", "intensity", "keys")
+CAMERA_KEYS = (*v.CAMERA_CHECKS, "width", "height", "keys")
+LIGHT_KEYS = ("kind", *v.LIGHT_CHECKS, "keys")
 LIGHT_REQUIRED = {"directional": ("direction",), "point": ("position",)}
-MATERIAL_KEYS = ("color", "opacity", "ior", "shading", "specular", "shininess", "checker")
+MATERIAL_KEYS = (*v.MATERIAL_CHECKS, "checker")
 CHECKER_KEYS = ("checks", "color")
 #: Surface table keys that are not geometry (these map onto Surface fields).
-SURFACE_COMMON = ("resolution", "visible", "scale", "rotate", "translate", "pivot")
+SURFACE_COMMON = tuple(v.SURFACE_CHECKS)
 
 
 def load_scene(path: str | os.PathLike) -> Scene:

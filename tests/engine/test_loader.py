@@ -48,6 +48,13 @@ def test_every_bad_file_has_an_expected_message():
     assert len(files) >= 30
 
 
+def test_every_geometry_field_has_a_check():
+    from engine._validation import GEOMETRY_CHECKS
+    from engine.scene import KIND_FIELDS
+
+    assert set(GEOMETRY_CHECKS) == {f for fields in KIND_FIELDS.values() for f in fields}
+
+
 def test_scene_error_is_a_value_error():
     assert issubclass(SceneError, ValueError)
 

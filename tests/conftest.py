@@ -1,0 +1,43 @@
+import os
+
+import numpy as np
+import pytest
+
+from engine.scene import Camera, Checker, Light, Material, Scene, Surface
+
+# pyvista/VTK: no display on CI machines
+os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+
+
+def glass_scene(width=96, height=72, opacity=0.0, ior=1.5, shading="phong", **scene_kw):
+    """A glass sphere over a checker floor in front of a checker wall."""
+    return Scene(
+        camera=Camera(eye=(0.0, 1.0, 4.0), look_at=(0.0, 0.4, 0.0), fov=50.0, width=width, height=height),
+        surfaces=(
+            Surface("ball", "sphere", {"center": (0.0, 0.6, 0.0), "radius": 0.6}, (64, 32),
+                    material=Material(opacity=opacity, ior=ior, shading=shading)),
+            Surface("floor", "rectangle", {"corner": (-4.0, 0.0, 4.0), "edge_u": (8.0, 0.0, 0.0),
+                                           "edge_v": (0.0, 0.0, -8.0)}, (4, 4),
+                    material=Material(shading="lambert", checker=Checker((16, 16), (0.1, 0.1, 0.1)))),
+            Surface("wall", "rectangle", {"corner": (-4.0, 0.0, -4.0), "edge_u": (8.0, 0.0, 0.0),
+                                          "edge_v": (0.0, 6.0, 0.0)}, (4, 4),
+                    material=Material(color=(0.8, 0.3, 0.2), shading="lambert",
+                                      checker=Checker((12, 9), (0.9, 0.9, 0.3)))),
+        ),
+        lights=(Light(direction=(-1.0, -2.0, -1.0)),),
+        background=(0.2, 0.3, 0.5),
+        **scene_kw,
+    )
+
+
+@pytest.fixture(scope="session", autouse=True)
+def warm_kernels():
+    """Compile (or load from cache) the kernels once, on a tiny scene."""
+    from engine.render import Renderer
+
+    for hit in ("paper", "surfel"):
+        Renderer(glass_scene(16, 12), hit).render()
+
+
+def to8(image):
+    return np.rint(np.clip(image, 0.0, 1.0) * 255.0).astype(np.int32)

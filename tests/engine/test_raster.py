@@ -1,0 +1,115 @@
+"""Back-projection: watertight coverage, analytic areas, exact points."""
+
+import math
+
+import numpy as np
+import pytest
+
+from engine.camera import make_view
+from engine.raster import backproject
+from engine.scene import Surface
+from engine.tessellate import tessellate
+
+
+def _view(w=160, h=120, fov=40.0, eye=(0.0, 0.0, 0.0), look_at=(0.0, 0.0, -1.0)):
+    return make_view(eye, look_at, (0.0, 1.0, 0.0), fov, w, h)
+
+
+def _counts(view, surface):
+    batch = backproject(view, tessellate(surface))
+    return batch, np.bincount(batch.pix, minlength=view.store_width * view.store_height)
+
+
+@pytest.mark.parametrize("center,rotate,res", [
+    ((0.0, 0.0, -5.0), (0.0, 0.0, 0.0), (64, 32)),
+    ((0.3, -0.2, -4.0), (20.0, 35.0, 10.0), (37, 19)),
+    ((0.0, 0.0, -2.5), (90.0, 0.0, 0.0), (16, 8)),
+])
+def test_sphere_gives_exactly_two_points_per_covered_pixel(center, rotate, res):
+    view = _view()
+    s = Surface("s", "sphere", {"center": center, "radius": 1.0}, res, rotate=rotate, pivot=center)
+    batch, counts = _counts(view, s)
+    assert set(np.unique(counts)) <= {0, 2}
+    # The front/back flag follows the paper (the interpolated normal against the
+    # eye ray), so only grazing silhouette pixels may have two fronts or two backs:
+    # everywhere else the nearer point is the front one.
+    front = np.bincount(batch.pix[(batch.flags & 1) == 1], minlength=counts.size)
+    covered = counts == 2
+    assert (front[covered] == 1).mean() > 0.98
+    order = np.lexsort((batch.z, batch.pix))
+    nearer = order[::2]
+    one_front = front[batch.pix[nearer]] == 1
+    assert np.all((batch.flags[nearer][one_front] & 1) == 1)
+
+
+def test_sphere_coverage_matches_analytic_projected_area():
+    # A centred sphere projects to a disc of radius tan(asin(r / d)) on the plane z = 1.
+    view = _view(320, 240)
+    d, r = 5.0, 1.0
+    s = Surface("s", "sphere", {"center": (0.0, 0.0, -d), "radius": r}, (256, 128))
+    _, counts = _counts(view, s)
+    rho = math.tan(math.asin(r / d)) / view.s
+    assert abs((counts > 0).sum() / (math.pi * rho * rho) - 1.0) < 0.01
+
+
+@pytest.mark.parametrize("rotate", [(0.0, 0.0, 0.0), (25.0, 40.0, 5.0), (90.0, 90.0, 0.0)])
+def test_box_is_watertight(rotate):
+    view = _view()
+    c = (0.2, 0.1, -4.0)
+    s = Surface("b", "box", {"center": c, "size": (1.2, 0.8, 1.0)}, (7, 7), rotate=rotate, pivot=c)
+    _, counts = _counts(view, s)
+    assert set(np.unique(counts)) <= {0, 2}
+    assert (counts == 2).sum() > 1000
+
+
+def test_box_face_on_covers_its_analytic_rectangle():
+    # An axis-aligned unit square face at distance 4 covers (1/4 / s)^2 pixels.
+    view = _view(320, 240)
+    s = Surface("b", "box", {"center": (0.0, 0.0, -4.5), "size": (1.0, 1.0, 1.0)}, (8, 8))
+    _, counts = _counts(view, s)
+    side = (1.0 / 4.0) / view.s
+    assert abs((counts > 0).sum() / side ** 2 - 1.0) < 0.01
+
+
+def test_points_lie_on_the_pixel_rays_and_the_surface():
+    view = _view(64, 48)
+    s = Surface("r", "rectangle", {"corner": (-1.0, -1.0, -3.0), "edge_u": (2.0, 0.0, -1.0),
+                                   "edge_v": (0.0, 2.0, 0.0)}, (3, 5))
+    batch, _ = _counts(view, s)
+    i = batch.pix % view.store_width
+    j = batch.pix // view.store_width
+    x = -view.a + (i + 0.5) * view.s
+    y = view.b - (j + 0.5) * view.s
+    # the plane: n.(P - corner) = 0 with n = edge_u x edge_v
+    n = np.cross((2.0, 0.0, -1.0), (0.0, 2.0, 0.0))
+    t = n @ np.array([-1.0, -1.0, -3.0]) / (n[0] * x + n[1] * y + n[2] * -1.0)
+    expect = np.stack([x * t, y * t, -t], axis=-1)
+    np.testing.assert_allclose(batch.pos, expect, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(batch.z, t, rtol=1e-6)
+    np.testing.assert_allclose(batch.nrm, np.broadcast_to(n / np.linalg.norm(n), batch.nrm.shape), atol=1e-6)
+
+
+def test_near_plane_clips_per_pixel():
+    # A floor that passes under and behind the eye: the points in front are kept,
+    # none is behind the near plane, and the covered region is the analytic one
+    # (pixel rays that point downward hit the plane y = -1).
+    view = _view(80, 60)
+    s = Surface("f", "rectangle", {"corner": (-50.0, -1.0, 50.0), "edge_u": (100.0, 0.0, 0.0),
+                                   "edge_v": (0.0, 0.0, -100.0)}, (3, 3))
+    batch, counts = _counts(view, s)
+    assert batch.z.min() >= 1e-3
+    j = np.arange(view.height)
+    y = view.b - (j + 0.5) * view.s
+    # ray (x, y, -1) meets y = -1 at t = -1 / y, inside |x t| < 50, |t| < 50
+    x = -view.a + (np.arange(view.width) + 0.5) * view.s
+    X, Y = np.meshgrid(x, y)
+    t = np.where(Y < 0, -1.0 / np.where(Y < 0, Y, -1.0), np.inf)
+    expect = (Y < 0) & (np.abs(X * t) < 50) & (t < 50)
+    assert np.array_equal(counts.reshape(view.height, view.width) > 0, expect)
+
+
+def test_eye_inside_sphere_sees_one_point_per_pixel():
+    view = _view(64, 48)
+    s = Surface("s", "sphere", {"center": (0.0, 0.0, 0.0), "radius": 3.0}, (48, 24))
+    _, counts = _counts(view, s)
+    assert np.array_equal(counts, np.ones_like(counts))
