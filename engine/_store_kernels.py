@@ -150,14 +150,13 @@ def layout(counts, slack, seq_start, seq_cap):
 
 
 @pjit
-def fill_sorted(handles, pix, seq, seq_start, seq_len, z, sid, idx):
-    """Place handles (in any order) into their pixels, then sort each sequence.
+def fill_sorted(n, pix, seq, seq_start, seq_len, z, sid, idx):
+    """Place handles 0..n-1 into their pixels, then sort each sequence.
 
     Filling is serial (its order decides nothing: each run is then sorted by
     the total key); sorting is parallel over pixels.
     """
-    for k in range(handles.shape[0]):
-        h = handles[k]
+    for h in range(n):
         p = pix[h]
         seq[seq_start[p] + seq_len[p]] = h
         seq_len[p] += 1

@@ -436,6 +436,9 @@ def check_keys(where: Where, keys: Any, checks: Mapping[str, FieldCheck], *,
         values = {}
         for field, value in flatten_values(where, name, key.values).items():
             if field not in checks:
+                if field == "material":
+                    raise where.error(f"{name}.material cannot be keyed as a whole, got "
+                                      f"{show(value)}; key its fields (material.opacity, ...)")
                 if field in not_keyable:
                     raise where.error(f"{name}.{field} cannot be keyed")
                 hint = suggestion(field, checks)

@@ -91,7 +91,7 @@ class Renderer:
         """Re-tessellate one surface and replace its points; (removed, inserted)."""
         removed = 0
         if index in self.store.surfaces:
-            removed = int(self.store.surfaces[index][0].size)
+            removed = int(self.store.surfaces[index].size)
             self.store.remove(index)
         inserted = 0
         if surface.visible:

@@ -72,7 +72,7 @@ class Store:
         self.seq = np.zeros(max(capacity, 16), np.int32)
         self.tail = 0
         self._alloc_pool(max(capacity, 16))
-        self.surfaces: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # sid -> (handles, pixels)
+        self.surfaces: dict[int, np.ndarray] = {}  # sid -> its pool handles
         self.last_work = 0
 
     # -- pool ---------------------------------------------------------------
@@ -122,12 +122,16 @@ class Store:
 
     # -- surfaces -----------------------------------------------------------
     def _write(self, handles, sid, batch):
+        if isinstance(handles, slice):
+            n = len(batch)
+            self.idx[handles] = np.arange(n, dtype=np.int32)
+        else:
+            self.idx[handles] = np.arange(len(batch), dtype=np.int32)
         self.z[handles] = batch.z
         self.pos[handles] = batch.pos
         self.nrm[handles] = batch.nrm
         self.uv[handles] = batch.uv
         self.sid[handles] = sid
-        self.idx[handles] = np.arange(len(batch), dtype=np.int32)
         self.pix[handles] = batch.pix
         self.flags[handles] = batch.flags
 
@@ -150,14 +154,14 @@ class Store:
         self.tail, work = K.insert_groups(grouped, gpix, starts, self.seq, self.seq_start,
                                           self.seq_len, self.seq_cap, self.tail,
                                           self.z, self.sid, self.idx)
-        pixels = gpix[starts[:-1]]
-        self.surfaces[sid] = (handles, pixels)
+        self.surfaces[sid] = handles
         self.last_work = int(work)
         return self.last_work
 
     def remove(self, sid: int) -> int:
         """Remove one surface's points; returns the sequence entries touched."""
-        handles, pixels = self.surfaces.pop(int(sid))
+        handles = self.surfaces.pop(int(sid))
+        pixels = np.unique(self.pix[handles])
         work = K.remove_surface(pixels, np.int32(sid), self.seq, self.seq_start, self.seq_len, self.sid)
         self.sid[handles] = -1
         self.free[self.nfree: self.nfree + handles.size] = handles[::-1]
@@ -180,8 +184,8 @@ class Store:
         start = 0
         for sid in sorted(batches):
             b = batches[sid]
-            h = np.arange(start, start + len(b), dtype=np.int32)
-            self._write(h, int(sid), b)
+            self._write(slice(start, start + len(b)), int(sid), b)
+            self.surfaces[int(sid)] = np.arange(start, start + len(b), dtype=np.int32)
             start += len(b)
         self.free = np.arange(self.capacity - 1, total - 1, -1, dtype=np.int32)
         self.free = np.concatenate([self.free, np.zeros(total, np.int32)])
@@ -192,14 +196,7 @@ class Store:
             self.seq = np.zeros(need + need // 4, np.int32)
         self.tail = K.layout(counts, SLACK, self.seq_start, self.seq_cap)
         self.seq_len[:] = 0
-        K.fill_sorted(np.arange(total, dtype=np.int32), self.pix, self.seq, self.seq_start,
-                      self.seq_len, self.z, self.sid, self.idx)
-        start = 0
-        for sid in sorted(batches):
-            n = len(batches[sid])
-            h = np.arange(start, start + n, dtype=np.int32)
-            self.surfaces[int(sid)] = (h, np.unique(batches[sid].pix))
-            start += n
+        K.fill_sorted(total, self.pix, self.seq, self.seq_start, self.seq_len, self.z, self.sid, self.idx)
 
     def clear(self) -> None:
         self.build({})
