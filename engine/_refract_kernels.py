@@ -163,8 +163,25 @@ def _clip(sx, sy, ex, ey, W, H):
 
 
 @njit
-def march(seq, seq_start, seq_len, pos, nrm, basis, eye, A, B, s, W, H,
-          px, py, pz, tx, ty, tz, cur, hit_test):
+def _depth_at(pz, g, tz, w):
+    """View depth of the ray point that projects at image-plane distance w
+    from the ray's start along its projected path (w < 0 clamps to the start).
+
+    With P at depth pz and g the path's image-plane speed |T_xy pz - P_xy tz|,
+    the point at distance w has depth g pz / (g - w tz pz); past the
+    vanishing point (denominator <= 0) it is at infinity.
+    """
+    if w <= 0.0 or g == 0.0:
+        return pz if g != 0.0 or w <= 0.0 else 1e300
+    den = g - w * tz * pz
+    if den <= 0.0:
+        return 1e300
+    return g * pz / den
+
+
+@njit
+def march(seq, seq_start, seq_len, zs, pos, nrm, basis, eye, A, B, s, W, H,
+          px, py, pz, tx, ty, tz, cur, hit_test, margin):
     """First point along L1 = P + lam T (T unit), found on its checking segment.
 
     Returns (handle or -1, lam, hit x, y, z, threshold used, pixel i, j).
@@ -223,6 +240,12 @@ def march(seq, seq_start, seq_len, pos, nrm, basis, eye, A, B, s, W, H,
         tmaxj = 1e300
         tdj = 1e300
     eps = 0.05 * s * vz  # a twentieth of a pixel footprint at P
+    seg = math.sqrt(dx * dx + dy * dy)  # segment length in pixels
+    # image-plane speed of the projection, for the depth along the segment
+    gxx = wx * vz - vx * wz
+    gyy = wy * vz - vy * wz
+    gz = math.sqrt(gxx * gxx + gyy * gyy)
+    t_in = 0.0
     best = -1
     best_lam = 1e300
     best_x = 0.0
@@ -234,10 +257,25 @@ def march(seq, seq_start, seq_len, pos, nrm, basis, eye, A, B, s, W, H,
     extra = -1  # cells still to visit after the first hit
     steps = 0
     while True:
+        # the ray's depth over this cell (one pixel of slack each side)
+        t_out = min(tmaxi, tmaxj, 1.0)
+        z_a = _depth_at(vz, gz, wz, (t_in * seg - 1.0) * s)
+        z_b = _depth_at(vz, gz, wz, (t_out * seg + 1.0) * s)
+        zlo = min(z_a, z_b)
+        zhi = max(z_a, z_b)
+        zlo -= margin * zlo
+        zhi += margin * zhi
         p = cj * W + ci
         s0 = seq_start[p]
-        for k in range(seq_len[p]):
+        n = seq_len[p]
+        k0 = 0
+        # sequences are sorted by z: skip what lies in front, stop behind
+        while k0 < n and zs[seq[s0 + k0]] < zlo:
+            k0 += 1
+        for k in range(k0, n):
             g = seq[s0 + k]
+            if zs[g] > zhi:
+                break
             if g == cur:
                 continue
             qx = pos[g, 0]
@@ -300,6 +338,7 @@ def march(seq, seq_start, seq_len, pos, nrm, basis, eye, A, B, s, W, H,
         steps += 1
         if steps > 4 * (W + H):
             break
+        t_in = min(tmaxi, tmaxj)
         if tmaxi < tmaxj:
             if tmaxi > 1.0:
                 break
@@ -316,9 +355,9 @@ def march(seq, seq_start, seq_len, pos, nrm, basis, eye, A, B, s, W, H,
 
 
 @njit
-def trace_chain(si, sj, seq, seq_start, seq_len, pos, nrm, uv, sid, mat_of,
+def trace_chain(si, sj, seq, seq_start, seq_len, zs, pos, nrm, uv, sid, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
-                eye, basis, A, B, s, W, H, hit_test, chain, record):
+                eye, basis, A, B, s, W, H, hit_test, margin, chain, record):
     """Colour of store pixel (si, sj); the chain's points go to ``chain`` if
     ``record``.  Returns (r, g, b, number of chain points)."""
     dx, dy, dz = pixel_ray(basis, A, B, s, si, sj)
@@ -369,9 +408,9 @@ def trace_chain(si, sj, seq, seq_start, seq_len, pos, nrm, uv, sid, mat_of,
         w *= 1.0 - t
         tx, ty, tz, tir = refract(dx, dy, dz, nx, ny, nz, materials[m, M_IOR], ambient_ior)
         if depth < max_depth:
-            h, lam, hx, hy, hz, thr, ci, cj = march(seq, seq_start, seq_len, pos, nrm, basis, eye,
+            h, lam, hx, hy, hz, thr, ci, cj = march(seq, seq_start, seq_len, zs, pos, nrm, basis, eye,
                                                     A, B, s, W, H, px, py, pz, tx, ty, tz,
-                                                    cur, hit_test)
+                                                    cur, hit_test, margin)
         else:
             h = -1
         if h < 0:
@@ -386,18 +425,18 @@ def trace_chain(si, sj, seq, seq_start, seq_len, pos, nrm, uv, sid, mat_of,
 
 
 @pjit
-def trace_image(seq, seq_start, seq_len, pos, nrm, uv, sid, mat_of,
+def trace_image(seq, seq_start, seq_len, zs, pos, nrm, uv, sid, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
-                eye, basis, A, B, s, W, H, gx, gy, hit_test, out, depth_out):
+                eye, basis, A, B, s, W, H, gx, gy, hit_test, margin, out, depth_out):
     """Every image pixel: ``out`` (h, w, 3) float32, ``depth_out`` (h, w) int32."""
     h_img, w_img = out.shape[0], out.shape[1]
     for j in prange(h_img):
         chain = np.zeros((1, CHAIN_COLS))
         for i in range(w_img):
-            r, g, b, n = trace_chain(i + gx, j + gy, seq, seq_start, seq_len, pos, nrm, uv, sid,
+            r, g, b, n = trace_chain(i + gx, j + gy, seq, seq_start, seq_len, zs, pos, nrm, uv, sid,
                                      mat_of, materials, lights, ambient, ambient_ior, max_depth,
                                      env_params, env_image, eye, basis, A, B, s, W, H,
-                                     hit_test, chain, False)
+                                     hit_test, margin, chain, False)
             out[j, i, 0] = r
             out[j, i, 1] = g
             out[j, i, 2] = b

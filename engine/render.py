@@ -22,6 +22,10 @@ from engine.store import Store
 from engine.tessellate import tessellate
 
 HIT_TESTS = {"paper": RK.HIT_PAPER, "surfel": RK.HIT_SURFEL}
+#: Candidates of a visited cell are read only if their depth lies within the
+#: ray's depth over the cell, widened by this many pixel footprints (the
+#: footprint at depth z is z * s): points a hit test could accept lie closer.
+DEPTH_MARGIN = 6.0
 DEFAULT_HIT_TEST = "surfel"  # the more accurate one on tools/accuracy (README)
 
 
@@ -104,7 +108,7 @@ class Renderer:
     def _kernel_args(self):
         st, v = self.store, self.view
         sc = self.scene
-        return (st.seq, st.seq_start, st.seq_len, st.pos, st.nrm, st.uv, st.sid, self.mat_of,
+        return (st.seq, st.seq_start, st.seq_len, st.z, st.pos, st.nrm, st.uv, st.sid, self.mat_of,
                 self.materials, self.lights, float(sc.ambient), float(sc.ambient_ior),
                 int(sc.max_depth), self.env_params, self.env_image,
                 np.ascontiguousarray(v.eye), np.ascontiguousarray(v.basis),
@@ -116,7 +120,7 @@ class Renderer:
         out = np.zeros((v.height, v.width, 3), np.float32)
         self.last_depth = np.zeros((v.height, v.width), np.int32)
         RK.trace_image(*self._kernel_args(), v.guard_x, v.guard_y, HIT_TESTS[self.hit_test],
-                       out, self.last_depth)
+                       DEPTH_MARGIN * v.s, out, self.last_depth)
         return out
 
     def trace_pixel(self, x: int, y: int) -> tuple[tuple[float, float, float], list[ChainPoint]]:
@@ -128,7 +132,7 @@ class Renderer:
         chain = np.zeros((depth, RK.CHAIN_COLS))
         args = self._kernel_args()
         r, g, b, n = RK.trace_chain(x + v.guard_x, y + v.guard_y, *args[:-6], *args[-6:],
-                                    HIT_TESTS[self.hit_test], chain, True)
+                                    HIT_TESTS[self.hit_test], DEPTH_MARGIN * v.s, chain, True)
         ids = [s.id for s in self.scene.surfaces]
         points = [ChainPoint(tuple(c[RK.C_X:RK.C_Z + 1]), int(c[RK.C_SID]), ids[int(c[RK.C_SID])],
                              float(c[RK.C_OPACITY]), tuple(c[RK.C_NX:RK.C_NZ + 1]),

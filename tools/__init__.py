@@ -1,0 +1,1 @@
+"""Developer tools around the engine: the pyvista inspector, benchmarks, reports."""

@@ -1,0 +1,198 @@
+"""Benchmarks: ``python -m tools.bench [--sizes 640x480,...] [--repeat N] [--json FILE] [--plot FILE]``.
+
+Every number is the median of ``--repeat`` runs after a warm-up, and every
+ratio is computed from numbers measured in the same run (these machines are
+shared and noisy; compare ratios, not seconds, across runs).
+
+Scenes (built here, so the benchmark does not drift with the demo files):
+
+``glass``
+    DESIGN.md's glass sphere over a checker floor in front of a wall, plus a
+    small opaque ball that moves for the incremental frame.
+``many``
+    20 surfaces (spheres, boxes, a torus, floor and wall): the cost of
+    replacing one small sphere against a full build.
+``dense``
+    nested spheres and slabs for about a million points at 640 x 480: the
+    store build rate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from engine.render import Renderer, surface_points
+from engine.scene import Camera, Checker, Light, Material, Scene, Surface
+
+SIZES = ((320, 240), (640, 480), (1280, 720), (1920, 1080))
+
+
+def _floor_and_wall():
+    return (
+        Surface("floor", "rectangle", {"corner": (-5.0, 0.0, 5.0), "edge_u": (10.0, 0.0, 0.0),
+                                       "edge_v": (0.0, 0.0, -10.0)}, (4, 4),
+                material=Material(shading="lambert", checker=Checker((20, 20), (0.1, 0.1, 0.1)))),
+        Surface("wall", "rectangle", {"corner": (-5.0, 0.0, -3.0), "edge_u": (10.0, 0.0, 0.0),
+                                      "edge_v": (0.0, 6.0, 0.0)}, (4, 4),
+                material=Material(color=(0.8, 0.3, 0.2), shading="lambert",
+                                  checker=Checker((14, 8), (0.9, 0.9, 0.3)))),
+    )
+
+
+def glass_scene(width=640, height=480) -> Scene:
+    return Scene(
+        camera=Camera(eye=(0.0, 1.2, 4.0), look_at=(0.0, 0.6, 0.0), fov=45.0, width=width, height=height),
+        surfaces=(Surface("ball", "sphere", {"center": (0.0, 0.8, 0.0), "radius": 0.8}, (64, 32),
+                          material=Material(opacity=0.0, ior=1.5)),)
+        + _floor_and_wall()
+        + (Surface("mover", "sphere", {"center": (1.6, 0.2, 0.8), "radius": 0.2}, (24, 12),
+                   material=Material(color=(0.2, 0.4, 0.9))),),
+        lights=(Light(direction=(-1.0, -2.0, -1.0)),),
+        background=(0.2, 0.3, 0.5),
+    )
+
+
+def many_scene(width=640, height=480) -> Scene:
+    rng = np.random.default_rng(7)
+    surfaces = list(_floor_and_wall())
+    for k in range(18):
+        x, z = rng.uniform(-2.5, 2.5), rng.uniform(-2.0, 1.5)
+        if k % 3 == 2:
+            surfaces.append(Surface(f"box{k}", "box", {"center": (x, 0.25, z), "size": (0.5, 0.5, 0.5)},
+                                    (4, 4), material=Material(color=tuple(rng.uniform(0.2, 1.0, 3)))))
+        else:
+            surfaces.append(Surface(f"s{k}", "sphere", {"center": (x, 0.3, z), "radius": 0.3}, (32, 16),
+                                    material=Material(color=tuple(rng.uniform(0.2, 1.0, 3)),
+                                                      opacity=0.2 if k % 4 == 0 else 1.0)))
+    return replace(glass_scene(width, height), surfaces=tuple(surfaces))
+
+
+def dense_scene(width=640, height=480) -> Scene:
+    surfaces = list(_floor_and_wall())
+    for k in range(4):
+        surfaces.append(Surface(f"shell{k}", "sphere", {"center": (0.0, 1.0, 0.0), "radius": 1.6 - 0.3 * k},
+                                (96, 48), material=Material(opacity=0.3)))
+    return replace(glass_scene(width, height), surfaces=tuple(surfaces))
+
+
+def _median_ms(fn, repeat):
+    fn()  # warm-up (and compile)
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return 1e3 * statistics.median(times)
+
+
+def bench_scene(name, scene, repeat, moving=None, reference=True):
+    r = Renderer(scene)
+    v = r.view
+    batches = {k: surface_points(v, s) for k, s in enumerate(scene.surfaces)}
+    row = {"scene": name, "size": f"{v.width}x{v.height}"}
+    row["tessellate_backproject_ms"] = _median_ms(
+        lambda: [surface_points(v, s) for s in scene.surfaces], repeat)
+    row["build_ms"] = _median_ms(lambda: r.store.build(batches), repeat)
+    st = r.store.stats()
+    row["points"] = st["points"]
+    row["store_mb"] = st["bytes"] / 2 ** 20
+    row["bytes_per_point"] = st["bytes_per_point"]
+    row["build_points_per_s"] = st["points"] / (row["build_ms"] / 1e3)
+    row["refraction_ms"] = _median_ms(r.render, repeat)
+    row["full_frame_ms"] = row["tessellate_backproject_ms"] + row["build_ms"] + row["refraction_ms"]
+    if moving is not None:
+        index = [s.id for s in scene.surfaces].index(moving)
+        small = scene.surfaces[index]
+        positions = [replace(small, translate=(0.0, 0.0, 0.05 * k)) for k in range(repeat + 1)]
+        counter = iter(range(10 ** 9))
+
+        def replace_one():
+            r.update_surface(index, positions[next(counter) % len(positions)])
+
+        row["replace_one_ms"] = _median_ms(replace_one, repeat)
+        row["replace_over_build"] = row["replace_one_ms"] / (row["tessellate_backproject_ms"] + row["build_ms"])
+
+        def incremental_frame():
+            r.update_surface(index, positions[next(counter) % len(positions)])
+            r.render()
+
+        row["incremental_frame_ms"] = _median_ms(incremental_frame, repeat)
+        row["incremental_over_full"] = row["incremental_frame_ms"] / row["full_frame_ms"]
+    if reference:
+        from engine.reference import render_reference
+        row["reference_ms"] = _median_ms(lambda: render_reference(scene), max(1, repeat // 2))
+        row["refraction_over_reference"] = row["refraction_ms"] / row["reference_ms"]
+    return row
+
+
+COLUMNS = [("scene", "scene", "{}"), ("size", "size", "{}"), ("points", "points", "{:,}"),
+           ("store_mb", "store MB", "{:.1f}"), ("bytes_per_point", "B/point", "{}"),
+           ("build_ms", "build ms", "{:.1f}"), ("build_points_per_s", "build Mpts/s", None),
+           ("refraction_ms", "refraction ms", "{:.1f}"), ("full_frame_ms", "full frame ms", "{:.1f}"),
+           ("replace_one_ms", "replace one ms", "{:.2f}"), ("replace_over_build", "replace/full build", "{:.3f}"),
+           ("incremental_frame_ms", "incr. frame ms", "{:.1f}"),
+           ("incremental_over_full", "incr./full", "{:.2f}"),
+           ("reference_ms", "reference ms", "{:.1f}"), ("refraction_over_reference", "refraction/ref", "{:.2f}")]
+
+
+def markdown(rows) -> str:
+    cols = [c for c in COLUMNS if any(c[0] in r for r in rows)]
+    out = ["| " + " | ".join(c[1] for c in cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        cells = []
+        for key, _, fmt in cols:
+            v = r.get(key)
+            if v is None:
+                cells.append("")
+            elif key == "build_points_per_s":
+                cells.append(f"{v / 1e6:.1f}")
+            else:
+                cells.append(fmt.format(v))
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m tools.bench", description=__doc__.splitlines()[0])
+    p.add_argument("--sizes", default="320x240,640x480",
+                   help="comma-separated WxH list (all: 320x240,640x480,1280x720,1920x1080)")
+    p.add_argument("--scenes", default="glass,many,dense")
+    p.add_argument("--repeat", type=int, default=7)
+    p.add_argument("--no-reference", action="store_true", help="skip the exact reference tracer")
+    p.add_argument("--json", help="write the rows as JSON to this file")
+    args = p.parse_args(argv)
+    try:
+        sizes = [tuple(int(x) for x in s.lower().split("x")) for s in args.sizes.split(",")]
+        if any(len(s) != 2 or min(s) < 1 for s in sizes):
+            raise ValueError
+    except ValueError:
+        print(f"error: --sizes must be a comma-separated list of WxH, got {args.sizes!r}", file=sys.stderr)
+        return 2
+    makers = {"glass": (glass_scene, "mover"), "many": (many_scene, "s0"), "dense": (dense_scene, None)}
+    names = args.scenes.split(",")
+    for n in names:
+        if n not in makers:
+            print(f"error: unknown scene {n!r} (known: {', '.join(makers)})", file=sys.stderr)
+            return 2
+    rows = []
+    for w, h in sizes:
+        for n in names:
+            make, moving = makers[n]
+            rows.append(bench_scene(n, make(w, h), args.repeat, moving, not args.no_reference))
+            print(f"  {n} {w}x{h} done", file=sys.stderr)
+    print(markdown(rows))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
