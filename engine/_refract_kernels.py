@@ -33,6 +33,8 @@ from engine.shade import M_IOR, M_OPACITY, shade, surface_color
 HIT_PAPER = 0
 HIT_SURFEL = 1
 NEAR = 1e-3
+TILE = 8  # pixels per side of the march's coarse tiles
+TILE_LAYERS = 4
 # chain record columns (trace_pixel)
 C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, C_PJ = range(12)
 CHAIN_COLS = 12
@@ -180,9 +182,90 @@ def _depth_at(pz, g, tz, w):
 
 
 @njit
-def march(seq, seq_start, seq_len, zs, pos, nrm, basis, eye, A, B, s, W, H,
+def _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, basis, eye, A, B, s, W, H,
+               px, py, pz, tx, ty, tz, gx, gy, cur, hit_test, eps, best):
+    """Test the candidates of cell (ci, cj) whose depth is in [zlo, zhi].
+
+    ``best`` is (handle, lam, x, y, z, threshold, i, j) of the best hit so
+    far; the updated tuple is returned.
+    """
+    bh, blam, bx, by, bz, bthr, bi, bj = best
+    p = cj * W + ci
+    s0 = seq_start[p]
+    n = seq_len[p]
+    k0 = 0
+    # sequences are sorted by z: skip what lies in front, stop behind
+    while k0 < n and zs[seq[s0 + k0]] < zlo:
+        k0 += 1
+    for k in range(k0, n):
+        g = seq[s0 + k]
+        if zs[g] > zhi:
+            break
+        if g == cur:
+            continue
+        qx = pos[g, 0]
+        qy = pos[g, 1]
+        qz = pos[g, 2]
+        rx = qx - px
+        ry = qy - py
+        rz = qz - pz
+        if hit_test == HIT_PAPER:
+            lam = rx * tx + ry * ty + rz * tz
+            if lam <= eps or lam >= blam:
+                continue
+            d2 = rx * rx + ry * ry + rz * rz - lam * lam
+            # cheap reject: the threshold never exceeds a pixel footprint
+            foot = 1.5 * s * zs[g]
+            if d2 >= foot * foot:
+                continue
+            thr = threshold(basis, eye, A, B, s, W, H, ci, cj, qx, qy, qz, gx, gy)
+            if d2 < thr * thr:
+                bh, blam, bx, by, bz, bthr, bi, bj = g, lam, qx, qy, qz, thr, ci, cj
+        else:
+            nx = nrm[g, 0]
+            ny = nrm[g, 1]
+            nz = nrm[g, 2]
+            den = tx * nx + ty * ny + tz * nz
+            if den == 0.0:
+                continue
+            lam = (rx * nx + ry * ny + rz * nz) / den
+            if lam <= eps or lam >= blam:
+                continue
+            cx = px + lam * tx
+            cy = py + lam * ty
+            cz = pz + lam * tz
+            uvx, uvy, uvz = _to_view(basis, eye, cx, cy, cz)
+            if uvz <= NEAR:
+                continue
+            X = (uvx / uvz + A) / s
+            Y = (B - uvy / uvz) / s
+            if X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0:
+                bh, blam, bx, by, bz, bthr, bi, bj = g, lam, cx, cy, cz, 0.5 * s * uvz, ci, cj
+    return bh, blam, bx, by, bz, bthr, bi, bj
+
+
+@njit
+def _dda_setup(c, start, d):
+    """Grid traversal state along one axis: (step, t of the next boundary, t per cell)."""
+    if d > 0.0:
+        return 1, (c + 1.0 - start) / d, 1.0 / d
+    if d < 0.0:
+        return -1, (c - start) / d, -1.0 / d
+    return 0, 1e300, 1e300
+
+
+@njit
+def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, basis, eye, A, B, s, W, H,
           px, py, pz, tx, ty, tz, cur, hit_test, margin):
     """First point along L1 = P + lam T (T unit), found on its checking segment.
+
+    The segment is walked at two levels: over tiles of TILE x TILE pixels,
+    skipping every tile whose per-layer depth intervals (``tiles``, see
+    :func:`tile_intervals`) cannot hold a point near the ray's depth there,
+    and over the pixels of the other tiles (Amanatides & Woo at both
+    levels: no pixel the segment crosses is missed).  After the first hit
+    the walk goes on for one more pixel of path, and the hit nearest along
+    the ray wins.
 
     Returns (handle or -1, lam, hit x, y, z, threshold used, pixel i, j).
     """
@@ -218,144 +301,126 @@ def march(seq, seq_start, seq_len, zs, pos, nrm, basis, eye, A, B, s, W, H,
     ey = sy + t1 * (ey - sy)
     dx = ex - sx
     dy = ey - sy
-    # grid traversal (Amanatides & Woo) from the cell of s to the cell of e
-    ci = min(max(int(math.floor(sx)), 0), W - 1)
-    cj = min(max(int(math.floor(sy)), 0), H - 1)
-    ei = min(max(int(math.floor(ex)), 0), W - 1)
-    ej = min(max(int(math.floor(ey)), 0), H - 1)
-    stepi = 1 if dx > 0.0 else -1
-    stepj = 1 if dy > 0.0 else -1
-    if dx != 0.0:
-        nxt = ci + 1.0 if dx > 0.0 else ci * 1.0
-        tmaxi = (nxt - sx) / dx
-        tdi = abs(1.0 / dx)
-    else:
-        tmaxi = 1e300
-        tdi = 1e300
-    if dy != 0.0:
-        nxt = cj + 1.0 if dy > 0.0 else cj * 1.0
-        tmaxj = (nxt - sy) / dy
-        tdj = abs(1.0 / dy)
-    else:
-        tmaxj = 1e300
-        tdj = 1e300
-    eps = 0.05 * s * vz  # a twentieth of a pixel footprint at P
     seg = math.sqrt(dx * dx + dy * dy)  # segment length in pixels
     # image-plane speed of the projection, for the depth along the segment
     gxx = wx * vz - vx * wz
     gyy = wy * vz - vy * wz
     gz = math.sqrt(gxx * gxx + gyy * gyy)
-    t_in = 0.0
-    best = -1
-    best_lam = 1e300
-    best_x = 0.0
-    best_y = 0.0
-    best_z = 0.0
-    best_thr = 0.0
-    best_i = -1
-    best_j = -1
-    extra = -1  # cells still to visit after the first hit
-    steps = 0
+    eps = 0.05 * s * vz  # a twentieth of a pixel footprint at P
+    pix_t = 1.0 / seg if seg > 0.0 else 1.0  # one pixel of path, in t
+    best = (-1, 1e300, 0.0, 0.0, 0.0, 0.0, -1, -1)
+    t_stop = 2.0
+    TW = tiles.shape[1]
+    TH = tiles.shape[0]
+    KL = tiles.shape[2]
+    # coarse walk over tiles
+    fx = sx / TILE
+    fy = sy / TILE
+    ti = min(max(int(math.floor(fx)), 0), TW - 1)
+    tj = min(max(int(math.floor(fy)), 0), TH - 1)
+    tstep_i, tmax_i, tdel_i = _dda_setup(ti, fx, dx / TILE)
+    tstep_j, tmax_j, tdel_j = _dda_setup(tj, fy, dy / TILE)
+    tc_in = 0.0
+    guard = 0
     while True:
-        # the ray's depth over this cell (one pixel of slack each side)
-        t_out = min(tmaxi, tmaxj, 1.0)
-        z_a = _depth_at(vz, gz, wz, (t_in * seg - 1.0) * s)
-        z_b = _depth_at(vz, gz, wz, (t_out * seg + 1.0) * s)
+        tc_out = min(tmax_i, tmax_j, 1.0)
+        z_a = _depth_at(vz, gz, wz, (tc_in * seg - 1.0) * s)
+        z_b = _depth_at(vz, gz, wz, (tc_out * seg + 1.0) * s)
         zlo = min(z_a, z_b)
         zhi = max(z_a, z_b)
         zlo -= margin * zlo
         zhi += margin * zhi
-        p = cj * W + ci
-        s0 = seq_start[p]
-        n = seq_len[p]
-        k0 = 0
-        # sequences are sorted by z: skip what lies in front, stop behind
-        while k0 < n and zs[seq[s0 + k0]] < zlo:
-            k0 += 1
-        for k in range(k0, n):
-            g = seq[s0 + k]
-            if zs[g] > zhi:
+        near_tile = False
+        for L in range(KL):
+            if tiles[tj, ti, L, 0] <= zhi and tiles[tj, ti, L, 1] >= zlo:
+                near_tile = True
                 break
-            if g == cur:
-                continue
-            qx = pos[g, 0]
-            qy = pos[g, 1]
-            qz = pos[g, 2]
-            rx = qx - px
-            ry = qy - py
-            rz = qz - pz
-            if hit_test == HIT_PAPER:
-                lam = rx * tx + ry * ty + rz * tz
-                if lam <= eps or lam >= best_lam:
-                    continue
-                d2 = rx * rx + ry * ry + rz * rz - lam * lam
-                # cheap reject: the threshold never exceeds a pixel footprint
-                qvz = basis[2, 0] * (qx - eye[0]) + basis[2, 1] * (qy - eye[1]) + basis[2, 2] * (qz - eye[2])
-                foot = 1.5 * s * qvz
-                if d2 >= foot * foot:
-                    continue
-                thr = threshold(basis, eye, A, B, s, W, H, ci, cj, qx, qy, qz, dx, dy)
-                if d2 < thr * thr:
-                    best = g
-                    best_lam = lam
-                    best_x, best_y, best_z = qx, qy, qz
-                    best_thr = thr
-                    best_i = ci
-                    best_j = cj
-            else:
-                nx = nrm[g, 0]
-                ny = nrm[g, 1]
-                nz = nrm[g, 2]
-                den = tx * nx + ty * ny + tz * nz
-                if den == 0.0:
-                    continue
-                lam = (rx * nx + ry * ny + rz * nz) / den
-                if lam <= eps or lam >= best_lam:
-                    continue
-                cx = px + lam * tx
-                cy = py + lam * ty
-                cz = pz + lam * tz
-                uvx, uvy, uvz = _to_view(basis, eye, cx, cy, cz)
-                if uvz <= NEAR:
-                    continue
-                X = (uvx / uvz + A) / s
-                Y = (B - uvy / uvz) / s
-                if X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0:
-                    best = g
-                    best_lam = lam
-                    best_x, best_y, best_z = cx, cy, cz
-                    best_thr = 0.5 * s * uvz
-                    best_i = ci
-                    best_j = cj
-        if best >= 0 and extra < 0:
-            extra = 1
-        if extra == 0:
+        if near_tile:
+            # fine walk over this tile's pixels, from where the segment enters it
+            xs = sx + tc_in * dx
+            ys = sy + tc_in * dy
+            i_lo = ti * TILE
+            j_lo = tj * TILE
+            i_hi = min(i_lo + TILE, W) - 1
+            j_hi = min(j_lo + TILE, H) - 1
+            ci = min(max(int(math.floor(xs)), i_lo), i_hi)
+            cj = min(max(int(math.floor(ys)), j_lo), j_hi)
+            step_i, tmaxi, tdi = _dda_setup(ci, sx, dx)
+            step_j, tmaxj, tdj = _dda_setup(cj, sy, dy)
+            t_in = tc_in
+            while True:
+                t_out = min(tmaxi, tmaxj, tc_out)
+                z_a = _depth_at(vz, gz, wz, (t_in * seg - 1.0) * s)
+                z_b = _depth_at(vz, gz, wz, (t_out * seg + 1.0) * s)
+                zlo = min(z_a, z_b)
+                zhi = max(z_a, z_b)
+                zlo -= margin * zlo
+                zhi += margin * zhi
+                had = best[0]
+                best = _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, basis,
+                                  eye, A, B, s, W, H, px, py, pz, tx, ty, tz, dx, dy, cur,
+                                  hit_test, eps, best)
+                if had < 0 and best[0] >= 0:
+                    t_stop = t_out + pix_t
+                if t_out >= tc_out or t_out >= t_stop:
+                    break
+                if tmaxi < tmaxj:
+                    ci += step_i
+                    t_in = tmaxi
+                    tmaxi += tdi
+                else:
+                    cj += step_j
+                    t_in = tmaxj
+                    tmaxj += tdj
+                if ci < i_lo or ci > i_hi or cj < j_lo or cj > j_hi:
+                    break
+        if tc_out >= 1.0 or tc_out >= t_stop:
             break
-        if extra > 0:
-            extra -= 1
-        if ci == ei and cj == ej:
+        guard += 1
+        if guard > 4 * (TW + TH):
             break
-        steps += 1
-        if steps > 4 * (W + H):
-            break
-        t_in = min(tmaxi, tmaxj)
-        if tmaxi < tmaxj:
-            if tmaxi > 1.0:
-                break
-            ci += stepi
-            tmaxi += tdi
+        if tmax_i < tmax_j:
+            ti += tstep_i
+            tc_in = tmax_i
+            tmax_i += tdel_i
         else:
-            if tmaxj > 1.0:
-                break
-            cj += stepj
-            tmaxj += tdj
-        if ci < 0 or ci >= W or cj < 0 or cj >= H:
+            tj += tstep_j
+            tc_in = tmax_j
+            tmax_j += tdel_j
+        if ti < 0 or ti >= TW or tj < 0 or tj >= TH:
             break
-    return best, best_lam, best_x, best_y, best_z, best_thr, best_i, best_j
+    return best
+
+
+@pjit
+def tile_intervals(seq, seq_start, seq_len, zs, W, H, tiles):
+    """Per tile and layer, the depth interval of the sequences' entries.
+
+    ``tiles`` (TH, TW, KL, 2) float32: layer L < KL-1 holds the L-th entries
+    of the tile's sequences, the last layer all the entries from KL-1 on;
+    empty layers are (+inf, -inf).
+    """
+    TH, TW, KL = tiles.shape[0], tiles.shape[1], tiles.shape[2]
+    for tj in prange(TH):
+        for ti in range(TW):
+            for L in range(KL):
+                tiles[tj, ti, L, 0] = np.inf
+                tiles[tj, ti, L, 1] = -np.inf
+            for j in range(tj * TILE, min(tj * TILE + TILE, H)):
+                for i in range(ti * TILE, min(ti * TILE + TILE, W)):
+                    p = j * W + i
+                    s0 = seq_start[p]
+                    for k in range(seq_len[p]):
+                        z = zs[seq[s0 + k]]
+                        L = min(k, KL - 1)
+                        if z < tiles[tj, ti, L, 0]:
+                            tiles[tj, ti, L, 0] = z
+                        if z > tiles[tj, ti, L, 1]:
+                            tiles[tj, ti, L, 1] = z
 
 
 @njit
-def trace_chain(si, sj, seq, seq_start, seq_len, zs, pos, nrm, uv, sid, mat_of,
+def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
                 eye, basis, A, B, s, W, H, hit_test, margin, chain, record):
     """Colour of store pixel (si, sj); the chain's points go to ``chain`` if
@@ -408,7 +473,7 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, pos, nrm, uv, sid, mat_of,
         w *= 1.0 - t
         tx, ty, tz, tir = refract(dx, dy, dz, nx, ny, nz, materials[m, M_IOR], ambient_ior)
         if depth < max_depth:
-            h, lam, hx, hy, hz, thr, ci, cj = march(seq, seq_start, seq_len, zs, pos, nrm, basis, eye,
+            h, lam, hx, hy, hz, thr, ci, cj = march(seq, seq_start, seq_len, zs, tiles, pos, nrm, basis, eye,
                                                     A, B, s, W, H, px, py, pz, tx, ty, tz,
                                                     cur, hit_test, margin)
         else:
@@ -425,7 +490,7 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, pos, nrm, uv, sid, mat_of,
 
 
 @pjit
-def trace_image(seq, seq_start, seq_len, zs, pos, nrm, uv, sid, mat_of,
+def trace_image(seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
                 eye, basis, A, B, s, W, H, gx, gy, hit_test, margin, out, depth_out):
     """Every image pixel: ``out`` (h, w, 3) float32, ``depth_out`` (h, w) int32."""
@@ -433,7 +498,7 @@ def trace_image(seq, seq_start, seq_len, zs, pos, nrm, uv, sid, mat_of,
     for j in prange(h_img):
         chain = np.zeros((1, CHAIN_COLS))
         for i in range(w_img):
-            r, g, b, n = trace_chain(i + gx, j + gy, seq, seq_start, seq_len, zs, pos, nrm, uv, sid,
+            r, g, b, n = trace_chain(i + gx, j + gy, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid,
                                      mat_of, materials, lights, ambient, ambient_ior, max_depth,
                                      env_params, env_image, eye, basis, A, B, s, W, H,
                                      hit_test, margin, chain, False)

@@ -105,10 +105,19 @@ class Renderer:
         return removed, inserted
 
     # -- frames -------------------------------------------------------------
+    def _tiles(self) -> np.ndarray:
+        """The march's per-tile, per-layer depth intervals of the current store."""
+        st = self.store
+        tw = -(-st.width // RK.TILE)
+        th = -(-st.height // RK.TILE)
+        tiles = np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32)
+        RK.tile_intervals(st.seq, st.seq_start, st.seq_len, st.z, st.width, st.height, tiles)
+        return tiles
+
     def _kernel_args(self):
         st, v = self.store, self.view
         sc = self.scene
-        return (st.seq, st.seq_start, st.seq_len, st.z, st.pos, st.nrm, st.uv, st.sid, self.mat_of,
+        return (st.seq, st.seq_start, st.seq_len, st.z, self._tiles(), st.pos, st.nrm, st.uv, st.sid, self.mat_of,
                 self.materials, self.lights, float(sc.ambient), float(sc.ambient_ior),
                 int(sc.max_depth), self.env_params, self.env_image,
                 np.ascontiguousarray(v.eye), np.ascontiguousarray(v.basis),
@@ -131,7 +140,7 @@ class Renderer:
         depth = max(int(self.scene.max_depth), 1)
         chain = np.zeros((depth, RK.CHAIN_COLS))
         args = self._kernel_args()
-        r, g, b, n = RK.trace_chain(x + v.guard_x, y + v.guard_y, *args[:-6], *args[-6:],
+        r, g, b, n = RK.trace_chain(x + v.guard_x, y + v.guard_y, *args,
                                     HIT_TESTS[self.hit_test], DEPTH_MARGIN * v.s, chain, True)
         ids = [s.id for s in self.scene.surfaces]
         points = [ChainPoint(tuple(c[RK.C_X:RK.C_Z + 1]), int(c[RK.C_SID]), ids[int(c[RK.C_SID])],
