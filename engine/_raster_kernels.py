@@ -37,8 +37,11 @@ def _inside(e, wx, wy, wz):
 
 
 @njit
-def _bbox(v, tri, a, b, s, width, height, near):
-    """Pixel index bounds (i0, i1, j0, j1) inclusive of a triangle clipped to z >= near."""
+def _bbox(v, tri, a, b, gx, gy, s, width, height, near):
+    """Store pixel bounds (i0, i1, j0, j1) inclusive of a triangle clipped to z >= near.
+
+    a, b are the image's half sizes; store pixel i is image pixel i - gx.
+    """
     xmin = 1e300
     xmax = -1e300
     ymin = 1e300
@@ -50,8 +53,8 @@ def _bbox(v, tri, a, b, s, width, height, near):
         zp = v[p, 2]
         zq = v[q, 2]
         if zp >= near:
-            X = (v[p, 0] / zp + a) / s
-            Y = (b - v[p, 1] / zp) / s
+            X = (v[p, 0] / zp + a) / s + gx
+            Y = (b - v[p, 1] / zp) / s + gy
             xmin = min(xmin, X)
             xmax = max(xmax, X)
             ymin = min(ymin, Y)
@@ -61,8 +64,8 @@ def _bbox(v, tri, a, b, s, width, height, near):
             t = (near - zp) / (zq - zp)
             x = v[p, 0] + t * (v[q, 0] - v[p, 0])
             y = v[p, 1] + t * (v[q, 1] - v[p, 1])
-            X = (x / near + a) / s
-            Y = (b - y / near) / s
+            X = (x / near + a) / s + gx
+            Y = (b - y / near) / s + gy
             xmin = min(xmin, X)
             xmax = max(xmax, X)
             ymin = min(ymin, Y)
@@ -79,7 +82,7 @@ def _bbox(v, tri, a, b, s, width, height, near):
 
 
 @njit
-def _triangle(v, tris, t, a, b, s, width, height, near, write, out_start,
+def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start,
               wpos, nrm, uv, o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, eye):
     """Count (write=False) or emit the points of triangle t; returns the count."""
     tri = tris[t]
@@ -95,12 +98,12 @@ def _triangle(v, tris, t, a, b, s, width, height, near, write, out_start,
     if det == 0.0 or not math.isfinite(det):
         return 0
     sg = 1.0 if det > 0.0 else -1.0
-    i0, i1, j0, j1 = _bbox(v, tri, a, b, s, width, height, near)
+    i0, i1, j0, j1 = _bbox(v, tri, a, b, gx, gy, s, width, height, near)
     n = 0
     for j in range(j0, j1 + 1):
-        y = b - (j + 0.5) * s
+        y = b - (j - gy + 0.5) * s
         for i in range(i0, i1 + 1):
-            x = -a + (i + 0.5) * s
+            x = -a + (i - gx + 0.5) * s
             ea = sg * (nax * x + nay * y + naz)
             if not _inside(ea, sg * nax, sg * nay, sg * naz):
                 continue
@@ -149,7 +152,7 @@ def _triangle(v, tris, t, a, b, s, width, height, near, write, out_start,
 
 
 @pjit
-def count_points(v, tris, a, b, s, width, height, near, counts):
+def count_points(v, tris, a, b, gx, gy, s, width, height, near, counts):
     """Points each triangle back-projects to: counts (T,) int64."""
     dummy_i = np.zeros(1, np.int32)
     dummy_f = np.zeros(1, np.float32)
@@ -159,15 +162,15 @@ def count_points(v, tris, a, b, s, width, height, near, counts):
     dummy_w = np.zeros((1, 3))
     eye = np.zeros(3)
     for t in prange(tris.shape[0]):
-        counts[t] = _triangle(v, tris, t, a, b, s, width, height, near, False, 0,
+        counts[t] = _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, False, 0,
                               dummy_w, dummy_w, dummy_w[:, :2], dummy_i, dummy_f,
                               dummy_f2, dummy_f2, dummy_u, dummy_b, eye)
 
 
 @pjit
-def emit_points(v, tris, a, b, s, width, height, near, offsets, wpos, nrm, uv, eye,
+def emit_points(v, tris, a, b, gx, gy, s, width, height, near, offsets, wpos, nrm, uv, eye,
                 o_pix, o_z, o_pos, o_nrm, o_uv, o_flags):
     """Write every triangle's points at its offset (prefix sum of the counts)."""
     for t in prange(tris.shape[0]):
-        _triangle(v, tris, t, a, b, s, width, height, near, True, offsets[t],
+        _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, True, offsets[t],
                   wpos, nrm, uv, o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, eye)

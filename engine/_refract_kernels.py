@@ -58,10 +58,16 @@ def _dir_to_view(basis, dx, dy, dz):
 
 
 @njit
-def pixel_ray(basis, A, B, s, i, j):
-    """Unit world direction of store pixel (i, j)'s centre ray."""
-    x = -A + (i + 0.5) * s
-    y = B - (j + 0.5) * s
+def pixel_ray(basis, A, B, GX, GY, s, i, j):
+    """Unit world direction of store pixel (i, j)'s centre ray.
+
+    A, B are the *image's* half-width and half-height and (GX, GY) the guard
+    band in pixels: store pixel i is image pixel i - GX, and its centre is
+    computed from that integer, so a guard band leaves the image's own rays
+    bit-identical.
+    """
+    x = -A + (i - GX + 0.5) * s
+    y = B - (j - GY + 0.5) * s
     dx = basis[0, 0] * x + basis[1, 0] * y + basis[2, 0]
     dy = basis[0, 1] * x + basis[1, 1] * y + basis[2, 1]
     dz = basis[0, 2] * x + basis[1, 2] * y + basis[2, 2]
@@ -100,10 +106,10 @@ def refract(dx, dy, dz, nx, ny, nz, ior, ambient_ior):
 
 
 @njit
-def _ray_line_dist(basis, A, B, s, qi, qj, ex, ey, ez):
+def _ray_line_dist(basis, A, B, GX, GY, s, qi, qj, ex, ey, ez):
     """Distance from point (ex, ey, ez) (relative to the eye, world) to pixel
     (qi, qj)'s view ray."""
-    dx, dy, dz = pixel_ray(basis, A, B, s, qi, qj)
+    dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, qi, qj)
     cx = ey * dz - ez * dy
     cy = ez * dx - ex * dz
     cz = ex * dy - ey * dx
@@ -111,7 +117,7 @@ def _ray_line_dist(basis, A, B, s, qi, qj, ex, ey, ez):
 
 
 @njit
-def threshold(basis, eye, A, B, s, W, H, qi, qj, px, py, pz, gx, gy):
+def threshold(basis, eye, A, B, GX, GY, s, W, H, qi, qj, px, py, pz, gx, gy):
     """The paper's dynamic threshold (2.4) of a point in pixel (qi, qj).
 
     Half the smallest distance from the point to the view rays of those
@@ -128,7 +134,7 @@ def threshold(basis, eye, A, B, s, W, H, qi, qj, px, py, pz, gx, gy):
                 continue
             if gx * di + gy * dj <= 0.0 and (gx != 0.0 or gy != 0.0):
                 continue
-            d = _ray_line_dist(basis, A, B, s, qi + di, qj + dj, ex, ey, ez)
+            d = _ray_line_dist(basis, A, B, GX, GY, s, qi + di, qj + dj, ex, ey, ez)
             if d < best:
                 best = d
     return 0.5 * best
@@ -182,7 +188,7 @@ def _depth_at(pz, g, tz, w):
 
 
 @njit
-def _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, basis, eye, A, B, s, W, H,
+def _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, basis, eye, A, B, GX, GY, s, W, H,
                px, py, pz, tx, ty, tz, gx, gy, cur, hit_test, eps, best):
     """Test the candidates of cell (ci, cj) whose depth is in [zlo, zhi].
 
@@ -218,7 +224,7 @@ def _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, basis, e
             foot = 1.5 * s * zs[g]
             if d2 >= foot * foot:
                 continue
-            thr = threshold(basis, eye, A, B, s, W, H, ci, cj, qx, qy, qz, gx, gy)
+            thr = threshold(basis, eye, A, B, GX, GY, s, W, H, ci, cj, qx, qy, qz, gx, gy)
             if d2 < thr * thr:
                 bh, blam, bx, by, bz, bthr, bi, bj = g, lam, qx, qy, qz, thr, ci, cj
         else:
@@ -237,8 +243,8 @@ def _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, basis, e
             uvx, uvy, uvz = _to_view(basis, eye, cx, cy, cz)
             if uvz <= NEAR:
                 continue
-            X = (uvx / uvz + A) / s
-            Y = (B - uvy / uvz) / s
+            X = (uvx / uvz + A) / s + GX
+            Y = (B - uvy / uvz) / s + GY
             if X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0:
                 bh, blam, bx, by, bz, bthr, bi, bj = g, lam, cx, cy, cz, 0.5 * s * uvz, ci, cj
     return bh, blam, bx, by, bz, bthr, bi, bj
@@ -255,7 +261,7 @@ def _dda_setup(c, start, d):
 
 
 @njit
-def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, basis, eye, A, B, s, W, H,
+def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, basis, eye, A, B, GX, GY, s, W, H,
           px, py, pz, tx, ty, tz, cur, hit_test, margin):
     """First point along L1 = P + lam T (T unit), found on its checking segment.
 
@@ -271,20 +277,20 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, basis, eye, A, B, s, W, 
     """
     vx, vy, vz = _to_view(basis, eye, px, py, pz)
     wx, wy, wz = _dir_to_view(basis, tx, ty, tz)
-    sx = (vx / vz + A) / s
-    sy = (B - vy / vz) / s
+    sx = (vx / vz + A) / s + GX
+    sy = (B - vy / vz) / s + GY
     if wz > 1e-12:
         # the parallel ray through the eye meets the screen: vanishing point
-        ex = (wx / wz + A) / s
-        ey = (B - wy / wz) / s
+        ex = (wx / wz + A) / s + GX
+        ey = (B - wy / wz) / s + GY
     else:
         # through the projection of a point Q of L1 in front of the eye, to the border
         lq = 1.0 if wz == 0.0 else 0.5 * (vz - NEAR) / (-wz)
         qx = vx + lq * wx
         qy = vy + lq * wy
         qz = vz + lq * wz
-        bx = (qx / qz + A) / s
-        by = (B - qy / qz) / s
+        bx = (qx / qz + A) / s + GX
+        by = (B - qy / qz) / s + GY
         gx = bx - sx
         gy = by - sy
         gl = math.sqrt(gx * gx + gy * gy)
@@ -358,7 +364,7 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, basis, eye, A, B, s, W, 
                 zhi += margin * zhi
                 had = best[0]
                 best = _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, basis,
-                                  eye, A, B, s, W, H, px, py, pz, tx, ty, tz, dx, dy, cur,
+                                  eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, dx, dy, cur,
                                   hit_test, eps, best)
                 if had < 0 and best[0] >= 0:
                     t_stop = t_out + pix_t
@@ -422,10 +428,10 @@ def tile_intervals(seq, seq_start, seq_len, zs, W, H, tiles):
 @njit
 def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
-                eye, basis, A, B, s, W, H, hit_test, margin, chain, record):
+                eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, chain, record):
     """Colour of store pixel (si, sj); the chain's points go to ``chain`` if
     ``record``.  Returns (r, g, b, number of chain points)."""
-    dx, dy, dz = pixel_ray(basis, A, B, s, si, sj)
+    dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, si, sj)
     p = sj * W + si
     if seq_len[p] == 0:
         r, g, b = environment_color(env_params, env_image, dx, dy, dz)
@@ -474,7 +480,7 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, m
         tx, ty, tz, tir = refract(dx, dy, dz, nx, ny, nz, materials[m, M_IOR], ambient_ior)
         if depth < max_depth:
             h, lam, hx, hy, hz, thr, ci, cj = march(seq, seq_start, seq_len, zs, tiles, pos, nrm, basis, eye,
-                                                    A, B, s, W, H, px, py, pz, tx, ty, tz,
+                                                    A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz,
                                                     cur, hit_test, margin)
         else:
             h = -1
@@ -492,15 +498,15 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, m
 @pjit
 def trace_image(seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
-                eye, basis, A, B, s, W, H, gx, gy, hit_test, margin, out, depth_out):
+                eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, out, depth_out):
     """Every image pixel: ``out`` (h, w, 3) float32, ``depth_out`` (h, w) int32."""
     h_img, w_img = out.shape[0], out.shape[1]
     for j in prange(h_img):
         chain = np.zeros((1, CHAIN_COLS))
         for i in range(w_img):
-            r, g, b, n = trace_chain(i + gx, j + gy, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid,
+            r, g, b, n = trace_chain(i + GX, j + GY, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid,
                                      mat_of, materials, lights, ambient, ambient_ior, max_depth,
-                                     env_params, env_image, eye, basis, A, B, s, W, H,
+                                     env_params, env_image, eye, basis, A, B, GX, GY, s, W, H,
                                      hit_test, margin, chain, False)
             out[j, i, 0] = r
             out[j, i, 1] = g

@@ -71,7 +71,8 @@ def backproject(view: View, patches) -> PointBatch:
     if tris.shape[0] == 0:
         return empty_batch()
     v = np.ascontiguousarray(to_view_elementwise(view, pos))
-    args = (v, tris, view.store_a, view.store_b, view.s, view.store_width, view.store_height, NEAR)
+    args = (v, tris, view.a, view.b, view.guard_x, view.guard_y, view.s, view.store_width,
+            view.store_height, NEAR)
     counts = np.zeros(tris.shape[0], np.int64)
     K.count_points(*args, counts)
     offsets = np.zeros(tris.shape[0], np.int64)

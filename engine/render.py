@@ -121,14 +121,14 @@ class Renderer:
                 self.materials, self.lights, float(sc.ambient), float(sc.ambient_ior),
                 int(sc.max_depth), self.env_params, self.env_image,
                 np.ascontiguousarray(v.eye), np.ascontiguousarray(v.basis),
-                v.store_a, v.store_b, v.s, v.store_width, v.store_height)
+                v.a, v.b, v.guard_x, v.guard_y, v.s, v.store_width, v.store_height)
 
     def render(self) -> np.ndarray:
         """The frame as linear colours, (height, width, 3) float32."""
         v = self.view
         out = np.zeros((v.height, v.width, 3), np.float32)
         self.last_depth = np.zeros((v.height, v.width), np.int32)
-        RK.trace_image(*self._kernel_args(), v.guard_x, v.guard_y, HIT_TESTS[self.hit_test],
+        RK.trace_image(*self._kernel_args(), HIT_TESTS[self.hit_test],
                        DEPTH_MARGIN * v.s, out, self.last_depth)
         return out
 
