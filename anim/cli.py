@@ -47,8 +47,15 @@ def _frames(text: str, count: int) -> tuple[int, int]:
     return a, b
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its mistakes on one line like every other error here (no usage block)."""
+
+    def error(self, message):
+        self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m anim", description=__doc__.splitlines()[0])
+    p = _Parser(prog="python -m anim", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("render", help="render a scene to PNG or MP4")
     r.add_argument("scene", help="a .toml scene file or a .py scene module")
@@ -103,13 +110,14 @@ def _render(args) -> int:
         a, b = args.frame, args.frame + 1
     else:
         a, b = _frames(args.frames, count) if args.frames else (0, count)
+    if args.stats:  # before the PNG folder is created: an error leaves nothing behind
+        check_writable(args.stats, suffixes=(".jsonl", ".json", ".txt"))
     if args.png_dir:
         png_dir = PngSequenceWriter(args.png_dir, start=a)
     else:
         png_dir = None
     stats_file = None
     if args.stats:
-        check_writable(args.stats, suffixes=(".jsonl", ".json", ".txt"))
         stats_tmp = Path(args.stats).with_name(f".{Path(args.stats).name}.partial")
         stats_file = open(stats_tmp, "w")
 

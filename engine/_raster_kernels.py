@@ -83,7 +83,7 @@ def _bbox(v, tri, a, b, gx, gy, s, width, height, near):
 
 @njit
 def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start,
-              wpos, nrm, uv, o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, eye):
+              wpos, nrm, uv, o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri, eye):
     """Count (write=False) or emit the points of triangle t; returns the count."""
     tri = tris[t]
     ia, ib, ic = tri[0], tri[1], tri[2]
@@ -147,6 +147,7 @@ def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start
                 o_uv[k, 1] = la * uv[ia, 1] + lb * uv[ib, 1] + lc * uv[ic, 1]
                 facing = qx * (px - eye[0]) + qy * (py - eye[1]) + qz * (pz - eye[2])
                 o_flags[k] = FRONT if facing < 0.0 else 0
+                o_tri[k] = t
             n += 1
     return n
 
@@ -164,13 +165,13 @@ def count_points(v, tris, a, b, gx, gy, s, width, height, near, counts):
     for t in prange(tris.shape[0]):
         counts[t] = _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, False, 0,
                               dummy_w, dummy_w, dummy_w[:, :2], dummy_i, dummy_f,
-                              dummy_f2, dummy_f2, dummy_u, dummy_b, eye)
+                              dummy_f2, dummy_f2, dummy_u, dummy_b, dummy_i, eye)
 
 
 @pjit
 def emit_points(v, tris, a, b, gx, gy, s, width, height, near, offsets, wpos, nrm, uv, eye,
-                o_pix, o_z, o_pos, o_nrm, o_uv, o_flags):
+                o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri):
     """Write every triangle's points at its offset (prefix sum of the counts)."""
     for t in prange(tris.shape[0]):
         _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, True, offsets[t],
-                  wpos, nrm, uv, o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, eye)
+                  wpos, nrm, uv, o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri, eye)

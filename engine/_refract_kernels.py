@@ -188,14 +188,14 @@ def _depth_at(pz, g, tz, w):
 
 
 @njit
-def _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, basis, eye, A, B, GX, GY, s, W, H,
+def _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, tri_off, basis, eye, A, B, GX, GY, s, W, H,
                px, py, pz, tx, ty, tz, gx, gy, cur, hit_test, eps, best):
     """Test the candidates of cell (ci, cj) whose depth is in [zlo, zhi].
 
-    ``best`` is (handle, lam, x, y, z, threshold, i, j) of the best hit so
-    far; the updated tuple is returned.
+    ``best`` is (handle, lam, x, y, z, threshold, i, j, normal x, y, z, u, v)
+    of the best hit so far; the updated tuple is returned.
     """
-    bh, blam, bx, by, bz, bthr, bi, bj = best
+    bh, blam, bx, by, bz, bthr, bi, bj, bnx, bny, bnz, bu, bv = best
     p = cj * W + ci
     s0 = seq_start[p]
     n = seq_len[p]
@@ -227,10 +227,21 @@ def _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, basis, e
             thr = threshold(basis, eye, A, B, GX, GY, s, W, H, ci, cj, qx, qy, qz, gx, gy)
             if d2 < thr * thr:
                 bh, blam, bx, by, bz, bthr, bi, bj = g, lam, qx, qy, qz, thr, ci, cj
+                bnx, bny, bnz = nrm[g, 0], nrm[g, 1], nrm[g, 2]
+                bu, bv = uvs[g, 0], uvs[g, 1]
         else:
-            nx = nrm[g, 0]
-            ny = nrm[g, 1]
-            nz = nrm[g, 2]
+            # the plane of the point's own triangle (its quad's half)
+            T = tri_off[sid[g]] + tri[g]
+            ia, ib, ic = mesh_t[T, 0], mesh_t[T, 1], mesh_t[T, 2]
+            e1x = mesh_v[ib, 0] - mesh_v[ia, 0]
+            e1y = mesh_v[ib, 1] - mesh_v[ia, 1]
+            e1z = mesh_v[ib, 2] - mesh_v[ia, 2]
+            e2x = mesh_v[ic, 0] - mesh_v[ia, 0]
+            e2y = mesh_v[ic, 1] - mesh_v[ia, 1]
+            e2z = mesh_v[ic, 2] - mesh_v[ia, 2]
+            nx = e1y * e2z - e1z * e2y
+            ny = e1z * e2x - e1x * e2z
+            nz = e1x * e2y - e1y * e2x
             den = tx * nx + ty * ny + tz * nz
             if den == 0.0:
                 continue
@@ -247,7 +258,48 @@ def _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, basis, e
             Y = (B - uvy / uvz) / s + GY
             if X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0:
                 bh, blam, bx, by, bz, bthr, bi, bj = g, lam, cx, cy, cz, 0.5 * s * uvz, ci, cj
-    return bh, blam, bx, by, bz, bthr, bi, bj
+                # locate the crossing on the triangle: normal and (u, v) there
+                bnx, bny, bnz, bu, bv = _interpolate(mesh_v, ia, ib, ic, cx, cy, cz, nx, ny, nz)
+    return bh, blam, bx, by, bz, bthr, bi, bj, bnx, bny, bnz, bu, bv
+
+
+@njit
+def _interpolate(mesh_v, ia, ib, ic, cx, cy, cz, nx, ny, nz):
+    """Unit normal and (u, v) interpolated at point C of triangle (a, b, c)
+    with face normal n (barycentrics clamped to the triangle)."""
+    nn = nx * nx + ny * ny + nz * nz
+    la = _sub_area(mesh_v, ib, ic, cx, cy, cz, nx, ny, nz) / nn
+    lb = _sub_area(mesh_v, ic, ia, cx, cy, cz, nx, ny, nz) / nn
+    la = max(la, 0.0)
+    lb = max(lb, 0.0)
+    lc = max(1.0 - la - lb, 0.0)
+    tot = la + lb + lc
+    la /= tot
+    lb /= tot
+    lc /= tot
+    qx = la * mesh_v[ia, 3] + lb * mesh_v[ib, 3] + lc * mesh_v[ic, 3]
+    qy = la * mesh_v[ia, 4] + lb * mesh_v[ib, 4] + lc * mesh_v[ic, 4]
+    qz = la * mesh_v[ia, 5] + lb * mesh_v[ib, 5] + lc * mesh_v[ic, 5]
+    ql = math.sqrt(qx * qx + qy * qy + qz * qz)
+    if ql > 0.0:
+        qx /= ql
+        qy /= ql
+        qz /= ql
+    u = la * mesh_v[ia, 6] + lb * mesh_v[ib, 6] + lc * mesh_v[ic, 6]
+    v = la * mesh_v[ia, 7] + lb * mesh_v[ib, 7] + lc * mesh_v[ic, 7]
+    return qx, qy, qz, u, v
+
+
+@njit
+def _sub_area(mesh_v, i, j, cx, cy, cz, nx, ny, nz):
+    """((Vj - Vi) x (C - Vi)) . n: twice the signed area of (Vi, Vj, C) times |n|."""
+    ax = mesh_v[j, 0] - mesh_v[i, 0]
+    ay = mesh_v[j, 1] - mesh_v[i, 1]
+    az = mesh_v[j, 2] - mesh_v[i, 2]
+    bx = cx - mesh_v[i, 0]
+    by = cy - mesh_v[i, 1]
+    bz = cz - mesh_v[i, 2]
+    return (ay * bz - az * by) * nx + (az * bx - ax * bz) * ny + (ax * by - ay * bx) * nz
 
 
 @njit
@@ -261,7 +313,8 @@ def _dda_setup(c, start, d):
 
 
 @njit
-def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, basis, eye, A, B, GX, GY, s, W, H,
+def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, tri_off,
+          basis, eye, A, B, GX, GY, s, W, H,
           px, py, pz, tx, ty, tz, cur, hit_test, margin):
     """First point along L1 = P + lam T (T unit), found on its checking segment.
 
@@ -273,7 +326,8 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, basis, eye, A, B, GX, GY
     the walk goes on for one more pixel of path, and the hit nearest along
     the ray wins.
 
-    Returns (handle or -1, lam, hit x, y, z, threshold used, pixel i, j).
+    Returns (handle or -1, lam, hit x, y, z, threshold used, pixel i, j,
+    normal x, y, z, u, v at the hit).
     """
     vx, vy, vz = _to_view(basis, eye, px, py, pz)
     wx, wy, wz = _dir_to_view(basis, tx, ty, tz)
@@ -314,7 +368,7 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, basis, eye, A, B, GX, GY
     gz = math.sqrt(gxx * gxx + gyy * gyy)
     eps = 0.05 * s * vz  # a twentieth of a pixel footprint at P
     pix_t = 1.0 / seg if seg > 0.0 else 1.0  # one pixel of path, in t
-    best = (-1, 1e300, 0.0, 0.0, 0.0, 0.0, -1, -1)
+    best = (-1, 1e300, 0.0, 0.0, 0.0, 0.0, -1, -1, 0.0, 0.0, 0.0, 0.0, 0.0)
     t_stop = 2.0
     TW = tiles.shape[1]
     TH = tiles.shape[0]
@@ -363,7 +417,8 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, basis, eye, A, B, GX, GY
                 zlo -= margin * zlo
                 zhi += margin * zhi
                 had = best[0]
-                best = _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, basis,
+                best = _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, uvs, sid, tri,
+                                  mesh_v, mesh_t, tri_off, basis,
                                   eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, dx, dy, cur,
                                   hit_test, eps, best)
                 if had < 0 and best[0] >= 0:
@@ -426,7 +481,8 @@ def tile_intervals(seq, seq_start, seq_len, zs, W, H, tiles):
 
 
 @njit
-def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, mat_of,
+def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t,
+                tri_off, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
                 eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, chain, record):
     """Colour of store pixel (si, sj); the chain's points go to ``chain`` if
@@ -443,6 +499,8 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, m
     nx = float(nrm[cur, 0])
     ny = float(nrm[cur, 1])
     nz = float(nrm[cur, 2])
+    cu = float(uv[cur, 0])
+    cv = float(uv[cur, 1])
     thr = 0.0
     ci = si
     cj = sj
@@ -454,7 +512,7 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, m
     while True:
         m = mat_of[sid[cur]]
         t = materials[m, M_OPACITY]
-        cr, cg, cb = surface_color(materials, m, uv[cur, 0], uv[cur, 1])
+        cr, cg, cb = surface_color(materials, m, cu, cv)
         ir, ig, ib = shade(materials, lights, ambient, m, cr, cg, cb,
                            px, py, pz, nx, ny, nz, -dx, -dy, -dz)
         if record:
@@ -479,24 +537,25 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, m
         w *= 1.0 - t
         tx, ty, tz, tir = refract(dx, dy, dz, nx, ny, nz, materials[m, M_IOR], ambient_ior)
         if depth < max_depth:
-            h, lam, hx, hy, hz, thr, ci, cj = march(seq, seq_start, seq_len, zs, tiles, pos, nrm, basis, eye,
-                                                    A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz,
-                                                    cur, hit_test, margin)
+            h, lam, hx, hy, hz, thr, ci, cj, hnx, hny, hnz, hu, hv = march(
+                seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, tri_off,
+                basis, eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, cur, hit_test, margin)
         else:
             h = -1
+            hx = hy = hz = hnx = hny = hnz = hu = hv = 0.0
         if h < 0:
             r, g, b = environment_color(env_params, env_image, tx, ty, tz)
             return acc_r + w * r, acc_g + w * g, acc_b + w * b, depth
         cur = h
         px, py, pz = hx, hy, hz
-        nx = float(nrm[cur, 0])
-        ny = float(nrm[cur, 1])
-        nz = float(nrm[cur, 2])
+        nx, ny, nz = hnx, hny, hnz
+        cu, cv = hu, hv
         dx, dy, dz = tx, ty, tz
 
 
 @pjit
-def trace_image(seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, mat_of,
+def trace_image(seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, tri_off,
+                mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
                 eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, out, depth_out):
     """Every image pixel: ``out`` (h, w, 3) float32, ``depth_out`` (h, w) int32."""
@@ -505,6 +564,7 @@ def trace_image(seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, mat_of,
         chain = np.zeros((1, CHAIN_COLS))
         for i in range(w_img):
             r, g, b, n = trace_chain(i + GX, j + GY, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid,
+                                     tri, mesh_v, mesh_t, tri_off,
                                      mat_of, materials, lights, ambient, ambient_ior, max_depth,
                                      env_params, env_image, eye, basis, A, B, GX, GY, s, W, H,
                                      hit_test, margin, chain, False)

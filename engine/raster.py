@@ -65,9 +65,12 @@ def to_view_elementwise(view: View, pos: np.ndarray) -> np.ndarray:
     return out
 
 
-def backproject(view: View, patches) -> PointBatch:
-    """All store points of one surface (its patches) as seen by ``view``."""
-    pos, nrm, uv, tris = mesh_arrays(patches)
+def backproject(view: View, patches, mesh=None) -> PointBatch:
+    """All store points of one surface (its patches) as seen by ``view``.
+
+    ``mesh`` may pass :func:`mesh_arrays` of the patches when the caller has it.
+    """
+    pos, nrm, uv, tris = mesh if mesh is not None else mesh_arrays(patches)
     if tris.shape[0] == 0:
         return empty_batch()
     v = np.ascontiguousarray(to_view_elementwise(view, pos))
@@ -79,7 +82,8 @@ def backproject(view: View, patches) -> PointBatch:
     np.cumsum(counts[:-1], out=offsets[1:])
     n = int(counts.sum())
     out = PointBatch(np.empty(n, np.int32), np.empty(n, np.float32), np.empty((n, 3), np.float32),
-                     np.empty((n, 3), np.float32), np.empty((n, 2), np.float32), np.empty(n, np.uint8))
+                     np.empty((n, 3), np.float32), np.empty((n, 2), np.float32), np.empty(n, np.uint8),
+                     np.empty(n, np.int32))
     K.emit_points(*args, offsets, pos, nrm, uv, np.ascontiguousarray(view.eye, np.float64),
-                  out.pix, out.z, out.pos, out.nrm, out.uv, out.flags)
+                  out.pix, out.z, out.pos, out.nrm, out.uv, out.flags, out.tri)
     return out

@@ -15,7 +15,7 @@ import numpy as np
 from engine import _refract_kernels as RK
 from engine.camera import View, make_view
 from engine.environment import environment_arrays
-from engine.raster import backproject
+from engine.raster import backproject, mesh_arrays
 from engine.scene import Camera, Scene, Surface
 from engine.shade import light_table, material_table
 from engine.store import Store
@@ -36,7 +36,13 @@ def view_of(camera: Camera, guard_band: float = 0.0) -> View:
 
 def surface_points(view: View, surface: Surface):
     """Back-projected points of one surface (an empty batch if invisible)."""
-    return backproject(view, tessellate(surface) if surface.visible else [])
+    return surface_points_and_mesh(view, surface)[0]
+
+
+def surface_points_and_mesh(view: View, surface: Surface):
+    """(points, mesh) of one surface; the mesh is :func:`engine.raster.mesh_arrays`."""
+    mesh = mesh_arrays(tessellate(surface) if surface.visible else [])
+    return backproject(view, None, mesh), mesh
 
 
 @dataclass(frozen=True)
@@ -88,7 +94,12 @@ class Renderer:
         self.view = view_of(scene.camera, scene.guard_band)
         if (self.store.width, self.store.height) != (self.view.store_width, self.view.store_height):
             self.store = Store(self.view.store_width, self.view.store_height)
-        batches = {k: surface_points(self.view, s) for k, s in enumerate(scene.surfaces) if s.visible}
+        self._meshes = {}
+        batches = {}
+        for k, s in enumerate(scene.surfaces):
+            if s.visible:
+                batches[k], self._meshes[k] = surface_points_and_mesh(self.view, s)
+        self._mesh_tables = None
         self.store.build(batches)
 
     def update_surface(self, index: int, surface: Surface) -> tuple[int, int]:
@@ -97,12 +108,39 @@ class Renderer:
         if index in self.store.surfaces:
             removed = int(self.store.surfaces[index].size)
             self.store.remove(index)
+            del self._meshes[index]
         inserted = 0
         if surface.visible:
-            batch = surface_points(self.view, surface)
+            batch, self._meshes[index] = surface_points_and_mesh(self.view, surface)
             self.store.insert(index, batch)
             inserted = len(batch)
+        self._mesh_tables = None
         return removed, inserted
+
+    def mesh_tables(self):
+        """Every surface's triangles for the trace's hit refinement.
+
+        Returns ``mesh_v`` (NV, 8) float64 (position, normal, uv per vertex),
+        ``mesh_t`` (NT, 3) int32 (global vertex indices) and ``tri_off``
+        (surfaces,) int64, where surface k's triangle t is ``tri_off[k] + t``.
+        """
+        if self._mesh_tables is None:
+            n = max(len(self.scene.surfaces), 1)
+            tri_off = np.zeros(n, np.int64)
+            verts, tris = [], []
+            nv = nt = 0
+            for k in sorted(self._meshes):
+                pos, nrm, uv, t = self._meshes[k]
+                verts.append(np.concatenate([pos, nrm, uv], axis=1))
+                tris.append(t + nv)
+                tri_off[k] = nt
+                nv += pos.shape[0]
+                nt += t.shape[0]
+            mesh_v = np.ascontiguousarray(np.concatenate(verts) if verts else np.zeros((1, 8)))
+            mesh_t = np.ascontiguousarray(np.concatenate(tris) if tris else np.zeros((1, 3), np.int32),
+                                          np.int32)
+            self._mesh_tables = (mesh_v, mesh_t, tri_off)
+        return self._mesh_tables
 
     # -- frames -------------------------------------------------------------
     def _tiles(self) -> np.ndarray:
@@ -117,7 +155,9 @@ class Renderer:
     def _kernel_args(self):
         st, v = self.store, self.view
         sc = self.scene
-        return (st.seq, st.seq_start, st.seq_len, st.z, self._tiles(), st.pos, st.nrm, st.uv, st.sid, self.mat_of,
+        mesh_v, mesh_t, tri_off = self.mesh_tables()
+        return (st.seq, st.seq_start, st.seq_len, st.z, self._tiles(), st.pos, st.nrm, st.uv, st.sid,
+                st.tri, mesh_v, mesh_t, tri_off, self.mat_of,
                 self.materials, self.lights, float(sc.ambient), float(sc.ambient_ior),
                 int(sc.max_depth), self.env_params, self.env_image,
                 np.ascontiguousarray(v.eye), np.ascontiguousarray(v.basis),

@@ -18,6 +18,7 @@ import numpy as np
 
 from engine import _store_kernels as K
 
+POOL_FIELDS = ("z", "pos", "nrm", "uv", "sid", "idx", "pix", "flags", "tri")
 SLACK = 2  # spare slots per pixel after a full build or a compaction
 
 
@@ -35,6 +36,8 @@ class PointBatch(NamedTuple):
     uv : ndarray of shape (N, 2), float32
     flags : ndarray of shape (N,), uint8
         Bit 0: front face (the eye sees the side the normal points to).
+    tri : ndarray of shape (N,), int32
+        The surface's triangle the point lies on (the trace refines hits on it).
     """
 
     pix: np.ndarray
@@ -43,6 +46,7 @@ class PointBatch(NamedTuple):
     nrm: np.ndarray
     uv: np.ndarray
     flags: np.ndarray
+    tri: np.ndarray
 
     def __len__(self):
         return self.pix.shape[0]
@@ -50,7 +54,8 @@ class PointBatch(NamedTuple):
 
 def empty_batch() -> PointBatch:
     return PointBatch(np.zeros(0, np.int32), np.zeros(0, np.float32), np.zeros((0, 3), np.float32),
-                      np.zeros((0, 3), np.float32), np.zeros((0, 2), np.float32), np.zeros(0, np.uint8))
+                      np.zeros((0, 3), np.float32), np.zeros((0, 2), np.float32), np.zeros(0, np.uint8),
+                      np.zeros(0, np.int32))
 
 
 class Store:
@@ -85,13 +90,14 @@ class Store:
         self.idx = np.zeros(cap, np.int32)
         self.pix = np.zeros(cap, np.int32)
         self.flags = np.zeros(cap, np.uint8)
+        self.tri = np.zeros(cap, np.int32)
         self.free = np.arange(cap - 1, -1, -1, dtype=np.int32)  # a stack: pop from the end
         self.nfree = cap
 
     def _grow_pool(self, need):
         old = self.z.shape[0]
         cap = max(2 * old, old + need)
-        for name in ("z", "pos", "nrm", "uv", "sid", "idx", "pix", "flags"):
+        for name in POOL_FIELDS:
             a = getattr(self, name)
             b = np.zeros((cap,) + a.shape[1:], a.dtype)
             if name == "sid":
@@ -134,6 +140,7 @@ class Store:
         self.sid[handles] = sid
         self.pix[handles] = batch.pix
         self.flags[handles] = batch.flags
+        self.tri[handles] = batch.tri
 
     def insert(self, sid: int, batch: PointBatch) -> int:
         """Insert one surface's points; returns the sequence entries touched."""
@@ -151,6 +158,10 @@ class Store:
         need = K.relocation_need(gpix, starts, self.seq_len, self.seq_cap)
         if self.tail + need > self.seq.shape[0]:
             self._make_room(need)
+            # compaction changes capacities, and so what must move
+            need = K.relocation_need(gpix, starts, self.seq_len, self.seq_cap)
+            if self.tail + need > self.seq.shape[0]:
+                self._make_room(need)
         self.tail, work = K.insert_groups(grouped, gpix, starts, self.seq, self.seq_start,
                                           self.seq_len, self.seq_cap, self.tail,
                                           self.z, self.sid, self.idx)
@@ -202,8 +213,10 @@ class Store:
         self.build({})
 
     def _make_room(self, need):
+        """Compact the sequences, growing ``seq`` so that ``need`` more slots
+        fit after the tail (also after the compaction's new capacities)."""
         live = int(self.seq_len.sum()) + SLACK * int(np.count_nonzero(self.seq_len))
-        size = max(self.seq.shape[0], 2 * (live + need))
+        size = max(self.seq.shape[0], 2 * (live + need) + 16)
         out = np.zeros(size, np.int32)
         self.tail = K.compact(self.seq, self.seq_start, self.seq_len, self.seq_cap, SLACK, out)
         self.seq = out
@@ -221,6 +234,7 @@ class Store:
         return {
             "pix": self.pix[h], "z": self.z[h], "sid": self.sid[h], "idx": self.idx[h],
             "pos": self.pos[h], "nrm": self.nrm[h], "uv": self.uv[h], "flags": self.flags[h],
+            "tri": self.tri[h],
             "layer": _layers(self.seq_len),
         }
 
@@ -229,15 +243,16 @@ class Store:
         c = self.canonical()
         sha = hashlib.sha256()
         sha.update(np.int64([self.width, self.height]).tobytes())
-        for name in ("pix", "z", "sid", "idx", "pos", "nrm", "uv", "flags"):
+        for name in ("pix", "z", "sid", "idx", "pos", "nrm", "uv", "flags", "tri"):
             sha.update(np.ascontiguousarray(c[name]).tobytes())
         return sha.hexdigest()
 
     def stats(self) -> dict:
         n = self.npoints
-        bytes_pool = sum(getattr(self, a).nbytes for a in ("z", "pos", "nrm", "uv", "sid", "idx", "pix", "flags"))
+        bytes_pool = sum(getattr(self, a).nbytes for a in POOL_FIELDS)
         bytes_total = bytes_pool + self.seq.nbytes + self.seq_start.nbytes + self.seq_len.nbytes + self.seq_cap.nbytes
-        per_point = (4 + 12 + 12 + 8 + 4 + 4 + 4 + 1) + 4  # pool attributes + one handle
+        per_point = sum(getattr(self, a).itemsize * (getattr(self, a).size // max(self.capacity, 1))
+                        for a in POOL_FIELDS) + self.seq.itemsize  # pool attributes + one handle
         hist = np.bincount(self.seq_len)
         return {
             "points": int(n),

@@ -45,7 +45,7 @@ def _brute_digest(state):
     rows = []
     for sid, b in state.items():
         rows.append((b.pix, b.z, np.full(len(b), sid, np.int32), np.arange(len(b), dtype=np.int32),
-                     b.pos, b.nrm, b.uv, b.flags))
+                     b.pos, b.nrm, b.uv, b.flags, b.tri))
     cols = [np.concatenate(c) for c in zip(*rows)] if rows else None
     sha = hashlib.sha256()
     sha.update(np.int64([VIEW.store_width, VIEW.store_height]).tobytes())

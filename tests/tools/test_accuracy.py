@@ -1,0 +1,61 @@
+"""tools.accuracy: the accuracy report's command line and measure()."""
+
+import json
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+
+from engine.loader import load_scene
+from tools import accuracy
+
+SCENES = Path(__file__).resolve().parents[2] / "scenes" / "accuracy"
+
+
+def test_cli_writes_table_png_and_json(tmp_path, capsys):
+    out = tmp_path / "diff"
+    rows_file = tmp_path / "rows.json"
+    code = accuracy.main([str(SCENES / "sphere.toml"), "--size", "48x36", "--out", str(out),
+                          "--hit-test", "surfel", "--json", str(rows_file)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "sphere" in text and "48x36" in text and "surfel" in text
+    png = iio.imread(out / "sphere_surfel.png")
+    assert png.shape == (36, 3 * 48 + 4, 3) and png.dtype == np.uint8
+    rows = json.loads(rows_file.read_text())
+    assert len(rows) == 1 and rows[0]["scene"] == "sphere" and rows[0]["hit_test"] == "surfel"
+    assert 0.0 <= rows[0]["within_on_path"] <= 1.0 and rows[0]["nonfinite"] == 0
+
+
+def test_cli_markdown_both_hit_tests(tmp_path, capsys):
+    code = accuracy.main([str(SCENES / "slab.toml"), "--size", "32x24", "--out", str(tmp_path), "--markdown"])
+    assert code == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 4 and all(line.startswith("|") for line in lines)
+    assert {p.name for p in tmp_path.iterdir()} == {"slab_paper.png", "slab_surfel.png"}
+
+
+def test_missing_scene_is_one_line_exit_2(tmp_path, capsys):
+    code = accuracy.main([str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "nope.toml" in err
+    assert not (tmp_path / "o").exists()  # nothing written
+
+
+def test_bad_size_is_exit_2(tmp_path, capsys):
+    assert accuracy.main([str(SCENES / "sphere.toml"), "--size", "big", "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_measure_agrees_with_itself_and_the_reference():
+    scene = load_scene(SCENES / "sphere.toml").with_size(48, 36)
+    row = accuracy.measure(scene, "surfel")
+    assert row["size"] == "48x36" and row["pixels"] == 48 * 36
+    assert 0.0 <= row["within"] <= 1.0 and 0.0 < row["on_path"] <= 1.0
+    images = row["images"]
+    assert images["ours"].shape == images["reference"].shape == (36, 48, 3)
+    diff = np.abs(images["ours"].astype(int) - images["reference"].astype(int)).max(axis=-1)
+    assert np.array_equal(diff, images["diff"])
+    assert row["within"] == (diff <= accuracy.TOLERANCE).mean()
+    assert row["mae"] == np.abs(images["ours"].astype(int) - images["reference"].astype(int)).mean()

@@ -1,0 +1,185 @@
+"""The scene gallery: ``python -m tools.gallery [--out DIR] [--size WxH] [--check] [--scene NAME ...]``.
+
+Renders one still of every scene in ``scenes/`` (``.toml`` files and ``.py``
+scene modules) to ``DIR/<name>.png`` (default ``docs/gallery``) at a small
+size, and prints a markdown table for the README.  The still of an animated
+scene is the representative frame in :data:`FRAMES` (frame 0 otherwise).
+Renders are deterministic, so ``--check`` re-renders and compares with the
+PNGs already in ``DIR`` exactly: it exits with 1 and names every scene whose
+image differs or is missing.  User mistakes print one line on stderr and
+exit with 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENES = ROOT / "scenes"
+DEFAULT_OUT = ROOT / "docs" / "gallery"
+DEFAULT_SIZE = (320, 240)
+
+#: Representative frame of each animated scene (scene name -> frame index);
+#: scenes not listed show frame 0.
+FRAMES: dict[str, int] = {
+    "rolling_ball": 36,  # the ball in the middle of the floor
+    "rotating_cube": 10,
+    "editing": 40,  # ball, box, torus and cylinder all present (1.5 s to 2.0 s)
+    "orbit": 20,
+    "hair_sway": 12,  # the swing at its widest
+}
+
+
+class GalleryError(ValueError):
+    """A user mistake (exit status 2)."""
+
+
+def scene_paths(folder: Path = SCENES) -> list[Path]:
+    """The scene files in ``folder``, sorted by name (``__init__.py`` is not a scene)."""
+    paths = [p for p in folder.iterdir()
+             if p.suffix in (".toml", ".py") and not p.name.startswith("_")]
+    return sorted(paths, key=lambda p: (p.stem, p.suffix))
+
+
+def render_still(path: Path, size: tuple[int, int]) -> tuple[np.ndarray, int]:
+    """The gallery frame of the scene in ``path`` at ``size`` and the scene's frame count.
+
+    Returns
+    -------
+    image : ndarray of shape (H, W, 3), uint8
+    frame_count : int
+
+    Raises
+    ------
+    GalleryError
+        The representative frame is not a frame of the scene.
+    engine.loader.SceneError
+        The scene does not load.
+    """
+    from anim.driver import Driver
+    from anim.sceneio import load
+    from anim.video import to_uint8
+
+    scene = load(path).with_size(*size)
+    frame = FRAMES.get(path.stem, 0)
+    if not 0 <= frame < scene.frame_count:
+        raise GalleryError(f"{path.name}: gallery frame {frame} is not in 0..{scene.frame_count - 1}")
+    image, _ = Driver(scene).render(frame)
+    return to_uint8(image), scene.frame_count
+
+
+def animation_command(path: Path, animated: bool) -> str:
+    rel = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+    out = f"{path.stem}.mp4" if animated else f"{path.stem}.png"
+    return f"python -m anim render {rel.as_posix()} -o {out}"
+
+
+def markdown_table(rows: list[tuple[Path, bool]], out: Path) -> str:
+    """The README snippet: one row per scene with its still and how to render it."""
+    try:
+        link_dir = out.relative_to(ROOT).as_posix()
+    except ValueError:
+        link_dir = out.as_posix()
+    lines = ["| scene | still | render |", "|---|---|---|"]
+    for path, animated in rows:
+        lines.append(f"| `{path.name}` | ![{path.stem}]({link_dir}/{path.stem}.png) "
+                     f"| `{animation_command(path, animated)}` |")
+    return "\n".join(lines)
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise GalleryError(f"--size must look like WIDTHxHEIGHT (for example 320x240), got {text!r}") from None
+    if not (1 <= w <= 4096 and 1 <= h <= 4096):
+        raise GalleryError(f"--size sides must be in 1..4096, got {text!r}")
+    return w, h
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m tools.gallery", description=__doc__.splitlines()[0])
+    p.add_argument("--out", default=str(DEFAULT_OUT), help="folder of the PNGs (default docs/gallery)")
+    p.add_argument("--size", default="x".join(map(str, DEFAULT_SIZE)), help="WIDTHxHEIGHT (default 320x240)")
+    p.add_argument("--check", action="store_true",
+                   help="re-render and compare with the PNGs in --out exactly; exit 1 if any differs")
+    p.add_argument("--scene", action="append", metavar="NAME",
+                   help="only this scene (file name without extension); may be repeated")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # argparse already printed its message
+        return 2 if exc.code else 0
+    from engine.loader import SceneError
+
+    try:
+        return _run(args)
+    except (GalleryError, SceneError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(args) -> int:
+    from anim.video import write_png
+
+    size = _size(args.size)
+    out = Path(args.out)
+    paths = scene_paths()
+    if args.scene:
+        by_name = {p.stem: p for p in paths}
+        unknown = [n for n in args.scene if n not in by_name]
+        if unknown:
+            raise GalleryError(f"no scene named {unknown[0]!r} in {SCENES} "
+                               f"(have: {', '.join(sorted(by_name))})")
+        paths = [by_name[n] for n in args.scene]
+    if args.check and not out.is_dir():
+        raise GalleryError(f"--check: no gallery folder {out}")
+    if not args.check:
+        out.mkdir(parents=True, exist_ok=True)
+
+    rows, bad = [], []
+    for path in paths:
+        image, frame_count = render_still(path, size)
+        target = out / f"{path.stem}.png"
+        if args.check:
+            problem = _compare(target, image)
+            if problem:
+                bad.append(f"{path.stem}: {problem}")
+        else:
+            write_png(target, image)
+        rows.append((path, frame_count > 1))
+    if args.check:
+        if bad:
+            for line in bad:
+                print(f"differs: {line}", file=sys.stderr)
+            return 1
+        print(f"gallery matches: {len(paths)} image(s) in {out}")
+        return 0
+    print(markdown_table(rows, out))
+    return 0
+
+
+def _compare(target: Path, image: np.ndarray) -> str | None:
+    """Why ``image`` is not the PNG at ``target`` (None when they are equal)."""
+    import imageio.v3 as iio
+
+    if not target.is_file():
+        return f"{target} is missing"
+    committed = np.asarray(iio.imread(target))
+    if committed.shape != image.shape:
+        return f"size {committed.shape[1]}x{committed.shape[0]} in {target}, rendered {image.shape[1]}x{image.shape[0]}"
+    if not np.array_equal(committed, image):
+        n = int(np.any(committed != image, axis=-1).sum())
+        return f"{n} pixel(s) differ from {target}"
+    return None
+
+
+if __name__ == "__main__":
+    sys.exit(main())
