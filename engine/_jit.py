@@ -6,7 +6,14 @@ outer ``prange`` iterations write disjoint outputs (bit-identical for any
 thread count).
 """
 
-import numba
+import os
+
+# OpenMP threads that spin while waiting steal the only other core from the
+# caller on a 2-core machine under load: 50 ms of overhead per parallel call
+# was measured with the default policy, 1.5 ms with this one.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numba  # noqa: E402  (after the environment it reads)
 
 njit = numba.njit(cache=True, nogil=True, fastmath=False)
 pjit = numba.njit(cache=True, nogil=True, fastmath=False, parallel=True)

@@ -189,8 +189,13 @@ def _depth_at(pz, g, tz, w):
 
 @njit
 def _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, tri_off, basis, eye, A, B, GX, GY, s, W, H,
-               px, py, pz, tx, ty, tz, gx, gy, cur, hit_test, eps, best):
+               px, py, pz, tx, ty, tz, gx, gy, cur, side, hit_test, eps, best):
     """Test the candidates of cell (ci, cj) whose depth is in [zlo, zhi].
+
+    ``side`` is +1 if the ray is inside the current point's surface (its next
+    crossing of that surface must leave it: T.N > 0), -1 if outside: a
+    candidate of the same surface crossed the other way is a neighbour of
+    the point just left, not a hit (crossings of one surface alternate).
 
     ``best`` is (handle, lam, x, y, z, threshold, i, j, normal x, y, z, u, v)
     of the best hit so far; the updated tuple is returned.
@@ -208,6 +213,8 @@ def _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, uvs, sid
         if zs[g] > zhi:
             break
         if g == cur:
+            continue
+        if sid[g] == sid[cur] and side * (tx * nrm[g, 0] + ty * nrm[g, 1] + tz * nrm[g, 2]) < 0.0:
             continue
         qx = pos[g, 0]
         qy = pos[g, 1]
@@ -315,7 +322,7 @@ def _dda_setup(c, start, d):
 @njit
 def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, tri_off,
           basis, eye, A, B, GX, GY, s, W, H,
-          px, py, pz, tx, ty, tz, cur, hit_test, margin):
+          px, py, pz, tx, ty, tz, cur, side, hit_test, margin):
     """First point along L1 = P + lam T (T unit), found on its checking segment.
 
     The segment is walked at two levels: over tiles of TILE x TILE pixels,
@@ -420,7 +427,7 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
                 best = _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, uvs, sid, tri,
                                   mesh_v, mesh_t, tri_off, basis,
                                   eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, dx, dy, cur,
-                                  hit_test, eps, best)
+                                  side, hit_test, eps, best)
                 if had < 0 and best[0] >= 0:
                     t_stop = t_out + pix_t
                 if t_out >= tc_out or t_out >= t_stop:
@@ -536,10 +543,13 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, t
             return acc_r, acc_g, acc_b, depth
         w *= 1.0 - t
         tx, ty, tz, tir = refract(dx, dy, dz, nx, ny, nz, materials[m, M_IOR], ambient_ior)
+        # inside the surface after this event: entered and refracted, or reflected inside
+        inside = (dx * nx + dy * ny + dz * nz < 0.0) != tir
+        side = 1.0 if inside else -1.0
         if depth < max_depth:
             h, lam, hx, hy, hz, thr, ci, cj, hnx, hny, hnz, hu, hv = march(
                 seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, tri_off,
-                basis, eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, cur, hit_test, margin)
+                basis, eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, cur, side, hit_test, margin)
         else:
             h = -1
             hx = hy = hz = hnx = hny = hnz = hu = hv = 0.0

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from anim.driver import Driver
@@ -128,6 +128,14 @@ def _check_timeline(scene, order, hit_test):
             changed = [b.id for a, b in zip(prev.surfaces, state.surfaces)
                        if a.geometry_state() != b.geometry_state()]
             assert stats.retessellated == changed
+            if changed:
+                event("frame re-tessellates")
+            if any(a.visible != b.visible for a, b in zip(prev.surfaces, state.surfaces)):
+                event("frame inserts or deletes")
+            if any(a.material != b.material for a, b in zip(prev.surfaces, state.surfaces)):
+                event("frame changes a material")
+        elif prev is not None:
+            event("frame rebuilds")
         prev = state
 
 
@@ -143,7 +151,7 @@ def test_random_timelines_equal_a_full_build(data, hit_test):
 
 
 @pytest.mark.slow
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data(), hit_test=_HIT)
 def test_random_timelines_equal_a_full_build_long(data, hit_test):
     scene = data.draw(timelines(max_frames=12, max_edits=24), label="scene")
