@@ -69,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--png-dir", help="also write every frame as DIR/frame_0000.png, ...")
     r.add_argument("--stats", help="write per-frame statistics as JSON lines to this file")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    cluster = r.add_mutually_exclusive_group()  # MP4 frame chunks on Dask (docs/distributed.md)
+    cluster.add_argument("--workers", type=int, help="render on a local Dask cluster of N worker processes")
+    cluster.add_argument("--scheduler", help="render on the Dask cluster at this address (host:port)")
     return p
 
 
@@ -86,6 +89,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _render(args) -> int:
+    if args.workers is not None or args.scheduler:
+        from anim.distributed import render_cli
+
+        return render_cli(args)
     from anim.driver import Driver
     from anim.progress import Progress
     from anim.sceneio import load

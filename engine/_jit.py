@@ -16,5 +16,9 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numba  # noqa: E402  (after the environment it reads)
 
 njit = numba.njit(cache=True, nogil=True, fastmath=False)
+#: For small helpers called per visited pixel with array arguments: inlined
+#: at the numba IR level, so no per-call reference counting of the arrays
+#: (which cost ~100 ns a call in the march).
+njit_inline = numba.njit(cache=True, nogil=True, fastmath=False, inline="always")
 pjit = numba.njit(cache=True, nogil=True, fastmath=False, parallel=True)
 prange = numba.prange

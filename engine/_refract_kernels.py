@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from engine._jit import njit, pjit, prange
+from engine._jit import njit, njit_inline, pjit, prange
 from engine.environment import environment_color
 from engine.shade import M_IOR, M_OPACITY, shade, surface_color
 
@@ -40,7 +40,7 @@ C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, 
 CHAIN_COLS = 12
 
 
-@njit
+@njit_inline
 def _to_view(basis, eye, px, py, pz):
     dx = px - eye[0]
     dy = py - eye[1]
@@ -50,14 +50,14 @@ def _to_view(basis, eye, px, py, pz):
             basis[2, 0] * dx + basis[2, 1] * dy + basis[2, 2] * dz)
 
 
-@njit
+@njit_inline
 def _dir_to_view(basis, dx, dy, dz):
     return (basis[0, 0] * dx + basis[0, 1] * dy + basis[0, 2] * dz,
             basis[1, 0] * dx + basis[1, 1] * dy + basis[1, 2] * dz,
             basis[2, 0] * dx + basis[2, 1] * dy + basis[2, 2] * dz)
 
 
-@njit
+@njit_inline
 def pixel_ray(basis, A, B, GX, GY, s, i, j):
     """Unit world direction of store pixel (i, j)'s centre ray.
 
@@ -105,7 +105,7 @@ def refract(dx, dy, dz, nx, ny, nz, ior, ambient_ior):
     return tx / n, ty / n, tz / n, tir
 
 
-@njit
+@njit_inline
 def _ray_line_dist(basis, A, B, GX, GY, s, qi, qj, ex, ey, ez):
     """Distance from point (ex, ey, ez) (relative to the eye, world) to pixel
     (qi, qj)'s view ray."""
@@ -187,90 +187,7 @@ def _depth_at(pz, g, tz, w):
     return g * pz / den
 
 
-@njit
-def _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, tri_off, basis, eye, A, B, GX, GY, s, W, H,
-               px, py, pz, tx, ty, tz, gx, gy, cur, side, hit_test, eps, best):
-    """Test the candidates of cell (ci, cj) whose depth is in [zlo, zhi].
-
-    ``side`` is +1 if the ray is inside the current point's surface (its next
-    crossing of that surface must leave it: T.N > 0), -1 if outside: a
-    candidate of the same surface crossed the other way is a neighbour of
-    the point just left, not a hit (crossings of one surface alternate).
-
-    ``best`` is (handle, lam, x, y, z, threshold, i, j, normal x, y, z, u, v)
-    of the best hit so far; the updated tuple is returned.
-    """
-    bh, blam, bx, by, bz, bthr, bi, bj, bnx, bny, bnz, bu, bv = best
-    p = cj * W + ci
-    s0 = seq_start[p]
-    n = seq_len[p]
-    k0 = 0
-    # sequences are sorted by z: skip what lies in front, stop behind
-    while k0 < n and zs[seq[s0 + k0]] < zlo:
-        k0 += 1
-    for k in range(k0, n):
-        g = seq[s0 + k]
-        if zs[g] > zhi:
-            break
-        if g == cur:
-            continue
-        if sid[g] == sid[cur] and side * (tx * nrm[g, 0] + ty * nrm[g, 1] + tz * nrm[g, 2]) < 0.0:
-            continue
-        qx = pos[g, 0]
-        qy = pos[g, 1]
-        qz = pos[g, 2]
-        rx = qx - px
-        ry = qy - py
-        rz = qz - pz
-        if hit_test == HIT_PAPER:
-            lam = rx * tx + ry * ty + rz * tz
-            if lam <= eps or lam >= blam:
-                continue
-            d2 = rx * rx + ry * ry + rz * rz - lam * lam
-            # cheap reject: the threshold never exceeds a pixel footprint
-            foot = 1.5 * s * zs[g]
-            if d2 >= foot * foot:
-                continue
-            thr = threshold(basis, eye, A, B, GX, GY, s, W, H, ci, cj, qx, qy, qz, gx, gy)
-            if d2 < thr * thr:
-                bh, blam, bx, by, bz, bthr, bi, bj = g, lam, qx, qy, qz, thr, ci, cj
-                bnx, bny, bnz = nrm[g, 0], nrm[g, 1], nrm[g, 2]
-                bu, bv = uvs[g, 0], uvs[g, 1]
-        else:
-            # the plane of the point's own triangle (its quad's half)
-            T = tri_off[sid[g]] + tri[g]
-            ia, ib, ic = mesh_t[T, 0], mesh_t[T, 1], mesh_t[T, 2]
-            e1x = mesh_v[ib, 0] - mesh_v[ia, 0]
-            e1y = mesh_v[ib, 1] - mesh_v[ia, 1]
-            e1z = mesh_v[ib, 2] - mesh_v[ia, 2]
-            e2x = mesh_v[ic, 0] - mesh_v[ia, 0]
-            e2y = mesh_v[ic, 1] - mesh_v[ia, 1]
-            e2z = mesh_v[ic, 2] - mesh_v[ia, 2]
-            nx = e1y * e2z - e1z * e2y
-            ny = e1z * e2x - e1x * e2z
-            nz = e1x * e2y - e1y * e2x
-            den = tx * nx + ty * ny + tz * nz
-            if den == 0.0:
-                continue
-            lam = (rx * nx + ry * ny + rz * nz) / den
-            if lam <= eps or lam >= blam:
-                continue
-            cx = px + lam * tx
-            cy = py + lam * ty
-            cz = pz + lam * tz
-            uvx, uvy, uvz = _to_view(basis, eye, cx, cy, cz)
-            if uvz <= NEAR:
-                continue
-            X = (uvx / uvz + A) / s + GX
-            Y = (B - uvy / uvz) / s + GY
-            if X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0:
-                bh, blam, bx, by, bz, bthr, bi, bj = g, lam, cx, cy, cz, 0.5 * s * uvz, ci, cj
-                # locate the crossing on the triangle: normal and (u, v) there
-                bnx, bny, bnz, bu, bv = _interpolate(mesh_v, ia, ib, ic, cx, cy, cz, nx, ny, nz)
-    return bh, blam, bx, by, bz, bthr, bi, bj, bnx, bny, bnz, bu, bv
-
-
-@njit
+@njit_inline
 def _interpolate(mesh_v, ia, ib, ic, cx, cy, cz, nx, ny, nz):
     """Unit normal and (u, v) interpolated at point C of triangle (a, b, c)
     with face normal n (barycentrics clamped to the triangle)."""
@@ -297,7 +214,7 @@ def _interpolate(mesh_v, ia, ib, ic, cx, cy, cz, nx, ny, nz):
     return qx, qy, qz, u, v
 
 
-@njit
+@njit_inline
 def _sub_area(mesh_v, i, j, cx, cy, cz, nx, ny, nz):
     """((Vj - Vi) x (C - Vi)) . n: twice the signed area of (Vi, Vj, C) times |n|."""
     ax = mesh_v[j, 0] - mesh_v[i, 0]
@@ -322,7 +239,7 @@ def _dda_setup(c, start, d):
 @njit
 def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, tri_off,
           basis, eye, A, B, GX, GY, s, W, H,
-          px, py, pz, tx, ty, tz, cur, side, hit_test, margin):
+          px, py, pz, tx, ty, tz, cur, side, hit_test, margin, work):
     """First point along L1 = P + lam T (T unit), found on its checking segment.
 
     The segment is walked at two levels: over tiles of TILE x TILE pixels,
@@ -334,7 +251,8 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
     the ray wins.
 
     Returns (handle or -1, lam, hit x, y, z, threshold used, pixel i, j,
-    normal x, y, z, u, v at the hit).
+    normal x, y, z, u, v at the hit).  ``work[0]`` counts the tiles visited,
+    ``work[1]`` the pixels whose sequences were read.
     """
     vx, vy, vz = _to_view(basis, eye, px, py, pz)
     wx, wy, wz = _dir_to_view(basis, tx, ty, tz)
@@ -375,7 +293,8 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
     gz = math.sqrt(gxx * gxx + gyy * gyy)
     eps = 0.05 * s * vz  # a twentieth of a pixel footprint at P
     pix_t = 1.0 / seg if seg > 0.0 else 1.0  # one pixel of path, in t
-    best = (-1, 1e300, 0.0, 0.0, 0.0, 0.0, -1, -1, 0.0, 0.0, 0.0, 0.0, 0.0)
+    bh, blam, bx, by, bz, bthr, bi, bj = -1, 1e300, 0.0, 0.0, 0.0, 0.0, -1, -1
+    bnx, bny, bnz, bu, bv = 0.0, 0.0, 0.0, 0.0, 0.0
     t_stop = 2.0
     TW = tiles.shape[1]
     TH = tiles.shape[0]
@@ -397,6 +316,7 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
         zhi = max(z_a, z_b)
         zlo -= margin * zlo
         zhi += margin * zhi
+        work[0] += 1
         near_tile = False
         for L in range(KL):
             if tiles[tj, ti, L, 0] <= zhi and tiles[tj, ti, L, 1] >= zlo:
@@ -423,12 +343,76 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
                 zhi = max(z_a, z_b)
                 zlo -= margin * zlo
                 zhi += margin * zhi
-                had = best[0]
-                best = _scan_cell(ci, cj, zlo, zhi, seq, seq_start, seq_len, zs, pos, nrm, uvs, sid, tri,
-                                  mesh_v, mesh_t, tri_off, basis,
-                                  eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, dx, dy, cur,
-                                  side, hit_test, eps, best)
-                if had < 0 and best[0] >= 0:
+                had = bh
+                work[1] += 1
+                # -- the candidates of cell (ci, cj) whose depth is in [zlo, zhi] --
+                p = cj * W + ci
+                s0 = seq_start[p]
+                n = seq_len[p]
+                k0 = 0
+                # sequences are sorted by z: skip what lies in front, stop behind
+                while k0 < n and zs[seq[s0 + k0]] < zlo:
+                    k0 += 1
+                for k in range(k0, n):
+                    g = seq[s0 + k]
+                    if zs[g] > zhi:
+                        break
+                    if g == cur:
+                        continue
+                    if sid[g] == sid[cur] and side * (tx * nrm[g, 0] + ty * nrm[g, 1] + tz * nrm[g, 2]) < 0.0:
+                        continue
+                    qx = pos[g, 0]
+                    qy = pos[g, 1]
+                    qz = pos[g, 2]
+                    rx = qx - px
+                    ry = qy - py
+                    rz = qz - pz
+                    if hit_test == HIT_PAPER:
+                        lam = rx * tx + ry * ty + rz * tz
+                        if lam <= eps or lam >= blam:
+                            continue
+                        d2 = rx * rx + ry * ry + rz * rz - lam * lam
+                        # cheap reject: the threshold never exceeds a pixel footprint
+                        foot = 1.5 * s * zs[g]
+                        if d2 >= foot * foot:
+                            continue
+                        thr = threshold(basis, eye, A, B, GX, GY, s, W, H, ci, cj, qx, qy, qz, dx, dy)
+                        if d2 < thr * thr:
+                            bh, blam, bx, by, bz, bthr, bi, bj = g, lam, qx, qy, qz, thr, ci, cj
+                            bnx, bny, bnz = nrm[g, 0], nrm[g, 1], nrm[g, 2]
+                            bu, bv = uvs[g, 0], uvs[g, 1]
+                    else:
+                        # the plane of the point's own triangle (its quad's half)
+                        T = tri_off[sid[g]] + tri[g]
+                        ia, ib, ic = mesh_t[T, 0], mesh_t[T, 1], mesh_t[T, 2]
+                        e1x = mesh_v[ib, 0] - mesh_v[ia, 0]
+                        e1y = mesh_v[ib, 1] - mesh_v[ia, 1]
+                        e1z = mesh_v[ib, 2] - mesh_v[ia, 2]
+                        e2x = mesh_v[ic, 0] - mesh_v[ia, 0]
+                        e2y = mesh_v[ic, 1] - mesh_v[ia, 1]
+                        e2z = mesh_v[ic, 2] - mesh_v[ia, 2]
+                        nx = e1y * e2z - e1z * e2y
+                        ny = e1z * e2x - e1x * e2z
+                        nz = e1x * e2y - e1y * e2x
+                        den = tx * nx + ty * ny + tz * nz
+                        if den == 0.0:
+                            continue
+                        lam = (rx * nx + ry * ny + rz * nz) / den
+                        if lam <= eps or lam >= blam:
+                            continue
+                        cx = px + lam * tx
+                        cy = py + lam * ty
+                        cz = pz + lam * tz
+                        uvx, uvy, uvz = _to_view(basis, eye, cx, cy, cz)
+                        if uvz <= NEAR:
+                            continue
+                        X = (uvx / uvz + A) / s + GX
+                        Y = (B - uvy / uvz) / s + GY
+                        if X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0:
+                            bh, blam, bx, by, bz, bthr, bi, bj = g, lam, cx, cy, cz, 0.5 * s * uvz, ci, cj
+                            # locate the crossing on the triangle: normal and (u, v) there
+                            bnx, bny, bnz, bu, bv = _interpolate(mesh_v, ia, ib, ic, cx, cy, cz, nx, ny, nz)
+                if had < 0 and bh >= 0:
                     t_stop = t_out + pix_t
                 if t_out >= tc_out or t_out >= t_stop:
                     break
@@ -457,7 +441,7 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
             tmax_j += tdel_j
         if ti < 0 or ti >= TW or tj < 0 or tj >= TH:
             break
-    return best
+    return bh, blam, bx, by, bz, bthr, bi, bj, bnx, bny, bnz, bu, bv
 
 
 @pjit
@@ -491,7 +475,7 @@ def tile_intervals(seq, seq_start, seq_len, zs, W, H, tiles):
 def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t,
                 tri_off, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
-                eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, chain, record):
+                eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, chain, record, work):
     """Colour of store pixel (si, sj); the chain's points go to ``chain`` if
     ``record``.  Returns (r, g, b, number of chain points)."""
     dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, si, sj)
@@ -549,7 +533,8 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, t
         if depth < max_depth:
             h, lam, hx, hy, hz, thr, ci, cj, hnx, hny, hnz, hu, hv = march(
                 seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, tri_off,
-                basis, eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, cur, side, hit_test, margin)
+                basis, eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, cur, side, hit_test, margin,
+                work)
         else:
             h = -1
             hx = hy = hz = hnx = hny = hnz = hu = hv = 0.0
@@ -567,18 +552,42 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, t
 def trace_image(seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, tri_off,
                 mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
-                eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, out, depth_out):
-    """Every image pixel: ``out`` (h, w, 3) float32, ``depth_out`` (h, w) int32."""
+                eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, out, depth_out, cells_out):
+    """Every image pixel: ``out`` (h, w, 3) float32, ``depth_out`` (h, w) int32
+    chain lengths, ``cells_out`` (h, w) int32 pixels whose sequences the
+    pixel's marches read."""
     h_img, w_img = out.shape[0], out.shape[1]
     for j in prange(h_img):
         chain = np.zeros((1, CHAIN_COLS))
+        work = np.zeros(2, np.int64)
         for i in range(w_img):
-            r, g, b, n = trace_chain(i + GX, j + GY, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid,
-                                     tri, mesh_v, mesh_t, tri_off,
-                                     mat_of, materials, lights, ambient, ambient_ior, max_depth,
-                                     env_params, env_image, eye, basis, A, B, GX, GY, s, W, H,
-                                     hit_test, margin, chain, False)
+            work[0] = 0
+            work[1] = 0
+            si = i + GX
+            sj = j + GY
+            p = sj * W + si
+            # fast path (no call): an empty sequence or an opaque first point
+            if seq_len[p] == 0:
+                dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, si, sj)
+                r, g, b = environment_color(env_params, env_image, dx, dy, dz)
+                n = 0
+            elif materials[mat_of[sid[seq[seq_start[p]]]], M_OPACITY] >= 1.0:
+                h = seq[seq_start[p]]
+                m = mat_of[sid[h]]
+                dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, si, sj)
+                cr, cg, cb = surface_color(materials, m, float(uv[h, 0]), float(uv[h, 1]))
+                r, g, b = shade(materials, lights, ambient, m, cr, cg, cb, float(pos[h, 0]),
+                                float(pos[h, 1]), float(pos[h, 2]), float(nrm[h, 0]),
+                                float(nrm[h, 1]), float(nrm[h, 2]), -dx, -dy, -dz)
+                n = 1
+            else:
+                r, g, b, n = trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid,
+                                         tri, mesh_v, mesh_t, tri_off,
+                                         mat_of, materials, lights, ambient, ambient_ior, max_depth,
+                                         env_params, env_image, eye, basis, A, B, GX, GY, s, W, H,
+                                         hit_test, margin, chain, False, work)
             out[j, i, 0] = r
             out[j, i, 1] = g
             out[j, i, 2] = b
             depth_out[j, i] = n
+            cells_out[j, i] = work[1] + (work[0] << 16)

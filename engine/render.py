@@ -146,10 +146,14 @@ class Renderer:
     def _tiles(self) -> np.ndarray:
         """The march's per-tile, per-layer depth intervals of the current store."""
         st = self.store
+        cached = getattr(self, "_tiles_cache", None)
+        if cached is not None and cached[0] is st and cached[1] == st.version:
+            return cached[2]
         tw = -(-st.width // RK.TILE)
         th = -(-st.height // RK.TILE)
         tiles = np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32)
         RK.tile_intervals(st.seq, st.seq_start, st.seq_len, st.z, st.width, st.height, tiles)
+        self._tiles_cache = (st, st.version, tiles)
         return tiles
 
     def _kernel_args(self):
@@ -168,8 +172,9 @@ class Renderer:
         v = self.view
         out = np.zeros((v.height, v.width, 3), np.float32)
         self.last_depth = np.zeros((v.height, v.width), np.int32)
+        self.last_cells = np.zeros((v.height, v.width), np.int32)
         RK.trace_image(*self._kernel_args(), HIT_TESTS[self.hit_test],
-                       DEPTH_MARGIN * v.s, out, self.last_depth)
+                       DEPTH_MARGIN * v.s, out, self.last_depth, self.last_cells)
         return out
 
     def trace_pixel(self, x: int, y: int) -> tuple[tuple[float, float, float], list[ChainPoint]]:
@@ -181,7 +186,8 @@ class Renderer:
         chain = np.zeros((depth, RK.CHAIN_COLS))
         args = self._kernel_args()
         r, g, b, n = RK.trace_chain(x + v.guard_x, y + v.guard_y, *args,
-                                    HIT_TESTS[self.hit_test], DEPTH_MARGIN * v.s, chain, True)
+                                    HIT_TESTS[self.hit_test], DEPTH_MARGIN * v.s, chain, True,
+                                    np.zeros(2, np.int64))
         ids = [s.id for s in self.scene.surfaces]
         points = [ChainPoint(tuple(c[RK.C_X:RK.C_Z + 1]), int(c[RK.C_SID]), ids[int(c[RK.C_SID])],
                              float(c[RK.C_OPACITY]), tuple(c[RK.C_NX:RK.C_NZ + 1]),

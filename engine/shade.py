@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from engine._jit import njit
+from engine._jit import njit, njit_inline
 from engine.scene import SHADINGS, Light, Material
 
 # materials table columns
@@ -62,7 +62,7 @@ def light_table(lights: tuple[Light, ...]) -> np.ndarray:
     return table
 
 
-@njit
+@njit_inline
 def surface_color(materials, mat, u, v):
     """Material colour at (u, v), checker included (u = 1 is the last cell)."""
     cu = materials[mat, M_CHECK_U]
@@ -75,7 +75,7 @@ def surface_color(materials, mat, u, v):
     return materials[mat, M_R], materials[mat, M_G], materials[mat, M_B]
 
 
-@njit
+@njit_inline
 def shade(materials, lights, ambient, mat, cr, cg, cb, px, py, pz, nx, ny, nz, vx, vy, vz):
     """Shaded colour of a point.
 

@@ -79,6 +79,7 @@ class Store:
         self._alloc_pool(max(capacity, 16))
         self.surfaces: dict[int, np.ndarray] = {}  # sid -> its pool handles
         self.last_work = 0
+        self.version = 0  # bumped by every change, for caches of derived data
 
     # -- pool ---------------------------------------------------------------
     def _alloc_pool(self, cap):
@@ -147,6 +148,7 @@ class Store:
         sid = int(sid)
         if sid in self.surfaces:
             raise ValueError(f"surface {sid} is already in the store")
+        self.version += 1
         n = len(batch)
         handles = self._take(n)
         self._write(handles, sid, batch)
@@ -172,6 +174,7 @@ class Store:
     def remove(self, sid: int) -> int:
         """Remove one surface's points; returns the sequence entries touched."""
         handles = self.surfaces.pop(int(sid))
+        self.version += 1
         pixels = np.unique(self.pix[handles])
         work = K.remove_surface(pixels, np.int32(sid), self.seq, self.seq_start, self.seq_len, self.sid)
         self.sid[handles] = -1
@@ -187,6 +190,7 @@ class Store:
     def build(self, batches: dict[int, PointBatch]) -> None:
         """Replace the whole content by these surfaces (a full rebuild)."""
         total = sum(len(b) for b in batches.values())
+        self.version += 1
         if total > self.capacity:
             self._alloc_pool(total + total // 4 + 16)
         else:

@@ -1,5 +1,6 @@
 """Accuracy report: ``python -m tools.accuracy [SCENES...] [--size WxH] [--out DIR]
-[--hit-test paper|surfel|both] [--repeat N] [--json FILE] [--markdown]``.
+[--hit-test paper|surfel|both] [--repeat N] [--json FILE] [--markdown]
+[--guard-bands G0,G1,...]``.
 
 Renders each scene with the discrete-point trace (:func:`engine.render.render`)
 and with the exact analytic tracer (:func:`engine.reference.render_reference`),
@@ -30,16 +31,32 @@ In the mask, white is a pixel on path that disagrees, grey an off-path pixel
 that disagrees, dark blue an off-path pixel that agrees, black an on-path
 pixel that agrees.
 
-User mistakes (a missing scene, a bad ``--size``) print one line on stderr
-and exit with status 2.
+With ``--guard-bands 0,0.1,0.25,0.5`` it sweeps the guard band instead
+(:func:`sweep`, issue 10): each scene is rendered once per guard band G (the
+scene's own ``guard_band`` replaced by G; the surfel hit test unless
+``--hit-test`` says otherwise) and a row gives, beside ``within``,
+``within_on_path`` and ``on_path`` (on path now means inside the *store's*
+wider view), the cost of the band: ``store_size``, ``store_points`` and
+``store_mb`` (:meth:`engine.store.Store.stats`, 10^6 bytes), and
+``build_seconds`` + ``trace_seconds`` = ``seconds``, each the median of
+``--repeat`` runs (default 3) after a warm-up; ``gain`` is ``within`` minus
+that of the sweep's first guard band and ``cost`` the ratio of ``seconds`` to
+its.  The reference image does not depend on the guard band (only its
+``on_path`` does), so it is traced once per scene for the image and once per
+band for ``on_path``.  The difference images are ``OUT/<scene>_<hit>_g<G>.png``.
+
+User mistakes (a missing scene, a bad ``--size`` or ``--guard-bands``) print
+one line on stderr and exit with status 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +84,26 @@ COLUMNS = (
     ("reference_seconds", "reference s", "{:.3f}"),
     ("speedup", "reference / ours", "{:.1f}x"),
 )
+#: Columns of the guard-band sweep's tables.
+SWEEP_COLUMNS = (
+    ("scene", "scene", "{}"),
+    ("size", "size", "{}"),
+    ("hit_test", "hit test", "{}"),
+    ("guard_band", "guard band", "{:g}"),
+    ("store_size", "store", "{}"),
+    ("within", "within 8/255", "{:.2%}"),
+    ("gain", "gain", "{:+.2%}"),
+    ("within_on_path", "on path within 8/255", "{:.2%}"),
+    ("on_path", "on path", "{:.1%}"),
+    ("store_points", "store points", "{:,}"),
+    ("store_mb", "store MB", "{:.1f}"),
+    ("build_seconds", "build s", "{:.3f}"),
+    ("trace_seconds", "trace s", "{:.3f}"),
+    ("seconds", "ours s", "{:.3f}"),
+    ("cost", "cost", "{:.2f}x"),
+)
+#: Left-aligned (text) columns at the start of each table.
+_TEXT_COLUMNS = 3
 _SEP = 2  # grey pixels between the panels of a difference image
 
 
@@ -126,10 +163,30 @@ def measure(scene: Scene, hit_test: str, ref: tuple[ReferenceResult, float] | No
     renderer, build_seconds = _best_time(lambda: Renderer(scene, hit_test), repeat)
     image, trace_seconds = _best_time(renderer.render, repeat)
     seconds = build_seconds + trace_seconds
-    ours8, ref8 = to8(image), to8(exact.image)
+    row = compare(scene, hit_test, image, exact.image, exact.on_path)
+    images = row.pop("images")
+    return {
+        **row,
+        "seconds": seconds,
+        "build_seconds": build_seconds,
+        "trace_seconds": trace_seconds,
+        "reference_seconds": ref_seconds,
+        "speedup": ref_seconds / seconds if seconds > 0 else float("inf"),
+        "images": images,
+    }
+
+
+def compare(scene: Scene, hit_test: str, image, exact_image, on_path) -> dict:
+    """The accuracy numbers of :func:`measure` for a rendered ``image``.
+
+    Returns ``hit_test``, ``width``, ``height``, ``size``, ``pixels``,
+    ``within``, ``within_on_path``, ``on_path``, ``mae``, ``max_diff``,
+    ``nonfinite`` and ``images`` (as in :func:`measure`).
+    """
+    ours8, ref8 = to8(image), to8(exact_image)
     diff = np.abs(ours8 - ref8).max(axis=-1)
     ok = diff <= TOLERANCE
-    on = exact.on_path
+    on = np.asarray(on_path, dtype=bool)
     w, h = scene.camera.width, scene.camera.height
     return {
         "hit_test": hit_test,
@@ -143,14 +200,82 @@ def measure(scene: Scene, hit_test: str, ref: tuple[ReferenceResult, float] | No
         "mae": float(np.abs(ours8 - ref8).mean()),
         "max_diff": int(diff.max()),
         "nonfinite": int((~np.isfinite(image)).sum()),
-        "seconds": seconds,
-        "build_seconds": build_seconds,
-        "trace_seconds": trace_seconds,
-        "reference_seconds": ref_seconds,
-        "speedup": ref_seconds / seconds if seconds > 0 else float("inf"),
         "images": {"ours": ours8.astype(np.uint8), "reference": ref8.astype(np.uint8),
                    "diff": diff, "on_path": on},
     }
+
+
+def measure_guard_band(scene: Scene, guard_band: float, hit_test: str = "surfel",
+                       exact_image: np.ndarray | None = None, repeat: int = 3) -> dict:
+    """Accuracy and cost of one scene at one guard band.
+
+    Parameters
+    ----------
+    scene : Scene
+        Static; its own ``guard_band`` is replaced by ``guard_band``.
+    guard_band : float
+        In [0, 1] (SCENE_FORMAT.md ``guard_band``).
+    hit_test : {"paper", "surfel"}
+    exact_image : ndarray of shape (h, w, 3), optional
+        The reference image (it does not depend on the guard band); traced
+        here if not given.  The reference's ``on_path`` is always traced at
+        ``guard_band``.
+    repeat : int
+        Timed runs (build + trace); the times are their medians.
+
+    Returns
+    -------
+    dict
+        :func:`compare`'s numbers plus ``guard_band``, ``store_size``
+        ("WxH"), ``store_width``, ``store_height``, ``store_points``,
+        ``store_bytes``, ``store_mb``, ``build_seconds``, ``trace_seconds``
+        and ``seconds`` (median of the per-run sums).
+    """
+    if hit_test not in HIT_TESTS:
+        raise ValueError(f"hit test must be one of {sorted(HIT_TESTS)}, got {hit_test!r}")
+    scene = replace(scene, guard_band=float(guard_band))
+    exact = render_reference(scene, build_tables(scene))
+    if exact_image is None:
+        exact_image = exact.image
+    builds, traces, totals = [], [], []
+    for _ in range(max(1, repeat)):
+        t0 = time.perf_counter()
+        renderer = Renderer(scene, hit_test)
+        t1 = time.perf_counter()
+        image = renderer.render()
+        t2 = time.perf_counter()
+        builds.append(t1 - t0)
+        traces.append(t2 - t1)
+        totals.append(t2 - t0)
+    stats = renderer.store.stats()
+    v = renderer.view
+    return {
+        **compare(scene, hit_test, image, exact_image, exact.on_path),
+        "guard_band": float(guard_band),
+        "store_width": int(v.store_width),
+        "store_height": int(v.store_height),
+        "store_size": f"{v.store_width}x{v.store_height}",
+        "store_points": int(stats["points"]),
+        "store_bytes": int(stats["bytes"]),
+        "store_mb": stats["bytes"] / 1e6,
+        "build_seconds": statistics.median(builds),
+        "trace_seconds": statistics.median(traces),
+        "seconds": statistics.median(totals),
+    }
+
+
+def sweep(scene: Scene, guard_bands, hit_test: str = "surfel", repeat: int = 3) -> list[dict]:
+    """:func:`measure_guard_band` at each guard band, with ``gain`` and ``cost``.
+
+    ``gain`` is the row's ``within`` minus the first row's, ``cost`` its
+    ``seconds`` over the first row's.  The reference image is traced once.
+    """
+    exact_image = render_reference(scene, build_tables(scene)).image
+    rows = [measure_guard_band(scene, g, hit_test, exact_image, repeat) for g in guard_bands]
+    for row in rows:
+        row["gain"] = row["within"] - rows[0]["within"]
+        row["cost"] = row["seconds"] / rows[0]["seconds"] if rows[0]["seconds"] > 0 else float("inf")
+    return rows
 
 
 def difference_image(images: dict) -> np.ndarray:
@@ -176,16 +301,28 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def _table(rows: list[dict], markdown: bool) -> str:
-    cells = [[fmt.format(r[key]) for key, _, fmt in COLUMNS] for r in rows]
-    heads = [head for _, head, _ in COLUMNS]
+def _guard_bands(text: str) -> list[float]:
+    try:
+        bands = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise UsageError(f"--guard-bands must be comma-separated numbers (for example 0,0.1,0.25), "
+                         f"got {text!r}") from None
+    bad = [g for g in bands if not 0.0 <= g <= 1.0]
+    if bad:
+        raise UsageError(f"--guard-bands values must be in [0, 1], got {bad[0]:g}")
+    return bands
+
+
+def _table(rows: list[dict], markdown: bool, columns=COLUMNS) -> str:
+    cells = [[fmt.format(r[key]) for key, _, fmt in columns] for r in rows]
+    heads = [head for _, head, _ in columns]
     if markdown:
         lines = ["| " + " | ".join(heads) + " |",
-                 "|" + "|".join("---" if k < 3 else "---:" for k in range(len(heads))) + "|"]
+                 "|" + "|".join("---" if k < _TEXT_COLUMNS else "---:" for k in range(len(heads))) + "|"]
         lines += ["| " + " | ".join(c) + " |" for c in cells]
         return "\n".join(lines)
     widths = [max(len(x) for x in col) for col in zip(heads, *cells)]
-    line = lambda c: "  ".join(x.ljust(n) if k < 3 else x.rjust(n)  # noqa: E731
+    line = lambda c: "  ".join(x.ljust(n) if k < _TEXT_COLUMNS else x.rjust(n)  # noqa: E731
                                for k, (x, n) in enumerate(zip(c, widths)))
     return "\n".join([line(heads), line(["-" * n for n in widths])] + [line(c) for c in cells])
 
@@ -203,8 +340,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenes", nargs="*", help="scene files (.toml or .py); default scenes/accuracy/*.toml")
     p.add_argument("--size", help="WIDTHxHEIGHT, overrides each scene's camera")
     p.add_argument("--out", default=str(DEFAULT_OUT), help="folder for the difference PNGs (default out/accuracy)")
-    p.add_argument("--hit-test", choices=sorted(HIT_TESTS) + ["both"], default="both")
-    p.add_argument("--repeat", type=int, default=1, help="best of N timed runs (default 1)")
+    p.add_argument("--hit-test", choices=sorted(HIT_TESTS) + ["both"],
+                   help="default both; surfel with --guard-bands")
+    p.add_argument("--repeat", type=int,
+                   help="best of N timed runs (default 1); with --guard-bands the median of N (default 3)")
+    p.add_argument("--guard-bands", metavar="G0,G1,...",
+                   help="sweep these guard bands (each in [0, 1]) instead of the plain report")
     p.add_argument("--json", help="also write the rows as JSON to this file")
     p.add_argument("--markdown", action="store_true", help="print a markdown table (for the README)")
     return p
@@ -229,8 +370,13 @@ def _report(args) -> int:
     from anim.video import write_png
 
     size = _size(args.size) if args.size else None
+    bands = _guard_bands(args.guard_bands) if args.guard_bands is not None else None
+    if args.repeat is None:
+        args.repeat = 1 if bands is None else 3
     if args.repeat < 1:
         raise UsageError(f"--repeat must be >= 1, got {args.repeat}")
+    if args.hit_test is None:
+        args.hit_test = "both" if bands is None else "surfel"
     paths = [Path(p) for p in args.scenes] or sorted(SCENE_DIR.glob("*.toml"))
     if not paths:
         raise UsageError(f"no scenes given and none in {SCENE_DIR}")
@@ -244,6 +390,8 @@ def _report(args) -> int:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     hit_tests = sorted(HIT_TESTS) if args.hit_test == "both" else [args.hit_test]
     _warm(scenes[0][1], hit_tests)
+    if bands is not None:
+        return _report_sweep(args, scenes, bands, hit_tests, out, write_png)
     rows = []
     for name, scene in scenes:
         ref = reference(scene, args.repeat)
@@ -254,6 +402,21 @@ def _report(args) -> int:
             write_png(png, difference_image(images))
             rows.append({"scene": name, **row, "diff_image": str(png)})
     print(_table(rows, args.markdown))
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
+    return 0
+
+
+def _report_sweep(args, scenes, bands, hit_tests, out, write_png) -> int:
+    rows = []
+    for name, scene in scenes:
+        for hit in hit_tests:
+            for row in sweep(scene, bands, hit, args.repeat):
+                images = row.pop("images")
+                png = out / f"{name}_{hit}_g{row['guard_band']:g}.png"
+                write_png(png, difference_image(images))
+                rows.append({"scene": name, **row, "diff_image": str(png)})
+    print(_table(rows, args.markdown, SWEEP_COLUMNS))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
     return 0

@@ -1,0 +1,325 @@
+"""Frame chunks on a Dask cluster, assembled in order (``--workers N`` / ``--scheduler ADDRESS``).
+
+The frames ``start..stop-1`` are split into contiguous chunks.  Each chunk
+is one task: it loads the scene itself from its path (scene modules may hold
+lambdas, so the ``Scene`` is never pickled), builds a :class:`~anim.driver.Driver`,
+renders its chunk incrementally after a full build at its first frame, and
+returns the frames losslessly as uint8 (``to_uint8``), or writes them as PNG
+into a folder every worker can reach and returns only their names.
+Incremental frames equal full rebuilds bit for bit, so where a chunk starts
+does not change any pixel: the video equals the single-process render.
+
+The client submits every chunk, then yields frames in index order as the
+chunks complete, holding chunks that finish early until their turn.  A task
+that raises is retried (``retries=2``); a task whose worker dies is re-run
+elsewhere by the scheduler.
+
+dask is optional (``pip install '.[distributed]'``): it is imported only
+when a cluster is asked for.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from anim.video import to_uint8
+from engine.render import DEFAULT_HIT_TEST
+
+__all__ = ["ChunkJob", "ChunkResult", "INSTALL_HINT", "render_chunk", "render_frames", "split_frames"]
+
+INSTALL_HINT = ("needs dask.distributed, which is not installed: "
+                "pip install '.[distributed]' (or pip install 'dask[distributed]')")
+CHUNKS_PER_WORKER = 3  # a few per worker, so a slow or restarted worker does not hold up the end
+MIN_CHUNK = 4  # frames; each chunk pays one full build at its first frame
+RETRIES = 2
+
+
+class ClusterError(RuntimeError):
+    """The cluster could not finish the render (exit status 1)."""
+
+
+@dataclass(frozen=True)
+class ChunkJob:
+    """What one task renders: everything a worker needs, nothing it cannot load itself.
+
+    Parameters
+    ----------
+    scene : str
+        Absolute path of the ``.toml`` or ``.py`` scene, the same on every worker.
+    start, stop : int
+        Frames ``start..stop-1``.
+    size : (int, int) or None
+        ``--size`` (width, height), overriding the camera's.
+    guard_band : float or None
+        ``--guard-band``, overriding the scene's.
+    full : bool
+        Rebuild the store every frame.
+    hit_test : {"paper", "surfel"}
+    png_dir : str or None
+        Write the frames as ``png_dir/frame_0000.png``, ... instead of returning them.
+    """
+
+    scene: str
+    start: int
+    stop: int
+    size: tuple[int, int] | None = None
+    guard_band: float | None = None
+    full: bool = False
+    hit_test: str = DEFAULT_HIT_TEST
+    png_dir: str | None = None
+
+
+@dataclass
+class ChunkResult:
+    """A rendered chunk.
+
+    Attributes
+    ----------
+    start : int
+        Index of its first frame.
+    frames : ndarray of shape (n, H, W, 3), uint8, or None
+        The frames, or None when they were written to ``png_dir``.
+    names : list of str or None
+        The PNG file names in ``png_dir``, in frame order.
+    stats : list of dict
+        ``FrameStats.as_dict()`` per frame.
+    """
+
+    start: int
+    frames: np.ndarray | None
+    names: list[str] | None
+    stats: list[dict]
+
+
+def job_scene(scene: str, size=None, guard_band=None):
+    """The scene at path ``scene`` with the command line's overrides applied."""
+    from anim.sceneio import load
+
+    s = load(scene)
+    if size:
+        s = s.with_size(*size)
+    if guard_band is not None:
+        s = replace(s, guard_band=guard_band)
+    return s
+
+
+def render_chunk(job: ChunkJob) -> ChunkResult:
+    """Render one chunk (runs on a worker)."""
+    from anim.driver import Driver
+    from anim.video import PngSequenceWriter
+
+    scene = job_scene(job.scene, job.size, job.guard_band)
+    driver = Driver(scene, full=job.full, hit_test=job.hit_test)
+    frames, names, stats = [], [], []
+    pngs = PngSequenceWriter(job.png_dir, start=job.start) if job.png_dir else None
+    for _, image, st in driver.frames(job.start, job.stop):
+        frame = to_uint8(image)
+        if pngs:
+            names.append(pngs.write(frame).name)
+        else:
+            frames.append(frame)
+        stats.append(st.as_dict())
+    if pngs:
+        return ChunkResult(job.start, None, names, stats)
+    return ChunkResult(job.start, np.stack(frames), None, stats)
+
+
+def split_frames(start: int, stop: int, workers: int, *, per_worker: int = CHUNKS_PER_WORKER,
+                 min_chunk: int = MIN_CHUNK) -> list[tuple[int, int]]:
+    """Contiguous half-open chunks covering ``start..stop-1``.
+
+    About ``per_worker`` chunks per worker, each of at least ``min_chunk``
+    frames (fewer chunks when there are few frames); sizes differ by at most one.
+    """
+    n = stop - start
+    parts = max(1, min(workers * per_worker, n // max(1, min_chunk)))
+    size, extra = divmod(n, parts)
+    bounds, a = [], start
+    for i in range(parts):
+        b = a + size + (i < extra)
+        bounds.append((a, b))
+        a = b
+    return bounds
+
+
+def render_frames(client, job: ChunkJob, *, workers: int | None = None, bounds=None,
+                  task=render_chunk):
+    """Yield ``(k, frame, stats)`` for frames ``job.start..job.stop-1`` in order.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    job : ChunkJob
+        The whole range; it is split with :func:`split_frames`.
+    workers : int, optional
+        Worker threads to plan the chunks for (default: the cluster's now).
+    bounds : list of (int, int), optional
+        The chunks, contiguous and in order (default :func:`split_frames`).
+    task : callable
+        ``ChunkJob -> ChunkResult``, run on the workers (tests wrap
+        :func:`render_chunk` to kill a worker).
+
+    Yields
+    ------
+    k : int
+    frame : ndarray of shape (H, W, 3), uint8
+        Read back from ``job.png_dir`` when the workers wrote PNGs there.
+    stats : dict
+
+    Notes
+    -----
+    Closing the generator early cancels the chunks not yet received.
+    """
+    from distributed import as_completed
+
+    if bounds is None:
+        if workers is None:
+            workers = max(1, sum(client.nthreads().values()))
+        bounds = split_frames(job.start, job.stop, workers)
+    pending = {a: client.submit(task, replace(job, start=a, stop=b), pure=False, retries=RETRIES)
+               for a, b in bounds}
+    done: dict[int, ChunkResult] = {}  # finished early, waiting for their turn
+    try:
+        arrivals = as_completed(list(pending.values()), with_results=True)
+        for a, b in bounds:
+            while a not in done:
+                _, result = next(arrivals)
+                pending.pop(result.start).release()  # its copy on the worker is no longer needed
+                done[result.start] = result
+            result = done.pop(a)
+            for i, st in enumerate(result.stats):
+                if result.frames is not None:
+                    frame = result.frames[i]
+                else:
+                    frame = _read_png(Path(job.png_dir) / result.names[i])
+                yield a + i, frame, st
+    finally:
+        if pending:
+            client.cancel(list(pending.values()))
+
+
+def _read_png(path: Path) -> np.ndarray:
+    import imageio.v3 as iio
+
+    return np.asarray(iio.imread(path))
+
+
+def _connect(args):
+    """(client, cluster or None, workers) for ``--workers N`` or ``--scheduler ADDRESS``."""
+    from anim.cli import UsageError
+
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        flag = "--workers" if args.workers is not None else "--scheduler"
+        raise UsageError(f"{flag} {INSTALL_HINT}") from None
+    if args.scheduler:
+        try:
+            client = Client(args.scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise UsageError(f"--scheduler {args.scheduler}: cannot connect ({exc})") from None
+        return client, None, None
+    cores = os.cpu_count() or 1
+    # numba's parallel kernels in each worker would otherwise start one thread per
+    # core: N workers share the machine's cores instead of oversubscribing them.
+    env = {"NUMBA_NUM_THREADS": str(max(1, cores // args.workers))}
+    cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                           dashboard_address=":0", env=env)
+    return Client(cluster), cluster, args.workers
+
+
+def render_cli(args) -> int:
+    """``python -m anim render ... --workers N | --scheduler ADDRESS`` (MP4 output)."""
+    from anim.cli import UsageError, _frames, _size
+    from anim.progress import Progress
+    from anim.video import PngSequenceWriter, VideoWriter, check_writable
+
+    flag = "--workers" if args.workers is not None else "--scheduler"
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    out = Path(args.output)
+    check_writable(out, suffixes=(".mp4",))
+    for name in ("resume", "max_memory"):  # options of the single-process path
+        if getattr(args, name, None):
+            raise UsageError(f"--{name.replace('_', '-')} is not supported with {flag}")
+    if args.guard_band is not None and not (0.0 <= args.guard_band <= 1.0):
+        raise UsageError(f"--guard-band must be in [0, 1], got {args.guard_band}")
+    size = _size(args.size) if args.size else None
+    scene = job_scene(args.scene, size, args.guard_band)  # errors here, before any worker starts
+    a, b = _frames(args.frames, scene.frame_count) if args.frames else (0, scene.frame_count)
+    if args.stats:
+        check_writable(args.stats, suffixes=(".jsonl", ".json", ".txt"))
+    png_dir = None
+    if args.png_dir:
+        png_dir = str(PngSequenceWriter(args.png_dir, start=a).folder.resolve())
+    job = ChunkJob(os.path.abspath(args.scene), a, b, size, args.guard_band, args.full,
+                   args.hit_test, png_dir)
+
+    client, cluster, workers = _connect(args)
+    from distributed import KilledWorker
+    stats_file = stats_tmp = None
+    if args.stats:
+        stats_tmp = Path(args.stats).with_name(f".{Path(args.stats).name}.partial")
+        stats_file = open(stats_tmp, "w")
+    # Ctrl-C: finish the frame in hand and keep the video so far.  While the
+    # client only waits for a chunk, stop waiting at once.
+    state = {"interrupted": False, "waiting": False}
+
+    def on_sigint(signum, frame):
+        state["interrupted"] = True
+        if state["waiting"]:
+            state["waiting"] = False
+            raise KeyboardInterrupt
+
+    old_handler = signal.signal(signal.SIGINT, on_sigint)
+    video = VideoWriter(out, scene.fps, scene.camera.width, scene.camera.height, quiet=args.quiet)
+    done = 0
+    frames = render_frames(client, job, workers=workers)
+    try:
+        with Progress(b - a, quiet=args.quiet, label=out.name) as bar:
+            while not state["interrupted"]:
+                state["waiting"] = True
+                try:
+                    k, frame, st = next(frames)
+                except (StopIteration, KeyboardInterrupt):
+                    break
+                except KilledWorker as exc:  # the scheduler gave up on a chunk
+                    raise ClusterError(f"{flag}: a chunk's workers kept dying ({exc}); "
+                                       f"nothing written") from None
+                finally:
+                    state["waiting"] = False
+                video.write(frame)
+                if stats_file:
+                    stats_file.write(json.dumps(st) + "\n")
+                done += 1
+                bar.update()
+    except ClusterError as exc:
+        video.abort()
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except BaseException:
+        video.abort()
+        raise
+    finally:
+        signal.signal(signal.SIGINT, old_handler)
+        frames.close()
+        if stats_file:
+            stats_file.close()
+            os.replace(stats_tmp, args.stats)
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    video.close(keep=True)
+    if state["interrupted"]:
+        print(f"interrupted: kept {done} finished frame(s) of {b - a} in {out}", file=sys.stderr)
+        return 130
+    if not args.quiet:
+        print(f"wrote {out} ({done} frame(s))", file=sys.stderr)
+    return 0
