@@ -47,6 +47,56 @@ def _frames(text: str, count: int) -> tuple[int, int]:
     return a, b
 
 
+def check_memory(scene, a: int, b: int, max_memory: str | None) -> None:
+    """Refuse (UsageError) when frames a..b-1 of ``scene`` are estimated to need
+    more memory than ``max_memory`` ("2G", "500M", "none"; None: half the
+    physical memory).  See engine/budget.py for the estimate."""
+    from anim.timeline import Timeline
+    from engine.budget import estimate_memory, format_size, parse_size, physical_memory
+
+    if max_memory is not None and max_memory.strip().lower() in ("none", "off"):
+        return
+    if max_memory is None:
+        limit, what = physical_memory(), "half the physical memory"
+        if limit is None:
+            return
+        limit //= 2
+    else:
+        try:
+            limit, what = parse_size(max_memory), "--max-memory"
+        except ValueError as exc:
+            raise UsageError(f"--max-memory must be a size like 2G or 500M, {exc}") from None
+    timeline = Timeline(scene)
+    # a few frames across the range and those at key times (where eased fields peak)
+    ks = {a, b - 1, *(a + (b - 1 - a) * i // 8 for i in range(9))}
+    for keyed in (scene.camera, *scene.surfaces, *scene.lights):
+        ks.update(min(max(round(key.time * scene.fps), a), b - 1) for key in keyed.keys)
+    ks = sorted(ks)
+    ks = ks[:: max(1, len(ks) // 32)]
+    worst = max((estimate_memory(timeline.at(scene.frame_time(k))) for k in ks),
+                key=lambda e: e.total)
+    if worst.total > limit:
+        raise UsageError(
+            f"the render needs about {format_size(worst.total)} (store of "
+            f"{worst.store_width}x{worst.store_height} pixels, {worst.points} points: "
+            f"{format_size(worst.store)}; meshes {format_size(worst.meshes)}), more than "
+            f"{what} ({format_size(limit)}); render smaller with --size, lower the surfaces' "
+            f"resolution or raise --max-memory")
+
+
+def finished_png(path, width: int, height: int):
+    """The frame in ``path`` if it is a PNG that decodes to height x width RGB, else None."""
+    import imageio.v3 as iio
+
+    try:
+        frame = iio.imread(path, extension=".png")
+    except Exception:  # missing, truncated, not a PNG: render it again
+        return None
+    if frame.dtype != "uint8" or frame.shape != (height, width, 3):
+        return None
+    return frame
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, with its mistakes on one line like every other error here (no usage block)."""
 
@@ -69,6 +119,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--png-dir", help="also write every frame as DIR/frame_0000.png, ...")
     r.add_argument("--stats", help="write per-frame statistics as JSON lines to this file")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--max-memory", metavar="SIZE",
+                   help="refuse to render when the estimated memory exceeds SIZE (2G, 500M, "
+                        "or none; default half the physical memory)")
+    r.add_argument("--resume", action="store_true",
+                   help="with --png-dir: keep the frames already there (those that decode at the "
+                        "right size) and render only the rest; resumed frames get no --stats row")
     cluster = r.add_mutually_exclusive_group()  # MP4 frame chunks on Dask (docs/distributed.md)
     cluster.add_argument("--workers", type=int, help="render on a local Dask cluster of N worker processes")
     cluster.add_argument("--scheduler", help="render on the Dask cluster at this address (host:port)")
@@ -86,6 +142,13 @@ def main(argv: list[str] | None = None) -> int:
     except (SceneError, UsageError, OutputPathError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except MemoryError:  # the estimate (--max-memory) was too low for this scene
+        print("error: out of memory while rendering; render smaller (--size) or lower the "
+              "surfaces' resolution (finished outputs were not replaced)", file=sys.stderr)
+        return 1
+    except OSError as exc:  # a full disk, a folder that went away: the partial outputs are gone
+        print(f"error: {exc} (finished outputs were not replaced)", file=sys.stderr)
+        return 1
 
 
 def _render(args) -> int:
@@ -117,6 +180,9 @@ def _render(args) -> int:
         a, b = args.frame, args.frame + 1
     else:
         a, b = _frames(args.frames, count) if args.frames else (0, count)
+    if args.resume and not args.png_dir:
+        raise UsageError("--resume needs --png-dir (the folder of the frames to keep)")
+    check_memory(scene, a, b, args.max_memory)
     if args.stats:  # before the PNG folder is created: an error leaves nothing behind
         check_writable(args.stats, suffixes=(".jsonl", ".json", ".txt"))
     if args.png_dir:
@@ -137,24 +203,32 @@ def _render(args) -> int:
     old_handler = signal.signal(signal.SIGINT, on_sigint)
     video = None if is_png else VideoWriter(out, scene.fps, scene.camera.width, scene.camera.height,
                                             quiet=args.quiet)
-    done = 0
+    done = resumed = 0
+    failed = False
     try:
         with Progress(b - a, quiet=args.quiet, label=out.name) as bar:
-            for k, image, stats in driver.frames(a, b):
-                frame = to_uint8(image)
+            for k in range(a, b):
+                frame = finished_png(png_dir.path_of(k), scene.camera.width,
+                                     scene.camera.height) if args.resume else None
+                if frame is not None:
+                    resumed += 1
+                else:
+                    image, stats = driver.render(k)
+                    frame = to_uint8(image)
+                    if png_dir:
+                        write_png(png_dir.path_of(k), frame)
+                    if stats_file:
+                        stats_file.write(json.dumps(stats.as_dict()) + "\n")
                 if is_png:
                     write_png(out, frame)
                 else:
                     video.write(frame)
-                if png_dir:
-                    png_dir.write(frame)
-                if stats_file:
-                    stats_file.write(json.dumps(stats.as_dict()) + "\n")
                 done += 1
                 bar.update()
                 if interrupted["flag"]:
                     break
     except BaseException:
+        failed = True
         if video is not None:
             video.abort()
         raise
@@ -162,12 +236,16 @@ def _render(args) -> int:
         signal.signal(signal.SIGINT, old_handler)
         if stats_file:
             stats_file.close()
-            os.replace(stats_tmp, args.stats)
+            if failed:  # like the video: a failed render keeps the previous file
+                stats_tmp.unlink(missing_ok=True)
+            else:
+                os.replace(stats_tmp, args.stats)
     if video is not None:
         video.close(keep=True)
     if interrupted["flag"]:
         print(f"interrupted: kept {done} finished frame(s) of {b - a} in {out}", file=sys.stderr)
         return 130
     if not args.quiet:
-        print(f"wrote {out} ({done} frame(s))", file=sys.stderr)
+        note = f", {resumed} kept from {args.png_dir}" if resumed else ""
+        print(f"wrote {out} ({done} frame(s){note})", file=sys.stderr)
     return 0

@@ -214,12 +214,8 @@ def _read_png(path: Path) -> np.ndarray:
 def _connect(args):
     """(client, cluster or None, workers) for ``--workers N`` or ``--scheduler ADDRESS``."""
     from anim.cli import UsageError
+    from distributed import Client, LocalCluster
 
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        flag = "--workers" if args.workers is not None else "--scheduler"
-        raise UsageError(f"{flag} {INSTALL_HINT}") from None
     if args.scheduler:
         try:
             client = Client(args.scheduler, timeout="10s")
@@ -242,6 +238,10 @@ def render_cli(args) -> int:
     from anim.video import PngSequenceWriter, VideoWriter, check_writable
 
     flag = "--workers" if args.workers is not None else "--scheduler"
+    try:
+        from distributed import KilledWorker
+    except ImportError:
+        raise UsageError(f"{flag} {INSTALL_HINT}") from None
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     out = Path(args.output)
@@ -263,7 +263,6 @@ def render_cli(args) -> int:
                    args.hit_test, png_dir)
 
     client, cluster, workers = _connect(args)
-    from distributed import KilledWorker
     stats_file = stats_tmp = None
     if args.stats:
         stats_tmp = Path(args.stats).with_name(f".{Path(args.stats).name}.partial")

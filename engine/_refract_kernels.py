@@ -239,7 +239,7 @@ def _dda_setup(c, start, d):
 @njit
 def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, tri_off,
           basis, eye, A, B, GX, GY, s, W, H,
-          px, py, pz, tx, ty, tz, cur, side, hit_test, margin, work):
+          px, py, pz, tx, ty, tz, cur, side, hit_test, margin, work, reads_row):
     """First point along L1 = P + lam T (T unit), found on its checking segment.
 
     The segment is walked at two levels: over tiles of TILE x TILE pixels,
@@ -317,6 +317,7 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
         zlo -= margin * zlo
         zhi += margin * zhi
         work[0] += 1
+        _mark(reads_row, tj * TW + ti)
         near_tile = False
         for L in range(KL):
             if tiles[tj, ti, L, 0] <= zhi and tiles[tj, ti, L, 1] >= zlo:
@@ -444,38 +445,11 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
     return bh, blam, bx, by, bz, bthr, bi, bj, bnx, bny, bnz, bu, bv
 
 
-@pjit
-def tile_intervals(seq, seq_start, seq_len, zs, W, H, tiles):
-    """Per tile and layer, the depth interval of the sequences' entries.
-
-    ``tiles`` (TH, TW, KL, 2) float32: layer L < KL-1 holds the L-th entries
-    of the tile's sequences, the last layer all the entries from KL-1 on;
-    empty layers are (+inf, -inf).
-    """
-    TH, TW, KL = tiles.shape[0], tiles.shape[1], tiles.shape[2]
-    for tj in prange(TH):
-        for ti in range(TW):
-            for L in range(KL):
-                tiles[tj, ti, L, 0] = np.inf
-                tiles[tj, ti, L, 1] = -np.inf
-            for j in range(tj * TILE, min(tj * TILE + TILE, H)):
-                for i in range(ti * TILE, min(ti * TILE + TILE, W)):
-                    p = j * W + i
-                    s0 = seq_start[p]
-                    for k in range(seq_len[p]):
-                        z = zs[seq[s0 + k]]
-                        L = min(k, KL - 1)
-                        if z < tiles[tj, ti, L, 0]:
-                            tiles[tj, ti, L, 0] = z
-                        if z > tiles[tj, ti, L, 1]:
-                            tiles[tj, ti, L, 1] = z
-
-
 @njit
 def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t,
                 tri_off, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
-                eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, chain, record, work):
+                eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, chain, record, work, reads_row):
     """Colour of store pixel (si, sj); the chain's points go to ``chain`` if
     ``record``.  Returns (r, g, b, number of chain points)."""
     dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, si, sj)
@@ -534,7 +508,7 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, t
             h, lam, hx, hy, hz, thr, ci, cj, hnx, hny, hnz, hu, hv = march(
                 seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, tri_off,
                 basis, eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, cur, side, hit_test, margin,
-                work)
+                work, reads_row)
         else:
             h = -1
             hx = hy = hz = hnx = hny = hnz = hu = hv = 0.0
@@ -548,46 +522,99 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, t
         dx, dy, dz = tx, ty, tz
 
 
+@njit_inline
+def _mark(row, bit):
+    row[bit >> 6] |= np.uint64(1) << np.uint64(bit & 63)
+
+
 @pjit
-def trace_image(seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, tri_off,
-                mat_of,
-                materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
-                eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, out, depth_out, cells_out):
-    """Every image pixel: ``out`` (h, w, 3) float32, ``depth_out`` (h, w) int32
-    chain lengths, ``cells_out`` (h, w) int32 pixels whose sequences the
-    pixel's marches read."""
+def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t,
+                tri_off, mat_of, materials, lights, ambient, ambient_ior, max_depth, env_params,
+                env_image, eye, basis, A, B, GX, GY, s, W, H, hit_test, margin,
+                out, depth_out, cells_out, reads):
+    """Trace the image tiles (TILE x TILE pixels) listed in ``tile_list``.
+
+    Writes their pixels of ``out`` (h, w, 3) float32, ``depth_out`` (h, w)
+    int32 chain lengths and ``cells_out`` (h, w) int32 (pixels whose
+    sequences the marches read, plus tiles visited << 16), and each tile's
+    row of ``reads`` (image tiles, words) uint64: the bitset of the store
+    tiles its pixels' results depend on (the tiles their marches walked,
+    and their own).  A pixel's result is a function of those tiles' content
+    only, so after an edit only the tiles whose reads meet the changed store
+    tiles need tracing again, and the image stays bit-identical to a full
+    trace.
+    """
     h_img, w_img = out.shape[0], out.shape[1]
-    for j in prange(h_img):
+    twi = (w_img + TILE - 1) // TILE
+    tws = tiles.shape[1]
+    for q in prange(tile_list.shape[0]):
+        t = tile_list[q]
+        oi = t % twi
+        oj = t // twi
+        row = reads[t]
+        row[:] = 0
         chain = np.zeros((1, CHAIN_COLS))
         work = np.zeros(2, np.int64)
-        for i in range(w_img):
-            work[0] = 0
-            work[1] = 0
-            si = i + GX
-            sj = j + GY
-            p = sj * W + si
-            # fast path (no call): an empty sequence or an opaque first point
-            if seq_len[p] == 0:
-                dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, si, sj)
-                r, g, b = environment_color(env_params, env_image, dx, dy, dz)
-                n = 0
-            elif materials[mat_of[sid[seq[seq_start[p]]]], M_OPACITY] >= 1.0:
-                h = seq[seq_start[p]]
-                m = mat_of[sid[h]]
-                dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, si, sj)
-                cr, cg, cb = surface_color(materials, m, float(uv[h, 0]), float(uv[h, 1]))
-                r, g, b = shade(materials, lights, ambient, m, cr, cg, cb, float(pos[h, 0]),
-                                float(pos[h, 1]), float(pos[h, 2]), float(nrm[h, 0]),
-                                float(nrm[h, 1]), float(nrm[h, 2]), -dx, -dy, -dz)
-                n = 1
-            else:
-                r, g, b, n = trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid,
-                                         tri, mesh_v, mesh_t, tri_off,
-                                         mat_of, materials, lights, ambient, ambient_ior, max_depth,
-                                         env_params, env_image, eye, basis, A, B, GX, GY, s, W, H,
-                                         hit_test, margin, chain, False, work)
-            out[j, i, 0] = r
-            out[j, i, 1] = g
-            out[j, i, 2] = b
-            depth_out[j, i] = n
-            cells_out[j, i] = work[1] + (work[0] << 16)
+        for j in range(oj * TILE, min(oj * TILE + TILE, h_img)):
+            for i in range(oi * TILE, min(oi * TILE + TILE, w_img)):
+                work[0] = 0
+                work[1] = 0
+                si = i + GX
+                sj = j + GY
+                _mark(row, (sj // TILE) * tws + si // TILE)
+                p = sj * W + si
+                # fast path (no call): an empty sequence or an opaque first point
+                if seq_len[p] == 0:
+                    dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, si, sj)
+                    r, g, b = environment_color(env_params, env_image, dx, dy, dz)
+                    n = 0
+                elif materials[mat_of[sid[seq[seq_start[p]]]], M_OPACITY] >= 1.0:
+                    h = seq[seq_start[p]]
+                    m = mat_of[sid[h]]
+                    dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, si, sj)
+                    cr, cg, cb = surface_color(materials, m, float(uv[h, 0]), float(uv[h, 1]))
+                    r, g, b = shade(materials, lights, ambient, m, cr, cg, cb, float(pos[h, 0]),
+                                    float(pos[h, 1]), float(pos[h, 2]), float(nrm[h, 0]),
+                                    float(nrm[h, 1]), float(nrm[h, 2]), -dx, -dy, -dz)
+                    n = 1
+                else:
+                    r, g, b, n = trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv,
+                                             sid, tri, mesh_v, mesh_t, tri_off, mat_of, materials,
+                                             lights, ambient, ambient_ior, max_depth, env_params,
+                                             env_image, eye, basis, A, B, GX, GY, s, W, H, hit_test,
+                                             margin, chain, False, work, row)
+                out[j, i, 0] = r
+                out[j, i, 1] = g
+                out[j, i, 2] = b
+                depth_out[j, i] = n
+                cells_out[j, i] = work[1] + (work[0] << 16)
+
+
+@pjit
+def tile_intervals(tile_ids, seq, seq_start, seq_len, zs, W, H, tiles):
+    """Per store tile and layer, the depth interval of the sequences' entries,
+    for the listed tiles (flat indices tj * TW + ti).
+
+    ``tiles`` (TH, TW, KL, 2) float32: layer L < KL-1 holds the L-th entries
+    of the tile's sequences, the last layer all the entries from KL-1 on;
+    empty layers are (+inf, -inf).  The march skips a tile when the ray's
+    depth over it meets none of these intervals.
+    """
+    TW, KL = tiles.shape[1], tiles.shape[2]
+    for q in prange(tile_ids.shape[0]):
+        tj = tile_ids[q] // TW
+        ti = tile_ids[q] % TW
+        for L in range(KL):
+            tiles[tj, ti, L, 0] = np.inf
+            tiles[tj, ti, L, 1] = -np.inf
+        for j in range(tj * TILE, min(tj * TILE + TILE, H)):
+            for i in range(ti * TILE, min(ti * TILE + TILE, W)):
+                p = j * W + i
+                s0 = seq_start[p]
+                for k in range(seq_len[p]):
+                    z = zs[seq[s0 + k]]
+                    L = min(k, KL - 1)
+                    if z < tiles[tj, ti, L, 0]:
+                        tiles[tj, ti, L, 0] = z
+                    if z > tiles[tj, ti, L, 1]:
+                        tiles[tj, ti, L, 1] = z

@@ -195,3 +195,46 @@ def canonical_order(seq, seq_start, seq_len):
             out[t] = seq[s0 + k]
             t += 1
     return out
+
+
+@njit
+def write_points(handles, sid, b_pix, b_z, b_pos, b_nrm, b_uv, b_flags, b_tri,
+                 z, pos, nrm, uv, sids, idx, pix, flags, tri):
+    """Scatter one surface's batch into the pool slots ``handles``."""
+    for k in range(handles.shape[0]):
+        h = handles[k]
+        z[h] = b_z[k]
+        for c in range(3):
+            pos[h, c] = b_pos[k, c]
+            nrm[h, c] = b_nrm[k, c]
+        uv[h, 0] = b_uv[k, 0]
+        uv[h, 1] = b_uv[k, 1]
+        sids[h] = sid
+        idx[h] = k
+        pix[h] = b_pix[k]
+        flags[h] = b_flags[k]
+        tri[h] = b_tri[k]
+
+
+@njit
+def group_batch(handles, b_pix, b_z):
+    """A batch's handles grouped by pixel, key order inside each group.
+
+    Returns (grouped handles, their pixels, group starts incl. the end).
+    """
+    order = np.argsort(b_pix, kind="mergesort")  # stable: point order kept in ties
+    n = order.shape[0]
+    for k in range(1, n):  # groups are tiny: insertion sort by (z, index) inside each
+        o = order[k]
+        m = k - 1
+        while m >= 0 and b_pix[order[m]] == b_pix[o] and (
+                b_z[order[m]] > b_z[o] or (b_z[order[m]] == b_z[o] and order[m] > o)):
+            order[m + 1] = order[m]
+            m -= 1
+        order[m + 1] = o
+    grouped = np.empty(n, np.int32)
+    gpix = np.empty(n, np.int32)
+    for k in range(n):
+        grouped[k] = handles[order[k]]
+        gpix[k] = b_pix[order[k]]
+    return grouped, gpix, group_starts(gpix)

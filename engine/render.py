@@ -74,6 +74,10 @@ class Renderer:
             raise ValueError(f"hit test must be one of {sorted(HIT_TESTS)}, got {hit_test!r}")
         self.hit_test = hit_test
         self.scene = scene
+        self._dirty = None  # store tiles changed since the last render; None: everything
+        self._image = None
+        self._tile_z = None
+        self._tables = None
         self.view = view_of(scene.camera, scene.guard_band)
         self.store = Store(self.view.store_width, self.view.store_height)
         self.set_tables(scene)
@@ -87,6 +91,12 @@ class Renderer:
         self.mat_of = np.arange(max(len(scene.surfaces), 1), dtype=np.int32)
         self.lights = light_table(scene.lights)
         self.env_params, self.env_image = environment_arrays(scene)
+        shading = (self.materials, self.lights, self.env_params, self.env_image,
+                   np.array([scene.ambient, scene.ambient_ior, scene.max_depth], np.float64))
+        if self._tables is None or len(shading) != len(self._tables) or not all(
+                a.shape == b.shape and np.array_equal(a, b) for a, b in zip(shading, self._tables)):
+            self._dirty = None  # every colour may change: trace everything again
+        self._tables = shading
 
     def rebuild(self, scene: Scene) -> None:
         """Full build: every visible surface, the store from scratch."""
@@ -101,18 +111,22 @@ class Renderer:
                 batches[k], self._meshes[k] = surface_points_and_mesh(self.view, s)
         self._mesh_tables = None
         self.store.build(batches)
+        self._dirty = None
 
     def update_surface(self, index: int, surface: Surface) -> tuple[int, int]:
         """Re-tessellate one surface and replace its points; (removed, inserted)."""
         removed = 0
         if index in self.store.surfaces:
-            removed = int(self.store.surfaces[index].size)
+            handles = self.store.surfaces[index]
+            removed = int(handles.size)
+            self._mark_pixels_dirty(self.store.pix[handles])
             self.store.remove(index)
             del self._meshes[index]
         inserted = 0
         if surface.visible:
             batch, self._meshes[index] = surface_points_and_mesh(self.view, surface)
             self.store.insert(index, batch)
+            self._mark_pixels_dirty(batch.pix)
             inserted = len(batch)
         self._mesh_tables = None
         return removed, inserted
@@ -143,18 +157,30 @@ class Renderer:
         return self._mesh_tables
 
     # -- frames -------------------------------------------------------------
-    def _tiles(self) -> np.ndarray:
-        """The march's per-tile, per-layer depth intervals of the current store."""
+    def _tile_grid(self):
         st = self.store
-        cached = getattr(self, "_tiles_cache", None)
-        if cached is not None and cached[0] is st and cached[1] == st.version:
-            return cached[2]
-        tw = -(-st.width // RK.TILE)
-        th = -(-st.height // RK.TILE)
-        tiles = np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32)
-        RK.tile_intervals(st.seq, st.seq_start, st.seq_len, st.z, st.width, st.height, tiles)
-        self._tiles_cache = (st, st.version, tiles)
-        return tiles
+        return -(-st.height // RK.TILE), -(-st.width // RK.TILE)
+
+    def _mark_pixels_dirty(self, pix: np.ndarray) -> None:
+        """Store pixels whose sequences changed since the last render."""
+        if self._dirty is not None and pix.size:
+            w = self.store.width
+            t = (pix // w // RK.TILE) * self._tile_grid()[1] + (pix % w) // RK.TILE
+            self._dirty[np.unique(t)] = True
+
+    def _tiles(self) -> np.ndarray:
+        """The march's per-tile, per-layer depth intervals, brought up to date."""
+        st = self.store
+        th, tw = self._tile_grid()
+        if self._tile_z is None or self._tile_z.shape[:2] != (th, tw) or self._dirty is None:
+            self._tile_z = np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32)
+            ids = np.arange(th * tw, dtype=np.int64)
+        else:
+            ids = np.flatnonzero(self._dirty).astype(np.int64)
+        if ids.size:
+            RK.tile_intervals(ids, st.seq, st.seq_start, st.seq_len, st.z, st.width, st.height,
+                              self._tile_z)
+        return self._tile_z
 
     def _kernel_args(self):
         st, v = self.store, self.view
@@ -167,15 +193,40 @@ class Renderer:
                 np.ascontiguousarray(v.eye), np.ascontiguousarray(v.basis),
                 v.a, v.b, v.guard_x, v.guard_y, v.s, v.store_width, v.store_height)
 
-    def render(self) -> np.ndarray:
-        """The frame as linear colours, (height, width, 3) float32."""
+    def render(self, full: bool = False) -> np.ndarray:
+        """The frame as linear colours, (height, width, 3) float32 (a new array).
+
+        ``full`` traces every tile whatever changed (benchmarks, checks).
+
+        Only the image tiles whose recorded reads meet store tiles changed
+        since the last render are traced again (all of them after a rebuild
+        or a change of materials, lights or environment); the result is
+        bit-identical to a full trace.
+        """
         v = self.view
-        out = np.zeros((v.height, v.width, 3), np.float32)
-        self.last_depth = np.zeros((v.height, v.width), np.int32)
-        self.last_cells = np.zeros((v.height, v.width), np.int32)
-        RK.trace_image(*self._kernel_args(), HIT_TESTS[self.hit_test],
-                       DEPTH_MARGIN * v.s, out, self.last_depth, self.last_cells)
-        return out
+        th, tw = self._tile_grid()
+        twi, thi = -(-v.width // RK.TILE), -(-v.height // RK.TILE)
+        words = -(-(th * tw) // 64)
+        full = (full or self._dirty is None or self._image is None or self._image.shape[:2] != (v.height, v.width)
+                or self._reads.shape[1] != words)
+        if full:
+            self._image = np.zeros((v.height, v.width, 3), np.float32)
+            self.last_depth = np.zeros((v.height, v.width), np.int32)
+            self.last_cells = np.zeros((v.height, v.width), np.int32)
+            self._reads = np.zeros((twi * thi, words), np.uint64)
+            todo = _interleave(twi * thi)
+        else:
+            changed = np.packbits(np.pad(self._dirty, (0, words * 64 - self._dirty.size)),
+                                  bitorder="little").view(np.uint64)
+            todo = np.flatnonzero((self._reads & changed).any(axis=1)).astype(np.int64)
+            todo = todo[_interleave(todo.size)]
+        args = self._kernel_args()
+        self.last_retraced_tiles = int(todo.size)
+        if todo.size:
+            RK.trace_tiles(todo, *args, HIT_TESTS[self.hit_test], DEPTH_MARGIN * v.s, self._image,
+                           self.last_depth, self.last_cells, self._reads)
+        self._dirty = np.zeros(th * tw, bool)
+        return self._image.copy()
 
     def trace_pixel(self, x: int, y: int) -> tuple[tuple[float, float, float], list[ChainPoint]]:
         """The colour of image pixel (x, y) and the chain of points its trace found."""
@@ -185,9 +236,10 @@ class Renderer:
         depth = max(int(self.scene.max_depth), 1)
         chain = np.zeros((depth, RK.CHAIN_COLS))
         args = self._kernel_args()
+        th, tw = self._tile_grid()
         r, g, b, n = RK.trace_chain(x + v.guard_x, y + v.guard_y, *args,
                                     HIT_TESTS[self.hit_test], DEPTH_MARGIN * v.s, chain, True,
-                                    np.zeros(2, np.int64))
+                                    np.zeros(2, np.int64), np.zeros(-(-(th * tw) // 64), np.uint64))
         ids = [s.id for s in self.scene.surfaces]
         points = [ChainPoint(tuple(c[RK.C_X:RK.C_Z + 1]), int(c[RK.C_SID]), ids[int(c[RK.C_SID])],
                              float(c[RK.C_OPACITY]), tuple(c[RK.C_NX:RK.C_NZ + 1]),
@@ -195,6 +247,13 @@ class Renderer:
                              (int(c[RK.C_PI]), int(c[RK.C_PJ])))
                   for c in chain[:n]]
         return (r, g, b), points
+
+
+def _interleave(n: int) -> np.ndarray:
+    """0..n-1 dealt round-robin into two halves, so that the two contiguous
+    halves a 2-thread ``prange`` gets hold alternate image tiles (balanced)."""
+    k = np.arange(n, dtype=np.int64)
+    return np.concatenate([k[0::2], k[1::2]])
 
 
 def render(scene: Scene, hit_test: str = DEFAULT_HIT_TEST) -> np.ndarray:

@@ -78,6 +78,7 @@ class Store:
         self.tail = 0
         self._alloc_pool(max(capacity, 16))
         self.surfaces: dict[int, np.ndarray] = {}  # sid -> its pool handles
+        self._pixels: dict[int, np.ndarray] = {}  # sid -> the pixels it sits in, if known
         self.last_work = 0
         self.version = 0  # bumped by every change, for caches of derived data
 
@@ -129,19 +130,20 @@ class Store:
 
     # -- surfaces -----------------------------------------------------------
     def _write(self, handles, sid, batch):
-        if isinstance(handles, slice):
-            n = len(batch)
-            self.idx[handles] = np.arange(n, dtype=np.int32)
-        else:
+        if isinstance(handles, slice):  # a full build: contiguous, vectorised copies
+            self.z[handles] = batch.z
+            self.pos[handles] = batch.pos
+            self.nrm[handles] = batch.nrm
+            self.uv[handles] = batch.uv
+            self.sid[handles] = sid
             self.idx[handles] = np.arange(len(batch), dtype=np.int32)
-        self.z[handles] = batch.z
-        self.pos[handles] = batch.pos
-        self.nrm[handles] = batch.nrm
-        self.uv[handles] = batch.uv
-        self.sid[handles] = sid
-        self.pix[handles] = batch.pix
-        self.flags[handles] = batch.flags
-        self.tri[handles] = batch.tri
+            self.pix[handles] = batch.pix
+            self.flags[handles] = batch.flags
+            self.tri[handles] = batch.tri
+        else:
+            K.write_points(handles, np.int32(sid), batch.pix, batch.z, batch.pos, batch.nrm, batch.uv,
+                           batch.flags, batch.tri, self.z, self.pos, self.nrm, self.uv, self.sid,
+                           self.idx, self.pix, self.flags, self.tri)
 
     def insert(self, sid: int, batch: PointBatch) -> int:
         """Insert one surface's points; returns the sequence entries touched."""
@@ -152,11 +154,8 @@ class Store:
         n = len(batch)
         handles = self._take(n)
         self._write(handles, sid, batch)
-        # group by pixel, key order inside a group: (pix, z, idx) since sid is constant
-        order = np.lexsort((np.arange(n), batch.z, batch.pix))
-        grouped = np.ascontiguousarray(handles[order])
-        gpix = np.ascontiguousarray(batch.pix[order])
-        starts = K.group_starts(gpix)
+        # group by pixel, key order inside a group: (z, idx) since sid is constant
+        grouped, gpix, starts = K.group_batch(handles, batch.pix, batch.z)
         need = K.relocation_need(gpix, starts, self.seq_len, self.seq_cap)
         if self.tail + need > self.seq.shape[0]:
             self._make_room(need)
@@ -168,6 +167,7 @@ class Store:
                                           self.seq_len, self.seq_cap, self.tail,
                                           self.z, self.sid, self.idx)
         self.surfaces[sid] = handles
+        self._pixels[sid] = gpix[starts[:-1]]
         self.last_work = int(work)
         return self.last_work
 
@@ -175,7 +175,9 @@ class Store:
         """Remove one surface's points; returns the sequence entries touched."""
         handles = self.surfaces.pop(int(sid))
         self.version += 1
-        pixels = np.unique(self.pix[handles])
+        pixels = self._pixels.pop(int(sid), None)
+        if pixels is None:  # after a full build, found when first needed
+            pixels = np.unique(self.pix[handles])
         work = K.remove_surface(pixels, np.int32(sid), self.seq, self.seq_start, self.seq_len, self.sid)
         self.sid[handles] = -1
         self.free[self.nfree: self.nfree + handles.size] = handles[::-1]
@@ -196,6 +198,7 @@ class Store:
         else:
             self.sid[:] = -1
         self.surfaces = {}
+        self._pixels = {}
         start = 0
         for sid in sorted(batches):
             b = batches[sid]

@@ -39,7 +39,8 @@ scene's own ``guard_band`` replaced by G; the surfel hit test unless
 wider view), the cost of the band: ``store_size``, ``store_points`` and
 ``store_mb`` (:meth:`engine.store.Store.stats`, 10^6 bytes), and
 ``build_seconds`` + ``trace_seconds`` = ``seconds``, each the median of
-``--repeat`` runs (default 3) after a warm-up; ``gain`` is ``within`` minus
+``--repeat`` runs (default 3, taken in rounds over the bands) after a
+warm-up; ``gain`` is ``within`` minus
 that of the sweep's first guard band and ``cost`` the ratio of ``seconds`` to
 its.  The reference image does not depend on the guard band (only its
 ``on_path`` does), so it is traced once per scene for the image and once per
@@ -235,43 +236,64 @@ def measure_guard_band(scene: Scene, guard_band: float, hit_test: str = "surfel"
         raise ValueError(f"hit test must be one of {sorted(HIT_TESTS)}, got {hit_test!r}")
     scene = replace(scene, guard_band=float(guard_band))
     exact = render_reference(scene, build_tables(scene))
-    if exact_image is None:
-        exact_image = exact.image
-    builds, traces, totals = [], [], []
+    renderer, image, times = None, None, []
     for _ in range(max(1, repeat)):
-        t0 = time.perf_counter()
-        renderer = Renderer(scene, hit_test)
-        t1 = time.perf_counter()
-        image = renderer.render()
-        t2 = time.perf_counter()
-        builds.append(t1 - t0)
-        traces.append(t2 - t1)
-        totals.append(t2 - t0)
+        renderer, image, build, trace = _timed_render(scene, hit_test)
+        times.append((build, trace))
+    return _guard_row(scene, hit_test, renderer, image, exact.image if exact_image is None else exact_image,
+                      exact.on_path, times)
+
+
+def _timed_render(scene: Scene, hit_test: str):
+    t0 = time.perf_counter()
+    renderer = Renderer(scene, hit_test)
+    t1 = time.perf_counter()
+    image = renderer.render()
+    t2 = time.perf_counter()
+    return renderer, image, t1 - t0, t2 - t1
+
+
+def _guard_row(scene, hit_test, renderer, image, exact_image, on_path, times) -> dict:
     stats = renderer.store.stats()
     v = renderer.view
     return {
-        **compare(scene, hit_test, image, exact_image, exact.on_path),
-        "guard_band": float(guard_band),
+        **compare(scene, hit_test, image, exact_image, on_path),
+        "guard_band": float(scene.guard_band),
         "store_width": int(v.store_width),
         "store_height": int(v.store_height),
         "store_size": f"{v.store_width}x{v.store_height}",
         "store_points": int(stats["points"]),
         "store_bytes": int(stats["bytes"]),
         "store_mb": stats["bytes"] / 1e6,
-        "build_seconds": statistics.median(builds),
-        "trace_seconds": statistics.median(traces),
-        "seconds": statistics.median(totals),
+        "build_seconds": statistics.median(b for b, _ in times),
+        "trace_seconds": statistics.median(t for _, t in times),
+        "seconds": statistics.median(b + t for b, t in times),
     }
 
 
 def sweep(scene: Scene, guard_bands, hit_test: str = "surfel", repeat: int = 3) -> list[dict]:
     """:func:`measure_guard_band` at each guard band, with ``gain`` and ``cost``.
 
-    ``gain`` is the row's ``within`` minus the first row's, ``cost`` its
-    ``seconds`` over the first row's.  The reference image is traced once.
+    The timed runs go round the guard bands ``repeat`` times (band after band
+    in each round), so a slow spell of a shared machine touches every band
+    alike.  ``gain`` is the row's ``within`` minus the first row's, ``cost``
+    its ``seconds`` over the first row's.  The reference image is traced once
+    (it does not depend on the band), its ``on_path`` once per band.
     """
+    if hit_test not in HIT_TESTS:
+        raise ValueError(f"hit test must be one of {sorted(HIT_TESTS)}, got {hit_test!r}")
     exact_image = render_reference(scene, build_tables(scene)).image
-    rows = [measure_guard_band(scene, g, hit_test, exact_image, repeat) for g in guard_bands]
+    states = [replace(scene, guard_band=float(g)) for g in guard_bands]
+    on_paths = [render_reference(s, build_tables(s)).on_path for s in states]
+    last = [None] * len(states)
+    times = [[] for _ in states]
+    for _ in range(max(1, repeat)):
+        for k, s in enumerate(states):
+            renderer, image, build, trace = _timed_render(s, hit_test)
+            last[k] = (renderer, image)
+            times[k].append((build, trace))
+    rows = [_guard_row(s, hit_test, *last[k], exact_image, on_paths[k], times[k])
+            for k, s in enumerate(states)]
     for row in rows:
         row["gain"] = row["within"] - rows[0]["within"]
         row["cost"] = row["seconds"] / rows[0]["seconds"] if rows[0]["seconds"] > 0 else float("inf")

@@ -84,7 +84,8 @@ def test_render_chunk_in_process_equals_driver():
 @pytest.mark.parametrize("flag", [["--workers", "2"], ["--scheduler", "tcp://127.0.0.1:8786"]])
 def test_without_dask_the_flags_say_how_to_install_it(monkeypatch, capsys, tmp_path, flag):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
-    rc = main(["render", str(EDITS), "-o", str(tmp_path / "out.mp4"), *flag])
+    rc = main(["render", str(EDITS), "-o", str(tmp_path / "out.mp4"),
+               "--png-dir", str(tmp_path / "frames"), *flag])
     err = capsys.readouterr().err
     assert rc == 2
     assert len(err.splitlines()) == 1

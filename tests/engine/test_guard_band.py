@@ -158,3 +158,24 @@ def test_store_grows_with_the_guard_band():
         assert (r.store.width, r.store.height) == (80 + 2 * round(g * 80), 60 + 2 * round(g * 60))
         counts.append(r.store.stats()["points"])
     assert all(b > a for a, b in zip(counts, counts[1:])), counts
+
+
+def test_accuracy_sweep_command_line(tmp_path, capsys):
+    """``python -m tools.accuracy --guard-bands``: one row per band, the band's cost in it."""
+    import json
+
+    from tools import accuracy
+
+    rows_file = tmp_path / "rows.json"
+    code = accuracy.main([str(SCENES / "edge_glass.toml"), "--size", "48x36", "--guard-bands", "0,0.25",
+                          "--repeat", "1", "--out", str(tmp_path), "--json", str(rows_file), "--markdown"])
+    assert code == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 4 and "guard band" in lines[0] and "store MB" in lines[0]
+    rows = json.loads(rows_file.read_text())
+    assert [r["guard_band"] for r in rows] == [0.0, 0.25] and {r["hit_test"] for r in rows} == {"surfel"}
+    assert [r["store_size"] for r in rows] == ["48x36", "72x54"]
+    assert rows[0]["gain"] == 0.0 and rows[1]["store_points"] > rows[0]["store_points"]
+    assert {p.name for p in tmp_path.glob("*.png")} == {"edge_glass_surfel_g0.png", "edge_glass_surfel_g0.25.png"}
+    assert accuracy.main([str(SCENES / "edge_glass.toml"), "--guard-bands", "0,2", "--out", str(tmp_path)]) == 2
+    assert "--guard-bands" in capsys.readouterr().err
