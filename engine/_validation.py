@@ -88,7 +88,16 @@ class Where:
         head = os.path.basename(str(self.source)) or str(self.source)
         if self.table:
             head += ": " + self.table
-        return SceneError(f"{head}: {message}")
+        return SceneError(one_line(f"{head}: {message}"))
+
+
+def one_line(text: str) -> str:
+    """``text`` with every unprintable character (newlines, tabs, controls,
+    line separators) escaped as ``\\n``, ``\\x1b``, ``\\u2028``: a message
+    stays one line whatever the keys and ids it quotes hold."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def _plain(v: Any) -> Any:

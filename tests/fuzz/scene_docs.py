@@ -28,9 +28,9 @@ KINDS = ("sphere", "rectangle", "box", "disk", "cylinder", "torus", "bezier", "h
 
 # -------------------------------------------------------------- valid values
 
-coord = st.floats(-3.0, 3.0, allow_nan=False, width=32).map(float)
-positive = st.floats(0.05, 2.0, width=32).map(float)
-unit = st.floats(0.0, 1.0, width=32).map(float)
+coord = st.floats(-3.0, 3.0, allow_nan=False).map(float)
+positive = st.floats(0.05, 2.0).map(float)
+unit = st.floats(0.0, 1.0).map(float)
 
 
 def vec3(elements=coord):
