@@ -344,7 +344,10 @@ def _strands(w: Where, n: str, v: Any):
             raise w.error(f"{n}[{i}] must be a list of points, got {show(strand)}")
         if len(strand) < 2:
             raise w.error(f"{n}[{i}] must have at least 2 points, got {len(strand)}")
-        out.append(tuple(vec3(w, f"{n}[{i}][{j}]", p) for j, p in enumerate(strand)))
+        points = tuple(vec3(w, f"{n}[{i}][{j}]", p) for j, p in enumerate(strand))
+        if all(p == points[0] for p in points):  # the tube would have no direction
+            raise w.error(f"{n}[{i}] must have at least 2 different points, got {show(strand)}")
+        out.append(points)
     return tuple(out)
 
 
@@ -659,9 +662,32 @@ def check_environment(where: Where, env: Any, base_dir: str) -> Environment | No
         if not os.path.isfile(full):
             raise where.error(f"environment.path must name an existing file, got {show(path)} "
                               f"(looked for {full})")
+        _check_image(where, path, full)
         path = full
     return Environment(kind=kind, zenith=zenith, horizon=horizon, nadir=nadir, path=path,
                        rotate=rotate)
+
+
+def _check_image(where: Where, path: str, full: str) -> None:
+    """The file decodes as an image of grey, RGB or RGBA pixels, all finite."""
+    import imageio.v3 as iio
+    import numpy as np
+
+    try:
+        img = np.asarray(iio.imread(full))
+    except Exception:  # imageio raises many kinds of errors for files it cannot decode
+        raise where.error(f"environment.path must name an image file (PNG, JPEG, ...), got "
+                          f"{show(path)}, which cannot be decoded as one") from None
+    shape = img.shape
+    if not (img.ndim == 2 or (img.ndim == 3 and shape[2] in (1, 2, 3, 4))) or 0 in shape[:2]:
+        raise where.error(f"environment.path must name an image of height x width pixels "
+                          f"(grey, RGB or RGBA), got {show(path)} of shape {show(list(shape))}")
+    if not (np.issubdtype(img.dtype, np.integer) or np.issubdtype(img.dtype, np.floating)):
+        raise where.error(f"environment.path must name an image of numbers, got {show(path)} "
+                          f"of {img.dtype}")
+    if np.issubdtype(img.dtype, np.floating) and not np.isfinite(img).all():
+        raise where.error(f"environment.path must name an image of finite pixels, got "
+                          f"{show(path)} with NaN or inf")
 
 
 def check_scene(scene: Any, base_dir: str | None = None) -> Scene:

@@ -25,7 +25,7 @@ HIT_TESTS = {"paper": RK.HIT_PAPER, "surfel": RK.HIT_SURFEL}
 #: Candidates of a visited cell are read only if their depth lies within the
 #: ray's depth over the cell, widened by this many pixel footprints (the
 #: footprint at depth z is z * s): points a hit test could accept lie closer.
-DEPTH_MARGIN = 6.0
+DEPTH_MARGIN = 3.0
 DEFAULT_HIT_TEST = "surfel"  # the more accurate one on tools/accuracy (README)
 
 

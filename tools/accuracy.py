@@ -162,7 +162,8 @@ def measure(scene: Scene, hit_test: str, ref: tuple[ReferenceResult, float] | No
         raise ValueError(f"hit test must be one of {sorted(HIT_TESTS)}, got {hit_test!r}")
     exact, ref_seconds = reference(scene, repeat) if ref is None else ref
     renderer, build_seconds = _best_time(lambda: Renderer(scene, hit_test), repeat)
-    image, trace_seconds = _best_time(renderer.render, repeat)
+    # full: a second render() of an unchanged store re-traces nothing (incremental tiles)
+    image, trace_seconds = _best_time(lambda: renderer.render(full=True), repeat)
     seconds = build_seconds + trace_seconds
     row = compare(scene, hit_test, image, exact.image, exact.on_path)
     images = row.pop("images")
@@ -248,7 +249,7 @@ def _timed_render(scene: Scene, hit_test: str):
     t0 = time.perf_counter()
     renderer = Renderer(scene, hit_test)
     t1 = time.perf_counter()
-    image = renderer.render()
+    image = renderer.render(full=True)
     t2 = time.perf_counter()
     return renderer, image, t1 - t0, t2 - t1
 

@@ -6,7 +6,8 @@ junk values, missing and unknown keys) go through
 :func:`engine.loader.scene_from_dict`, and through a TOML file and
 :func:`engine.loader.load_scene`.  Properties:
 
-- the only exception is SceneError, with a one-line message naming the file;
+- the only exception is SceneError, with a one-line message naming the file
+  (every character printable);
 - the file and the dict give the same scene or the same message;
 - every scene that loads renders (32 x 24, first and last frame) to a finite
   image, unless its memory estimate is too large for a test.
@@ -46,7 +47,7 @@ def load_or_error(doc, **kw):
     except SceneError as exc:
         message = str(exc)
     assert message.startswith(SOURCE + ": "), message
-    assert "\n" not in message and "\r" not in message, message
+    assert message.isprintable(), f"not one printable line: {message!r}"
     return None, message
 
 
