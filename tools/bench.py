@@ -142,6 +142,58 @@ COLUMNS = [("scene", "scene", "{}"), ("size", "size", "{}"), ("points", "points"
            ("reference_ms", "reference ms", "{:.1f}"), ("refraction_over_reference", "refraction/ref", "{:.2f}")]
 
 
+def incremental_curve(repeat, width=640, height=480):
+    """Incremental frame time against the points of the one surface that moves,
+    in the glass scene and in the 20-surface scene (same moving spheres)."""
+    points = []
+    for name, make in (("glass", glass_scene), ("many", many_scene)):
+        base = make(width, height)
+        for radius in (0.05, 0.1, 0.2, 0.35, 0.5):
+            mover = Surface("probe", "sphere", {"center": (1.2, radius, 1.0), "radius": radius}, (32, 16),
+                            material=Material(color=(0.9, 0.6, 0.2)))
+            scene = replace(base, surfaces=base.surfaces + (mover,))
+            r = Renderer(scene)
+            r.render()
+            index = len(scene.surfaces) - 1
+            steps = [replace(mover, translate=(0.02 * k, 0.0, 0.0)) for k in range(repeat + 2)]
+            counter = iter(range(10 ** 9))
+
+            def frame():
+                r.update_surface(index, steps[next(counter) % len(steps)])
+                r.render()
+
+            ms = _median_ms(frame, repeat)
+            points.append({"scene": name, "scene_points": r.store.npoints,
+                           "changed_points": int(r.store.surfaces[index].size), "incremental_ms": ms})
+    return points
+
+
+def plot_curve(points, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    for name in sorted({p["scene"] for p in points}):
+        pts = [p for p in points if p["scene"] == name]
+        total = pts[0]["scene_points"]
+        ax.plot([p["changed_points"] for p in pts], [p["incremental_ms"] for p in pts], "o-",
+                label=f"{name} ({total / 1e3:.0f}k points in the store)")
+    ax.set_xlabel("points of the moving surface (removed + inserted each frame: x2)")
+    ax.set_ylabel("incremental frame, ms (store + refraction)")
+    ax.set_title("640 x 480: incremental frame time against the change")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    tmp = f"{path}.partial.png"
+    fig.savefig(tmp)
+    plt.close(fig)
+    import os
+
+    os.replace(tmp, path)
+
+
 def markdown(rows) -> str:
     cols = [c for c in COLUMNS if any(c[0] in r for r in rows)]
     out = ["| " + " | ".join(c[1] for c in cols) + " |", "|" + "---|" * len(cols)]
@@ -167,6 +219,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeat", type=int, default=7)
     p.add_argument("--no-reference", action="store_true", help="skip the exact reference tracer")
     p.add_argument("--json", help="write the rows as JSON to this file")
+    p.add_argument("--plot", help="also measure incremental frame time against changed points "
+                                  "and plot it to this PNG")
     args = p.parse_args(argv)
     try:
         sizes = [tuple(int(x) for x in s.lower().split("x")) for s in args.sizes.split(",")]
@@ -188,9 +242,16 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(bench_scene(n, make(w, h), args.repeat, moving, not args.no_reference))
             print(f"  {n} {w}x{h} done", file=sys.stderr)
     print(markdown(rows))
+    curve = None
+    if args.plot:
+        curve = incremental_curve(args.repeat)
+        plot_curve(curve, args.plot)
+        for c in curve:
+            print(f"  {c['scene']}: {c['changed_points']} changed points -> {c['incremental_ms']:.2f} ms",
+                  file=sys.stderr)
     if args.json:
         with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1)
+            json.dump({"rows": rows, "incremental_curve": curve}, f, indent=1)
     return 0
 
 

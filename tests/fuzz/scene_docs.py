@@ -22,7 +22,7 @@ import re
 
 from hypothesis import strategies as st
 
-__all__ = ["junk", "scene_docs", "to_toml", "valid_docs"]
+__all__ = ["EXTREMES", "extreme_docs", "junk", "scene_docs", "to_toml", "valid_docs"]
 
 KINDS = ("sphere", "rectangle", "box", "disk", "cylinder", "torus", "bezier", "hair")
 
@@ -212,8 +212,32 @@ def _get(doc, path):
     return doc
 
 
+#: Valid numbers at the edges of float64: overflow, underflow, subnormals.
+EXTREMES = (1e308, -1e308, 1e300, -1e300, 1e154, 1e30, 1e6, -1e6, 1e-6, 1e-30, 1e-154, 1e-200,
+            1e-308, 5e-324, -5e-324)
+
+
+def _is_number(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+@st.composite
+def _extreme(draw, doc):
+    """A number of the document replaced by an extreme one: the document often stays valid."""
+    paths = [p for p in _paths(doc) if p and _is_number(_get(doc, p))]
+    if not paths:
+        return doc
+    path = draw(st.sampled_from(paths))
+    x = draw(st.sampled_from(EXTREMES))
+    _get(doc, path[:-1])[path[-1]] = x if isinstance(_get(doc, path), float) or draw(st.booleans()) \
+        else int(x) if abs(x) >= 1 else x
+    return doc
+
+
 @st.composite
 def _mutate(draw, doc, allow_none):
+    if draw(st.integers(0, 3)) == 0:
+        return draw(_extreme(doc))
     paths = list(_paths(doc))
     path = draw(st.sampled_from(paths))
     op = draw(st.sampled_from(("replace", "replace", "replace", "delete", "add", "wrap", "empty")))
@@ -248,6 +272,15 @@ def scene_docs(draw, allow_none: bool = False, max_mutations: int = 3):
     doc = draw(valid_docs())
     for _ in range(draw(st.integers(0, max_mutations))):
         doc = draw(_mutate(doc, allow_none))
+    return doc
+
+
+@st.composite
+def extreme_docs(draw, max_changes: int = 3):
+    """A valid document with 1..max_changes numbers made extreme (1e308, 5e-324, ...)."""
+    doc = draw(valid_docs())
+    for _ in range(draw(st.integers(1, max_changes))):
+        doc = draw(_extreme(doc))
     return doc
 
 

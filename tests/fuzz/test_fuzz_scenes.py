@@ -27,7 +27,7 @@ from hypothesis import HealthCheck, event, given, settings
 from anim.driver import Driver
 from engine.budget import estimate_memory
 from engine.loader import SceneError, load_scene, scene_from_dict
-from scene_docs import scene_docs, to_toml, valid_docs
+from scene_docs import extreme_docs, scene_docs, to_toml, valid_docs
 
 
 
@@ -101,6 +101,12 @@ def test_valid_documents_render(doc):
     check_doc(doc)
 
 
+@QUICK
+@given(extreme_docs())
+def test_extreme_numbers_load_or_fail_and_render(doc):
+    check_doc(doc)
+
+
 @settings(QUICK, max_examples=60)
 @given(scene_docs())
 def test_files_load_like_documents(tmp_path, doc):
@@ -111,6 +117,13 @@ def test_files_load_like_documents(tmp_path, doc):
 @LONG
 @given(scene_docs(allow_none=True, max_mutations=5))
 def test_documents_long(doc):
+    check_doc(doc)
+
+
+@pytest.mark.slow
+@LONG
+@given(extreme_docs(max_changes=5))
+def test_extreme_numbers_long(doc):
     check_doc(doc)
 
 
