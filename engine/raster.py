@@ -9,6 +9,8 @@ vertices (see ``engine/_raster_kernels.py`` for the watertight rule).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from engine import _raster_kernels as K
@@ -65,25 +67,50 @@ def to_view_elementwise(view: View, pos: np.ndarray) -> np.ndarray:
     return out
 
 
+class Prepared(NamedTuple):
+    """A surface ready to emit its points: how many, and where each triangle's go."""
+
+    args: tuple
+    offsets: np.ndarray
+    n: int
+    pos: np.ndarray
+    nrm: np.ndarray
+    uv: np.ndarray
+    eye: np.ndarray
+
+
+def prepare(view: View, mesh) -> Prepared:
+    """Count the points of a surface's mesh (:func:`mesh_arrays`) as seen by ``view``."""
+    pos, nrm, uv, tris = mesh
+    v = np.ascontiguousarray(to_view_elementwise(view, pos))
+    args = (v, tris, view.a, view.b, view.guard_x, view.guard_y, view.s, view.store_width,
+            view.store_height, NEAR)
+    counts = np.zeros(tris.shape[0], np.int64)
+    if tris.shape[0]:
+        K.count_points(*args, counts)
+    offsets = np.zeros(tris.shape[0], np.int64)
+    np.cumsum(counts[:-1], out=offsets[1:])
+    return Prepared(args, offsets, int(counts.sum()), pos, nrm, uv,
+                    np.ascontiguousarray(view.eye, np.float64))
+
+
+def emit(prep: Prepared, out: PointBatch) -> None:
+    """Write the prepared surface's points into ``out`` (arrays of length ``prep.n``,
+    for example slices of the store's pool)."""
+    if prep.n:
+        K.emit_points(*prep.args, prep.offsets, prep.pos, prep.nrm, prep.uv, prep.eye,
+                      out.pix, out.z, out.pos, out.nrm, out.uv, out.flags, out.tri)
+
+
 def backproject(view: View, patches, mesh=None) -> PointBatch:
     """All store points of one surface (its patches) as seen by ``view``.
 
     ``mesh`` may pass :func:`mesh_arrays` of the patches when the caller has it.
     """
-    pos, nrm, uv, tris = mesh if mesh is not None else mesh_arrays(patches)
-    if tris.shape[0] == 0:
-        return empty_batch()
-    v = np.ascontiguousarray(to_view_elementwise(view, pos))
-    args = (v, tris, view.a, view.b, view.guard_x, view.guard_y, view.s, view.store_width,
-            view.store_height, NEAR)
-    counts = np.zeros(tris.shape[0], np.int64)
-    K.count_points(*args, counts)
-    offsets = np.zeros(tris.shape[0], np.int64)
-    np.cumsum(counts[:-1], out=offsets[1:])
-    n = int(counts.sum())
+    prep = prepare(view, mesh if mesh is not None else mesh_arrays(patches))
+    n = prep.n
     out = PointBatch(np.empty(n, np.int32), np.empty(n, np.float32), np.empty((n, 3), np.float32),
                      np.empty((n, 3), np.float32), np.empty((n, 2), np.float32), np.empty(n, np.uint8),
                      np.empty(n, np.int32))
-    K.emit_points(*args, offsets, pos, nrm, uv, np.ascontiguousarray(view.eye, np.float64),
-                  out.pix, out.z, out.pos, out.nrm, out.uv, out.flags, out.tri)
+    emit(prep, out)
     return out

@@ -15,7 +15,7 @@ import numpy as np
 from engine import _refract_kernels as RK
 from engine.camera import View, make_view
 from engine.environment import environment_arrays
-from engine.raster import backproject, mesh_arrays
+from engine.raster import backproject, emit, mesh_arrays, prepare
 from engine.scene import Camera, Scene, Surface
 from engine.shade import light_table, material_table
 from engine.store import Store
@@ -105,12 +105,15 @@ class Renderer:
         if (self.store.width, self.store.height) != (self.view.store_width, self.view.store_height):
             self.store = Store(self.view.store_width, self.view.store_height)
         self._meshes = {}
-        batches = {}
+        prepared = {}
         for k, s in enumerate(scene.surfaces):
             if s.visible:
-                batches[k], self._meshes[k] = surface_points_and_mesh(self.view, s)
+                self._meshes[k] = mesh_arrays(tessellate(s))
+                prepared[k] = prepare(self.view, self._meshes[k])
         self._mesh_tables = None
-        self.store.build(batches)
+        # points go straight from the rasteriser into the store's pool
+        self.store.build_direct({k: p.n for k, p in prepared.items()},
+                                lambda k, views: emit(prepared[k], views))
         self._dirty = None
 
     def update_surface(self, index: int, surface: Surface) -> tuple[int, int]:

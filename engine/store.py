@@ -130,20 +130,9 @@ class Store:
 
     # -- surfaces -----------------------------------------------------------
     def _write(self, handles, sid, batch):
-        if isinstance(handles, slice):  # a full build: contiguous, vectorised copies
-            self.z[handles] = batch.z
-            self.pos[handles] = batch.pos
-            self.nrm[handles] = batch.nrm
-            self.uv[handles] = batch.uv
-            self.sid[handles] = sid
-            self.idx[handles] = np.arange(len(batch), dtype=np.int32)
-            self.pix[handles] = batch.pix
-            self.flags[handles] = batch.flags
-            self.tri[handles] = batch.tri
-        else:
-            K.write_points(handles, np.int32(sid), batch.pix, batch.z, batch.pos, batch.nrm, batch.uv,
-                           batch.flags, batch.tri, self.z, self.pos, self.nrm, self.uv, self.sid,
-                           self.idx, self.pix, self.flags, self.tri)
+        K.write_points(handles, np.int32(sid), batch.pix, batch.z, batch.pos, batch.nrm, batch.uv,
+                       batch.flags, batch.tri, self.z, self.pos, self.nrm, self.uv, self.sid,
+                       self.idx, self.pix, self.flags, self.tri)
 
     def insert(self, sid: int, batch: PointBatch) -> int:
         """Insert one surface's points; returns the sequence entries touched."""
@@ -191,27 +180,41 @@ class Store:
 
     def build(self, batches: dict[int, PointBatch]) -> None:
         """Replace the whole content by these surfaces (a full rebuild)."""
-        total = sum(len(b) for b in batches.values())
+        def copy(sid, views):
+            for field, value in zip(views, batches[sid]):
+                field[...] = value
+        self.build_direct({sid: len(b) for sid, b in batches.items()}, copy)
+
+    def build_direct(self, sizes: dict[int, int], fill) -> None:
+        """Full rebuild where ``fill(sid, views)`` writes each surface's points
+        straight into the pool (``views`` is a :class:`PointBatch` of pool
+        slices of length ``sizes[sid]``; ``sid`` and ``idx`` are set here), so
+        no second copy of the points is ever held."""
+        total = sum(sizes.values())
         self.version += 1
         if total > self.capacity:
-            self._alloc_pool(total + total // 4 + 16)
+            self._alloc_pool(total + total // 16 + 16)
         else:
             self.sid[:] = -1
         self.surfaces = {}
         self._pixels = {}
         start = 0
-        for sid in sorted(batches):
-            b = batches[sid]
-            self._write(slice(start, start + len(b)), int(sid), b)
-            self.surfaces[int(sid)] = np.arange(start, start + len(b), dtype=np.int32)
-            start += len(b)
-        self.free = np.arange(self.capacity - 1, total - 1, -1, dtype=np.int32)
-        self.free = np.concatenate([self.free, np.zeros(total, np.int32)])
+        for sid in sorted(sizes):
+            n = sizes[sid]
+            sl = slice(start, start + n)
+            fill(sid, PointBatch(self.pix[sl], self.z[sl], self.pos[sl], self.nrm[sl], self.uv[sl],
+                                 self.flags[sl], self.tri[sl]))
+            self.sid[sl] = sid
+            self.idx[sl] = np.arange(n, dtype=np.int32)
+            self.surfaces[int(sid)] = np.arange(start, start + n, dtype=np.int32)
+            start += n
+        self.free = np.zeros(self.capacity, np.int32)
+        self.free[: self.capacity - total] = np.arange(self.capacity - 1, total - 1, -1, dtype=np.int32)
         self.nfree = self.capacity - total
         counts = np.bincount(self.pix[:total], minlength=self.seq_len.size).astype(np.int32)
         need = int(counts.sum()) + SLACK * int(np.count_nonzero(counts))
         if need > self.seq.shape[0]:
-            self.seq = np.zeros(need + need // 4, np.int32)
+            self.seq = np.zeros(need + need // 16 + 16, np.int32)
         self.tail = K.layout(counts, SLACK, self.seq_start, self.seq_cap)
         self.seq_len[:] = 0
         K.fill_sorted(total, self.pix, self.seq, self.seq_start, self.seq_len, self.z, self.sid, self.idx)

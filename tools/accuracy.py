@@ -40,9 +40,9 @@ wider view), the cost of the band: ``store_size``, ``store_points`` and
 ``store_mb`` (:meth:`engine.store.Store.stats`, 10^6 bytes), and
 ``build_seconds`` + ``trace_seconds`` = ``seconds``, each the median of
 ``--repeat`` runs (default 3, taken in rounds over the bands) after a
-warm-up; ``gain`` is ``within`` minus
-that of the sweep's first guard band and ``cost`` the ratio of ``seconds`` to
-its.  The reference image does not depend on the guard band (only its
+warm-up; ``gain`` is ``within`` minus that of the sweep's first guard band
+(in percentage points) and ``cost`` the ratio of ``seconds`` to its.  The
+reference image does not depend on the guard band (only its
 ``on_path`` does), so it is traced once per scene for the image and once per
 band for ``on_path``.  The difference images are ``OUT/<scene>_<hit>_g<G>.png``.
 

@@ -20,8 +20,8 @@ SIZE = (64, 48)
 RUNS = {
     # around the visibility steps at frames 12, 24, 36, 48 and 60
     "editing": [(11, 14), (35, 38), (47, 50), (59, 62)],
-    # every frame re-tessellates 800 strands (about 0.3 s each even at 64 x 48)
-    "hair_sway": [(0, 3), (23, 26)],
+    # every frame re-tessellates 800 strands (the slowest part of this file)
+    "hair_sway": [(0, 3), (23, 26), (45, 48)],
 }
 
 
