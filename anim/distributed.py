@@ -21,6 +21,7 @@ when a cluster is asked for.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import signal
 import sys
@@ -38,6 +39,8 @@ INSTALL_HINT = ("needs dask.distributed, which is not installed: "
                 "pip install '.[distributed]' (or pip install 'dask[distributed]')")
 CHUNKS_PER_WORKER = 3  # a few per worker, so a slow or restarted worker does not hold up the end
 MIN_CHUNK = 4  # frames; each chunk pays one full build at its first frame
+MAX_CHUNK = 48  # frames: a lost chunk costs little to redo, and the first frames arrive early
+CHUNK_BYTES = 256 * 2**20  # at most this much uint8 frames per chunk, in a worker and in transit
 RETRIES = 2
 
 
@@ -132,14 +135,16 @@ def render_chunk(job: ChunkJob) -> ChunkResult:
 
 
 def split_frames(start: int, stop: int, workers: int, *, per_worker: int = CHUNKS_PER_WORKER,
-                 min_chunk: int = MIN_CHUNK) -> list[tuple[int, int]]:
-    """Contiguous half-open chunks covering ``start..stop-1``.
+                 min_chunk: int = MIN_CHUNK, max_chunk: int = MAX_CHUNK) -> list[tuple[int, int]]:
+    """Contiguous half-open chunks covering ``start..stop-1``, in order.
 
-    About ``per_worker`` chunks per worker, each of at least ``min_chunk``
-    frames (fewer chunks when there are few frames); sizes differ by at most one.
+    About ``per_worker`` chunks per worker, more if a chunk would exceed
+    ``max_chunk`` frames, fewer if it would be under ``min_chunk``; sizes
+    differ by at most one.
     """
     n = stop - start
-    parts = max(1, min(workers * per_worker, n // max(1, min_chunk)))
+    parts = max(workers * per_worker, -(-n // max_chunk))
+    parts = max(1, min(parts, n // max(1, min_chunk)))
     size, extra = divmod(n, parts)
     bounds, a = [], start
     for i in range(parts):
@@ -226,8 +231,10 @@ def _connect(args):
     # numba's parallel kernels in each worker would otherwise start one thread per
     # core: N workers share the machine's cores instead of oversubscribing them.
     env = {"NUMBA_NUM_THREADS": str(max(1, cores // args.workers))}
+    # silence_logs: Dask's warnings (a task cancelled by Ctrl-C, a worker restarted)
+    # would interleave with the progress bar; the render handles them.
     cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", env=env)
+                           dashboard_address=":0", env=env, silence_logs=logging.ERROR)
     return Client(cluster), cluster, args.workers
 
 
@@ -280,7 +287,11 @@ def render_cli(args) -> int:
     old_handler = signal.signal(signal.SIGINT, on_sigint)
     video = VideoWriter(out, scene.fps, scene.camera.width, scene.camera.height, quiet=args.quiet)
     done = 0
-    frames = render_frames(client, job, workers=workers)
+    if workers is None:
+        workers = max(1, sum(client.nthreads().values()))
+    frame_bytes = 3 * scene.camera.width * scene.camera.height
+    bounds = split_frames(a, b, workers, max_chunk=max(MIN_CHUNK, min(MAX_CHUNK, CHUNK_BYTES // frame_bytes)))
+    frames = render_frames(client, job, bounds=bounds)
     try:
         with Progress(b - a, quiet=args.quiet, label=out.name) as bar:
             while not state["interrupted"]:

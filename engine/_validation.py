@@ -31,6 +31,20 @@ LIGHT_KINDS = ("directional", "point")
 ENVIRONMENT_KINDS = ("gradient", "image")
 #: Sine of the angle under which two directions count as parallel.
 PARALLEL_SINE = 1e-6
+#: Largest magnitude of any number of a scene, and smallest value of a
+#: positive quantity (a length, a scale) and of a direction's length: within
+#: these, products, squares and normalisations stay finite and non-zero in
+#: float64 and the image in float32 (1e-200 as a scale overflowed the
+#: normals, 1e308 as a coordinate the view transform, 1e308 as an intensity
+#: the image).
+MAX_MAGNITUDE = 1e9
+MIN_POSITIVE = 1e-9
+_MAX_TEXT, _MIN_TEXT = "1e9", "1e-9"
+#: Largest integer of a pair (resolution, checks): kernels index with int32.
+MAX_COUNT = 2**31 - 1
+#: Largest image side (as ``--size`` on the command line) and refraction depth.
+MAX_SIDE = 16384
+MAX_DEPTH = 1000
 _MAX_SHOWN = 80  # characters of a value shown in a message
 
 
@@ -157,21 +171,40 @@ def number(where: Where, name: str, value: Any, *, gt=None, ge=None, lt=None, le
     value = _plain(value)
     if not _is_number(value):
         raise where.error(f"{name} must be a number, got {show(value)}")
-    x = float(value)
+    x = _float(value)
     if not math.isfinite(x):
         raise where.error(f"{name} must be finite, got {show(value)}")
     if not _in_bounds(x, gt, ge, lt, le):
         raise where.error(f"{name} must be {_bounds_text(gt, ge, lt, le)}, got {show(value)}")
+    _magnitude(where, name, x, value, positive=gt is not None and gt == 0)
     return x
 
 
-def integer(where: Where, name: str, value: Any, *, ge=None) -> int:
-    """An integer (not a bool, not a float) >= ``ge``."""
+def _float(value) -> float:
+    try:
+        return float(value)
+    except OverflowError:  # an integer beyond float64 (10**400)
+        return math.inf if value > 0 else -math.inf
+
+
+def _magnitude(where: Where, name: str, x: float, value: Any, *, positive: bool,
+               each: str = "") -> None:
+    if abs(x) > MAX_MAGNITUDE:
+        raise where.error(f"{name} must {each or 'be'} at most {_MAX_TEXT} in magnitude, "
+                          f"got {show(value)}")
+    if positive and x < MIN_POSITIVE:
+        raise where.error(f"{name} must {each or 'be'} at least {_MIN_TEXT}, got {show(value)}")
+
+
+def integer(where: Where, name: str, value: Any, *, ge=None, le=None) -> int:
+    """An integer (not a bool, not a float) >= ``ge`` and <= ``le``."""
     value = _plain(value)
     if not isinstance(value, numbers.Integral) or isinstance(value, bool):
         raise where.error(f"{name} must be an integer, got {show(value)}")
     if ge is not None and value < ge:
         raise where.error(f"{name} must be >= {ge}, got {show(value)}")
+    if le is not None and value > le:
+        raise where.error(f"{name} must be <= {le}, got {show(value)}")
     return int(value)
 
 
@@ -209,14 +242,19 @@ def vec3(where: Where, name: str, value: Any, *, nonzero: bool = False,
     value = _plain(value)
     if not _is_seq(value) or len(value) != 3 or not all(_is_number(_plain(x)) for x in value):
         raise where.error(f"{name} must be 3 numbers, got {show(value)}")
-    v = tuple(float(_plain(x)) for x in value)
+    v = tuple(_float(_plain(x)) for x in value)
     if not all(math.isfinite(x) for x in v):
         raise where.error(f"{name} must be finite, got {show(value)}")
     if not all(_in_bounds(x, gt=gt, ge=ge, le=le) for x in v):
         raise where.error(
             f"{name} must have each component {_bounds_text(gt=gt, ge=ge, le=le)}, got {show(value)}")
+    for x in v:
+        _magnitude(where, name, x, value, positive=gt is not None and gt == 0,
+                   each="have each component")
     if nonzero and math.hypot(*v) == 0.0:
         raise where.error(f"{name} must be non-zero, got {show(value)}")
+    if nonzero and math.hypot(*v) < MIN_POSITIVE:
+        raise where.error(f"{name} must have a length of at least {_MIN_TEXT}, got {show(value)}")
     return v
 
 
@@ -235,6 +273,8 @@ def int_pair(where: Where, name: str, value: Any, *, ge: int = 1) -> tuple[int, 
     pair = (int(_plain(value[0])), int(_plain(value[1])))
     if min(pair) < ge:
         raise where.error(f"{name} must have each component >= {ge}, got {show(value)}")
+    if max(pair) > MAX_COUNT:
+        raise where.error(f"{name} must have each component <= {MAX_COUNT}, got {show(value)}")
     return pair
 
 
@@ -612,13 +652,16 @@ def check_camera(where: Where, c: Any) -> Camera:
     if not isinstance(c, Camera):
         raise where.error(f"must be a Camera, got {show(c)}")
     fields = {f: chk(where, f, getattr(c, f)) for f, chk in CAMERA_CHECKS.items()}
-    width = integer(where, "width", c.width, ge=1)
-    height = integer(where, "height", c.height, ge=1)
+    width = integer(where, "width", c.width, ge=1, le=MAX_SIDE)
+    height = integer(where, "height", c.height, ge=1, le=MAX_SIDE)
     keys = check_keys(where, c.keys, CAMERA_CHECKS, not_keyable=("width", "height", "keys"))
     for _, label, f in states(fields, keys):
         if f["eye"] == f["look_at"]:
             raise where.error(f"{label}eye and look_at must differ, got {show(f['eye'])} for both")
         view = tuple(b - a for a, b in zip(f["eye"], f["look_at"]))
+        if math.hypot(*view) < MIN_POSITIVE:
+            raise where.error(f"{label}look_at must be at least {_MIN_TEXT} from eye, got "
+                              f"look_at - eye = {show(view)}")
         if parallel(view, f["up"]):
             raise where.error(f"{label}up must not be parallel to the view direction "
                               f"look_at - eye = {show(view)}, got {show(f['up'])}")
@@ -662,32 +705,9 @@ def check_environment(where: Where, env: Any, base_dir: str) -> Environment | No
         if not os.path.isfile(full):
             raise where.error(f"environment.path must name an existing file, got {show(path)} "
                               f"(looked for {full})")
-        _check_image(where, path, full)
         path = full
     return Environment(kind=kind, zenith=zenith, horizon=horizon, nadir=nadir, path=path,
                        rotate=rotate)
-
-
-def _check_image(where: Where, path: str, full: str) -> None:
-    """The file decodes as an image of grey, RGB or RGBA pixels, all finite."""
-    import imageio.v3 as iio
-    import numpy as np
-
-    try:
-        img = np.asarray(iio.imread(full))
-    except Exception:  # imageio raises many kinds of errors for files it cannot decode
-        raise where.error(f"environment.path must name an image file (PNG, JPEG, ...), got "
-                          f"{show(path)}, which cannot be decoded as one") from None
-    shape = img.shape
-    if not (img.ndim == 2 or (img.ndim == 3 and shape[2] in (1, 2, 3, 4))) or 0 in shape[:2]:
-        raise where.error(f"environment.path must name an image of height x width pixels "
-                          f"(grey, RGB or RGBA), got {show(path)} of shape {show(list(shape))}")
-    if not (np.issubdtype(img.dtype, np.integer) or np.issubdtype(img.dtype, np.floating)):
-        raise where.error(f"environment.path must name an image of numbers, got {show(path)} "
-                          f"of {img.dtype}")
-    if np.issubdtype(img.dtype, np.floating) and not np.isfinite(img).all():
-        raise where.error(f"environment.path must name an image of finite pixels, got "
-                          f"{show(path)} with NaN or inf")
 
 
 def check_scene(scene: Any, base_dir: str | None = None) -> Scene:
@@ -708,7 +728,7 @@ def check_scene(scene: Any, base_dir: str | None = None) -> Scene:
         background=colour(where, "background", scene.background),
         ambient_ior=number(where, "ambient_ior", scene.ambient_ior, gt=0),
         ambient=number(where, "ambient", scene.ambient, ge=0),
-        max_depth=integer(where, "max_depth", scene.max_depth, ge=1),
+        max_depth=integer(where, "max_depth", scene.max_depth, ge=1, le=MAX_DEPTH),
         guard_band=number(where, "guard_band", scene.guard_band, ge=0, le=1),
         environment=check_environment(where, scene.environment,
                                       base_dir if base_dir is not None else _base_dir(source)),

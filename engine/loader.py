@@ -15,6 +15,8 @@ The user-facing reference of the format is docs/scene-format.md.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import os
 import tomllib
 from pathlib import Path
@@ -22,7 +24,7 @@ from typing import Any, Mapping
 
 from engine import _validation as v
 from engine._validation import SceneError, Where
-from engine.scene import (KIND_FIELDS, Camera, Checker, Environment, Key, Light, Material,
+from engine.scene import (KIND_FIELDS, default_guard_band, Camera, Checker, Environment, Key, Light, Material,
                           Scene, Surface)
 
 __all__ = ["SceneError", "load_scene", "scene_from_dict", "validate_scene", "FORMAT_VERSION"]
@@ -115,7 +117,10 @@ def scene_from_dict(doc: Mapping[str, Any], source: str = "name.toml",
                      for i, t in enumerate(_tables(top, doc, "surface", "[[surface]]")))
     scene = Scene(camera=camera, lights=lights, surfaces=surfaces, source=str(source), **settings)
     base = os.path.abspath(base_dir) if base_dir is not None else None
-    return v.check_scene(scene, base)
+    scene = v.check_scene(scene, base)
+    if "guard_band" not in doc.get("scene", {}):
+        scene = replace(scene, guard_band=default_guard_band(scene))
+    return scene
 
 
 def validate_scene(scene: Scene) -> Scene:

@@ -164,6 +164,28 @@ class Scene:
         return replace(self, camera=replace(self.camera, width=int(width), height=int(height)))
 
 
+#: The guard band a scene file gets when it does not set one and any surface
+#: is (or becomes) transparent: measured on tools.accuracy --guard-bands, it
+#: recovers half to four fifths of what 0.5 would for 1.2-1.4x the time and
+#: 2x the store (docs/guard-band.md).  Opaque scenes get 0: there a band
+#: changes no pixel and only costs.
+AUTO_GUARD_BAND = 0.25
+
+
+def default_guard_band(scene: "Scene") -> float:
+    """:data:`AUTO_GUARD_BAND` if any surface is transparent at any key, else 0."""
+    for s in scene.surfaces:
+        if s.material.opacity < 1.0:
+            return AUTO_GUARD_BAND
+        for k in s.keys:
+            op = k.values.get("material.opacity")
+            if op is not None and op < 1.0:
+                return AUTO_GUARD_BAND
+        if "material.opacity" in s.animators:
+            return AUTO_GUARD_BAND
+    return 0.0
+
+
 def _freeze(value):
     """Nested lists/dicts -> tuples, so geometry compares and hashes."""
     if isinstance(value, Mapping):

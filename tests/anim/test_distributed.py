@@ -57,19 +57,22 @@ def client(cluster):
 # Without a cluster
 
 
-@pytest.mark.parametrize("start, stop, workers", [(0, 72, 2), (0, 10, 2), (5, 8, 4), (0, 1, 3), (3, 100, 1)])
+@pytest.mark.parametrize("start, stop, workers",
+                         [(0, 72, 2), (0, 10, 2), (5, 8, 4), (0, 1, 3), (3, 100, 1), (0, 2400, 2)])
 def test_split_frames_covers_the_range_in_order(start, stop, workers):
     bounds = split_frames(start, stop, workers)
     assert bounds[0][0] == start and bounds[-1][1] == stop
     assert all(b == c for (_, b), (c, _) in zip(bounds, bounds[1:]))
     sizes = [b - a for a, b in bounds]
     assert max(sizes) - min(sizes) <= 1 and min(sizes) >= 1
-    assert len(bounds) <= 3 * workers
+    assert max(sizes) <= 48 and (len(bounds) <= 3 * workers or min(sizes) >= 47)
     assert len(bounds) == 1 or min(sizes) >= 4
 
 
-def test_split_frames_72_frames_on_2_workers():
+def test_split_frames():
     assert split_frames(0, 72, 2) == [(k, k + 12) for k in range(0, 72, 12)]
+    assert split_frames(0, 2400, 2) == [(k, k + 48) for k in range(0, 2400, 48)]
+    assert split_frames(0, 10, 1, min_chunk=2, max_chunk=3) == [(0, 3), (3, 6), (6, 8), (8, 10)]
 
 
 def test_render_chunk_in_process_equals_driver():

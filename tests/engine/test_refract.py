@@ -35,9 +35,10 @@ FLOOR = {"surfel": 0.975, "paper": 0.85}
 #: below SURFEL_BAR (the others measured 99.6-99.9 %).  Most misses left are
 #: at pattern edges: the chain lands within about a pixel of the exact point
 #: (median 0.4 px on the sphere, 0.8 px on the lens, 1.5 px through two
-#: spheres), on the wrong side of an edge.  About 10 % are re-hits of the same
-#: curved surface just behind its exit point (the chain then bounces inside).
-SURFEL_MEASURED = {"lens": 0.9826, "tinted": 0.9947, "two_spheres": 0.9922}
+#: spheres), on the wrong side of an edge.  (Re-hits of the same curved
+#: surface just behind its exit point were about 10 % of the misses until
+#: crossings of one surface were made to alternate; tinted then passed.)
+SURFEL_MEASURED = {"lens": 0.9831, "two_spheres": 0.9928}
 GLASS = Material(opacity=0.0, ior=1.5, shading="unlit")
 CHECKER = Material(color=(0.9, 0.9, 0.9), shading="lambert", checker=Checker((16, 16), (0.1, 0.1, 0.1)))
 
@@ -82,8 +83,7 @@ def _surfel_case(name):
     if name in SURFEL_MEASURED and SURFEL_MEASURED[name] < SURFEL_BAR:
         return pytest.param(name, marks=pytest.mark.xfail(
             strict=False, reason=f"measured {SURFEL_MEASURED[name]:.2%} on path at 320x240: "
-                                 "pattern edges (sub-pixel landing errors amplified by curved glass), "
-                                 "re-hits of curved glass just behind its exit"))
+                                 "pattern edges (sub-pixel landing errors amplified by curved glass)"))
     return name
 
 
