@@ -67,6 +67,9 @@ class ChunkJob:
     hit_test : {"paper", "surfel"}
     png_dir : str or None
         Write the frames as ``png_dir/frame_0000.png``, ... instead of returning them.
+    threads : int or None
+        Threads for numba's parallel kernels in this task (``numba.set_num_threads``,
+        at most what the worker started with); None leaves the worker's setting.
     """
 
     scene: str
@@ -77,6 +80,7 @@ class ChunkJob:
     full: bool = False
     hit_test: str = DEFAULT_HIT_TEST
     png_dir: str | None = None
+    threads: int | None = None
 
 
 @dataclass
@@ -118,6 +122,10 @@ def render_chunk(job: ChunkJob) -> ChunkResult:
     from anim.driver import Driver
     from anim.video import PngSequenceWriter
 
+    if job.threads:
+        import numba
+
+        numba.set_num_threads(min(job.threads, numba.config.NUMBA_NUM_THREADS))
     scene = job_scene(job.scene, job.size, job.guard_band)
     driver = Driver(scene, full=job.full, hit_test=job.hit_test)
     frames, names, stats = [], [], []
@@ -227,26 +235,21 @@ def _connect(args):
         except (OSError, TimeoutError) as exc:
             raise UsageError(f"--scheduler {args.scheduler}: cannot connect ({exc})") from None
         return client, None, None
-    cores = os.cpu_count() or 1
-    # numba's parallel kernels in each worker would otherwise start one thread per
-    # core: N workers share the machine's cores instead of oversubscribing them.
-    env = {"NUMBA_NUM_THREADS": str(max(1, cores // args.workers))}
     # silence_logs: Dask's warnings (a task cancelled by Ctrl-C, a worker restarted)
     # would interleave with the progress bar; the render handles them.
     cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", env=env, silence_logs=logging.ERROR)
+                           dashboard_address=":0", silence_logs=logging.ERROR)
     return Client(cluster), cluster, args.workers
 
 
 def render_cli(args) -> int:
     """``python -m anim render ... --workers N | --scheduler ADDRESS`` (MP4 output)."""
     from anim.cli import UsageError, _frames, _size
-    from anim.progress import Progress
-    from anim.video import PngSequenceWriter, VideoWriter, check_writable
+    from anim.video import PngSequenceWriter, check_writable
 
     flag = "--workers" if args.workers is not None else "--scheduler"
     try:
-        from distributed import KilledWorker
+        import distributed  # noqa: F401  (only to know it is there)
     except ImportError:
         raise UsageError(f"{flag} {INSTALL_HINT}") from None
     if args.workers is not None and args.workers < 1:
@@ -266,14 +269,35 @@ def render_cli(args) -> int:
     png_dir = None
     if args.png_dir:
         png_dir = str(PngSequenceWriter(args.png_dir, start=a).folder.resolve())
+    # On a local cluster, numba's parallel kernels in each worker would otherwise use
+    # every core: N workers share the machine's cores instead of oversubscribing them.
+    threads = max(1, (os.cpu_count() or 1) // args.workers) if args.workers else None
     job = ChunkJob(os.path.abspath(args.scene), a, b, size, args.guard_band, args.full,
-                   args.hit_test, png_dir)
+                   args.hit_test, png_dir, threads)
 
     client, cluster, workers = _connect(args)
-    stats_file = stats_tmp = None
-    if args.stats:
-        stats_tmp = Path(args.stats).with_name(f".{Path(args.stats).name}.partial")
-        stats_file = open(stats_tmp, "w")
+    try:
+        if workers is None:
+            workers = max(1, sum(client.nthreads().values()))
+        frame_bytes = 3 * scene.camera.width * scene.camera.height
+        max_chunk = max(MIN_CHUNK, min(MAX_CHUNK, CHUNK_BYTES // frame_bytes))
+        bounds = split_frames(a, b, workers, max_chunk=max_chunk)
+        return _assemble(client, job, bounds, scene, args, flag)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _assemble(client, job: ChunkJob, bounds, scene, args, flag: str) -> int:
+    """Write the chunks' frames in order into the MP4 (and the statistics file)."""
+    from distributed import KilledWorker
+
+    from anim.progress import Progress
+    from anim.video import VideoWriter
+
+    out = Path(args.output)
+    total = job.stop - job.start
     # Ctrl-C: finish the frame in hand and keep the video so far.  While the
     # client only waits for a chunk, stop waiting at once.
     state = {"interrupted": False, "waiting": False}
@@ -284,25 +308,25 @@ def render_cli(args) -> int:
             state["waiting"] = False
             raise KeyboardInterrupt
 
-    old_handler = signal.signal(signal.SIGINT, on_sigint)
+    stats_file = stats_tmp = None
+    if args.stats:
+        stats_tmp = Path(args.stats).with_name(f".{Path(args.stats).name}.partial")
+        stats_file = open(stats_tmp, "w")
     video = VideoWriter(out, scene.fps, scene.camera.width, scene.camera.height, quiet=args.quiet)
-    done = 0
-    if workers is None:
-        workers = max(1, sum(client.nthreads().values()))
-    frame_bytes = 3 * scene.camera.width * scene.camera.height
-    bounds = split_frames(a, b, workers, max_chunk=max(MIN_CHUNK, min(MAX_CHUNK, CHUNK_BYTES // frame_bytes)))
     frames = render_frames(client, job, bounds=bounds)
+    old_handler = signal.signal(signal.SIGINT, on_sigint)
+    done = 0
     try:
-        with Progress(b - a, quiet=args.quiet, label=out.name) as bar:
+        with Progress(total, quiet=args.quiet, label=out.name) as bar:
             while not state["interrupted"]:
                 state["waiting"] = True
                 try:
-                    k, frame, st = next(frames)
+                    _, frame, st = next(frames)
                 except (StopIteration, KeyboardInterrupt):
                     break
                 except KilledWorker as exc:  # the scheduler gave up on a chunk
-                    raise ClusterError(f"{flag}: a chunk's workers kept dying ({exc}); "
-                                       f"nothing written") from None
+                    raise ClusterError(f"{flag}: the workers running one chunk kept dying "
+                                       f"({exc}); no video written") from None
                 finally:
                     state["waiting"] = False
                 video.write(frame)
@@ -323,12 +347,9 @@ def render_cli(args) -> int:
         if stats_file:
             stats_file.close()
             os.replace(stats_tmp, args.stats)
-        client.close()
-        if cluster is not None:
-            cluster.close()
     video.close(keep=True)
     if state["interrupted"]:
-        print(f"interrupted: kept {done} finished frame(s) of {b - a} in {out}", file=sys.stderr)
+        print(f"interrupted: kept {done} finished frame(s) of {total} in {out}", file=sys.stderr)
         return 130
     if not args.quiet:
         print(f"wrote {out} ({done} frame(s))", file=sys.stderr)

@@ -134,6 +134,11 @@ def _check_frame(frame, width: int, height: int) -> np.ndarray:
 def _partial(target: Path, suffix: str) -> Path:
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.partial-", suffix=suffix)
     os.close(fd)
+    # mkstemp makes the file private (0600); the output should get the usual
+    # permissions of a new file under the user's umask
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     return Path(tmp)
 
 

@@ -618,3 +618,11 @@ def tile_intervals(tile_ids, seq, seq_start, seq_len, zs, W, H, tiles):
                         tiles[tj, ti, L, 0] = z
                     if z > tiles[tj, ti, L, 1]:
                         tiles[tj, ti, L, 1] = z
+
+
+@njit
+def mark_tiles(pix, W, tw, dirty):
+    """Set ``dirty[tile]`` for the store tile of every pixel index in ``pix``."""
+    for k in range(pix.shape[0]):
+        p = pix[k]
+        dirty[(p // W // TILE) * tw + (p % W) // TILE] = True

@@ -217,12 +217,13 @@ def write_points(handles, sid, b_pix, b_z, b_pos, b_nrm, b_uv, b_flags, b_tri,
 
 
 @njit
-def group_batch(handles, b_pix, b_z):
+def group_batch(handles, b_pix, b_z, order):
     """A batch's handles grouped by pixel, key order inside each group.
 
-    Returns (grouped handles, their pixels, group starts incl. the end).
+    ``order`` is a stable argsort of ``b_pix`` (numpy's radix sort, linear in
+    the batch); it is refined here in place.  Returns (grouped handles,
+    their pixels, group starts incl. the end).
     """
-    order = np.argsort(b_pix, kind="mergesort")  # stable: point order kept in ties
     n = order.shape[0]
     for k in range(1, n):  # groups are tiny: insertion sort by (z, index) inside each
         o = order[k]

@@ -16,6 +16,7 @@ Python scenes cannot drift apart.
 
 from __future__ import annotations
 
+import datetime
 import difflib
 import json
 import math
@@ -80,6 +81,8 @@ def _show(v: Any) -> str:
         return repr(v)
     if isinstance(v, int):
         return str(v)
+    if isinstance(v, (datetime.date, datetime.time)):  # TOML dates and times, as written
+        return v.isoformat()
     if isinstance(v, Mapping):
         return "{" + ", ".join(f"{k} = {_show(x)}" for k, x in v.items()) + "}"
     if isinstance(v, (list, tuple)):

@@ -102,15 +102,13 @@ def emit(prep: Prepared, out: PointBatch) -> None:
                       out.pix, out.z, out.pos, out.nrm, out.uv, out.flags, out.tri)
 
 
-def backproject(view: View, patches, mesh=None) -> PointBatch:
+def backproject(view: View, patches, mesh=None, real=np.float32) -> PointBatch:
     """All store points of one surface (its patches) as seen by ``view``.
 
-    ``mesh`` may pass :func:`mesh_arrays` of the patches when the caller has it.
+    ``mesh`` may pass :func:`mesh_arrays` of the patches when the caller has
+    it; ``real`` is the precision of the points' z, position, normal and uv.
     """
     prep = prepare(view, mesh if mesh is not None else mesh_arrays(patches))
-    n = prep.n
-    out = PointBatch(np.empty(n, np.int32), np.empty(n, np.float32), np.empty((n, 3), np.float32),
-                     np.empty((n, 3), np.float32), np.empty((n, 2), np.float32), np.empty(n, np.uint8),
-                     np.empty(n, np.int32))
+    out = empty_batch(prep.n, real)
     emit(prep, out)
     return out

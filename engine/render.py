@@ -34,15 +34,15 @@ def view_of(camera: Camera, guard_band: float = 0.0) -> View:
                      camera.width, camera.height, guard_band)
 
 
-def surface_points(view: View, surface: Surface):
+def surface_points(view: View, surface: Surface, real=np.float32):
     """Back-projected points of one surface (an empty batch if invisible)."""
-    return surface_points_and_mesh(view, surface)[0]
+    return surface_points_and_mesh(view, surface, real)[0]
 
 
-def surface_points_and_mesh(view: View, surface: Surface):
+def surface_points_and_mesh(view: View, surface: Surface, real=np.float32):
     """(points, mesh) of one surface; the mesh is :func:`engine.raster.mesh_arrays`."""
     mesh = mesh_arrays(tessellate(surface) if surface.visible else [])
-    return backproject(view, None, mesh), mesh
+    return backproject(view, None, mesh, real), mesh
 
 
 @dataclass(frozen=True)
@@ -67,9 +67,12 @@ class Renderer:
     scene : Scene
         A static scene (timeline already evaluated).
     hit_test : {"paper", "surfel"}
+    precision : float32 or float64
+        Of the stored points' depth, position, normal and uv (float32 is the
+        default: the accuracy report measures no difference, see README).
     """
 
-    def __init__(self, scene: Scene, hit_test: str = DEFAULT_HIT_TEST):
+    def __init__(self, scene: Scene, hit_test: str = DEFAULT_HIT_TEST, precision=np.float32):
         if hit_test not in HIT_TESTS:
             raise ValueError(f"hit test must be one of {sorted(HIT_TESTS)}, got {hit_test!r}")
         self.hit_test = hit_test
@@ -79,7 +82,8 @@ class Renderer:
         self._tile_z = None
         self._tables = None
         self.view = view_of(scene.camera, scene.guard_band)
-        self.store = Store(self.view.store_width, self.view.store_height)
+        self.precision = np.dtype(precision)
+        self.store = Store(self.view.store_width, self.view.store_height, precision=self.precision)
         self.set_tables(scene)
         self.rebuild(scene)
 
@@ -103,7 +107,7 @@ class Renderer:
         self.scene = scene
         self.view = view_of(scene.camera, scene.guard_band)
         if (self.store.width, self.store.height) != (self.view.store_width, self.view.store_height):
-            self.store = Store(self.view.store_width, self.view.store_height)
+            self.store = Store(self.view.store_width, self.view.store_height, precision=self.precision)
         self._meshes = {}
         prepared = {}
         for k, s in enumerate(scene.surfaces):
@@ -127,7 +131,7 @@ class Renderer:
             del self._meshes[index]
         inserted = 0
         if surface.visible:
-            batch, self._meshes[index] = surface_points_and_mesh(self.view, surface)
+            batch, self._meshes[index] = surface_points_and_mesh(self.view, surface, self.precision)
             self.store.insert(index, batch)
             self._mark_pixels_dirty(batch.pix)
             inserted = len(batch)
@@ -167,9 +171,7 @@ class Renderer:
     def _mark_pixels_dirty(self, pix: np.ndarray) -> None:
         """Store pixels whose sequences changed since the last render."""
         if self._dirty is not None and pix.size:
-            w = self.store.width
-            t = (pix // w // RK.TILE) * self._tile_grid()[1] + (pix % w) // RK.TILE
-            self._dirty[np.unique(t)] = True
+            RK.mark_tiles(pix, self.store.width, self._tile_grid()[1], self._dirty)
 
     def _tiles(self) -> np.ndarray:
         """The march's per-tile, per-layer depth intervals, brought up to date."""

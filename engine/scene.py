@@ -90,8 +90,13 @@ class Surface:
     animators: Mapping[str, Animator] = field(default_factory=dict)
 
     def geometry_state(self):
-        """Everything that decides this surface's points (not its material)."""
-        return (self.kind, _freeze(self.geometry), self.resolution, self.visible,
+        """Everything that decides this surface's points (not its material).
+
+        Compared with ``==`` by the driver each frame; the geometry values
+        are compared as they are (nested tuples compare natively, fast also
+        for thousands of hair strands), and hash once validated (tuples).
+        """
+        return (self.kind, tuple(sorted(self.geometry.items())), self.resolution, self.visible,
                 self.scale, self.rotate, self.translate, self.pivot)
 
 
@@ -184,14 +189,3 @@ def default_guard_band(scene: "Scene") -> float:
         if "material.opacity" in s.animators:
             return AUTO_GUARD_BAND
     return 0.0
-
-
-def _freeze(value):
-    """Nested lists/dicts -> tuples, so geometry compares and hashes."""
-    if isinstance(value, Mapping):
-        return tuple(sorted((k, _freeze(v)) for k, v in value.items()))
-    if isinstance(value, (list, tuple)):
-        return tuple(_freeze(v) for v in value)
-    if hasattr(value, "tolist"):
-        return _freeze(value.tolist())
-    return value

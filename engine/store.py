@@ -52,10 +52,11 @@ class PointBatch(NamedTuple):
         return self.pix.shape[0]
 
 
-def empty_batch() -> PointBatch:
-    return PointBatch(np.zeros(0, np.int32), np.zeros(0, np.float32), np.zeros((0, 3), np.float32),
-                      np.zeros((0, 3), np.float32), np.zeros((0, 2), np.float32), np.zeros(0, np.uint8),
-                      np.zeros(0, np.int32))
+def empty_batch(n: int = 0, real=np.float32) -> PointBatch:
+    """An uninitialised batch of ``n`` points (``real``: float32 or float64)."""
+    return PointBatch(np.empty(n, np.int32), np.empty(n, real), np.empty((n, 3), real),
+                      np.empty((n, 3), real), np.empty((n, 2), real), np.empty(n, np.uint8),
+                      np.empty(n, np.int32))
 
 
 class Store:
@@ -67,7 +68,10 @@ class Store:
         Store size in pixels (the image plus any guard band).
     """
 
-    def __init__(self, width: int, height: int, capacity: int = 1 << 16):
+    def __init__(self, width: int, height: int, capacity: int = 1 << 16, precision=np.float32):
+        self.real = np.dtype(precision)  # of z, positions, normals, uv
+        if self.real not in (np.float32, np.float64):
+            raise ValueError(f"precision must be float32 or float64, got {self.real}")
         self.width = int(width)
         self.height = int(height)
         npix = self.width * self.height
@@ -84,10 +88,10 @@ class Store:
 
     # -- pool ---------------------------------------------------------------
     def _alloc_pool(self, cap):
-        self.z = np.zeros(cap, np.float32)
-        self.pos = np.zeros((cap, 3), np.float32)
-        self.nrm = np.zeros((cap, 3), np.float32)
-        self.uv = np.zeros((cap, 2), np.float32)
+        self.z = np.zeros(cap, self.real)
+        self.pos = np.zeros((cap, 3), self.real)
+        self.nrm = np.zeros((cap, 3), self.real)
+        self.uv = np.zeros((cap, 2), self.real)
         self.sid = np.full(cap, -1, np.int32)
         self.idx = np.zeros(cap, np.int32)
         self.pix = np.zeros(cap, np.int32)
@@ -144,7 +148,8 @@ class Store:
         handles = self._take(n)
         self._write(handles, sid, batch)
         # group by pixel, key order inside a group: (z, idx) since sid is constant
-        grouped, gpix, starts = K.group_batch(handles, batch.pix, batch.z)
+        order = np.argsort(batch.pix, kind="stable")
+        grouped, gpix, starts = K.group_batch(handles, batch.pix, batch.z, order)
         need = K.relocation_need(gpix, starts, self.seq_len, self.seq_cap)
         if self.tail + need > self.seq.shape[0]:
             self._make_room(need)

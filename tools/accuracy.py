@@ -133,7 +133,7 @@ def reference(scene: Scene, repeat: int = 1) -> tuple[ReferenceResult, float]:
 
 
 def measure(scene: Scene, hit_test: str, ref: tuple[ReferenceResult, float] | None = None,
-            repeat: int = 1) -> dict:
+            repeat: int = 1, precision: str = "float32") -> dict:
     """Compare one static scene's discrete render with the exact one.
 
     Parameters
@@ -145,6 +145,8 @@ def measure(scene: Scene, hit_test: str, ref: tuple[ReferenceResult, float] | No
         :func:`reference` of the same scene, to share between hit tests.
     repeat : int
         Best of this many timed runs (kernels are assumed compiled).
+    precision : {"float32", "float64"}
+        Of the store's point attributes.
 
     Returns
     -------
@@ -161,7 +163,7 @@ def measure(scene: Scene, hit_test: str, ref: tuple[ReferenceResult, float] | No
     if hit_test not in HIT_TESTS:
         raise ValueError(f"hit test must be one of {sorted(HIT_TESTS)}, got {hit_test!r}")
     exact, ref_seconds = reference(scene, repeat) if ref is None else ref
-    renderer, build_seconds = _best_time(lambda: Renderer(scene, hit_test), repeat)
+    renderer, build_seconds = _best_time(lambda: Renderer(scene, hit_test, precision), repeat)
     # full: a second render() of an unchanged store re-traces nothing (incremental tiles)
     image, trace_seconds = _best_time(lambda: renderer.render(full=True), repeat)
     seconds = build_seconds + trace_seconds
@@ -369,6 +371,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="best of N timed runs (default 1); with --guard-bands the median of N (default 3)")
     p.add_argument("--guard-bands", metavar="G0,G1,...",
                    help="sweep these guard bands (each in [0, 1]) instead of the plain report")
+    p.add_argument("--precision", choices=("float32", "float64"), default="float32",
+                   help="of the stored points (default float32)")
     p.add_argument("--json", help="also write the rows as JSON to this file")
     p.add_argument("--markdown", action="store_true", help="print a markdown table (for the README)")
     return p
@@ -419,7 +423,7 @@ def _report(args) -> int:
     for name, scene in scenes:
         ref = reference(scene, args.repeat)
         for hit in hit_tests:
-            row = measure(scene, hit, ref, args.repeat)
+            row = measure(scene, hit, ref, args.repeat, args.precision)
             images = row.pop("images")
             png = out / f"{name}_{hit}.png"
             write_png(png, difference_image(images))

@@ -41,7 +41,7 @@ def memory_frames(scene, start=0, stop=None):
 def cluster():
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=":0", env={"NUMBA_NUM_THREADS": "1"}) as c:
+                                  dashboard_address=":0") as c:
         yield c
 
 

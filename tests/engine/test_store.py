@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from engine.camera import make_view
 from engine.raster import backproject
 from engine.scene import Surface
-from engine.store import Store
+from engine.store import PointBatch, Store
 from engine.tessellate import tessellate
 
 VIEW = make_view((0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0), 50.0, 48, 36)
@@ -137,3 +137,26 @@ def test_inserting_twice_is_an_error():
     store.insert(0, BATCHES[0])
     with pytest.raises(ValueError):
         store.insert(0, BATCHES[0])
+
+
+def _line_batch(pix):
+    pix = np.asarray(pix, np.int32)
+    n = pix.size
+    return PointBatch(pix, np.arange(n, dtype=np.float32), np.zeros((n, 3), np.float32),
+                      np.zeros((n, 3), np.float32), np.zeros((n, 2), np.float32),
+                      np.zeros(n, np.uint8), np.zeros(n, np.int32))
+
+
+def test_insert_after_compaction_stays_inside_the_sequence_array():
+    # Regression: the room made before compacting was computed with the old
+    # capacities; compaction empties the capacity of empty pixels, so more of
+    # them must move afterwards and the insert wrote past the end of seq.
+    width = 1000
+    store = Store(width, 1, capacity=16)
+    store.build({0: _line_batch(np.arange(width))})
+    store.remove(0)
+    pix = np.concatenate([np.repeat(np.arange(width), 3), np.zeros(600, int)])
+    store.insert(1, _line_batch(pix))
+    assert store.tail <= store.seq.shape[0]
+    assert int(store.seq_len.sum()) == pix.size
+    assert store.seq_len[0] == 603 and np.all(store.seq_len[1:] == 3)

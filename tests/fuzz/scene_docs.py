@@ -181,8 +181,10 @@ _numbers = st.one_of(
     st.integers(-3, 3), st.integers(), st.integers(2**63 - 2, 2**70), st.integers(-(2**70), -(2**63)),
     st.floats(), st.sampled_from((math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, -0.0, 0.0)),
 )
-_dates = st.one_of(st.dates(), st.times(), st.datetimes(),
-                   st.datetimes(timezones=st.just(dt.timezone.utc)))
+# fold=1 (a repeated wall-clock hour) has no TOML spelling
+_dates = st.one_of(st.dates(), st.times().map(lambda t: t.replace(fold=0)),
+                   st.datetimes().map(lambda t: t.replace(fold=0)),
+                   st.datetimes(timezones=st.just(dt.timezone.utc)).map(lambda t: t.replace(fold=0)))
 
 
 def junk(allow_none: bool = False):
