@@ -2,7 +2,10 @@
 
 OUT ending in ``.png`` writes one frame (``--frame N``); ``.mp4`` writes the
 animation (``--frames A:B``, half-open frame indices).  User mistakes print
-one line on stderr and exit with status 2; nothing is written.
+one line on stderr and exit with status 2; nothing is written.  So does a
+render whose estimated memory exceeds ``--max-memory`` (engine/budget.py).
+A full disk or exhausted memory mid-render prints one line and exits with
+status 1; a finished output is never replaced by a partial one.
 """
 
 from __future__ import annotations

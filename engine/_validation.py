@@ -175,7 +175,7 @@ def number(where: Where, name: str, value: Any, *, gt=None, ge=None, lt=None, le
     if not _is_number(value):
         raise where.error(f"{name} must be a number, got {show(value)}")
     x = _float(value)
-    if not math.isfinite(x):
+    if not math.isfinite(x) and not isinstance(value, numbers.Integral):
         raise where.error(f"{name} must be finite, got {show(value)}")
     if not _in_bounds(x, gt, ge, lt, le):
         raise where.error(f"{name} must be {_bounds_text(gt, ge, lt, le)}, got {show(value)}")
@@ -246,7 +246,7 @@ def vec3(where: Where, name: str, value: Any, *, nonzero: bool = False,
     if not _is_seq(value) or len(value) != 3 or not all(_is_number(_plain(x)) for x in value):
         raise where.error(f"{name} must be 3 numbers, got {show(value)}")
     v = tuple(_float(_plain(x)) for x in value)
-    if not all(math.isfinite(x) for x in v):
+    if not all(math.isfinite(x) or isinstance(_plain(y), numbers.Integral) for x, y in zip(v, value)):
         raise where.error(f"{name} must be finite, got {show(value)}")
     if not all(_in_bounds(x, gt=gt, ge=ge, le=le) for x in v):
         raise where.error(
@@ -708,6 +708,12 @@ def check_environment(where: Where, env: Any, base_dir: str) -> Environment | No
         if not os.path.isfile(full):
             raise where.error(f"environment.path must name an existing file, got {show(path)} "
                               f"(looked for {full})")
+        from engine.environment import load_environment_image
+        try:
+            load_environment_image(full)  # decoded once here, cached for the frames
+        except Exception:  # any decoder failure: the file is not an image we can read
+            raise where.error(f"environment.path must name an image file (PNG, JPEG, ...), got "
+                              f"{show(path)}, which cannot be decoded as one") from None
         path = full
     return Environment(kind=kind, zenith=zenith, horizon=horizon, nadir=nadir, path=path,
                        rotate=rotate)

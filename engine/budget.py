@@ -38,6 +38,7 @@ tests/test_robustness.py compares the estimate with real builds (between
 from __future__ import annotations
 
 import math
+import re
 from typing import NamedTuple
 
 import numpy as np
@@ -329,32 +330,32 @@ def estimate_memory(scene: Scene) -> MemoryEstimate:
 
 # ---------------------------------------------------------------- sizes
 
-_UNITS = {"": 1, "b": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
+_UNITS = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
+_SIZE = re.compile(r"(\d+\.?\d*|\.\d+)\s*([a-z]*)")
 
 
 def parse_size(text: str) -> int:
-    """``"2G"``, ``"500M"``, ``"1.5GiB"``, ``"4096"`` -> bytes (binary units).
+    """``"2G"``, ``"500M"``, ``"1.5GiB"``, ``"64k"``, ``"4096"`` -> bytes (binary units).
 
     Raises
     ------
     ValueError
         With a message that quotes ``text``.
     """
-    t = str(text).strip().lower().replace(" ", "")
-    for suffix in ("ib", "b"):
-        if t.endswith(suffix) and t[:-len(suffix)][-1:].isalpha():
-            t = t[:-len(suffix)]
+    m = _SIZE.fullmatch(str(text).strip().lower())
+    if not m:
+        raise ValueError(f"{text!r} is not a size")
+    unit = m.group(2)
+    for suffix in ("ib", "b"):  # "GiB", "GB", "B"
+        if unit.endswith(suffix) and (len(unit) == len(suffix) + 1 or unit == "b"):
+            unit = unit[: -len(suffix)]
             break
-    unit = t[-1:] if t[-1:].isalpha() else ""
     if unit not in _UNITS:
         raise ValueError(f"unknown unit in {text!r} (use K, M, G or T)")
-    try:
-        x = float(t[:len(t) - len(unit)])
-    except ValueError:
-        raise ValueError(f"{text!r} is not a size") from None
-    if not (math.isfinite(x) and x > 0):
+    x = float(m.group(1)) * _UNITS[unit]
+    if not x >= 1:
         raise ValueError(f"{text!r} must be > 0")
-    return int(x * _UNITS[unit])
+    return int(x)
 
 
 def format_size(n: float) -> str:

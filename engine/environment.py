@@ -32,6 +32,7 @@ v H), wrapping in x (longitude) and clamping in y (latitude).
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 
@@ -56,8 +57,22 @@ def load_environment_image(path: str) -> np.ndarray:
 
     Integer images are divided by their type's maximum (8-bit: 255); float
     images are taken as they are.  Grey images are repeated over the three
-    channels and an alpha channel is dropped.  No gamma is applied.
+    channels and an alpha channel is dropped.  No gamma is applied.  The
+    result is cached per file (path, size and modification time), so frames
+    and validation do not decode it again; it is read-only.
     """
+    st = os.stat(path)
+    return _load_cached(os.path.abspath(path), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=8)
+def _load_cached(path: str, size: int, mtime_ns: int) -> np.ndarray:
+    img = _decode(path)
+    img.flags.writeable = False
+    return img
+
+
+def _decode(path: str) -> np.ndarray:
     import imageio.v3 as iio
 
     img = np.asarray(iio.imread(path))

@@ -52,7 +52,7 @@ def glass_scene(width=640, height=480) -> Scene:
         surfaces=(Surface("ball", "sphere", {"center": (0.0, 0.8, 0.0), "radius": 0.8}, (64, 32),
                           material=Material(opacity=0.0, ior=1.5)),)
         + _floor_and_wall()
-        + (Surface("mover", "sphere", {"center": (1.6, 0.2, 0.8), "radius": 0.2}, (24, 12),
+        + (Surface("mover", "sphere", {"center": (0.9, 0.2, 1.0), "radius": 0.2}, (24, 12),
                    material=Material(color=(0.2, 0.4, 0.9))),),
         lights=(Light(direction=(-1.0, -2.0, -1.0)),),
         background=(0.2, 0.3, 0.5),

@@ -195,7 +195,8 @@ def test_image_environment_resolved_from_the_scene_folder(tmp_path, monkeypatch)
     folder = tmp_path / "scenes"
     folder.mkdir()
     shutil.copy(GOOD / "image_environment.toml", folder / "sky.toml")
-    (folder / "sky.png").write_bytes(b"\x89PNG\r\n\x1a\n")  # existence is all the loader checks
+    import imageio.v3 as iio
+    iio.imwrite(folder / "sky.png", np.zeros((4, 8, 3), np.uint8))  # the loader decodes it
     monkeypatch.chdir(tmp_path)  # relative to the file, not the working folder
     scene = load_scene(Path("scenes") / "sky.toml")
     env = scene.environment

@@ -37,7 +37,7 @@ def vec3(elements=coord):
     return st.lists(elements, min_size=3, max_size=3)
 
 
-direction = vec3().filter(lambda v: math.hypot(*v) > 1e-3)
+direction = vec3().map(lambda v: v if math.hypot(*v) > 1e-3 else [0.0, 1.0, 0.0])
 colour = vec3(unit)
 resolution = st.lists(st.integers(1, 12), min_size=2, max_size=2)
 
@@ -98,6 +98,9 @@ def surface_keys(draw, kind, g):
             key["material"] = {"opacity": draw(unit)}
         elif field in ("translate", "rotate"):
             key[field] = draw(vec3())
+        elif field == "strands":  # the same strands and points, moved
+            d = draw(vec3(st.floats(-0.5, 0.5).map(float)))
+            key[field] = [[[x + dx for x, dx in zip(p, d)] for p in strand] for strand in g[field]]
         else:
             key[field] = draw(geometry(kind))[field]
         if draw(st.booleans()):
@@ -152,8 +155,11 @@ def valid_docs(draw):
         sc["environment"] = {"kind": "gradient", "zenith": draw(colour), "horizon": draw(colour)}
     if sc or draw(st.booleans()):
         doc["scene"] = sc
-    eye = draw(vec3(st.floats(-6.0, 6.0).map(float)))
     look = draw(vec3(st.floats(-1.0, 1.0).map(float)))
+    offset = draw(vec3(st.floats(-6.0, 6.0).map(float)))
+    if math.hypot(*offset) < 0.5:
+        offset[2] += 3.0
+    eye = [a + b for a, b in zip(look, offset)]
     cam = {"eye": eye, "look_at": look, "fov": draw(st.floats(10.0, 120.0)),
            "width": draw(st.integers(8, 48)), "height": draw(st.integers(6, 36))}
     if draw(st.integers(0, 4)) == 0:
