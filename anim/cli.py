@@ -27,14 +27,18 @@ class UsageError(ValueError):
     """A command-line mistake (exit status 2)."""
 
 
-def _size(text: str) -> tuple[int, int]:
+def parse_size(text: str, option: str = "--size", error: type[Exception] = None,
+               limit: int = 16384) -> tuple[int, int]:
+    """``"WxH"`` -> (w, h), each in 1..limit; else ``error`` (default
+    :class:`UsageError`) with a one-line message naming ``option``.  Shared
+    by every command-line tool of the project."""
+    error = UsageError if error is None else error
     try:
-        w, h = text.lower().split("x")
-        w, h = int(w), int(h)
+        w, h = (int(x) for x in text.lower().split("x"))
     except ValueError:
-        raise UsageError(f"--size must look like WIDTHxHEIGHT (for example 640x480), got {text!r}") from None
-    if w < 1 or h < 1 or w > 16384 or h > 16384:
-        raise UsageError(f"--size sides must be in 1..16384, got {text!r}")
+        raise error(f"{option} must look like WIDTHxHEIGHT (for example 640x480), got {text!r}") from None
+    if not (1 <= w <= limit and 1 <= h <= limit):
+        raise error(f"{option} sides must be in 1..{limit}, got {text!r}")
     return w, h
 
 
@@ -168,7 +172,7 @@ def _render(args) -> int:
     check_writable(out, suffixes=(".png", ".mp4"))
     if args.guard_band is not None and not (0.0 <= args.guard_band <= 1.0):
         raise UsageError(f"--guard-band must be in [0, 1], got {args.guard_band}")
-    size = _size(args.size) if args.size else None
+    size = parse_size(args.size) if args.size else None
     scene = load(args.scene)
     if size:
         scene = scene.with_size(*size)

@@ -62,6 +62,8 @@ from pathlib import Path
 
 import numpy as np
 
+from anim.cli import parse_size
+
 from engine.loader import SceneError
 from engine.reference import ReferenceResult, build_tables, render_reference
 from engine.render import HIT_TESTS, Renderer
@@ -316,16 +318,6 @@ def difference_image(images: dict) -> np.ndarray:
     return np.concatenate([ours, sep, ref, sep, mask], axis=1)
 
 
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise UsageError(f"--size must look like WIDTHxHEIGHT (for example 320x240), got {text!r}") from None
-    if not (1 <= w <= 16384 and 1 <= h <= 16384):
-        raise UsageError(f"--size sides must be in 1..16384, got {text!r}")
-    return w, h
-
-
 def _guard_bands(text: str) -> list[float]:
     try:
         bands = [float(x) for x in text.split(",")]
@@ -396,7 +388,7 @@ def _report(args) -> int:
     from anim.timeline import evaluate
     from anim.video import write_png
 
-    size = _size(args.size) if args.size else None
+    size = parse_size(args.size, error=UsageError) if args.size else None
     bands = _guard_bands(args.guard_bands) if args.guard_bands is not None else None
     if args.repeat is None:
         args.repeat = 1 if bands is None else 3

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from anim.cli import parse_size
+
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "scenes"
 DEFAULT_OUT = ROOT / "docs" / "gallery"
@@ -91,16 +93,6 @@ def markdown_table(rows: list[tuple[Path, bool]], out: Path) -> str:
     return "\n".join(lines)
 
 
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise GalleryError(f"--size must look like WIDTHxHEIGHT (for example 320x240), got {text!r}") from None
-    if not (1 <= w <= 4096 and 1 <= h <= 4096):
-        raise GalleryError(f"--size sides must be in 1..4096, got {text!r}")
-    return w, h
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m tools.gallery", description=__doc__.splitlines()[0])
     p.add_argument("--out", default=str(DEFAULT_OUT), help="folder of the PNGs (default docs/gallery)")
@@ -129,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args) -> int:
     from anim.video import write_png
 
-    size = _size(args.size)
+    size = parse_size(args.size, error=GalleryError, limit=4096)
     out = Path(args.out)
     paths = scene_paths()
     if args.scene:

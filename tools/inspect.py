@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from anim.cli import parse_size
+
 from engine.loader import SceneError
 from engine.render import DEFAULT_HIT_TEST, HIT_TESTS
 
@@ -57,16 +59,6 @@ class UsageError(ValueError):
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, no usage block: see main()
         raise UsageError(message)
-
-
-def _size(text: str, option: str) -> tuple[int, int]:
-    try:
-        w, h = (int(p) for p in text.lower().split("x"))
-    except ValueError:
-        raise UsageError(f"{option} must look like WIDTHxHEIGHT (for example 640x480), got {text!r}") from None
-    if not (1 <= w <= 16384 and 1 <= h <= 16384):
-        raise UsageError(f"{option} sides must be in 1..16384, got {text!r}")
-    return w, h
 
 
 # -- geometry of the camera ---------------------------------------------------
@@ -477,8 +469,8 @@ def _inspect(args) -> int:
 
     if args.max_points < 1:
         raise UsageError(f"--max-points must be >= 1, got {args.max_points}")
-    window = _size(args.window, "--window")
-    size = _size(args.size, "--size") if args.size else None
+    window = parse_size(args.window, "--window", UsageError)
+    size = parse_size(args.size, "--size", UsageError) if args.size else None
     if args.screenshot:
         out = Path(args.screenshot)
         if out.suffix.lower() != ".png":
