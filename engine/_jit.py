@@ -22,3 +22,6 @@ njit = numba.njit(cache=True, nogil=True, fastmath=False)
 njit_inline = numba.njit(cache=True, nogil=True, fastmath=False, inline="always")
 pjit = numba.njit(cache=True, nogil=True, fastmath=False, parallel=True)
 prange = numba.prange
+#: For hot functions that allocate nothing but take many arrays: without the
+#: runtime's reference counting of array arguments on every call.
+njit_nonrt = numba.njit(cache=True, nogil=True, fastmath=False, _nrt=False)

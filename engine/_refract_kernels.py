@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from engine._jit import njit, njit_inline, pjit, prange
+from engine._jit import njit, njit_inline, njit_nonrt, pjit, prange
 from engine.environment import environment_color
 from engine.shade import M_IOR, M_OPACITY, shade, surface_color
 
@@ -236,7 +236,7 @@ def _dda_setup(c, start, d):
     return 0, 1e300, 1e300
 
 
-@njit
+@njit_nonrt
 def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, tri_off,
           basis, eye, A, B, GX, GY, s, W, H,
           px, py, pz, tx, ty, tz, cur, side, hit_test, margin, work, reads_row):
@@ -445,7 +445,7 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
     return bh, blam, bx, by, bz, bthr, bi, bj, bnx, bny, bnz, bu, bv
 
 
-@njit
+@njit_nonrt
 def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t,
                 tri_off, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
