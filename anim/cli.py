@@ -133,8 +133,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --png-dir: keep the frames already there (those that decode at the "
                         "right size) and render only the rest; resumed frames get no --stats row")
     cluster = r.add_mutually_exclusive_group()  # MP4 frame chunks on Dask (docs/distributed.md)
-    cluster.add_argument("--workers", type=int, help="render on a local Dask cluster of N worker processes")
-    cluster.add_argument("--scheduler", help="render on the Dask cluster at this address (host:port)")
+    cluster.add_argument("--workers", type=int, metavar="N",
+                         help="render on a local Dask cluster of N worker processes")
+    cluster.add_argument("--scheduler", metavar="ADDRESS",
+                         help="render on the Dask cluster at this address (host:port)")
     return p
 
 

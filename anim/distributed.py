@@ -244,7 +244,7 @@ def _connect(args):
 
 def render_cli(args) -> int:
     """``python -m anim render ... --workers N | --scheduler ADDRESS`` (MP4 output)."""
-    from anim.cli import UsageError, _frames, _size
+    from anim.cli import UsageError, _frames, check_memory, parse_size
     from anim.video import PngSequenceWriter, check_writable
 
     flag = "--workers" if args.workers is not None else "--scheduler"
@@ -256,14 +256,14 @@ def render_cli(args) -> int:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     out = Path(args.output)
     check_writable(out, suffixes=(".mp4",))
-    for name in ("resume", "max_memory"):  # options of the single-process path
-        if getattr(args, name, None):
-            raise UsageError(f"--{name.replace('_', '-')} is not supported with {flag}")
+    if args.resume:
+        raise UsageError(f"--resume is not supported with {flag}")
     if args.guard_band is not None and not (0.0 <= args.guard_band <= 1.0):
         raise UsageError(f"--guard-band must be in [0, 1], got {args.guard_band}")
-    size = _size(args.size) if args.size else None
+    size = parse_size(args.size) if args.size else None
     scene = job_scene(args.scene, size, args.guard_band)  # errors here, before any worker starts
     a, b = _frames(args.frames, scene.frame_count) if args.frames else (0, scene.frame_count)
+    check_memory(scene, a, b, args.max_memory)  # what each worker's renderer needs
     if args.stats:
         check_writable(args.stats, suffixes=(".jsonl", ".json", ".txt"))
     png_dir = None
@@ -324,9 +324,9 @@ def _assemble(client, job: ChunkJob, bounds, scene, args, flag: str) -> int:
                     _, frame, st = next(frames)
                 except (StopIteration, KeyboardInterrupt):
                     break
-                except KilledWorker as exc:  # the scheduler gave up on a chunk
-                    raise ClusterError(f"{flag}: the workers running one chunk kept dying "
-                                       f"({exc}); no video written") from None
+                except KilledWorker:  # the scheduler gave up on a chunk
+                    raise ClusterError(f"{flag}: every worker that ran one of the chunks died "
+                                       f"(dask's KilledWorker); no video written") from None
                 finally:
                     state["waiting"] = False
                 video.write(frame)

@@ -24,12 +24,6 @@ ROOT = Path(__file__).resolve().parents[2]
 EDITS = ROOT / "tests" / "data" / "anim" / "edits.toml"  # 10 frames at 10 fps, 64 x 48, one edit per frame
 SPIN = ROOT / "tests" / "data" / "anim" / "spin.py"  # a scene module with a lambda animator, 4 frames
 
-pytestmark = [
-    # The in-process scheduler and nannies close their sockets and pipes on
-    # their own event loop after the test has moved on; when the garbage
-    # collector gets there first, Python reports them as unclosed.
-    pytest.mark.filterwarnings("ignore:unclosed:ResourceWarning"),
-]
 
 
 def memory_frames(scene, start=0, stop=None):
@@ -101,8 +95,11 @@ def test_without_dask_the_flags_say_how_to_install_it(monkeypatch, capsys, tmp_p
     (["-o", "{d}/out.mp4", "--workers", "0"], "--workers must be >= 1"),
     (["-o", "{d}/out.mp4", "--workers", "2", "--scheduler", "x:1"], "not allowed with argument"),
     (["-o", "{d}/out.mp4", "--workers", "2", "--frames", "4:2"], "--frames 4:2"),
+    (["-o", "{d}/out.mp4", "--workers", "2", "--png-dir", "{d}/f", "--resume"], "--resume is not supported"),
+    (["-o", "{d}/out.mp4", "--scheduler", "x:1", "--max-memory", "1K"], "more than --max-memory"),
 ])
 def test_command_line_mistakes(capsys, tmp_path, args, fragment):
+    pytest.importorskip("distributed")  # without it, every one gets the install hint first
     rc = main(["render", str(EDITS), *(a.format(d=tmp_path) for a in args)])
     err = capsys.readouterr().err
     assert rc == 2 and len(err.splitlines()) == 1 and fragment in err, err
