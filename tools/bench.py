@@ -194,6 +194,54 @@ def plot_curve(points, path):
     os.replace(tmp, path)
 
 
+def scene_file_rows(width, height, frames=12):
+    """Per scene of ``scenes/``: store points, sequence lengths, and ms per
+    frame of full rebuilds against incremental frames (medians over
+    ``frames`` frames after a warm-up frame; the two runs alternate)."""
+    from pathlib import Path
+
+    from anim.driver import Driver
+    from anim.sceneio import load
+
+    rows = []
+    root = Path(__file__).resolve().parent.parent / "scenes"
+    for path in sorted(list(root.glob("*.toml")) + [p for p in root.glob("*.py") if p.name != "__init__.py"]):
+        scene = load(path).with_size(width, height)
+        n = min(scene.frame_count, frames + 1)
+        drivers = {"full": Driver(scene, full=True), "incremental": Driver(scene)}
+        times = {"full": [], "incremental": []}
+        for k in range(n):
+            for name, d in drivers.items():
+                t = time.perf_counter()
+                d.render(k)
+                if k:
+                    times[name].append(time.perf_counter() - t)
+        st = drivers["incremental"].renderer.store.stats()
+        row = {"scene": path.name, "size": f"{width}x{height}", "frames": scene.frame_count,
+               "points": st["points"], "mean_sequence": st["mean_sequence"],
+               "max_sequence": st["max_sequence"]}
+        if n > 1:
+            row["full_ms"] = 1e3 * statistics.median(times["full"])
+            row["incremental_ms"] = 1e3 * statistics.median(times["incremental"])
+        else:
+            t = time.perf_counter()
+            Driver(scene).render(0)
+            row["full_ms"] = 1e3 * (time.perf_counter() - t)
+        rows.append(row)
+        print(f"  {path.name} done", file=sys.stderr)
+    return rows
+
+
+def scene_markdown(rows) -> str:
+    out = ["| scene | frames | points | mean seq | max seq | full ms/frame | incremental ms/frame |",
+           "|---|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        inc = f"{r['incremental_ms']:.1f}" if "incremental_ms" in r else "(still)"
+        out.append(f"| {r['scene']} | {r['frames']} | {r['points']:,} | {r['mean_sequence']:.2f} | "
+                   f"{r['max_sequence']} | {r['full_ms']:.1f} | {inc} |")
+    return "\n".join(out)
+
+
 def markdown(rows) -> str:
     cols = [c for c in COLUMNS if any(c[0] in r for r in rows)]
     out = ["| " + " | ".join(c[1] for c in cols) + " |", "|" + "---|" * len(cols)]
@@ -219,6 +267,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeat", type=int, default=7)
     p.add_argument("--no-reference", action="store_true", help="skip the exact reference tracer")
     p.add_argument("--json", help="write the rows as JSON to this file")
+    p.add_argument("--scene-files", action="store_true",
+                   help="instead: every scene of scenes/ at the first --sizes entry "
+                        "(points, sequence lengths, full against incremental ms per frame)")
     p.add_argument("--plot", help="also measure incremental frame time against changed points "
                                   "and plot it to this PNG")
     args = p.parse_args(argv)
@@ -229,6 +280,13 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:
         print(f"error: --sizes must be a comma-separated list of WxH, got {args.sizes!r}", file=sys.stderr)
         return 2
+    if args.scene_files:
+        rows = scene_file_rows(*sizes[0])
+        print(scene_markdown(rows))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=1)
+        return 0
     makers = {"glass": (glass_scene, "mover"), "many": (many_scene, "s0"), "dense": (dense_scene, None)}
     names = args.scenes.split(",")
     for n in names:
