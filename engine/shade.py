@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from engine._jit import njit, njit_inline
+from engine._jit import njit_inline
 from engine.scene import SHADINGS, Light, Material
 
 # materials table columns

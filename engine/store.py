@@ -83,8 +83,6 @@ class Store:
         self._alloc_pool(max(capacity, 16))
         self.surfaces: dict[int, np.ndarray] = {}  # sid -> its pool handles
         self._pixels: dict[int, np.ndarray] = {}  # sid -> the pixels it sits in, if known
-        self.last_work = 0
-        self.version = 0  # bumped by every change, for caches of derived data
 
     # -- pool ---------------------------------------------------------------
     def _alloc_pool(self, cap):
@@ -143,7 +141,6 @@ class Store:
         sid = int(sid)
         if sid in self.surfaces:
             raise ValueError(f"surface {sid} is already in the store")
-        self.version += 1
         n = len(batch)
         handles = self._take(n)
         self._write(handles, sid, batch)
@@ -162,13 +159,11 @@ class Store:
                                           self.z, self.sid, self.idx)
         self.surfaces[sid] = handles
         self._pixels[sid] = gpix[starts[:-1]]
-        self.last_work = int(work)
-        return self.last_work
+        return int(work)
 
     def remove(self, sid: int) -> int:
         """Remove one surface's points; returns the sequence entries touched."""
         handles = self.surfaces.pop(int(sid))
-        self.version += 1
         pixels = self._pixels.pop(int(sid), None)
         if pixels is None:  # after a full build, found when first needed
             pixels = np.unique(self.pix[handles])
@@ -176,8 +171,7 @@ class Store:
         self.sid[handles] = -1
         self.free[self.nfree: self.nfree + handles.size] = handles[::-1]
         self.nfree += handles.size
-        self.last_work = int(work)
-        return self.last_work
+        return int(work)
 
     def replace(self, sid: int, batch: PointBatch) -> int:
         work = self.remove(sid) if int(sid) in self.surfaces else 0
@@ -196,7 +190,6 @@ class Store:
         slices of length ``sizes[sid]``; ``sid`` and ``idx`` are set here), so
         no second copy of the points is ever held."""
         total = sum(sizes.values())
-        self.version += 1
         if total > self.capacity:
             self._alloc_pool(total + total // 16 + 16)
         else:

@@ -92,7 +92,6 @@ def nested_spheres(n=40, width=64, height=48, opacity=0.2):
 
 
 def every_kind(width=320, height=240, guard_band=0.0):
-    g = (0.0, 0.0, 0.0)
     surfaces = (
         Surface("ball", "sphere", {"center": (-1.6, 0.5, 0.0), "radius": 0.5}, (32, 16)),
         Surface("crate", "box", {"center": (-0.5, 0.4, 0.0), "size": (0.5, 0.8, 0.5)}, (2, 2),
