@@ -59,7 +59,8 @@ def check_memory(scene, a: int, b: int, max_memory: str | None) -> None:
     more memory than ``max_memory`` ("2G", "500M", "none"; None: half the
     physical memory).  See engine/budget.py for the estimate."""
     from anim.timeline import Timeline
-    from engine.budget import estimate_memory, format_size, parse_size, physical_memory
+    from engine.budget import estimate_memory, format_size, physical_memory
+    from engine.budget import parse_size as parse_bytes
 
     if max_memory is not None and max_memory.strip().lower() in ("none", "off"):
         return
@@ -70,7 +71,7 @@ def check_memory(scene, a: int, b: int, max_memory: str | None) -> None:
         limit //= 2
     else:
         try:
-            limit, what = parse_size(max_memory), "--max-memory"
+            limit, what = parse_bytes(max_memory), "--max-memory"
         except ValueError as exc:
             raise UsageError(f"--max-memory must be a size like 2G or 500M, {exc}") from None
     timeline = Timeline(scene)
