@@ -40,17 +40,20 @@ def mesh_arrays(patches):
     uv : ndarray of shape (V, 2), float64
     tris : ndarray of shape (T, 3), int32
     """
+    if not patches:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 3), np.int32)
     pos, nrm, uv, tris = [], [], [], []
     base = 0
+    template = {}  # one triangle grid per patch shape, offset per patch
     for p in patches:
         nu, nv = p.positions.shape[0] - 1, p.positions.shape[1] - 1
         pos.append(p.positions.reshape(-1, 3))
         nrm.append(p.normals.reshape(-1, 3))
         uv.append(p.uv.reshape(-1, 2))
-        tris.append(_grid_triangles(nu, nv, base))
+        if (nu, nv) not in template:
+            template[nu, nv] = _grid_triangles(nu, nv, 0)
+        tris.append(template[nu, nv] + base)
         base += (nu + 1) * (nv + 1)
-    if not pos:
-        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 3), np.int32)
     return (np.ascontiguousarray(np.concatenate(pos), np.float64),
             np.ascontiguousarray(np.concatenate(nrm), np.float64),
             np.ascontiguousarray(np.concatenate(uv), np.float64),

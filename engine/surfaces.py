@@ -384,22 +384,31 @@ def catmull_rom(points, v):
     positions, derivatives : ndarray of shape S + (3,), float64
         C(v) and dC/dv.
     """
-    pts = _dedupe(points)
-    n = len(pts)
-    ext = np.concatenate([[2.0 * pts[0] - pts[1]], pts, [2.0 * pts[-1] - pts[-2]]])
-    knots = np.concatenate([[0.0], np.cumsum(np.sqrt(_norm(np.diff(ext, axis=0))))])
+    pos, dpos = _catmull_rom_many(_dedupe(points)[None], v)
+    return pos[0], dpos[0]
+
+
+def _catmull_rom_many(pts, v):
+    """:func:`catmull_rom` of S strands of n points each at once: ``pts`` (S, n, 3),
+    ``v`` of shape V; returns (S,) + V + (3,) arrays.  The arithmetic per
+    strand is the same as for one strand alone (elementwise, the knot sums
+    along each strand), so the results are the same numbers."""
+    n = pts.shape[1]
+    ext = np.concatenate([2.0 * pts[:, :1] - pts[:, 1:2], pts, 2.0 * pts[:, -1:] - pts[:, -2:-1]], axis=1)
+    seg = np.sqrt(_norm(np.diff(ext, axis=1)))
+    knots = np.concatenate([np.zeros((pts.shape[0], 1)), np.cumsum(seg, axis=1)], axis=1)
     # Tangents dC/dt at the n real points (ext index k + 1).
-    t0, t1, t2 = knots[:-2], knots[1:-1], knots[2:]
-    p0, p1, p2 = ext[:-2], ext[1:-1], ext[2:]
-    m = ((p1 - p0) / (t1 - t0)[:, None] - (p2 - p0) / (t2 - t0)[:, None]
-         + (p2 - p1) / (t2 - t1)[:, None])
+    t0, t1, t2 = knots[:, :-2], knots[:, 1:-1], knots[:, 2:]
+    p0, p1, p2 = ext[:, :-2], ext[:, 1:-1], ext[:, 2:]
+    m = ((p1 - p0) / (t1 - t0)[..., None] - (p2 - p0) / (t2 - t0)[..., None]
+         + (p2 - p1) / (t2 - t1)[..., None])
     v = np.asarray(v, dtype=np.float64)
     x = np.clip(v, 0.0, 1.0) * (n - 1)
     k = np.minimum(np.floor(x).astype(np.intp), n - 2)
     s = (x - k)[..., None]
-    dt = (knots[k + 2] - knots[k + 1])[..., None]
-    a, b = pts[k], pts[k + 1]
-    ma, mb = dt * m[k], dt * m[k + 1]
+    dt = (knots[:, k + 2] - knots[:, k + 1])[..., None]
+    a, b = pts[:, k], pts[:, k + 1]
+    ma, mb = dt * m[:, k], dt * m[:, k + 1]
     s2, s3 = s * s, s * s * s
     pos = ((2 * s3 - 3 * s2 + 1) * a + (s3 - 2 * s2 + s) * ma
            + (-2 * s3 + 3 * s2) * b + (s3 - s2) * mb)
@@ -481,9 +490,15 @@ def hair_tubes(strands, radius, u, v):
     """
     u = np.asarray(u, dtype=np.float64)
     v = np.asarray(v, dtype=np.float64)
-    curves = [catmull_rom(s, v) for s in strands]
-    centres = np.stack([c[0] for c in curves])
-    r, b, _ = transport_frames(centres, np.stack([c[1] for c in curves]))
+    pts = [_dedupe(s) for s in strands]
+    centres = np.empty((len(pts), v.size, 3))
+    tangents = np.empty((len(pts), v.size, 3))
+    by_length: dict[int, list[int]] = {}
+    for k, p in enumerate(pts):
+        by_length.setdefault(len(p), []).append(k)
+    for idx in by_length.values():  # strands of equal length in one vectorised pass
+        centres[idx], tangents[idx] = _catmull_rom_many(np.stack([pts[k] for k in idx]), v)
+    r, b, _ = transport_frames(centres, tangents)
     cu = np.cos(TAU * u)[None, :, None, None]
     su = np.sin(TAU * u)[None, :, None, None]
     normals = cu * r[:, None] + su * b[:, None]

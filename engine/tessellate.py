@@ -197,11 +197,16 @@ def tessellate(surface: Surface) -> list[Patch]:
     uv = np.empty((nu + 1, nv + 1, 2))
     uv[..., 0] = u[:, None]
     uv[..., 1] = v[None, :]
-    patches = []
-    for p, n in builder(surface.geometry, u, v):
-        patches.append(Patch(
-            np.ascontiguousarray(sf.transform_points(surface, p)),
-            np.ascontiguousarray(sf.transform_normals(surface, n)),
-            uv.copy(),
-        ))
-    return patches
+    grids = builder(surface.geometry, u, v)
+    if not grids:
+        return []
+    if len({p.shape for p, _ in grids}) == 1:
+        # one transform call for all patches (hair: thousands of strands); the
+        # transform is elementwise, so each point's result is the same
+        ps = sf.transform_points(surface, np.stack([p for p, _ in grids]))
+        ns = sf.transform_normals(surface, np.stack([n for _, n in grids]))
+        uv.flags.writeable = False  # shared by the patches
+        return [Patch(ps[k], ns[k], uv) for k in range(len(grids))]
+    return [Patch(np.ascontiguousarray(sf.transform_points(surface, p)),
+                  np.ascontiguousarray(sf.transform_normals(surface, n)), uv.copy())
+            for p, n in grids]
