@@ -35,6 +35,9 @@ HIT_SURFEL = 1
 NEAR = 1e-3
 TILE = 8  # pixels per side of the march's coarse tiles
 TILE_LAYERS = 4
+#: Reads are recorded per group of READ_GROUP x READ_GROUP tiles (32 x 32 pixels):
+#: a coarser, still conservative dependency set, 16x smaller (1920 x 1080: 8 MB).
+READ_GROUP = 4
 # chain record columns (trace_pixel)
 C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, C_PJ = range(12)
 CHAIN_COLS = 12
@@ -317,7 +320,7 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
         zlo -= margin * zlo
         zhi += margin * zhi
         work[0] += 1
-        _mark(reads_row, tj * TW + ti)
+        _mark(reads_row, (tj // READ_GROUP) * ((TW + READ_GROUP - 1) // READ_GROUP) + ti // READ_GROUP)
         near_tile = False
         for L in range(KL):
             if tiles[tj, ti, L, 0] <= zhi and tiles[tj, ti, L, 1] >= zlo:
@@ -537,16 +540,16 @@ def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid
     Writes their pixels of ``out`` (h, w, 3) float32, ``depth_out`` (h, w)
     int32 chain lengths and ``cells_out`` (h, w) int32 (pixels whose
     sequences the marches read, plus tiles visited << 16), and each tile's
-    row of ``reads`` (image tiles, words) uint64: the bitset of the store
-    tiles its pixels' results depend on (the tiles their marches walked,
-    and their own).  A pixel's result is a function of those tiles' content
+    row of ``reads`` (image tiles, words) uint64: the bitset of the groups
+    of READ_GROUP x READ_GROUP store tiles its pixels' results depend on
+    (those their marches walked, and their own).  A pixel's result is a function of those tiles' content
     only, so after an edit only the tiles whose reads meet the changed store
     tiles need tracing again, and the image stays bit-identical to a full
     trace.
     """
     h_img, w_img = out.shape[0], out.shape[1]
     twi = (w_img + TILE - 1) // TILE
-    tws = tiles.shape[1]
+    rgw = (tiles.shape[1] + READ_GROUP - 1) // READ_GROUP
     for q in prange(tile_list.shape[0]):
         t = tile_list[q]
         oi = t % twi
@@ -561,7 +564,7 @@ def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid
                 work[1] = 0
                 si = i + GX
                 sj = j + GY
-                _mark(row, (sj // TILE) * tws + si // TILE)
+                _mark(row, (sj // TILE // READ_GROUP) * rgw + si // TILE // READ_GROUP)
                 p = sj * W + si
                 # fast path (no call): an empty sequence or an opaque first point
                 if seq_len[p] == 0:

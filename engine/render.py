@@ -168,6 +168,13 @@ class Renderer:
         st = self.store
         return -(-st.height // RK.TILE), -(-st.width // RK.TILE)
 
+    def _read_grid(self):
+        """Rows and columns of the groups of store tiles that reads are
+        recorded in, and the 64-bit words of one image tile's read set."""
+        th, tw = self._tile_grid()
+        gh, gw = -(-th // RK.READ_GROUP), -(-tw // RK.READ_GROUP)
+        return gh, gw, -(-(gh * gw) // 64)
+
     def _mark_pixels_dirty(self, pix: np.ndarray) -> None:
         """Store pixels whose sequences changed since the last render."""
         if self._dirty is not None and pix.size:
@@ -211,7 +218,8 @@ class Renderer:
         v = self.view
         th, tw = self._tile_grid()
         twi, thi = -(-v.width // RK.TILE), -(-v.height // RK.TILE)
-        words = -(-(th * tw) // 64)
+        g = RK.READ_GROUP
+        gh, gw, words = self._read_grid()
         full = (full or self._dirty is None or self._image is None or self._image.shape[:2] != (v.height, v.width)
                 or self._reads.shape[1] != words)
         if full:
@@ -221,7 +229,10 @@ class Renderer:
             self._reads = np.zeros((twi * thi, words), np.uint64)
             todo = _interleave(twi * thi)
         else:
-            changed = np.packbits(np.pad(self._dirty, (0, words * 64 - self._dirty.size)),
+            dirty = np.zeros((gh * g, gw * g), bool)
+            dirty[:th, :tw] = self._dirty.reshape(th, tw)
+            groups = dirty.reshape(gh, g, gw, g).any(axis=(1, 3)).ravel()
+            changed = np.packbits(np.pad(groups, (0, words * 64 - groups.size)),
                                   bitorder="little").view(np.uint64)
             todo = np.flatnonzero((self._reads & changed).any(axis=1)).astype(np.int64)
             todo = todo[_interleave(todo.size)]
@@ -241,10 +252,9 @@ class Renderer:
         depth = max(int(self.scene.max_depth), 1)
         chain = np.zeros((depth, RK.CHAIN_COLS))
         args = self._kernel_args()
-        th, tw = self._tile_grid()
         r, g, b, n = RK.trace_chain(x + v.guard_x, y + v.guard_y, *args,
                                     HIT_TESTS[self.hit_test], DEPTH_MARGIN * v.s, chain, True,
-                                    np.zeros(2, np.int64), np.zeros(-(-(th * tw) // 64), np.uint64))
+                                    np.zeros(2, np.int64), np.zeros(self._read_grid()[2], np.uint64))
         ids = [s.id for s in self.scene.surfaces]
         points = [ChainPoint(tuple(c[RK.C_X:RK.C_Z + 1]), int(c[RK.C_SID]), ids[int(c[RK.C_SID])],
                              float(c[RK.C_OPACITY]), tuple(c[RK.C_NX:RK.C_NZ + 1]),

@@ -85,7 +85,7 @@ class Store:
         self._pixels: dict[int, np.ndarray] = {}  # sid -> the pixels it sits in, if known
 
     # -- pool ---------------------------------------------------------------
-    def _alloc_pool(self, cap):
+    def _alloc_pool(self, cap, free_stack: bool = True):
         self.z = np.zeros(cap, self.real)
         self.pos = np.zeros((cap, 3), self.real)
         self.nrm = np.zeros((cap, 3), self.real)
@@ -95,8 +95,9 @@ class Store:
         self.pix = np.zeros(cap, np.int32)
         self.flags = np.zeros(cap, np.uint8)
         self.tri = np.zeros(cap, np.int32)
-        self.free = np.arange(cap - 1, -1, -1, dtype=np.int32)  # a stack: pop from the end
-        self.nfree = cap
+        if free_stack:
+            self.free = np.arange(cap - 1, -1, -1, dtype=np.int32)  # a stack: pop from the end
+            self.nfree = cap
 
     def _grow_pool(self, need):
         old = self.z.shape[0]
@@ -169,6 +170,10 @@ class Store:
             pixels = np.unique(self.pix[handles])
         work = K.remove_surface(pixels, np.int32(sid), self.seq, self.seq_start, self.seq_len, self.sid)
         self.sid[handles] = -1
+        if self.nfree + handles.size > self.free.size:
+            grown = np.empty(max(2 * self.free.size, self.nfree + handles.size), np.int32)
+            grown[: self.nfree] = self.free[: self.nfree]
+            self.free = grown
         self.free[self.nfree: self.nfree + handles.size] = handles[::-1]
         self.nfree += handles.size
         return int(work)
@@ -191,7 +196,7 @@ class Store:
         no second copy of the points is ever held."""
         total = sum(sizes.values())
         if total > self.capacity:
-            self._alloc_pool(total + total // 16 + 16)
+            self._alloc_pool(total + total // 16 + 16, free_stack=False)
         else:
             self.sid[:] = -1
         self.surfaces = {}
@@ -203,11 +208,12 @@ class Store:
             fill(sid, PointBatch(self.pix[sl], self.z[sl], self.pos[sl], self.nrm[sl], self.uv[sl],
                                  self.flags[sl], self.tri[sl]))
             self.sid[sl] = sid
-            self.idx[sl] = np.arange(n, dtype=np.int32)
-            self.surfaces[int(sid)] = np.arange(start, start + n, dtype=np.int32)
+            handles = np.arange(start, start + n, dtype=np.int32)
+            np.subtract(handles, start, out=self.idx[sl])  # point index, no temporary
+            self.surfaces[int(sid)] = handles
             start += n
-        self.free = np.zeros(self.capacity, np.int32)
-        self.free[: self.capacity - total] = np.arange(self.capacity - 1, total - 1, -1, dtype=np.int32)
+        # the free stack holds only the spare slots; removals grow it
+        self.free = np.arange(self.capacity - 1, total - 1, -1, dtype=np.int32)
         self.nfree = self.capacity - total
         counts = np.bincount(self.pix[:total], minlength=self.seq_len.size).astype(np.int32)
         need = int(counts.sum()) + SLACK * int(np.count_nonzero(counts))
