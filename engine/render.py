@@ -232,8 +232,9 @@ class Renderer:
             dirty = np.zeros((gh * g, gw * g), bool)
             dirty[:th, :tw] = self._dirty.reshape(th, tw)
             groups = dirty.reshape(gh, g, gw, g).any(axis=(1, 3)).ravel()
+            # bit k of word k // 64, as the kernels set them (little-endian words)
             changed = np.packbits(np.pad(groups, (0, words * 64 - groups.size)),
-                                  bitorder="little").view(np.uint64)
+                                  bitorder="little").view("<u8").astype(np.uint64)
             todo = np.flatnonzero((self._reads & changed).any(axis=1)).astype(np.int64)
             todo = todo[_interleave(todo.size)]
         args = self._kernel_args()
