@@ -173,23 +173,6 @@ def _clip(sx, sy, ex, ey, W, H):
     return t1
 
 
-@njit
-def _depth_at(pz, g, tz, w):
-    """View depth of the ray point that projects at image-plane distance w
-    from the ray's start along its projected path (w < 0 clamps to the start).
-
-    With P at depth pz and g the path's image-plane speed |T_xy pz - P_xy tz|,
-    the point at distance w has depth g pz / (g - w tz pz); past the
-    vanishing point (denominator <= 0) it is at infinity.
-    """
-    if w <= 0.0 or g == 0.0:
-        return pz if g != 0.0 or w <= 0.0 else 1e300
-    den = g - w * tz * pz
-    if den <= 0.0:
-        return 1e300
-    return g * pz / den
-
-
 @njit_inline
 def _interpolate(mesh_v, ia, ib, ic, cx, cy, cz, nx, ny, nz):
     """Unit normal and (u, v) interpolated at point C of triangle (a, b, c)
@@ -294,6 +277,23 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
     gxx = wx * vz - vx * wz
     gyy = wy * vz - vy * wz
     gz = math.sqrt(gxx * gxx + gyy * gyy)
+    # Inverse depth is linear along the projected path: at image-plane
+    # distance w from the start, 1 / z = 1 / pz - w tz / g.  A candidate of
+    # depth z is near the ray over a stretch [wa, wb] if z lies within the
+    # ray's depths there widened by ``margin`` (relative): with inv_hi / inv_lo
+    # the larger / smaller 1 / z of the stretch, z * inv_hi >= 1 - margin and
+    # (inv_lo <= 0, i.e. beyond the vanishing point, or z * inv_lo <= 1 + margin).
+    # No division per visited pixel.
+    c_lo = 1.0 - margin
+    c_hi = 1.0 + margin
+    if gz > 0.0:
+        inv0 = 1.0 / vz
+        inv1 = wz / gz
+    else:  # the path is P's pixel: the ray runs along its view ray
+        inv0 = 1.0 / vz
+        # away from the eye: depths from about pz to infinity (1 / z down to
+        # 0 one pixel of slack on); towards it: leave the range open
+        inv1 = inv0 / s if wz >= 0.0 else 1e300
     eps = 0.05 * s * vz  # a twentieth of a pixel footprint at P
     pix_t = 1.0 / seg if seg > 0.0 else 1.0  # one pixel of path, in t
     bh, blam, bx, by, bz, bthr, bi, bj = -1, 1e300, 0.0, 0.0, 0.0, 0.0, -1, -1
@@ -313,17 +313,16 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
     guard = 0
     while True:
         tc_out = min(tmax_i, tmax_j, 1.0)
-        z_a = _depth_at(vz, gz, wz, (tc_in * seg - 1.0) * s)
-        z_b = _depth_at(vz, gz, wz, (tc_out * seg + 1.0) * s)
-        zlo = min(z_a, z_b)
-        zhi = max(z_a, z_b)
-        zlo -= margin * zlo
-        zhi += margin * zhi
+        ia = inv0 - (tc_in * seg - 1.0) * s * inv1
+        ib = inv0 - (tc_out * seg + 1.0) * s * inv1
+        inv_hi = max(ia, ib)
+        inv_lo = min(ia, ib)
         work[0] += 1
         _mark(reads_row, (tj // READ_GROUP) * ((TW + READ_GROUP - 1) // READ_GROUP) + ti // READ_GROUP)
         near_tile = False
         for L in range(KL):
-            if tiles[tj, ti, L, 0] <= zhi and tiles[tj, ti, L, 1] >= zlo:
+            if inv_hi > 0.0 and tiles[tj, ti, L, 1] * inv_hi >= c_lo and (
+                    inv_lo <= 0.0 or tiles[tj, ti, L, 0] * inv_lo <= c_hi):
                 near_tile = True
                 break
         if near_tile:
@@ -341,25 +340,23 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
             t_in = tc_in
             while True:
                 t_out = min(tmaxi, tmaxj, tc_out)
-                z_a = _depth_at(vz, gz, wz, (t_in * seg - 1.0) * s)
-                z_b = _depth_at(vz, gz, wz, (t_out * seg + 1.0) * s)
-                zlo = min(z_a, z_b)
-                zhi = max(z_a, z_b)
-                zlo -= margin * zlo
-                zhi += margin * zhi
+                ia = inv0 - (t_in * seg - 1.0) * s * inv1
+                ib = inv0 - (t_out * seg + 1.0) * s * inv1
+                inv_hi = max(ia, ib)
+                inv_lo = min(ia, ib)
                 had = bh
                 work[1] += 1
-                # -- the candidates of cell (ci, cj) whose depth is in [zlo, zhi] --
+                # -- the candidates of cell (ci, cj) near the ray's depth there --
                 p = cj * W + ci
                 s0 = seq_start[p]
                 n = seq_len[p]
                 k0 = 0
                 # sequences are sorted by z: skip what lies in front, stop behind
-                while k0 < n and zs[seq[s0 + k0]] < zlo:
+                while k0 < n and zs[seq[s0 + k0]] * inv_hi < c_lo:
                     k0 += 1
                 for k in range(k0, n):
                     g = seq[s0 + k]
-                    if zs[g] > zhi:
+                    if inv_lo > 0.0 and zs[g] * inv_lo > c_hi:
                         break
                     if g == cur:
                         continue
