@@ -278,6 +278,24 @@ def _wrap01(x):
 
 
 @njit
+def _roots(a, bh, c):
+    """Roots t1 <= t2 of a t^2 + 2 bh t + c = 0 (a > 0), in the stable form
+    (no cancellation); (inf, inf) when there is none."""
+    disc = bh * bh - a * c
+    if disc < 0.0:
+        return _INF, _INF
+    sq = math.sqrt(disc)
+    qq = -(bh + sq) if bh >= 0.0 else -(bh - sq)
+    if qq == 0.0:
+        return _INF, _INF
+    t1 = qq / a
+    t2 = c / qq
+    if t1 > t2:
+        t1, t2 = t2, t1
+    return t1, t2
+
+
+@njit
 def _hit_prim(f, kind, ox, oy, oz, dx, dy, dz, tmin, tmax):
     """Object-space hit of one primitive: (t, u, v, nx, ny, nz); t = inf if none."""
     q = PF_PAR
@@ -287,17 +305,7 @@ def _hit_prim(f, kind, ox, oy, oz, dx, dy, dz, tmin, tmax):
         a = dx * dx + dy * dy + dz * dz
         bh = dx * wx + dy * wy + dz * wz
         c = wx * wx + wy * wy + wz * wz - r * r
-        disc = bh * bh - a * c
-        if disc < 0.0:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        sq = math.sqrt(disc)
-        qq = -(bh + sq) if bh >= 0.0 else -(bh - sq)
-        if qq == 0.0:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        t1 = qq / a
-        t2 = c / qq
-        if t1 > t2:
-            t1, t2 = t2, t1
+        t1, t2 = _roots(a, bh, c)
         t = t1
         if t <= tmin:
             t = t2
@@ -374,17 +382,7 @@ def _hit_prim(f, kind, ox, oy, oz, dx, dy, dz, tmin, tmax):
         return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
     bh = w0 * d0 + w1 * d1
     c = w0 * w0 + w1 * w1 - r * r
-    disc = bh * bh - a * c
-    if disc < 0.0:
-        return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-    sq = math.sqrt(disc)
-    qq = -(bh + sq) if bh >= 0.0 else -(bh - sq)
-    if qq == 0.0:
-        return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-    t1 = qq / a
-    t2 = c / qq
-    if t1 > t2:
-        t1, t2 = t2, t1
+    t1, t2 = _roots(a, bh, c)
     for k in range(2):
         t = t1 if k == 0 else t2
         if t <= tmin or t >= tmax:

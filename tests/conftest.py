@@ -41,3 +41,21 @@ def warm_kernels():
 
 def to8(image):
     return np.rint(np.clip(image, 0.0, 1.0) * 255.0).astype(np.int32)
+
+
+def read_video(path):
+    """(meta, frames) as imageio's ffmpeg plugin decodes them."""
+    import warnings
+
+    import imageio.v2 as iio2
+
+    with warnings.catch_warnings():
+        # imageio-ffmpeg's read_frames does not close ffmpeg's stdin/stdout pipes
+        # when ffmpeg has already exited at the end of the file, so they are
+        # garbage-collected with a ResourceWarning (the -W error setting turns
+        # it into an unraisable exception).  Harmless for these tests.
+        warnings.filterwarnings("ignore", "unclosed file", ResourceWarning)
+        with iio2.get_reader(path, format="FFMPEG") as reader:
+            meta = reader.get_meta_data()
+            decoded = [np.asarray(f) for f in reader]
+    return meta, decoded

@@ -12,11 +12,9 @@ import subprocess
 import sys
 import time
 import tomllib
-import warnings
 from dataclasses import replace
 from pathlib import Path
 
-import imageio.v2 as iio2
 import imageio.v3 as iio
 import numpy as np
 import pytest
@@ -25,6 +23,7 @@ from anim.cli import main
 from anim.driver import Driver
 from anim.sceneio import load
 from anim.video import to_uint8
+from conftest import read_video
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT / "tests" / "data"
@@ -33,20 +32,6 @@ SPIN = DATA / "anim" / "spin.py"  # a scene module: 4 frames at 8 fps, 48 x 36
 LONG = DATA / "anim" / "long.toml"  # 2400 frames at 24 fps, 64 x 48
 BAD = DATA / "bad"
 EXPECTED = tomllib.loads((BAD / "expected.toml").read_text())
-
-
-def read_video(path):
-    """(meta, frames) as imageio's ffmpeg plugin decodes them."""
-    with warnings.catch_warnings():
-        # imageio-ffmpeg's read_frames does not close ffmpeg's stdin/stdout pipes
-        # when ffmpeg has already exited at the end of the file, so they are
-        # garbage-collected with a ResourceWarning (the -W error setting turns
-        # it into an unraisable exception).  Harmless for these tests.
-        warnings.filterwarnings("ignore", "unclosed file", ResourceWarning)
-        with iio2.get_reader(path, format="FFMPEG") as reader:
-            meta = reader.get_meta_data()
-            decoded = [np.asarray(f) for f in reader]
-    return meta, decoded
 
 
 def render(capsys, *args):

@@ -1,15 +1,14 @@
 """anim.video: MP4 and PNG output, checked by what a reader decodes (STYLE.md, "Tests")."""
 
 import os
-import warnings
 
-import imageio.v2 as iio2
 import imageio.v3 as iio
 import numpy as np
 import pytest
 
 from anim.video import (OutputPathError, PngSequenceWriter, VideoWriter, check_writable,
                         even_size, to_uint8, write_png)
+from conftest import read_video
 
 W, H = 64, 48
 
@@ -22,20 +21,6 @@ def frames(n, width=W, height=H):
         f[:, width // 2:] = 255
         out.append(f)
     return out
-
-
-def read_video(path):
-    """(meta, frames) as imageio's ffmpeg plugin decodes them."""
-    with warnings.catch_warnings():
-        # imageio-ffmpeg's read_frames does not close ffmpeg's stdin/stdout pipes
-        # when ffmpeg has already exited at the end of the file, so they are
-        # garbage-collected with a ResourceWarning (the -W error setting turns
-        # it into an unraisable exception).  Harmless for these tests.
-        warnings.filterwarnings("ignore", "unclosed file", ResourceWarning)
-        with iio2.get_reader(path, format="FFMPEG") as reader:
-            meta = reader.get_meta_data()
-            decoded = [np.asarray(f) for f in reader]
-    return meta, decoded
 
 
 def leftovers(folder):
