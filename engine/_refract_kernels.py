@@ -213,6 +213,25 @@ def _sub_area(mesh_v, i, j, cx, cy, cz, nx, ny, nz):
 
 
 @njit
+def face_normals(mesh_v, mesh_t):
+    """(NT, 3) float64: (b - a) x (c - a) of every triangle (unnormalised), the
+    plane the surfel hit test crosses (computed once per mesh, not per test)."""
+    out = np.empty((mesh_t.shape[0], 3))
+    for T in range(mesh_t.shape[0]):
+        ia, ib, ic = mesh_t[T, 0], mesh_t[T, 1], mesh_t[T, 2]
+        e1x = mesh_v[ib, 0] - mesh_v[ia, 0]
+        e1y = mesh_v[ib, 1] - mesh_v[ia, 1]
+        e1z = mesh_v[ib, 2] - mesh_v[ia, 2]
+        e2x = mesh_v[ic, 0] - mesh_v[ia, 0]
+        e2y = mesh_v[ic, 1] - mesh_v[ia, 1]
+        e2z = mesh_v[ic, 2] - mesh_v[ia, 2]
+        out[T, 0] = e1y * e2z - e1z * e2y
+        out[T, 1] = e1z * e2x - e1x * e2z
+        out[T, 2] = e1x * e2y - e1y * e2x
+    return out
+
+
+@njit
 def _dda_setup(c, start, d):
     """Grid traversal state along one axis: (step, t of the next boundary, t per cell)."""
     if d > 0.0:
@@ -223,7 +242,7 @@ def _dda_setup(c, start, d):
 
 
 @njit_nonrt
-def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, tri_off,
+def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, mesh_n, tri_off,
           basis, eye, A, B, GX, GY, s, W, H,
           px, py, pz, tx, ty, tz, cur, side, hit_test, margin, work, reads_row):
     """First point along L1 = P + lam T (T unit), found on its checking segment.
@@ -385,16 +404,9 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
                     else:
                         # the plane of the point's own triangle (its quad's half)
                         T = tri_off[sid[g]] + tri[g]
-                        ia, ib, ic = mesh_t[T, 0], mesh_t[T, 1], mesh_t[T, 2]
-                        e1x = mesh_v[ib, 0] - mesh_v[ia, 0]
-                        e1y = mesh_v[ib, 1] - mesh_v[ia, 1]
-                        e1z = mesh_v[ib, 2] - mesh_v[ia, 2]
-                        e2x = mesh_v[ic, 0] - mesh_v[ia, 0]
-                        e2y = mesh_v[ic, 1] - mesh_v[ia, 1]
-                        e2z = mesh_v[ic, 2] - mesh_v[ia, 2]
-                        nx = e1y * e2z - e1z * e2y
-                        ny = e1z * e2x - e1x * e2z
-                        nz = e1x * e2y - e1y * e2x
+                        nx = mesh_n[T, 0]
+                        ny = mesh_n[T, 1]
+                        nz = mesh_n[T, 2]
                         den = tx * nx + ty * ny + tz * nz
                         if den == 0.0:
                             continue
@@ -412,7 +424,8 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
                         if X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0:
                             bh, blam, bx, by, bz, bthr, bi, bj = g, lam, cx, cy, cz, 0.5 * s * uvz, ci, cj
                             # locate the crossing on the triangle: normal and (u, v) there
-                            bnx, bny, bnz, bu, bv = _interpolate(mesh_v, ia, ib, ic, cx, cy, cz, nx, ny, nz)
+                            bnx, bny, bnz, bu, bv = _interpolate(mesh_v, mesh_t[T, 0], mesh_t[T, 1],
+                                                                 mesh_t[T, 2], cx, cy, cz, nx, ny, nz)
                 if had < 0 and bh >= 0:
                     t_stop = t_out + pix_t
                 if t_out >= tc_out or t_out >= t_stop:
@@ -446,7 +459,7 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
 
 
 @njit_nonrt
-def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t,
+def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n,
                 tri_off, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
                 eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, chain, record, work, reads_row):
@@ -506,7 +519,7 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, t
         side = 1.0 if inside else -1.0
         if depth < max_depth:
             h, lam, hx, hy, hz, thr, ci, cj, hnx, hny, hnz, hu, hv = march(
-                seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, tri_off,
+                seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n, tri_off,
                 basis, eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, cur, side, hit_test, margin,
                 work, reads_row)
         else:
@@ -528,7 +541,7 @@ def _mark(row, bit):
 
 
 @pjit
-def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t,
+def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n,
                 tri_off, mat_of, materials, lights, ambient, ambient_ior, max_depth, env_params,
                 env_image, eye, basis, A, B, GX, GY, s, W, H, hit_test, margin,
                 out, depth_out, cells_out, reads):
@@ -579,7 +592,7 @@ def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid
                     n = 1
                 else:
                     r, g, b, n = trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv,
-                                             sid, tri, mesh_v, mesh_t, tri_off, mat_of, materials,
+                                             sid, tri, mesh_v, mesh_t, mesh_n, tri_off, mat_of, materials,
                                              lights, ambient, ambient_ior, max_depth, env_params,
                                              env_image, eye, basis, A, B, GX, GY, s, W, H, hit_test,
                                              margin, chain, False, work, row)

@@ -142,8 +142,9 @@ class Renderer:
         """Every surface's triangles for the trace's hit refinement.
 
         Returns ``mesh_v`` (NV, 8) float64 (position, normal, uv per vertex),
-        ``mesh_t`` (NT, 3) int32 (global vertex indices) and ``tri_off``
-        (surfaces,) int64, where surface k's triangle t is ``tri_off[k] + t``.
+        ``mesh_t`` (NT, 3) int32 (global vertex indices), ``mesh_n`` (NT, 3)
+        float64 (face normals) and ``tri_off`` (surfaces,) int64, where
+        surface k's triangle t is ``tri_off[k] + t``.
         """
         if self._mesh_tables is None:
             n = max(len(self.scene.surfaces), 1)
@@ -160,7 +161,7 @@ class Renderer:
             mesh_v = np.ascontiguousarray(np.concatenate(verts) if verts else np.zeros((1, 8)))
             mesh_t = np.ascontiguousarray(np.concatenate(tris) if tris else np.zeros((1, 3), np.int32),
                                           np.int32)
-            self._mesh_tables = (mesh_v, mesh_t, tri_off)
+            self._mesh_tables = (mesh_v, mesh_t, RK.face_normals(mesh_v, mesh_t), tri_off)
         return self._mesh_tables
 
     # -- frames -------------------------------------------------------------
@@ -197,9 +198,9 @@ class Renderer:
     def _kernel_args(self):
         st, v = self.store, self.view
         sc = self.scene
-        mesh_v, mesh_t, tri_off = self.mesh_tables()
+        mesh_v, mesh_t, mesh_n, tri_off = self.mesh_tables()
         return (st.seq, st.seq_start, st.seq_len, st.z, self._tiles(), st.pos, st.nrm, st.uv, st.sid,
-                st.tri, mesh_v, mesh_t, tri_off, self.mat_of,
+                st.tri, mesh_v, mesh_t, mesh_n, tri_off, self.mat_of,
                 self.materials, self.lights, float(sc.ambient), float(sc.ambient_ior),
                 int(sc.max_depth), self.env_params, self.env_image,
                 np.ascontiguousarray(v.eye), np.ascontiguousarray(v.basis),
