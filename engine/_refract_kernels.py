@@ -33,11 +33,13 @@ from engine.shade import M_IOR, M_OPACITY, shade, surface_color
 HIT_PAPER = 0
 HIT_SURFEL = 1
 NEAR = 1e-3
-TILE = 8  # pixels per side of the march's coarse tiles
+TILE = 8  # pixels per side of the march's tiles
 TILE_LAYERS = 4
-#: Reads are recorded per group of READ_GROUP x READ_GROUP tiles (32 x 32 pixels):
-#: a coarser, still conservative dependency set, 16x smaller (1920 x 1080: 8 MB).
-READ_GROUP = 4
+IMAGE_TILE = 8  # pixels per side of the image tiles traced (and re-traced) as units
+#: Tiles per side of the march's coarsest cells, its groups (32 x 32 pixels).
+#: Reads are recorded per group too: a coarser, still conservative dependency
+#: set than per tile, 16x smaller (1920 x 1080: 8 MB).
+GROUP = 4
 # chain record columns (trace_pixel)
 C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, C_PJ = range(12)
 CHAIN_COLS = 12
@@ -231,6 +233,21 @@ def face_normals(mesh_v, mesh_t):
     return out
 
 
+@njit_inline
+def _near(iv, r, c, ia, ib, c_lo, c_hi):
+    """Whether cell (r, c) of the depth intervals ``iv`` (rows, cols, layers,
+    2) may hold a point near the ray over a stretch of the path where the
+    ray's inverse depth (with slack) runs from ia to ib (see :func:`march`)."""
+    inv_hi = max(ia, ib)
+    inv_lo = min(ia, ib)
+    if inv_hi <= 0.0:
+        return False
+    for L in range(iv.shape[2]):
+        if iv[r, c, L, 1] * inv_hi >= c_lo and (inv_lo <= 0.0 or iv[r, c, L, 0] * inv_lo <= c_hi):
+            return True
+    return False
+
+
 @njit
 def _dda_setup(c, start, d):
     """Grid traversal state along one axis: (step, t of the next boundary, t per cell)."""
@@ -242,22 +259,23 @@ def _dda_setup(c, start, d):
 
 
 @njit_nonrt
-def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, mesh_n, tri_off,
+def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, mesh_n, tri_off,
           basis, eye, A, B, GX, GY, s, W, H,
           px, py, pz, tx, ty, tz, cur, side, hit_test, margin, work, reads_row):
     """First point along L1 = P + lam T (T unit), found on its checking segment.
 
-    The segment is walked at two levels: over tiles of TILE x TILE pixels,
-    skipping every tile whose per-layer depth intervals (``tiles``, see
-    :func:`tile_intervals`) cannot hold a point near the ray's depth there,
-    and over the pixels of the other tiles (Amanatides & Woo at both
-    levels: no pixel the segment crosses is missed).  After the first hit
-    the walk goes on for one more pixel of path, and the hit nearest along
-    the ray wins.
+    The segment is walked at three levels: over groups of GROUP x GROUP
+    tiles, over the tiles of TILE x TILE pixels inside the groups it may
+    meet, and over the pixels of the tiles it may meet; a group or tile is
+    skipped when its per-layer depth intervals (``groups``, ``tiles``, see
+    :func:`tile_intervals`, :func:`group_intervals`) cannot hold a point
+    near the ray's depth there (Amanatides & Woo at every level: no pixel
+    the segment crosses is missed).  After the first hit the walk goes on
+    for one more pixel of path, and the hit nearest along the ray wins.
 
     Returns (handle or -1, lam, hit x, y, z, threshold used, pixel i, j,
-    normal x, y, z, u, v at the hit).  ``work[0]`` counts the tiles visited,
-    ``work[1]`` the pixels whose sequences were read.
+    normal x, y, z, u, v at the hit).  ``work[0]`` counts the groups and
+    tiles visited, ``work[1]`` the pixels whose sequences were read.
     """
     vx, vy, vz = _to_view(basis, eye, px, py, pz)
     wx, wy, wz = _dir_to_view(basis, tx, ty, tz)
@@ -320,146 +338,168 @@ def march(seq, seq_start, seq_len, zs, tiles, pos, nrm, uvs, sid, tri, mesh_v, m
     t_stop = 2.0
     TW = tiles.shape[1]
     TH = tiles.shape[0]
-    KL = tiles.shape[2]
-    # coarse walk over tiles
+    # coarse walk over groups of GROUP x GROUP tiles, then over the tiles of
+    # the groups the ray may meet, then over the pixels of such tiles
+    GW = groups.shape[1]
+    GH = groups.shape[0]
     fx = sx / TILE
     fy = sy / TILE
-    ti = min(max(int(math.floor(fx)), 0), TW - 1)
-    tj = min(max(int(math.floor(fy)), 0), TH - 1)
-    tstep_i, tmax_i, tdel_i = _dda_setup(ti, fx, dx / TILE)
-    tstep_j, tmax_j, tdel_j = _dda_setup(tj, fy, dy / TILE)
-    tc_in = 0.0
+    gxf = fx / GROUP
+    gyf = fy / GROUP
+    gi = min(max(int(math.floor(gxf)), 0), GW - 1)
+    gj = min(max(int(math.floor(gyf)), 0), GH - 1)
+    gstep_i, gmax_i, gdel_i = _dda_setup(gi, gxf, dx / (TILE * GROUP))
+    gstep_j, gmax_j, gdel_j = _dda_setup(gj, gyf, dy / (TILE * GROUP))
+    tg_in = 0.0
     guard = 0
     while True:
-        tc_out = min(tmax_i, tmax_j, 1.0)
-        ia = inv0 - (tc_in * seg - 1.0) * s * inv1
-        ib = inv0 - (tc_out * seg + 1.0) * s * inv1
-        inv_hi = max(ia, ib)
-        inv_lo = min(ia, ib)
+        tg_out = min(gmax_i, gmax_j, 1.0)
         work[0] += 1
-        _mark(reads_row, (tj // READ_GROUP) * ((TW + READ_GROUP - 1) // READ_GROUP) + ti // READ_GROUP)
-        near_tile = False
-        for L in range(KL):
-            if inv_hi > 0.0 and tiles[tj, ti, L, 1] * inv_hi >= c_lo and (
-                    inv_lo <= 0.0 or tiles[tj, ti, L, 0] * inv_lo <= c_hi):
-                near_tile = True
-                break
-        if near_tile:
-            # fine walk over this tile's pixels, from where the segment enters it
-            xs = sx + tc_in * dx
-            ys = sy + tc_in * dy
-            i_lo = ti * TILE
-            j_lo = tj * TILE
-            i_hi = min(i_lo + TILE, W) - 1
-            j_hi = min(j_lo + TILE, H) - 1
-            ci = min(max(int(math.floor(xs)), i_lo), i_hi)
-            cj = min(max(int(math.floor(ys)), j_lo), j_hi)
-            step_i, tmaxi, tdi = _dda_setup(ci, sx, dx)
-            step_j, tmaxj, tdj = _dda_setup(cj, sy, dy)
-            t_in = tc_in
+        _mark(reads_row, gj * GW + gi)
+        if _near(groups, gj, gi, inv0 - (tg_in * seg - 1.0) * s * inv1,
+                 inv0 - (tg_out * seg + 1.0) * s * inv1, c_lo, c_hi):
+            # walk over this group's tiles, from where the segment enters it
+            ti_lo = gi * GROUP
+            tj_lo = gj * GROUP
+            ti_hi = min(ti_lo + GROUP, TW) - 1
+            tj_hi = min(tj_lo + GROUP, TH) - 1
+            ti = min(max(int(math.floor(fx + tg_in * dx / TILE)), ti_lo), ti_hi)
+            tj = min(max(int(math.floor(fy + tg_in * dy / TILE)), tj_lo), tj_hi)
+            tstep_i, tmax_i, tdel_i = _dda_setup(ti, fx, dx / TILE)
+            tstep_j, tmax_j, tdel_j = _dda_setup(tj, fy, dy / TILE)
+            tc_in = tg_in
             while True:
-                t_out = min(tmaxi, tmaxj, tc_out)
-                ia = inv0 - (t_in * seg - 1.0) * s * inv1
-                ib = inv0 - (t_out * seg + 1.0) * s * inv1
-                inv_hi = max(ia, ib)
-                inv_lo = min(ia, ib)
-                had = bh
-                work[1] += 1
-                # -- the candidates of cell (ci, cj) near the ray's depth there --
-                p = cj * W + ci
-                s0 = seq_start[p]
-                n = seq_len[p]
-                k0 = 0
-                # sequences are sorted by z: skip what lies in front, stop behind
-                while k0 < n and zs[seq[s0 + k0]] * inv_hi < c_lo:
-                    k0 += 1
-                for k in range(k0, n):
-                    g = seq[s0 + k]
-                    if inv_lo > 0.0 and zs[g] * inv_lo > c_hi:
-                        break
-                    if g == cur:
-                        continue
-                    if sid[g] == sid[cur] and side * (tx * nrm[g, 0] + ty * nrm[g, 1] + tz * nrm[g, 2]) < 0.0:
-                        continue
-                    qx = pos[g, 0]
-                    qy = pos[g, 1]
-                    qz = pos[g, 2]
-                    rx = qx - px
-                    ry = qy - py
-                    rz = qz - pz
-                    if hit_test == HIT_PAPER:
-                        lam = rx * tx + ry * ty + rz * tz
-                        if lam <= eps or lam >= blam:
-                            continue
-                        d2 = rx * rx + ry * ry + rz * rz - lam * lam
-                        # cheap reject: the threshold never exceeds a pixel footprint
-                        foot = 1.5 * s * zs[g]
-                        if d2 >= foot * foot:
-                            continue
-                        thr = threshold(basis, eye, A, B, GX, GY, s, W, H, ci, cj, qx, qy, qz, dx, dy)
-                        if d2 < thr * thr:
-                            bh, blam, bx, by, bz, bthr, bi, bj = g, lam, qx, qy, qz, thr, ci, cj
-                            bnx, bny, bnz = nrm[g, 0], nrm[g, 1], nrm[g, 2]
-                            bu, bv = uvs[g, 0], uvs[g, 1]
-                    else:
-                        # the plane of the point's own triangle (its quad's half)
-                        T = tri_off[sid[g]] + tri[g]
-                        nx = mesh_n[T, 0]
-                        ny = mesh_n[T, 1]
-                        nz = mesh_n[T, 2]
-                        den = tx * nx + ty * ny + tz * nz
-                        if den == 0.0:
-                            continue
-                        lam = (rx * nx + ry * ny + rz * nz) / den
-                        if lam <= eps or lam >= blam:
-                            continue
-                        cx = px + lam * tx
-                        cy = py + lam * ty
-                        cz = pz + lam * tz
-                        uvx, uvy, uvz = _to_view(basis, eye, cx, cy, cz)
-                        if uvz <= NEAR:
-                            continue
-                        X = (uvx / uvz + A) / s + GX
-                        Y = (B - uvy / uvz) / s + GY
-                        if X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0:
-                            bh, blam, bx, by, bz, bthr, bi, bj = g, lam, cx, cy, cz, 0.5 * s * uvz, ci, cj
-                            # locate the crossing on the triangle: normal and (u, v) there
-                            bnx, bny, bnz, bu, bv = _interpolate(mesh_v, mesh_t[T, 0], mesh_t[T, 1],
-                                                                 mesh_t[T, 2], cx, cy, cz, nx, ny, nz)
-                if had < 0 and bh >= 0:
-                    t_stop = t_out + pix_t
-                if t_out >= tc_out or t_out >= t_stop:
+                tc_out = min(tmax_i, tmax_j, tg_out)
+                work[0] += 1
+                if _near(tiles, tj, ti, inv0 - (tc_in * seg - 1.0) * s * inv1,
+                         inv0 - (tc_out * seg + 1.0) * s * inv1, c_lo, c_hi):
+                    # fine walk over this tile's pixels, from where the segment enters it
+                    xs = sx + tc_in * dx
+                    ys = sy + tc_in * dy
+                    i_lo = ti * TILE
+                    j_lo = tj * TILE
+                    i_hi = min(i_lo + TILE, W) - 1
+                    j_hi = min(j_lo + TILE, H) - 1
+                    ci = min(max(int(math.floor(xs)), i_lo), i_hi)
+                    cj = min(max(int(math.floor(ys)), j_lo), j_hi)
+                    step_i, tmaxi, tdi = _dda_setup(ci, sx, dx)
+                    step_j, tmaxj, tdj = _dda_setup(cj, sy, dy)
+                    t_in = tc_in
+                    while True:
+                        t_out = min(tmaxi, tmaxj, tc_out)
+                        ia = inv0 - (t_in * seg - 1.0) * s * inv1
+                        ib = inv0 - (t_out * seg + 1.0) * s * inv1
+                        inv_hi = max(ia, ib)
+                        inv_lo = min(ia, ib)
+                        had = bh
+                        work[1] += 1
+                        # -- the candidates of cell (ci, cj) near the ray's depth there --
+                        p = cj * W + ci
+                        s0 = seq_start[p]
+                        n = seq_len[p]
+                        k0 = 0
+                        # sequences are sorted by z: skip what lies in front, stop behind
+                        while k0 < n and zs[seq[s0 + k0]] * inv_hi < c_lo:
+                            k0 += 1
+                        for k in range(k0, n):
+                            g = seq[s0 + k]
+                            if inv_lo > 0.0 and zs[g] * inv_lo > c_hi:
+                                break
+                            if g == cur:
+                                continue
+                            if sid[g] == sid[cur] and side * (tx * nrm[g, 0] + ty * nrm[g, 1] + tz * nrm[g, 2]) < 0.0:
+                                continue
+                            qx = pos[g, 0]
+                            qy = pos[g, 1]
+                            qz = pos[g, 2]
+                            rx = qx - px
+                            ry = qy - py
+                            rz = qz - pz
+                            if hit_test == HIT_PAPER:
+                                lam = rx * tx + ry * ty + rz * tz
+                                if lam <= eps or lam >= blam:
+                                    continue
+                                d2 = rx * rx + ry * ry + rz * rz - lam * lam
+                                # cheap reject: the threshold never exceeds a pixel footprint
+                                foot = 1.5 * s * zs[g]
+                                if d2 >= foot * foot:
+                                    continue
+                                thr = threshold(basis, eye, A, B, GX, GY, s, W, H, ci, cj, qx, qy, qz, dx, dy)
+                                if d2 < thr * thr:
+                                    bh, blam, bx, by, bz, bthr, bi, bj = g, lam, qx, qy, qz, thr, ci, cj
+                                    bnx, bny, bnz = nrm[g, 0], nrm[g, 1], nrm[g, 2]
+                                    bu, bv = uvs[g, 0], uvs[g, 1]
+                            else:
+                                # the plane of the point's own triangle (its quad's half)
+                                T = tri_off[sid[g]] + tri[g]
+                                nx = mesh_n[T, 0]
+                                ny = mesh_n[T, 1]
+                                nz = mesh_n[T, 2]
+                                den = tx * nx + ty * ny + tz * nz
+                                if den == 0.0:
+                                    continue
+                                lam = (rx * nx + ry * ny + rz * nz) / den
+                                if lam <= eps or lam >= blam:
+                                    continue
+                                cx = px + lam * tx
+                                cy = py + lam * ty
+                                cz = pz + lam * tz
+                                uvx, uvy, uvz = _to_view(basis, eye, cx, cy, cz)
+                                if uvz <= NEAR:
+                                    continue
+                                X = (uvx / uvz + A) / s + GX
+                                Y = (B - uvy / uvz) / s + GY
+                                if X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0:
+                                    bh, blam, bx, by, bz, bthr, bi, bj = g, lam, cx, cy, cz, 0.5 * s * uvz, ci, cj
+                                    # locate the crossing on the triangle: normal and (u, v) there
+                                    bnx, bny, bnz, bu, bv = _interpolate(mesh_v, mesh_t[T, 0], mesh_t[T, 1],
+                                                                         mesh_t[T, 2], cx, cy, cz, nx, ny, nz)
+                        if had < 0 and bh >= 0:
+                            t_stop = t_out + pix_t
+                        if t_out >= tc_out or t_out >= t_stop:
+                            break
+                        if tmaxi < tmaxj:
+                            ci += step_i
+                            t_in = tmaxi
+                            tmaxi += tdi
+                        else:
+                            cj += step_j
+                            t_in = tmaxj
+                            tmaxj += tdj
+                        if ci < i_lo or ci > i_hi or cj < j_lo or cj > j_hi:
+                            break
+                if tc_out >= tg_out or tc_out >= t_stop:
                     break
-                if tmaxi < tmaxj:
-                    ci += step_i
-                    t_in = tmaxi
-                    tmaxi += tdi
+                if tmax_i < tmax_j:
+                    ti += tstep_i
+                    tc_in = tmax_i
+                    tmax_i += tdel_i
                 else:
-                    cj += step_j
-                    t_in = tmaxj
-                    tmaxj += tdj
-                if ci < i_lo or ci > i_hi or cj < j_lo or cj > j_hi:
+                    tj += tstep_j
+                    tc_in = tmax_j
+                    tmax_j += tdel_j
+                if ti < ti_lo or ti > ti_hi or tj < tj_lo or tj > tj_hi:
                     break
-        if tc_out >= 1.0 or tc_out >= t_stop:
+        if tg_out >= 1.0 or tg_out >= t_stop:
             break
         guard += 1
-        if guard > 4 * (TW + TH):
+        if guard > 4 * (GW + GH):
             break
-        if tmax_i < tmax_j:
-            ti += tstep_i
-            tc_in = tmax_i
-            tmax_i += tdel_i
+        if gmax_i < gmax_j:
+            gi += gstep_i
+            tg_in = gmax_i
+            gmax_i += gdel_i
         else:
-            tj += tstep_j
-            tc_in = tmax_j
-            tmax_j += tdel_j
-        if ti < 0 or ti >= TW or tj < 0 or tj >= TH:
+            gj += gstep_j
+            tg_in = gmax_j
+            gmax_j += gdel_j
+        if gi < 0 or gi >= GW or gj < 0 or gj >= GH:
             break
     return bh, blam, bx, by, bz, bthr, bi, bj, bnx, bny, bnz, bu, bv
 
 
 @njit_nonrt
-def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n,
+def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n,
                 tri_off, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
                 eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, chain, record, work, reads_row):
@@ -519,7 +559,7 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, t
         side = 1.0 if inside else -1.0
         if depth < max_depth:
             h, lam, hx, hy, hz, thr, ci, cj, hnx, hny, hnz, hu, hv = march(
-                seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n, tri_off,
+                seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n, tri_off,
                 basis, eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, cur, side, hit_test, margin,
                 work, reads_row)
         else:
@@ -541,25 +581,25 @@ def _mark(row, bit):
 
 
 @pjit
-def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n,
+def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n,
                 tri_off, mat_of, materials, lights, ambient, ambient_ior, max_depth, env_params,
                 env_image, eye, basis, A, B, GX, GY, s, W, H, hit_test, margin,
                 out, depth_out, cells_out, reads):
-    """Trace the image tiles (TILE x TILE pixels) listed in ``tile_list``.
+    """Trace the image tiles (IMAGE_TILE x IMAGE_TILE pixels) listed in ``tile_list``.
 
     Writes their pixels of ``out`` (h, w, 3) float32, ``depth_out`` (h, w)
     int32 chain lengths and ``cells_out`` (h, w) int32 (pixels whose
     sequences the marches read, plus tiles visited << 16), and each tile's
     row of ``reads`` (image tiles, words) uint64: the bitset of the groups
-    of READ_GROUP x READ_GROUP store tiles its pixels' results depend on
-    (those their marches walked, and their own).  A pixel's result is a function of those tiles' content
-    only, so after an edit only the tiles whose reads meet the changed store
-    tiles need tracing again, and the image stays bit-identical to a full
-    trace.
+    (GROUP x GROUP store tiles) its pixels' results depend on (those their
+    marches walked, and their own).  A pixel's result is a function of those
+    groups' content only, so after an edit only the tiles whose reads meet
+    the changed store tiles need tracing again, and the image stays
+    bit-identical to a full trace.
     """
     h_img, w_img = out.shape[0], out.shape[1]
-    twi = (w_img + TILE - 1) // TILE
-    rgw = (tiles.shape[1] + READ_GROUP - 1) // READ_GROUP
+    twi = (w_img + IMAGE_TILE - 1) // IMAGE_TILE
+    rgw = (tiles.shape[1] + GROUP - 1) // GROUP
     for q in prange(tile_list.shape[0]):
         t = tile_list[q]
         oi = t % twi
@@ -568,13 +608,13 @@ def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid
         row[:] = 0
         chain = np.zeros((1, CHAIN_COLS))
         work = np.zeros(2, np.int64)
-        for j in range(oj * TILE, min(oj * TILE + TILE, h_img)):
-            for i in range(oi * TILE, min(oi * TILE + TILE, w_img)):
+        for j in range(oj * IMAGE_TILE, min(oj * IMAGE_TILE + IMAGE_TILE, h_img)):
+            for i in range(oi * IMAGE_TILE, min(oi * IMAGE_TILE + IMAGE_TILE, w_img)):
                 work[0] = 0
                 work[1] = 0
                 si = i + GX
                 sj = j + GY
-                _mark(row, (sj // TILE // READ_GROUP) * rgw + si // TILE // READ_GROUP)
+                _mark(row, (sj // TILE // GROUP) * rgw + si // TILE // GROUP)
                 p = sj * W + si
                 # fast path (no call): an empty sequence or an opaque first point
                 if seq_len[p] == 0:
@@ -591,7 +631,7 @@ def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv, sid
                                     float(nrm[h, 1]), float(nrm[h, 2]), -dx, -dy, -dz)
                     n = 1
                 else:
-                    r, g, b, n = trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, pos, nrm, uv,
+                    r, g, b, n = trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uv,
                                              sid, tri, mesh_v, mesh_t, mesh_n, tri_off, mat_of, materials,
                                              lights, ambient, ambient_ior, max_depth, env_params,
                                              env_image, eye, basis, A, B, GX, GY, s, W, H, hit_test,
@@ -631,6 +671,27 @@ def tile_intervals(tile_ids, seq, seq_start, seq_len, zs, W, H, tiles):
                         tiles[tj, ti, L, 0] = z
                     if z > tiles[tj, ti, L, 1]:
                         tiles[tj, ti, L, 1] = z
+
+
+@pjit
+def group_intervals(group_ids, tiles, groups):
+    """Per group of GROUP x GROUP tiles and layer, the union of its tiles'
+    intervals (see :func:`tile_intervals`), for the listed groups (flat
+    indices gj * GW + gi): the march's coarsest level."""
+    TH, TW, KL = tiles.shape[0], tiles.shape[1], tiles.shape[2]
+    GW = groups.shape[1]
+    for q in prange(group_ids.shape[0]):
+        gj = group_ids[q] // GW
+        gi = group_ids[q] % GW
+        for L in range(KL):
+            lo = np.float32(np.inf)
+            hi = np.float32(-np.inf)
+            for tj in range(gj * GROUP, min(gj * GROUP + GROUP, TH)):
+                for ti in range(gi * GROUP, min(gi * GROUP + GROUP, TW)):
+                    lo = min(lo, tiles[tj, ti, L, 0])
+                    hi = max(hi, tiles[tj, ti, L, 1])
+            groups[gj, gi, L, 0] = lo
+            groups[gj, gi, L, 1] = hi
 
 
 @njit

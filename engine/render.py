@@ -173,7 +173,7 @@ class Renderer:
         """Rows and columns of the groups of store tiles that reads are
         recorded in, and the 64-bit words of one image tile's read set."""
         th, tw = self._tile_grid()
-        gh, gw = -(-th // RK.READ_GROUP), -(-tw // RK.READ_GROUP)
+        gh, gw = -(-th // RK.GROUP), -(-tw // RK.GROUP)
         return gh, gw, -(-(gh * gw) // 64)
 
     def _mark_pixels_dirty(self, pix: np.ndarray) -> None:
@@ -181,25 +181,31 @@ class Renderer:
         if self._dirty is not None and pix.size:
             RK.mark_tiles(pix, self.store.width, self._tile_grid()[1], self._dirty)
 
-    def _tiles(self) -> np.ndarray:
-        """The march's per-tile, per-layer depth intervals, brought up to date."""
+    def _tiles(self) -> tuple[np.ndarray, np.ndarray]:
+        """The march's per-layer depth intervals of tiles and of groups of
+        tiles, brought up to date."""
         st = self.store
         th, tw = self._tile_grid()
+        gh, gw, _ = self._read_grid()
         if self._tile_z is None or self._tile_z.shape[:2] != (th, tw) or self._dirty is None:
             self._tile_z = np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32)
+            self._group_z = np.empty((gh, gw, RK.TILE_LAYERS, 2), np.float32)
             ids = np.arange(th * tw, dtype=np.int64)
+            group_ids = np.arange(gh * gw, dtype=np.int64)
         else:
             ids = np.flatnonzero(self._dirty).astype(np.int64)
+            group_ids = np.unique((ids // tw) // RK.GROUP * gw + (ids % tw) // RK.GROUP)
         if ids.size:
             RK.tile_intervals(ids, st.seq, st.seq_start, st.seq_len, st.z, st.width, st.height,
                               self._tile_z)
-        return self._tile_z
+            RK.group_intervals(group_ids, self._tile_z, self._group_z)
+        return self._tile_z, self._group_z
 
     def _kernel_args(self):
         st, v = self.store, self.view
         sc = self.scene
         mesh_v, mesh_t, mesh_n, tri_off = self.mesh_tables()
-        return (st.seq, st.seq_start, st.seq_len, st.z, self._tiles(), st.pos, st.nrm, st.uv, st.sid,
+        return (st.seq, st.seq_start, st.seq_len, st.z, *self._tiles(), st.pos, st.nrm, st.uv, st.sid,
                 st.tri, mesh_v, mesh_t, mesh_n, tri_off, self.mat_of,
                 self.materials, self.lights, float(sc.ambient), float(sc.ambient_ior),
                 int(sc.max_depth), self.env_params, self.env_image,
@@ -218,8 +224,8 @@ class Renderer:
         """
         v = self.view
         th, tw = self._tile_grid()
-        twi, thi = -(-v.width // RK.TILE), -(-v.height // RK.TILE)
-        g = RK.READ_GROUP
+        twi, thi = -(-v.width // RK.IMAGE_TILE), -(-v.height // RK.IMAGE_TILE)
+        g = RK.GROUP
         gh, gw, words = self._read_grid()
         full = (full or self._dirty is None or self._image is None or self._image.shape[:2] != (v.height, v.width)
                 or self._reads.shape[1] != words)
