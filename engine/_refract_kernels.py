@@ -323,14 +323,21 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, m
     # No division per visited pixel.
     c_lo = 1.0 - margin
     c_hi = 1.0 + margin
+    # Each visited stretch is widened by ``slack`` pixels of path on both
+    # sides.  The paper's test takes points whose nearest point on the ray
+    # may lie up to about a pixel outside the pixel: one pixel.  The surfel
+    # test accepts only crossings inside the pixel, where the ray's depth is
+    # that of the pixel's own stretch: half a pixel covers the rest (the
+    # accuracy report is the same as with one, to 0.01 %, and 3 % faster).
+    slack = 1.0 if hit_test == HIT_PAPER else 0.5
     if gz > 0.0:
         inv0 = 1.0 / vz
         inv1 = wz / gz
     else:  # the path is P's pixel: the ray runs along its view ray
         inv0 = 1.0 / vz
         # away from the eye: depths from about pz to infinity (1 / z down to
-        # 0 one pixel of slack on); towards it: leave the range open
-        inv1 = inv0 / s if wz >= 0.0 else 1e300
+        # 0 at the slack's end); towards it: leave the range open
+        inv1 = inv0 / (slack * s) if wz >= 0.0 else 1e300
     eps = 0.05 * s * vz  # a twentieth of a pixel footprint at P
     pix_t = 1.0 / seg if seg > 0.0 else 1.0  # one pixel of path, in t
     bh, blam, bx, by, bz, bthr, bi, bj = -1, 1e300, 0.0, 0.0, 0.0, 0.0, -1, -1
@@ -356,8 +363,8 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, m
         tg_out = min(gmax_i, gmax_j, 1.0)
         work[0] += 1
         _mark(reads_row, gj * GW + gi)
-        if _near(groups, gj, gi, inv0 - (tg_in * seg - 1.0) * s * inv1,
-                 inv0 - (tg_out * seg + 1.0) * s * inv1, c_lo, c_hi):
+        if _near(groups, gj, gi, inv0 - (tg_in * seg - slack) * s * inv1,
+                 inv0 - (tg_out * seg + slack) * s * inv1, c_lo, c_hi):
             # walk over this group's tiles, from where the segment enters it
             ti_lo = gi * GROUP
             tj_lo = gj * GROUP
@@ -371,8 +378,8 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, m
             while True:
                 tc_out = min(tmax_i, tmax_j, tg_out)
                 work[0] += 1
-                if _near(tiles, tj, ti, inv0 - (tc_in * seg - 1.0) * s * inv1,
-                         inv0 - (tc_out * seg + 1.0) * s * inv1, c_lo, c_hi):
+                if _near(tiles, tj, ti, inv0 - (tc_in * seg - slack) * s * inv1,
+                         inv0 - (tc_out * seg + slack) * s * inv1, c_lo, c_hi):
                     # fine walk over this tile's pixels, from where the segment enters it
                     xs = sx + tc_in * dx
                     ys = sy + tc_in * dy
@@ -387,8 +394,8 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, m
                     t_in = tc_in
                     while True:
                         t_out = min(tmaxi, tmaxj, tc_out)
-                        ia = inv0 - (t_in * seg - 1.0) * s * inv1
-                        ib = inv0 - (t_out * seg + 1.0) * s * inv1
+                        ia = inv0 - (t_in * seg - slack) * s * inv1
+                        ib = inv0 - (t_out * seg + slack) * s * inv1
                         inv_hi = max(ia, ib)
                         inv_lo = min(ia, ib)
                         had = bh

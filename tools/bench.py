@@ -106,7 +106,12 @@ def bench_scene(name, scene, repeat, moving=None, reference=True):
     row["bytes_per_point"] = st["bytes_per_point"]
     row["build_points_per_s"] = st["points"] / (row["build_ms"] / 1e3)
     row["refraction_ms"] = _median_ms(lambda: r.render(full=True), repeat)
-    row["full_frame_ms"] = row["tessellate_backproject_ms"] + row["build_ms"] + row["refraction_ms"]
+
+    def full_frame():  # what a rebuilt frame costs: tessellate, back-project, build, trace
+        r.rebuild(scene)
+        r.render()
+
+    row["full_frame_ms"] = _median_ms(full_frame, repeat)
     if moving is not None:
         index = [s.id for s in scene.surfaces].index(moving)
         small = scene.surfaces[index]
