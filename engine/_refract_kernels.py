@@ -270,8 +270,9 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, m
     skipped when its per-layer depth intervals (``groups``, ``tiles``, see
     :func:`tile_intervals`, :func:`group_intervals`) cannot hold a point
     near the ray's depth there (Amanatides & Woo at every level: no pixel
-    the segment crosses is missed).  After the first hit the walk goes on
-    for one more pixel of path, and the hit nearest along the ray wins.
+    the segment crosses is missed).  The walk ends with the pixel of the
+    first hit (surfel test) or one pixel of path later (paper's test), and
+    the hit nearest along the ray wins.
 
     Returns (handle or -1, lam, hit x, y, z, threshold used, pixel i, j,
     normal x, y, z, u, v at the hit).  ``work[0]`` counts the groups and
@@ -462,7 +463,11 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, m
                                     bnx, bny, bnz, bu, bv = _interpolate(mesh_v, mesh_t[T, 0], mesh_t[T, 1],
                                                                          mesh_t[T, 2], cx, cy, cz, nx, ny, nz)
                         if had < 0 and bh >= 0:
-                            t_stop = t_out + pix_t
+                            # crossings found further on lie further along the
+                            # ray (the projection is monotone): the surfel test
+                            # may stop here; the paper's hits are stored points
+                            # off the ray, looked for one pixel further
+                            t_stop = t_out + (pix_t if hit_test == HIT_PAPER else 0.0)
                         if t_out >= tc_out or t_out >= t_stop:
                             break
                         if tmaxi < tmaxj:
