@@ -3,8 +3,8 @@
 Per frame the driver compares every surface's state with the previous
 frame's: a geometry change re-tessellates and replaces that surface only; a
 material, light, background or environment change only rebuilds the tables
-the kernels shade with; a camera, size or guard-band change rebuilds the
-store.  ``full=True`` rebuilds everything every frame: the reference path
+the kernels shade with; a camera, size or guard-band change, or a change of
+surfaces that hold most of the store's points, rebuilds the store.  ``full=True`` rebuilds everything every frame: the reference path
 that incremental frames must equal bit for bit.
 """
 
@@ -18,6 +18,18 @@ import numpy as np
 from anim.timeline import Timeline
 from engine.render import DEFAULT_HIT_TEST, Renderer
 from engine.scene import Camera, Scene
+
+
+#: Surfaces to re-tessellate that hold more than this share of the store's
+#: points are cheaper to rebuild with everything (hair_sway, where the hair is
+#: two thirds of the store: 268 ms a frame replaced, 206 ms rebuilt).
+REBUILD_SHARE = 0.5
+
+
+def _changed(prev: Scene, state: Scene) -> list[int]:
+    """Indices of the surfaces whose geometry differs between two states."""
+    return [k for k, (a, b) in enumerate(zip(prev.surfaces, state.surfaces))
+            if a.geometry_state() != b.geometry_state()]
 
 
 def _camera_state(scene: Scene):
@@ -85,19 +97,19 @@ class Driver:
             self.renderer = Renderer(state, self.hit_test)
             self._note_rebuild(stats, state, None)
         elif self.full or _camera_state(prev) != _camera_state(state) \
-                or len(prev.surfaces) != len(state.surfaces):
+                or len(prev.surfaces) != len(state.surfaces) \
+                or self._holds_most(changed := _changed(prev, state)):
             old = self.renderer.store.npoints
             self.renderer.set_tables(state)
             self.renderer.rebuild(state)
             self._note_rebuild(stats, state, old)
         else:
             self.renderer.set_tables(state)
-            for index, (a, b) in enumerate(zip(prev.surfaces, state.surfaces)):
-                if a.geometry_state() != b.geometry_state():
-                    removed, inserted = self.renderer.update_surface(index, b)
-                    stats.retessellated.append(b.id)
-                    stats.points_removed += removed
-                    stats.points_inserted += inserted
+            for index in changed:
+                removed, inserted = self.renderer.update_surface(index, state.surfaces[index])
+                stats.retessellated.append(state.surfaces[index].id)
+                stats.points_removed += removed
+                stats.points_inserted += inserted
         t2 = time.perf_counter()
         image = self.renderer.render()
         t3 = time.perf_counter()
@@ -107,6 +119,13 @@ class Driver:
         stats.ms_store = 1e3 * (t2 - t1)
         stats.ms_trace = 1e3 * (t3 - t2)
         return image, stats
+
+    def _holds_most(self, changed: list[int]) -> bool:
+        """Whether these surfaces hold more than REBUILD_SHARE of the store's
+        points: replacing them would cost more than a rebuild."""
+        store = self.renderer.store
+        held = sum(store.surfaces[i].size for i in changed if i in store.surfaces)
+        return held > REBUILD_SHARE * store.npoints
 
     def _note_rebuild(self, stats: FrameStats, state: Scene, old_points: int | None):
         stats.rebuilt = True

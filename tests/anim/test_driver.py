@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from anim.driver import Driver
+from anim.driver import REBUILD_SHARE, Driver
 from anim.sceneio import load
 from engine.render import Renderer
 
@@ -248,3 +248,19 @@ def test_stats_as_dict(edits_run):
     assert d["retessellated"] == ["cube"] and d["surfaces_retessellated"] == 1
     assert {"rebuilt", "points_removed", "points_inserted", "points",
             "ms_evaluate", "ms_store", "ms_trace"} <= set(d)
+
+
+def test_a_change_of_most_of_the_store_rebuilds():
+    """hair_sway: the swaying hair holds more than half of the store's points,
+    so its frames are rebuilt (REBUILD_SHARE), not replaced, and still equal a
+    fresh build (small surfaces are replaced: the tests above)."""
+    scene = load(ROOT / "scenes" / "hair_sway.py").with_size(*SIZE)
+    driver = Driver(scene)
+    driver.render(0)
+    hair = [k for k, s in enumerate(scene.surfaces) if s.kind == "hair"]
+    assert hair and sum(driver.renderer.store.surfaces[k].size for k in hair) \
+        > REBUILD_SHARE * driver.renderer.store.npoints
+    image, stats = driver.render(1)
+    assert stats.rebuilt
+    assert stats.retessellated == [s.id for s in scene.surfaces if s.visible]
+    assert_matches_fresh(driver, 1, image, driver.hit_test)
