@@ -11,13 +11,39 @@ perturbation of d (the sign of the edge plane's normal, lexicographically),
 so a pixel centre on a shared edge or vertex belongs to exactly one
 triangle.  The test needs no projection, so triangles crossing the eye's
 plane are handled exactly and the near plane clips per pixel.
+
+Spans.  Along a row of store pixels y is fixed and x = -a + (i - gx + 0.5) s
+is non-decreasing in i (s > 0, and IEEE rounding is monotone), so each edge
+value sg ((n_x x + n_y y) + n_z), evaluated in that order, is monotone in i
+because every operation is: non-decreasing if sg n_x > 0, non-increasing if
+sg n_x < 0, and the same up to the sign of a zero if n_x = 0 (n_x x = +-0).
+That needs no overflow anywhere (inf - inf would be NaN): :func:`_triangle`
+bounds the edge values over the bounding box and, where the bound fails,
+tests every pixel of the box.  The tie rule depends only on the normal, so
+the pixels an edge accepts in a row are a suffix, a prefix, all or none of
+it, and those all three accept one interval.  :func:`_edge_span` finds its
+ends with the exact per-pixel test, starting where the edge's line crosses
+the row, so exactly the pixels are visited that testing the whole box would
+accept, in the same order.
+
+Counting.  Inside a span every edge value is >= 0 (a tie is +-0), so
+tot = (ea + eb) + ec >= max(ea, eb, ec) is > 0 unless all three are zero.
+If tot > 0, each lambda = e / tot is in [0, 1], their sum is >= 1 - 3u
+(u = 2^-53) and z >= min(za, zb, zc) (1 - 6u), up to underflow.  So
+:func:`count_points` counts a span without evaluating its pixels when every
+vertex has z >= near (1 + 1e-12) and |det| > 1e-13 r^3, r being the largest
+|coordinate| of the vertices (and near >= 1e-100, so that underflow stays
+negligible): three zero edge values would bound each exact (vb x vc).d, ...
+by about 30u r^2 |d|_inf (the rounding errors of the cross and dot
+products), hence by Cramer's rule |det M| by about 90u r^3 and the computed
+|det| by about 120u r^3 < 1e-13 r^3.
 """
 
 import math
 
 import numpy as np
 
-from engine._jit import njit, pjit, prange
+from engine._jit import njit, njit_inline, pjit, prange
 
 FRONT = 1  # flags bit: the eye sees the side the normal points to
 
@@ -81,8 +107,55 @@ def _bbox(v, tri, a, b, gx, gy, s, width, height, near):
     return i0, i1, j0, j1
 
 
+@njit_inline
+def _edge_inside(i, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s):
+    """The edge test of _triangle at store pixel i of a row (ny_y = n_y * y of the row)."""
+    x = -a + (i - gx + 0.5) * s
+    return _inside(sg * (nx * x + ny_y + nz), wx, wy, wz)
+
+
+@njit_inline
+def _edge_span(lo, hi, guess, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s):
+    """The pixels of lo..hi of a row that one edge accepts: (lo', hi'), empty if lo' > hi'.
+
+    The test is monotone in i (module docstring); ``guess`` estimates, as a
+    float, the pixel where it flips and only sets where the search starts.
+    """
+    if lo > hi:
+        return lo, hi
+    if wx == 0.0:  # the same outcome all along the row
+        if _edge_inside(lo, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s):
+            return lo, hi
+        return lo, lo - 1
+    # the test gives `want` from the first such pixel f of lo..hi + 1 on
+    want = wx > 0.0
+    if guess > lo:  # false for NaN as well
+        f = hi + 1 if guess >= hi + 1 else int(math.ceil(guess))
+    else:
+        f = lo
+    if f > hi or _edge_inside(f, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s) == want:
+        while f > lo and _edge_inside(f - 1, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s) == want:
+            f -= 1
+    else:
+        f += 1
+        while f <= hi and _edge_inside(f, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s) != want:
+            f += 1
+    if want:
+        return f, hi
+    return lo, f - 1
+
+
 @njit
-def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start,
+def _crossing(nx, ny, nz, a, b, gx, gy, s):
+    """(c0, c1): the edge's line n . (x, y, 1) = 0 crosses row j at store pixel c0 + c1 j."""
+    if nx == 0.0:
+        return 0.0, 0.0
+    c1 = ny / nx
+    return (a - (ny * b + nz) / nx) / s + gx - 0.5 + c1 * (0.5 - gy), c1
+
+
+@njit
+def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start, limit,
               wpos, nrm, uv, o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri, eye):
     """Count (write=False) or emit the points of triangle t; returns the count."""
     tri = tris[t]
@@ -98,20 +171,44 @@ def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start
     if det == 0.0 or not math.isfinite(det):
         return 0
     sg = 1.0 if det > 0.0 else -1.0
+    wax, way, waz = sg * nax, sg * nay, sg * naz  # oriented normals: the tie rule's
+    wbx, wby, wbz = sg * nbx, sg * nby, sg * nbz
+    wcx, wcy, wcz = sg * ncx, sg * ncy, sg * ncz
     i0, i1, j0, j1 = _bbox(v, tri, a, b, gx, gy, s, width, height, near)
+    # spans need monotone edge values: |n_x x| + |n_y y| + |n_z| over the box
+    # far from overflow (false for inf and NaN)
+    xm = max(abs(-a + (i0 - gx + 0.5) * s), abs(-a + (i1 - gx + 0.5) * s))
+    ym = max(abs(b - (j0 - gy + 0.5) * s), abs(b - (j1 - gy + 0.5) * s))
+    spans = (abs(nax) * xm + abs(nay) * ym + abs(naz) < 1e300
+             and abs(nbx) * xm + abs(nby) * ym + abs(nbz) < 1e300
+             and abs(ncx) * xm + abs(ncy) * ym + abs(ncz) < 1e300)
+    ga0, ga1 = _crossing(nax, nay, naz, a, b, gx, gy, s)
+    gb0, gb1 = _crossing(nbx, nby, nbz, a, b, gx, gy, s)
+    gc0, gc1 = _crossing(ncx, ncy, ncz, a, b, gx, gy, s)
+    # whether the counting pass may take every pixel of a span as a point
+    # (module docstring, "Counting")
+    r = max(abs(ax), abs(ay), abs(az), abs(bx), abs(by), abs(bz), abs(cx), abs(cy), abs(cz))
+    whole = (not write and spans and near >= 1e-100 and min(az, bz, cz) >= near * (1.0 + 1e-12)
+             and abs(det) > 1e-13 * r * r * r)
     n = 0
     for j in range(j0, j1 + 1):
         y = b - (j - gy + 0.5) * s
-        for i in range(i0, i1 + 1):
+        pa, pb, pc = nay * y, nby * y, ncy * y
+        lo, hi = i0, i1
+        if spans:
+            lo, hi = _edge_span(lo, hi, ga0 + ga1 * j, nax, pa, naz, sg, wax, way, waz, a, gx, s)
+            lo, hi = _edge_span(lo, hi, gb0 + gb1 * j, nbx, pb, nbz, sg, wbx, wby, wbz, a, gx, s)
+            lo, hi = _edge_span(lo, hi, gc0 + gc1 * j, ncx, pc, ncz, sg, wcx, wcy, wcz, a, gx, s)
+        if whole:
+            n += max(0, hi - lo + 1)
+            continue
+        for i in range(lo, hi + 1):
             x = -a + (i - gx + 0.5) * s
-            ea = sg * (nax * x + nay * y + naz)
-            if not _inside(ea, sg * nax, sg * nay, sg * naz):
-                continue
-            eb = sg * (nbx * x + nby * y + nbz)
-            if not _inside(eb, sg * nbx, sg * nby, sg * nbz):
-                continue
-            ec = sg * (ncx * x + ncy * y + ncz)
-            if not _inside(ec, sg * ncx, sg * ncy, sg * ncz):
+            ea = sg * (nax * x + pa + naz)
+            eb = sg * (nbx * x + pb + nbz)
+            ec = sg * (ncx * x + pc + ncz)
+            if not spans and not (_inside(ea, wax, way, waz) and _inside(eb, wbx, wby, wbz)
+                                  and _inside(ec, wcx, wcy, wcz)):
                 continue
             tot = ea + eb + ec
             if tot <= 0.0:
@@ -122,7 +219,7 @@ def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start
             z = la * az + lb * bz + lc * cz
             if z < near:
                 continue
-            if write:
+            if write and n < limit:  # never past the slots counted for it
                 k = out_start + n
                 o_pix[k] = j * width + i
                 o_z[k] = z
@@ -163,15 +260,24 @@ def count_points(v, tris, a, b, gx, gy, s, width, height, near, counts):
     dummy_w = np.zeros((1, 3))
     eye = np.zeros(3)
     for t in prange(tris.shape[0]):
-        counts[t] = _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, False, 0,
+        counts[t] = _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, False, 0, 0,
                               dummy_w, dummy_w, dummy_w[:, :2], dummy_i, dummy_f,
                               dummy_f2, dummy_f2, dummy_u, dummy_b, dummy_i, eye)
 
 
 @pjit
-def emit_points(v, tris, a, b, gx, gy, s, width, height, near, offsets, wpos, nrm, uv, eye,
+def emit_points(v, tris, a, b, gx, gy, s, width, height, near, offsets, counts, wpos, nrm, uv, eye,
                 o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri):
-    """Write every triangle's points at its offset (prefix sum of the counts)."""
+    """Write every triangle's points at its offset (prefix sum of the counts).
+
+    Returns the number of triangles whose points found differ from
+    ``counts`` (0 unless the two passes disagree; none is written past its
+    own slots either way).
+    """
+    bad = 0
     for t in prange(tris.shape[0]):
-        _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, True, offsets[t],
-                  wpos, nrm, uv, o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri, eye)
+        n = _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, True, offsets[t], counts[t],
+                      wpos, nrm, uv, o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri, eye)
+        if n != counts[t]:
+            bad += 1
+    return bad

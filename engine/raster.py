@@ -74,6 +74,7 @@ class Prepared(NamedTuple):
     """A surface ready to emit its points: how many, and where each triangle's go."""
 
     args: tuple
+    counts: np.ndarray
     offsets: np.ndarray
     n: int
     pos: np.ndarray
@@ -93,7 +94,7 @@ def prepare(view: View, mesh) -> Prepared:
         K.count_points(*args, counts)
     offsets = np.zeros(tris.shape[0], np.int64)
     np.cumsum(counts[:-1], out=offsets[1:])
-    return Prepared(args, offsets, int(counts.sum()), pos, nrm, uv,
+    return Prepared(args, counts, offsets, int(counts.sum()), pos, nrm, uv,
                     np.ascontiguousarray(view.eye, np.float64))
 
 
@@ -101,8 +102,10 @@ def emit(prep: Prepared, out: PointBatch) -> None:
     """Write the prepared surface's points into ``out`` (arrays of length ``prep.n``,
     for example slices of the store's pool)."""
     if prep.n:
-        K.emit_points(*prep.args, prep.offsets, prep.pos, prep.nrm, prep.uv, prep.eye,
-                      out.pix, out.z, out.pos, out.nrm, out.uv, out.flags, out.tri)
+        bad = K.emit_points(*prep.args, prep.offsets, prep.counts, prep.pos, prep.nrm, prep.uv,
+                            prep.eye, out.pix, out.z, out.pos, out.nrm, out.uv, out.flags, out.tri)
+        if bad:  # the counting and the emitting pass must agree exactly
+            raise RuntimeError(f"back-projection: {bad} triangle(s) emitted other than counted")
 
 
 def backproject(view: View, patches, mesh=None, real=np.float32) -> PointBatch:

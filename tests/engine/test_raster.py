@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from engine.camera import make_view
-from engine.raster import backproject
+from engine.raster import NEAR, backproject, to_view_elementwise
 from engine.scene import Surface
 from engine.tessellate import tessellate
 
@@ -113,3 +113,53 @@ def test_eye_inside_sphere_sees_one_point_per_pixel():
     s = Surface("s", "sphere", {"center": (0.0, 0.0, 0.0), "radius": 3.0}, (48, 24))
     _, counts = _counts(view, s)
     assert np.array_equal(counts, np.ones_like(counts))
+
+
+def _brute_force_pixels(v, tri, view, near):
+    """Store pixels whose centre ray a triangle covers, by testing every pixel
+    of the store with the edge rule written out in numpy (no spans, no box)."""
+    a, b, c = v[tri[0]], v[tri[1]], v[tri[2]]
+    normals = [np.cross(b, c), np.cross(c, a), np.cross(a, b)]
+    det = normals[0] @ a
+    if det == 0.0 or not np.isfinite(det):
+        return np.zeros(0, np.int64)
+    sg = 1.0 if det > 0.0 else -1.0
+    j, i = np.mgrid[0:view.store_height, 0:view.store_width]
+    x = -view.a + (i - view.guard_x + 0.5) * view.s
+    y = view.b - (j - view.guard_y + 0.5) * view.s
+    inside, e = np.ones(x.shape, bool), []
+    for n in normals:
+        value = sg * (n[0] * x + n[1] * y + n[2])
+        w = sg * n
+        tie = (w[0] > 0) if w[0] != 0 else (w[1] > 0) if w[1] != 0 else (w[2] > 0)
+        inside &= (value > 0) | ((value == 0) & tie)
+        e.append(value)
+    tot = e[0] + e[1] + e[2]
+    with np.errstate(all="ignore"):
+        z = e[0] / tot * a[2] + e[1] / tot * b[2] + e[2] / tot * c[2]
+    inside &= (tot > 0) & (z >= near)
+    return np.flatnonzero(inside.ravel())
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_row_spans_cover_exactly_the_pixels_of_the_per_pixel_rule(seed):
+    """The rasteriser visits only each row's span of pixels (and counts whole
+    spans without evaluating them); it must find exactly the pixels that the
+    edge rule accepts when every pixel of the store is tested."""
+
+    view = make_view((0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0), 50.0, 64, 48, 0.25)
+    rng = np.random.default_rng(seed)
+    world = rng.normal(size=(40, 3)) * rng.choice([0.05, 0.5, 3.0], size=(40, 1))
+    world[:, 2] = -rng.uniform(-1.0, 6.0, 40)  # some behind the eye and across the near plane
+    # vertices on pixel centres of the plane z = -2: ties on shared edges
+    k = rng.integers(0, 64, size=(10, 2))
+    world[:10] = np.stack([(-view.a + (k[:, 0] - view.guard_x + 0.5) * view.s) * 2.0,
+                           (view.b - (k[:, 1] - view.guard_y + 0.5) * view.s) * 2.0,
+                           np.full(10, -2.0)], axis=1)
+    tris = rng.integers(0, 40, size=(150, 3)).astype(np.int32)
+    mesh = (world, np.tile([0.0, 0.0, 1.0], (40, 1)), np.zeros((40, 2)), tris)
+    batch = backproject(view, None, mesh)
+    v = to_view_elementwise(view, world)
+    for t in range(tris.shape[0]):
+        assert set(batch.pix[batch.tri == t].tolist()) == \
+            set(_brute_force_pixels(v, tris[t], view, NEAR).tolist()), f"triangle {t}"
