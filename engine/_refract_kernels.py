@@ -258,6 +258,15 @@ def _dda_setup(c, start, d):
     return 0, 1e300, 1e300
 
 
+@njit_inline
+def _dda_step(i, j, tmax_i, tmax_j, step_i, step_j, tdel_i, tdel_j):
+    """One step of the grid traversal into the next cell: (i, j, t where the
+    segment enters it, tmax_i, tmax_j)."""
+    if tmax_i < tmax_j:
+        return i + step_i, j, tmax_i, tmax_i + tdel_i, tmax_j
+    return i, j + step_j, tmax_j, tmax_i, tmax_j + tdel_j
+
+
 @njit_nonrt
 def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, mesh_n, tri_off,
           basis, eye, A, B, GX, GY, s, W, H,
@@ -470,26 +479,13 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, m
                             t_stop = t_out + (pix_t if hit_test == HIT_PAPER else 0.0)
                         if t_out >= tc_out or t_out >= t_stop:
                             break
-                        if tmaxi < tmaxj:
-                            ci += step_i
-                            t_in = tmaxi
-                            tmaxi += tdi
-                        else:
-                            cj += step_j
-                            t_in = tmaxj
-                            tmaxj += tdj
+                        ci, cj, t_in, tmaxi, tmaxj = _dda_step(ci, cj, tmaxi, tmaxj, step_i, step_j, tdi, tdj)
                         if ci < i_lo or ci > i_hi or cj < j_lo or cj > j_hi:
                             break
                 if tc_out >= tg_out or tc_out >= t_stop:
                     break
-                if tmax_i < tmax_j:
-                    ti += tstep_i
-                    tc_in = tmax_i
-                    tmax_i += tdel_i
-                else:
-                    tj += tstep_j
-                    tc_in = tmax_j
-                    tmax_j += tdel_j
+                ti, tj, tc_in, tmax_i, tmax_j = _dda_step(ti, tj, tmax_i, tmax_j, tstep_i, tstep_j,
+                                                          tdel_i, tdel_j)
                 if ti < ti_lo or ti > ti_hi or tj < tj_lo or tj > tj_hi:
                     break
         if tg_out >= 1.0 or tg_out >= t_stop:
@@ -497,14 +493,7 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, m
         guard += 1
         if guard > 4 * (GW + GH):
             break
-        if gmax_i < gmax_j:
-            gi += gstep_i
-            tg_in = gmax_i
-            gmax_i += gdel_i
-        else:
-            gj += gstep_j
-            tg_in = gmax_j
-            gmax_j += gdel_j
+        gi, gj, tg_in, gmax_i, gmax_j = _dda_step(gi, gj, gmax_i, gmax_j, gstep_i, gstep_j, gdel_i, gdel_j)
         if gi < 0 or gi >= GW or gj < 0 or gj >= GH:
             break
     return bh, blam, bx, by, bz, bthr, bi, bj, bnx, bny, bnz, bu, bv
