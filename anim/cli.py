@@ -118,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("render", help="render a scene to PNG or MP4")
     r.add_argument("scene", help="a .toml scene file or a .py scene module")
     r.add_argument("-o", "--output", required=True, help="out.png (one frame) or out.mp4")
-    r.add_argument("--frame", type=int, default=0, help="frame index for a PNG (default 0)")
+    r.add_argument("--frame", type=int, help="frame index for a PNG (default 0), PNG only")
     r.add_argument("--frames", help="A:B, frame indices to render (half-open), MP4 only")
     r.add_argument("--size", help="WIDTHxHEIGHT, overrides the camera's")
     r.add_argument("--full", action="store_true", help="rebuild the store every frame (reference path)")
@@ -162,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _render(args) -> int:
+    if args.frame is not None and Path(args.output).suffix.lower() == ".mp4":
+        raise UsageError("--frame is for PNG output; use --frames A:B for an MP4")
     if args.workers is not None or args.scheduler:
         from anim.distributed import render_cli
 
@@ -185,9 +187,10 @@ def _render(args) -> int:
     if is_png:
         if args.frames:
             raise UsageError("--frames is for MP4 output; use --frame N for a PNG")
-        if not (0 <= args.frame < count):
-            raise UsageError(f"--frame {args.frame}: the scene has frames 0..{count - 1}")
-        a, b = args.frame, args.frame + 1
+        frame = 0 if args.frame is None else args.frame
+        if not (0 <= frame < count):
+            raise UsageError(f"--frame {frame}: the scene has frames 0..{count - 1}")
+        a, b = frame, frame + 1
     else:
         a, b = _frames(args.frames, count) if args.frames else (0, count)
     if args.resume and not args.png_dir:

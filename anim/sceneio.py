@@ -2,16 +2,19 @@
 
 A scene module is a ``.py`` file that defines ``scene() -> engine.scene.Scene``
 (it may take keyword arguments with defaults).  Both kinds go through the
-same validation (``engine.loader.validate_scene``).
+same validation (``engine.loader.validate_scene``).  The suffix may be in
+any case (``.TOML``, ``.Py``).
 """
 
 from __future__ import annotations
 
+import importlib.machinery
 import importlib.util
 import os
 import sys
 from dataclasses import replace
 
+from engine._validation import one_line
 from engine.loader import SceneError, load_scene, validate_scene
 from engine.scene import Scene
 
@@ -21,30 +24,39 @@ def load(path: str | os.PathLike) -> Scene:
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise SceneError(f"scene file not found: {path}")
-    if path.endswith(".toml"):
+    suffix = os.path.splitext(path)[1].lower()
+    if suffix == ".toml":
         return load_scene(path)
-    if path.endswith(".py"):
+    if suffix == ".py":
         return validate_scene(_load_module(path))
     raise SceneError(f"{os.path.basename(path)}: a scene is a .toml file or a .py scene module")
 
 
 def _load_module(path: str) -> Scene:
-    name = "_scene_" + os.path.splitext(os.path.basename(path))[0]
-    spec = importlib.util.spec_from_file_location(name, path)
+    base = os.path.basename(path)
+    name = "_scene_" + os.path.splitext(base)[0]
+    # an explicit loader: importlib picks one by suffix and knows only lower-case ".py"
+    loader = importlib.machinery.SourceFileLoader(name, path)
+    spec = importlib.util.spec_from_file_location(name, path, loader=loader)
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     try:
         spec.loader.exec_module(module)
     except Exception as exc:  # a user's module: report, do not crash
-        raise SceneError(f"{os.path.basename(path)}: the scene module failed to import: "
-                         f"{type(exc).__name__}: {exc}") from exc
+        raise SceneError(one_line(f"{base}: the scene module failed to import: "
+                                  f"{type(exc).__name__}: {exc}")) from exc
     make = getattr(module, "scene", None)
     if not callable(make):
-        raise SceneError(f"{os.path.basename(path)}: a scene module must define scene() -> Scene")
-    result = make()
+        raise SceneError(f"{base}: a scene module must define scene() -> Scene")
+    try:
+        result = make()
+    except SceneError:  # the module validated a scene itself: its message names it
+        raise
+    except Exception as exc:  # a mistake in the user's scene(): one line, like a file's
+        raise SceneError(one_line(f"{base}: scene() failed: {type(exc).__name__}: {exc}")) from exc
     if not isinstance(result, Scene):
-        raise SceneError(f"{os.path.basename(path)}: scene() must return an engine.scene.Scene, "
+        raise SceneError(f"{base}: scene() must return an engine.scene.Scene, "
                          f"got {type(result).__name__}")
     if result.source == "<python>":
-        result = replace(result, source=os.path.basename(path))
+        result = replace(result, source=base)
     return result

@@ -18,10 +18,12 @@ from __future__ import annotations
 
 import datetime
 import difflib
+import heapq
 import json
 import math
 import numbers
 import os
+from bisect import bisect_right
 from dataclasses import dataclass, replace
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -428,6 +430,10 @@ MATERIAL_CHECKS: dict[str, FieldCheck] = {
     "specular": _nonneg,
     "shininess": _pos,
 }
+CHECKER_CHECKS: dict[str, FieldCheck] = {
+    "checks": int_pair,
+    "color": colour,
+}
 CAMERA_CHECKS: dict[str, FieldCheck] = {
     "eye": _point,
     "look_at": _point,
@@ -448,6 +454,7 @@ def surface_keyable(kind: str) -> dict[str, FieldCheck]:
     checks = {f: GEOMETRY_CHECKS[f] for f in KIND_FIELDS.get(kind, ())}
     checks.update(SURFACE_CHECKS)
     checks.update({f"material.{m}": c for m, c in MATERIAL_CHECKS.items()})
+    checks.update({f"material.checker.{m}": c for m, c in CHECKER_CHECKS.items()})
     return checks
 
 
@@ -455,7 +462,9 @@ def surface_keyable(kind: str) -> dict[str, FieldCheck]:
 
 def flatten_values(where: Where, name: str, values: Any) -> dict[str, Any]:
     """Key values with ``{"material": {"opacity": x}}`` flattened to
-    ``"material.opacity"`` (a TOML dotted key inside ``[[surface.keys]]``)."""
+    ``"material.opacity"`` (a TOML dotted key inside ``[[surface.keys]]``), and
+    ``{"material": {"checker": {"color": c}}}`` to ``"material.checker.color"``
+    (TOML reads ``material.checker = { color = c }`` the same way)."""
     table(where, name, values)
     flat: dict[str, Any] = {}
     for k, v in values.items():
@@ -463,6 +472,9 @@ def flatten_values(where: Where, name: str, values: Any) -> dict[str, Any]:
             items = [(f"material.{m}", x) for m, x in v.items()]
         else:
             items = [(str(k), v)]
+        items = [item for fk, x in items for item in
+                 ([(f"{fk}.{c}", y) for c, y in x.items()]
+                  if fk == "material.checker" and isinstance(x, Mapping) else [(fk, x)])]
         for fk, x in items:
             if fk in flat:
                 raise where.error(f"{name} sets {fk} twice")
@@ -471,15 +483,18 @@ def flatten_values(where: Where, name: str, values: Any) -> dict[str, Any]:
 
 
 def check_keys(where: Where, keys: Any, checks: Mapping[str, FieldCheck], *,
-               not_keyable: Iterable[str] = ()) -> tuple[Key, ...]:
+               not_keyable: Iterable[str] | Mapping[str, str] = ()) -> tuple[Key, ...]:
     """Each key's time, ease and values; no two keys set a field at one time.
 
+    ``not_keyable``: fields that are known but cannot be keyed, or a mapping
+    from such a field to the reason the message gives after "cannot be keyed".
     Returns the keys normalised and sorted by time (stable).
     """
     keys = _plain(keys)
     if not _is_seq(keys):
         raise where.error(f"keys must be a list of keys, got {show(keys)}")
-    not_keyable = set(not_keyable)
+    if not isinstance(not_keyable, Mapping):
+        not_keyable = dict.fromkeys(not_keyable, "")
     out: list[tuple[Key, int]] = []
     seen: dict[tuple[float, str], int] = {}
     for i, key in enumerate(keys):
@@ -495,7 +510,7 @@ def check_keys(where: Where, keys: Any, checks: Mapping[str, FieldCheck], *,
                     raise where.error(f"{name}.material cannot be keyed as a whole, got "
                                       f"{show(value)}; key its fields (material.opacity, ...)")
                 if field in not_keyable:
-                    raise where.error(f"{name}.{field} cannot be keyed")
+                    raise where.error(f"{name}.{field} cannot be keyed{not_keyable[field]}")
                 hint = suggestion(field, checks)
                 hint = hint.replace('"', f'"{name}.', 1) if hint else ""
                 raise where.error(f'unknown key "{name}.{field}"{hint}')
@@ -524,61 +539,139 @@ def _seconds(t: float) -> str:
     return text[:-2] if text.endswith(".0") else text
 
 
-def _ease(ease: str, w: float) -> float:
-    if ease == "step":
-        return 0.0
-    if ease == "smooth":
-        return w * w * (3.0 - 2.0 * w)
-    return w
+#: Fields that step whatever their values are, as in anim/timeline.py.
+STEP_FIELDS = frozenset({"visible", "resolution", "caps", "material.shading",
+                         "material.checker", "material.checker.checks"})
 
 
-def _lerp(a, b, w):
-    if w == 0.0:
+def _interpolable(a, b) -> bool:
+    """Numbers, or tuples of one nested shape of numbers (anim/timeline.py)."""
+    if _is_number(a) and _is_number(b):
+        return math.isfinite(a) and math.isfinite(b)
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(_interpolable(x, y) for x, y in zip(a, b))
+    return False
+
+
+def _lerp(a, b, s: float):
+    """(1 - s) a + s b component-wise, nested tuples too; equal components stay."""
+    if isinstance(a, tuple):
+        if a and not isinstance(a[0], tuple):  # a vector: the same arithmetic, inline
+            return tuple(x if x == y else (1.0 - s) * x + s * y for x, y in zip(a, b))
+        return tuple(_lerp(x, y, s) for x, y in zip(a, b))
+    if a == b:
         return a
-    if isinstance(a, float) and isinstance(b, float):
-        return a + (b - a) * w
-    if (isinstance(a, tuple) and isinstance(b, tuple) and len(a) == len(b) == 3
-            and all(isinstance(x, float) for x in a + b)):
-        return tuple(x + (y - x) * w for x, y in zip(a, b))
-    return a  # booleans, strings, ints and nested shapes step
+    return (1.0 - s) * a + s * b
 
 
-def states(base: Mapping[str, Any], keys: Sequence[Key]):
-    """``(time, label, values)`` at time 0 and at each key time.
+class _Track:
+    """The keys of one field, evaluated exactly as ``anim.timeline.Track`` does
+    (the engine imports nothing of ``anim``; tests compare the two): the base
+    value is the key at time 0 unless a key at time 0 sets the field; between
+    keys the later key's ease applies; before the first and after the last key
+    the field holds."""
 
-    A field's base value is its key at time 0 unless a key at time 0 sets it;
-    between keys the later key's ease applies; after its last key it holds
-    (SCENE_FORMAT.md "Animation").  Used only to check relations between
-    fields (``major > minor``, ``eye != look_at``, ...): they are checked at
-    these times, not in between.
+    def __init__(self, field: str, base: Any, keys: Iterable[tuple[float, Any, str]]):
+        by_time = {0.0: (base, "linear")}
+        for time, value, ease in sorted(keys, key=lambda k: k[0]):  # stable: later ones win
+            by_time[time] = (value, ease)
+        self.times = tuple(sorted(by_time))
+        self.values = tuple(by_time[t][0] for t in self.times)
+        self.eases = tuple(by_time[t][1] for t in self.times)
+        stepping = field in STEP_FIELDS
+        self.lerp = (False,) + tuple(
+            not stepping and self.eases[i] != "step"
+            and _interpolable(self.values[i - 1], self.values[i])
+            for i in range(1, len(self.times)))
+
+    def segments(self) -> list[tuple[float, float]]:
+        """``(t0, t1)`` of each pair of keys the field interpolates between."""
+        return [(self.times[i - 1], self.times[i]) for i in range(1, len(self.times)) if self.lerp[i]]
+
+    def at(self, time: float) -> tuple[Any, bool]:
+        """The value at ``time`` and whether it is interpolated (not a key's value)."""
+        times, values = self.times, self.values
+        i = bisect_right(times, time)  # keys with time <= t
+        if i == 0:
+            return values[0], False
+        if i == len(times):
+            return values[-1], False
+        t0 = times[i - 1]
+        if time == t0 or not self.lerp[i]:
+            return values[i - 1], False
+        s = (time - t0) / (times[i] - t0)
+        if self.eases[i] == "smooth":
+            s = s * s * (3.0 - 2.0 * s)
+        return _lerp(values[i - 1], values[i], s), True
+
+
+def states(base: Mapping[str, Any], keys: Sequence[Key], *, fps: float = 24.0, count: int = 1,
+           fixed: Iterable[str] = ()):
+    """``(label, values, between)`` of an object's fields, in time order: at
+    time 0, at each key time, and at each frame time ``k / fps`` (``k < count``)
+    where a field lies between two keys it interpolates between.
+
+    The values are those the timeline gives (SCENE_FORMAT.md "Animation");
+    only fields in ``base`` are followed, and those in ``fixed`` (set by an
+    animator, which overrides their keys) keep their base value.  ``label``
+    prefixes messages (``""``, ``"at time 2: "``, ``"at time 0.5 (frame 12): "``);
+    ``between`` lists the fields whose value there is interpolated, not a key's
+    own value.  At the other frame times every field holds the value it has
+    at the latest key time before, a state already yielded.
     """
-    tracks: dict[str, list[tuple[float, Any, str]]] = {f: [(0.0, v, "linear")] for f, v in base.items()}
+    fixed = set(fixed)
+    per_field: dict[str, list[tuple[float, Any, str]]] = {}
     for key in keys:
         for f, v in key.values.items():
-            if f not in tracks:
-                continue
-            track = tracks[f]
-            if key.time == 0.0 and track and track[0][0] == 0.0 and len(track) == 1:
-                track[0] = (0.0, v, key.ease)
-            else:
-                track.append((key.time, v, key.ease))
-
-    def value_at(track, t):
-        prev = track[0]
-        for nxt in track[1:]:
-            if nxt[0] > t:
-                w = (t - prev[0]) / (nxt[0] - prev[0])
-                return _lerp(prev[1], nxt[1], _ease(nxt[2], w))
-            prev = nxt
-        return prev[1]
-
-    yield 0.0, "", dict(base) | {f: value_at(tr, 0.0) for f, tr in tracks.items()}
-    done = {0.0}
-    for key in keys:
-        if key.time in done:
+            if f in base and f not in fixed:
+                per_field.setdefault(f, []).append((key.time, v, key.ease))
+    tracks = [(f, _Track(f, base[f], ks)) for f, ks in per_field.items()]
+    # frames around each interpolated segment, as disjoint ranges of k in order
+    spans = sorted((max(0, math.floor(t0 * fps)), min(count, math.ceil(t1 * fps) + 1))
+                   for _, track in tracks for t0, t1 in track.segments())
+    ranges: list[list[int]] = []
+    for lo, hi in spans:
+        if ranges and lo <= ranges[-1][1]:
+            ranges[-1][1] = max(ranges[-1][1], hi)
+        elif lo < hi:
+            ranges.append([lo, hi])
+    frames = ((k / fps, k) for lo, hi in ranges for k in range(lo, hi))  # as Scene.frame_time
+    key_times = ((t, -1) for t in sorted({0.0, *(key.time for key in keys)}))
+    last = None
+    for t, k in heapq.merge(key_times, frames):  # a key time before a frame at that time
+        if t == last:
             continue
-        done.add(key.time)
-        yield key.time, f"at time {_seconds(key.time)}: ", {f: value_at(tr, key.time) for f, tr in tracks.items()}
+        last = t
+        values = dict(base)
+        between = []
+        for f, track in tracks:
+            values[f], inside = track.at(t)
+            if inside:
+                between.append(f)
+        if k < 0:
+            label = f"at time {_seconds(t)}: " if t else ""
+        elif between:
+            label = f"at time {_seconds(float(f'{t:.6g}'))} (frame {k}): "
+        else:
+            continue
+        yield label, values, between
+
+
+#: Direction fields: keyed between two valid directions, one can pass through zero.
+DIRECTION_FIELDS = frozenset({"axis", "normal", "edge_u", "edge_v", "up", "direction"})
+
+
+def _check_between(where: Where, label: str, field: str, value: Any, check: FieldCheck) -> None:
+    """Check an interpolated value where it can break the format: a direction
+    that passes through zero, a hair strand that collapses to one point.  Other
+    values stay within the bounds of the two valid keys they lie between."""
+    if field == "strands":
+        for i, strand in enumerate(value):
+            if all(p == strand[0] for p in strand):
+                raise where.error(f"{label}strands[{i}] must have at least 2 different points, "
+                                  f"got {show(strand)}")
+    elif field in DIRECTION_FIELDS and math.hypot(*value) < MIN_POSITIVE:
+        check(where, label + field, value)  # raises, with the field's own message
 
 
 # ---------------------------------------------------------------- objects
@@ -614,7 +707,11 @@ def _strand_shape(strands) -> list[int]:
     return [len(s) for s in strands]
 
 
-def check_surface(where: Where, s: Any, index: int) -> Surface:
+def check_surface(where: Where, s: Any, index: int, *, fps: float = 24.0,
+                  count: int = 1) -> Surface:
+    """The surface checked and normalised; its keyed states are checked at
+    time 0, at its key times and at the frame times ``k / fps`` (``k < count``)
+    in between (see :func:`states`)."""
     where = where.at(surface_label(s, index))
     if not isinstance(s, Surface):
         raise where.error(f"must be a Surface, got {show(s)}")
@@ -634,7 +731,15 @@ def check_surface(where: Where, s: Any, index: int) -> Surface:
     material = check_material(where, s.material)
 
     checks = surface_keyable(kind)
-    keys = check_keys(where, s.keys, checks, not_keyable=("id", "kind", "keys", "material", "material.checker"))
+    keyable = dict(checks)
+    not_keyable = dict.fromkeys(("id", "kind", "keys", "material"), "")
+    not_keyable["material.checker"] = (" as a whole; key its fields (material.checker.color, "
+                                       "material.checker.checks)")
+    if material.checker is None:  # nothing to interpolate from
+        for f in CHECKER_CHECKS:
+            del keyable[f"material.checker.{f}"]
+            not_keyable[f"material.checker.{f}"] = ": the surface has no material.checker to animate"
+    keys = check_keys(where, s.keys, keyable, not_keyable=not_keyable)
     if kind == "hair":
         shape = _strand_shape(geometry["strands"])
         for i, key in enumerate(s.keys):
@@ -643,14 +748,17 @@ def check_surface(where: Where, s: Any, index: int) -> Surface:
                 raise where.error(
                     f"keys[{i}].strands must have as many strands and points as strands "
                     f"(points per strand {shape}), got {_strand_shape(flat['strands'])}")
-    for _, label, g in states(geometry, keys):
-        _surface_relations(where, kind, g, label)
     animators = check_animators(where, s.animators, checks)
+    for label, g, between in states(geometry, keys, fps=fps, count=count, fixed=animators):
+        for f in between:
+            _check_between(where, label, f, g[f], GEOMETRY_CHECKS[f])
+        _surface_relations(where, kind, g, label)
     return Surface(id=sid, kind=kind, geometry=geometry, material=material, keys=keys,
                    animators=animators, **common)
 
 
-def check_camera(where: Where, c: Any) -> Camera:
+def check_camera(where: Where, c: Any, *, fps: float = 24.0, count: int = 1) -> Camera:
+    """The camera checked and normalised, its keyed states as in :func:`check_surface`."""
     where = where.at("camera")
     if not isinstance(c, Camera):
         raise where.error(f"must be a Camera, got {show(c)}")
@@ -658,7 +766,10 @@ def check_camera(where: Where, c: Any) -> Camera:
     width = integer(where, "width", c.width, ge=1, le=MAX_SIDE)
     height = integer(where, "height", c.height, ge=1, le=MAX_SIDE)
     keys = check_keys(where, c.keys, CAMERA_CHECKS, not_keyable=("width", "height", "keys"))
-    for _, label, f in states(fields, keys):
+    animators = check_animators(where, c.animators, CAMERA_CHECKS)
+    for label, f, between in states(fields, keys, fps=fps, count=count, fixed=animators):
+        for name in between:
+            _check_between(where, label, name, f[name], CAMERA_CHECKS[name])
         if f["eye"] == f["look_at"]:
             raise where.error(f"{label}eye and look_at must differ, got {show(f['eye'])} for both")
         view = tuple(b - a for a, b in zip(f["eye"], f["look_at"]))
@@ -668,11 +779,12 @@ def check_camera(where: Where, c: Any) -> Camera:
         if parallel(view, f["up"]):
             raise where.error(f"{label}up must not be parallel to the view direction "
                               f"look_at - eye = {show(view)}, got {show(f['up'])}")
-    animators = check_animators(where, c.animators, CAMERA_CHECKS)
     return Camera(**fields, width=width, height=height, keys=keys, animators=animators)
 
 
-def check_light(where: Where, light: Any, index: int) -> Light:
+def check_light(where: Where, light: Any, index: int, *, fps: float = 24.0,
+                count: int = 1) -> Light:
+    """The light checked and normalised, its keyed states as in :func:`check_surface`."""
     where = where.at(f"light {index + 1}")
     if not isinstance(light, Light):
         raise where.error(f"must be a Light, got {show(light)}")
@@ -680,6 +792,9 @@ def check_light(where: Where, light: Any, index: int) -> Light:
     fields = {f: chk(where, f, getattr(light, f)) for f, chk in LIGHT_CHECKS.items()}
     keys = check_keys(where, light.keys, LIGHT_CHECKS, not_keyable=("kind", "keys"))
     animators = check_animators(where, light.animators, LIGHT_CHECKS)
+    for label, f, between in states(fields, keys, fps=fps, count=count, fixed=animators):
+        for name in between:
+            _check_between(where, label, name, f[name], LIGHT_CHECKS[name])
     return Light(kind=kind, **fields, keys=keys, animators=animators)
 
 
@@ -743,17 +858,19 @@ def check_scene(scene: Any, base_dir: str | None = None) -> Scene:
                                       base_dir if base_dir is not None else _base_dir(source)),
         shadows=boolean(where, "shadows", scene.shadows),
     )
-    camera = check_camera(top, scene.camera)
+    # keyed states are checked at every frame time (frame k at k / fps), as rendered
+    frames = dict(fps=settings["fps"], count=max(1, round(settings["duration"] * settings["fps"])))
+    camera = check_camera(top, scene.camera, **frames)
     lights = _plain(scene.lights)
     if not _is_seq(lights):
         raise top.error(f"lights must be a list of lights, got {show(lights)}")
-    lights = tuple(check_light(top, light, i) for i, light in enumerate(lights))
+    lights = tuple(check_light(top, light, i, **frames) for i, light in enumerate(lights))
     surfaces = _plain(scene.surfaces)
     if not _is_seq(surfaces):
         raise top.error(f"surfaces must be a list of surfaces, got {show(surfaces)}")
     if not surfaces:
         raise top.error("a scene needs at least one surface ([[surface]]), got none")
-    surfaces = tuple(check_surface(top, s, i) for i, s in enumerate(surfaces))
+    surfaces = tuple(check_surface(top, s, i, **frames) for i, s in enumerate(surfaces))
     ids: set[str] = set()
     for s in surfaces:
         if s.id in ids:

@@ -72,7 +72,7 @@ def load_scene(path: str | os.PathLike) -> Scene:
     except OSError as exc:
         raise SceneError(f"{name}: cannot read the scene file: {exc.strerror}") from None
     try:
-        doc = tomllib.loads(data.decode("utf-8"))
+        doc = tomllib.loads(data.decode("utf-8-sig"))  # a byte order mark is no mistake
     except UnicodeDecodeError as exc:
         raise SceneError(f"{name}: not UTF-8 text: {exc.reason} at byte {exc.start}") from None
     except tomllib.TOMLDecodeError as exc:

@@ -110,6 +110,51 @@ def test_scene_module(tmp_path, capsys):
     assert len(decoded) == 4 and meta["size"] == (48, 36) and meta["fps"] == 8.0
 
 
+CHECKER_KEYS = """format = 1
+[scene]
+fps = 2
+duration = 1.5
+background = [1, 1, 1]
+[camera]
+eye = [0, 0, 3]
+look_at = [0, 0, 0]
+width = 64
+height = 48
+[[surface]]
+id = "panel"
+kind = "rectangle"
+corner = [-1, -1, 0]
+edge_u = [2, 0, 0]
+edge_v = [0, 2, 0]
+resolution = [2, 2]
+[surface.material]
+color = [1, 0, 0]
+shading = "unlit"
+checker = { checks = [2, 2], color = [0, 0, 0] }
+[[surface.keys]]
+time = 1
+material.checker.color = [0, 1, 1]
+material.checker.checks = [4, 4]
+"""
+
+
+def test_keyed_checker_animates(tmp_path, capsys):
+    scene, folder = tmp_path / "checker.toml", tmp_path / "frames"
+    scene.write_text(CHECKER_KEYS)
+    rc, _ = render(capsys, scene, "-o", tmp_path / "c.mp4", "--png-dir", folder, "--quiet")
+    assert rc == 0
+    frames = [iio.imread(folder / f"frame_{k:04d}.png") for k in range(3)]
+    assert all(np.array_equal(f, m) for f, m in zip(frames, memory_frames(load(scene))))
+    colours = [{tuple(c) for c in f.reshape(-1, 3).tolist()} for f in frames]
+    # the checker colour goes from black to cyan (halfway at t = 0.5); the checks step at t = 1
+    assert colours == [{(255, 255, 255), (255, 0, 0), (0, 0, 0)},
+                       {(255, 255, 255), (255, 0, 0), (0, 128, 128)},
+                       {(255, 255, 255), (255, 0, 0), (0, 255, 255)}]
+    runs = [1 + int(np.count_nonzero(np.any(np.diff(f[12].astype(int), axis=0) != 0, axis=1)))
+            for f in frames]
+    assert runs == [4, 4, 6]  # background, then 2 cells, then 4 cells, then background
+
+
 def test_frames_range(tmp_path, capsys):
     out, folder = tmp_path / "part.mp4", tmp_path / "frames"
     rc, _ = render(capsys, EDITS, "-o", out, "--frames", "3:7", "--png-dir", folder, "--quiet")
@@ -273,6 +318,8 @@ def out_dir(tmp_path):
     (["--guard-band", "-0.1"], "--guard-band must be in [0, 1]"),
     (["--guard-band", "x"], "invalid float value: 'x'"),
     (["--hit-test", "exact"], "invalid choice: 'exact'"),
+    (["--frame", "3"], "--frame is for PNG output; use --frames A:B for an MP4"),
+    (["--frame", "0", "--workers", "2"], "--frame is for PNG output"),
 ], ids=lambda v: " ".join(v) if isinstance(v, list) else None)
 def test_bad_options(capsys, out_dir, args, fragment):
     rc, err = render(capsys, EDITS, "-o", out_dir / "x.mp4", "--png-dir", out_dir / "frames",
@@ -299,6 +346,40 @@ def test_scene_of_another_kind(capsys, tmp_path, out_dir):
     (tmp_path / "scene.json").write_text("{}")
     rc, err = render(capsys, tmp_path / "scene.json", "-o", out_dir / "x.mp4")
     assert_user_error(rc, err, out_dir, "a scene is a .toml file or a .py scene module")
+
+
+@pytest.mark.parametrize("body, fragment", [
+    ("def scene():\n    raise RuntimeError('boom')\n", "broken.py: scene() failed: RuntimeError: boom"),
+    ("def scene(size):\n    pass\n",
+     "broken.py: scene() failed: TypeError: scene() missing 1 required positional argument: 'size'"),
+    ("def scene():\n    raise ValueError('two\\nlines')\n", "scene() failed: ValueError: two\\nlines"),
+    ("raise ImportError('no numpy here')\n",
+     "broken.py: the scene module failed to import: ImportError: no numpy here"),
+], ids=["raises", "needs an argument", "two lines", "import fails"])
+def test_scene_module_that_fails(capsys, tmp_path, out_dir, body, fragment):
+    (tmp_path / "broken.py").write_text(body)
+    rc, err = render(capsys, tmp_path / "broken.py", "-o", out_dir / "x.png")
+    assert_user_error(rc, err, out_dir, fragment)
+
+
+def test_upper_case_suffixes(tmp_path):
+    (tmp_path / "EDITS.TOML").write_bytes(EDITS.read_bytes())
+    (tmp_path / "Spin.PY").write_bytes(SPIN.read_bytes())
+    assert replace(load(tmp_path / "EDITS.TOML"), source="") == replace(load(EDITS), source="")
+    spin = load(tmp_path / "Spin.PY")
+    assert spin.source == "Spin.PY" and [s.id for s in spin.surfaces] == ["floor", "cube", "ball"]
+
+
+def test_keyed_value_invalid_between_keys_renders_nothing(capsys, tmp_path, out_dir):
+    # the cylinder's axis passes through zero at frame 2 (t = 1), between the keys
+    (tmp_path / "flip.toml").write_text(
+        'format = 1\n[scene]\nfps = 2\nduration = 2.0\n[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\n'
+        'width = 64\nheight = 48\n[[surface]]\nid = "can"\nkind = "cylinder"\nbase = [0, 0, 0]\n'
+        'axis = [0, 1, 0]\nradius = 0.5\n[[surface.keys]]\ntime = 2\naxis = [0, -1, 0]\n')
+    rc, err = render(capsys, tmp_path / "flip.toml", "-o", out_dir / "x.mp4", "--png-dir", out_dir / "frames")
+    assert_user_error(rc, err, out_dir)
+    assert err == ('error: flip.toml: surface "can": at time 1 (frame 2): axis must be non-zero, '
+                   'got [0.0, 0.0, 0.0]\n')
 
 
 @pytest.mark.parametrize("name", [".gif", ".avi", ""])

@@ -78,6 +78,12 @@ def test_toml_error_keeps_the_parser_message():
     assert str(info.value) == f"toml_syntax.toml: invalid TOML: {parser.value}"
 
 
+def test_byte_order_mark_is_not_a_mistake(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + (GOOD / "minimal.toml").read_bytes())
+    assert replace(load_scene(path), source="") == replace(load_scene(GOOD / "minimal.toml"), source="")
+
+
 # ---------------------------------------------------------------- good files
 
 def test_minimal_defaults():
@@ -233,6 +239,187 @@ def test_frame_count():
     assert scene_from_dict(doc).frame_count == 1
 
 
+# ---------------------------------------------------------------- between keys
+
+def _animated(tables, fps=2, duration=2.0):
+    """A document of ``duration`` s at ``fps`` (frame 2 at t = 1 by default) with
+    these tables (TOML text), a camera and a ball unless the tables give them."""
+    text = f"format = 1\n[scene]\nfps = {fps}\nduration = {duration}\n{tables}"
+    if "[camera]" not in text:
+        text += "\n[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\n"
+    if "[[surface]]" not in text:
+        text += '\n[[surface]]\nid = "ball"\nkind = "sphere"\ncenter = [0, 0, -8]\nradius = 1\n'
+    return tomllib.loads(text)
+
+
+def _keyed_surface(kind, fields, key, time=2.0, ease="linear"):
+    return (f'[[surface]]\nid = "s"\nkind = "{kind}"\n{fields}\n'
+            f'[[surface.keys]]\ntime = {time}\nease = "{ease}"\n{key}')
+
+
+@pytest.mark.parametrize("table, message", [
+    (_keyed_surface("cylinder", "base = [0, 0, 0]\naxis = [0, 1, 0]\nradius = 0.5",
+                    "axis = [0, -1, 0]"),
+     'surface "s": at time 1 (frame 2): axis must be non-zero, got [0.0, 0.0, 0.0]'),
+    (_keyed_surface("torus", "center = [0, 0, 0]\naxis = [0, 1, 0]\nmajor = 1\nminor = 0.2",
+                    "axis = [0, -1, 0]", ease="smooth"),
+     'surface "s": at time 1 (frame 2): axis must be non-zero, got [0.0, 0.0, 0.0]'),
+    (_keyed_surface("disk", "center = [0, 0, 0]\nnormal = [0, 0, 1]\nradius = 1",
+                    "normal = [0, 0, -1]"),
+     'surface "s": at time 1 (frame 2): normal must be non-zero, got [0.0, 0.0, 0.0]'),
+    (_keyed_surface("rectangle", "corner = [0, 0, 0]\nedge_u = [1, 0, 0]\nedge_v = [0, 1, 0]",
+                    "edge_u = [-1, 2, 0]"),
+     'surface "s": at time 1 (frame 2): edge_u and edge_v must not be parallel, '
+     'got edge_u = [0.0, 1.0, 0.0], edge_v = [0.0, 1.0, 0.0]'),
+    # major and minor are each fine, but eased differently they cross between the keys
+    (_keyed_surface("torus", "center = [0, 0, 0]\naxis = [0, 1, 0]\nmajor = 1\nminor = 0.95",
+                    "major = 2\n[[surface.keys]]\ntime = 2.0\nease = \"smooth\"\nminor = 1.95"),
+     'surface "s": at time 1.5 (frame 3): major must be > minor, got major = 1.75, minor = 1.79375'),
+    (_keyed_surface("hair", "radius = 0.05\nstrands = [[[0, 0, 0], [0, 1, 0]]]",
+                    "strands = [[[0, 1, 0], [0, 0, 0]]]"),
+     'surface "s": at time 1 (frame 2): strands[0] must have at least 2 different points, '
+     'got [[0.0, 0.5, 0.0], [0.0, 0.5, 0.0]]'),
+    ("[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\n"
+     "[[camera.keys]]\ntime = 2.0\nup = [0, -1, 0]",
+     "camera: at time 1 (frame 2): up must be non-zero, got [0.0, 0.0, 0.0]"),
+    ("[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\n"
+     "[[camera.keys]]\ntime = 2.0\neye = [0, 0, -5]",
+     "camera: at time 1 (frame 2): eye and look_at must differ, got [0.0, 0.0, 0.0] for both"),
+    ("[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\nup = [0, 1, -1]\n"
+     "[[camera.keys]]\ntime = 2.0\nup = [0, -1, -1]",
+     "camera: at time 1 (frame 2): up must not be parallel to the view direction look_at - eye = "
+     "[0.0, 0.0, -5.0], got [0.0, 0.0, -1.0]"),
+    ("[[light]]\nkind = \"directional\"\ndirection = [1, 0, 0]\n"
+     "[[light.keys]]\ntime = 2.0\ndirection = [-1, 0, 0]",
+     "light 1: at time 1 (frame 2): direction must be non-zero, got [0.0, 0.0, 0.0]"),
+], ids=["cylinder axis", "torus axis smooth", "disk normal", "rectangle edges", "torus eases",
+        "hair strand", "camera up", "camera eye", "camera up parallel", "light direction"])
+def test_keyed_values_are_checked_at_every_frame_between_keys(table, message):
+    with pytest.raises(SceneError) as info:
+        scene_from_dict(_animated(table))
+    assert str(info.value) == f"name.toml: {message}"
+
+
+def test_only_frame_times_are_checked_between_keys():
+    # the axis is zero at t = 0.75, between frames 1 and 2 (2 fps) ...
+    flip = _keyed_surface("cylinder", "base = [0, 0, 0]\naxis = [0, 1, 0]\nradius = 0.5",
+                          "axis = [0, -1, 0]", time=1.5)
+    assert scene_from_dict(_animated(flip)).surfaces[0].geometry["axis"] == (0.0, 1.0, 0.0)
+    # ... and at t = 1 after the last frame (0.5 s: frames 0 at t = 0 and 1 at t = 0.5)
+    flip = flip.replace("time = 1.5", "time = 2.0")
+    scene_from_dict(_animated(flip, duration=0.5))
+    with pytest.raises(SceneError, match=r"at time 1 \(frame 2\): axis must be non-zero"):
+        scene_from_dict(_animated(flip, duration=1.5))
+
+
+def test_states_visit_key_times_and_the_frames_between():
+    from engine._validation import states
+
+    base = {"center": (0.0, 0.0, 0.0), "radius": 1.0}
+    keys = (Key(2.0, {"radius": 3.0, "center": (0.0, 0.0, 0.0)}, "step"),
+            Key(3.0, {"center": (1.0, 0.0, 0.0)}))
+    visited = list(states(base, keys, fps=2.0, count=100))
+    # both step to their keys at 2, so only the frame inside the center's segment (2, 3) is visited
+    assert visited == [
+        ("", base, []),
+        ("at time 2: ", {"center": (0.0, 0.0, 0.0), "radius": 3.0}, []),
+        ("at time 2.5 (frame 5): ", {"center": (0.5, 0.0, 0.0), "radius": 3.0}, ["center"]),
+        ("at time 3: ", {"center": (1.0, 0.0, 0.0), "radius": 3.0}, []),
+    ]
+    assert len(list(states(base, keys, fps=2.0, count=5))) == 3  # frame 5 is past the end
+
+
+_TRACKS = [  # (field, base, keys as (time, value, ease))
+    ("center", (0.0, 1.0, -5.0), [(1.0, (2.0, 1.0, -3.0), "linear"), (2.5, (0.3, 0.7, 0.1), "smooth"),
+                                  (3.0, (9.0, 9.0, 9.0), "step")]),
+    ("radius", 1.0, [(0.0, 2.0, "smooth"), (1.7, 0.1, "smooth")]),  # a key at 0 replaces the base
+    ("strands", (((0.0, 0.0, 0.0), (0.0, 1.0, 0.0)),),
+     [(2.0, (((1.0, 0.0, 0.0), (0.3, 2.0, 0.1)),), "linear")]),
+    ("control", tuple(tuple((float(i), float(j), 0.0) for j in range(4)) for i in range(4)),
+     [(1.5, tuple(tuple((float(i), float(j), 1.0 + i * j) for j in range(4)) for i in range(4)), "smooth")]),
+    ("resolution", (4, 4), [(1.0, (8, 2), "linear")]),  # counts step
+    ("material.checker.checks", (4, 4), [(1.0, (8, 8), "linear")]),
+    ("material.checker.color", (0.0, 0.0, 0.0), [(1.0, (1.0, 0.5, 0.25), "linear")]),
+    ("material.shading", "phong", [(1.0, "unlit", "linear")]),
+]
+
+
+@pytest.mark.parametrize("field, base, keys", _TRACKS, ids=[t[0] for t in _TRACKS])
+def test_validation_interpolates_exactly_like_the_timeline(field, base, keys):
+    from anim.timeline import Track
+    from engine._validation import _Track
+
+    ours, timeline = _Track(field, base, keys), Track.build(field, base, keys)
+    for k in range(0, 3 * 24 + 10):
+        t = k / 24
+        assert ours.at(t)[0] == timeline.at(t), (field, t)  # bit for bit: == on floats
+
+
+def test_keys_overridden_by_an_animator_are_not_checked_between():
+    flip = Surface("can", "cylinder", {"base": (0, 0, 0), "axis": (0, 1, 0), "radius": 0.5},
+                   keys=(Key(2.0, {"axis": (0, -1, 0)}),))
+    with pytest.raises(SceneError, match=r"at time 1 \(frame 24\): axis must be non-zero"):
+        validate_scene(Scene(surfaces=(flip,), duration=2.0))
+    turned = replace(flip, animators={"axis": lambda t: (0.0, 1.0, t)})  # the timeline ignores the keys
+    validate_scene(Scene(surfaces=(turned,), duration=2.0))
+
+
+# ---------------------------------------------------------------- checker keys
+
+CHECKER_FLOOR = """
+[[surface]]
+id = "floor"
+kind = "rectangle"
+corner = [-1, -1, 0]
+edge_u = [2, 0, 0]
+edge_v = [0, 2, 0]
+[surface.material]
+checker = { checks = [4, 4], color = [0, 0, 0] }
+"""
+
+
+@pytest.mark.parametrize("key", [
+    "material.checker.color = [1, 1, 0]\nmaterial.checker.checks = [2, 8]",
+    "material.checker = { color = [1, 1, 0], checks = [2, 8] }",
+    '"material.checker.color" = [1, 1, 0]\n"material.checker.checks" = [2, 8]',
+], ids=["dotted", "inline table", "quoted"])
+def test_checker_fields_are_keyable(key):
+    from anim.timeline import evaluate
+
+    scene = scene_from_dict(_animated(CHECKER_FLOOR + f"[[surface.keys]]\ntime = 1\n{key}"))
+    (floor,) = scene.surfaces
+    assert floor.keys == (Key(1.0, {"material.checker.color": (1.0, 1.0, 0.0),
+                                    "material.checker.checks": (2, 8)}),)
+    assert evaluate(scene, 0.5).surfaces[0].material.checker == Checker((4, 4), (0.5, 0.5, 0.0))
+    assert evaluate(scene, 1.0).surfaces[0].material.checker == Checker((2, 8), (1.0, 1.0, 0.0))
+
+
+@pytest.mark.parametrize("key, message", [
+    ("material.checker.color = [2, 0, 0]",
+     "keys[0].material.checker.color must have each component in [0, 1], got [2, 0, 0]"),
+    ("material.checker.checks = [0, 4]",
+     "keys[0].material.checker.checks must have each component >= 1, got [0, 4]"),
+    ("material.checker.checks = [2.0, 4.0]",
+     "keys[0].material.checker.checks must be 2 integers, got [2.0, 4.0]"),
+    ("material.checker.colour = [1, 1, 1]",
+     'unknown key "keys[0].material.checker.colour" (did you mean "keys[0].material.checker.color"?)'),
+    ('material.checker.color = [1, 1, 1]\n"material.checker.color" = [1, 1, 1]',
+     "keys[0] sets material.checker.color twice"),
+])
+def test_checker_key_messages(key, message):
+    with pytest.raises(SceneError) as info:
+        scene_from_dict(_animated(CHECKER_FLOOR + f"[[surface.keys]]\ntime = 1\n{key}"))
+    assert str(info.value) == f'name.toml: surface "floor": {message}'
+
+
+def test_checker_fields_need_a_base_checker():
+    plain = CHECKER_FLOOR.replace("checker = { checks = [4, 4], color = [0, 0, 0] }", "")
+    with pytest.raises(SceneError) as info:
+        scene_from_dict(_animated(plain + "[[surface.keys]]\ntime = 1\nmaterial.checker.color = [1, 1, 0]"))
+    assert str(info.value) == ('name.toml: surface "floor": keys[0].material.checker.color cannot be '
+                               'keyed: the surface has no material.checker to animate')
+
+
 # ---------------------------------------------------------------- Python scenes
 
 def _ball(**kw):
@@ -276,6 +463,10 @@ def test_python_scene_is_normalised():
      '<python>: surface "ball": animators[center] must be a function of time, got [0, 0, 1]'),
     (Scene(surfaces=(Surface("", "sphere", {"center": (0, 0, 0), "radius": 1}),)),
      '<python>: surface 1: id must not be empty, got ""'),
+    (Scene(surfaces=(_ball(material=Material(checker=Checker()),
+                           keys=(Key(1, {"material.checker": Checker()}),)),)),
+     '<python>: surface "ball": keys[0].material.checker cannot be keyed as a whole; key its fields '
+     '(material.checker.color, material.checker.checks)'),
     (Scene(surfaces=(_ball(),), environment=Environment(kind="image", path="no-such-sky.png")),
      '<python>: scene: environment.path must name an existing file, got "no-such-sky.png"'),
 ], ids=lambda x: "" if isinstance(x, Scene) else x.split(": ", 1)[1][:40])
