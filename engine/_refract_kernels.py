@@ -558,7 +558,7 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uv
         # inside the surface after this event: entered and refracted, or reflected inside
         inside = (dx * nx + dy * ny + dz * nz < 0.0) != tir
         side = 1.0 if inside else -1.0
-        if depth < max_depth:
+        if depth <= max_depth:  # this point's refraction is event number ``depth``
             h, lam, hx, hy, hz, thr, ci, cj, hnx, hny, hnz, hu, hv = march(
                 seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n, tri_off,
                 basis, eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, cur, side, hit_test, margin,

@@ -13,8 +13,9 @@ geometry instead of the point store:
   k >= 0: T = -eta V + (eta cos1 - sqrt(k)) N, k < 0: total internal
   reflection T = 2 cos1 N - V) and continues from the hit point along T.
 - Colours composite from the back: I = t I_near + (1 - t) I_far.  A ray that
-  finds nothing, and the ray leaving the last allowed transparent point of a
-  chain of ``max_depth`` points, take :func:`engine.environment.environment_color`.
+  finds nothing, and the ray leaving a transparent point found after
+  ``max_depth`` refractions (the chain's point max_depth + 1), take
+  :func:`engine.environment.environment_color`.
 
 Geometry.  sphere, rectangle (two-sided), box (six rectangles with outward
 normals), disk and cylinder (side, and caps if ``caps``) are intersected
@@ -527,12 +528,11 @@ def _nearest(prim_i, prim_f, tri, blk_i, blk_f, ox, oy, oz, dx, dy, dz, tmin):
 @njit
 def _trace_chain(ox, oy, oz, dx, dy, dz, max_depth, eps, ambient_ior, ambient,
                  materials, lights, env_params, env_image, prim_i, prim_f, tri, blk_i, blk_f, rec):
-    """Follow one ray; fill ``rec`` (max_depth, REC_COLS); return (n, r, g, b)."""
+    """Follow one ray through at most ``max_depth`` refractions; fill ``rec``
+    (max_depth + 1, REC_COLS); return (n, r, g, b)."""
     far_r, far_g, far_b = 0.0, 0.0, 0.0
-    if max_depth <= 0:
-        far_r, far_g, far_b = environment_color(env_params, env_image, dx, dy, dz)
     n = 0
-    for k in range(max_depth):
+    for k in range(max_depth + 1):
         t, surf, mat, mesh, index, u, v, nx, ny, nz = _nearest(
             prim_i, prim_f, tri, blk_i, blk_f, ox, oy, oz, dx, dy, dz, eps)
         if surf < 0:
@@ -605,7 +605,7 @@ def _trace_chain(ox, oy, oz, dx, dy, dz, max_depth, eps, ambient_ior, ambient,
         row[R_TZ] = tz
         ox, oy, oz = px, py, pz
         dx, dy, dz = tx, ty, tz
-        if k == max_depth - 1:
+        if k == max_depth:
             far_r, far_g, far_b = environment_color(env_params, env_image, dx, dy, dz)
     # composite from the back: I = t I_near + (1 - t) I_far (paper 2.5)
     r, g, b = far_r, far_g, far_b
@@ -624,7 +624,7 @@ def _render_kernel(eye, dirs, basis, store_a, store_b, s, store_w, store_h,
     h = dirs.shape[0]
     w = dirs.shape[1]
     for j in prange(h):
-        rec = np.zeros((max(max_depth, 1), REC_COLS))
+        rec = np.zeros((max_depth + 1, REC_COLS))
         for i in range(w):
             n, r, g, b = _trace_chain(eye[0], eye[1], eye[2], dirs[j, i, 0], dirs[j, i, 1], dirs[j, i, 2],
                                       max_depth, eps, ambient_ior, ambient, materials, lights,
@@ -738,7 +738,7 @@ def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceR
 def _chain(scene, tables, origin, direction):
     o = np.asarray(origin, dtype=np.float64)
     d = _unit(direction)
-    rec = np.zeros((max(int(scene.max_depth), 1), REC_COLS))
+    rec = np.zeros((int(scene.max_depth) + 1, REC_COLS))
     n, r, g, b = _trace_chain(o[0], o[1], o[2], d[0], d[1], d[2], int(scene.max_depth), float(tables.eps),
                               float(scene.ambient_ior), float(scene.ambient), tables.materials, tables.lights,
                               tables.env_params, tables.env_image, tables.prim_i, tables.prim_f,

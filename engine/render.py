@@ -257,7 +257,7 @@ class Renderer:
         v = self.view
         if not (0 <= x < v.width and 0 <= y < v.height):
             raise ValueError(f"pixel ({x}, {y}) is outside the {v.width}x{v.height} image")
-        depth = max(int(self.scene.max_depth), 1)
+        depth = int(self.scene.max_depth) + 1  # max_depth refractions, and what the last one finds
         chain = np.zeros((depth, RK.CHAIN_COLS))
         args = self._kernel_args()
         r, g, b, n = RK.trace_chain(x + v.guard_x, y + v.guard_y, *args,

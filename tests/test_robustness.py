@@ -334,7 +334,8 @@ def test_max_depth_changes_nested_glass():
     shallow = Renderer(load_scene(DEGENERATE / "max_depth_1.toml"))
     deep = Renderer(load_scene(DEGENERATE / "max_depth_64.toml"))
     a, b = shallow.render(), deep.render()
-    assert shallow.last_depth.max() <= 1 < deep.last_depth.max() <= 64
+    # chain points: one refraction, then what it finds; up to 64 refractions
+    assert shallow.last_depth.max() <= 2 < deep.last_depth.max() <= 65
     assert not np.array_equal(a, b)
 
 

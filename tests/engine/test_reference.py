@@ -133,16 +133,26 @@ def test_ior_one_sphere_leaves_the_background_unchanged():
     assert differ.sum() <= 0.005 * differ.size
 
 
-def test_partial_opacity_composites_and_max_depth_ends_on_the_environment():
-    pane = Surface(id="pane", kind="rectangle", geometry=dict(corner=(-5, -5, -3), edge_u=(10, 0, 0), edge_v=(0, 10, 0)),
-                   material=Material(opacity=0.25, ior=1.0, shading="unlit", color=(1.0, 0.0, 0.0)))
+def test_partial_opacity_composites_and_max_depth_counts_refractions():
+    """SCENE_FORMAT.md: max_depth is the most refraction events per pixel; the
+    ray leaving the point found after the last one takes the environment."""
+    def pane(z):
+        return Surface(id=f"pane{z}", kind="rectangle",
+                       geometry=dict(corner=(-5, -5, z), edge_u=(10, 0, 0), edge_v=(0, 10, 0)),
+                       material=Material(opacity=0.25, ior=1.0, shading="unlit", color=(1.0, 0.0, 0.0)))
+
     wall = _wall(material=Material(shading="unlit", color=(0.0, 1.0, 0.0)))
     d = _unit((0.1, 0.05, -1.0))
     bg = (0.0, 0.0, 1.0)
-    two = ray_color(_scene(pane, wall, background=bg, max_depth=2), (0, 0, 0), d)
-    np.testing.assert_allclose(two, [0.25, 0.75, 0.0], atol=1e-15)
-    one = ray_color(_scene(pane, wall, background=bg, max_depth=1), (0, 0, 0), d)
-    np.testing.assert_allclose(one, [0.25, 0.0, 0.75], atol=1e-15)
+    # one pane: its one refraction is allowed, so the wall behind is seen
+    one = ray_color(_scene(pane(-3), wall, background=bg, max_depth=1), (0, 0, 0), d)
+    np.testing.assert_allclose(one, [0.25, 0.75, 0.0], atol=1e-15)
+    # two panes, one refraction: the second pane is found, and beyond it the environment
+    two_panes = (pane(-3), pane(-4), wall)
+    limited = ray_color(_scene(*two_panes, background=bg, max_depth=1), (0, 0, 0), d)
+    np.testing.assert_allclose(limited, [0.25 + 0.75 * 0.25, 0.0, 0.75 * 0.75], atol=1e-15)
+    full = ray_color(_scene(*two_panes, background=bg, max_depth=2), (0, 0, 0), d)
+    np.testing.assert_allclose(full, [0.25 + 0.75 * 0.25, 0.75 * 0.75, 0.0], atol=1e-15)
 
 
 # ---------------------------------------------------------------- geometry

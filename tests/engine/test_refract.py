@@ -127,6 +127,28 @@ def _wall(z):
                                          "edge_v": (0.0, 12.0, 0.0)}, (4, 4), material=CHECKER)
 
 
+def test_max_depth_counts_refraction_events():
+    """SCENE_FORMAT.md: max_depth is the most refraction events per pixel.  Two
+    quarter-opaque red panes of ior 1 (rays go straight) before an unlit green
+    wall: one refraction finds the second pane and beyond it the background;
+    two find the wall."""
+    def pane(z):
+        return Surface(f"pane{z}", "rectangle", {"corner": (-8.0, -6.0, z), "edge_u": (16.0, 0.0, 0.0),
+                                                 "edge_v": (0.0, 12.0, 0.0)}, (2, 2),
+                       material=Material(color=(1.0, 0.0, 0.0), opacity=0.25, ior=1.0, shading="unlit"))
+
+    wall = Surface("wall", "rectangle", {"corner": (-8.0, -6.0, -4.0), "edge_u": (16.0, 0.0, 0.0),
+                                         "edge_v": (0.0, 12.0, 0.0)}, (2, 2),
+                   material=Material(color=(0.0, 1.0, 0.0), shading="unlit"))
+    scene = replace(_look_down_z(16, 12, (pane(0.0), pane(-2.0), wall)), background=(0.0, 0.0, 1.0))
+    red = 0.25 + 0.75 * 0.25
+    for depth, expect in ((1, (red, 0.0, 0.75 * 0.75)), (2, (red, 0.75 * 0.75, 0.0))):
+        for hit_test in HIT_TESTS:
+            image = Renderer(replace(scene, max_depth=depth), hit_test).render()
+            np.testing.assert_allclose(image[3:9, 4:12], np.broadcast_to(expect, (6, 8, 3)), atol=1e-6,
+                                       err_msg=f"max_depth {depth}, {hit_test}")
+
+
 def _pixel_dir(scene, i, j):
     """Unit world direction of pixel (i, j) for a camera at (0, 0, z) looking down -z (DESIGN.md)."""
     c = scene.camera
@@ -293,7 +315,7 @@ def test_diamond_total_internal_reflection_is_finite(hit_test):
     assert len(tir_pixels) >= 5  # the scene does exercise total internal reflection
     for i, j in tir_pixels[::max(1, len(tir_pixels) // 20)]:
         colour, chain = renderer.trace_pixel(i, j)
-        assert np.isfinite(colour).all() and 1 <= len(chain) <= scene.max_depth
+        assert np.isfinite(colour).all() and 1 <= len(chain) <= scene.max_depth + 1
     ok = np.abs(to8(image) - to8(ref.image)).max(axis=-1) <= TOL8
     # on the gem itself (measured at 160 x 120: surfel 98.4 %, paper 51.5 %: the
     # paper's test loses the far faces met at grazing angles inside the stone)
