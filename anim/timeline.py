@@ -46,7 +46,8 @@ from dataclasses import dataclass, replace
 from numbers import Real
 from typing import Any
 
-from engine.scene import EASES, KIND_FIELDS, Checker, Key, Scene, Surface
+from engine.scene import (EASES, KIND_FIELDS, STEP_FIELDS, Checker, Key, Scene, Surface,
+                          interpolable, lerp, smoothstep)
 
 __all__ = [
     "CAMERA_FIELDS",
@@ -64,12 +65,6 @@ MATERIAL_FIELDS = ("color", "opacity", "ior", "specular", "shininess", "shading"
 CHECKER_FIELDS = ("color", "checks")
 CAMERA_FIELDS = ("eye", "look_at", "up", "fov")
 LIGHT_FIELDS = ("direction", "position", "color", "intensity")
-#: Fields that step whatever their values are (counts, flags, names).
-STEP_FIELDS = frozenset({
-    "visible", "resolution", "caps",
-    "material.shading", "material.checker", "material.checker.checks",
-})
-
 _MISSING = object()
 
 
@@ -88,28 +83,6 @@ def _norm(value):
 
 def _is_number(x) -> bool:
     return isinstance(x, Real) and not isinstance(x, bool)
-
-
-def _interpolable(a, b) -> bool:
-    """True when a and b are numbers, or tuples of the same nested shape of numbers."""
-    if _is_number(a) and _is_number(b):
-        return math.isfinite(a) and math.isfinite(b)
-    if isinstance(a, tuple) and isinstance(b, tuple):
-        return len(a) == len(b) and all(_interpolable(x, y) for x, y in zip(a, b))
-    return False
-
-
-def _lerp(a, b, s: float):
-    """(1 - s) a + s b component-wise; components equal in a and b stay as they are."""
-    if isinstance(a, tuple):
-        return tuple(_lerp(x, y, s) for x, y in zip(a, b))
-    if a == b:
-        return a
-    return (1.0 - s) * a + s * b
-
-
-def _smoothstep(s: float) -> float:
-    return s * s * (3.0 - 2.0 * s)
 
 
 def _coerce(path: str, value):
@@ -162,7 +135,7 @@ class Track:
         eases = tuple(by_time[t][1] for t in times)
         stepping = path in STEP_FIELDS
         lerp = (False,) + tuple(
-            not stepping and eases[i] != "step" and _interpolable(values[i - 1], values[i])
+            not stepping and eases[i] != "step" and interpolable(values[i - 1], values[i])
             for i in range(1, len(times)))
         return cls(path, times, values, eases, lerp)
 
@@ -179,8 +152,8 @@ class Track:
             return values[i - 1]
         s = (time - t0) / (times[i] - t0)
         if self.eases[i] == "smooth":
-            s = _smoothstep(s)
-        return _lerp(values[i - 1], values[i], s)
+            s = smoothstep(s)
+        return lerp(values[i - 1], values[i], s)
 
 
 # --------------------------------------------------------------------------

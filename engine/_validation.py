@@ -27,8 +27,9 @@ from bisect import bisect_right
 from dataclasses import dataclass, replace
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-from engine.scene import (EASES, KIND_DEFAULTS, KIND_FIELDS, SHADINGS, Camera, Checker,
-                          Environment, Key, Light, Material, Scene, Surface)
+from engine.scene import (EASES, KIND_DEFAULTS, KIND_FIELDS, SHADINGS, STEP_FIELDS, Camera, Checker,
+                          Environment, Key, Light, Material, Scene, Surface, interpolable, lerp,
+                          smoothstep)
 
 LIGHT_KINDS = ("directional", "point")
 ENVIRONMENT_KINDS = ("gradient", "image")
@@ -539,31 +540,6 @@ def _seconds(t: float) -> str:
     return text[:-2] if text.endswith(".0") else text
 
 
-#: Fields that step whatever their values are, as in anim/timeline.py.
-STEP_FIELDS = frozenset({"visible", "resolution", "caps", "material.shading",
-                         "material.checker", "material.checker.checks"})
-
-
-def _interpolable(a, b) -> bool:
-    """Numbers, or tuples of one nested shape of numbers (anim/timeline.py)."""
-    if _is_number(a) and _is_number(b):
-        return math.isfinite(a) and math.isfinite(b)
-    if isinstance(a, tuple) and isinstance(b, tuple):
-        return len(a) == len(b) and all(_interpolable(x, y) for x, y in zip(a, b))
-    return False
-
-
-def _lerp(a, b, s: float):
-    """(1 - s) a + s b component-wise, nested tuples too; equal components stay."""
-    if isinstance(a, tuple):
-        if a and not isinstance(a[0], tuple):  # a vector: the same arithmetic, inline
-            return tuple(x if x == y else (1.0 - s) * x + s * y for x, y in zip(a, b))
-        return tuple(_lerp(x, y, s) for x, y in zip(a, b))
-    if a == b:
-        return a
-    return (1.0 - s) * a + s * b
-
-
 class _Track:
     """The keys of one field, evaluated exactly as ``anim.timeline.Track`` does
     (the engine imports nothing of ``anim``; tests compare the two): the base
@@ -581,7 +557,7 @@ class _Track:
         stepping = field in STEP_FIELDS
         self.lerp = (False,) + tuple(
             not stepping and self.eases[i] != "step"
-            and _interpolable(self.values[i - 1], self.values[i])
+            and interpolable(self.values[i - 1], self.values[i])
             for i in range(1, len(self.times)))
 
     def segments(self) -> list[tuple[float, float]]:
@@ -601,8 +577,8 @@ class _Track:
             return values[i - 1], False
         s = (time - t0) / (times[i] - t0)
         if self.eases[i] == "smooth":
-            s = s * s * (3.0 - 2.0 * s)
-        return _lerp(values[i - 1], values[i], s), True
+            s = smoothstep(s)
+        return lerp(values[i - 1], values[i], s), True
 
 
 def states(base: Mapping[str, Any], keys: Sequence[Key], *, fps: float = 24.0, count: int = 1,

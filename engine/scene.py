@@ -13,7 +13,9 @@ diffs consecutive frames that way).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
+from numbers import Real
 from typing import Any, Callable, Mapping
 
 Vec3 = tuple[float, float, float]
@@ -34,6 +36,39 @@ KIND_DEFAULTS: dict[str, dict[str, Any]] = {"cylinder": {"caps": True}}
 
 SHADINGS = ("unlit", "lambert", "phong")
 EASES = ("linear", "smooth", "step")
+#: Fields that step whatever their values are (counts, flags, names).
+STEP_FIELDS = frozenset({
+    "visible", "resolution", "caps",
+    "material.shading", "material.checker", "material.checker.checks",
+})
+
+
+def _is_real(x) -> bool:
+    return isinstance(x, Real) and not isinstance(x, bool)
+
+
+def interpolable(a, b) -> bool:
+    """Whether a key's value blends with the next (SCENE_FORMAT.md "Animation"):
+    finite numbers, or tuples of one nested shape of them; the rest steps."""
+    if _is_real(a) and _is_real(b):
+        return math.isfinite(a) and math.isfinite(b)
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(interpolable(x, y) for x, y in zip(a, b))
+    return False
+
+
+def lerp(a, b, s: float):
+    """(1 - s) a + s b component-wise; components equal in a and b stay as they are."""
+    if isinstance(a, tuple):
+        return tuple(lerp(x, y, s) for x, y in zip(a, b))
+    if a == b:
+        return a
+    return (1.0 - s) * a + s * b
+
+
+def smoothstep(s: float) -> float:
+    """The "smooth" ease."""
+    return s * s * (3.0 - 2.0 * s)
 DEFAULT_RESOLUTION = (32, 16)
 
 
