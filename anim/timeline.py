@@ -40,14 +40,12 @@ lights
 from __future__ import annotations
 
 import math
-from bisect import bisect_right
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, replace
 from numbers import Real
 from typing import Any
 
-from engine.scene import (EASES, KIND_FIELDS, STEP_FIELDS, Checker, Key, Scene, Surface,
-                          interpolable, lerp, smoothstep)
+from engine.scene import EASES, KIND_FIELDS, MISSING, STEP_FIELDS, Checker, Key, Scene, Surface, Track
 
 __all__ = [
     "CAMERA_FIELDS",
@@ -65,7 +63,6 @@ MATERIAL_FIELDS = ("color", "opacity", "ior", "specular", "shininess", "shading"
 CHECKER_FIELDS = ("color", "checks")
 CAMERA_FIELDS = ("eye", "look_at", "up", "fov")
 LIGHT_FIELDS = ("direction", "position", "color", "intensity")
-_MISSING = object()
 
 
 # --------------------------------------------------------------------------
@@ -93,70 +90,6 @@ def _coerce(path: str, value):
 
 
 # --------------------------------------------------------------------------
-# one field
-
-
-@dataclass(frozen=True)
-class Track:
-    """The keys of one field, sorted by time.
-
-    Attributes
-    ----------
-    path : str
-        The field path, e.g. ``"material.opacity"``.
-    times : tuple of float
-        Key times, strictly increasing.
-    values : tuple
-        The value at each key time.
-    eases : tuple of str
-        ``eases[i]`` is how the field reaches key ``i`` from key ``i - 1``
-        (``eases[0]`` is unused).
-    lerp : tuple of bool
-        ``lerp[i]``: the segment from key ``i - 1`` to key ``i`` interpolates
-        (false for stepping fields and for values of unlike shapes).
-    """
-
-    path: str
-    times: tuple[float, ...]
-    values: tuple[Any, ...]
-    eases: tuple[str, ...]
-    lerp: tuple[bool, ...]
-
-    @classmethod
-    def build(cls, path: str, base, keys: list[tuple[float, Any, str]]) -> "Track":
-        """Make the track from the base value (or ``_MISSING``) and (time, value, ease) keys."""
-        by_time: dict[float, tuple[Any, str]] = {}
-        if base is not _MISSING:
-            by_time[0.0] = (base, "linear")
-        for time, value, ease in sorted(keys, key=lambda k: k[0]):  # stable: later duplicates win
-            by_time[time] = (value, ease)
-        times = tuple(sorted(by_time))
-        values = tuple(by_time[t][0] for t in times)
-        eases = tuple(by_time[t][1] for t in times)
-        stepping = path in STEP_FIELDS
-        lerp = (False,) + tuple(
-            not stepping and eases[i] != "step" and interpolable(values[i - 1], values[i])
-            for i in range(1, len(times)))
-        return cls(path, times, values, eases, lerp)
-
-    def at(self, time: float):
-        """The field's value at ``time`` (seconds)."""
-        times, values = self.times, self.values
-        i = bisect_right(times, time)  # keys with time <= t
-        if i == 0:
-            return values[0]  # before the first key
-        if i == len(times):
-            return values[-1]  # at or after the last key: hold
-        t0 = times[i - 1]
-        if time == t0 or not self.lerp[i]:
-            return values[i - 1]
-        s = (time - t0) / (times[i] - t0)
-        if self.eases[i] == "smooth":
-            s = smoothstep(s)
-        return lerp(values[i - 1], values[i], s)
-
-
-# --------------------------------------------------------------------------
 # one object (camera, light or surface)
 
 
@@ -170,12 +103,12 @@ def _surface_paths(surface: Surface) -> set[str]:
 def _surface_base(surface: Surface, path: str):
     if path.startswith("material.checker."):
         checker = surface.material.checker
-        return _MISSING if checker is None else getattr(checker, path.rsplit(".", 1)[1])
+        return MISSING if checker is None else getattr(checker, path.rsplit(".", 1)[1])
     if path.startswith("material."):
         return getattr(surface.material, path.split(".", 1)[1])
     if path in SURFACE_FIELDS:
         return getattr(surface, path)
-    return surface.geometry.get(path, _MISSING)
+    return surface.geometry.get(path, MISSING)
 
 
 def _surface_apply(surface: Surface, values: dict[str, Any]) -> Surface:

@@ -23,13 +23,11 @@ import json
 import math
 import numbers
 import os
-from bisect import bisect_right
 from dataclasses import dataclass, replace
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-from engine.scene import (EASES, KIND_DEFAULTS, KIND_FIELDS, SHADINGS, STEP_FIELDS, Camera, Checker,
-                          Environment, Key, Light, Material, Scene, Surface, interpolable, lerp,
-                          smoothstep)
+from engine.scene import (EASES, KIND_DEFAULTS, KIND_FIELDS, SHADINGS, Camera, Checker, Environment,
+                          Key, Light, Material, Scene, Surface, Track)
 
 LIGHT_KINDS = ("directional", "point")
 ENVIRONMENT_KINDS = ("gradient", "image")
@@ -540,47 +538,6 @@ def _seconds(t: float) -> str:
     return text[:-2] if text.endswith(".0") else text
 
 
-class _Track:
-    """The keys of one field, evaluated exactly as ``anim.timeline.Track`` does
-    (the engine imports nothing of ``anim``; tests compare the two): the base
-    value is the key at time 0 unless a key at time 0 sets the field; between
-    keys the later key's ease applies; before the first and after the last key
-    the field holds."""
-
-    def __init__(self, field: str, base: Any, keys: Iterable[tuple[float, Any, str]]):
-        by_time = {0.0: (base, "linear")}
-        for time, value, ease in sorted(keys, key=lambda k: k[0]):  # stable: later ones win
-            by_time[time] = (value, ease)
-        self.times = tuple(sorted(by_time))
-        self.values = tuple(by_time[t][0] for t in self.times)
-        self.eases = tuple(by_time[t][1] for t in self.times)
-        stepping = field in STEP_FIELDS
-        self.lerp = (False,) + tuple(
-            not stepping and self.eases[i] != "step"
-            and interpolable(self.values[i - 1], self.values[i])
-            for i in range(1, len(self.times)))
-
-    def segments(self) -> list[tuple[float, float]]:
-        """``(t0, t1)`` of each pair of keys the field interpolates between."""
-        return [(self.times[i - 1], self.times[i]) for i in range(1, len(self.times)) if self.lerp[i]]
-
-    def at(self, time: float) -> tuple[Any, bool]:
-        """The value at ``time`` and whether it is interpolated (not a key's value)."""
-        times, values = self.times, self.values
-        i = bisect_right(times, time)  # keys with time <= t
-        if i == 0:
-            return values[0], False
-        if i == len(times):
-            return values[-1], False
-        t0 = times[i - 1]
-        if time == t0 or not self.lerp[i]:
-            return values[i - 1], False
-        s = (time - t0) / (times[i] - t0)
-        if self.eases[i] == "smooth":
-            s = smoothstep(s)
-        return lerp(values[i - 1], values[i], s), True
-
-
 def states(base: Mapping[str, Any], keys: Sequence[Key], *, fps: float = 24.0, count: int = 1,
            fixed: Iterable[str] = ()):
     """``(label, values, between)`` of an object's fields, in time order: at
@@ -601,7 +558,7 @@ def states(base: Mapping[str, Any], keys: Sequence[Key], *, fps: float = 24.0, c
         for f, v in key.values.items():
             if f in base and f not in fixed:
                 per_field.setdefault(f, []).append((key.time, v, key.ease))
-    tracks = [(f, _Track(f, base[f], ks)) for f, ks in per_field.items()]
+    tracks = [(f, Track.build(f, base[f], ks)) for f, ks in per_field.items()]
     # frames around each interpolated segment, as disjoint ranges of k in order
     spans = sorted((max(0, math.floor(t0 * fps)), min(count, math.ceil(t1 * fps) + 1))
                    for _, track in tracks for t0, t1 in track.segments())
@@ -621,8 +578,8 @@ def states(base: Mapping[str, Any], keys: Sequence[Key], *, fps: float = 24.0, c
         values = dict(base)
         between = []
         for f, track in tracks:
-            values[f], inside = track.at(t)
-            if inside:
+            values[f] = track.at(t)
+            if track.between(t):
                 between.append(f)
         if k < 0:
             label = f"at time {_seconds(t)}: " if t else ""

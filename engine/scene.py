@@ -14,6 +14,7 @@ diffs consecutive frames that way).
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass, field, replace
 from numbers import Real
 from typing import Any, Callable, Mapping
@@ -69,6 +70,80 @@ def lerp(a, b, s: float):
 def smoothstep(s: float) -> float:
     """The "smooth" ease."""
     return s * s * (3.0 - 2.0 * s)
+
+
+#: A track's base value when the field has none (a key must set it).
+MISSING = object()
+
+
+@dataclass(frozen=True)
+class Track:
+    """The keys of one field, sorted by time.
+
+    Attributes
+    ----------
+    path : str
+        The field path, e.g. ``"material.opacity"``.
+    times : tuple of float
+        Key times, strictly increasing.
+    values : tuple
+        The value at each key time.
+    eases : tuple of str
+        ``eases[i]`` is how the field reaches key ``i`` from key ``i - 1``
+        (``eases[0]`` is unused).
+    lerp : tuple of bool
+        ``lerp[i]``: the segment from key ``i - 1`` to key ``i`` interpolates
+        (false for stepping fields and for values of unlike shapes).
+    """
+
+    path: str
+    times: tuple[float, ...]
+    values: tuple[Any, ...]
+    eases: tuple[str, ...]
+    lerp: tuple[bool, ...]
+
+    @classmethod
+    def build(cls, path: str, base, keys: list[tuple[float, Any, str]]) -> "Track":
+        """Make the track from the base value (or ``MISSING``) and (time, value, ease) keys."""
+        by_time: dict[float, tuple[Any, str]] = {}
+        if base is not MISSING:
+            by_time[0.0] = (base, "linear")
+        for time, value, ease in sorted(keys, key=lambda k: k[0]):  # stable: later duplicates win
+            by_time[time] = (value, ease)
+        times = tuple(sorted(by_time))
+        values = tuple(by_time[t][0] for t in times)
+        eases = tuple(by_time[t][1] for t in times)
+        stepping = path in STEP_FIELDS
+        lerp = (False,) + tuple(
+            not stepping and eases[i] != "step" and interpolable(values[i - 1], values[i])
+            for i in range(1, len(times)))
+        return cls(path, times, values, eases, lerp)
+
+    def at(self, time: float):
+        """The field's value at ``time`` (seconds)."""
+        times, values = self.times, self.values
+        i = bisect_right(times, time)  # keys with time <= t
+        if i == 0:
+            return values[0]  # before the first key
+        if i == len(times):
+            return values[-1]  # at or after the last key: hold
+        t0 = times[i - 1]
+        if time == t0 or not self.lerp[i]:
+            return values[i - 1]
+        s = (time - t0) / (times[i] - t0)
+        if self.eases[i] == "smooth":
+            s = smoothstep(s)
+        return lerp(values[i - 1], values[i], s)
+
+    def between(self, time: float) -> bool:
+        """Whether ``time`` lies strictly inside a segment the field blends over
+        (its value there is no key's own)."""
+        i = bisect_right(self.times, time)
+        return 0 < i < len(self.times) and time != self.times[i - 1] and self.lerp[i]
+
+    def segments(self) -> list[tuple[float, float]]:
+        """``(t0, t1)`` of each pair of keys the field blends between."""
+        return [(self.times[i - 1], self.times[i]) for i in range(1, len(self.times)) if self.lerp[i]]
 DEFAULT_RESOLUTION = (32, 16)
 
 

@@ -329,32 +329,6 @@ def test_states_visit_key_times_and_the_frames_between():
     assert len(list(states(base, keys, fps=2.0, count=5))) == 3  # frame 5 is past the end
 
 
-_TRACKS = [  # (field, base, keys as (time, value, ease))
-    ("center", (0.0, 1.0, -5.0), [(1.0, (2.0, 1.0, -3.0), "linear"), (2.5, (0.3, 0.7, 0.1), "smooth"),
-                                  (3.0, (9.0, 9.0, 9.0), "step")]),
-    ("radius", 1.0, [(0.0, 2.0, "smooth"), (1.7, 0.1, "smooth")]),  # a key at 0 replaces the base
-    ("strands", (((0.0, 0.0, 0.0), (0.0, 1.0, 0.0)),),
-     [(2.0, (((1.0, 0.0, 0.0), (0.3, 2.0, 0.1)),), "linear")]),
-    ("control", tuple(tuple((float(i), float(j), 0.0) for j in range(4)) for i in range(4)),
-     [(1.5, tuple(tuple((float(i), float(j), 1.0 + i * j) for j in range(4)) for i in range(4)), "smooth")]),
-    ("resolution", (4, 4), [(1.0, (8, 2), "linear")]),  # counts step
-    ("material.checker.checks", (4, 4), [(1.0, (8, 8), "linear")]),
-    ("material.checker.color", (0.0, 0.0, 0.0), [(1.0, (1.0, 0.5, 0.25), "linear")]),
-    ("material.shading", "phong", [(1.0, "unlit", "linear")]),
-]
-
-
-@pytest.mark.parametrize("field, base, keys", _TRACKS, ids=[t[0] for t in _TRACKS])
-def test_validation_interpolates_exactly_like_the_timeline(field, base, keys):
-    from anim.timeline import Track
-    from engine._validation import _Track
-
-    ours, timeline = _Track(field, base, keys), Track.build(field, base, keys)
-    for k in range(0, 3 * 24 + 10):
-        t = k / 24
-        assert ours.at(t)[0] == timeline.at(t), (field, t)  # bit for bit: == on floats
-
-
 def test_keys_overridden_by_an_animator_are_not_checked_between():
     flip = Surface("can", "cylinder", {"base": (0, 0, 0), "axis": (0, 1, 0), "radius": 0.5},
                    keys=(Key(2.0, {"axis": (0, -1, 0)}),))
