@@ -792,7 +792,8 @@ def check_scene(scene: Any, base_dir: str | None = None) -> Scene:
         shadows=boolean(where, "shadows", scene.shadows),
     )
     # keyed states are checked at every frame time (frame k at k / fps), as rendered
-    frames = dict(fps=settings["fps"], count=max(1, round(settings["duration"] * settings["fps"])))
+    count = replace(scene, fps=settings["fps"], duration=settings["duration"]).frame_count
+    frames = dict(fps=settings["fps"], count=count)
     camera = check_camera(top, scene.camera, **frames)
     lights = _plain(scene.lights)
     if not _is_seq(lights):
