@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import signal
 import sys
 from dataclasses import replace
@@ -33,10 +34,10 @@ def parse_size(text: str, option: str = "--size", error: type[Exception] = None,
     :class:`UsageError`) with a one-line message naming ``option``.  Shared
     by every command-line tool of the project."""
     error = UsageError if error is None else error
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise error(f"{option} must look like WIDTHxHEIGHT (for example 640x480), got {text!r}") from None
+    m = re.fullmatch(r"([0-9]+)[xX]([0-9]+)", text)
+    if m is None:
+        raise error(f"{option} must look like WIDTHxHEIGHT (for example 640x480), got {text!r}")
+    w, h = int(m.group(1)), int(m.group(2))
     if not (1 <= w <= limit and 1 <= h <= limit):
         raise error(f"{option} sides must be in 1..{limit}, got {text!r}")
     return w, h
@@ -177,7 +178,7 @@ def _render(args) -> int:
     check_writable(out, suffixes=(".png", ".mp4"))
     if args.guard_band is not None and not (0.0 <= args.guard_band <= 1.0):
         raise UsageError(f"--guard-band must be in [0, 1], got {args.guard_band}")
-    size = parse_size(args.size) if args.size else None
+    size = parse_size(args.size) if args.size is not None else None
     scene = load(args.scene)
     if size:
         scene = scene.with_size(*size)

@@ -260,7 +260,7 @@ def render_cli(args) -> int:
         raise UsageError(f"--resume is not supported with {flag}")
     if args.guard_band is not None and not (0.0 <= args.guard_band <= 1.0):
         raise UsageError(f"--guard-band must be in [0, 1], got {args.guard_band}")
-    size = parse_size(args.size) if args.size else None
+    size = parse_size(args.size) if args.size is not None else None
     scene = job_scene(args.scene, size, args.guard_band)  # errors here, before any worker starts
     a, b = _frames(args.frames, scene.frame_count) if args.frames else (0, scene.frame_count)
     check_memory(scene, a, b, args.max_memory)  # what each worker's renderer needs

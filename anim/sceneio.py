@@ -22,6 +22,8 @@ from engine.scene import Scene
 def load(path: str | os.PathLike) -> Scene:
     """The scene in ``path`` (``.toml`` or ``.py``), validated."""
     path = os.fspath(path)
+    if os.path.isdir(path):
+        raise SceneError(f"{path}: is a folder, not a scene file")
     if not os.path.isfile(path):
         raise SceneError(f"scene file not found: {path}")
     suffix = os.path.splitext(path)[1].lower()

@@ -46,6 +46,13 @@ import numpy as np
 from engine._jit import njit, njit_inline, pjit, prange
 
 FRONT = 1  # flags bit: the eye sees the side the normal points to
+#: Flags bits 1-7 hold a point's *spread class* c (:func:`spread_class`):
+#: the depths of its triangle's plane seen through its pixel lie within
+#: z (1 +- (2^(c / 8) - 1) s), s the pixel footprint at unit depth; c = 0
+#: for at most SPREAD_FREE footprints, SPREAD_EDGE_ON for a plane seen
+#: (nearly) edge-on, whose depths over the pixel are unbounded.
+SPREAD_FREE = 2.0
+SPREAD_EDGE_ON = 127
 
 
 @njit
@@ -154,6 +161,27 @@ def _crossing(nx, ny, nz, a, b, gx, gy, s):
     return (a - (ny * b + nz) / nx) / s + gx - 0.5 + c1 * (0.5 - gy), c1
 
 
+@njit_inline
+def spread_class(h, tot, s):
+    """Spread class of a point whose triangle has view-space face normal n,
+    h = (|n_x| + |n_y|) / 2, and tot = |n . (x0, y0, 1)| at its pixel centre.
+
+    The plane's depth along view direction (x, y, 1) is c / (n . (x, y, 1));
+    over the pixel (x, y within s / 2 of the centre's) the denominator
+    changes by at most e tot, e = s h / tot, so the depths lie within
+    z / (1 +- e), within z (1 +- m) for m = e / (1 - e) = s h / (tot - s h)
+    if e < 1.  The class rounds m / s up on a scale of 2^(1/8).
+    """
+    d = tot - s * h
+    if d <= 0.0:
+        return SPREAD_EDGE_ON
+    r = h / d  # m in footprints
+    if r <= SPREAD_FREE:
+        return 0
+    c = math.ceil(8.0 * math.log2(1.0 + r) * (1.0 + 1e-12))
+    return min(int(c), SPREAD_EDGE_ON)
+
+
 @njit
 def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start, limit,
               wpos, nrm, uv, o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri, eye):
@@ -167,6 +195,8 @@ def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start
     nax, nay, naz = by * cz - bz * cy, bz * cx - bx * cz, bx * cy - by * cx
     nbx, nby, nbz = cy * az - cz * ay, cz * ax - cx * az, cx * ay - cy * ax
     ncx, ncy, ncz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    # the face normal (b - a) x (c - a) is their sum; the spread class's h
+    h = 0.5 * (abs(nax + nbx + ncx) + abs(nay + nby + ncy))
     det = nax * ax + nay * ay + naz * az
     if det == 0.0 or not math.isfinite(det):
         return 0
@@ -243,7 +273,7 @@ def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start
                 o_uv[k, 0] = la * uv[ia, 0] + lb * uv[ib, 0] + lc * uv[ic, 0]
                 o_uv[k, 1] = la * uv[ia, 1] + lb * uv[ib, 1] + lc * uv[ic, 1]
                 facing = qx * (px - eye[0]) + qy * (py - eye[1]) + qz * (pz - eye[2])
-                o_flags[k] = FRONT if facing < 0.0 else 0
+                o_flags[k] = (FRONT if facing < 0.0 else 0) | (spread_class(h, tot, s) << 1)
                 o_tri[k] = t
             n += 1
     return n

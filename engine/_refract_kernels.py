@@ -27,6 +27,7 @@ import math
 import numpy as np
 
 from engine._jit import njit, njit_inline, njit_nonrt, pjit, prange
+from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE
 from engine.environment import environment_color
 from engine.shade import M_IOR, M_OPACITY, shade, surface_color
 
@@ -40,6 +41,10 @@ IMAGE_TILE = 8  # pixels per side of the image tiles traced (and re-traced) as u
 #: Reads are recorded per group too: a coarser, still conservative dependency
 #: set than per tile, 16x smaller (1920 x 1080: 8 MB).
 GROUP = 4
+#: Largest relative depth spread a point is given (see :func:`tile_intervals`):
+#: one seen edge-on spans every depth over its pixel, and is given this much
+#: (a crossing further off is taken as missed).
+SPREAD_CAP = 1.0
 # chain record columns (trace_pixel)
 C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, C_PJ = range(12)
 CHAIN_COLS = 12
@@ -268,7 +273,7 @@ def _dda_step(i, j, tmax_i, tmax_j, step_i, step_j, tdel_i, tdel_j):
 
 
 @njit_nonrt
-def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, mesh_n, tri_off,
+def march(seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, mesh_n, tri_off,
           basis, eye, A, B, GX, GY, s, W, H,
           px, py, pz, tx, ty, tz, cur, side, hit_test, margin, work, reads_row):
     """First point along L1 = P + lam T (T unit), found on its checking segment.
@@ -327,12 +332,12 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, m
     # Inverse depth is linear along the projected path: at image-plane
     # distance w from the start, 1 / z = 1 / pz - w tz / g.  A candidate of
     # depth z is near the ray over a stretch [wa, wb] if z lies within the
-    # ray's depths there widened by ``margin`` (relative): with inv_hi / inv_lo
-    # the larger / smaller 1 / z of the stretch, z * inv_hi >= 1 - margin and
-    # (inv_lo <= 0, i.e. beyond the vanishing point, or z * inv_lo <= 1 + margin).
-    # No division per visited pixel.
-    c_lo = 1.0 - margin
-    c_hi = 1.0 + margin
+    # ray's depths there widened by a relative margin m: with inv_hi / inv_lo
+    # the larger / smaller 1 / z of the stretch, z * inv_hi >= 1 - m and
+    # (inv_lo <= 0, i.e. beyond the vanishing point, or z * inv_lo <= 1 + m).
+    # m is ``margin``, or a group's or tile's depth spread where that is
+    # larger (its points' planes reach further in depth over their pixels,
+    # see :func:`tile_intervals`).  No division per visited pixel.
     # Each visited stretch is widened by ``slack`` pixels of path on both
     # sides.  The paper's test takes points whose nearest point on the ray
     # may lie up to about a pixel outside the pixel: one pixel.  The surfel
@@ -373,8 +378,9 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, m
         tg_out = min(gmax_i, gmax_j, 1.0)
         work[0] += 1
         _mark(reads_row, gj * GW + gi)
+        m = max(margin, group_m[gj, gi])
         if _near(groups, gj, gi, inv0 - (tg_in * seg - slack) * s * inv1,
-                 inv0 - (tg_out * seg + slack) * s * inv1, c_lo, c_hi):
+                 inv0 - (tg_out * seg + slack) * s * inv1, 1.0 - m, 1.0 + m):
             # walk over this group's tiles, from where the segment enters it
             ti_lo = gi * GROUP
             tj_lo = gj * GROUP
@@ -388,6 +394,9 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, m
             while True:
                 tc_out = min(tmax_i, tmax_j, tg_out)
                 work[0] += 1
+                m = max(margin, tile_m[tj, ti])
+                c_lo = 1.0 - m
+                c_hi = 1.0 + m
                 if _near(tiles, tj, ti, inv0 - (tc_in * seg - slack) * s * inv1,
                          inv0 - (tc_out * seg + slack) * s * inv1, c_lo, c_hi):
                     # fine walk over this tile's pixels, from where the segment enters it
@@ -500,7 +509,7 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uvs, sid, tri, m
 
 
 @njit_nonrt
-def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n,
+def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n,
                 tri_off, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
                 eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, chain, record, work, reads_row):
@@ -560,8 +569,8 @@ def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uv
         side = 1.0 if inside else -1.0
         if depth <= max_depth:  # this point's refraction is event number ``depth``
             h, lam, hx, hy, hz, thr, ci, cj, hnx, hny, hnz, hu, hv = march(
-                seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n, tri_off,
-                basis, eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, cur, side, hit_test, margin,
+                seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uv, sid, tri, mesh_v, mesh_t,
+                mesh_n, tri_off, basis, eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, cur, side, hit_test, margin,
                 work, reads_row)
         else:
             h = -1
@@ -582,7 +591,7 @@ def _mark(row, bit):
 
 
 @pjit
-def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n,
+def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n,
                 tri_off, mat_of, materials, lights, ambient, ambient_ior, max_depth, env_params,
                 env_image, eye, basis, A, B, GX, GY, s, W, H, hit_test, margin,
                 out, depth_out, cells_out, reads):
@@ -632,7 +641,8 @@ def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, groups, pos, nrm,
                                     float(nrm[h, 1]), float(nrm[h, 2]), -dx, -dy, -dz)
                     n = 1
                 else:
-                    r, g, b, n = trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, groups, pos, nrm, uv,
+                    r, g, b, n = trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m,
+                                             pos, nrm, uv,
                                              sid, tri, mesh_v, mesh_t, mesh_n, tri_off, mat_of, materials,
                                              lights, ambient, ambient_ior, max_depth, env_params,
                                              env_image, eye, basis, A, B, GX, GY, s, W, H, hit_test,
@@ -645,14 +655,21 @@ def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, groups, pos, nrm,
 
 
 @pjit
-def tile_intervals(tile_ids, seq, seq_start, seq_len, zs, W, H, tiles):
+def tile_intervals(tile_ids, seq, seq_start, seq_len, zs, flags, s, W, H, tiles, tile_m):
     """Per store tile and layer, the depth interval of the sequences' entries,
-    for the listed tiles (flat indices tj * TW + ti).
+    and per tile their largest depth spread, for the listed tiles (flat
+    indices tj * TW + ti).
 
     ``tiles`` (TH, TW, KL, 2) float32: layer L < KL-1 holds the L-th entries
     of the tile's sequences, the last layer all the entries from KL-1 on;
     empty layers are (+inf, -inf).  The march skips a tile when the ray's
     depth over it meets none of these intervals.
+
+    ``tile_m`` (TH, TW) float64: the depths of a point's triangle plane seen
+    through its pixel lie within z (1 +- m) (its spread class in ``flags``,
+    see :func:`spread`), and a surfel crossing in the pixel lies there; the
+    largest m of the tile's points.  Facing the eye, m is below a pixel
+    footprint; a floor seen at a grazing angle spreads over many.
     """
     TW, KL = tiles.shape[1], tiles.shape[2]
     for q in prange(tile_ids.shape[0]):
@@ -661,24 +678,41 @@ def tile_intervals(tile_ids, seq, seq_start, seq_len, zs, W, H, tiles):
         for L in range(KL):
             tiles[tj, ti, L, 0] = np.inf
             tiles[tj, ti, L, 1] = -np.inf
+        cls = 0
         for j in range(tj * TILE, min(tj * TILE + TILE, H)):
             for i in range(ti * TILE, min(ti * TILE + TILE, W)):
                 p = j * W + i
                 s0 = seq_start[p]
                 for k in range(seq_len[p]):
-                    z = zs[seq[s0 + k]]
+                    g = seq[s0 + k]
+                    z = zs[g]
+                    cls = max(cls, flags[g] >> 1)
                     L = min(k, KL - 1)
                     if z < tiles[tj, ti, L, 0]:
                         tiles[tj, ti, L, 0] = z
                     if z > tiles[tj, ti, L, 1]:
                         tiles[tj, ti, L, 1] = z
+        tile_m[tj, ti] = spread(cls, s)
+
+
+@njit_inline
+def spread(cls, s):
+    """The relative depth spread of spread class ``cls`` (flags bits 1-7, set
+    by back-projection: :func:`engine._raster_kernels.spread_class`), at
+    most :data:`SPREAD_CAP`."""
+    if cls == 0:
+        return SPREAD_FREE * s
+    if cls >= SPREAD_EDGE_ON:
+        return SPREAD_CAP
+    return min((2.0 ** (cls / 8.0) - 1.0) * s, SPREAD_CAP)
 
 
 @pjit
-def group_intervals(group_ids, tiles, groups):
+def group_intervals(group_ids, tiles, groups, tile_m, group_m):
     """Per group of GROUP x GROUP tiles and layer, the union of its tiles'
-    intervals (see :func:`tile_intervals`), for the listed groups (flat
-    indices gj * GW + gi): the march's coarsest level."""
+    intervals, and the largest of their depth spreads (see
+    :func:`tile_intervals`), for the listed groups (flat indices
+    gj * GW + gi): the march's coarsest level."""
     TH, TW, KL = tiles.shape[0], tiles.shape[1], tiles.shape[2]
     GW = groups.shape[1]
     for q in prange(group_ids.shape[0]):
@@ -693,6 +727,11 @@ def group_intervals(group_ids, tiles, groups):
                     hi = max(hi, tiles[tj, ti, L, 1])
             groups[gj, gi, L, 0] = lo
             groups[gj, gi, L, 1] = hi
+        m = 0.0
+        for tj in range(gj * GROUP, min(gj * GROUP + GROUP, TH)):
+            for ti in range(gi * GROUP, min(gi * GROUP + GROUP, TW)):
+                m = max(m, tile_m[tj, ti])
+        group_m[gj, gi] = m
 
 
 @njit

@@ -181,25 +181,27 @@ class Renderer:
         if self._dirty is not None and pix.size:
             RK.mark_tiles(pix, self.store.width, self._tile_grid()[1], self._dirty)
 
-    def _tiles(self) -> tuple[np.ndarray, np.ndarray]:
+    def _tiles(self) -> tuple[np.ndarray, ...]:
         """The march's per-layer depth intervals of tiles and of groups of
-        tiles, brought up to date."""
+        tiles, and their depth spreads, brought up to date."""
         st = self.store
         th, tw = self._tile_grid()
         gh, gw, _ = self._read_grid()
         if self._tile_z is None or self._tile_z.shape[:2] != (th, tw) or self._dirty is None:
             self._tile_z = np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32)
             self._group_z = np.empty((gh, gw, RK.TILE_LAYERS, 2), np.float32)
+            self._tile_m = np.empty((th, tw))
+            self._group_m = np.empty((gh, gw))
             ids = np.arange(th * tw, dtype=np.int64)
             group_ids = np.arange(gh * gw, dtype=np.int64)
         else:
             ids = np.flatnonzero(self._dirty).astype(np.int64)
             group_ids = np.unique((ids // tw) // RK.GROUP * gw + (ids % tw) // RK.GROUP)
         if ids.size:
-            RK.tile_intervals(ids, st.seq, st.seq_start, st.seq_len, st.z, st.width, st.height,
-                              self._tile_z)
-            RK.group_intervals(group_ids, self._tile_z, self._group_z)
-        return self._tile_z, self._group_z
+            RK.tile_intervals(ids, st.seq, st.seq_start, st.seq_len, st.z, st.flags, self.view.s,
+                              st.width, st.height, self._tile_z, self._tile_m)
+            RK.group_intervals(group_ids, self._tile_z, self._group_z, self._tile_m, self._group_m)
+        return self._tile_z, self._group_z, self._tile_m, self._group_m
 
     def _kernel_args(self):
         st, v = self.store, self.view

@@ -307,7 +307,11 @@ def out_dir(tmp_path):
     (["--size", "0x0"], "--size sides must be in 1..16384, got '0x0'"),
     (["--size", "abc"], "--size must look like WIDTHxHEIGHT"),
     (["--size", "64x"], "--size must look like WIDTHxHEIGHT"),
-    (["--size=-4x3"], "--size sides must be in 1..16384"),
+    (["--size=-4x3"], "--size must look like WIDTHxHEIGHT"),
+    (["--size="], "--size must look like WIDTHxHEIGHT (for example 640x480), got ''"),
+    (["--size", "1_6x1_2"], "--size must look like WIDTHxHEIGHT"),
+    (["--size", "+16x+12"], "--size must look like WIDTHxHEIGHT"),
+    (["--size", " 16 x 12 "], "--size must look like WIDTHxHEIGHT"),
     (["--frames", "5:2"], "--frames 5:2: need 0 <= A < B <= 10 (the scene has 10 frames)"),
     (["--frames", "0:11"], "--frames 0:11: need 0 <= A < B <= 10"),
     (["--frames", "10:12"], "need 0 <= A < B <= 10"),
@@ -340,6 +344,13 @@ def test_bad_png_options(capsys, out_dir, args, fragment):
 def test_missing_scene_file(capsys, out_dir):
     rc, err = render(capsys, out_dir / "nope.toml", "-o", out_dir / "x.mp4")
     assert_user_error(rc, err, out_dir, "scene file not found")
+
+
+def test_a_folder_is_no_scene_file(capsys, tmp_path, out_dir):
+    folder = tmp_path / "scene.toml"
+    folder.mkdir()
+    rc, err = render(capsys, folder, "-o", out_dir / "x.png")
+    assert_user_error(rc, err, out_dir, f"{folder}: is a folder, not a scene file")
 
 
 def test_scene_of_another_kind(capsys, tmp_path, out_dir):

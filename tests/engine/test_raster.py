@@ -5,8 +5,10 @@ import math
 import numpy as np
 import pytest
 
+from engine import _raster_kernels as RK
+from engine._refract_kernels import SPREAD_CAP, spread
 from engine.camera import make_view
-from engine.raster import NEAR, backproject, to_view_elementwise
+from engine.raster import NEAR, backproject, mesh_arrays, to_view_elementwise
 from engine.scene import Surface
 from engine.tessellate import tessellate
 
@@ -163,3 +165,44 @@ def test_row_spans_cover_exactly_the_pixels_of_the_per_pixel_rule(seed):
     for t in range(tris.shape[0]):
         assert set(batch.pix[batch.tri == t].tolist()) == \
             set(_brute_force_pixels(v, tris[t], view, NEAR).tolist()), f"triangle {t}"
+
+
+@pytest.mark.parametrize("surface", [
+    Surface("floor", "rectangle", {"corner": (-10.0, 0.0, 6.0), "edge_u": (20.0, 0.0, 0.0),
+                                   "edge_v": (0.0, 0.0, -30.0)}, (4, 4)),
+    Surface("ball", "sphere", {"center": (0.0, 0.6, 0.0), "radius": 0.6}, (32, 16)),
+], ids=["grazing floor", "sphere"])
+def test_spread_class_bounds_the_plane_depths_over_the_pixel(surface):
+    """Flags bits 1-7 (``spread_class``) bound how far the depth of each
+    point's triangle plane runs over its pixel.  Checked by brute force at
+    the pixel's four corner rays, where the extremes of c / (n . (x, y, 1))
+    lie; a plane the pixel sees edge-on must get the edge-on class."""
+    view = make_view((0.0, 0.35, 5.0), (0.0, 0.6, 0.0), (0.0, 1.0, 0.0), 40.0, 96, 72)
+    patches = tessellate(surface)
+    batch = backproject(view, patches, real=np.float64)
+    pos = np.concatenate([p.positions.reshape(-1, 3) for p in patches])
+    tris = mesh_arrays(patches)[3]
+    v = to_view_elementwise(view, pos)
+    a, b, c = (v[tris[batch.tri, k]] for k in range(3))
+    n = np.cross(b - a, c - a)
+    i = batch.pix % view.store_width
+    j = batch.pix // view.store_width
+    x0 = -view.a + (i - view.guard_x + 0.5) * view.s
+    y0 = view.b - (j - view.guard_y + 0.5) * view.s
+    den0 = n[:, 0] * x0 + n[:, 1] * y0 + n[:, 2]
+    cls = batch.flags.astype(np.int64) >> 1
+    worst = np.zeros(len(batch))
+    edge_on = np.zeros(len(batch), bool)
+    for dx in (-0.5, 0.5):
+        for dy in (-0.5, 0.5):
+            den = n[:, 0] * (x0 + dx * view.s) + n[:, 1] * (y0 + dy * view.s) + n[:, 2]
+            edge_on |= den * den0 <= 0.0
+            with np.errstate(divide="ignore"):
+                worst = np.maximum(worst, np.abs(den0 / den - 1.0))  # |z / z0 - 1|
+    assert not np.any(edge_on & (cls != RK.SPREAD_EDGE_ON))
+    bound = np.array([spread(k, view.s) for k in cls])
+    check = (cls < RK.SPREAD_EDGE_ON) & (bound < SPREAD_CAP)
+    assert np.all(worst[check] <= bound[check] * (1.0 + 1e-6) + 1e-12)
+    if surface.id == "floor":  # the grazing floor spreads over many footprints
+        assert np.percentile(worst, 90) > 10.0 * view.s
+        assert np.count_nonzero(cls > 0) > len(batch) // 2
