@@ -45,6 +45,9 @@ GROUP = 4
 #: one seen edge-on spans every depth over its pixel, and is given this much
 #: (a crossing further off is taken as missed).
 SPREAD_CAP = 1.0
+#: How far (in triangle sizes, as a barycentric below zero) a surfel hit's
+#: normal and (u, v) are extended beyond the point's triangle (:func:`_interpolate`).
+EXTRAPOLATE = 4.0
 # chain record columns (trace_pixel)
 C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, C_PJ = range(12)
 CHAIN_COLS = 12
@@ -182,29 +185,46 @@ def _clip(sx, sy, ex, ey, W, H):
 
 @njit_inline
 def _interpolate(mesh_v, ia, ib, ic, cx, cy, cz, nx, ny, nz):
-    """Unit normal and (u, v) interpolated at point C of triangle (a, b, c)
-    with face normal n (barycentrics clamped to the triangle)."""
+    """Unit normal and (u, v) at point C of the plane of triangle (a, b, c)
+    with face normal n, from its vertices' values.
+
+    A crossing of the triangle's plane may lie outside the triangle (within
+    the point's pixel, when triangles are smaller than pixels): the
+    barycentrics are then extended linearly, up to :data:`EXTRAPOLATE`
+    triangle sizes, which follows a smooth surface's normal and (u, v) to
+    first order; further off, or where the extended normals cancel, they are
+    clamped to the triangle.  (u, v) stays in [0, 1].
+    """
     nn = nx * nx + ny * ny + nz * nz
     la = _sub_area(mesh_v, ib, ic, cx, cy, cz, nx, ny, nz) / nn
     lb = _sub_area(mesh_v, ic, ia, cx, cy, cz, nx, ny, nz) / nn
-    la = max(la, 0.0)
-    lb = max(lb, 0.0)
-    lc = max(1.0 - la - lb, 0.0)
-    tot = la + lb + lc
-    la /= tot
-    lb /= tot
-    lc /= tot
-    qx = la * mesh_v[ia, 3] + lb * mesh_v[ib, 3] + lc * mesh_v[ic, 3]
-    qy = la * mesh_v[ia, 4] + lb * mesh_v[ib, 4] + lc * mesh_v[ic, 4]
-    qz = la * mesh_v[ia, 5] + lb * mesh_v[ib, 5] + lc * mesh_v[ic, 5]
-    ql = math.sqrt(qx * qx + qy * qy + qz * qz)
+    lc = 1.0 - la - lb
+    qx, qy, qz, ql = _blend_normal(mesh_v, ia, ib, ic, la, lb, lc)
+    if min(la, lb, lc) < 0.0 and (min(la, lb, lc) < -EXTRAPOLATE or ql < 0.5):
+        la = max(la, 0.0)
+        lb = max(lb, 0.0)
+        lc = max(1.0 - la - lb, 0.0)
+        tot = la + lb + lc
+        la /= tot
+        lb /= tot
+        lc /= tot
+        qx, qy, qz, ql = _blend_normal(mesh_v, ia, ib, ic, la, lb, lc)
     if ql > 0.0:
         qx /= ql
         qy /= ql
         qz /= ql
     u = la * mesh_v[ia, 6] + lb * mesh_v[ib, 6] + lc * mesh_v[ic, 6]
     v = la * mesh_v[ia, 7] + lb * mesh_v[ib, 7] + lc * mesh_v[ic, 7]
-    return qx, qy, qz, u, v
+    return qx, qy, qz, min(max(u, 0.0), 1.0), min(max(v, 0.0), 1.0)
+
+
+@njit_inline
+def _blend_normal(mesh_v, ia, ib, ic, la, lb, lc):
+    """la n_a + lb n_b + lc n_c of the vertex normals, and its length."""
+    qx = la * mesh_v[ia, 3] + lb * mesh_v[ib, 3] + lc * mesh_v[ic, 3]
+    qy = la * mesh_v[ia, 4] + lb * mesh_v[ib, 4] + lc * mesh_v[ic, 4]
+    qz = la * mesh_v[ia, 5] + lb * mesh_v[ib, 5] + lc * mesh_v[ic, 5]
+    return qx, qy, qz, math.sqrt(qx * qx + qy * qy + qz * qz)
 
 
 @njit_inline

@@ -26,6 +26,8 @@ import os
 from dataclasses import dataclass, replace
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
+import numpy as np
+
 from engine.scene import (EASES, KIND_DEFAULTS, KIND_FIELDS, SHADINGS, Camera, Checker, Environment,
                           Key, Light, Material, Scene, Surface, Track)
 
@@ -375,7 +377,28 @@ def _control(w: Where, n: str, v: Any):
     return tuple(rows)
 
 
+def _plain_array(v: Any, ndim: int):
+    """``v`` as a float64 array of ``ndim`` dimensions, the last of 3 and the
+    one before of at least 2, if it plainly is one (real numbers, finite, at
+    most MAX_MAGNITUDE in magnitude), else None: the fast path of
+    :func:`_strands`, which checks anything else point by point (and words
+    the errors)."""
+    try:
+        a = np.asarray(v)
+    except (ValueError, TypeError):
+        return None
+    if a.ndim != ndim or a.shape[-1] != 3 or a.shape[-2] < 2 or a.dtype.kind not in "fi":
+        return None
+    a = a.astype(np.float64)
+    if not np.isfinite(a).all() or np.abs(a).max() > MAX_MAGNITUDE:
+        return None
+    return a
+
+
 def _strands(w: Where, n: str, v: Any):
+    whole = _plain_array(v, 3)  # strands of one length: all at once
+    if whole is not None and whole.shape[0] and not (whole == whole[:, :1]).all(axis=(1, 2)).any():
+        return tuple(tuple(map(tuple, strand)) for strand in whole.tolist())
     v = _plain(v)
     if not _is_seq(v):
         raise w.error(f"{n} must be a list of polylines, got {show(v)}")
@@ -383,14 +406,18 @@ def _strands(w: Where, n: str, v: Any):
         raise w.error(f"{n} must hold at least one strand, got []")
     out = []
     for i, strand in enumerate(v):
-        strand = _plain(strand)
-        if not _is_seq(strand):
-            raise w.error(f"{n}[{i}] must be a list of points, got {show(strand)}")
-        if len(strand) < 2:
-            raise w.error(f"{n}[{i}] must have at least 2 points, got {len(strand)}")
-        points = tuple(vec3(w, f"{n}[{i}][{j}]", p) for j, p in enumerate(strand))
+        a = _plain_array(strand, 2)
+        if a is not None:
+            points = tuple(map(tuple, a.tolist()))
+        else:
+            strand = _plain(strand)
+            if not _is_seq(strand):
+                raise w.error(f"{n}[{i}] must be a list of points, got {show(strand)}")
+            if len(strand) < 2:
+                raise w.error(f"{n}[{i}] must have at least 2 points, got {len(strand)}")
+            points = tuple(vec3(w, f"{n}[{i}][{j}]", p) for j, p in enumerate(strand))
         if all(p == points[0] for p in points):  # the tube would have no direction
-            raise w.error(f"{n}[{i}] must have at least 2 different points, got {show(strand)}")
+            raise w.error(f"{n}[{i}] must have at least 2 different points, got {show(_plain(strand))}")
         out.append(points)
     return tuple(out)
 
@@ -531,6 +558,23 @@ def check_animators(where: Where, animators: Any, checks: Mapping[str, Any]) -> 
         if not callable(fn):
             raise where.error(f"animators[{field}] must be a function of time, got {show(fn)}")
     return dict(animators)
+
+
+def check_animated(where: Where, animators: Mapping[str, Any], checks: Mapping[str, Any], *,
+                   fps: float, count: int) -> None:
+    """Every animator's value at every frame time ``k / fps`` (``k < count``,
+    as ``Scene.frame_time``), checked as its field's value is: an animator
+    that raises or returns a bad value is reported before rendering starts,
+    with the time and frame."""
+    for k in range(count if animators else 0):
+        t = k / fps
+        label = f"at time {_seconds(float(f'{t:.6g}'))} (frame {k}): "
+        for f, fn in animators.items():
+            try:
+                value = fn(t)
+            except Exception as exc:  # the user's code: any failure is a scene mistake
+                raise where.error(f"{label}the animator of {f} raised {type(exc).__name__}: {exc}") from None
+            checks[f](where, f"{label}{f} (from its animator)", value)
 
 
 def _seconds(t: float) -> str:
@@ -682,6 +726,7 @@ def check_surface(where: Where, s: Any, index: int, *, fps: float = 24.0,
                     f"keys[{i}].strands must have as many strands and points as strands "
                     f"(points per strand {shape}), got {_strand_shape(flat['strands'])}")
     animators = check_animators(where, s.animators, checks)
+    check_animated(where, animators, checks, fps=fps, count=count)
     for label, g, between in states(geometry, keys, fps=fps, count=count, fixed=animators):
         for f in between:
             _check_between(where, label, f, g[f], GEOMETRY_CHECKS[f])
@@ -700,6 +745,7 @@ def check_camera(where: Where, c: Any, *, fps: float = 24.0, count: int = 1) -> 
     height = integer(where, "height", c.height, ge=1, le=MAX_SIDE)
     keys = check_keys(where, c.keys, CAMERA_CHECKS, not_keyable=("width", "height", "keys"))
     animators = check_animators(where, c.animators, CAMERA_CHECKS)
+    check_animated(where, animators, CAMERA_CHECKS, fps=fps, count=count)
     for label, f, between in states(fields, keys, fps=fps, count=count, fixed=animators):
         for name in between:
             _check_between(where, label, name, f[name], CAMERA_CHECKS[name])
@@ -725,6 +771,7 @@ def check_light(where: Where, light: Any, index: int, *, fps: float = 24.0,
     fields = {f: chk(where, f, getattr(light, f)) for f, chk in LIGHT_CHECKS.items()}
     keys = check_keys(where, light.keys, LIGHT_CHECKS, not_keyable=("kind", "keys"))
     animators = check_animators(where, light.animators, LIGHT_CHECKS)
+    check_animated(where, animators, LIGHT_CHECKS, fps=fps, count=count)
     for label, f, between in states(fields, keys, fps=fps, count=count, fixed=animators):
         for name in between:
             _check_between(where, label, name, f[name], LIGHT_CHECKS[name])

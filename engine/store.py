@@ -36,6 +36,8 @@ class PointBatch(NamedTuple):
     uv : ndarray of shape (N, 2), float32
     flags : ndarray of shape (N,), uint8
         Bit 0: front face (the eye sees the side the normal points to).
+        Bits 1-7: the spread class, how far the depth of the point's
+        triangle plane runs over its pixel (``engine._raster_kernels.spread_class``).
     tri : ndarray of shape (N,), int32
         The surface's triangle the point lies on (the trace refines hits on it).
     """

@@ -373,6 +373,31 @@ def test_scene_module_that_fails(capsys, tmp_path, out_dir, body, fragment):
     assert_user_error(rc, err, out_dir, fragment)
 
 
+ANIMATED = """from engine.scene import Camera, Light, Scene, Surface
+def scene():
+    ball = Surface("ball", "sphere", {{"center": (0.0, 0.0, -4.0), "radius": 1.0}},
+                   animators={{{field!r}: lambda t: {value}}})
+    return Scene(camera=Camera(width=32, height=24), surfaces=(ball,), lights=(Light(),), duration=2.0, fps=12)
+"""
+
+
+@pytest.mark.parametrize("field, value, fragment", [
+    ("center", "(0.0, 0.0) if t > 1 else (0.0, 0.0, -4.0)",
+     'bad.py: surface "ball": at time 1.08333 (frame 13): center (from its animator) must be 3 numbers, '
+     "got [0.0, 0.0]"),
+    ("radius", "1.0 - t", 'surface "ball": at time 1 (frame 12): radius (from its animator) must be > 0'),
+    ("radius", "1.0 + 1.0 / (t - 0.5) ** 2", 'surface "ball": at time 0.5 (frame 6): the animator of radius raised '
+                                  "ZeroDivisionError: float division by zero"),
+], ids=["wrong shape", "negative radius", "raises"])
+def test_animators_are_checked_at_every_frame_before_rendering(capsys, tmp_path, out_dir, field, value, fragment):
+    """A scene module's animator that fails, or returns a value its field's
+    check rejects, at any frame: one line naming the time and frame, status
+    2, nothing written."""
+    (tmp_path / "bad.py").write_text(ANIMATED.format(field=field, value=value))
+    rc, err = render(capsys, tmp_path / "bad.py", "-o", out_dir / "x.mp4")
+    assert_user_error(rc, err, out_dir, fragment)
+
+
 def test_upper_case_suffixes(tmp_path):
     (tmp_path / "EDITS.TOML").write_bytes(EDITS.read_bytes())
     (tmp_path / "Spin.PY").write_bytes(SPIN.read_bytes())

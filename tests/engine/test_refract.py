@@ -38,7 +38,7 @@ FLOOR = {"surfel": 0.975, "paper": 0.85}
 #: spheres), on the wrong side of an edge.  (Re-hits of the same curved
 #: surface just behind its exit point were about 10 % of the misses until
 #: crossings of one surface were made to alternate; tinted then passed.)
-SURFEL_MEASURED = {"lens": 0.9831, "two_spheres": 0.9928}
+SURFEL_MEASURED = {"lens": 0.9839, "two_spheres": 0.9934}
 GLASS = Material(opacity=0.0, ior=1.5, shading="unlit")
 CHECKER = Material(color=(0.9, 0.9, 0.9), shading="lambert", checker=Checker((16, 16), (0.1, 0.1, 0.1)))
 
@@ -356,3 +356,25 @@ def test_trace_pixel_matches_the_image(hit_test):
 
 def _project_view(view, p):
     return view.project(view.to_view(np.asarray(p)))
+
+
+def test_hit_normals_follow_a_sphere_finer_than_the_pixels():
+    """A sphere tessellated finer than the pixels: a surfel hit's crossing
+    often lies outside the candidate point's own (small) triangle.  Its
+    normal must still be the mesh's normal at the crossing, which on a
+    sphere mesh (vertices c + r n_i, normals n_i) is exactly the direction
+    from the centre to the crossing; clamping to the triangle was off by up
+    to 0.018 rad here."""
+    ball = Surface("ball", "sphere", {"center": (0.0, 0.0, -4.0), "radius": 1.0}, (512, 256), material=GLASS)
+    scene = Scene(camera=Camera(eye=(0.0, 0.0, 0.0), look_at=(0.0, 0.0, -1.0), fov=40.0, width=160, height=120),
+                  surfaces=(ball, _wall(-9.0)))
+    renderer = Renderer(scene)
+    hits = 0
+    for y in range(30, 90, 4):
+        for x in range(50, 110, 4):
+            for c in renderer.trace_pixel(x, y)[1][1:]:
+                if c.surface_id == "ball":
+                    radial = _unit(np.subtract(c.position, (0.0, 0.0, -4.0)))
+                    assert np.dot(radial, c.normal) == pytest.approx(1.0, abs=1e-9), (x, y)
+                    hits += 1
+    assert hits > 200
