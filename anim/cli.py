@@ -85,10 +85,12 @@ def check_memory(scene, a: int, b: int, max_memory: str | None) -> None:
     worst = max((estimate_memory(timeline.at(scene.frame_time(k))) for k in ks),
                 key=lambda e: e.total)
     if worst.total > limit:
+        sid, mesh = worst.largest_mesh
+        largest = f', most of it surface "{sid}"' if mesh > worst.meshes / 2 and mesh > worst.store else ""
         raise UsageError(
             f"the render needs about {format_size(worst.total)} (store of "
             f"{worst.store_width}x{worst.store_height} pixels, {worst.points} points: "
-            f"{format_size(worst.store)}; meshes {format_size(worst.meshes)}), more than "
+            f"{format_size(worst.store)}; meshes {format_size(worst.meshes)}{largest}), more than "
             f"{what} ({format_size(limit)}); render smaller with --size, lower the surfaces' "
             f"resolution or raise --max-memory")
 

@@ -88,6 +88,7 @@ class MemoryEstimate(NamedTuple):
     other: int  # the pool's free-slot stack, the frame and its depth buffer
     store_width: int
     store_height: int
+    largest_mesh: tuple[str, int] = ("", 0)  # the visible surface with the largest mesh: (id, bytes)
 
     @property
     def total(self) -> int:
@@ -307,13 +308,18 @@ def estimate_store_bytes(scene: Scene) -> int:
 
 def estimate_mesh_bytes(scene: Scene) -> int:
     """Bytes of the visible surfaces' tessellations and mesh tables."""
-    total = 0
+    return sum(_mesh_bytes(scene).values())
+
+
+def _mesh_bytes(scene: Scene) -> dict[str, int]:
+    """Each visible surface's tessellation and mesh tables, in bytes, by id."""
+    out = {}
     for s in scene.surfaces:
         if s.visible:
             patches, quads = _patch_grid(s)
             nu, nv = (int(x) for x in s.resolution)
-            total += patches * ((nu + 1) * (nv + 1) * MESH_BYTES_PER_VERTEX + quads * MESH_BYTES_PER_QUAD)
-    return total
+            out[s.id] = patches * ((nu + 1) * (nv + 1) * MESH_BYTES_PER_VERTEX + quads * MESH_BYTES_PER_QUAD)
+    return out
 
 
 def estimate_memory(scene: Scene) -> MemoryEstimate:
@@ -324,8 +330,10 @@ def estimate_memory(scene: Scene) -> MemoryEstimate:
     store = _store_bytes(points, covered, npix)
     cap = max(_INITIAL_CAPACITY, points + points // 4 + 16)
     frame = view.width * view.height * (3 * 4 + 4 + 3 * 8)  # float32 rgb, depth, uint8 conversion
-    return MemoryEstimate(points, covered, store, estimate_mesh_bytes(scene),
-                          4 * cap + frame, view.store_width, view.store_height)
+    meshes = _mesh_bytes(scene)
+    largest = max(meshes.items(), key=lambda item: item[1], default=("", 0))
+    return MemoryEstimate(points, covered, store, sum(meshes.values()), 4 * cap + frame,
+                          view.store_width, view.store_height, largest)
 
 
 # ---------------------------------------------------------------- sizes

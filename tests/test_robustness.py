@@ -226,6 +226,17 @@ def test_max_memory_for_a_huge_size(capsys, out_dir, no_rendering):
     assert os.listdir(out_dir) == []
 
 
+def test_max_memory_names_the_surface_whose_mesh_is_too_large(capsys, out_dir, no_rendering):
+    path = out_dir.parent / "fine.toml"
+    path.write_text("format = 1\n[camera]\nwidth = 32\nheight = 24\n[[surface]]\nid = \"ball\"\n"
+                    "kind = \"sphere\"\ncenter = [0, 0, -4]\nradius = 1.0\nresolution = [30000, 30000]\n"
+                    "[[surface]]\nid = \"pebble\"\nkind = \"sphere\"\ncenter = [2, 0, -4]\nradius = 0.1\n")
+    rc, err = cli_render(capsys, path, "-o", out_dir / "x.png", "--max-memory", "8G")
+    assert rc == 2
+    one_line_error(err, 'GiB, most of it surface "ball"), more than --max-memory (8.0 GiB)')
+    assert os.listdir(out_dir) == []
+
+
 def test_max_memory_none_and_enough(capsys, out_dir, monkeypatch):
     monkeypatch.setattr(budget, "physical_memory", lambda: 4 << 20)
     assert cli_render(capsys, EDITS, "-o", out_dir / "a.png", "--max-memory", "none")[0] == 0
