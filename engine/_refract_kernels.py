@@ -293,8 +293,8 @@ def _dda_step(i, j, tmax_i, tmax_j, step_i, step_j, tdel_i, tdel_j):
 
 
 @njit_nonrt
-def march(seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uvs, sid, tri, mesh_v, mesh_t, mesh_n, tri_off,
-          basis, eye, A, B, GX, GY, s, W, H,
+def march(seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uvs, sid, tri, mesh_v, mesh_t,
+          mesh_n, tri_off, basis, eye, A, B, GX, GY, s, W, H,
           px, py, pz, tx, ty, tz, cur, side, hit_test, margin, work, reads_row):
     """First point along L1 = P + lam T (T unit), found on its checking segment.
 
@@ -529,8 +529,8 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm,
 
 
 @njit_nonrt
-def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n,
-                tri_off, mat_of,
+def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uv, sid, tri,
+                mesh_v, mesh_t, mesh_n, tri_off, mat_of,
                 materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
                 eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, chain, record, work, reads_row):
     """Colour of store pixel (si, sj); the chain's points go to ``chain`` if
@@ -611,8 +611,8 @@ def _mark(row, bit):
 
 
 @pjit
-def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uv, sid, tri, mesh_v, mesh_t, mesh_n,
-                tri_off, mat_of, materials, lights, ambient, ambient_ior, max_depth, env_params,
+def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uv, sid, tri,
+                mesh_v, mesh_t, mesh_n, tri_off, mat_of, materials, lights, ambient, ambient_ior, max_depth, env_params,
                 env_image, eye, basis, A, B, GX, GY, s, W, H, hit_test, margin,
                 out, depth_out, cells_out, reads):
     """Trace the image tiles (IMAGE_TILE x IMAGE_TILE pixels) listed in ``tile_list``.

@@ -568,7 +568,7 @@ def check_animated(where: Where, animators: Mapping[str, Any], checks: Mapping[s
     with the time and frame."""
     for k in range(count if animators else 0):
         t = k / fps
-        label = f"at time {_seconds(float(f'{t:.6g}'))} (frame {k}): "
+        label = _frame_label(t, k)
         for f, fn in animators.items():
             try:
                 value = fn(t)
@@ -580,6 +580,11 @@ def check_animated(where: Where, animators: Mapping[str, Any], checks: Mapping[s
 def _seconds(t: float) -> str:
     text = repr(t)
     return text[:-2] if text.endswith(".0") else text
+
+
+def _frame_label(t: float, k: int) -> str:
+    """Message prefix for frame ``k`` at time ``t``."""
+    return f"at time {_seconds(float(f'{t:.6g}'))} (frame {k}): "
 
 
 def states(base: Mapping[str, Any], keys: Sequence[Key], *, fps: float = 24.0, count: int = 1,
@@ -628,7 +633,7 @@ def states(base: Mapping[str, Any], keys: Sequence[Key], *, fps: float = 24.0, c
         if k < 0:
             label = f"at time {_seconds(t)}: " if t else ""
         elif between:
-            label = f"at time {_seconds(float(f'{t:.6g}'))} (frame {k}): "
+            label = _frame_label(t, k)
         else:
             continue
         yield label, values, between
