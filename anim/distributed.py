@@ -16,27 +16,29 @@ elsewhere by the scheduler.
 
 dask is optional (``pip install '.[distributed]'``): it is imported only
 when a cluster is asked for.
+
+:func:`render_cluster` is the command line's path (``--workers N`` /
+``--scheduler ADDRESS``): it takes the checked
+:class:`~anim.request.RenderRequest` and feeds the frames, in order, to the
+same :class:`~anim.sink.FrameSink` as the local loop.
 """
 
 from __future__ import annotations
 
-import json
 import logging
-import os
-import signal
-import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from anim.request import INSTALL_HINT, UsageError
+from anim.sink import FrameSink
 from anim.video import to_uint8
 from engine.render import DEFAULT_HIT_TEST
 
-__all__ = ["ChunkJob", "ChunkResult", "INSTALL_HINT", "render_chunk", "render_frames", "split_frames"]
+__all__ = ["ChunkJob", "ChunkResult", "ClusterError", "INSTALL_HINT", "render_chunk",
+           "render_cluster", "render_frames", "split_frames"]
 
-INSTALL_HINT = ("needs dask.distributed, which is not installed: "
-                "pip install '.[distributed]' (or pip install 'dask[distributed]')")
 CHUNKS_PER_WORKER = 3  # a few per worker, so a slow or restarted worker does not hold up the end
 MIN_CHUNK = 4  # frames; each chunk pays one full build at its first frame
 MAX_CHUNK = 48  # frames: a lost chunk costs little to redo, and the first frames arrive early
@@ -224,133 +226,71 @@ def _read_png(path: Path) -> np.ndarray:
     return np.asarray(iio.imread(path))
 
 
-def _connect(args):
-    """(client, cluster or None, workers) for ``--workers N`` or ``--scheduler ADDRESS``."""
-    from anim.cli import UsageError
+def _connect(cluster):
+    """(client, local cluster or None, workers or None) for ``--workers N`` or ``--scheduler ADDRESS``."""
     from distributed import Client, LocalCluster
 
-    if args.scheduler:
+    if cluster.scheduler:
         try:
-            client = Client(args.scheduler, timeout="10s")
+            client = Client(cluster.scheduler, timeout="10s")
         except (OSError, TimeoutError) as exc:
-            raise UsageError(f"--scheduler {args.scheduler}: cannot connect ({exc})") from None
+            raise UsageError(f"--scheduler {cluster.scheduler}: cannot connect ({exc})") from None
         return client, None, None
     # silence_logs: Dask's warnings (a task cancelled by Ctrl-C, a worker restarted)
     # would interleave with the progress bar; the render handles them.
-    cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", silence_logs=logging.ERROR)
-    return Client(cluster), cluster, args.workers
+    local = LocalCluster(n_workers=cluster.workers, threads_per_worker=1, processes=True,
+                         dashboard_address=":0", silence_logs=logging.ERROR)
+    return Client(local), local, cluster.workers
 
 
-def render_cli(args) -> int:
-    """``python -m anim render ... --workers N | --scheduler ADDRESS`` (MP4 output)."""
-    from anim.cli import UsageError, _frames, check_memory, parse_size
-    from anim.video import PngSequenceWriter, check_writable
+def render_cluster(request) -> int:
+    """Render ``request`` (an MP4, its ``cluster`` set) in chunks on Dask.
 
-    flag = "--workers" if args.workers is not None else "--scheduler"
-    try:
-        import distributed  # noqa: F401  (only to know it is there)
-    except ImportError:
-        raise UsageError(f"{flag} {INSTALL_HINT}") from None
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
-    out = Path(args.output)
-    check_writable(out, suffixes=(".mp4",))
-    if args.resume:
-        raise UsageError(f"--resume is not supported with {flag}")
-    if args.guard_band is not None and not (0.0 <= args.guard_band <= 1.0):
-        raise UsageError(f"--guard-band must be in [0, 1], got {args.guard_band}")
-    size = parse_size(args.size) if args.size is not None else None
-    scene = job_scene(args.scene, size, args.guard_band)  # errors here, before any worker starts
-    a, b = _frames(args.frames, scene.frame_count) if args.frames else (0, scene.frame_count)
-    check_memory(scene, a, b, args.max_memory)  # what each worker's renderer needs
-    if args.stats:
-        check_writable(args.stats, suffixes=(".jsonl", ".json", ".txt"))
-    png_dir = None
-    if args.png_dir:
-        png_dir = str(PngSequenceWriter(args.png_dir, start=a).folder.resolve())
-    # On a local cluster, numba's parallel kernels in each worker would otherwise use
-    # every core: N workers share the machine's cores instead of oversubscribing them.
-    threads = max(1, (os.cpu_count() or 1) // args.workers) if args.workers else None
-    job = ChunkJob(os.path.abspath(args.scene), a, b, size, args.guard_band, args.full,
-                   args.hit_test, png_dir, threads)
+    Parameters
+    ----------
+    request : anim.request.RenderRequest
+        Checked: its scene loaded, its outputs writable, its memory estimated.
 
-    client, cluster, workers = _connect(args)
+    Returns
+    -------
+    int
+        The exit status: 0, or 130 after Ctrl-C (the video so far is kept).
+
+    Raises
+    ------
+    UsageError
+        ``--scheduler``: the cluster cannot be reached.
+    ClusterError
+        Every worker that ran one of the chunks died; no video is written.
+    """
+    png_dir = str(Path(request.outputs.png_dir).resolve()) if request.outputs.png_dir else None
+    job = ChunkJob(request.scene_path, request.start, request.stop, request.size,
+                   request.guard_band, request.full, request.hit_test, png_dir,
+                   request.cluster.threads)
+    client, local, workers = _connect(request.cluster)
     try:
         if workers is None:
             workers = max(1, sum(client.nthreads().values()))
-        frame_bytes = 3 * scene.camera.width * scene.camera.height
+        camera = request.scene.camera
+        frame_bytes = 3 * camera.width * camera.height
         max_chunk = max(MIN_CHUNK, min(MAX_CHUNK, CHUNK_BYTES // frame_bytes))
-        bounds = split_frames(a, b, workers, max_chunk=max_chunk)
-        return _assemble(client, job, bounds, scene, args, flag)
+        bounds = split_frames(job.start, job.stop, workers, max_chunk=max_chunk)
+        sink = FrameSink(request, source_writes_pngs=True)
+        frames = _cluster_frames(render_frames(client, job, bounds=bounds), request.cluster.flag)
+        # the client only waits for the chunks: Ctrl-C stops the wait at once
+        return sink.run(frames, stop_waiting=True)
     finally:
         client.close()
-        if cluster is not None:
-            cluster.close()
+        if local is not None:
+            local.close()
 
 
-def _assemble(client, job: ChunkJob, bounds, scene, args, flag: str) -> int:
-    """Write the chunks' frames in order into the MP4 (and the statistics file)."""
+def _cluster_frames(frames, flag: str):
+    """``frames`` (from :func:`render_frames`) with dask's KilledWorker as a ClusterError."""
     from distributed import KilledWorker
 
-    from anim.progress import Progress
-    from anim.video import VideoWriter
-
-    out = Path(args.output)
-    total = job.stop - job.start
-    # Ctrl-C: finish the frame in hand and keep the video so far.  While the
-    # client only waits for a chunk, stop waiting at once.
-    state = {"interrupted": False, "waiting": False}
-
-    def on_sigint(signum, frame):
-        state["interrupted"] = True
-        if state["waiting"]:
-            state["waiting"] = False
-            raise KeyboardInterrupt
-
-    stats_file = stats_tmp = None
-    if args.stats:
-        stats_tmp = Path(args.stats).with_name(f".{Path(args.stats).name}.partial")
-        stats_file = open(stats_tmp, "w")
-    video = VideoWriter(out, scene.fps, scene.camera.width, scene.camera.height, quiet=args.quiet)
-    frames = render_frames(client, job, bounds=bounds)
-    old_handler = signal.signal(signal.SIGINT, on_sigint)
-    done = 0
     try:
-        with Progress(total, quiet=args.quiet, label=out.name) as bar:
-            while not state["interrupted"]:
-                state["waiting"] = True
-                try:
-                    _, frame, st = next(frames)
-                except (StopIteration, KeyboardInterrupt):
-                    break
-                except KilledWorker:  # the scheduler gave up on a chunk
-                    raise ClusterError(f"{flag}: every worker that ran one of the chunks died "
-                                       f"(dask's KilledWorker); no video written") from None
-                finally:
-                    state["waiting"] = False
-                video.write(frame)
-                if stats_file:
-                    stats_file.write(json.dumps(st) + "\n")
-                done += 1
-                bar.update()
-    except ClusterError as exc:
-        video.abort()
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    except BaseException:
-        video.abort()
-        raise
-    finally:
-        signal.signal(signal.SIGINT, old_handler)
-        frames.close()
-        if stats_file:
-            stats_file.close()
-            os.replace(stats_tmp, args.stats)
-    video.close(keep=True)
-    if state["interrupted"]:
-        print(f"interrupted: kept {done} finished frame(s) of {total} in {out}", file=sys.stderr)
-        return 130
-    if not args.quiet:
-        print(f"wrote {out} ({done} frame(s))", file=sys.stderr)
-    return 0
+        yield from frames
+    except KilledWorker:  # the scheduler gave up on a chunk
+        raise ClusterError(f"{flag}: every worker that ran one of the chunks died "
+                           f"(dask's KilledWorker); no video written") from None

@@ -24,7 +24,7 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-import anim.cli as cli
+import anim.sink as sink  # the frame sink writes the PNGs (anim.cli before)
 from anim.cli import main
 from anim.driver import Driver
 from anim.sceneio import load
@@ -417,7 +417,7 @@ def test_out_of_memory_mid_render(capsys, out_dir, finished, monkeypatch):
 
 
 def test_disk_full_mid_render(capsys, out_dir, finished, monkeypatch):
-    real = cli.write_png
+    real = sink.write_png
     calls = {"n": 0}
 
     def write_png(path, frame):
@@ -426,7 +426,7 @@ def test_disk_full_mid_render(capsys, out_dir, finished, monkeypatch):
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
         return real(path, frame)
 
-    monkeypatch.setattr(cli, "write_png", write_png)
+    monkeypatch.setattr(sink, "write_png", write_png)
     rc, err = rerun(capsys, out_dir)
     assert rc == 1
     one_line_error(err, "No space left on device")
