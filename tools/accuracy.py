@@ -1,6 +1,6 @@
 """Accuracy report: ``python -m tools.accuracy [SCENES...] [--size WxH] [--out DIR]
 [--hit-test paper|surfel|both] [--repeat N] [--json FILE] [--markdown]
-[--guard-bands G0,G1,...]``.
+[--guard-bands G0,G1,...] [--readme [PATH]]``.
 
 Renders each scene with the discrete-point trace (:func:`engine.render.render`)
 and with the exact analytic tracer (:func:`engine.reference.render_reference`),
@@ -46,8 +46,13 @@ reference image does not depend on the guard band (only its
 ``on_path`` does), so it is traced once per scene for the image and once per
 band for ``on_path``.  The difference images are ``OUT/<scene>_<hit>_g<G>.png``.
 
-User mistakes (a missing scene, a bad ``--size`` or ``--guard-bands``) print
-one line on stderr and exit with status 2.
+``--readme [PATH]`` also writes the markdown table (the one ``--markdown``
+prints) into PATH (default README.md in the current folder), between the
+lines ``<!-- begin accuracy table -->`` and ``<!-- end accuracy table -->``
+(:func:`tools._common.replace_section`).
+
+User mistakes (a missing scene, a bad ``--size`` or ``--guard-bands``, a
+README without the markers) print one line on stderr and exit with status 2.
 """
 
 from __future__ import annotations
@@ -62,12 +67,11 @@ from pathlib import Path
 
 import numpy as np
 
-from anim.cli import parse_size
-
 from engine.loader import SceneError
 from engine.reference import ReferenceResult, build_tables, render_reference
 from engine.render import HIT_TESTS, Renderer
 from engine.scene import Scene
+from tools._common import ToolError, add_readme_option, check_section, parse_size, replace_section
 
 #: Largest per-channel 8-bit difference that still counts as agreement.
 TOLERANCE = 8
@@ -110,8 +114,9 @@ _TEXT_COLUMNS = 3
 _SEP = 2  # grey pixels between the panels of a difference image
 
 
-class UsageError(ValueError):
-    """A command-line mistake (exit status 2)."""
+#: The section of the README that ``--readme`` rewrites.
+README_SECTION = "accuracy table"
+UsageError = ToolError  # this module's name for it before tools._common
 
 
 def to8(image) -> np.ndarray:
@@ -322,11 +327,11 @@ def _guard_bands(text: str) -> list[float]:
     try:
         bands = [float(x) for x in text.split(",")]
     except ValueError:
-        raise UsageError(f"--guard-bands must be comma-separated numbers (for example 0,0.1,0.25), "
+        raise ToolError(f"--guard-bands must be comma-separated numbers (for example 0,0.1,0.25), "
                          f"got {text!r}") from None
     bad = [g for g in bands if not 0.0 <= g <= 1.0]
     if bad:
-        raise UsageError(f"--guard-bands values must be in [0, 1], got {bad[0]:g}")
+        raise ToolError(f"--guard-bands values must be in [0, 1], got {bad[0]:g}")
     return bands
 
 
@@ -367,6 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="of the stored points (default float32)")
     p.add_argument("--json", help="also write the rows as JSON to this file")
     p.add_argument("--markdown", action="store_true", help="print a markdown table (for the README)")
+    add_readme_option(p, README_SECTION)
     return p
 
 
@@ -378,7 +384,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2 if exc.code else 0
     try:
         return _report(args)
-    except (SceneError, UsageError, OSError) as exc:
+    except (SceneError, ToolError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
@@ -388,17 +394,21 @@ def _report(args) -> int:
     from anim.timeline import evaluate
     from anim.video import write_png
 
-    size = parse_size(args.size, error=UsageError) if args.size else None
+    size = parse_size(args.size) if args.size else None
     bands = _guard_bands(args.guard_bands) if args.guard_bands is not None else None
     if args.repeat is None:
         args.repeat = 1 if bands is None else 3
     if args.repeat < 1:
-        raise UsageError(f"--repeat must be >= 1, got {args.repeat}")
+        raise ToolError(f"--repeat must be >= 1, got {args.repeat}")
     if args.hit_test is None:
         args.hit_test = "both" if bands is None else "surfel"
     paths = [Path(p) for p in args.scenes] or sorted(SCENE_DIR.glob("*.toml"))
     if not paths:
-        raise UsageError(f"no scenes given and none in {SCENE_DIR}")
+        raise ToolError(f"no scenes given and none in {SCENE_DIR}")
+    if args.readme is not None:
+        if bands is not None:
+            raise ToolError("--readme writes the accuracy table, not a --guard-bands sweep")
+        check_section(args.readme, README_SECTION)
     scenes = []
     for path in paths:  # every scene is checked before anything is rendered
         scene = evaluate(load(path), 0.0)
@@ -423,6 +433,8 @@ def _report(args) -> int:
     print(_table(rows, args.markdown))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
+    if args.readme is not None:
+        replace_section(args.readme, README_SECTION, _table(rows, True))
     return 0
 
 

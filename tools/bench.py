@@ -1,8 +1,12 @@
-"""Benchmarks: ``python -m tools.bench [--sizes 640x480,...] [--repeat N] [--json FILE] [--plot FILE]``.
+"""Benchmarks: ``python -m tools.bench [--sizes 640x480,...] [--repeat N] [--json FILE] [--plot FILE] [--readme [PATH]]``.
 
 Every number is the median of ``--repeat`` runs after a warm-up, and every
 ratio is computed from numbers measured in the same run (these machines are
-shared and noisy; compare ratios, not seconds, across runs).
+shared and noisy; compare ratios, not seconds, across runs).  ``--readme [PATH]``
+also writes the markdown table into PATH (default README.md in the current
+folder), between the lines ``<!-- begin performance table -->`` and
+``<!-- end performance table -->``.  User mistakes print one line on stderr
+and exit with status 2.
 
 Scenes (built here, so the benchmark does not drift with the demo files):
 
@@ -30,8 +34,11 @@ import numpy as np
 
 from engine.render import Renderer, surface_points
 from engine.scene import Camera, Checker, Light, Material, Scene, Surface
+from tools._common import ToolError, add_readme_option, check_section, replace_section
 
 SIZES = ((320, 240), (640, 480), (1280, 720), (1920, 1080))
+#: The section of the README that ``--readme`` rewrites.
+README_SECTION = "performance table"
 
 
 def _floor_and_wall():
@@ -265,6 +272,14 @@ def markdown(rows) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except ToolError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str] | None) -> int:
     p = argparse.ArgumentParser(prog="python -m tools.bench", description=__doc__.splitlines()[0])
     p.add_argument("--sizes", default="320x240,640x480",
                    help="comma-separated WxH list (all: 320x240,640x480,1280x720,1920x1080)")
@@ -277,14 +292,18 @@ def main(argv: list[str] | None = None) -> int:
                         "(points, sequence lengths, full against incremental ms per frame)")
     p.add_argument("--plot", help="also measure incremental frame time against changed points "
                                   "and plot it to this PNG")
+    add_readme_option(p, README_SECTION)
     args = p.parse_args(argv)
     try:
         sizes = [tuple(int(x) for x in s.lower().split("x")) for s in args.sizes.split(",")]
         if any(len(s) != 2 or min(s) < 1 for s in sizes):
             raise ValueError
     except ValueError:
-        print(f"error: --sizes must be a comma-separated list of WxH, got {args.sizes!r}", file=sys.stderr)
-        return 2
+        raise ToolError(f"--sizes must be a comma-separated list of WxH, got {args.sizes!r}") from None
+    if args.readme is not None:
+        if args.scene_files:
+            raise ToolError("--readme writes the performance table, not the --scene-files one")
+        check_section(args.readme, README_SECTION)
     if args.scene_files:
         rows = scene_file_rows(*sizes[0])
         print(scene_markdown(rows))
@@ -296,15 +315,15 @@ def main(argv: list[str] | None = None) -> int:
     names = args.scenes.split(",")
     for n in names:
         if n not in makers:
-            print(f"error: unknown scene {n!r} (known: {', '.join(makers)})", file=sys.stderr)
-            return 2
+            raise ToolError(f"unknown scene {n!r} (known: {', '.join(makers)})")
     rows = []
     for w, h in sizes:
         for n in names:
             make, moving = makers[n]
             rows.append(bench_scene(n, make(w, h), args.repeat, moving, not args.no_reference))
             print(f"  {n} {w}x{h} done", file=sys.stderr)
-    print(markdown(rows))
+    table = markdown(rows)
+    print(table)
     curve = None
     if args.plot:
         curve = incremental_curve(args.repeat)
@@ -315,6 +334,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"rows": rows, "incremental_curve": curve}, f, indent=1)
+    if args.readme is not None:
+        replace_section(args.readme, README_SECTION, table)
     return 0
 
 

@@ -1,4 +1,4 @@
-"""The scene gallery: ``python -m tools.gallery [--out DIR] [--size WxH] [--check] [--scene NAME ...]``.
+"""The scene gallery: ``python -m tools.gallery [--out DIR] [--size WxH] [--check] [--scene NAME ...] [--readme [PATH]]``.
 
 Renders one still of every scene in ``scenes/`` (``.toml`` files and ``.py``
 scene modules) to ``DIR/<name>.png`` (default ``docs/gallery``) at a small
@@ -6,8 +6,10 @@ size, and prints a markdown table for the README.  The still of an animated
 scene is the representative frame in :data:`FRAMES` (frame 0 otherwise).
 Renders are deterministic, so ``--check`` re-renders and compares with the
 PNGs already in ``DIR`` exactly: it exits with 1 and names every scene whose
-image differs or is missing.  User mistakes print one line on stderr and
-exit with 2.
+image differs or is missing.  ``--readme [PATH]`` also writes the table into
+PATH (default README.md in the current folder), between the lines
+``<!-- begin gallery table -->`` and ``<!-- end gallery table -->``.  User
+mistakes print one line on stderr and exit with 2.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from anim.cli import parse_size
+from tools._common import ToolError, add_readme_option, check_section, parse_size, replace_section
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "scenes"
@@ -36,8 +38,9 @@ FRAMES: dict[str, int] = {
 }
 
 
-class GalleryError(ValueError):
-    """A user mistake (exit status 2)."""
+#: The section of the README that ``--readme`` rewrites.
+README_SECTION = "gallery table"
+GalleryError = ToolError  # this module's name for it before tools._common
 
 
 def scene_paths(folder: Path = SCENES) -> list[Path]:
@@ -57,7 +60,7 @@ def render_still(path: Path, size: tuple[int, int]) -> tuple[np.ndarray, int]:
 
     Raises
     ------
-    GalleryError
+    ToolError
         The representative frame is not a frame of the scene.
     engine.loader.SceneError
         The scene does not load.
@@ -69,7 +72,7 @@ def render_still(path: Path, size: tuple[int, int]) -> tuple[np.ndarray, int]:
     scene = load(path).with_size(*size)
     frame = FRAMES.get(path.stem, 0)
     if not 0 <= frame < scene.frame_count:
-        raise GalleryError(f"{path.name}: gallery frame {frame} is not in 0..{scene.frame_count - 1}")
+        raise ToolError(f"{path.name}: gallery frame {frame} is not in 0..{scene.frame_count - 1}")
     image, _ = Driver(scene).render(frame)
     return to_uint8(image), scene.frame_count
 
@@ -101,6 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="re-render and compare with the PNGs in --out exactly; exit 1 if any differs")
     p.add_argument("--scene", action="append", metavar="NAME",
                    help="only this scene (file name without extension); may be repeated")
+    add_readme_option(p, README_SECTION)
     return p
 
 
@@ -113,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         return _run(args)
-    except (GalleryError, SceneError) as exc:
+    except (ToolError, SceneError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
@@ -121,18 +125,22 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args) -> int:
     from anim.video import write_png
 
-    size = parse_size(args.size, error=GalleryError, limit=4096)
+    size = parse_size(args.size, limit=4096)
     out = Path(args.out)
     paths = scene_paths()
     if args.scene:
         by_name = {p.stem: p for p in paths}
         unknown = [n for n in args.scene if n not in by_name]
         if unknown:
-            raise GalleryError(f"no scene named {unknown[0]!r} in {SCENES} "
+            raise ToolError(f"no scene named {unknown[0]!r} in {SCENES} "
                                f"(have: {', '.join(sorted(by_name))})")
         paths = [by_name[n] for n in args.scene]
     if args.check and not out.is_dir():
-        raise GalleryError(f"--check: no gallery folder {out}")
+        raise ToolError(f"--check: no gallery folder {out}")
+    if args.readme is not None:
+        if args.check:
+            raise ToolError("--readme writes the gallery table; --check writes nothing")
+        check_section(args.readme, README_SECTION)
     if not args.check:
         out.mkdir(parents=True, exist_ok=True)
 
@@ -154,7 +162,10 @@ def _run(args) -> int:
             return 1
         print(f"gallery matches: {len(paths)} image(s) in {out}")
         return 0
-    print(markdown_table(rows, out))
+    table = markdown_table(rows, out)
+    print(table)
+    if args.readme is not None:
+        replace_section(args.readme, README_SECTION, table)
     return 0
 
 

@@ -33,10 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
-from anim.cli import parse_size
-
 from engine.loader import SceneError
 from engine.render import DEFAULT_HIT_TEST, HIT_TESTS
+from tools._common import ToolError, parse_size
 
 COLORS = ("rgb", "surface", "layer", "depth", "facing")
 DEFAULT_MAX_POINTS = 300_000
@@ -52,13 +51,12 @@ TRANSPARENT_ALPHA = 70  # cloud alpha (of 255) of points on transparent surfaces
 CHAIN_COLORS = ("magenta", "yellow", "cyan", "lime", "orange", "white")
 
 
-class UsageError(ValueError):
-    """A command-line mistake (exit status 2)."""
+UsageError = ToolError  # this module's name for it before tools._common
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, no usage block: see main()
-        raise UsageError(message)
+        raise ToolError(message)
 
 
 # -- geometry of the camera ---------------------------------------------------
@@ -457,7 +455,7 @@ def main(argv: list[str] | None = None) -> int:
         return _inspect(build_parser().parse_args(argv))
     except SystemExit as exc:  # --help
         return 0 if not exc.code else 2
-    except (SceneError, UsageError) as exc:
+    except (SceneError, ToolError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
@@ -468,25 +466,25 @@ def _inspect(args) -> int:
     from engine.render import Renderer
 
     if args.max_points < 1:
-        raise UsageError(f"--max-points must be >= 1, got {args.max_points}")
-    window = parse_size(args.window, "--window", UsageError)
-    size = parse_size(args.size, "--size", UsageError) if args.size else None
+        raise ToolError(f"--max-points must be >= 1, got {args.max_points}")
+    window = parse_size(args.window, "--window")
+    size = parse_size(args.size, "--size") if args.size else None
     if args.screenshot:
         out = Path(args.screenshot)
         if out.suffix.lower() != ".png":
-            raise UsageError(f"--screenshot must end in .png, got {args.screenshot!r}")
+            raise ToolError(f"--screenshot must end in .png, got {args.screenshot!r}")
         if not out.parent.is_dir():
-            raise UsageError(f"--screenshot: folder {str(out.parent)!r} does not exist")
+            raise ToolError(f"--screenshot: folder {str(out.parent)!r} does not exist")
     scene = load(args.scene)
     if size:
         scene = scene.with_size(*size)
     count = scene.frame_count
     if not (0 <= args.frame < count):
-        raise UsageError(f"--frame {args.frame}: the scene has frames 0..{count - 1}")
+        raise ToolError(f"--frame {args.frame}: the scene has frames 0..{count - 1}")
     w, h = scene.camera.width, scene.camera.height
     for x, y in args.pixel:
         if not (0 <= x < w and 0 <= y < h):
-            raise UsageError(f"--pixel {x} {y} is outside the {w}x{h} image (x in 0..{w - 1}, y in 0..{h - 1})")
+            raise ToolError(f"--pixel {x} {y} is outside the {w}x{h} image (x in 0..{w - 1}, y in 0..{h - 1})")
 
     state = Driver(scene).state(args.frame)
     renderer = Renderer(state, args.hit_test)

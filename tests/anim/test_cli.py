@@ -557,3 +557,63 @@ def test_sigint_keeps_the_finished_frames(tmp_path):
     expected = memory_frames(load(LONG), 0, 3)
     for k in range(3):
         assert np.array_equal(iio.imread(folder / f"frame_{k:04d}.png"), expected[k])
+
+
+# --------------------------------------------------------------------------
+# the parsed request and the frame sink, on their own
+
+
+def test_the_request_is_made_once_and_immutable(tmp_path):
+    import dataclasses
+
+    from anim.request import RenderRequest
+
+    folder = tmp_path / "frames"
+    request = RenderRequest.from_argv(["render", str(EDITS), "-o", str(tmp_path / "e.mp4"), "--frames",
+                                       "2:5", "--size", "32x24", "--png-dir", str(folder),
+                                       "--stats", str(tmp_path / "s.jsonl"), "--quiet"])
+    assert request.frames == range(2, 5) and (request.start, request.stop) == (2, 5)
+    assert (request.scene.camera.width, request.scene.camera.height) == (32, 24)
+    assert request.scene_path == str(EDITS) and request.cluster is None
+    assert request.outputs.png_dir == str(folder) and request.outputs.quiet
+    assert not request.outputs.is_png
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        request.full = True
+    assert sorted(os.listdir(tmp_path)) == ["frames"] and os.listdir(folder) == []  # only the folder
+
+
+def test_the_sink_takes_any_iterator_of_frames(tmp_path, capsys):
+    from anim.request import RenderRequest
+    from anim.sink import FrameSink
+
+    request = RenderRequest.from_argv(["render", str(EDITS), "-o", str(tmp_path / "e.mp4"), "--frames",
+                                       "1:4", "--png-dir", str(tmp_path / "frames"),
+                                       "--stats", str(tmp_path / "s.jsonl")])
+    frames = [np.full((48, 64, 3), 60 * k, np.uint8) for k in range(3)]
+    rc = FrameSink(request).run([(1 + i, f, {"frame": 1 + i}) for i, f in enumerate(frames)])
+    assert rc == 0
+    assert capsys.readouterr().err.splitlines()[-1] == f"wrote {tmp_path / 'e.mp4'} (3 frame(s))"
+    assert len(read_video(tmp_path / "e.mp4")[1]) == 3
+    assert pngs(tmp_path / "frames") == ["frame_0001.png", "frame_0002.png", "frame_0003.png"]
+    assert all(np.array_equal(iio.imread(tmp_path / "frames" / f"frame_{1 + i:04d}.png"), f)
+               for i, f in enumerate(frames))
+    assert [json.loads(r) for r in (tmp_path / "s.jsonl").read_text().splitlines()] == \
+        [{"frame": 1}, {"frame": 2}, {"frame": 3}]
+
+
+def test_the_sink_discards_partial_outputs_when_the_source_fails(tmp_path):
+    from anim.request import RenderRequest
+    from anim.sink import FrameSink
+
+    (tmp_path / "s.jsonl").write_text("previous\n")
+    request = RenderRequest.from_argv(["render", str(EDITS), "-o", str(tmp_path / "e.mp4"),
+                                       "--stats", str(tmp_path / "s.jsonl"), "--quiet"])
+
+    def source():
+        yield 0, np.zeros((48, 64, 3), np.uint8), {"frame": 0}
+        raise RuntimeError("the source broke")
+
+    with pytest.raises(RuntimeError, match="the source broke"):
+        FrameSink(request).run(source())
+    assert sorted(os.listdir(tmp_path)) == ["s.jsonl"]
+    assert (tmp_path / "s.jsonl").read_text() == "previous\n"
