@@ -23,7 +23,6 @@ import json
 import os
 import signal
 import sys
-from pathlib import Path
 from typing import Iterable, Iterator
 
 import numpy as np

@@ -189,3 +189,28 @@ def test_command_line_starts_a_local_cluster(tmp_path, capsys):
     assert err.splitlines()[-1] == f"wrote {out} (10 frame(s))"
     assert imageio_ffmpeg.count_frames_and_secs(str(out))[0] == 10
     assert sorted(p.name for p in tmp_path.iterdir()) == ["edits.mp4"]
+
+
+def test_when_the_cluster_gives_up_nothing_is_replaced(monkeypatch, capsys, tmp_path):
+    """dask's KilledWorker: one line, exit status 1, no video, the previous statistics kept."""
+    distributed = pytest.importorskip("distributed")
+    import anim.distributed as d
+
+    class Client:
+        def close(self):
+            pass
+
+    def frames(client, job, bounds=None):
+        yield 0, np.zeros((48, 64, 3), np.uint8), {"frame": 0}
+        raise distributed.KilledWorker("render_chunk", "tcp://worker", 2)
+
+    monkeypatch.setattr(d, "_connect", lambda cluster: (Client(), None, 2))
+    monkeypatch.setattr(d, "render_frames", frames)
+    (tmp_path / "s.jsonl").write_text("previous\n")
+    rc = main(["render", str(EDITS), "-o", str(tmp_path / "x.mp4"), "--workers", "2",
+               "--stats", str(tmp_path / "s.jsonl"), "--quiet"])
+    assert rc == 1
+    assert capsys.readouterr().err == ("error: --workers: every worker that ran one of the chunks died "
+                                       "(dask's KilledWorker); no video written\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.jsonl"]
+    assert (tmp_path / "s.jsonl").read_text() == "previous\n"

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from tools import _common, accuracy, bench, gallery, inspect
+from tools import accuracy, bench, gallery, inspect
 from tools._common import ToolError, check_section, parse_size, replace_section
 
 ROOT = Path(__file__).resolve().parents[2]
