@@ -24,15 +24,19 @@ silhouette is larger than a curved surface's (4/pi for a sphere seen
 face-on, up to about 1.6 from a corner), so the estimate is an upper-ish
 one; a torus seen edge-on (up to 4 layers) is the case it underestimates.
 
-Bytes then follow :meth:`engine.store.Store.build`: a pool of
-``total + total // 4 + 16`` slots (at least the store's initial 2^16) of the
-``POOL_FIELDS`` attributes, the handle array ``seq`` with ``SLACK`` spare
-slots per non-empty pixel and a quarter more, and 8 + 4 + 4 bytes per store
-pixel (``seq_start``, ``seq_len``, ``seq_cap``): what
-``Store.stats()["bytes"]`` counts after a full build.  Incremental frames can
-grow the pool up to twice that (the pool doubles when it runs out).
-tests/test_robustness.py compares the estimate with real builds (between
-0.5x and 3x of ``stats()["bytes"]``).
+Bytes then follow :meth:`engine.store.Store.build_direct` on a new store
+(``Store()`` starts with 2^16 pool slots and 2^16 handles): a pool of
+``total + total // 16 + 16`` slots of the ``POOL_FIELDS`` attributes once
+``total`` points outgrow the first 2^16 (the 2^16 until then), the handle
+array ``seq`` of ``need + need // 16 + 16`` handles once ``need`` = the
+points plus ``SLACK`` spare slots per non-empty pixel outgrows its first
+2^16, and 8 + 4 + 4 bytes per store pixel (``seq_start``, ``seq_len``,
+``seq_cap``): what ``Store.stats()["bytes"]`` counts after a full build.
+Incremental frames can grow both arrays to about twice that: the pool
+doubles when an insert runs out of free slots (``Store._grow_pool``), and
+``seq`` grows to twice its live entries when a compaction cannot make room
+(``Store._make_room``).  tests/test_robustness.py compares the estimate with
+real builds (between 0.5x and 3x of ``stats()["bytes"]``).
 """
 
 from __future__ import annotations
@@ -44,8 +48,8 @@ from typing import NamedTuple
 import numpy as np
 
 from engine import surfaces as sf
+from engine.camera import view_of
 from engine.raster import NEAR
-from engine.render import view_of
 from engine.scene import Scene, Surface
 from engine.store import POOL_FIELDS, SLACK, Store
 
@@ -281,11 +285,16 @@ def estimate_points(scene: Scene) -> tuple[int, int]:
     return int(math.ceil(points.sum())), int(min(math.ceil(covered.sum()), npix))
 
 
+def _grown(n: int) -> int:
+    """Slots of a store array that must hold ``n`` entries after a full build
+    on a new store: the initial size, or ``n + n // 16 + 16`` once ``n``
+    outgrows it (``Store.build_direct`` sizes the pool and ``seq`` alike)."""
+    return n + n // 16 + 16 if n > _INITIAL_CAPACITY else _INITIAL_CAPACITY
+
+
 def _store_bytes(points: int, covered: int, npix: int) -> int:
-    cap = max(_INITIAL_CAPACITY, points + points // 4 + 16)
-    need = points + SLACK * covered
-    seq = max(_INITIAL_CAPACITY, need + need // 4)
-    return cap * POOL_BYTES_PER_POINT + seq * np.dtype(np.int32).itemsize + npix * BYTES_PER_PIXEL
+    seq = _grown(points + SLACK * covered)
+    return _grown(points) * POOL_BYTES_PER_POINT + seq * np.dtype(np.int32).itemsize + npix * BYTES_PER_PIXEL
 
 
 def estimate_store_bytes(scene: Scene) -> int:
@@ -328,7 +337,9 @@ def estimate_memory(scene: Scene) -> MemoryEstimate:
     npix = view.store_width * view.store_height
     points, covered = estimate_points(scene)
     store = _store_bytes(points, covered, npix)
-    cap = max(_INITIAL_CAPACITY, points + points // 4 + 16)
+    # the free-slot stack (int32): the spare slots after a full build; frames
+    # that replace surfaces push their handles back, up to about the pool's size
+    cap = _grown(points)
     frame = view.width * view.height * (3 * 4 + 4 + 3 * 8)  # float32 rgb, depth, uint8 conversion
     meshes = _mesh_bytes(scene)
     largest = max(meshes.items(), key=lambda item: item[1], default=("", 0))

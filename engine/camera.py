@@ -117,3 +117,12 @@ def make_view(eye, look_at, up, fov, width, height, guard_band: float = 0.0) -> 
     gx = int(round(guard_band * width))
     gy = int(round(guard_band * height))
     return View(eye, np.stack([r, u, f]), a, b, s, int(width), int(height), gx, gy)
+
+
+def view_of(camera, guard_band: float = 0.0) -> View:
+    """The :class:`View` of a camera: its ``eye``, ``look_at``, ``up``,
+    ``fov``, ``width`` and ``height`` (an :class:`engine.scene.Camera` or any
+    object with those attributes), the store widened by ``guard_band``
+    (a fraction of the image size on each side, SCENE_FORMAT.md)."""
+    return make_view(camera.eye, camera.look_at, camera.up, camera.fov,
+                     camera.width, camera.height, guard_band)

@@ -30,70 +30,39 @@ meshes from :func:`engine.tessellate.tessellate` at a higher resolution
 with normal and (u, v) interpolated barycentrically (Moller-Trumbore), and
 a bounding box per block of :data:`BLOCK` x :data:`BLOCK` quads.
 
-The kernels read flat tables (:class:`ReferenceTables`); one ``prange``
-iteration per image row writes only that row, so images are bit-identical
-for any thread count.
+This module is the Python side: it flattens the scene into
+:class:`ReferenceTables` and hands them to the numba kernels of
+:mod:`engine._reference_kernels` (arrays in, arrays out) as small
+NamedTuples; one ``prange`` iteration per image row writes only that row,
+so images are bit-identical for any thread count.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 
+from engine import _reference_kernels as K
 from engine import surfaces as sf
-from engine._jit import njit, pjit, prange
-from engine.camera import make_view
-from engine.environment import environment_arrays, environment_color
-from engine.shade import M_IOR, M_OPACITY, light_table, material_table, shade, surface_color
+from engine._reference_kernels import (  # noqa: F401  (the table layout, public here as before)
+    BI_COUNT, BI_MAT, BI_START, BI_SURFACE, K_CYLINDER, K_DISK, K_RECT, K_SPHERE, PF_COLS, PF_INV,
+    PF_NRM, PF_PAR, PI_COLS, PI_KIND, PI_MAT, PI_SURFACE, R_CB, R_CG, R_CR, R_DX, R_DY, R_DZ,
+    R_ENTERING, R_IB, R_IG, R_INDEX, R_IR, R_MESH, R_NX, R_NY, R_NZ, R_OPACITY, R_PX, R_PY, R_PZ,
+    R_SURFACE, R_T, R_TIR, R_TX, R_TY, R_TZ, R_U, R_V, REC_COLS, TRI_COLS, Geometry, Shading,
+    TraceParams, ViewParams)
+from engine.camera import view_of
+from engine.environment import environment_arrays
+from engine.shade import light_table, material_table
 
-# primitive kinds (analytic, object space)
-K_SPHERE, K_RECT, K_DISK, K_CYLINDER = 0, 1, 2, 3
-# prim_i columns
-PI_KIND, PI_SURFACE, PI_MAT = 0, 1, 2
-PI_COLS = 3
-# prim_f columns: inverse affine (3 x 4, row-major), normal matrix (3 x 3,
-# row-major, R diag(1/scale)), then the kind's parameters from PF_PAR:
-#   sphere:   center(3), radius
-#   rect:     corner(3), edge_u(3), edge_v(3), unit normal(3)
-#   disk:     center(3), e0(3), e1(3), unit normal(3), radius
-#   cylinder: base(3), e0(3), e1(3), axis unit(3), radius, height
-PF_INV = 0
-PF_NRM = 12
-PF_PAR = 21
-PF_COLS = PF_PAR + 14
-# tri columns: p0, p1, p2 (9), n0, n1, n2 (9), uv0, uv1, uv2 (6)
-TRI_COLS = 24
-# blk_i columns: first triangle, count, surface index, material row
-BI_START, BI_COUNT, BI_SURFACE, BI_MAT = 0, 1, 2, 3
+#: Triangles of a mesh kind are grouped in blocks of BLOCK x BLOCK quads, one bounding box each.
 BLOCK = 8
-
-# chain record columns (one row per chain point)
-R_T = 0
-R_PX, R_PY, R_PZ = 1, 2, 3
-R_NX, R_NY, R_NZ = 4, 5, 6  # the surface's own (outward / stored) unit normal
-R_U, R_V = 7, 8
-R_SURFACE = 9
-R_MESH = 10  # 0: analytic primitive, 1: mesh triangle
-R_INDEX = 11  # primitive or triangle index
-R_CR, R_CG, R_CB = 12, 13, 14  # C
-R_IR, R_IG, R_IB = 15, 16, 17  # I_near
-R_OPACITY = 18
-R_ENTERING = 19
-R_DX, R_DY, R_DZ = 20, 21, 22  # arriving direction
-R_TX, R_TY, R_TZ = 23, 24, 25  # leaving direction (0 when opaque)
-R_TIR = 26
-REC_COLS = 27
-
 #: Mesh kinds are traced at this multiple of their own resolution ...
 MESH_REFINE = 4
 #: ... and at least at these (u, v) resolutions.
 MESH_MIN_RES = {"torus": (256, 128), "bezier": (64, 64), "hair": (16, 64)}
 #: Hits closer than EPS_REL * scene size along the ray are ignored (self hits).
 EPS_REL = 1e-9
-
-_INF = np.inf
 
 
 # --------------------------------------------------------------------------
@@ -111,13 +80,35 @@ def _unit(v):
 
 @dataclass(frozen=True)
 class ReferenceTables:
-    """Flat arrays the kernels read (see the module's column constants)."""
+    """A static scene flattened for the kernels (:func:`build_tables`).
 
-    prim_i: np.ndarray  # (P, PI_COLS) int64
-    prim_f: np.ndarray  # (P, PF_COLS) float64
-    tri: np.ndarray  # (T, TRI_COLS) float64
-    blk_i: np.ndarray  # (B, 4) int64
-    blk_f: np.ndarray  # (B, 6) float64: xmin, ymin, zmin, xmax, ymax, zmax
+    The column layouts are the ``PI_*``, ``PF_*``, ``TRI_*`` and ``BI_*``
+    constants of :mod:`engine._reference_kernels` (also importable from here).
+
+    Attributes
+    ----------
+    prim_i : ndarray of shape (P, PI_COLS), int64
+    prim_f : ndarray of shape (P, PF_COLS), float64
+        The analytic primitives (:class:`engine._reference_kernels.Geometry`).
+    tri : ndarray of shape (T, TRI_COLS), float64
+    blk_i : ndarray of shape (B, 4), int64
+    blk_f : ndarray of shape (B, 6), float64
+        The mesh kinds' triangles and their blocks' bounding boxes
+        (xmin, ymin, zmin, xmax, ymax, zmax).
+    materials, lights, env_params, env_image : ndarray
+        The shading tables (:class:`engine._reference_kernels.Shading`).
+    eps : float
+        Self-hit epsilon along a ray, ``EPS_REL * scale``.
+    scale : float
+        The scene's size: the largest extent or coordinate of its bounds
+        (the eye included).
+    """
+
+    prim_i: np.ndarray
+    prim_f: np.ndarray
+    tri: np.ndarray
+    blk_i: np.ndarray
+    blk_f: np.ndarray
     materials: np.ndarray
     lights: np.ndarray
     env_params: np.ndarray
@@ -266,394 +257,6 @@ def build_tables(scene) -> ReferenceTables:
 
 
 # --------------------------------------------------------------------------
-# kernels
-
-
-@njit
-def _wrap01(x):
-    if x < 0.0:
-        x += 1.0
-    if x >= 1.0:
-        x -= 1.0
-    return x
-
-
-@njit
-def _roots(a, bh, c):
-    """Roots t1 <= t2 of a t^2 + 2 bh t + c = 0 (a > 0), in the stable form
-    (no cancellation); (inf, inf) when there is none."""
-    disc = bh * bh - a * c
-    if disc < 0.0:
-        return _INF, _INF
-    sq = math.sqrt(disc)
-    qq = -(bh + sq) if bh >= 0.0 else -(bh - sq)
-    if qq == 0.0:
-        return _INF, _INF
-    t1 = qq / a
-    t2 = c / qq
-    if t1 > t2:
-        t1, t2 = t2, t1
-    return t1, t2
-
-
-@njit
-def _hit_prim(f, kind, ox, oy, oz, dx, dy, dz, tmin, tmax):
-    """Object-space hit of one primitive: (t, u, v, nx, ny, nz); t = inf if none."""
-    q = PF_PAR
-    if kind == K_SPHERE:
-        cx, cy, cz, r = f[q], f[q + 1], f[q + 2], f[q + 3]
-        wx, wy, wz = ox - cx, oy - cy, oz - cz
-        a = dx * dx + dy * dy + dz * dz
-        bh = dx * wx + dy * wy + dz * wz
-        c = wx * wx + wy * wy + wz * wz - r * r
-        t1, t2 = _roots(a, bh, c)
-        t = t1
-        if t <= tmin:
-            t = t2
-        if t <= tmin or t >= tmax:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        nx = (wx + t * dx) / r
-        ny = (wy + t * dy) / r
-        nz = (wz + t * dz) / r
-        theta = math.acos(min(1.0, max(-1.0, ny)))
-        u = _wrap01(math.atan2(-nz, nx) / (2.0 * math.pi))
-        return t, u, theta / math.pi, nx, ny, nz
-    if kind == K_RECT:
-        px, py, pz = f[q], f[q + 1], f[q + 2]
-        ux, uy, uz = f[q + 3], f[q + 4], f[q + 5]
-        vx, vy, vz = f[q + 6], f[q + 7], f[q + 8]
-        nx, ny, nz = f[q + 9], f[q + 10], f[q + 11]
-        den = nx * dx + ny * dy + nz * dz
-        if den == 0.0:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        t = (nx * (px - ox) + ny * (py - oy) + nz * (pz - oz)) / den
-        if t <= tmin or t >= tmax:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        hx = ox + t * dx - px
-        hy = oy + t * dy - py
-        hz = oz + t * dz - pz
-        g11 = ux * ux + uy * uy + uz * uz
-        g12 = ux * vx + uy * vy + uz * vz
-        g22 = vx * vx + vy * vy + vz * vz
-        a1 = hx * ux + hy * uy + hz * uz
-        a2 = hx * vx + hy * vy + hz * vz
-        det = g11 * g22 - g12 * g12
-        u = (g22 * a1 - g12 * a2) / det
-        v = (g11 * a2 - g12 * a1) / det
-        if u < 0.0 or u > 1.0 or v < 0.0 or v > 1.0:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        return t, u, v, nx, ny, nz
-    if kind == K_DISK:
-        cx, cy, cz = f[q], f[q + 1], f[q + 2]
-        e0x, e0y, e0z = f[q + 3], f[q + 4], f[q + 5]
-        e1x, e1y, e1z = f[q + 6], f[q + 7], f[q + 8]
-        nx, ny, nz = f[q + 9], f[q + 10], f[q + 11]
-        r = f[q + 12]
-        den = nx * dx + ny * dy + nz * dz
-        if den == 0.0:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        t = (nx * (cx - ox) + ny * (cy - oy) + nz * (cz - oz)) / den
-        if t <= tmin or t >= tmax:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        hx = ox + t * dx - cx
-        hy = oy + t * dy - cy
-        hz = oz + t * dz - cz
-        x = hx * e0x + hy * e0y + hz * e0z
-        y = hx * e1x + hy * e1y + hz * e1z
-        rr = math.sqrt(x * x + y * y)
-        if rr > r:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        u = _wrap01(math.atan2(y, x) / (2.0 * math.pi))
-        return t, u, rr / r, nx, ny, nz
-    # K_CYLINDER: the side, u around the axis from e0, v along it
-    bx, by, bz = f[q], f[q + 1], f[q + 2]
-    e0x, e0y, e0z = f[q + 3], f[q + 4], f[q + 5]
-    e1x, e1y, e1z = f[q + 6], f[q + 7], f[q + 8]
-    ax, ay, az = f[q + 9], f[q + 10], f[q + 11]
-    r, height = f[q + 12], f[q + 13]
-    wx, wy, wz = ox - bx, oy - by, oz - bz
-    w0 = wx * e0x + wy * e0y + wz * e0z
-    w1 = wx * e1x + wy * e1y + wz * e1z
-    wa = wx * ax + wy * ay + wz * az
-    d0 = dx * e0x + dy * e0y + dz * e0z
-    d1 = dx * e1x + dy * e1y + dz * e1z
-    da = dx * ax + dy * ay + dz * az
-    a = d0 * d0 + d1 * d1
-    if a == 0.0:
-        return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-    bh = w0 * d0 + w1 * d1
-    c = w0 * w0 + w1 * w1 - r * r
-    t1, t2 = _roots(a, bh, c)
-    for k in range(2):
-        t = t1 if k == 0 else t2
-        if t <= tmin or t >= tmax:
-            continue
-        h = wa + t * da
-        if h < 0.0 or h > height:
-            continue
-        x = (w0 + t * d0) / r
-        y = (w1 + t * d1) / r
-        u = _wrap01(math.atan2(y, x) / (2.0 * math.pi))
-        return (t, u, h / height, x * e0x + y * e1x, x * e0y + y * e1y, x * e0z + y * e1z)
-    return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-
-
-@njit
-def _box_range(bf, b, ox, oy, oz, dx, dy, dz, tmin, tmax):
-    """Does the ray segment (tmin, tmax) meet block b's bounding box?"""
-    t0 = tmin
-    t1 = tmax
-    for ax in range(3):
-        o = ox if ax == 0 else (oy if ax == 1 else oz)
-        d = dx if ax == 0 else (dy if ax == 1 else dz)
-        lo = bf[b, ax]
-        hi = bf[b, ax + 3]
-        if d == 0.0:
-            if o < lo or o > hi:
-                return False
-            continue
-        ta = (lo - o) / d
-        tb = (hi - o) / d
-        if ta > tb:
-            ta, tb = tb, ta
-        if ta > t0:
-            t0 = ta
-        if tb < t1:
-            t1 = tb
-        if t0 > t1:
-            return False
-    return True
-
-
-@njit
-def _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, tmin, tmax):
-    """Moller-Trumbore, two-sided: (t, b1, b2); t = inf if none."""
-    p0x, p0y, p0z = tri[k, 0], tri[k, 1], tri[k, 2]
-    e1x, e1y, e1z = tri[k, 3] - p0x, tri[k, 4] - p0y, tri[k, 5] - p0z
-    e2x, e2y, e2z = tri[k, 6] - p0x, tri[k, 7] - p0y, tri[k, 8] - p0z
-    px = dy * e2z - dz * e2y
-    py = dz * e2x - dx * e2z
-    pz = dx * e2y - dy * e2x
-    det = e1x * px + e1y * py + e1z * pz
-    if det == 0.0:
-        return _INF, 0.0, 0.0
-    inv = 1.0 / det
-    tx, ty, tz = ox - p0x, oy - p0y, oz - p0z
-    b1 = (tx * px + ty * py + tz * pz) * inv
-    if b1 < -1e-12 or b1 > 1.0 + 1e-12:
-        return _INF, 0.0, 0.0
-    qx = ty * e1z - tz * e1y
-    qy = tz * e1x - tx * e1z
-    qz = tx * e1y - ty * e1x
-    b2 = (dx * qx + dy * qy + dz * qz) * inv
-    if b2 < -1e-12 or b1 + b2 > 1.0 + 1e-12:
-        return _INF, 0.0, 0.0
-    t = (e2x * qx + e2y * qy + e2z * qz) * inv
-    if t <= tmin or t >= tmax:
-        return _INF, 0.0, 0.0
-    return t, b1, b2
-
-
-@njit
-def _nearest(prim_i, prim_f, tri, blk_i, blk_f, ox, oy, oz, dx, dy, dz, tmin):
-    """Nearest hit: (t, surface, mat, mesh, index, u, v, nx, ny, nz), world unit normal."""
-    best = _INF
-    surf = -1
-    mat = -1
-    mesh = 0
-    index = -1
-    bu = 0.0
-    bv = 0.0
-    bnx = 0.0
-    bny = 0.0
-    bnz = 0.0
-    for p in range(prim_i.shape[0]):
-        f = prim_f[p]
-        # object-space ray: o' = Ainv o + binv, d' = Ainv d (ray parameter kept)
-        lox = f[0] * ox + f[1] * oy + f[2] * oz + f[3]
-        loy = f[4] * ox + f[5] * oy + f[6] * oz + f[7]
-        loz = f[8] * ox + f[9] * oy + f[10] * oz + f[11]
-        ldx = f[0] * dx + f[1] * dy + f[2] * dz
-        ldy = f[4] * dx + f[5] * dy + f[6] * dz
-        ldz = f[8] * dx + f[9] * dy + f[10] * dz
-        t, u, v, nx, ny, nz = _hit_prim(f, prim_i[p, PI_KIND], lox, loy, loz, ldx, ldy, ldz, tmin, best)
-        if t < best:
-            best = t
-            surf = prim_i[p, PI_SURFACE]
-            mat = prim_i[p, PI_MAT]
-            mesh = 0
-            index = p
-            bu = u
-            bv = v
-            m = PF_NRM
-            wx = f[m] * nx + f[m + 1] * ny + f[m + 2] * nz
-            wy = f[m + 3] * nx + f[m + 4] * ny + f[m + 5] * nz
-            wz = f[m + 6] * nx + f[m + 7] * ny + f[m + 8] * nz
-            ln = math.sqrt(wx * wx + wy * wy + wz * wz)
-            bnx = wx / ln
-            bny = wy / ln
-            bnz = wz / ln
-    for b in range(blk_i.shape[0]):
-        if not _box_range(blk_f, b, ox, oy, oz, dx, dy, dz, tmin, best):
-            continue
-        start = blk_i[b, BI_START]
-        for k in range(start, start + blk_i[b, BI_COUNT]):
-            t, b1, b2 = _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, tmin, best)
-            if t < best:
-                best = t
-                surf = blk_i[b, BI_SURFACE]
-                mat = blk_i[b, BI_MAT]
-                mesh = 1
-                index = k
-                b0 = 1.0 - b1 - b2
-                bu = b0 * tri[k, 18] + b1 * tri[k, 20] + b2 * tri[k, 22]
-                bv = b0 * tri[k, 19] + b1 * tri[k, 21] + b2 * tri[k, 23]
-                wx = b0 * tri[k, 9] + b1 * tri[k, 12] + b2 * tri[k, 15]
-                wy = b0 * tri[k, 10] + b1 * tri[k, 13] + b2 * tri[k, 16]
-                wz = b0 * tri[k, 11] + b1 * tri[k, 14] + b2 * tri[k, 17]
-                ln = math.sqrt(wx * wx + wy * wy + wz * wz)
-                if ln == 0.0:  # degenerate vertex normals: the facet's normal
-                    e1x, e1y, e1z = tri[k, 3] - tri[k, 0], tri[k, 4] - tri[k, 1], tri[k, 5] - tri[k, 2]
-                    e2x, e2y, e2z = tri[k, 6] - tri[k, 0], tri[k, 7] - tri[k, 1], tri[k, 8] - tri[k, 2]
-                    wx = e1y * e2z - e1z * e2y
-                    wy = e1z * e2x - e1x * e2z
-                    wz = e1x * e2y - e1y * e2x
-                    ln = math.sqrt(wx * wx + wy * wy + wz * wz)
-                bnx = wx / ln
-                bny = wy / ln
-                bnz = wz / ln
-    return best, surf, mat, mesh, index, bu, bv, bnx, bny, bnz
-
-
-@njit
-def _trace_chain(ox, oy, oz, dx, dy, dz, max_depth, eps, ambient_ior, ambient,
-                 materials, lights, env_params, env_image, prim_i, prim_f, tri, blk_i, blk_f, rec):
-    """Follow one ray through at most ``max_depth`` refractions; fill ``rec``
-    (max_depth + 1, REC_COLS); return (n, r, g, b)."""
-    far_r, far_g, far_b = 0.0, 0.0, 0.0
-    n = 0
-    for k in range(max_depth + 1):
-        t, surf, mat, mesh, index, u, v, nx, ny, nz = _nearest(
-            prim_i, prim_f, tri, blk_i, blk_f, ox, oy, oz, dx, dy, dz, eps)
-        if surf < 0:
-            far_r, far_g, far_b = environment_color(env_params, env_image, dx, dy, dz)
-            break
-        px = ox + t * dx
-        py = oy + t * dy
-        pz = oz + t * dz
-        vx, vy, vz = -dx, -dy, -dz
-        cr, cg, cb = surface_color(materials, mat, u, v)
-        ir, ig, ib = shade(materials, lights, ambient, mat, cr, cg, cb, px, py, pz, nx, ny, nz, vx, vy, vz)
-        opacity = materials[mat, M_OPACITY]
-        row = rec[k]
-        row[R_T] = t
-        row[R_PX] = px
-        row[R_PY] = py
-        row[R_PZ] = pz
-        row[R_NX] = nx
-        row[R_NY] = ny
-        row[R_NZ] = nz
-        row[R_U] = u
-        row[R_V] = v
-        row[R_SURFACE] = surf
-        row[R_MESH] = mesh
-        row[R_INDEX] = index
-        row[R_CR] = cr
-        row[R_CG] = cg
-        row[R_CB] = cb
-        row[R_IR] = ir
-        row[R_IG] = ig
-        row[R_IB] = ib
-        row[R_OPACITY] = opacity
-        row[R_DX] = dx
-        row[R_DY] = dy
-        row[R_DZ] = dz
-        row[R_TX] = 0.0
-        row[R_TY] = 0.0
-        row[R_TZ] = 0.0
-        row[R_TIR] = 0.0
-        n = k + 1
-        dn = dx * nx + dy * ny + dz * nz
-        entering = dn < 0.0
-        row[R_ENTERING] = 1.0 if entering else 0.0
-        if opacity >= 1.0:
-            break
-        # refraction (DESIGN.md "The refraction trace", step 1)
-        fx, fy, fz = nx, ny, nz
-        if dn > 0.0:  # turn N to face V
-            fx, fy, fz = -nx, -ny, -nz
-        cos1 = fx * vx + fy * vy + fz * vz
-        ior = materials[mat, M_IOR]
-        eta = ambient_ior / ior if entering else ior / ambient_ior
-        kk = 1.0 - eta * eta * (1.0 - cos1 * cos1)
-        if kk >= 0.0:
-            c2 = eta * cos1 - math.sqrt(kk)
-            tx = -eta * vx + c2 * fx
-            ty = -eta * vy + c2 * fy
-            tz = -eta * vz + c2 * fz
-        else:
-            tx = 2.0 * cos1 * fx - vx
-            ty = 2.0 * cos1 * fy - vy
-            tz = 2.0 * cos1 * fz - vz
-            row[R_TIR] = 1.0
-        ln = math.sqrt(tx * tx + ty * ty + tz * tz)
-        tx /= ln
-        ty /= ln
-        tz /= ln
-        row[R_TX] = tx
-        row[R_TY] = ty
-        row[R_TZ] = tz
-        ox, oy, oz = px, py, pz
-        dx, dy, dz = tx, ty, tz
-        if k == max_depth:
-            far_r, far_g, far_b = environment_color(env_params, env_image, dx, dy, dz)
-    # composite from the back: I = t I_near + (1 - t) I_far (paper 2.5)
-    r, g, b = far_r, far_g, far_b
-    for k in range(n - 1, -1, -1):
-        op = rec[k, R_OPACITY]
-        r = op * rec[k, R_IR] + (1.0 - op) * r
-        g = op * rec[k, R_IG] + (1.0 - op) * g
-        b = op * rec[k, R_IB] + (1.0 - op) * b
-    return n, r, g, b
-
-
-@pjit
-def _render_kernel(eye, dirs, basis, store_a, store_b, s, store_w, store_h,
-                   max_depth, eps, ambient_ior, ambient, materials, lights, env_params, env_image,
-                   prim_i, prim_f, tri, blk_i, blk_f, image, on_path, depth, hit_surface):
-    h = dirs.shape[0]
-    w = dirs.shape[1]
-    for j in prange(h):
-        rec = np.zeros((max_depth + 1, REC_COLS))
-        for i in range(w):
-            n, r, g, b = _trace_chain(eye[0], eye[1], eye[2], dirs[j, i, 0], dirs[j, i, 1], dirs[j, i, 2],
-                                      max_depth, eps, ambient_ior, ambient, materials, lights,
-                                      env_params, env_image, prim_i, prim_f, tri, blk_i, blk_f, rec)
-            image[j, i, 0] = r
-            image[j, i, 1] = g
-            image[j, i, 2] = b
-            depth[j, i] = n
-            hit_surface[j, i] = int(rec[0, R_SURFACE]) if n > 0 else -1
-            inside = True
-            for k in range(n):
-                qx = rec[k, R_PX] - eye[0]
-                qy = rec[k, R_PY] - eye[1]
-                qz = rec[k, R_PZ] - eye[2]
-                vz = basis[2, 0] * qx + basis[2, 1] * qy + basis[2, 2] * qz
-                if not vz > 0.0:
-                    inside = False
-                    break
-                vx = basis[0, 0] * qx + basis[0, 1] * qy + basis[0, 2] * qz
-                vy = basis[1, 0] * qx + basis[1, 1] * qy + basis[1, 2] * qz
-                X = (vx / vz + store_a) / s
-                Y = (store_b - vy / vz) / s
-                if not (X >= 0.0 and X < store_w and Y >= 0.0 and Y < store_h):
-                    inside = False
-                    break
-            on_path[j, i] = inside
-
-
-# --------------------------------------------------------------------------
 # public API
 
 
@@ -702,9 +305,12 @@ class Hit:
     total_internal_reflection: bool
 
 
-def _view(scene):
-    c = scene.camera
-    return make_view(c.eye, c.look_at, c.up, c.fov, c.width, c.height, guard_band=scene.guard_band)
+def _kernel_tables(scene, tables: ReferenceTables) -> tuple[TraceParams, Shading, Geometry]:
+    """The kernels' NamedTuples of one scene and its tables."""
+    params = TraceParams(int(scene.max_depth), float(tables.eps), float(scene.ambient_ior))
+    shading = Shading(tables.materials, tables.lights, float(scene.ambient), tables.env_params, tables.env_image)
+    geometry = Geometry(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f)
+    return params, shading, geometry
 
 
 def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceResult:
@@ -717,32 +323,28 @@ def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceR
         From :func:`build_tables` (built here if not given).
     """
     tables = build_tables(scene) if tables is None else tables
-    view = _view(scene)
-    dirs = np.ascontiguousarray(view.world_directions())
+    view = view_of(scene.camera, scene.guard_band)
+    rays = ViewParams(eye=np.ascontiguousarray(view.eye, dtype=np.float64),
+                      dirs=np.ascontiguousarray(view.world_directions()),
+                      basis=np.ascontiguousarray(view.basis, dtype=np.float64),
+                      store_a=float(view.store_a), store_b=float(view.store_b), s=float(view.s),
+                      store_width=float(view.store_width), store_height=float(view.store_height))
     h, w = view.height, view.width
     image = np.zeros((h, w, 3))
     on_path = np.zeros((h, w), dtype=np.bool_)
     depth = np.zeros((h, w), dtype=np.int32)
     hit = np.zeros((h, w), dtype=np.int32)
-    _render_kernel(np.ascontiguousarray(view.eye, dtype=np.float64), dirs,
-                   np.ascontiguousarray(view.basis, dtype=np.float64),
-                   float(view.store_a), float(view.store_b), float(view.s),
-                   float(view.store_width), float(view.store_height),
-                   int(scene.max_depth), float(tables.eps), float(scene.ambient_ior), float(scene.ambient),
-                   tables.materials, tables.lights, tables.env_params, tables.env_image,
-                   tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f,
-                   image, on_path, depth, hit)
+    K.render_kernel(rays, *_kernel_tables(scene, tables), image, on_path, depth, hit)
     return ReferenceResult(image=image, on_path=on_path, depth=depth, hit_surface=hit)
 
 
 def _chain(scene, tables, origin, direction):
+    """The chain's records (n, REC_COLS) and its colour (3,) of one ray."""
     o = np.asarray(origin, dtype=np.float64)
     d = _unit(direction)
     rec = np.zeros((int(scene.max_depth) + 1, REC_COLS))
-    n, r, g, b = _trace_chain(o[0], o[1], o[2], d[0], d[1], d[2], int(scene.max_depth), float(tables.eps),
-                              float(scene.ambient_ior), float(scene.ambient), tables.materials, tables.lights,
-                              tables.env_params, tables.env_image, tables.prim_i, tables.prim_f,
-                              tables.tri, tables.blk_i, tables.blk_f, rec)
+    n, r, g, b = K.trace_chain((float(o[0]), float(o[1]), float(o[2])), (float(d[0]), float(d[1]), float(d[2])),
+                               *_kernel_tables(scene, tables), rec)
     return rec[:n].copy(), np.array([r, g, b])
 
 
