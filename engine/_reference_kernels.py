@@ -198,76 +198,90 @@ def _roots(a, bh, c):
     return t1, t2
 
 
-@njit
-def _hit_prim(f, kind, ox, oy, oz, dx, dy, dz, tmin, tmax):
-    """Object-space hit of one primitive: (t, u, v, nx, ny, nz); t = inf if none."""
+@njit_inline
+def _hit_sphere(f, ox, oy, oz, dx, dy, dz, tmin, tmax):
+    """Sphere (centre, radius); u = atan2(-z, x) / 2 pi from +x, v = theta / pi from +y."""
     q = PF_PAR
-    if kind == K_SPHERE:
-        cx, cy, cz, r = f[q], f[q + 1], f[q + 2], f[q + 3]
-        wx, wy, wz = ox - cx, oy - cy, oz - cz
-        a = dx * dx + dy * dy + dz * dz
-        bh = dx * wx + dy * wy + dz * wz
-        c = wx * wx + wy * wy + wz * wz - r * r
-        t1, t2 = _roots(a, bh, c)
-        t = t1
-        if t <= tmin:
-            t = t2
-        if t <= tmin or t >= tmax:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        nx = (wx + t * dx) / r
-        ny = (wy + t * dy) / r
-        nz = (wz + t * dz) / r
-        theta = math.acos(min(1.0, max(-1.0, ny)))
-        u = _wrap01(math.atan2(-nz, nx) / (2.0 * math.pi))
-        return t, u, theta / math.pi, nx, ny, nz
-    if kind == K_RECT:
-        px, py, pz = f[q], f[q + 1], f[q + 2]
-        ux, uy, uz = f[q + 3], f[q + 4], f[q + 5]
-        vx, vy, vz = f[q + 6], f[q + 7], f[q + 8]
-        nx, ny, nz = f[q + 9], f[q + 10], f[q + 11]
-        den = nx * dx + ny * dy + nz * dz
-        if den == 0.0:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        t = (nx * (px - ox) + ny * (py - oy) + nz * (pz - oz)) / den
-        if t <= tmin or t >= tmax:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        hx = ox + t * dx - px
-        hy = oy + t * dy - py
-        hz = oz + t * dz - pz
-        g11 = ux * ux + uy * uy + uz * uz
-        g12 = ux * vx + uy * vy + uz * vz
-        g22 = vx * vx + vy * vy + vz * vz
-        a1 = hx * ux + hy * uy + hz * uz
-        a2 = hx * vx + hy * vy + hz * vz
-        det = g11 * g22 - g12 * g12
-        u = (g22 * a1 - g12 * a2) / det
-        v = (g11 * a2 - g12 * a1) / det
-        if u < 0.0 or u > 1.0 or v < 0.0 or v > 1.0:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        return t, u, v, nx, ny, nz
-    if kind == K_DISK:
-        cx, cy, cz = f[q], f[q + 1], f[q + 2]
-        e0x, e0y, e0z = f[q + 3], f[q + 4], f[q + 5]
-        e1x, e1y, e1z = f[q + 6], f[q + 7], f[q + 8]
-        nx, ny, nz = f[q + 9], f[q + 10], f[q + 11]
-        r = f[q + 12]
-        den = nx * dx + ny * dy + nz * dz
-        if den == 0.0:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        t = (nx * (cx - ox) + ny * (cy - oy) + nz * (cz - oz)) / den
-        if t <= tmin or t >= tmax:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        hx = ox + t * dx - cx
-        hy = oy + t * dy - cy
-        hz = oz + t * dz - cz
-        x = hx * e0x + hy * e0y + hz * e0z
-        y = hx * e1x + hy * e1y + hz * e1z
-        rr = math.sqrt(x * x + y * y)
-        if rr > r:
-            return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-        u = _wrap01(math.atan2(y, x) / (2.0 * math.pi))
-        return t, u, rr / r, nx, ny, nz
-    # K_CYLINDER: the side, u around the axis from e0, v along it
+    cx, cy, cz, r = f[q], f[q + 1], f[q + 2], f[q + 3]
+    wx, wy, wz = ox - cx, oy - cy, oz - cz
+    a = dx * dx + dy * dy + dz * dz
+    bh = dx * wx + dy * wy + dz * wz
+    c = wx * wx + wy * wy + wz * wz - r * r
+    t1, t2 = _roots(a, bh, c)
+    t = t1
+    if t <= tmin:
+        t = t2
+    if t <= tmin or t >= tmax:
+        return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
+    nx = (wx + t * dx) / r
+    ny = (wy + t * dy) / r
+    nz = (wz + t * dz) / r
+    theta = math.acos(min(1.0, max(-1.0, ny)))
+    u = _wrap01(math.atan2(-nz, nx) / (2.0 * math.pi))
+    return t, u, theta / math.pi, nx, ny, nz
+
+
+@njit_inline
+def _hit_rect(f, ox, oy, oz, dx, dy, dz, tmin, tmax):
+    """Two-sided parallelogram corner + u edge_u + v edge_v, (u, v) in [0, 1]^2."""
+    q = PF_PAR
+    px, py, pz = f[q], f[q + 1], f[q + 2]
+    ux, uy, uz = f[q + 3], f[q + 4], f[q + 5]
+    vx, vy, vz = f[q + 6], f[q + 7], f[q + 8]
+    nx, ny, nz = f[q + 9], f[q + 10], f[q + 11]
+    den = nx * dx + ny * dy + nz * dz
+    if den == 0.0:
+        return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
+    t = (nx * (px - ox) + ny * (py - oy) + nz * (pz - oz)) / den
+    if t <= tmin or t >= tmax:
+        return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
+    hx = ox + t * dx - px
+    hy = oy + t * dy - py
+    hz = oz + t * dz - pz
+    g11 = ux * ux + uy * uy + uz * uz
+    g12 = ux * vx + uy * vy + uz * vz
+    g22 = vx * vx + vy * vy + vz * vz
+    a1 = hx * ux + hy * uy + hz * uz
+    a2 = hx * vx + hy * vy + hz * vz
+    det = g11 * g22 - g12 * g12
+    u = (g22 * a1 - g12 * a2) / det
+    v = (g11 * a2 - g12 * a1) / det
+    if u < 0.0 or u > 1.0 or v < 0.0 or v > 1.0:
+        return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
+    return t, u, v, nx, ny, nz
+
+
+@njit_inline
+def _hit_disk(f, ox, oy, oz, dx, dy, dz, tmin, tmax):
+    """Disk (centre, frame e0 e1, normal, radius); u around from e0, v = radius fraction."""
+    q = PF_PAR
+    cx, cy, cz = f[q], f[q + 1], f[q + 2]
+    e0x, e0y, e0z = f[q + 3], f[q + 4], f[q + 5]
+    e1x, e1y, e1z = f[q + 6], f[q + 7], f[q + 8]
+    nx, ny, nz = f[q + 9], f[q + 10], f[q + 11]
+    r = f[q + 12]
+    den = nx * dx + ny * dy + nz * dz
+    if den == 0.0:
+        return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
+    t = (nx * (cx - ox) + ny * (cy - oy) + nz * (cz - oz)) / den
+    if t <= tmin or t >= tmax:
+        return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
+    hx = ox + t * dx - cx
+    hy = oy + t * dy - cy
+    hz = oz + t * dz - cz
+    x = hx * e0x + hy * e0y + hz * e0z
+    y = hx * e1x + hy * e1y + hz * e1z
+    rr = math.sqrt(x * x + y * y)
+    if rr > r:
+        return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
+    u = _wrap01(math.atan2(y, x) / (2.0 * math.pi))
+    return t, u, rr / r, nx, ny, nz
+
+
+@njit_inline
+def _hit_cylinder_side(f, ox, oy, oz, dx, dy, dz, tmin, tmax):
+    """The side of a cylinder: u around the axis from e0, v along it."""
+    q = PF_PAR
     bx, by, bz = f[q], f[q + 1], f[q + 2]
     e0x, e0y, e0z = f[q + 3], f[q + 4], f[q + 5]
     e1x, e1y, e1z = f[q + 6], f[q + 7], f[q + 8]
@@ -298,6 +312,19 @@ def _hit_prim(f, kind, ox, oy, oz, dx, dy, dz, tmin, tmax):
         u = _wrap01(math.atan2(y, x) / (2.0 * math.pi))
         return (t, u, h / height, x * e0x + y * e1x, x * e0y + y * e1y, x * e0z + y * e1z)
     return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
+@njit
+def _hit_prim(f, kind, ox, oy, oz, dx, dy, dz, tmin, tmax):
+    """Object-space hit of one primitive of row ``f`` of ``prim_f``:
+    (t, u, v, nx, ny, nz) with the object normal; t = inf if none."""
+    if kind == K_SPHERE:
+        return _hit_sphere(f, ox, oy, oz, dx, dy, dz, tmin, tmax)
+    if kind == K_RECT:
+        return _hit_rect(f, ox, oy, oz, dx, dy, dz, tmin, tmax)
+    if kind == K_DISK:
+        return _hit_disk(f, ox, oy, oz, dx, dy, dz, tmin, tmax)
+    return _hit_cylinder_side(f, ox, oy, oz, dx, dy, dz, tmin, tmax)
 
 
 @njit
