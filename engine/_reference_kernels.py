@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine._jit import njit, njit_inline, pjit, prange
+from engine._jit import njit, njit_inline, njit_nonrt, pjit, prange
 from engine.environment import environment_color
 from engine.shade import M_IOR, M_OPACITY, shade, surface_color
 
@@ -383,7 +383,7 @@ def _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, tmin, tmax):
     return t, b1, b2
 
 
-@njit
+@njit_nonrt
 def nearest(geometry, origin, direction, tmin):
     """Nearest hit of the ray origin + t direction with t > ``tmin``.
 
