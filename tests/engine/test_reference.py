@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from engine import surfaces as sf
-from engine.camera import make_view
+from engine.camera import make_view, view_of
 from engine.environment import environment_arrays, environment_color
 from engine.reference import build_tables, ray_color, render_reference, trace_ray
 from engine.scene import Camera, Checker, Environment, Light, Material, Scene, Surface
@@ -360,8 +360,7 @@ def test_no_nan_or_inf_and_consistent_with_trace_ray():
     assert np.all(np.isfinite(res.image))
     assert len(set(np.unique(res.hit_surface).tolist()) - {-1}) >= 6
     assert res.depth.max() <= scene.max_depth
-    view = make_view(scene.camera.eye, scene.camera.look_at, scene.camera.up, scene.camera.fov,
-                     scene.camera.width, scene.camera.height)
+    view = view_of(scene.camera)
     dirs = view.world_directions()
     tables = build_tables(scene)
     for j, i in [(10, 12), (24, 32), (30, 20), (5, 50), (40, 40)]:
@@ -377,7 +376,7 @@ def test_environment_behind_everything():
     cam = Camera(look_at=(0.0, 0.5, -1.0), width=32, height=24, fov=90.0)
     scene = Scene(camera=cam, environment=env)
     res = render_reference(scene)
-    view = make_view(cam.eye, cam.look_at, cam.up, cam.fov, cam.width, cam.height)
+    view = view_of(cam)
     params, image = environment_arrays(scene)
     dirs = view.world_directions()
     expect = np.array([[environment_color(params, image, *d) for d in row] for row in dirs])
@@ -405,7 +404,7 @@ def test_on_path_false_through_glass_to_outside_the_view(guard_band):
     scene = _scene(ball, wall, guard_band=guard_band)
     res = render_reference(scene)
     cam = scene.camera
-    view = make_view(cam.eye, cam.look_at, cam.up, cam.fov, cam.width, cam.height, guard_band=guard_band)
+    view = view_of(cam, guard_band)
     through = res.hit_surface == 0
     direct = res.hit_surface == 1
     assert direct.any() and through.any()
@@ -421,3 +420,16 @@ def test_on_path_false_through_glass_to_outside_the_view(guard_band):
     if guard_band > 0:
         narrow = render_reference(_scene(ball, wall))
         assert res.on_path.sum() > narrow.on_path.sum()
+
+
+@pytest.mark.parametrize("guard_band", [0.0, 0.25])
+def test_view_of_any_camera_is_make_view_of_its_fields(guard_band):
+    from types import SimpleNamespace
+
+    cam = Camera(eye=(1.0, 2.0, 3.0), look_at=(0.0, 0.5, -1.0), up=(0.1, 1.0, 0.0), fov=70.0, width=33, height=17)
+    duck = SimpleNamespace(**{k: getattr(cam, k) for k in ("eye", "look_at", "up", "fov", "width", "height")})
+    expect = make_view(cam.eye, cam.look_at, cam.up, cam.fov, cam.width, cam.height, guard_band)
+    for view in (view_of(cam, guard_band), view_of(duck, guard_band)):
+        assert (view.a, view.b, view.s, view.width, view.height, view.guard_x, view.guard_y) == (
+            expect.a, expect.b, expect.s, expect.width, expect.height, expect.guard_x, expect.guard_y)
+        assert np.array_equal(view.eye, expect.eye) and np.array_equal(view.basis, expect.basis)
