@@ -383,6 +383,8 @@ def _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, tmin, tmax):
     return t, b1, b2
 
 
+# Without reference counting: unpacking the Geometry tuple into locals costs
+# ten atomic counts per call otherwise (4% of a sphere image); nothing here allocates.
 @njit_nonrt
 def nearest(geometry, origin, direction, tmin):
     """Nearest hit of the ray origin + t direction with t > ``tmin``.
