@@ -14,7 +14,7 @@ import os
 import sys
 from dataclasses import replace
 
-from engine._validation import one_line
+from engine._checks import one_line
 from engine.loader import SceneError, load_scene, validate_scene
 from engine.scene import Scene
 

@@ -15,34 +15,25 @@ The user-facing reference of the format is docs/scene-format.md.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import os
 import tomllib
 from pathlib import Path
 from typing import Any, Mapping
 
-from engine import _validation as v
-from engine._validation import SceneError, Where
-from engine.scene import (KIND_FIELDS, default_guard_band, Camera, Checker, Environment, Key, Light, Material,
-                          Scene, Surface)
+from engine import _checks as v
+from engine._checks import SceneError, Where
+from engine.fields import FIELDS, attributes, children, required_keys
+from engine.schema import check_scene
+from engine.scene import Camera, Checker, Environment, Key, Light, Material, Scene, Surface
 
 __all__ = ["SceneError", "load_scene", "scene_from_dict", "validate_scene", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1
 
-TOP_KEYS = ("format", "scene", "camera", "light", "surface")
-SCENE_KEYS = ("name", "fps", "duration", "background", "ambient_ior", "ambient", "max_depth",
-              "guard_band", "environment", "shadows")
-ENVIRONMENT_KEYS = {"gradient": ("kind", "zenith", "horizon", "nadir"),
-                    "image": ("kind", "path", "rotate")}
-CAMERA_KEYS = (*v.CAMERA_CHECKS, "width", "height", "keys")
-LIGHT_KEYS = ("kind", *v.LIGHT_CHECKS, "keys")
-LIGHT_REQUIRED = {"directional": ("direction",), "point": ("position",)}
-MATERIAL_KEYS = (*v.MATERIAL_CHECKS, "checker")
-CHECKER_KEYS = ("checks", "color")
-#: Surface table keys that are not geometry (these map onto Surface fields).
-SURFACE_COMMON = tuple(v.SURFACE_CHECKS)
+# The keys each table may and must have are the table's (engine.fields).
+TOP_KEYS = ("format", *FIELDS)
+#: Surface table keys that are not geometry (these map onto Surface attributes).
+SURFACE_COMMON = tuple(attributes("surface"))
 
 
 def load_scene(path: str | os.PathLike) -> Scene:
@@ -115,12 +106,10 @@ def scene_from_dict(doc: Mapping[str, Any], source: str = "name.toml",
         raise top.error("a scene needs at least one surface ([[surface]]), got none")
     surfaces = tuple(_surface(top, t, i)
                      for i, t in enumerate(_tables(top, doc, "surface", "[[surface]]")))
+    # a guard band left out is resolved by Scene itself, as for Python scenes
     scene = Scene(camera=camera, lights=lights, surfaces=surfaces, source=str(source), **settings)
     base = os.path.abspath(base_dir) if base_dir is not None else None
-    scene = v.check_scene(scene, base)
-    if "guard_band" not in doc.get("scene", {}):
-        scene = replace(scene, guard_band=default_guard_band(scene))
-    return scene
+    return check_scene(scene, base)
 
 
 def validate_scene(scene: Scene) -> Scene:
@@ -136,7 +125,7 @@ def validate_scene(scene: Scene) -> Scene:
         A normalised copy: floats, tuples, ``scale`` as a 3-tuple, image path
         absolute, keys sorted by time with ``"material.<field>"`` values flat.
     """
-    return v.check_scene(scene)
+    return check_scene(scene)
 
 
 # ---------------------------------------------------------------- tables
@@ -146,6 +135,7 @@ def _tables(where: Where, doc: Mapping, name: str, header: str) -> list:
 
 
 def _keys(where: Where, t: Mapping, header: str) -> tuple[Key, ...]:
+    # a key's own fields are its time and ease; the rest are the fields it sets
     if "keys" not in t:
         return ()
     keys = []
@@ -158,32 +148,31 @@ def _keys(where: Where, t: Mapping, header: str) -> tuple[Key, ...]:
 
 def _settings(where: Where, t: Any, base_dir) -> dict:
     v.table(where.at(""), "scene", t)
-    v.no_unknown_keys(where, t, SCENE_KEYS)
-    out = {k: t[k] for k in SCENE_KEYS if k in t and k != "environment"}
+    v.no_unknown_keys(where, t, children("scene"))
+    out = {k: x for k, x in t.items() if k != "environment"}
     if "environment" in t:
         env = v.table(where, "environment", t["environment"])
-        v.required(where, env, ("kind",), prefix="environment.")
-        kind = v.enum(where, "environment.kind", env["kind"], tuple(ENVIRONMENT_KEYS))
-        v.no_unknown_keys(where, env, ENVIRONMENT_KEYS[kind], prefix="environment.",
+        v.required(where, env, required_keys("scene", "environment."), prefix="environment.")
+        kind = FIELDS["scene"]["environment.kind"].check(where, "environment.kind", env["kind"])
+        v.no_unknown_keys(where, env, children("scene", "environment.", kind), prefix="environment.",
                           note=f' for kind "{kind}"')
-        if kind == "image":
-            v.required(where, env, ("path",), prefix="environment.")
+        v.required(where, env, required_keys("scene", "environment.", kind), prefix="environment.")
         out["environment"] = Environment(**env)
     return out
 
 
 def _camera(where: Where, t: Any) -> Camera:
     v.table(where.at(""), "camera", t)
-    v.no_unknown_keys(where, t, CAMERA_KEYS)
+    v.no_unknown_keys(where, t, children("camera"))
     fields = {k: x for k, x in t.items() if k != "keys"}
     return Camera(**fields, keys=_keys(where, t, "[[camera.keys]]"))
 
 
 def _light(where: Where, t: Mapping) -> Light:
-    v.no_unknown_keys(where, t, LIGHT_KEYS)
-    v.required(where, t, ("kind",))
-    kind = v.enum(where, "kind", t["kind"], tuple(LIGHT_REQUIRED))
-    v.required(where, t, LIGHT_REQUIRED[kind])
+    v.no_unknown_keys(where, t, children("light"))
+    v.required(where, t, required_keys("light"))
+    kind = FIELDS["light"]["kind"].check(where, "kind", t["kind"])
+    v.required(where, t, required_keys("light", "", kind))
     fields = {k: x for k, x in t.items() if k != "keys"}
     return Light(**fields, keys=_keys(where, t, "[[light.keys]]"))
 
@@ -191,12 +180,14 @@ def _light(where: Where, t: Mapping) -> Light:
 def _surface(top: Where, t: Mapping, index: int) -> Surface:
     sid = t.get("id")
     where = top.at(f'surface "{sid}"' if isinstance(sid, str) and sid else f"surface {index + 1}")
-    v.required(where, t, ("id", "kind"))
-    v.string(where, "id", sid, nonempty=True)
-    kind = v.enum(where, "kind", t["kind"], tuple(KIND_FIELDS))
+    v.required(where, t, required_keys("surface"))
+    FIELDS["surface"]["id"].check(where, "id", sid)
+    kind = FIELDS["surface"]["kind"].check(where, "kind", t["kind"])
+    # the table's keys every surface has go to Surface's attributes, the rest
+    # is the kind's geometry (validation names what does not belong there)
+    every = {k for k, f in children("surface").items() if not f.kinds}
     common = {k: t[k] for k in SURFACE_COMMON if k in t}
-    geometry = {k: x for k, x in t.items()
-                if k not in SURFACE_COMMON and k not in ("id", "kind", "material", "keys")}
+    geometry = {k: x for k, x in t.items() if k not in every}
     material = _material(where, t["material"]) if "material" in t else Material()
     return Surface(id=sid, kind=kind, geometry=geometry, material=material,
                    keys=_keys(where, t, "[[surface.keys]]"), **common)
@@ -204,10 +195,11 @@ def _surface(top: Where, t: Mapping, index: int) -> Surface:
 
 def _material(where: Where, t: Any) -> Material:
     v.table(where, "material", t)
-    v.no_unknown_keys(where, t, MATERIAL_KEYS, prefix="material.")
+    v.no_unknown_keys(where, t, children("surface", "material."), prefix="material.")
     fields = {k: x for k, x in t.items() if k != "checker"}
     if "checker" in t:
         ck = v.table(where, "material.checker", t["checker"])
-        v.no_unknown_keys(where, ck, CHECKER_KEYS, prefix="material.checker.")
+        v.no_unknown_keys(where, ck, children("surface", "material.checker."),
+                          prefix="material.checker.")
         fields["checker"] = Checker(**ck)
     return Material(**fields)

@@ -49,7 +49,7 @@ def test_every_bad_file_has_an_expected_message():
 
 
 def test_every_geometry_field_has_a_check():
-    from engine._validation import GEOMETRY_CHECKS
+    from engine.fields import GEOMETRY_CHECKS
     from engine.scene import KIND_FIELDS
 
     assert set(GEOMETRY_CHECKS) == {f for fields in KIND_FIELDS.values() for f in fields}
@@ -313,7 +313,7 @@ def test_only_frame_times_are_checked_between_keys():
 
 
 def test_states_visit_key_times_and_the_frames_between():
-    from engine._validation import states
+    from engine.timeline import states
 
     base = {"center": (0.0, 0.0, 0.0), "radius": 1.0}
     keys = (Key(2.0, {"radius": 3.0, "center": (0.0, 0.0, 0.0)}, "step"),
