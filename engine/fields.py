@@ -65,8 +65,9 @@ class Field(NamedTuple):
         The kinds (of surface, of environment) that have the field; empty:
         every object of the table has it.
     default : object
-        The value when a TOML table leaves it out, for fields the model has
-        no default for (geometry); else None (the dataclass's default).
+        The value when a surface leaves the field out, for fields the model
+        has no default for (geometry); else None (the dataclass's default
+        applies, or the field is required).
     not_keyable : str
         For a field that cannot be keyed: what the message says after
         "cannot be keyed".
@@ -104,6 +105,11 @@ def _enum(choices):
 
 def _nonempty(w, n, v):
     return c.string(w, n, v, nonempty=True)
+
+
+def _geometry(check, *kinds, interpolation=LERP, default=None) -> Field:
+    """A geometry field of these surface kinds: required unless it has a default."""
+    return Field(check, interpolation, required=default is None, kinds=kinds, default=default)
 
 
 _SUB_TABLE = Field(None)
@@ -148,20 +154,20 @@ FIELDS: dict[str, dict[str, Field]] = {
         "id": Field(_nonempty, required=True),
         "kind": Field(_enum(KINDS), required=True),
         # geometry, in the order each kind lists its fields
-        "center": Field(c.point, LERP, True, ("sphere", "box", "disk", "torus")),
-        "corner": Field(c.point, LERP, True, ("rectangle",)),
-        "base": Field(c.point, LERP, True, ("cylinder",)),
-        "edge_u": Field(c.direction, LERP, True, ("rectangle",)),
-        "edge_v": Field(c.direction, LERP, True, ("rectangle",)),
-        "normal": Field(c.direction, LERP, True, ("disk",)),
-        "axis": Field(c.direction, LERP, True, ("cylinder", "torus")),
-        "control": Field(c.control_points, LERP, True, ("bezier",)),
-        "strands": Field(c.strands, LERP, True, ("hair",)),
-        "radius": Field(c.positive, LERP, True, ("sphere", "disk", "cylinder", "hair")),
-        "size": Field(_size, LERP, True, ("box",)),
-        "caps": Field(c.boolean, STEP, False, ("cylinder",), default=True),
-        "major": Field(c.positive, LERP, True, ("torus",)),
-        "minor": Field(c.positive, LERP, True, ("torus",)),
+        "center": _geometry(c.point, "sphere", "box", "disk", "torus"),
+        "corner": _geometry(c.point, "rectangle"),
+        "base": _geometry(c.point, "cylinder"),
+        "edge_u": _geometry(c.direction, "rectangle"),
+        "edge_v": _geometry(c.direction, "rectangle"),
+        "normal": _geometry(c.direction, "disk"),
+        "axis": _geometry(c.direction, "cylinder", "torus"),
+        "control": _geometry(c.control_points, "bezier"),
+        "strands": _geometry(c.strands, "hair"),
+        "radius": _geometry(c.positive, "sphere", "disk", "cylinder", "hair"),
+        "size": _geometry(_size, "box"),
+        "caps": _geometry(c.boolean, "cylinder", interpolation=STEP, default=True),
+        "major": _geometry(c.positive, "torus"),
+        "minor": _geometry(c.positive, "torus"),
         # every kind
         "resolution": Field(c.int_pair, STEP),
         "visible": Field(c.boolean, STEP),
@@ -256,12 +262,10 @@ KIND_FIELDS: dict[str, tuple[str, ...]] = {
 #: Geometry fields that have a default.
 KIND_DEFAULTS: dict[str, dict[str, Any]] = {
     kind: {p: FIELDS["surface"][p].default for p in fields if FIELDS["surface"][p].default is not None}
-    for kind, fields in KIND_FIELDS.items()}
-KIND_DEFAULTS = {kind: d for kind, d in KIND_DEFAULTS.items() if d}
+    for kind, fields in KIND_FIELDS.items()
+    if any(FIELDS["surface"][p].default is not None for p in fields)}
 #: Each geometry field's check, by name (one for every kind that has it).
 GEOMETRY_CHECKS: dict[str, FieldCheck] = {
     p: f.check for p, f in FIELDS["surface"].items() if f.kinds}
 #: Paths that always step, whatever their values are (counts, flags, names).
 STEP_FIELDS = frozenset(p for t in FIELDS.values() for p, f in t.items() if f.interpolation == STEP)
-#: Direction fields: keyed between two valid directions, one can pass through zero.
-DIRECTION_FIELDS = frozenset(p for t in FIELDS.values() for p, f in t.items() if f.check is c.direction)

@@ -10,7 +10,12 @@ os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
 
 def glass_scene(width=96, height=72, opacity=0.0, ior=1.5, shading="phong", **scene_kw):
-    """A glass sphere over a checker floor in front of a checker wall."""
+    """A glass sphere over a checker floor in front of a checker wall.
+
+    No guard band unless ``guard_band`` is given: the tests' expected numbers
+    were made without one (Scene's own default gives a glass scene 0.25).
+    """
+    scene_kw.setdefault("guard_band", 0.0)
     return Scene(
         camera=Camera(eye=(0.0, 1.0, 4.0), look_at=(0.0, 0.4, 0.0), fov=50.0, width=width, height=height),
         surfaces=(

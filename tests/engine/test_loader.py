@@ -455,3 +455,69 @@ def test_python_and_file_scenes_agree(full):
                                                                for k, v in s.geometry.items()})
                                            for s in full.surfaces))
     assert validate_scene(rebuilt) == full
+
+
+# ---------------------------------------------------------------- the table and the model
+
+def test_the_table_of_fields_covers_the_model():
+    """Every attribute of the model is a field of engine.fields and back (besides
+    the structure: the objects a scene holds, keys, animators, the source)."""
+    from dataclasses import fields
+
+    from engine.fields import children
+
+    def names(cls, *structure):
+        return {f.name for f in fields(cls)} - set(structure)
+
+    assert names(Scene, "camera", "surfaces", "lights", "source") == set(children("scene"))
+    assert names(Environment) == set(children("scene", "environment."))
+    assert names(Camera, "animators") == set(children("camera"))
+    assert names(Light, "animators") == set(children("light"))
+    assert names(Surface, "geometry", "animators") == {
+        k for k, f in children("surface").items() if not f.kinds}
+    assert names(Material) == set(children("surface", "material."))
+    assert names(Checker) == set(children("surface", "material.checker."))
+
+
+GLASS_MODULE = """from engine.scene import Material, Scene, Surface
+
+
+def scene():
+    return Scene(surfaces=(Surface("ball", "sphere", {"center": (0, 0, -5), "radius": 1},
+                                   material=Material(opacity=0.0)),))
+"""
+GLASS_FILE = """format = 1
+[[surface]]
+id = "ball"
+kind = "sphere"
+center = [0, 0, -5]
+radius = 1
+material.opacity = 0.0
+"""
+
+
+def test_a_glass_scene_gets_the_same_guard_band_from_a_file_and_a_module(tmp_path):
+    from anim.sceneio import load
+
+    (tmp_path / "glass.py").write_text(GLASS_MODULE)
+    (tmp_path / "glass.toml").write_text(GLASS_FILE)
+    module, file = load(tmp_path / "glass.py"), load(tmp_path / "glass.toml")
+    assert module.guard_band == file.guard_band == 0.25
+    assert replace(module, source="") == replace(file, source="")
+
+
+def test_the_guard_band_default_is_resolved_by_the_scene():
+    glass = _ball(material=Material(opacity=0.5))
+    assert Scene(surfaces=(glass,)).guard_band == 0.25
+    assert Scene(surfaces=(_ball(),)).guard_band == 0.0
+    assert Scene(surfaces=(glass,), guard_band=0.0).guard_band == 0.0  # set: kept
+    # transparent at a key (flat or nested, as a TOML dotted key reads) or by an animator
+    for keyed in (_ball(keys=(Key(1, {"material.opacity": 0.5}),)),
+                  _ball(keys=(Key(1, {"material": {"opacity": np.float32(0.5)}}),)),
+                  _ball(animators={"material.opacity": lambda t: 0.5})):
+        assert Scene(surfaces=(keyed,)).guard_band == 0.25
+    # not yet validated: what is not a number counts as opaque (validation names it)
+    assert Scene(surfaces=(_ball(material=Material(opacity="0.5")),)).guard_band == 0.0
+    assert Scene(surfaces=5).guard_band == 0.0
+    # resolved once: a changed copy keeps its band, as every frame of a timeline does
+    assert replace(Scene(surfaces=(glass,)), surfaces=(_ball(),)).guard_band == 0.25

@@ -419,5 +419,5 @@ def test_on_path_false_through_glass_to_outside_the_view(guard_band):
         hits = trace_ray(scene, cam.eye, dirs[j, i], tables)
         assert res.on_path[j, i] == _on_path_by_hand(view, hits)
     if guard_band > 0:
-        narrow = render_reference(_scene(ball, wall))
+        narrow = render_reference(_scene(ball, wall, guard_band=0.0))
         assert res.on_path.sum() > narrow.on_path.sum()
