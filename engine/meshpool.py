@@ -1,14 +1,29 @@
 """The triangles of every surface in the store, for the trace's hit refinement.
 
-(Skeleton: :class:`MeshTable` is the shape the trace kernels read; the pool
-that maintains it per surface is being written.)
+:class:`MeshPool` keeps every stored surface's mesh the way
+:class:`engine.store.Store` keeps its points: pooled rows with free-space
+reuse, a slice per surface, so that inserting or removing a surface costs
+in proportion to that surface's vertices and triangles, never to the scene.
+Face normals are computed once, when a surface is inserted.  :meth:`table`
+hands the trace kernels the live arrays as a :class:`MeshTable`, without
+copying.
+
+Usage (the renderer's side)::
+
+    pool = MeshPool()
+    pool.insert(k, mesh_arrays(tessellate(surface)))   # also replaces k
+    pool.remove(k)
+    mesh_v, mesh_t, mesh_n, tri_off = pool.table()
 """
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from typing import NamedTuple
 
 import numpy as np
+
+from engine import _refract_kernels as RK
 
 
 class MeshTable(NamedTuple):
@@ -32,3 +47,260 @@ class MeshTable(NamedTuple):
     t: np.ndarray
     n: np.ndarray
     tri_off: np.ndarray
+
+
+class _Slot(NamedTuple):
+    """Where one surface's rows sit: vertices ``v0 : v0 + nv``, triangles ``t0 : t0 + nt``."""
+
+    v0: int
+    nv: int
+    t0: int
+    nt: int
+
+
+class _Extents:
+    """Free space of one pooled array: a high-water mark ``tail`` and the
+    free runs below it (sorted by start, never adjacent: freed neighbours
+    merge), so that first fit and "this exact run, if free" are cheap."""
+
+    def __init__(self, capacity: int):
+        self.capacity = int(capacity)
+        self.reset()
+
+    def reset(self) -> None:
+        self.tail = 0
+        self.starts: list[int] = []
+        self.lengths: list[int] = []
+        self.free_rows = 0  # rows in free runs below the tail
+
+    @property
+    def live(self) -> int:
+        return self.tail - self.free_rows
+
+    def take(self, n: int, at: int | None = None) -> int | None:
+        """Start of ``n`` rows now taken (at ``at`` if that run is free), or
+        None if no free run and no room after the tail holds them."""
+        if at is not None:
+            if at >= self.tail and at + n <= self.capacity:
+                if at > self.tail:
+                    self.give(self.tail, at - self.tail, tail=False)
+                self.tail = at + n
+                return at
+            i = bisect_right(self.starts, at) - 1
+            if i >= 0 and self.starts[i] + self.lengths[i] >= at + n:
+                self._split(i, at, n)
+                return at
+        for i, length in enumerate(self.lengths):  # first fit
+            if length >= n:
+                start = self.starts[i]
+                self._split(i, start, n)
+                return start
+        if self.tail + n <= self.capacity:
+            start = self.tail
+            self.tail += n
+            return start
+        return None
+
+    def _split(self, i: int, at: int, n: int) -> None:
+        """Take rows ``at : at + n`` out of free run ``i`` (which holds them)."""
+        start, end = self.starts[i], self.starts[i] + self.lengths[i]
+        del self.starts[i], self.lengths[i]
+        if end > at + n:
+            self.starts.insert(i, at + n)
+            self.lengths.insert(i, end - at - n)
+        if at > start:
+            self.starts.insert(i, start)
+            self.lengths.insert(i, at - start)
+        self.free_rows -= n
+
+    def give(self, start: int, n: int, tail: bool = True) -> None:
+        """Rows ``start : start + n`` are free again."""
+        if n == 0:
+            return
+        if tail and start + n == self.tail:  # the last run: lower the tail instead
+            self.tail = start
+            if self.starts and self.starts[-1] + self.lengths[-1] == self.tail:
+                self.tail = self.starts.pop()
+                self.free_rows -= self.lengths.pop()
+            return
+        i = bisect_right(self.starts, start)
+        self.free_rows += n
+        if i > 0 and self.starts[i - 1] + self.lengths[i - 1] == start:  # merge left
+            i -= 1
+            self.lengths[i] += n
+        else:
+            self.starts.insert(i, start)
+            self.lengths.insert(i, n)
+        if i + 1 < len(self.starts) and self.starts[i] + self.lengths[i] == self.starts[i + 1]:
+            self.lengths[i] += self.lengths.pop(i + 1)  # merge right
+            self.starts.pop(i + 1)
+
+
+def _capacity(capacity: int, need: int) -> int:
+    """``capacity`` doubled until it holds twice ``need`` rows: after a
+    compaction at least ``need`` rows can be appended before the next one,
+    so compactions cost O(1) per row inserted, amortised."""
+    while capacity < 2 * need:
+        capacity *= 2
+    return capacity
+
+
+class MeshPool:
+    """Pooled vertex and triangle rows of every stored surface's mesh.
+
+    A surface's rows are one slice of the vertex rows and one of the
+    triangle rows.  A surface replaced by one of the same size goes back
+    into its own slots; otherwise a slot comes from the first free run that
+    holds it, or after the last used row.  When neither has room the pool
+    compacts its rows into arrays large enough for twice what they then
+    hold (doubling), so insertion costs amortised O(rows inserted).
+
+    Parameters
+    ----------
+    vertex_capacity, triangle_capacity : int
+        Initial rows of the vertex and of the triangle arrays.
+    """
+
+    def __init__(self, vertex_capacity: int = 1 << 12, triangle_capacity: int = 1 << 13):
+        self._vx = _Extents(max(int(vertex_capacity), 1))
+        self._tx = _Extents(max(int(triangle_capacity), 1))
+        self._v = np.zeros((self._vx.capacity, 8))
+        self._t = np.zeros((self._tx.capacity, 3), np.int32)
+        self._n = np.zeros((self._tx.capacity, 3))
+        self._tri_off = np.zeros(16, np.int64)
+        self._surfaces = 1  # length of the table's tri_off: max surface index + 1, at least 1
+        self._slots: dict[int, _Slot] = {}
+        self._freed: dict[int, _Slot] = {}  # where removed surfaces were: their slots, if still free
+        self.compactions = 0
+
+    # -- surfaces -------------------------------------------------------------
+    def __contains__(self, sid) -> bool:
+        return int(sid) in self._slots
+
+    def __len__(self) -> int:
+        return len(self._slots)
+
+    def insert(self, sid: int, mesh) -> None:
+        """Store (or replace) surface ``sid``'s mesh.
+
+        Parameters
+        ----------
+        sid : int
+            The surface's index in the scene (>= 0): a point's ``sid``.
+        mesh : tuple
+            ``(pos, nrm, uv, tris)`` as :func:`engine.raster.mesh_arrays`
+            returns them: ``pos``, ``nrm`` of shape (V, 3), ``uv`` of shape
+            (V, 2), float64; ``tris`` of shape (T, 3), int32, indices of the
+            surface's own vertices.
+        """
+        sid = int(sid)
+        if sid < 0:
+            raise ValueError(f"surface index must be >= 0, got {sid}")
+        pos, nrm, uv, tris = mesh
+        nv, nt = int(pos.shape[0]), int(tris.shape[0])
+        old = self._slots.get(sid)
+        if old is not None and (old.nv, old.nt) == (nv, nt):
+            slot = old  # the same size: overwrite its own rows
+        else:
+            if old is not None:
+                self.remove(sid)
+            slot = self._place(sid, nv, nt)
+        self._slots[sid] = slot
+        self._freed.pop(sid, None)
+        self._write(sid, slot, (pos, nrm, uv, tris))
+
+    def remove(self, sid: int) -> None:
+        """Drop surface ``sid``'s mesh (KeyError if it is not stored)."""
+        sid = int(sid)
+        slot = self._slots.pop(sid)
+        self._vx.give(slot.v0, slot.nv)
+        self._tx.give(slot.t0, slot.nt)
+        self._tri_off[sid] = 0
+        self._freed[sid] = slot
+
+    def clear(self) -> None:
+        """Drop every mesh (the capacity stays)."""
+        self._slots.clear()
+        self._freed.clear()
+        self._vx.reset()
+        self._tx.reset()
+        self._tri_off[:] = 0
+        self._surfaces = 1
+
+    def table(self) -> MeshTable:
+        """The live arrays, as the trace reads them (no copy; valid until the
+        next :meth:`insert`, :meth:`remove` or :meth:`clear`).
+
+        Rows no surface holds are left over from earlier meshes or zero; no
+        point refers to them.  Every array has at least one row.
+        """
+        return MeshTable(self._v[:max(self._vx.tail, 1)], self._t[:max(self._tx.tail, 1)],
+                         self._n[:max(self._tx.tail, 1)], self._tri_off[:self._surfaces])
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the pooled arrays (their capacity, not only the rows in use)."""
+        return self._v.nbytes + self._t.nbytes + self._n.nbytes + self._tri_off.nbytes
+
+    # -- rows -----------------------------------------------------------------
+    def _place(self, sid: int, nv: int, nt: int) -> _Slot:
+        """Take rows for a surface of ``nv`` vertices and ``nt`` triangles."""
+        hint = self._freed.get(sid)
+        at_v, at_t = (hint.v0, hint.t0) if hint is not None and (hint.nv, hint.nt) == (nv, nt) \
+            else (None, None)
+        v0 = self._vx.take(nv, at_v) if nv else 0
+        t0 = self._tx.take(nt, at_t) if nt else 0
+        if v0 is None or t0 is None:
+            if v0 is not None and nv:
+                self._vx.give(v0, nv)
+            if t0 is not None and nt:
+                self._tx.give(t0, nt)
+            self._compact(nv, nt)
+            v0 = self._vx.take(nv) if nv else 0
+            t0 = self._tx.take(nt) if nt else 0
+        return _Slot(v0, nv, t0, nt)
+
+    def _write(self, sid: int, slot: _Slot, mesh) -> None:
+        pos, nrm, uv, tris = mesh
+        v0, nv, t0, nt = slot
+        v = self._v[v0:v0 + nv]
+        # the columns mesh_tables() concatenated: position, normal, uv
+        v[:, 0:3] = pos
+        v[:, 3:6] = nrm
+        v[:, 6:8] = uv
+        tris = np.ascontiguousarray(tris, np.int32)
+        np.add(tris, np.int32(v0), out=self._t[t0:t0 + nt])
+        if nt:
+            # on the surface's own rows: per triangle the same arithmetic as
+            # on a concatenation of every mesh, so the same bits
+            self._n[t0:t0 + nt] = RK.face_normals(v, tris)
+        if sid >= self._tri_off.size:
+            grown = np.zeros(max(2 * self._tri_off.size, sid + 1), np.int64)
+            grown[:self._tri_off.size] = self._tri_off
+            self._tri_off = grown
+        self._tri_off[sid] = t0
+        self._surfaces = max(self._surfaces, sid + 1)
+
+    def _compact(self, nv: int, nt: int) -> None:
+        """Move every surface's rows to the front of new arrays with room for
+        ``nv`` more vertices and ``nt`` more triangles (and then some: see
+        :func:`_capacity`)."""
+        vcap = _capacity(self._vx.capacity, self._vx.live + nv)
+        tcap = _capacity(self._tx.capacity, self._tx.live + nt)
+        v = np.zeros((vcap, 8))
+        t = np.zeros((tcap, 3), np.int32)
+        n = np.zeros((tcap, 3))
+        self._vx = _Extents(vcap)
+        self._tx = _Extents(tcap)
+        # in the order the rows sat, so neighbours stay neighbours
+        for sid, (v0, sv, t0, st) in sorted(self._slots.items(), key=lambda item: item[1].t0):
+            w0 = self._vx.take(sv) if sv else 0
+            u0 = self._tx.take(st) if st else 0
+            v[w0:w0 + sv] = self._v[v0:v0 + sv]
+            np.add(self._t[t0:t0 + st], np.int32(w0 - v0), out=t[u0:u0 + st])
+            n[u0:u0 + st] = self._n[t0:t0 + st]
+            self._tri_off[sid] = u0
+            self._slots[sid] = _Slot(w0, sv, u0, st)
+        self._v, self._t, self._n = v, t, n
+        self._freed.clear()
+        self.compactions += 1
