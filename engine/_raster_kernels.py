@@ -40,10 +40,12 @@ products), hence by Cramer's rule |det M| by about 90u r^3 and the computed
 """
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from engine._jit import njit, njit_inline, pjit, prange
+from engine.store import PointBatch
 
 FRONT = 1  # flags bit: the eye sees the side the normal points to
 #: Flags bits 1-7 hold a point's *spread class* c (:func:`spread_class`):
@@ -53,6 +55,57 @@ FRONT = 1  # flags bit: the eye sees the side the normal points to
 #: (nearly) edge-on, whose depths over the pixel are unbounded.
 SPREAD_FREE = 2.0
 SPREAD_EDGE_ON = 127
+
+
+class RasterView(NamedTuple):
+    """The store's pixel grid as back-projection sees it (``engine.camera.View``).
+
+    Attributes
+    ----------
+    a, b : float
+        The image's half-width and half-height on the plane z = 1.
+    gx, gy : int
+        Guard band: store pixel i is image pixel i - gx (j - gy).
+    s : float
+        Pixel size on the plane z = 1.
+    width, height : int
+        Store size in pixels.
+    near : float
+        Near plane, view-space z: points closer are clipped.
+    """
+
+    a: float
+    b: float
+    gx: int
+    gy: int
+    s: float
+    width: int
+    height: int
+    near: float
+
+
+class Triangles(NamedTuple):
+    """One surface's triangles and what its points interpolate.
+
+    Attributes
+    ----------
+    v : ndarray of shape (V, 3), float64
+        Vertices in view coordinates (coverage and depth).
+    tris : ndarray of shape (T, 3), int32
+        Vertex rows of each triangle.
+    pos, nrm : ndarray of shape (V, 3), float64
+        World positions and normals of the vertices.
+    uv : ndarray of shape (V, 2), float64
+    eye : ndarray of shape (3,), float64
+        The eye in world coordinates (front or back face).
+    """
+
+    v: np.ndarray
+    tris: np.ndarray
+    pos: np.ndarray
+    nrm: np.ndarray
+    uv: np.ndarray
+    eye: np.ndarray
 
 
 @njit
@@ -70,11 +123,11 @@ def _inside(e, wx, wy, wz):
 
 
 @njit
-def _bbox(v, tri, a, b, gx, gy, s, width, height, near):
-    """Store pixel bounds (i0, i1, j0, j1) inclusive of a triangle clipped to z >= near.
-
-    a, b are the image's half sizes; store pixel i is image pixel i - gx.
-    """
+def _bbox(v, tri, ras):
+    """Store pixel bounds (i0, i1, j0, j1) inclusive of a triangle clipped to
+    z >= near (``ras`` a :class:`RasterView`)."""
+    a, b, gx, gy, s, near = ras.a, ras.b, ras.gx, ras.gy, ras.s, ras.near
+    width, height = ras.width, ras.height
     xmin = 1e300
     xmax = -1e300
     ymin = 1e300
@@ -115,23 +168,27 @@ def _bbox(v, tri, a, b, gx, gy, s, width, height, near):
 
 
 @njit_inline
-def _edge_inside(i, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s):
-    """The edge test of _triangle at store pixel i of a row (ny_y = n_y * y of the row)."""
-    x = -a + (i - gx + 0.5) * s
-    return _inside(sg * (nx * x + ny_y + nz), wx, wy, wz)
+def _edge_inside(i, n, ny_y, sg, w, ras):
+    """The edge test of _triangle at store pixel i of a row: edge plane
+    normal ``n`` (3 floats), ny_y = n_y * y of the row, ``w`` = sg * n (the
+    tie rule's), ``ras`` a :class:`RasterView`."""
+    x = -ras.a + (i - ras.gx + 0.5) * ras.s
+    return _inside(sg * (n[0] * x + ny_y + n[2]), w[0], w[1], w[2])
 
 
 @njit_inline
-def _edge_span(lo, hi, guess, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s):
+def _edge_span(lo, hi, guess, n, ny_y, sg, w, ras):
     """The pixels of lo..hi of a row that one edge accepts: (lo', hi'), empty if lo' > hi'.
 
-    The test is monotone in i (module docstring); ``guess`` estimates, as a
-    float, the pixel where it flips and only sets where the search starts.
+    The test (:func:`_edge_inside`) is monotone in i (module docstring);
+    ``guess`` estimates, as a float, the pixel where it flips and only sets
+    where the search starts.
     """
     if lo > hi:
         return lo, hi
+    wx = w[0]
     if wx == 0.0:  # the same outcome all along the row
-        if _edge_inside(lo, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s):
+        if _edge_inside(lo, n, ny_y, sg, w, ras):
             return lo, hi
         return lo, lo - 1
     # the test gives `want` from the first such pixel f of lo..hi + 1 on
@@ -140,12 +197,12 @@ def _edge_span(lo, hi, guess, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s):
         f = hi + 1 if guess >= hi + 1 else int(math.ceil(guess))
     else:
         f = lo
-    if f > hi or _edge_inside(f, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s) == want:
-        while f > lo and _edge_inside(f - 1, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s) == want:
+    if f > hi or _edge_inside(f, n, ny_y, sg, w, ras) == want:
+        while f > lo and _edge_inside(f - 1, n, ny_y, sg, w, ras) == want:
             f -= 1
     else:
         f += 1
-        while f <= hi and _edge_inside(f, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s) != want:
+        while f <= hi and _edge_inside(f, n, ny_y, sg, w, ras) != want:
             f += 1
     if want:
         return f, hi
@@ -153,12 +210,14 @@ def _edge_span(lo, hi, guess, nx, ny_y, nz, sg, wx, wy, wz, a, gx, s):
 
 
 @njit
-def _crossing(nx, ny, nz, a, b, gx, gy, s):
-    """(c0, c1): the edge's line n . (x, y, 1) = 0 crosses row j at store pixel c0 + c1 j."""
+def _crossing(n, ras):
+    """(c0, c1): the line of the edge plane normal ``n`` (3 floats),
+    n . (x, y, 1) = 0, crosses row j at store pixel c0 + c1 j."""
+    nx, ny, nz = n
     if nx == 0.0:
         return 0.0, 0.0
     c1 = ny / nx
-    return (a - (ny * b + nz) / nx) / s + gx - 0.5 + c1 * (0.5 - gy), c1
+    return (ras.a - (ny * ras.b + nz) / nx) / ras.s + ras.gx - 0.5 + c1 * (0.5 - ras.gy), c1
 
 
 @njit_inline
@@ -183,9 +242,24 @@ def spread_class(h, tot, s):
 
 
 @njit
-def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start, limit,
-              wpos, nrm, uv, o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri, eye):
-    """Count (write=False) or emit the points of triangle t; returns the count."""
+def _triangle(src, ras, t, write, out, out_start, limit):
+    """Count (write=False) or emit the points of triangle t; returns the count.
+
+    Parameters
+    ----------
+    src : Triangles
+    ras : RasterView
+    t : int
+        The triangle (row of ``src.tris``).
+    write : bool
+        Write the points to ``out`` (a :class:`engine.store.PointBatch`)
+        from row ``out_start`` on, at most ``limit`` of them.
+    """
+    v, tris, wpos, nrm, uv, eye = src.v, src.tris, src.pos, src.nrm, src.uv, src.eye
+    a, b, gx, gy, s, near = ras.a, ras.b, ras.gx, ras.gy, ras.s, ras.near
+    width = ras.width
+    o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri = (out.pix, out.z, out.pos, out.nrm, out.uv,
+                                                      out.flags, out.tri)
     tri = tris[t]
     ia, ib, ic = tri[0], tri[1], tri[2]
     ax, ay, az = v[ia, 0], v[ia, 1], v[ia, 2]
@@ -204,7 +278,7 @@ def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start
     wax, way, waz = sg * nax, sg * nay, sg * naz  # oriented normals: the tie rule's
     wbx, wby, wbz = sg * nbx, sg * nby, sg * nbz
     wcx, wcy, wcz = sg * ncx, sg * ncy, sg * ncz
-    i0, i1, j0, j1 = _bbox(v, tri, a, b, gx, gy, s, width, height, near)
+    i0, i1, j0, j1 = _bbox(v, tri, ras)
     # spans need monotone edge values: |n_x x| + |n_y y| + |n_z| over the box
     # far from overflow (false for inf and NaN)
     xm = max(abs(-a + (i0 - gx + 0.5) * s), abs(-a + (i1 - gx + 0.5) * s))
@@ -212,9 +286,11 @@ def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start
     spans = (abs(nax) * xm + abs(nay) * ym + abs(naz) < 1e300
              and abs(nbx) * xm + abs(nby) * ym + abs(nbz) < 1e300
              and abs(ncx) * xm + abs(ncy) * ym + abs(ncz) < 1e300)
-    ga0, ga1 = _crossing(nax, nay, naz, a, b, gx, gy, s)
-    gb0, gb1 = _crossing(nbx, nby, nbz, a, b, gx, gy, s)
-    gc0, gc1 = _crossing(ncx, ncy, ncz, a, b, gx, gy, s)
+    na, nb, nc = (nax, nay, naz), (nbx, nby, nbz), (ncx, ncy, ncz)
+    wa, wb, wc = (wax, way, waz), (wbx, wby, wbz), (wcx, wcy, wcz)
+    ga0, ga1 = _crossing(na, ras)
+    gb0, gb1 = _crossing(nb, ras)
+    gc0, gc1 = _crossing(nc, ras)
     # whether the counting pass may take every pixel of a span as a point
     # (module docstring, "Counting")
     r = max(abs(ax), abs(ay), abs(az), abs(bx), abs(by), abs(bz), abs(cx), abs(cy), abs(cz))
@@ -226,9 +302,9 @@ def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start
         pa, pb, pc = nay * y, nby * y, ncy * y
         lo, hi = i0, i1
         if spans:
-            lo, hi = _edge_span(lo, hi, ga0 + ga1 * j, nax, pa, naz, sg, wax, way, waz, a, gx, s)
-            lo, hi = _edge_span(lo, hi, gb0 + gb1 * j, nbx, pb, nbz, sg, wbx, wby, wbz, a, gx, s)
-            lo, hi = _edge_span(lo, hi, gc0 + gc1 * j, ncx, pc, ncz, sg, wcx, wcy, wcz, a, gx, s)
+            lo, hi = _edge_span(lo, hi, ga0 + ga1 * j, na, pa, sg, wa, ras)
+            lo, hi = _edge_span(lo, hi, gb0 + gb1 * j, nb, pb, sg, wb, ras)
+            lo, hi = _edge_span(lo, hi, gc0 + gc1 * j, nc, pc, sg, wc, ras)
         if whole:
             n += max(0, hi - lo + 1)
             continue
@@ -280,34 +356,29 @@ def _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, write, out_start
 
 
 @pjit
-def count_points(v, tris, a, b, gx, gy, s, width, height, near, counts):
-    """Points each triangle back-projects to: counts (T,) int64."""
-    dummy_i = np.zeros(1, np.int32)
-    dummy_f = np.zeros(1, np.float32)
-    dummy_f2 = np.zeros((1, 3), np.float32)
-    dummy_u = np.zeros((1, 2), np.float32)
-    dummy_b = np.zeros(1, np.uint8)
-    dummy_w = np.zeros((1, 3))
-    eye = np.zeros(3)
-    for t in prange(tris.shape[0]):
-        counts[t] = _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, False, 0, 0,
-                              dummy_w, dummy_w, dummy_w[:, :2], dummy_i, dummy_f,
-                              dummy_f2, dummy_f2, dummy_u, dummy_b, dummy_i, eye)
+def count_points(src, ras, counts):
+    """Points each triangle of ``src`` (:class:`Triangles`) back-projects to
+    on ``ras`` (:class:`RasterView`): counts (T,) int64."""
+    # never written (write=False): only their types matter
+    none = PointBatch(np.zeros(1, np.int32), np.zeros(1, np.float32), np.zeros((1, 3), np.float32),
+                      np.zeros((1, 3), np.float32), np.zeros((1, 2), np.float32),
+                      np.zeros(1, np.uint8), np.zeros(1, np.int32))
+    for t in prange(src.tris.shape[0]):
+        counts[t] = _triangle(src, ras, t, False, none, 0, 0)
 
 
 @pjit
-def emit_points(v, tris, a, b, gx, gy, s, width, height, near, offsets, counts, wpos, nrm, uv, eye,
-                o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri):
-    """Write every triangle's points at its offset (prefix sum of the counts).
+def emit_points(src, ras, offsets, counts, out):
+    """Write every triangle's points into ``out`` (:class:`engine.store.PointBatch`)
+    at its offset (offsets: the prefix sum of counts, both (T,) int64).
 
     Returns the number of triangles whose points found differ from
     ``counts`` (0 unless the two passes disagree; none is written past its
     own slots either way).
     """
     bad = 0
-    for t in prange(tris.shape[0]):
-        n = _triangle(v, tris, t, a, b, gx, gy, s, width, height, near, True, offsets[t], counts[t],
-                      wpos, nrm, uv, o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri, eye)
+    for t in prange(src.tris.shape[0]):
+        n = _triangle(src, ras, t, True, out, offsets[t], counts[t])
         if n != counts[t]:
             bad += 1
     return bad

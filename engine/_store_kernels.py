@@ -198,9 +198,13 @@ def canonical_order(seq, seq_start, seq_len):
 
 
 @njit
-def write_points(handles, sid, b_pix, b_z, b_pos, b_nrm, b_uv, b_flags, b_tri,
-                 z, pos, nrm, uv, sids, idx, pix, flags, tri):
-    """Scatter one surface's batch into the pool slots ``handles``."""
+def write_points(handles, sid, batch, pool):
+    """Scatter one surface's batch (:class:`engine.store.PointBatch`) into the
+    pool slots ``handles`` (pool: :class:`engine.store.PoolView`), as surface ``sid``."""
+    z, pos, nrm, uv, sids, idx, pix, flags, tri = (pool.z, pool.pos, pool.nrm, pool.uv, pool.sid,
+                                                   pool.idx, pool.pix, pool.flags, pool.tri)
+    b_pix, b_z, b_pos, b_nrm, b_uv, b_flags, b_tri = (batch.pix, batch.z, batch.pos, batch.nrm,
+                                                      batch.uv, batch.flags, batch.tri)
     for k in range(handles.shape[0]):
         h = handles[k]
         z[h] = b_z[k]

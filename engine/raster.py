@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from engine import _raster_kernels as K
+from engine._raster_kernels import RasterView, Triangles
 from engine.camera import View
 from engine.store import PointBatch, empty_batch
 
@@ -71,39 +72,53 @@ def to_view_elementwise(view: View, pos: np.ndarray) -> np.ndarray:
 
 
 class Prepared(NamedTuple):
-    """A surface ready to emit its points: how many, and where each triangle's go."""
+    """A surface ready to emit its points: how many, and where each triangle's go.
 
-    args: tuple
+    Attributes
+    ----------
+    triangles : Triangles
+        The surface's triangles in view and world coordinates.
+    raster : RasterView
+        The store's pixel grid.
+    counts, offsets : ndarray of shape (T,), int64
+        Points of each triangle, and the first row of its points (the
+        prefix sum of ``counts``).
+    n : int
+        Points of the surface.
+    """
+
+    triangles: Triangles
+    raster: RasterView
     counts: np.ndarray
     offsets: np.ndarray
     n: int
-    pos: np.ndarray
-    nrm: np.ndarray
-    uv: np.ndarray
-    eye: np.ndarray
+
+
+def raster_view(view: View) -> RasterView:
+    """The numbers of ``view`` that back-projection uses."""
+    return RasterView(view.a, view.b, view.guard_x, view.guard_y, view.s, view.store_width,
+                      view.store_height, NEAR)
 
 
 def prepare(view: View, mesh) -> Prepared:
     """Count the points of a surface's mesh (:func:`mesh_arrays`) as seen by ``view``."""
     pos, nrm, uv, tris = mesh
-    v = np.ascontiguousarray(to_view_elementwise(view, pos))
-    args = (v, tris, view.a, view.b, view.guard_x, view.guard_y, view.s, view.store_width,
-            view.store_height, NEAR)
+    src = Triangles(np.ascontiguousarray(to_view_elementwise(view, pos)), tris, pos, nrm, uv,
+                    np.ascontiguousarray(view.eye, np.float64))
+    ras = raster_view(view)
     counts = np.zeros(tris.shape[0], np.int64)
     if tris.shape[0]:
-        K.count_points(*args, counts)
+        K.count_points(src, ras, counts)
     offsets = np.zeros(tris.shape[0], np.int64)
     np.cumsum(counts[:-1], out=offsets[1:])
-    return Prepared(args, counts, offsets, int(counts.sum()), pos, nrm, uv,
-                    np.ascontiguousarray(view.eye, np.float64))
+    return Prepared(src, ras, counts, offsets, int(counts.sum()))
 
 
 def emit(prep: Prepared, out: PointBatch) -> None:
     """Write the prepared surface's points into ``out`` (arrays of length ``prep.n``,
     for example slices of the store's pool)."""
     if prep.n:
-        bad = K.emit_points(*prep.args, prep.offsets, prep.counts, prep.pos, prep.nrm, prep.uv,
-                            prep.eye, out.pix, out.z, out.pos, out.nrm, out.uv, out.flags, out.tri)
+        bad = K.emit_points(prep.triangles, prep.raster, prep.offsets, prep.counts, out)
         if bad:  # the counting and the emitting pass must agree exactly
             raise RuntimeError(f"back-projection: {bad} triangle(s) emitted other than counted")
 

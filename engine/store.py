@@ -54,6 +54,35 @@ class PointBatch(NamedTuple):
         return self.pix.shape[0]
 
 
+class PoolView(NamedTuple):
+    """The store's point pool (structure of arrays), as kernels write it.
+
+    Attributes
+    ----------
+    z : ndarray of shape (C,), float32 or float64
+    pos, nrm : ndarray of shape (C, 3), float32 or float64
+    uv : ndarray of shape (C, 2), float32 or float64
+    sid : ndarray of shape (C,), int32
+        The surface of each slot, -1 if free.
+    idx : ndarray of shape (C,), int32
+        The point's index within its surface (the key's last part).
+    pix : ndarray of shape (C,), int32
+    flags : ndarray of shape (C,), uint8
+    tri : ndarray of shape (C,), int32
+        As in :class:`PointBatch`.
+    """
+
+    z: np.ndarray
+    pos: np.ndarray
+    nrm: np.ndarray
+    uv: np.ndarray
+    sid: np.ndarray
+    idx: np.ndarray
+    pix: np.ndarray
+    flags: np.ndarray
+    tri: np.ndarray
+
+
 def empty_batch(n: int = 0, real=np.float32) -> PointBatch:
     """An uninitialised batch of ``n`` points (``real``: float32 or float64)."""
     return PointBatch(np.empty(n, np.int32), np.empty(n, real), np.empty((n, 3), real),
@@ -125,6 +154,10 @@ class Store:
         self.nfree -= n
         return handles
 
+    def pool_view(self) -> PoolView:
+        """The pool's arrays (valid until the pool grows or is rebuilt)."""
+        return PoolView(*(getattr(self, name) for name in POOL_FIELDS))
+
     @property
     def capacity(self) -> int:
         return self.z.shape[0]
@@ -135,9 +168,7 @@ class Store:
 
     # -- surfaces -----------------------------------------------------------
     def _write(self, handles, sid, batch):
-        K.write_points(handles, np.int32(sid), batch.pix, batch.z, batch.pos, batch.nrm, batch.uv,
-                       batch.flags, batch.tri, self.z, self.pos, self.nrm, self.uv, self.sid,
-                       self.idx, self.pix, self.flags, self.tri)
+        K.write_points(handles, np.int32(sid), batch, self.pool_view())
 
     def insert(self, sid: int, batch: PointBatch) -> int:
         """Insert one surface's points; returns the sequence entries touched."""
