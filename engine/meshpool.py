@@ -137,10 +137,13 @@ class _Extents:
 
 
 def _capacity(capacity: int, need: int) -> int:
-    """``capacity`` doubled until it holds twice ``need`` rows: after a
-    compaction at least ``need`` rows can be appended before the next one,
-    so compactions cost O(1) per row inserted, amortised."""
-    while capacity < 2 * need:
+    """``capacity``, doubled until it holds ``need`` rows and a quarter more.
+
+    After a compaction at least ``need / 4`` rows can then be appended
+    before the next one, which copies at most the rows held then: at most
+    five row copies per row appended, amortised.
+    """
+    while capacity < need + need // 4:
         capacity *= 2
     return capacity
 
@@ -151,9 +154,10 @@ class MeshPool:
     A surface's rows are one slice of the vertex rows and one of the
     triangle rows.  A surface replaced by one of the same size goes back
     into its own slots; otherwise a slot comes from the first free run that
-    holds it, or after the last used row.  When neither has room the pool
-    compacts its rows into arrays large enough for twice what they then
-    hold (doubling), so insertion costs amortised O(rows inserted).
+    holds it, or after the last used row.  Only when neither has room does
+    the pool compact its rows to the front, into arrays of twice the size
+    if they would be more than four fifths full (:func:`_capacity`), so
+    insertion costs amortised O(rows inserted).
 
     Parameters
     ----------

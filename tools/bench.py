@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import time
@@ -29,7 +30,7 @@ from dataclasses import replace
 import numpy as np
 
 from engine.render import Renderer, surface_points
-from engine.scene import Camera, Checker, Light, Material, Scene, Surface
+from engine.scene import Camera, Checker, Key, Light, Material, Scene, Surface
 
 SIZES = ((320, 240), (640, 480), (1280, 720), (1920, 1080))
 
@@ -247,6 +248,134 @@ def scene_markdown(rows) -> str:
     return "\n".join(out)
 
 
+#: Static surfaces of the scaling benchmark (``--scaling``).
+SCALING_COUNTS = (20, 80, 320)
+
+
+def scaling_scene(n: int, width: int = 640, height: int = 480, frames: int = 24) -> Scene:
+    """A small opaque sphere that moves among ``n`` static surfaces.
+
+    The static surfaces are a checker floor and ``n - 1`` small objects on a
+    grid over the floor (opaque spheres, every fifth one glass, every fourth
+    one a box), each smaller as ``n`` grows so that together they cover about
+    as much of the image for every ``n``: what grows with ``n`` is the number
+    of surfaces (and their triangles), not the store's points.  The mover
+    (``"mover"``, a sphere of radius 0.12) crosses the middle of the grid,
+    0.02 units a frame, for ``frames`` frames at 24 fps.
+    """
+    rng = np.random.default_rng(11)
+    cols = math.ceil(math.sqrt((n - 1) * 1.1))
+    rows = math.ceil((n - 1) / cols)
+    dx, dz = 4.4 / cols, 4.0 / rows
+    size = 0.3 * min(dx, dz)  # radius of a sphere, half the side of a box
+    surfaces = [_floor_and_wall()[0]]
+    for k in range(n - 1):
+        x = -2.2 + (k % cols + 0.5) * dx
+        z = -2.5 + (k // cols + 0.5) * dz
+        color = tuple(float(c) for c in rng.uniform(0.2, 1.0, 3))
+        if k % 4 == 3:
+            surfaces.append(Surface(f"box{k}", "box", {"center": (x, size, z), "size": (2 * size,) * 3},
+                                    (2, 2), material=Material(color=color)))
+        else:
+            glass = k % 5 == 1
+            surfaces.append(Surface(f"ball{k}", "sphere", {"center": (x, size, z), "radius": size}, (24, 12),
+                                    material=Material(color=color, opacity=0.2 if glass else 1.0,
+                                                      ior=1.4)))
+    duration = frames / 24.0
+    start, end = (-0.4, 0.12, -0.5), (-0.4 + 0.02 * frames, 0.12, -0.5)
+    surfaces.append(Surface("mover", "sphere", {"center": (0.0, 0.0, 0.0), "radius": 0.12}, (24, 12),
+                            translate=start, material=Material(color=(0.95, 0.6, 0.2)),
+                            keys=(Key(duration, {"translate": end}),)))
+    return Scene(
+        camera=Camera(eye=(0.0, 1.6, 3.6), look_at=(0.0, 0.0, -0.6), fov=50.0, width=width, height=height),
+        surfaces=tuple(surfaces), lights=(Light(direction=(-1.0, -2.0, -1.0)),),
+        background=(0.2, 0.3, 0.5), fps=24.0, duration=duration, guard_band=0.25,
+        name=f"scaling {n}")
+
+
+def scaling_rows(width: int = 640, height: int = 480, frames: int = 7, counts=SCALING_COUNTS):
+    """Per ``n`` of ``counts``: ms per incremental frame (frame k after k - 1,
+    one sphere moved) against ms per full frame (rebuilt), through
+    :class:`anim.driver.Driver`, medians over ``frames`` frames after the
+    first (the two drivers alternate frame by frame)."""
+    from anim.driver import Driver
+
+    rows = []
+    for n in counts:
+        scene = scaling_scene(n, width, height, frames + 1)
+        drivers = {"full": Driver(scene, full=True), "incremental": Driver(scene)}
+        times = {"full": [], "incremental": []}
+        parts = {"ms_evaluate": [], "ms_store": [], "ms_trace": []}
+        for k in range(frames + 1):
+            for name, d in drivers.items():
+                t = time.perf_counter()
+                _, stats = d.render(k)
+                if k:
+                    times[name].append(time.perf_counter() - t)
+                    if name == "incremental":
+                        for key in parts:
+                            parts[key].append(getattr(stats, key))
+        inc = drivers["incremental"]
+        row = {"surfaces": n, "size": f"{width}x{height}", "points": inc.renderer.store.npoints,
+               "incremental_ms": 1e3 * statistics.median(times["incremental"]),
+               "full_ms": 1e3 * statistics.median(times["full"])}
+        row["incremental_over_full"] = row["incremental_ms"] / row["full_ms"]
+        row.update({key: statistics.median(v) for key, v in parts.items()})
+        rows.append(row)
+        print(f"  {n} surfaces done", file=sys.stderr)
+    return rows
+
+
+def scaling_markdown(rows) -> str:
+    out = ["| static surfaces | size | points | incremental ms/frame | of which store ms | of which trace ms "
+           "| full ms/frame | incremental/full |",
+           "|---:|---|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        out.append(f"| {r['surfaces']} | {r['size']} | {r['points']:,} | {r['incremental_ms']:.1f} | "
+                   f"{r['ms_store']:.1f} | {r['ms_trace']:.1f} | {r['full_ms']:.1f} | "
+                   f"{r['incremental_over_full']:.3f} |")
+    return "\n".join(out)
+
+
+def plot_scaling(rows, path) -> bool:
+    """Plot ms per frame against the static surfaces to the PNG ``path``;
+    False (and nothing written) if matplotlib is not installed."""
+    try:
+        import matplotlib
+    except ImportError:
+        return False
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = [r["surfaces"] for r in rows]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 4), dpi=100)
+    left.plot(n, [r["incremental_ms"] for r in rows], "o-", label="incremental frame")
+    left.plot(n, [r["ms_trace"] for r in rows], "s--", label="  of which trace")
+    left.plot(n, [r["ms_store"] for r in rows], "^--", label="  of which store")
+    left.set_ylim(bottom=0)
+    left.set_ylabel("ms per frame")
+    left.set_title("one small sphere moves")
+    right.plot(n, [r["full_ms"] for r in rows], "o-", color="C3", label="full frame (rebuilt)")
+    right.set_ylim(bottom=0)
+    right.set_title("every surface rebuilt")
+    for ax in (left, right):
+        ax.set_xscale("log")
+        ax.set_xticks(n, [str(k) for k in n])
+        ax.minorticks_off()
+        ax.set_xlabel("static surfaces")
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+    fig.suptitle(f"{rows[0]['size']}: frame time against the scene's surfaces")
+    fig.tight_layout()
+    tmp = f"{path}.partial.png"
+    fig.savefig(tmp)
+    plt.close(fig)
+    import os
+
+    os.replace(tmp, path)
+    return True
+
+
 def markdown(rows) -> str:
     cols = [c for c in COLUMNS if any(c[0] in r for r in rows)]
     out = ["| " + " | ".join(c[1] for c in cols) + " |", "|" + "---|" * len(cols)]
@@ -277,6 +406,10 @@ def main(argv: list[str] | None = None) -> int:
                         "(points, sequence lengths, full against incremental ms per frame)")
     p.add_argument("--plot", help="also measure incremental frame time against changed points "
                                   "and plot it to this PNG")
+    p.add_argument("--scaling", nargs="?", const="", metavar="PNG",
+                   help="instead: ms per incremental frame (one small sphere moves) and per full "
+                        f"frame among {', '.join(map(str, SCALING_COUNTS))} static surfaces, at "
+                        "640x480 or the first --sizes entry given; PNG: also plot it there")
     args = p.parse_args(argv)
     try:
         sizes = [tuple(int(x) for x in s.lower().split("x")) for s in args.sizes.split(",")]
@@ -285,6 +418,16 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:
         print(f"error: --sizes must be a comma-separated list of WxH, got {args.sizes!r}", file=sys.stderr)
         return 2
+    if args.scaling is not None:
+        size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
+        rows = scaling_rows(*size, frames=args.repeat)
+        print(scaling_markdown(rows))
+        if args.scaling and not plot_scaling(rows, args.scaling):
+            print("note: matplotlib is not installed: no plot written", file=sys.stderr)
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=1)
+        return 0
     if args.scene_files:
         rows = scene_file_rows(*sizes[0])
         print(scene_markdown(rows))
