@@ -300,12 +300,16 @@ def scaling_rows(width: int = 640, height: int = 480, frames: int = 7, counts=SC
     first (the two drivers alternate frame by frame)."""
     from anim.driver import Driver
 
+    warm = Driver(scaling_scene(counts[0], 64, 48, 3))  # load the kernels of both paths
+    for k in range(3):
+        warm.render(k)
     rows = []
     for n in counts:
         scene = scaling_scene(n, width, height, frames + 1)
         drivers = {"full": Driver(scene, full=True), "incremental": Driver(scene)}
         times = {"full": [], "incremental": []}
         parts = {"ms_evaluate": [], "ms_store": [], "ms_trace": []}
+        tiles = []
         for k in range(frames + 1):
             for name, d in drivers.items():
                 t = time.perf_counter()
@@ -315,12 +319,14 @@ def scaling_rows(width: int = 640, height: int = 480, frames: int = 7, counts=SC
                     if name == "incremental":
                         for key in parts:
                             parts[key].append(getattr(stats, key))
+                        tiles.append(getattr(d.renderer, "last_retraced_tiles", 0))
         inc = drivers["incremental"]
         row = {"surfaces": n, "size": f"{width}x{height}", "points": inc.renderer.store.npoints,
                "incremental_ms": 1e3 * statistics.median(times["incremental"]),
                "full_ms": 1e3 * statistics.median(times["full"])}
         row["incremental_over_full"] = row["incremental_ms"] / row["full_ms"]
         row.update({key: statistics.median(v) for key, v in parts.items()})
+        row["retraced_tiles"] = statistics.median(tiles)
         rows.append(row)
         print(f"  {n} surfaces done", file=sys.stderr)
     return rows
@@ -328,12 +334,12 @@ def scaling_rows(width: int = 640, height: int = 480, frames: int = 7, counts=SC
 
 def scaling_markdown(rows) -> str:
     out = ["| static surfaces | size | points | incremental ms/frame | of which store ms | of which trace ms "
-           "| full ms/frame | incremental/full |",
-           "|---:|---|---:|---:|---:|---:|---:|---:|"]
+           "| image tiles retraced | full ms/frame | incremental/full |",
+           "|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         out.append(f"| {r['surfaces']} | {r['size']} | {r['points']:,} | {r['incremental_ms']:.1f} | "
-                   f"{r['ms_store']:.1f} | {r['ms_trace']:.1f} | {r['full_ms']:.1f} | "
-                   f"{r['incremental_over_full']:.3f} |")
+                   f"{r['ms_store']:.1f} | {r['ms_trace']:.1f} | {r['retraced_tiles']:g} | "
+                   f"{r['full_ms']:.1f} | {r['incremental_over_full']:.3f} |")
     return "\n".join(out)
 
 
