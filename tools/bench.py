@@ -252,26 +252,41 @@ def scene_markdown(rows) -> str:
 SCALING_COUNTS = (20, 80, 320)
 
 
+#: The mover's neighbours in the scaling scene, the same for every ``n``:
+#: (kind, centre x, z, size, opacity); size is a radius or half a side.
+SCALING_NEIGHBOURS = (("sphere", -0.8, 1.0, 0.25, 0.2), ("sphere", 0.9, 1.3, 0.2, 1.0),
+                      ("box", 0.3, 0.6, 0.15, 1.0), ("sphere", 0.25, 1.9, 0.2, 0.2),
+                      ("sphere", -0.45, 1.75, 0.15, 1.0), ("box", -0.35, 0.45, 0.17, 1.0))
+
+
 def scaling_scene(n: int, width: int = 640, height: int = 480, frames: int = 24) -> Scene:
     """A small opaque sphere that moves among ``n`` static surfaces.
 
-    The static surfaces are a checker floor and ``n - 1`` small objects on a
-    grid over the floor (opaque spheres, every fifth one glass, every fourth
-    one a box), each smaller as ``n`` grows so that together they cover about
-    as much of the image for every ``n``: what grows with ``n`` is the number
-    of surfaces (and their triangles), not the store's points.  The mover
-    (``"mover"``, a sphere of radius 0.12) crosses the middle of the grid,
+    The static surfaces are a checker floor, the mover's six neighbours
+    (:data:`SCALING_NEIGHBOURS`, two of them glass) and ``n - 7`` small
+    objects on a grid behind them (opaque spheres, every fifth one glass,
+    every fourth one a box), each smaller as ``n`` grows so that together
+    they cover about as much of the image for every ``n``.  So what grows
+    with ``n`` is the number of surfaces (and their triangles), while the
+    store's points and what the moving sphere changes stay about the same.
+    The mover (``"mover"``, a sphere of radius 0.12) crosses the front,
     0.02 units a frame, for ``frames`` frames at 24 fps.
     """
     rng = np.random.default_rng(11)
-    cols = math.ceil(math.sqrt((n - 1) * 1.1))
-    rows = math.ceil((n - 1) / cols)
-    dx, dz = 4.4 / cols, 4.0 / rows
-    size = 0.3 * min(dx, dz)  # radius of a sphere, half the side of a box
     surfaces = [_floor_and_wall()[0]]
-    for k in range(n - 1):
-        x = -2.2 + (k % cols + 0.5) * dx
-        z = -2.5 + (k // cols + 0.5) * dz
+    for k, (kind, x, z, size, opacity) in enumerate(SCALING_NEIGHBOURS):
+        geometry = ({"center": (x, size, z), "radius": size} if kind == "sphere"
+                    else {"center": (x, size, z), "size": (2 * size,) * 3})
+        surfaces.append(Surface(f"near{k}", kind, geometry, (24, 12) if kind == "sphere" else (2, 2),
+                                material=Material(color=(0.3, 0.8, 0.4), opacity=opacity, ior=1.4)))
+    far = n - 1 - len(SCALING_NEIGHBOURS)
+    cols = math.ceil(math.sqrt(far * 1.6))
+    rows = math.ceil(far / cols)
+    dx, dz = 5.6 / cols, 3.4 / rows
+    size = 0.3 * min(dx, dz)
+    for k in range(far):
+        x = -2.8 + (k % cols + 0.5) * dx
+        z = -3.6 + (k // cols + 0.5) * dz
         color = tuple(float(c) for c in rng.uniform(0.2, 1.0, 3))
         if k % 4 == 3:
             surfaces.append(Surface(f"box{k}", "box", {"center": (x, size, z), "size": (2 * size,) * 3},
@@ -282,7 +297,7 @@ def scaling_scene(n: int, width: int = 640, height: int = 480, frames: int = 24)
                                     material=Material(color=color, opacity=0.2 if glass else 1.0,
                                                       ior=1.4)))
     duration = frames / 24.0
-    start, end = (-0.4, 0.12, -0.5), (-0.4 + 0.02 * frames, 0.12, -0.5)
+    start, end = (-0.3, 0.12, 1.2), (-0.3 + 0.02 * frames, 0.12, 1.2)
     surfaces.append(Surface("mover", "sphere", {"center": (0.0, 0.0, 0.0), "radius": 0.12}, (24, 12),
                             translate=start, material=Material(color=(0.95, 0.6, 0.2)),
                             keys=(Key(duration, {"translate": end}),)))
