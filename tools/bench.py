@@ -64,6 +64,7 @@ def glass_scene(width=640, height=480) -> Scene:
                    material=Material(color=(0.2, 0.4, 0.9))),),
         lights=(Light(direction=(-1.0, -2.0, -1.0)),),
         background=(0.2, 0.3, 0.5),
+        guard_band=0.0,  # no band (the automatic one is 0.25), so the numbers compare with earlier runs
     )
 
 
