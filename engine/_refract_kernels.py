@@ -1,5 +1,10 @@
 """numba kernels of the paper's transparency-refraction trace (section 2).
 
+The public side, with the map from the paper's steps to these functions, is
+:mod:`engine.refract`; the kernels take its NamedTuples (``store``,
+``pyramid``, ``mesh``, ``view``, ``shading``, ``opts``) and unpack their
+fields where they use them.
+
 For a pixel whose first point is transparent: refract (Snell, with the
 square of eta; total internal reflection as a mirror), project the refracted
 ray L1 to its *checking line segment* on the store's screen (2.3), visit the
@@ -13,16 +18,20 @@ Two hit tests:
 ``HIT_PAPER``
     the point's distance to L1 is below its dynamic threshold: half the
     smallest distance from the point to the view rays of the neighbours of
-    its pixel that the segment heads towards (2.4).
+    its pixel that the segment heads towards (2.4, :func:`hit_paper`).
 ``HIT_SURFEL``
     L1 crosses the point's tangent plane inside the point's pixel footprint
-    (the pixel's view cone); the crossing itself becomes the next point.
+    (the pixel's view cone); the crossing itself becomes the next point
+    (:func:`hit_surfel`).
 
 All 3-vector arithmetic is scalar: small array temporaries in these loops
-cost an order of magnitude.
+cost an order of magnitude.  The helpers of the march are inlined at the
+numba IR level (``njit_inline``): an ordinary call per visited pixel or
+candidate would cost its arguments' reference counting.
 """
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -53,8 +62,69 @@ C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, 
 CHAIN_COLS = 12
 
 
+class Ray(NamedTuple):
+    """A refracted ray L1 = P + lam T of a chain, as :func:`march` follows it."""
+
+    px: float  # P, world
+    py: float
+    pz: float
+    tx: float  # T, unit, world
+    ty: float
+    tz: float
+    cur: int  # P's handle: never a hit of its own ray
+    side: float  # +1 inside P's surface after the event at P, else -1
+
+
+class Segment(NamedTuple):
+    """A ray's checking line segment (2.3) and how the march walks it.
+
+    The segment runs from (sx, sy) to (sx + dx, sy + dy) in continuous store
+    pixels, parameter t in [0, 1]; the ray's inverse depth at t is
+    ``inv0 - t * seg * s * inv1`` (see :func:`march`).
+    """
+
+    sx: float
+    sy: float
+    dx: float
+    dy: float
+    seg: float  # length in pixels
+    inv0: float
+    inv1: float
+    slack: float  # pixels of path each visited stretch is widened by
+    s: float  # pixel size on the image plane
+    margin: float  # relative depth margin of a candidate
+    eps: float  # hits nearer P along the ray than this are P's own surface
+    pix_t: float  # one pixel of path, in t
+    hit_test: int
+
+
+class Hit(NamedTuple):
+    """The point a march found (``h`` -1: none)."""
+
+    h: int  # handle of the stored point
+    lam: float  # distance along the ray
+    x: float  # the hit (the stored point, or the surfel crossing), world
+    y: float
+    z: float
+    thr: float  # the hit test's tolerance there
+    i: int  # store pixel whose sequence held the point
+    j: int
+    nx: float  # normal at the hit
+    ny: float
+    nz: float
+    u: float  # (u, v) at the hit
+    v: float
+
+
 @njit_inline
-def _to_view(basis, eye, px, py, pz):
+def _no_hit():
+    return Hit(np.int64(-1), 1e300, 0.0, 0.0, 0.0, 0.0, np.int64(-1), np.int64(-1), 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@njit_inline
+def _to_view(view, px, py, pz):
+    basis = view.basis
+    eye = view.eye
     dx = px - eye[0]
     dy = py - eye[1]
     dz = pz - eye[2]
@@ -64,23 +134,31 @@ def _to_view(basis, eye, px, py, pz):
 
 
 @njit_inline
-def _dir_to_view(basis, dx, dy, dz):
+def _dir_to_view(view, dx, dy, dz):
+    basis = view.basis
     return (basis[0, 0] * dx + basis[0, 1] * dy + basis[0, 2] * dz,
             basis[1, 0] * dx + basis[1, 1] * dy + basis[1, 2] * dz,
             basis[2, 0] * dx + basis[2, 1] * dy + basis[2, 2] * dz)
 
 
 @njit_inline
-def pixel_ray(basis, A, B, GX, GY, s, i, j):
+def _to_screen(view, x, y, z):
+    """Continuous store-pixel coordinates of view point (x, y, z), z > 0."""
+    return (x / z + view.A) / view.s + view.GX, (view.B - y / z) / view.s + view.GY
+
+
+@njit_inline
+def pixel_ray(view, i, j):
     """Unit world direction of store pixel (i, j)'s centre ray.
 
-    A, B are the *image's* half-width and half-height and (GX, GY) the guard
-    band in pixels: store pixel i is image pixel i - GX, and its centre is
-    computed from that integer, so a guard band leaves the image's own rays
-    bit-identical.
+    ``view.A``, ``view.B`` are the *image's* half-width and half-height and
+    (GX, GY) the guard band in pixels: store pixel i is image pixel i - GX,
+    and its centre is computed from that integer, so a guard band leaves the
+    image's own rays bit-identical.
     """
-    x = -A + (i - GX + 0.5) * s
-    y = B - (j - GY + 0.5) * s
+    basis = view.basis
+    x = -view.A + (i - view.GX + 0.5) * view.s
+    y = view.B - (j - view.GY + 0.5) * view.s
     dx = basis[0, 0] * x + basis[1, 0] * y + basis[2, 0]
     dy = basis[0, 1] * x + basis[1, 1] * y + basis[2, 1]
     dz = basis[0, 2] * x + basis[1, 2] * y + basis[2, 2]
@@ -119,10 +197,10 @@ def refract(dx, dy, dz, nx, ny, nz, ior, ambient_ior):
 
 
 @njit_inline
-def _ray_line_dist(basis, A, B, GX, GY, s, qi, qj, ex, ey, ez):
+def _ray_line_dist(view, qi, qj, ex, ey, ez):
     """Distance from point (ex, ey, ez) (relative to the eye, world) to pixel
     (qi, qj)'s view ray."""
-    dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, qi, qj)
+    dx, dy, dz = pixel_ray(view, qi, qj)
     cx = ey * dz - ez * dy
     cy = ez * dx - ex * dz
     cz = ex * dy - ey * dx
@@ -130,13 +208,14 @@ def _ray_line_dist(basis, A, B, GX, GY, s, qi, qj, ex, ey, ez):
 
 
 @njit
-def threshold(basis, eye, A, B, GX, GY, s, W, H, qi, qj, px, py, pz, gx, gy):
-    """The paper's dynamic threshold (2.4) of a point in pixel (qi, qj).
+def threshold(view, qi, qj, px, py, pz, gx, gy):
+    """The paper's dynamic threshold (2.4) of a point P in pixel (qi, qj).
 
-    Half the smallest distance from the point to the view rays of those
-    neighbours of (qi, qj) that the checking segment (direction gx, gy on
-    the screen) heads towards; all eight if the direction is zero.
+    Half the smallest distance from P to the view rays of those neighbours
+    of (qi, qj) that the checking segment (direction gx, gy on the screen)
+    heads towards; all eight if the direction is zero.
     """
+    eye = view.eye
     ex = px - eye[0]
     ey = py - eye[1]
     ez = pz - eye[2]
@@ -147,7 +226,7 @@ def threshold(basis, eye, A, B, GX, GY, s, W, H, qi, qj, px, py, pz, gx, gy):
                 continue
             if gx * di + gy * dj <= 0.0 and (gx != 0.0 or gy != 0.0):
                 continue
-            d = _ray_line_dist(basis, A, B, GX, GY, s, qi + di, qj + dj, ex, ey, ez)
+            d = _ray_line_dist(view, qi + di, qj + dj, ex, ey, ez)
             if d < best:
                 best = d
     return 0.5 * best
@@ -292,42 +371,32 @@ def _dda_step(i, j, tmax_i, tmax_j, step_i, step_j, tdel_i, tdel_j):
     return i, j + step_j, tmax_j, tmax_i, tmax_j + tdel_j
 
 
-@njit_nonrt
-def march(seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uvs, sid, tri, mesh_v, mesh_t,
-          mesh_n, tri_off, basis, eye, A, B, GX, GY, s, W, H,
-          px, py, pz, tx, ty, tz, cur, side, hit_test, margin, work, reads_row):
-    """First point along L1 = P + lam T (T unit), found on its checking segment.
+@njit_inline
+def checking_segment(view, vx, vy, vz, wx, wy, wz):
+    """The checking line segment (2.3) of the ray from view point
+    (vx, vy, vz), vz > 0, along view direction (wx, wy, wz).
 
-    The segment is walked at three levels: over groups of GROUP x GROUP
-    tiles, over the tiles of TILE x TILE pixels inside the groups it may
-    meet, and over the pixels of the tiles it may meet; a group or tile is
-    skipped when its per-layer depth intervals (``groups``, ``tiles``, see
-    :func:`tile_intervals`, :func:`group_intervals`) cannot hold a point
-    near the ray's depth there (Amanatides & Woo at every level: no pixel
-    the segment crosses is missed).  The walk ends with the pixel of the
-    first hit (surfel test) or one pixel of path later (paper's test), and
-    the hit nearest along the ray wins.
+    It starts at the point's projection.  If the ray through the eye parallel
+    to L1 meets the image plane (wz > 0), the segment ends at that vanishing
+    point; otherwise it runs through the projection of a point Q of L1 in
+    front of the eye out to the screen's border.  It is clipped to the store's
+    screen [0, W] x [0, H].
 
-    Returns (handle or -1, lam, hit x, y, z, threshold used, pixel i, j,
-    normal x, y, z, u, v at the hit).  ``work[0]`` counts the groups and
-    tiles visited, ``work[1]`` the pixels whose sequences were read.
+    Returns
+    -------
+    (sx, sy, ex, ey) : floats
+        Start and end, continuous store pixels.
     """
-    vx, vy, vz = _to_view(basis, eye, px, py, pz)
-    wx, wy, wz = _dir_to_view(basis, tx, ty, tz)
-    sx = (vx / vz + A) / s + GX
-    sy = (B - vy / vz) / s + GY
+    W, H = view.W, view.H
+    sx, sy = _to_screen(view, vx, vy, vz)
     if wz > 1e-12:
-        # the parallel ray through the eye meets the screen: vanishing point
-        ex = (wx / wz + A) / s + GX
-        ey = (B - wy / wz) / s + GY
+        ex, ey = _to_screen(view, wx, wy, wz)  # the vanishing point
     else:
-        # through the projection of a point Q of L1 in front of the eye, to the border
         lq = 1.0 if wz == 0.0 else 0.5 * (vz - NEAR) / (-wz)
         qx = vx + lq * wx
         qy = vy + lq * wy
         qz = vz + lq * wz
-        bx = (qx / qz + A) / s + GX
-        by = (B - qy / qz) / s + GY
+        bx, by = _to_screen(view, qx, qy, qz)
         gx = bx - sx
         gy = by - sy
         gl = math.sqrt(gx * gx + gy * gy)
@@ -340,8 +409,227 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm,
     t1 = _clip(sx, sy, ex, ey, W, H)
     if t1 < 0.0:
         t1 = 0.0
-    ex = sx + t1 * (ex - sx)
-    ey = sy + t1 * (ey - sy)
+    return sx, sy, sx + t1 * (ex - sx), sy + t1 * (ey - sy)
+
+
+@njit_inline
+def _inverse_depths(seg, t_in, t_out):
+    """The ray's inverse depth at the ends of the stretch [t_in, t_out] of
+    its segment, each widened by ``seg.slack`` pixels of path."""
+    return (seg.inv0 - (t_in * seg.seg - seg.slack) * seg.s * seg.inv1,
+            seg.inv0 - (t_out * seg.seg + seg.slack) * seg.s * seg.inv1)
+
+
+@njit_inline
+def hit_paper(view, ray, seg, q, r, zq, cell, blam):
+    """The paper's test (2.4): is stored point Q of pixel ``cell`` on the ray?
+
+    Q (``q``, world; ``r`` = Q - P; ``zq`` its view depth) is on L1 if its
+    distance to L1 is below its dynamic threshold (:func:`threshold`), and
+    it lies ahead of P and nearer than the best hit so far (``blam``).
+
+    Returns (accepted, lam, threshold).
+    """
+    rx, ry, rz = r
+    lam = rx * ray.tx + ry * ray.ty + rz * ray.tz
+    if lam <= seg.eps or lam >= blam:
+        return False, lam, 0.0
+    d2 = rx * rx + ry * ry + rz * rz - lam * lam
+    # cheap reject: the threshold never exceeds a pixel footprint
+    foot = 1.5 * seg.s * zq
+    if d2 >= foot * foot:
+        return False, lam, 0.0
+    thr = threshold(view, cell[0], cell[1], q[0], q[1], q[2], seg.dx, seg.dy)
+    return d2 < thr * thr, lam, thr
+
+
+@njit_inline
+def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
+    """Our tangent-plane test: does L1 cross the plane of triangle ``T`` of
+    ``mesh`` (the stored point's own) inside pixel ``cell``'s footprint,
+    ahead of P and nearer than the best hit so far (``blam``)?
+
+    ``r`` is Q - P for the stored point Q.  The crossing X is located on the
+    triangle: the hit is X, with the normal and (u, v) there
+    (:func:`_interpolate`).
+
+    Returns (accepted, lam, X x, y, z, threshold, normal x, y, z, u, v).
+    """
+    rx, ry, rz = r
+    tx, ty, tz = ray.tx, ray.ty, ray.tz
+    nx = mesh.n[T, 0]
+    ny = mesh.n[T, 1]
+    nz = mesh.n[T, 2]
+    den = tx * nx + ty * ny + tz * nz
+    if den == 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    lam = (rx * nx + ry * ny + rz * nz) / den
+    if lam <= seg.eps or lam >= blam:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    cx = ray.px + lam * tx
+    cy = ray.py + lam * ty
+    cz = ray.pz + lam * tz
+    uvx, uvy, uvz = _to_view(view, cx, cy, cz)
+    if uvz <= NEAR:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    X, Y = _to_screen(view, uvx, uvy, uvz)
+    ci, cj = cell
+    if X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0:
+        hnx, hny, hnz, hu, hv = _interpolate(mesh.v, mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2],
+                                             cx, cy, cz, nx, ny, nz)
+        return True, lam, cx, cy, cz, 0.5 * seg.s * uvz, hnx, hny, hnz, hu, hv
+    return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
+@njit_inline
+def _cell_candidates(store, mesh, view, ray, seg, cell, inv, window, best):
+    """Test the points of pixel ``cell``'s sequence near the ray's depth there.
+
+    ``inv`` = (lo, hi) is the ray's inverse depth over the pixel's stretch of
+    path, ``window`` = (c_lo, c_hi) the relative depths accepted (1 -+ the
+    margin).  Returns the best hit so far (``best`` or a nearer one).
+    """
+    seq, zs, sid, pos, nrm = store.seq, store.z, store.sid, store.pos, store.nrm
+    inv_lo, inv_hi = inv
+    c_lo, c_hi = window
+    ci, cj = cell
+    p = cj * view.W + ci
+    s0 = store.seq_start[p]
+    n = store.seq_len[p]
+    k0 = 0
+    # sequences are sorted by z: skip what lies in front, stop behind
+    while k0 < n and zs[seq[s0 + k0]] * inv_hi < c_lo:
+        k0 += 1
+    cur = ray.cur
+    for k in range(k0, n):
+        g = seq[s0 + k]
+        if inv_lo > 0.0 and zs[g] * inv_lo > c_hi:
+            break
+        if g == cur:
+            continue
+        if sid[g] == sid[cur] and ray.side * (ray.tx * nrm[g, 0] + ray.ty * nrm[g, 1] + ray.tz * nrm[g, 2]) < 0.0:
+            continue
+        qx = pos[g, 0]
+        qy = pos[g, 1]
+        qz = pos[g, 2]
+        r = (qx - ray.px, qy - ray.py, qz - ray.pz)
+        if seg.hit_test == HIT_PAPER:
+            ok, lam, thr = hit_paper(view, ray, seg, (qx, qy, qz), r, zs[g], cell, best.lam)
+            if ok:
+                f64 = np.float64
+                best = Hit(np.int64(g), lam, f64(qx), f64(qy), f64(qz), thr, ci, cj, f64(nrm[g, 0]),
+                           f64(nrm[g, 1]), f64(nrm[g, 2]), f64(store.uv[g, 0]), f64(store.uv[g, 1]))
+        else:
+            T = mesh.tri_off[sid[g]] + store.tri[g]
+            ok, lam, cx, cy, cz, thr, hnx, hny, hnz, hu, hv = hit_surfel(view, mesh, ray, seg, T, r, cell,
+                                                                         best.lam)
+            if ok:
+                best = Hit(np.int64(g), lam, cx, cy, cz, thr, ci, cj, hnx, hny, hnz, hu, hv)
+    return best
+
+
+@njit_inline
+def _walk_tile(store, mesh, view, ray, seg, tile, span, window, best, t_stop):
+    """Walk the pixels of store tile ``tile`` = (ti, tj) that the segment
+    crosses over its stretch ``span`` = (t_in, t_out), in order, testing
+    their candidates (:func:`_cell_candidates`).
+
+    Returns the best hit and ``t_stop``, where the march may end: once a
+    first hit is found, the surfel test stops after its pixel (crossings
+    further on lie further along the ray: the projection is monotone), the
+    paper's test one pixel of path later (its hits are stored points off
+    the ray).
+    """
+    ti, tj = tile
+    tc_in, tc_out = span
+    xs = seg.sx + tc_in * seg.dx
+    ys = seg.sy + tc_in * seg.dy
+    i_lo = ti * TILE
+    j_lo = tj * TILE
+    i_hi = min(i_lo + TILE, view.W) - 1
+    j_hi = min(j_lo + TILE, view.H) - 1
+    ci = min(max(int(math.floor(xs)), i_lo), i_hi)
+    cj = min(max(int(math.floor(ys)), j_lo), j_hi)
+    step_i, tmaxi, tdi = _dda_setup(ci, seg.sx, seg.dx)
+    step_j, tmaxj, tdj = _dda_setup(cj, seg.sy, seg.dy)
+    t_in = tc_in
+    while True:
+        t_out = min(tmaxi, tmaxj, tc_out)
+        ia, ib = _inverse_depths(seg, t_in, t_out)
+        had = best.h
+        best = _cell_candidates(store, mesh, view, ray, seg, (ci, cj), (min(ia, ib), max(ia, ib)), window, best)
+        if had < 0 and best.h >= 0:
+            t_stop = t_out + (seg.pix_t if seg.hit_test == HIT_PAPER else 0.0)
+        if t_out >= tc_out or t_out >= t_stop:
+            break
+        ci, cj, t_in, tmaxi, tmaxj = _dda_step(ci, cj, tmaxi, tmaxj, step_i, step_j, tdi, tdj)
+        if ci < i_lo or ci > i_hi or cj < j_lo or cj > j_hi:
+            break
+    return best, t_stop
+
+
+@njit_inline
+def _walk_group(store, pyramid, mesh, view, ray, seg, group, span, best, t_stop):
+    """Walk the tiles of group ``group`` = (gi, gj) that the segment crosses
+    over its stretch ``span`` = (t_in, t_out), in order, and the pixels of
+    those whose depth intervals may hold a point near the ray
+    (:func:`_walk_tile`).  Returns the best hit and ``t_stop``."""
+    tiles, tile_m = pyramid.tiles, pyramid.tile_m
+    gi, gj = group
+    tg_in, tg_out = span
+    dx, dy = seg.dx, seg.dy
+    fx = seg.sx / TILE
+    fy = seg.sy / TILE
+    ti_lo = gi * GROUP
+    tj_lo = gj * GROUP
+    ti_hi = min(ti_lo + GROUP, tiles.shape[1]) - 1
+    tj_hi = min(tj_lo + GROUP, tiles.shape[0]) - 1
+    ti = min(max(int(math.floor(fx + tg_in * dx / TILE)), ti_lo), ti_hi)
+    tj = min(max(int(math.floor(fy + tg_in * dy / TILE)), tj_lo), tj_hi)
+    tstep_i, tmax_i, tdel_i = _dda_setup(ti, fx, dx / TILE)
+    tstep_j, tmax_j, tdel_j = _dda_setup(tj, fy, dy / TILE)
+    tc_in = tg_in
+    while True:
+        tc_out = min(tmax_i, tmax_j, tg_out)
+        m = max(seg.margin, tile_m[tj, ti])
+        c_lo = 1.0 - m
+        c_hi = 1.0 + m
+        ia, ib = _inverse_depths(seg, tc_in, tc_out)
+        if _near(tiles, tj, ti, ia, ib, c_lo, c_hi):
+            best, t_stop = _walk_tile(store, mesh, view, ray, seg, (ti, tj), (tc_in, tc_out), (c_lo, c_hi),
+                                      best, t_stop)
+        if tc_out >= tg_out or tc_out >= t_stop:
+            break
+        ti, tj, tc_in, tmax_i, tmax_j = _dda_step(ti, tj, tmax_i, tmax_j, tstep_i, tstep_j, tdel_i, tdel_j)
+        if ti < ti_lo or ti > ti_hi or tj < tj_lo or tj > tj_hi:
+            break
+    return best, t_stop
+
+
+@njit_nonrt
+def march(store, pyramid, mesh, view, opts, ray, reads_row):
+    """First point along ``ray`` (a :class:`Ray`), found on its checking segment.
+
+    The segment (:func:`checking_segment`) is walked at three levels: over
+    groups of GROUP x GROUP tiles, over the tiles of TILE x TILE pixels
+    inside the groups it may meet (:func:`_walk_group`), and over the
+    pixels of the tiles it may meet (:func:`_walk_tile`); a group or tile
+    is skipped when its per-layer depth intervals (``pyramid``, see
+    :func:`tile_intervals`, :func:`group_intervals`) cannot hold a point
+    near the ray's depth there (Amanatides & Woo at every level: no pixel
+    the segment crosses is missed).  The walk ends with the pixel of the
+    first hit (surfel test) or one pixel of path later (paper's test), and
+    the hit nearest along the ray wins.  Every group walked is marked in
+    ``reads_row`` (a bitset, uint64 words).
+
+    Returns a :class:`Hit`.
+    """
+    groups, group_m = pyramid.groups, pyramid.group_m
+    hit_test = opts.hit_test
+    s = view.s
+    vx, vy, vz = _to_view(view, ray.px, ray.py, ray.pz)
+    wx, wy, wz = _dir_to_view(view, ray.tx, ray.ty, ray.tz)
+    sx, sy, ex, ey = checking_segment(view, vx, vy, vz, wx, wy, wz)
     dx = ex - sx
     dy = ey - sy
     seg = math.sqrt(dx * dx + dy * dy)  # segment length in pixels
@@ -375,19 +663,15 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm,
         inv1 = inv0 / (slack * s) if wz >= 0.0 else 1e300
     eps = 0.05 * s * vz  # a twentieth of a pixel footprint at P
     pix_t = 1.0 / seg if seg > 0.0 else 1.0  # one pixel of path, in t
-    bh, blam, bx, by, bz, bthr, bi, bj = -1, 1e300, 0.0, 0.0, 0.0, 0.0, -1, -1
-    bnx, bny, bnz, bu, bv = 0.0, 0.0, 0.0, 0.0, 0.0
+    path = Segment(sx, sy, dx, dy, seg, inv0, inv1, slack, s, opts.margin, eps, pix_t, hit_test)
+    best = _no_hit()
     t_stop = 2.0
-    TW = tiles.shape[1]
-    TH = tiles.shape[0]
-    # coarse walk over groups of GROUP x GROUP tiles, then over the tiles of
-    # the groups the ray may meet, then over the pixels of such tiles
+    # coarse walk over groups of GROUP x GROUP tiles (their tiles and pixels:
+    # _walk_group)
     GW = groups.shape[1]
     GH = groups.shape[0]
-    fx = sx / TILE
-    fy = sy / TILE
-    gxf = fx / GROUP
-    gyf = fy / GROUP
+    gxf = sx / TILE / GROUP
+    gyf = sy / TILE / GROUP
     gi = min(max(int(math.floor(gxf)), 0), GW - 1)
     gj = min(max(int(math.floor(gyf)), 0), GH - 1)
     gstep_i, gmax_i, gdel_i = _dda_setup(gi, gxf, dx / (TILE * GROUP))
@@ -396,127 +680,12 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm,
     guard = 0
     while True:
         tg_out = min(gmax_i, gmax_j, 1.0)
-        work[0] += 1
         _mark(reads_row, gj * GW + gi)
-        m = max(margin, group_m[gj, gi])
-        if _near(groups, gj, gi, inv0 - (tg_in * seg - slack) * s * inv1,
-                 inv0 - (tg_out * seg + slack) * s * inv1, 1.0 - m, 1.0 + m):
-            # walk over this group's tiles, from where the segment enters it
-            ti_lo = gi * GROUP
-            tj_lo = gj * GROUP
-            ti_hi = min(ti_lo + GROUP, TW) - 1
-            tj_hi = min(tj_lo + GROUP, TH) - 1
-            ti = min(max(int(math.floor(fx + tg_in * dx / TILE)), ti_lo), ti_hi)
-            tj = min(max(int(math.floor(fy + tg_in * dy / TILE)), tj_lo), tj_hi)
-            tstep_i, tmax_i, tdel_i = _dda_setup(ti, fx, dx / TILE)
-            tstep_j, tmax_j, tdel_j = _dda_setup(tj, fy, dy / TILE)
-            tc_in = tg_in
-            while True:
-                tc_out = min(tmax_i, tmax_j, tg_out)
-                work[0] += 1
-                m = max(margin, tile_m[tj, ti])
-                c_lo = 1.0 - m
-                c_hi = 1.0 + m
-                if _near(tiles, tj, ti, inv0 - (tc_in * seg - slack) * s * inv1,
-                         inv0 - (tc_out * seg + slack) * s * inv1, c_lo, c_hi):
-                    # fine walk over this tile's pixels, from where the segment enters it
-                    xs = sx + tc_in * dx
-                    ys = sy + tc_in * dy
-                    i_lo = ti * TILE
-                    j_lo = tj * TILE
-                    i_hi = min(i_lo + TILE, W) - 1
-                    j_hi = min(j_lo + TILE, H) - 1
-                    ci = min(max(int(math.floor(xs)), i_lo), i_hi)
-                    cj = min(max(int(math.floor(ys)), j_lo), j_hi)
-                    step_i, tmaxi, tdi = _dda_setup(ci, sx, dx)
-                    step_j, tmaxj, tdj = _dda_setup(cj, sy, dy)
-                    t_in = tc_in
-                    while True:
-                        t_out = min(tmaxi, tmaxj, tc_out)
-                        ia = inv0 - (t_in * seg - slack) * s * inv1
-                        ib = inv0 - (t_out * seg + slack) * s * inv1
-                        inv_hi = max(ia, ib)
-                        inv_lo = min(ia, ib)
-                        had = bh
-                        work[1] += 1
-                        # -- the candidates of cell (ci, cj) near the ray's depth there --
-                        p = cj * W + ci
-                        s0 = seq_start[p]
-                        n = seq_len[p]
-                        k0 = 0
-                        # sequences are sorted by z: skip what lies in front, stop behind
-                        while k0 < n and zs[seq[s0 + k0]] * inv_hi < c_lo:
-                            k0 += 1
-                        for k in range(k0, n):
-                            g = seq[s0 + k]
-                            if inv_lo > 0.0 and zs[g] * inv_lo > c_hi:
-                                break
-                            if g == cur:
-                                continue
-                            if sid[g] == sid[cur] and side * (tx * nrm[g, 0] + ty * nrm[g, 1] + tz * nrm[g, 2]) < 0.0:
-                                continue
-                            qx = pos[g, 0]
-                            qy = pos[g, 1]
-                            qz = pos[g, 2]
-                            rx = qx - px
-                            ry = qy - py
-                            rz = qz - pz
-                            if hit_test == HIT_PAPER:
-                                lam = rx * tx + ry * ty + rz * tz
-                                if lam <= eps or lam >= blam:
-                                    continue
-                                d2 = rx * rx + ry * ry + rz * rz - lam * lam
-                                # cheap reject: the threshold never exceeds a pixel footprint
-                                foot = 1.5 * s * zs[g]
-                                if d2 >= foot * foot:
-                                    continue
-                                thr = threshold(basis, eye, A, B, GX, GY, s, W, H, ci, cj, qx, qy, qz, dx, dy)
-                                if d2 < thr * thr:
-                                    bh, blam, bx, by, bz, bthr, bi, bj = g, lam, qx, qy, qz, thr, ci, cj
-                                    bnx, bny, bnz = nrm[g, 0], nrm[g, 1], nrm[g, 2]
-                                    bu, bv = uvs[g, 0], uvs[g, 1]
-                            else:
-                                # the plane of the point's own triangle (its quad's half)
-                                T = tri_off[sid[g]] + tri[g]
-                                nx = mesh_n[T, 0]
-                                ny = mesh_n[T, 1]
-                                nz = mesh_n[T, 2]
-                                den = tx * nx + ty * ny + tz * nz
-                                if den == 0.0:
-                                    continue
-                                lam = (rx * nx + ry * ny + rz * nz) / den
-                                if lam <= eps or lam >= blam:
-                                    continue
-                                cx = px + lam * tx
-                                cy = py + lam * ty
-                                cz = pz + lam * tz
-                                uvx, uvy, uvz = _to_view(basis, eye, cx, cy, cz)
-                                if uvz <= NEAR:
-                                    continue
-                                X = (uvx / uvz + A) / s + GX
-                                Y = (B - uvy / uvz) / s + GY
-                                if X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0:
-                                    bh, blam, bx, by, bz, bthr, bi, bj = g, lam, cx, cy, cz, 0.5 * s * uvz, ci, cj
-                                    # locate the crossing on the triangle: normal and (u, v) there
-                                    bnx, bny, bnz, bu, bv = _interpolate(mesh_v, mesh_t[T, 0], mesh_t[T, 1],
-                                                                         mesh_t[T, 2], cx, cy, cz, nx, ny, nz)
-                        if had < 0 and bh >= 0:
-                            # crossings found further on lie further along the
-                            # ray (the projection is monotone): the surfel test
-                            # may stop here; the paper's hits are stored points
-                            # off the ray, looked for one pixel further
-                            t_stop = t_out + (pix_t if hit_test == HIT_PAPER else 0.0)
-                        if t_out >= tc_out or t_out >= t_stop:
-                            break
-                        ci, cj, t_in, tmaxi, tmaxj = _dda_step(ci, cj, tmaxi, tmaxj, step_i, step_j, tdi, tdj)
-                        if ci < i_lo or ci > i_hi or cj < j_lo or cj > j_hi:
-                            break
-                if tc_out >= tg_out or tc_out >= t_stop:
-                    break
-                ti, tj, tc_in, tmax_i, tmax_j = _dda_step(ti, tj, tmax_i, tmax_j, tstep_i, tstep_j,
-                                                          tdel_i, tdel_j)
-                if ti < ti_lo or ti > ti_hi or tj < tj_lo or tj > tj_hi:
-                    break
+        m = max(opts.margin, group_m[gj, gi])
+        ia, ib = _inverse_depths(path, tg_in, tg_out)
+        if _near(groups, gj, gi, ia, ib, 1.0 - m, 1.0 + m):
+            best, t_stop = _walk_group(store, pyramid, mesh, view, ray, path, (gi, gj), (tg_in, tg_out),
+                                       best, t_stop)
         if tg_out >= 1.0 or tg_out >= t_stop:
             break
         guard += 1
@@ -525,83 +694,101 @@ def march(seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm,
         gi, gj, tg_in, gmax_i, gmax_j = _dda_step(gi, gj, gmax_i, gmax_j, gstep_i, gstep_j, gdel_i, gdel_j)
         if gi < 0 or gi >= GW or gj < 0 or gj >= GH:
             break
-    return bh, blam, bx, by, bz, bthr, bi, bj, bnx, bny, bnz, bu, bv
+    return best
+
+
+@njit_inline
+def composite(acc, w, t, color):
+    """One event of the chain composited front to back (2.5).
+
+    ``acc`` is the colour so far and ``w`` the weight left for what lies
+    behind: a point of opacity t and shaded colour I adds w t I and leaves
+    w (1 - t), which unrolls the paper's back-to-front I = t I_near +
+    (1 - t) I_far.  The environment behind a chain is an opaque last point.
+    """
+    return ((acc[0] + w * t * color[0], acc[1] + w * t * color[1], acc[2] + w * t * color[2]),
+            w * (1.0 - t))
+
+
+@njit_inline
+def _record(chain, depth, p, n, sid, opacity, thr, handle, cell):
+    """Row ``depth`` of the chain record (columns C_*)."""
+    chain[depth, C_X] = p[0]
+    chain[depth, C_Y] = p[1]
+    chain[depth, C_Z] = p[2]
+    chain[depth, C_SID] = sid
+    chain[depth, C_OPACITY] = opacity
+    chain[depth, C_NX] = n[0]
+    chain[depth, C_NY] = n[1]
+    chain[depth, C_NZ] = n[2]
+    chain[depth, C_THRESHOLD] = thr
+    chain[depth, C_HANDLE] = handle
+    chain[depth, C_PI] = cell[0]
+    chain[depth, C_PJ] = cell[1]
 
 
 @njit_nonrt
-def trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uv, sid, tri,
-                mesh_v, mesh_t, mesh_n, tri_off, mat_of,
-                materials, lights, ambient, ambient_ior, max_depth, env_params, env_image,
-                eye, basis, A, B, GX, GY, s, W, H, hit_test, margin, chain, record, work, reads_row):
-    """Colour of store pixel (si, sj); the chain's points go to ``chain`` if
-    ``record``.  Returns (r, g, b, number of chain points)."""
-    dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, si, sj)
-    p = sj * W + si
-    if seq_len[p] == 0:
-        r, g, b = environment_color(env_params, env_image, dx, dy, dz)
+def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, chain, record, reads_row):
+    """Colour of store pixel (si, sj): its refraction chain (2.5).
+
+    From the pixel's first point: shade, composite, refract (:func:`refract`)
+    and march (:func:`march`) to the next point, until an opaque point, a
+    march that finds nothing (the environment), or ``shading.max_depth``
+    refractions.  The chain's points go to the rows of ``chain``
+    (depth, CHAIN_COLS) float64 if ``record``; the groups the marches read
+    are marked in ``reads_row``.  Returns (r, g, b, number of chain points).
+    """
+    pos, nrm, uv, sid = store.pos, store.nrm, store.uv, store.sid
+    materials, lights, ambient = shading.materials, shading.lights, shading.ambient
+    dx, dy, dz = pixel_ray(view, si, sj)
+    p = sj * view.W + si
+    if store.seq_len[p] == 0:
+        r, g, b = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
         return r, g, b, 0
-    cur = seq[seq_start[p]]
-    px = float(pos[cur, 0])
-    py = float(pos[cur, 1])
-    pz = float(pos[cur, 2])
-    nx = float(nrm[cur, 0])
-    ny = float(nrm[cur, 1])
-    nz = float(nrm[cur, 2])
-    cu = float(uv[cur, 0])
-    cv = float(uv[cur, 1])
+    # float64 and int64 from the start: the loop carries the hits' values
+    f64 = np.float64
+    cur = np.int64(store.seq[store.seq_start[p]])
+    px = f64(pos[cur, 0])
+    py = f64(pos[cur, 1])
+    pz = f64(pos[cur, 2])
+    nx = f64(nrm[cur, 0])
+    ny = f64(nrm[cur, 1])
+    nz = f64(nrm[cur, 2])
+    cu = f64(uv[cur, 0])
+    cv = f64(uv[cur, 1])
     thr = 0.0
     ci = si
     cj = sj
-    acc_r = 0.0
-    acc_g = 0.0
-    acc_b = 0.0
+    acc = (0.0, 0.0, 0.0)
     w = 1.0
     depth = 0
     while True:
-        m = mat_of[sid[cur]]
+        m = shading.mat_of[sid[cur]]
         t = materials[m, M_OPACITY]
-        cr, cg, cb = surface_color(materials, m, cu, cv)
-        ir, ig, ib = shade(materials, lights, ambient, m, cr, cg, cb,
-                           px, py, pz, nx, ny, nz, -dx, -dy, -dz)
+        color = shade(materials, lights, ambient, m, surface_color(materials, m, cu, cv),
+                      (px, py, pz), (nx, ny, nz), (-dx, -dy, -dz))
         if record:
-            chain[depth, C_X] = px
-            chain[depth, C_Y] = py
-            chain[depth, C_Z] = pz
-            chain[depth, C_SID] = sid[cur]
-            chain[depth, C_OPACITY] = t
-            chain[depth, C_NX] = nx
-            chain[depth, C_NY] = ny
-            chain[depth, C_NZ] = nz
-            chain[depth, C_THRESHOLD] = thr
-            chain[depth, C_HANDLE] = cur
-            chain[depth, C_PI] = ci
-            chain[depth, C_PJ] = cj
+            _record(chain, depth, (px, py, pz), (nx, ny, nz), sid[cur], t, thr, cur, (ci, cj))
         depth += 1
-        acc_r += w * t * ir
-        acc_g += w * t * ig
-        acc_b += w * t * ib
+        acc, w = composite(acc, w, t, color)
         if t >= 1.0:
-            return acc_r, acc_g, acc_b, depth
-        w *= 1.0 - t
-        tx, ty, tz, tir = refract(dx, dy, dz, nx, ny, nz, materials[m, M_IOR], ambient_ior)
+            return acc[0], acc[1], acc[2], depth
+        tx, ty, tz, tir = refract(dx, dy, dz, nx, ny, nz, materials[m, M_IOR], shading.ambient_ior)
         # inside the surface after this event: entered and refracted, or reflected inside
         inside = (dx * nx + dy * ny + dz * nz < 0.0) != tir
-        side = 1.0 if inside else -1.0
-        if depth <= max_depth:  # this point's refraction is event number ``depth``
-            h, lam, hx, hy, hz, thr, ci, cj, hnx, hny, hnz, hu, hv = march(
-                seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uv, sid, tri, mesh_v, mesh_t,
-                mesh_n, tri_off, basis, eye, A, B, GX, GY, s, W, H, px, py, pz, tx, ty, tz, cur, side, hit_test, margin,
-                work, reads_row)
+        if depth <= shading.max_depth:  # this point's refraction is event number ``depth``
+            hit = march(store, pyramid, mesh, view, opts,
+                        Ray(px, py, pz, tx, ty, tz, cur, 1.0 if inside else -1.0), reads_row)
         else:
-            h = -1
-            hx = hy = hz = hnx = hny = hnz = hu = hv = 0.0
-        if h < 0:
-            r, g, b = environment_color(env_params, env_image, tx, ty, tz)
-            return acc_r + w * r, acc_g + w * g, acc_b + w * b, depth
-        cur = h
-        px, py, pz = hx, hy, hz
-        nx, ny, nz = hnx, hny, hnz
-        cu, cv = hu, hv
+            hit = _no_hit()
+        if hit.h < 0:
+            acc, w = composite(acc, w, 1.0, environment_color(shading.env_params, shading.env_image, tx, ty, tz))
+            return acc[0], acc[1], acc[2], depth
+        cur = hit.h
+        px, py, pz = hit.x, hit.y, hit.z
+        nx, ny, nz = hit.nx, hit.ny, hit.nz
+        cu, cv = hit.u, hit.v
+        thr, ci, cj = hit.thr, hit.i, hit.j
         dx, dy, dz = tx, ty, tz
 
 
@@ -611,25 +798,21 @@ def _mark(row, bit):
 
 
 @pjit
-def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m, pos, nrm, uv, sid, tri,
-                mesh_v, mesh_t, mesh_n, tri_off, mat_of, materials, lights, ambient, ambient_ior, max_depth, env_params,
-                env_image, eye, basis, A, B, GX, GY, s, W, H, hit_test, margin,
-                out, depth_out, cells_out, reads):
+def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, out, depth_out, reads):
     """Trace the image tiles (IMAGE_TILE x IMAGE_TILE pixels) listed in ``tile_list``.
 
-    Writes their pixels of ``out`` (h, w, 3) float32, ``depth_out`` (h, w)
-    int32 chain lengths and ``cells_out`` (h, w) int32 (pixels whose
-    sequences the marches read, plus tiles visited << 16), and each tile's
-    row of ``reads`` (image tiles, words) uint64: the bitset of the groups
-    (GROUP x GROUP store tiles) its pixels' results depend on (those their
-    marches walked, and their own).  A pixel's result is a function of those
-    groups' content only, so after an edit only the tiles whose reads meet
-    the changed store tiles need tracing again, and the image stays
-    bit-identical to a full trace.
+    Writes their pixels of ``out`` (h, w, 3) float32 and ``depth_out``
+    (h, w) int32 chain lengths, and each tile's row of ``reads`` (image
+    tiles, words) uint64: the bitset of the groups (GROUP x GROUP store
+    tiles) its pixels' results depend on (those their marches walked, and
+    their own).  A pixel's result is a function of those groups' content
+    only, so after an edit only the tiles whose reads meet the changed store
+    tiles need tracing again, and the image stays bit-identical to a full
+    trace.
     """
     h_img, w_img = out.shape[0], out.shape[1]
     twi = (w_img + IMAGE_TILE - 1) // IMAGE_TILE
-    rgw = (tiles.shape[1] + GROUP - 1) // GROUP
+    rgw = (pyramid.tiles.shape[1] + GROUP - 1) // GROUP
     for q in prange(tile_list.shape[0]):
         t = tile_list[q]
         oi = t % twi
@@ -637,60 +820,61 @@ def trace_tiles(tile_list, seq, seq_start, seq_len, zs, tiles, groups, tile_m, g
         row = reads[t]
         row[:] = 0
         chain = np.zeros((1, CHAIN_COLS))
-        work = np.zeros(2, np.int64)
         for j in range(oj * IMAGE_TILE, min(oj * IMAGE_TILE + IMAGE_TILE, h_img)):
             for i in range(oi * IMAGE_TILE, min(oi * IMAGE_TILE + IMAGE_TILE, w_img)):
-                work[0] = 0
-                work[1] = 0
-                si = i + GX
-                sj = j + GY
+                si = i + view.GX
+                sj = j + view.GY
                 _mark(row, (sj // TILE // GROUP) * rgw + si // TILE // GROUP)
-                p = sj * W + si
-                # fast path (no call): an empty sequence or an opaque first point
-                if seq_len[p] == 0:
-                    dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, si, sj)
-                    r, g, b = environment_color(env_params, env_image, dx, dy, dz)
-                    n = 0
-                elif materials[mat_of[sid[seq[seq_start[p]]]], M_OPACITY] >= 1.0:
-                    h = seq[seq_start[p]]
-                    m = mat_of[sid[h]]
-                    dx, dy, dz = pixel_ray(basis, A, B, GX, GY, s, si, sj)
-                    cr, cg, cb = surface_color(materials, m, float(uv[h, 0]), float(uv[h, 1]))
-                    r, g, b = shade(materials, lights, ambient, m, cr, cg, cb, float(pos[h, 0]),
-                                    float(pos[h, 1]), float(pos[h, 2]), float(nrm[h, 0]),
-                                    float(nrm[h, 1]), float(nrm[h, 2]), -dx, -dy, -dz)
-                    n = 1
-                else:
-                    r, g, b, n = trace_chain(si, sj, seq, seq_start, seq_len, zs, tiles, groups, tile_m, group_m,
-                                             pos, nrm, uv,
-                                             sid, tri, mesh_v, mesh_t, mesh_n, tri_off, mat_of, materials,
-                                             lights, ambient, ambient_ior, max_depth, env_params,
-                                             env_image, eye, basis, A, B, GX, GY, s, W, H, hit_test,
-                                             margin, chain, False, work, row)
+                r, g, b, n = _trace_pixel_fast(si, sj, store, pyramid, mesh, view, shading, opts, chain, row)
                 out[j, i, 0] = r
                 out[j, i, 1] = g
                 out[j, i, 2] = b
                 depth_out[j, i] = n
-                cells_out[j, i] = work[1] + (work[0] << 16)
+
+
+@njit_inline
+def _trace_pixel_fast(si, sj, store, pyramid, mesh, view, shading, opts, chain, row):
+    """:func:`trace_chain` without its call where the pixel's sequence is
+    empty or its first point opaque (most pixels)."""
+    p = sj * view.W + si
+    if store.seq_len[p] == 0:
+        dx, dy, dz = pixel_ray(view, si, sj)
+        r, g, b = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
+        return r, g, b, 0
+    h = store.seq[store.seq_start[p]]
+    m = shading.mat_of[store.sid[h]]
+    if shading.materials[m, M_OPACITY] >= 1.0:
+        pos, nrm, uv = store.pos, store.nrm, store.uv
+        dx, dy, dz = pixel_ray(view, si, sj)
+        r, g, b = shade(shading.materials, shading.lights, shading.ambient, m,
+                        surface_color(shading.materials, m, float(uv[h, 0]), float(uv[h, 1])),
+                        (float(pos[h, 0]), float(pos[h, 1]), float(pos[h, 2])),
+                        (float(nrm[h, 0]), float(nrm[h, 1]), float(nrm[h, 2])), (-dx, -dy, -dz))
+        return r, g, b, 1
+    return trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, chain, False, row)
 
 
 @pjit
-def tile_intervals(tile_ids, seq, seq_start, seq_len, zs, flags, s, W, H, tiles, tile_m):
+def tile_intervals(tile_ids, store, view, pyramid):
     """Per store tile and layer, the depth interval of the sequences' entries,
     and per tile their largest depth spread, for the listed tiles (flat
     indices tj * TW + ti).
 
-    ``tiles`` (TH, TW, KL, 2) float32: layer L < KL-1 holds the L-th entries
-    of the tile's sequences, the last layer all the entries from KL-1 on;
-    empty layers are (+inf, -inf).  The march skips a tile when the ray's
-    depth over it meets none of these intervals.
+    ``pyramid.tiles`` (TH, TW, KL, 2) float32: layer L < KL-1 holds the L-th
+    entries of the tile's sequences, the last layer all the entries from KL-1
+    on; empty layers are (+inf, -inf).  The march skips a tile when the
+    ray's depth over it meets none of these intervals.
 
-    ``tile_m`` (TH, TW) float64: the depths of a point's triangle plane seen
-    through its pixel lie within z (1 +- m) (its spread class in ``flags``,
-    see :func:`spread`), and a surfel crossing in the pixel lies there; the
-    largest m of the tile's points.  Facing the eye, m is below a pixel
-    footprint; a floor seen at a grazing angle spreads over many.
+    ``pyramid.tile_m`` (TH, TW) float64: the depths of a point's triangle
+    plane seen through its pixel lie within z (1 +- m) (its spread class in
+    ``store.flags``, see :func:`spread`), and a surfel crossing in the pixel
+    lies there; the largest m of the tile's points.  Facing the eye, m is
+    below a pixel footprint; a floor seen at a grazing angle spreads over
+    many.
     """
+    seq, seq_start, seq_len, zs, flags = store.seq, store.seq_start, store.seq_len, store.z, store.flags
+    tiles, tile_m = pyramid.tiles, pyramid.tile_m
+    s, W, H = view.s, view.W, view.H
     TW, KL = tiles.shape[1], tiles.shape[2]
     for q in prange(tile_ids.shape[0]):
         tj = tile_ids[q] // TW
@@ -728,11 +912,12 @@ def spread(cls, s):
 
 
 @pjit
-def group_intervals(group_ids, tiles, groups, tile_m, group_m):
+def group_intervals(group_ids, pyramid):
     """Per group of GROUP x GROUP tiles and layer, the union of its tiles'
     intervals, and the largest of their depth spreads (see
     :func:`tile_intervals`), for the listed groups (flat indices
     gj * GW + gi): the march's coarsest level."""
+    tiles, groups, tile_m, group_m = pyramid.tiles, pyramid.groups, pyramid.tile_m, pyramid.group_m
     TH, TW, KL = tiles.shape[0], tiles.shape[1], tiles.shape[2]
     GW = groups.shape[1]
     for q in prange(group_ids.shape[0]):

@@ -76,22 +76,34 @@ def surface_color(materials, mat, u, v):
 
 
 @njit_inline
-def shade(materials, lights, ambient, mat, cr, cg, cb, px, py, pz, nx, ny, nz, vx, vy, vz):
+def shade(materials, lights, ambient, mat, color, p, n, v):
     """Shaded colour of a point.
 
     Parameters
     ----------
+    materials : ndarray of shape (M, MAT_COLS), float64
+    lights : ndarray of shape (L, LIGHT_COLS), float64
+    ambient : float
     mat : int
         Row of ``materials``.
-    cr, cg, cb : float
-        The point's colour C (material or checker colour at its (u, v)).
-    px, py, pz : float
+    color : (float, float, float)
+        The point's colour C (material or checker colour at its (u, v):
+        :func:`surface_color`).
+    p : (float, float, float)
         World position.
-    nx, ny, nz : float
+    n : (float, float, float)
         Unit normal (either orientation; it is turned to face V here).
-    vx, vy, vz : float
-        Unit vector from the point back along the arriving ray.
+    v : (float, float, float)
+        V, the unit vector from the point back along the arriving ray.
+
+    Returns
+    -------
+    (r, g, b) : floats
     """
+    cr, cg, cb = color
+    px, py, pz = p
+    nx, ny, nz = n
+    vx, vy, vz = v
     code = int(materials[mat, M_SHADING])
     if code == UNLIT:
         return cr, cg, cb
