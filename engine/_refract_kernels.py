@@ -207,7 +207,7 @@ def _ray_line_dist(view, qi, qj, ex, ey, ez):
     return math.sqrt(cx * cx + cy * cy + cz * cz)
 
 
-@njit
+@njit_inline
 def threshold(view, qi, qj, px, py, pz, gx, gy):
     """The paper's dynamic threshold (2.4) of a point P in pixel (qi, qj).
 
@@ -797,6 +797,48 @@ def _mark(row, bit):
     row[bit >> 6] |= np.uint64(1) << np.uint64(bit & 63)
 
 
+@njit_nonrt
+def _trace_tile(t, store, pyramid, mesh, view, shading, opts, out, depth_out, row, chain):
+    """The pixels of image tile ``t`` (see :func:`trace_tiles`): without the
+    runtime, so that reading the tuples' arrays counts no references per
+    pixel; ``chain`` is scratch for :func:`trace_chain`."""
+    seq, seq_start, seq_len, pos, nrm, uv, sid = (store.seq, store.seq_start, store.seq_len, store.pos,
+                                                  store.nrm, store.uv, store.sid)
+    materials, mat_of, lights = shading.materials, shading.mat_of, shading.lights
+    h_img, w_img = out.shape[0], out.shape[1]
+    twi = (w_img + IMAGE_TILE - 1) // IMAGE_TILE
+    rgw = (pyramid.tiles.shape[1] + GROUP - 1) // GROUP
+    oi = t % twi
+    oj = t // twi
+    row[:] = 0
+    for j in range(oj * IMAGE_TILE, min(oj * IMAGE_TILE + IMAGE_TILE, h_img)):
+        for i in range(oi * IMAGE_TILE, min(oi * IMAGE_TILE + IMAGE_TILE, w_img)):
+            si = i + view.GX
+            sj = j + view.GY
+            _mark(row, (sj // TILE // GROUP) * rgw + si // TILE // GROUP)
+            p = sj * view.W + si
+            # fast path (no call): an empty sequence or an opaque first point
+            if seq_len[p] == 0:
+                dx, dy, dz = pixel_ray(view, si, sj)
+                r, g, b = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
+                n = 0
+            elif materials[mat_of[sid[seq[seq_start[p]]]], M_OPACITY] >= 1.0:
+                h = seq[seq_start[p]]
+                m = mat_of[sid[h]]
+                dx, dy, dz = pixel_ray(view, si, sj)
+                r, g, b = shade(materials, lights, shading.ambient, m,
+                                surface_color(materials, m, float(uv[h, 0]), float(uv[h, 1])),
+                                (float(pos[h, 0]), float(pos[h, 1]), float(pos[h, 2])),
+                                (float(nrm[h, 0]), float(nrm[h, 1]), float(nrm[h, 2])), (-dx, -dy, -dz))
+                n = 1
+            else:
+                r, g, b, n = trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, chain, False, row)
+            out[j, i, 0] = r
+            out[j, i, 1] = g
+            out[j, i, 2] = b
+            depth_out[j, i] = n
+
+
 @pjit
 def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, out, depth_out, reads):
     """Trace the image tiles (IMAGE_TILE x IMAGE_TILE pixels) listed in ``tile_list``.
@@ -810,48 +852,10 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, out, depth
     tiles need tracing again, and the image stays bit-identical to a full
     trace.
     """
-    h_img, w_img = out.shape[0], out.shape[1]
-    twi = (w_img + IMAGE_TILE - 1) // IMAGE_TILE
-    rgw = (pyramid.tiles.shape[1] + GROUP - 1) // GROUP
     for q in prange(tile_list.shape[0]):
         t = tile_list[q]
-        oi = t % twi
-        oj = t // twi
-        row = reads[t]
-        row[:] = 0
-        chain = np.zeros((1, CHAIN_COLS))
-        for j in range(oj * IMAGE_TILE, min(oj * IMAGE_TILE + IMAGE_TILE, h_img)):
-            for i in range(oi * IMAGE_TILE, min(oi * IMAGE_TILE + IMAGE_TILE, w_img)):
-                si = i + view.GX
-                sj = j + view.GY
-                _mark(row, (sj // TILE // GROUP) * rgw + si // TILE // GROUP)
-                r, g, b, n = _trace_pixel_fast(si, sj, store, pyramid, mesh, view, shading, opts, chain, row)
-                out[j, i, 0] = r
-                out[j, i, 1] = g
-                out[j, i, 2] = b
-                depth_out[j, i] = n
-
-
-@njit_inline
-def _trace_pixel_fast(si, sj, store, pyramid, mesh, view, shading, opts, chain, row):
-    """:func:`trace_chain` without its call where the pixel's sequence is
-    empty or its first point opaque (most pixels)."""
-    p = sj * view.W + si
-    if store.seq_len[p] == 0:
-        dx, dy, dz = pixel_ray(view, si, sj)
-        r, g, b = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
-        return r, g, b, 0
-    h = store.seq[store.seq_start[p]]
-    m = shading.mat_of[store.sid[h]]
-    if shading.materials[m, M_OPACITY] >= 1.0:
-        pos, nrm, uv = store.pos, store.nrm, store.uv
-        dx, dy, dz = pixel_ray(view, si, sj)
-        r, g, b = shade(shading.materials, shading.lights, shading.ambient, m,
-                        surface_color(shading.materials, m, float(uv[h, 0]), float(uv[h, 1])),
-                        (float(pos[h, 0]), float(pos[h, 1]), float(pos[h, 2])),
-                        (float(nrm[h, 0]), float(nrm[h, 1]), float(nrm[h, 2])), (-dx, -dy, -dz))
-        return r, g, b, 1
-    return trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, chain, False, row)
+        _trace_tile(t, store, pyramid, mesh, view, shading, opts, out, depth_out, reads[t],
+                    np.zeros((1, CHAIN_COLS)))
 
 
 @pjit
