@@ -372,6 +372,12 @@ def _dda_step(i, j, tmax_i, tmax_j, step_i, step_j, tdel_i, tdel_j):
 
 
 @njit_inline
+def _mark(row, bit):
+    """Set bit ``bit`` of the bitset ``row`` (uint64 words, little-endian bits)."""
+    row[bit >> 6] |= np.uint64(1) << np.uint64(bit & 63)
+
+
+@njit_inline
 def checking_segment(view, vx, vy, vz, wx, wy, wz):
     """The checking line segment (2.3) of the ray from view point
     (vx, vy, vz), vz > 0, along view direction (wx, wy, wz).
@@ -790,11 +796,6 @@ def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, chain, record
         cu, cv = hit.u, hit.v
         thr, ci, cj = hit.thr, hit.i, hit.j
         dx, dy, dz = tx, ty, tz
-
-
-@njit_inline
-def _mark(row, bit):
-    row[bit >> 6] |= np.uint64(1) << np.uint64(bit & 63)
 
 
 @njit_nonrt

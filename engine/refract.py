@@ -57,7 +57,13 @@ DEPTH_MARGIN = 3.0
 DEFAULT_HIT_TEST = "surfel"  # the more accurate one on tools/accuracy (README)
 
 __all__ = ["ChainPoint", "DEFAULT_HIT_TEST", "DEPTH_MARGIN", "HIT_TESTS", "MeshTable", "Pyramid", "Shading",
-           "StoreArrays", "TraceOptions", "Tracer", "ViewParams"]
+           "StoreArrays", "TraceOptions", "Tracer", "ViewParams", "check_hit_test"]
+
+
+def check_hit_test(hit_test: str) -> None:
+    """Raise ValueError unless ``hit_test`` names one of :data:`HIT_TESTS`."""
+    if hit_test not in HIT_TESTS:
+        raise ValueError(f"hit test must be one of {sorted(HIT_TESTS)}, got {hit_test!r}")
 
 
 class StoreArrays(NamedTuple):
@@ -234,8 +240,7 @@ class Tracer:
     """
 
     def __init__(self, view: View, hit_test: str = DEFAULT_HIT_TEST):
-        if hit_test not in HIT_TESTS:
-            raise ValueError(f"hit test must be one of {sorted(HIT_TESTS)}, got {hit_test!r}")
+        check_hit_test(hit_test)
         self.view = view
         self.hit_test = hit_test
         self._params = ViewParams.of(view)

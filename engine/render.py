@@ -15,7 +15,8 @@ from engine.camera import View, make_view
 from engine.environment import environment_arrays
 from engine.meshpool import MeshTable
 from engine.raster import backproject, emit, mesh_arrays, prepare
-from engine.refract import DEFAULT_HIT_TEST, DEPTH_MARGIN, HIT_TESTS, ChainPoint, Shading, StoreArrays, Tracer
+from engine.refract import (DEFAULT_HIT_TEST, DEPTH_MARGIN, HIT_TESTS, ChainPoint, Shading, StoreArrays, Tracer,
+                            check_hit_test)
 from engine.scene import Camera, Scene, Surface
 from engine.shade import light_table, material_table
 from engine.store import Store
@@ -55,8 +56,7 @@ class Renderer:
     """
 
     def __init__(self, scene: Scene, hit_test: str = DEFAULT_HIT_TEST, precision=np.float32):
-        if hit_test not in HIT_TESTS:
-            raise ValueError(f"hit test must be one of {sorted(HIT_TESTS)}, got {hit_test!r}")
+        check_hit_test(hit_test)  # before the build, which is the slow part
         self.hit_test = hit_test
         self.scene = scene
         self.tracer = None
