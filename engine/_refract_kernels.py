@@ -80,14 +80,14 @@ class Segment(NamedTuple):
 
     The segment runs from (sx, sy) to (sx + dx, sy + dy) in continuous store
     pixels, parameter t in [0, 1]; the ray's inverse depth at t is
-    ``inv0 - t * seg * s * inv1`` (see :func:`march`).
+    ``inv0 - t * length * s * inv1`` (see :func:`march`).
     """
 
     sx: float
     sy: float
     dx: float
     dy: float
-    seg: float  # length in pixels
+    length: float  # in pixels
     inv0: float
     inv1: float
     slack: float  # pixels of path each visited stretch is widened by
@@ -422,8 +422,8 @@ def checking_segment(view, vx, vy, vz, wx, wy, wz):
 def _inverse_depths(seg, t_in, t_out):
     """The ray's inverse depth at the ends of the stretch [t_in, t_out] of
     its segment, each widened by ``seg.slack`` pixels of path."""
-    return (seg.inv0 - (t_in * seg.seg - seg.slack) * seg.s * seg.inv1,
-            seg.inv0 - (t_out * seg.seg + seg.slack) * seg.s * seg.inv1)
+    return (seg.inv0 - (t_in * seg.length - seg.slack) * seg.s * seg.inv1,
+            seg.inv0 - (t_out * seg.length + seg.slack) * seg.s * seg.inv1)
 
 
 @njit_inline
@@ -612,33 +612,17 @@ def _walk_group(store, pyramid, mesh, view, ray, seg, group, span, best, t_stop)
     return best, t_stop
 
 
-@njit_nonrt
-def march(store, pyramid, mesh, view, opts, ray, reads_row):
-    """First point along ``ray`` (a :class:`Ray`), found on its checking segment.
-
-    The segment (:func:`checking_segment`) is walked at three levels: over
-    groups of GROUP x GROUP tiles, over the tiles of TILE x TILE pixels
-    inside the groups it may meet (:func:`_walk_group`), and over the
-    pixels of the tiles it may meet (:func:`_walk_tile`); a group or tile
-    is skipped when its per-layer depth intervals (``pyramid``, see
-    :func:`tile_intervals`, :func:`group_intervals`) cannot hold a point
-    near the ray's depth there (Amanatides & Woo at every level: no pixel
-    the segment crosses is missed).  The walk ends with the pixel of the
-    first hit (surfel test) or one pixel of path later (paper's test), and
-    the hit nearest along the ray wins.  Every group walked is marked in
-    ``reads_row`` (a bitset, uint64 words).
-
-    Returns a :class:`Hit`.
-    """
-    groups, group_m = pyramid.groups, pyramid.group_m
-    hit_test = opts.hit_test
+@njit_inline
+def _segment(view, opts, ray):
+    """The ray's checking segment (:func:`checking_segment`) and the ray's
+    depth along it, as a :class:`Segment`."""
     s = view.s
     vx, vy, vz = _to_view(view, ray.px, ray.py, ray.pz)
     wx, wy, wz = _dir_to_view(view, ray.tx, ray.ty, ray.tz)
     sx, sy, ex, ey = checking_segment(view, vx, vy, vz, wx, wy, wz)
     dx = ex - sx
     dy = ey - sy
-    seg = math.sqrt(dx * dx + dy * dy)  # segment length in pixels
+    length = math.sqrt(dx * dx + dy * dy)
     # image-plane speed of the projection, for the depth along the segment
     gxx = wx * vz - vx * wz
     gyy = wy * vz - vy * wz
@@ -658,7 +642,7 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
     # test accepts only crossings inside the pixel, where the ray's depth is
     # that of the pixel's own stretch: half a pixel covers the rest (the
     # accuracy report is the same as with one, to 0.01 %, and 3 % faster).
-    slack = 1.0 if hit_test == HIT_PAPER else 0.5
+    slack = 1.0 if opts.hit_test == HIT_PAPER else 0.5
     if gz > 0.0:
         inv0 = 1.0 / vz
         inv1 = wz / gz
@@ -668,29 +652,49 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
         # 0 at the slack's end); towards it: leave the range open
         inv1 = inv0 / (slack * s) if wz >= 0.0 else 1e300
     eps = 0.05 * s * vz  # a twentieth of a pixel footprint at P
-    pix_t = 1.0 / seg if seg > 0.0 else 1.0  # one pixel of path, in t
-    path = Segment(sx, sy, dx, dy, seg, inv0, inv1, slack, s, opts.margin, eps, pix_t, hit_test)
+    pix_t = 1.0 / length if length > 0.0 else 1.0  # one pixel of path, in t
+    return Segment(sx, sy, dx, dy, length, inv0, inv1, slack, s, opts.margin, eps, pix_t, opts.hit_test)
+
+
+@njit_nonrt
+def march(store, pyramid, mesh, view, opts, ray, reads_row):
+    """First point along ``ray`` (a :class:`Ray`), found on its checking segment.
+
+    The segment (:func:`_segment`) is walked at three levels: over groups
+    of GROUP x GROUP tiles (here), over the tiles of TILE x TILE pixels
+    inside the groups it may meet (:func:`_walk_group`), and over the
+    pixels of the tiles it may meet (:func:`_walk_tile`); a group or tile
+    is skipped when its per-layer depth intervals (``pyramid``, see
+    :func:`tile_intervals`, :func:`group_intervals`) cannot hold a point
+    near the ray's depth there (Amanatides & Woo at every level: no pixel
+    the segment crosses is missed).  The walk ends with the pixel of the
+    first hit (surfel test) or one pixel of path later (paper's test), and
+    the hit nearest along the ray wins.  Every group walked is marked in
+    ``reads_row`` (a bitset, uint64 words).
+
+    Returns a :class:`Hit`.
+    """
+    groups, group_m = pyramid.groups, pyramid.group_m
+    seg = _segment(view, opts, ray)
     best = _no_hit()
     t_stop = 2.0
-    # coarse walk over groups of GROUP x GROUP tiles (their tiles and pixels:
-    # _walk_group)
     GW = groups.shape[1]
     GH = groups.shape[0]
-    gxf = sx / TILE / GROUP
-    gyf = sy / TILE / GROUP
+    gxf = seg.sx / TILE / GROUP
+    gyf = seg.sy / TILE / GROUP
     gi = min(max(int(math.floor(gxf)), 0), GW - 1)
     gj = min(max(int(math.floor(gyf)), 0), GH - 1)
-    gstep_i, gmax_i, gdel_i = _dda_setup(gi, gxf, dx / (TILE * GROUP))
-    gstep_j, gmax_j, gdel_j = _dda_setup(gj, gyf, dy / (TILE * GROUP))
+    gstep_i, gmax_i, gdel_i = _dda_setup(gi, gxf, seg.dx / (TILE * GROUP))
+    gstep_j, gmax_j, gdel_j = _dda_setup(gj, gyf, seg.dy / (TILE * GROUP))
     tg_in = 0.0
     guard = 0
     while True:
         tg_out = min(gmax_i, gmax_j, 1.0)
         _mark(reads_row, gj * GW + gi)
-        m = max(opts.margin, group_m[gj, gi])
-        ia, ib = _inverse_depths(path, tg_in, tg_out)
+        m = max(seg.margin, group_m[gj, gi])
+        ia, ib = _inverse_depths(seg, tg_in, tg_out)
         if _near(groups, gj, gi, ia, ib, 1.0 - m, 1.0 + m):
-            best, t_stop = _walk_group(store, pyramid, mesh, view, ray, path, (gi, gj), (tg_in, tg_out),
+            best, t_stop = _walk_group(store, pyramid, mesh, view, ray, seg, (gi, gj), (tg_in, tg_out),
                                        best, t_stop)
         if tg_out >= 1.0 or tg_out >= t_stop:
             break
