@@ -1,4 +1,4 @@
-"""The refraction trace (engine/_refract_kernels.py) against independent answers.
+"""The refraction trace (engine/refract.py, kernels in engine/_refract_kernels.py) against independent answers.
 
 - the exact tracer (engine/reference.py) on the accuracy scenes
   (scenes/accuracy/*.toml, the report is ``python -m tools.accuracy``);
@@ -18,7 +18,9 @@ import pytest
 from conftest import glass_scene, to8
 from engine import _refract_kernels as RK
 from engine.loader import load_scene
+from engine.camera import make_view
 from engine.reference import build_tables, render_reference, trace_ray
+from engine.refract import ViewParams
 from engine.render import HIT_TESTS, Renderer
 from engine.scene import Camera, Checker, Light, Material, Scene, Surface
 
@@ -293,6 +295,31 @@ def test_total_internal_reflection_is_a_mirror():
     tx, ty, tz, tir = RK.refract(*_unit((1.0, 1.0, 0.0)), *n, 1.2, 1.0)  # 45 degrees leaves
     assert not tir
     assert math.hypot(tx, ty, tz) == pytest.approx(1.0)
+
+
+def test_checking_segment_ends_at_the_vanishing_point_or_the_border():
+    """2.3: from P's projection to the vanishing point of T when the ray runs
+    away from the eye's plane, else through a nearer point's projection out to
+    the screen's border (DESIGN.md's projection, independent of the kernel)."""
+    view = make_view((0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0), 60.0, 64, 48)
+    vp = ViewParams.of(view)
+
+    def project(x, y, z):
+        return np.array([(x / z + view.a) / view.s, (view.b - y / z) / view.s])
+
+    p = np.array([0.1, 0.05, 2.0])  # view coordinates
+    w = _unit((0.05, -0.02, 1.0))
+    sx, sy, ex, ey = RK.checking_segment(vp, *p, *w)
+    assert np.allclose((sx, sy), project(*p), atol=1e-9)
+    assert np.allclose((ex, ey), project(*w), atol=1e-9)  # where p + lam w goes as lam grows
+    w = _unit((0.3, 0.1, -0.2))  # towards the eye's plane: the path leaves the screen
+    sx, sy, ex, ey = RK.checking_segment(vp, *p, *w)
+    near = project(*(p + 1.0 * w))
+    along = near - (sx, sy)
+    assert abs(along[0] * (ey - sy) - along[1] * (ex - sx)) < 1e-6 * np.hypot(ex - sx, ey - sy)
+    assert along @ (ex - sx, ey - sy) > 0.0
+    assert min(abs(ex - 0.0), abs(ex - 64.0), abs(ey - 0.0), abs(ey - 48.0)) < 1e-9
+    assert 0.0 <= ex <= 64.0 and 0.0 <= ey <= 48.0
 
 
 @pytest.mark.parametrize("hit_test", sorted(HIT_TESTS))
