@@ -489,9 +489,8 @@ def _shade_hit(shading, mat, u, v, point, normal, view_dir):
     tuples.
     """
     cr, cg, cb = surface_color(shading.materials, mat, u, v)
-    ir, ig, ib = shade(shading.materials, shading.lights, shading.ambient, mat, cr, cg, cb,
-                       point[0], point[1], point[2], normal[0], normal[1], normal[2],
-                       view_dir[0], view_dir[1], view_dir[2])
+    ir, ig, ib = shade(shading.materials, shading.lights, shading.ambient, mat, (cr, cg, cb),
+                       point, normal, view_dir)
     return (cr, cg, cb), (ir, ig, ib)
 
 
