@@ -1,10 +1,12 @@
-"""The frame driver: evaluate the timeline, act on what changed, trace.
+"""The frame driver: evaluate the timeline, find what changed, render.
 
 Per frame the driver compares every surface's state with the previous
-frame's: a geometry change re-tessellates and replaces that surface only; a
-material, light, background or environment change only rebuilds the tables
-the kernels shade with; a camera, size or guard-band change, or a change of
-surfaces that hold most of the store's points, rebuilds the store.  ``full=True`` rebuilds everything every frame: the reference path
+frame's and hands the renderer the surfaces whose geometry changed
+(:meth:`engine.render.Renderer.update`): those are re-tessellated and
+replaced, a material, light, background or environment change only rebuilds
+the tables the kernels shade with, and a camera, size or guard-band change,
+or a change of surfaces that hold most of the store's points, rebuilds the
+store.  ``full=True`` rebuilds everything every frame: the reference path
 that incremental frames must equal bit for bit.
 """
 
@@ -16,25 +18,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from anim.timeline import Timeline
-from engine.render import DEFAULT_HIT_TEST, Renderer
-from engine.scene import Camera, Scene
+from engine.render import DEFAULT_HIT_TEST, REBUILD_SHARE, Renderer
+from engine.scene import Scene
 
-
-#: Surfaces to re-tessellate that hold more than this share of the store's
-#: points are cheaper to rebuild with everything (hair_sway, where the hair is
-#: two thirds of the store: 268 ms a frame replaced, 206 ms rebuilt).
-REBUILD_SHARE = 0.5
+__all__ = ["Driver", "FrameStats", "REBUILD_SHARE"]
 
 
 def _changed(prev: Scene, state: Scene) -> list[int]:
-    """Indices of the surfaces whose geometry differs between two states."""
+    """Indices of the surfaces whose geometry differs between two states (a
+    surface the timeline did not animate is the same object in both)."""
     return [k for k, (a, b) in enumerate(zip(prev.surfaces, state.surfaces))
-            if a.geometry_state() != b.geometry_state()]
-
-
-def _camera_state(scene: Scene):
-    c: Camera = scene.camera
-    return (c.eye, c.look_at, c.up, c.fov, c.width, c.height, scene.guard_band)
+            if a is not b and a.geometry_state() != b.geometry_state()]
 
 
 @dataclass
@@ -92,24 +86,17 @@ class Driver:
         state = self.state(k)
         stats = FrameStats(frame=k, time=self.timeline.frame_time(k))
         t1 = time.perf_counter()
-        prev = self._prev
         if self.renderer is None:
             self.renderer = Renderer(state, self.hit_test)
-            self._note_rebuild(stats, state, None)
-        elif self.full or _camera_state(prev) != _camera_state(state) \
-                or len(prev.surfaces) != len(state.surfaces) \
-                or self._holds_most(changed := _changed(prev, state)):
-            old = self.renderer.store.npoints
-            self.renderer.set_tables(state)
-            self.renderer.rebuild(state)
-            self._note_rebuild(stats, state, old)
         else:
-            self.renderer.set_tables(state)
-            for index in changed:
-                removed, inserted = self.renderer.update_surface(index, state.surfaces[index])
-                stats.retessellated.append(state.surfaces[index].id)
-                stats.points_removed += removed
-                stats.points_inserted += inserted
+            changed = None if self.full or len(self._prev.surfaces) != len(state.surfaces) \
+                else _changed(self._prev, state)
+            self.renderer.update(state, changed)
+        update = self.renderer.last_update
+        stats.rebuilt = update.rebuilt
+        stats.retessellated = [state.surfaces[k].id for k in update.surfaces]
+        stats.points_removed = update.removed
+        stats.points_inserted = update.inserted
         t2 = time.perf_counter()
         image = self.renderer.render()
         t3 = time.perf_counter()
@@ -119,19 +106,6 @@ class Driver:
         stats.ms_store = 1e3 * (t2 - t1)
         stats.ms_trace = 1e3 * (t3 - t2)
         return image, stats
-
-    def _holds_most(self, changed: list[int]) -> bool:
-        """Whether these surfaces hold more than REBUILD_SHARE of the store's
-        points: replacing them would cost more than a rebuild."""
-        store = self.renderer.store
-        held = sum(store.surfaces[i].size for i in changed if i in store.surfaces)
-        return held > REBUILD_SHARE * store.npoints
-
-    def _note_rebuild(self, stats: FrameStats, state: Scene, old_points: int | None):
-        stats.rebuilt = True
-        stats.retessellated = [s.id for s in state.surfaces if s.visible]
-        stats.points_removed = old_points or 0
-        stats.points_inserted = self.renderer.store.npoints
 
     def frames(self, start: int = 0, stop: int | None = None):
         """Yield (k, image, stats) for frames start..stop-1."""

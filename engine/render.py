@@ -1,34 +1,48 @@
 """A scene's point store and frames: the engine's public rendering API.
 
-:class:`Renderer` owns the store of one camera and updates it one surface
-at a time (the paper's free insertion and deletion of surfaces, 1.4); every
-frame is then the first point of each sequence, or the refraction trace
-where that point is transparent (:class:`engine.refract.Tracer`).
+:class:`Renderer` composes the parts of one camera's frame:
+
+- the point store (:class:`engine.store.Store`): every surface's
+  back-projected points, per pixel sorted by depth (paper 1.3, 1.4);
+- the mesh pool (:class:`engine.meshpool.MeshPool`): every stored surface's
+  triangles, which the trace refines its hits on;
+- the shading tables (:class:`engine.refract.Shading`): materials, lights,
+  environment;
+- the tracer (:class:`engine.refract.Tracer`): the march's depth pyramid,
+  the read sets and the image.
+
+A frame is ``update(state, changed)`` then ``render()``.  ``update`` replaces
+only the surfaces listed as changed, in the store and in the mesh pool, and
+tells the tracer which store pixels changed; it rebuilds everything when the
+view changes, when surfaces come or go, or when the changed surfaces hold
+most of the store's points.  Nothing in an incremental frame costs in
+proportion to the surfaces that did not change.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
-from engine import _refract_kernels as RK
-from engine.camera import View, make_view
+from engine.camera import View, view_of
 from engine.environment import environment_arrays
-from engine.meshpool import MeshTable
+from engine.meshpool import MeshPool, MeshTable
 from engine.raster import backproject, emit, mesh_arrays, prepare
 from engine.refract import (DEFAULT_HIT_TEST, DEPTH_MARGIN, HIT_TESTS, ChainPoint, Shading, StoreArrays, Tracer,
                             check_hit_test)
-from engine.scene import Camera, Scene, Surface
+from engine.scene import Scene, Surface
 from engine.shade import light_table, material_table
 from engine.store import Store
 from engine.tessellate import tessellate
 
-__all__ = ["ChainPoint", "DEFAULT_HIT_TEST", "DEPTH_MARGIN", "HIT_TESTS", "Renderer", "render", "surface_points",
-           "surface_points_and_mesh", "view_of"]
+__all__ = ["ChainPoint", "DEFAULT_HIT_TEST", "DEPTH_MARGIN", "HIT_TESTS", "REBUILD_SHARE", "Renderer", "Update",
+           "render", "surface_points", "surface_points_and_mesh", "view_of"]
 
-
-def view_of(camera: Camera, guard_band: float = 0.0) -> View:
-    return make_view(camera.eye, camera.look_at, camera.up, camera.fov,
-                     camera.width, camera.height, guard_band)
+#: Changed surfaces that hold more than this share of the store's points are
+#: cheaper to rebuild with everything than to replace (hair_sway, where the
+#: hair is two thirds of the store: 268 ms a frame replaced, 206 ms rebuilt).
+REBUILD_SHARE = 0.5
 
 
 def surface_points(view: View, surface: Surface, real=np.float32):
@@ -42,8 +56,33 @@ def surface_points_and_mesh(view: View, surface: Surface, real=np.float32):
     return backproject(view, None, mesh, real), mesh
 
 
+def _view_state(scene: Scene):
+    """What decides the store's view: a change rebuilds the store."""
+    c = scene.camera
+    return (c.eye, c.look_at, c.up, c.fov, c.width, c.height, scene.guard_band)
+
+
+class Update(NamedTuple):
+    """What :meth:`Renderer.update` did.
+
+    Attributes
+    ----------
+    rebuilt : bool
+        The store was built from scratch.
+    surfaces : tuple of int
+        The surfaces (indices) re-tessellated: every visible one after a rebuild.
+    removed, inserted : int
+        Points taken out of and put into the store.
+    """
+
+    rebuilt: bool
+    surfaces: tuple[int, ...]
+    removed: int
+    inserted: int
+
+
 class Renderer:
-    """The store of a static scene state plus the tables that shade it.
+    """The store, mesh pool, shading tables and tracer of one camera.
 
     Parameters
     ----------
@@ -52,27 +91,78 @@ class Renderer:
     hit_test : {"paper", "surfel"}
     precision : float32 or float64
         Of the stored points' depth, position, normal and uv (float32 is the
-        default: the accuracy report measures no difference, see README).
+        default: the accuracy report measures no difference, docs/accuracy.md).
+
+    Attributes
+    ----------
+    scene : Scene
+        The state the renderer holds.
+    view : View
+    store : Store
+    meshes : MeshPool
+    tracer : Tracer
+    last_update : Update
+        What the construction or the last :meth:`update` did.
     """
 
     def __init__(self, scene: Scene, hit_test: str = DEFAULT_HIT_TEST, precision=np.float32):
         check_hit_test(hit_test)  # before the build, which is the slow part
         self.hit_test = hit_test
-        self.scene = scene
+        self.precision = np.dtype(precision)
+        self.store = None
+        self.meshes = MeshPool()
         self.tracer = None
         self._shading = None
-        self.view = view_of(scene.camera, scene.guard_band)
-        self.precision = np.dtype(precision)
-        self.store = Store(self.view.store_width, self.view.store_height, precision=self.precision)
-        self.set_tables(scene)
-        self.rebuild(scene)
+        self._materials = None
+        self.last_update = self.rebuild(scene)
 
     # -- state --------------------------------------------------------------
+    def update(self, state: Scene, changed: list[int] | None = None) -> Update:
+        """Bring the renderer to ``state``, the next static scene.
+
+        Parameters
+        ----------
+        state : Scene
+            A static scene with the same surfaces (by index) as the current one.
+        changed : list of int, optional
+            Indices of the surfaces whose geometry differs from the current
+            state (:meth:`engine.scene.Surface.geometry_state`); None:
+            anything may have changed, rebuild.
+
+        Returns
+        -------
+        Update
+        """
+        if (changed is None or _view_state(state) != _view_state(self.scene)
+                or len(state.surfaces) != len(self.scene.surfaces) or self._holds_most(changed)):
+            self.last_update = self.rebuild(state)
+            return self.last_update
+        self.set_tables(state)
+        removed = inserted = 0
+        for index in changed:
+            out, put = self.update_surface(index, state.surfaces[index])
+            removed += out
+            inserted += put
+        self.last_update = Update(False, tuple(changed), removed, inserted)
+        return self.last_update
+
+    def _holds_most(self, changed: list[int]) -> bool:
+        """Whether these surfaces hold more than :data:`REBUILD_SHARE` of the
+        store's points: replacing them would cost more than a rebuild."""
+        held = sum(self.store.surfaces[i].size for i in changed if i in self.store.surfaces)
+        return held > REBUILD_SHARE * self.store.npoints
+
     def set_tables(self, scene: Scene) -> None:
-        """Materials, lights, environment: everything that touches no point."""
+        """Materials, lights, environment: everything that touches no point.
+
+        A change of any of them makes the next render trace every tile.
+        """
         self.scene = scene
-        self.materials = material_table([s.material for s in scene.surfaces])
-        self.mat_of = np.arange(max(len(scene.surfaces), 1), dtype=np.int32)
+        materials = tuple(s.material for s in scene.surfaces)
+        if materials != self._materials:  # identical objects compare at once
+            self._materials = materials
+            self.materials = material_table(list(materials))
+            self.mat_of = np.arange(max(len(materials), 1), dtype=np.int32)
         self.lights = light_table(scene.lights)
         self.env_params, self.env_image = environment_arrays(scene)
         shading = Shading(self.materials, self.mat_of, self.lights, float(scene.ambient),
@@ -81,63 +171,51 @@ class Renderer:
             self.tracer.invalidate()  # every colour may change: trace everything again
         self._shading = shading
 
-    def rebuild(self, scene: Scene) -> None:
-        """Full build: every visible surface, the store from scratch."""
+    def rebuild(self, scene: Scene) -> Update:
+        """Full build: every visible surface, the store and the mesh pool from scratch."""
+        removed = self.store.npoints if self.store is not None else 0
         self.scene = scene
         self.view = view_of(scene.camera, scene.guard_band)
-        if (self.store.width, self.store.height) != (self.view.store_width, self.view.store_height):
-            self.store = Store(self.view.store_width, self.view.store_height, precision=self.precision)
-        self._meshes = {}
+        size = (self.view.store_width, self.view.store_height)
+        if self.store is None or (self.store.width, self.store.height) != size:
+            self.store = Store(*size, precision=self.precision)
+        self.meshes.clear()
         prepared = {}
         for k, s in enumerate(scene.surfaces):
             if s.visible:
-                self._meshes[k] = mesh_arrays(tessellate(s))
-                prepared[k] = prepare(self.view, self._meshes[k])
-        self._mesh_tables = None
+                mesh = mesh_arrays(tessellate(s))
+                self.meshes.insert(k, mesh)
+                prepared[k] = prepare(self.view, mesh)
         # points go straight from the rasteriser into the store's pool
         self.store.build_direct({k: p.n for k, p in prepared.items()},
                                 lambda k, views: emit(prepared[k], views))
         self.tracer = Tracer(self.view, self.hit_test)
+        self.set_tables(scene)
+        return Update(True, tuple(prepared), removed, self.store.npoints)
 
     def update_surface(self, index: int, surface: Surface) -> tuple[int, int]:
-        """Re-tessellate one surface and replace its points; (removed, inserted)."""
+        """Re-tessellate one surface and replace its points and triangles;
+        (points removed, points inserted)."""
         removed = 0
         if index in self.store.surfaces:
             handles = self.store.surfaces[index]
             removed = int(handles.size)
             self.tracer.mark_pixels(self.store.pix[handles])
             self.store.remove(index)
-            del self._meshes[index]
+            self.meshes.remove(index)
         inserted = 0
         if surface.visible:
-            batch, self._meshes[index] = surface_points_and_mesh(self.view, surface, self.precision)
+            batch, mesh = surface_points_and_mesh(self.view, surface, self.precision)
             self.store.insert(index, batch)
+            self.meshes.insert(index, mesh)
             self.tracer.mark_pixels(batch.pix)
             inserted = len(batch)
-        self._mesh_tables = None
         return removed, inserted
 
     def mesh_tables(self) -> MeshTable:
-        """Every surface's triangles for the trace's hit refinement
-        (:class:`engine.meshpool.MeshTable`; surface k's triangle t is row
-        ``tri_off[k] + t``)."""
-        if self._mesh_tables is None:
-            n = max(len(self.scene.surfaces), 1)
-            tri_off = np.zeros(n, np.int64)
-            verts, tris = [], []
-            nv = nt = 0
-            for k in sorted(self._meshes):
-                pos, nrm, uv, t = self._meshes[k]
-                verts.append(np.concatenate([pos, nrm, uv], axis=1))
-                tris.append(t + nv)
-                tri_off[k] = nt
-                nv += pos.shape[0]
-                nt += t.shape[0]
-            mesh_v = np.ascontiguousarray(np.concatenate(verts) if verts else np.zeros((1, 8)))
-            mesh_t = np.ascontiguousarray(np.concatenate(tris) if tris else np.zeros((1, 3), np.int32),
-                                          np.int32)
-            self._mesh_tables = MeshTable(mesh_v, mesh_t, RK.face_normals(mesh_v, mesh_t), tri_off)
-        return self._mesh_tables
+        """Every stored surface's triangles (:class:`engine.meshpool.MeshTable`;
+        surface k's triangle t is row ``tri_off[k] + t``)."""
+        return self.meshes.table()
 
     # -- frames -------------------------------------------------------------
     @property
