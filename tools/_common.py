@@ -9,6 +9,12 @@
   ``--readme [PATH]`` (:func:`add_readme_option`) replaces what is between
   them with the table it made.  :func:`check_section` finds the markers
   before the tool starts its work, so a README without them costs nothing.
+- :func:`scene_folder`: where the scene files are, found through the
+  installed ``scenes`` package (package data), never the repository's layout,
+  so the tools work after a plain ``pip install .`` too.
+
+A tool writes where its ``--out`` says, relative to the current folder by
+default, never beside its own code (which may be in site-packages).
 """
 
 from __future__ import annotations
@@ -16,12 +22,13 @@ from __future__ import annotations
 import argparse
 import os
 import tempfile
+from importlib import resources
 from pathlib import Path
 
 from anim.request import parse_size as _parse_size
 
 __all__ = ["DEFAULT_README", "ToolError", "add_readme_option", "check_section", "parse_size",
-           "replace_section"]
+           "replace_section", "scene_folder"]
 
 DEFAULT_README = "README.md"
 
@@ -33,6 +40,19 @@ class ToolError(ValueError):
 def parse_size(text: str, option: str = "--size", limit: int = 16384) -> tuple[int, int]:
     """``"WxH"`` -> (w, h), each in 1..limit; else :class:`ToolError` naming ``option``."""
     return _parse_size(text, option, ToolError, limit)
+
+
+def scene_folder(*parts: str) -> Path:
+    """The folder of the packaged scene files, or its subfolder ``parts``.
+
+    ``scene_folder()`` holds the gallery's scenes (``*.toml`` and ``*.py``),
+    ``scene_folder("accuracy")`` the accuracy report's.  Found through
+    :func:`importlib.resources.files` of the ``scenes`` package: the
+    repository's ``scenes/`` when run from a checkout or an editable install,
+    the installed copy after ``pip install .``.  Wheels install as files (the
+    package is never imported from a zip), so the result is a real folder.
+    """
+    return Path(resources.files("scenes").joinpath(*parts))
 
 
 def add_readme_option(parser: argparse.ArgumentParser, name: str) -> None:

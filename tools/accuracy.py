@@ -25,8 +25,10 @@ test a row gives
     trace), each the best of ``--repeat`` runs after a warm-up, and their
     ratio ``speedup`` (reference / ours), all measured in this run.
 
-Without SCENES it reports every ``scenes/accuracy/*.toml``.  Each scene and
-hit test writes ``OUT/<scene>_<hit>.png``: ours | reference | mismatch mask.
+Without SCENES it reports every packaged ``scenes/accuracy/*.toml``
+(:data:`SCENE_DIR`, installed with the package).  Each scene and hit test
+writes ``OUT/<scene>_<hit>.png`` (``--out``, default ``out/accuracy`` in the
+current folder): ours | reference | mismatch mask.
 In the mask, white is a pixel on path that disagrees, grey an off-path pixel
 that disagrees, dark blue an off-path pixel that agrees, black an on-path
 pixel that agrees.
@@ -71,11 +73,14 @@ from engine.loader import SceneError
 from engine.reference import ReferenceResult, build_tables, render_reference
 from engine.render import HIT_TESTS, Renderer
 from engine.scene import Scene
-from tools._common import ToolError, add_readme_option, check_section, parse_size, replace_section
+from tools._common import (ToolError, add_readme_option, check_section, parse_size, replace_section,
+                           scene_folder)
 
 #: Largest per-channel 8-bit difference that still counts as agreement.
 TOLERANCE = 8
-SCENE_DIR = Path(__file__).resolve().parent.parent / "scenes" / "accuracy"
+#: The packaged accuracy scenes (package data of ``scenes``, not the repository's folder).
+SCENE_DIR = scene_folder("accuracy")
+#: Relative: in the current folder, wherever the package is installed.
 DEFAULT_OUT = Path("out") / "accuracy"
 #: Columns of the text and markdown tables: (key, heading, format).
 COLUMNS = (
@@ -359,9 +364,9 @@ def _warm(scene: Scene, hit_tests) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m tools.accuracy", description=__doc__.splitlines()[0])
-    p.add_argument("scenes", nargs="*", help="scene files (.toml or .py); default scenes/accuracy/*.toml")
+    p.add_argument("scenes", nargs="*", help="scene files (.toml or .py); default the packaged scenes/accuracy/*.toml")
     p.add_argument("--size", help="WIDTHxHEIGHT, overrides each scene's camera")
-    p.add_argument("--out", default=str(DEFAULT_OUT), help="folder for the difference PNGs (default out/accuracy)")
+    p.add_argument("--out", default=str(DEFAULT_OUT), help="folder for the difference PNGs (default out/accuracy in the current folder)")
     p.add_argument("--hit-test", choices=sorted(HIT_TESTS) + ["both"],
                    help="default both; surfel with --guard-bands")
     p.add_argument("--repeat", type=int,

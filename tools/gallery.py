@@ -1,8 +1,11 @@
 """The scene gallery: ``python -m tools.gallery [--out DIR] [--size WxH] [--check] [--scene NAME ...] [--readme [PATH]]``.
 
-Renders one still of every scene in ``scenes/`` (``.toml`` files and ``.py``
-scene modules) to ``DIR/<name>.png`` (default ``docs/gallery``) at a small
-size, and prints a markdown table for the README.  The still of an animated
+Renders one still of every packaged scene in ``scenes/`` (``.toml`` files and
+``.py`` scene modules; :data:`SCENES`) to ``DIR/<name>.png`` at a small size,
+and prints a markdown table for the README.  ``DIR`` defaults to
+``out/gallery`` in the current folder; the repository's committed gallery is
+``docs/gallery`` (``python -m tools.gallery --out docs/gallery``, from the
+repository's root).  The still of an animated
 scene is the representative frame in :data:`FRAMES` (frame 0 otherwise).
 Renders are deterministic, so ``--check`` re-renders and compares with the
 PNGs already in ``DIR`` exactly: it exits with 1 and names every scene whose
@@ -20,11 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
-from tools._common import ToolError, add_readme_option, check_section, parse_size, replace_section
+from tools._common import (ToolError, add_readme_option, check_section, parse_size, replace_section,
+                           scene_folder)
 
-ROOT = Path(__file__).resolve().parent.parent
-SCENES = ROOT / "scenes"
-DEFAULT_OUT = ROOT / "docs" / "gallery"
+#: The packaged scenes (the ``scenes`` package's folder, not the repository's layout).
+SCENES = scene_folder()
+#: Relative: in the current folder, never beside the code (which may be in site-packages).
+DEFAULT_OUT = Path("out") / "gallery"
 DEFAULT_SIZE = (320, 240)
 
 #: Representative frame of each animated scene (scene name -> frame index);
@@ -78,17 +83,17 @@ def render_still(path: Path, size: tuple[int, int]) -> tuple[np.ndarray, int]:
 
 
 def animation_command(path: Path, animated: bool) -> str:
-    rel = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+    """The README's render command of the scene in ``path`` (``scenes/NAME`` for a packaged scene)."""
+    rel = path.relative_to(SCENES.parent) if path.is_relative_to(SCENES) else path
     out = f"{path.stem}.mp4" if animated else f"{path.stem}.png"
     return f"python -m anim render {rel.as_posix()} -o {out}"
 
 
 def markdown_table(rows: list[tuple[Path, bool]], out: Path) -> str:
     """The README snippet: one row per scene with its still and how to render it."""
-    try:
-        link_dir = out.relative_to(ROOT).as_posix()
-    except ValueError:
-        link_dir = out.as_posix()
+    # links relative to the current folder, where the README that --readme rewrites usually is
+    here = Path.cwd()
+    link_dir = (out.relative_to(here) if out.is_absolute() and out.is_relative_to(here) else out).as_posix()
     lines = ["| scene | still | render |", "|---|---|---|"]
     for path, animated in rows:
         lines.append(f"| `{path.name}` | ![{path.stem}]({link_dir}/{path.stem}.png) "
@@ -98,7 +103,8 @@ def markdown_table(rows: list[tuple[Path, bool]], out: Path) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m tools.gallery", description=__doc__.splitlines()[0])
-    p.add_argument("--out", default=str(DEFAULT_OUT), help="folder of the PNGs (default docs/gallery)")
+    p.add_argument("--out", default=str(DEFAULT_OUT),
+                   help="folder of the PNGs (default out/gallery in the current folder)")
     p.add_argument("--size", default="x".join(map(str, DEFAULT_SIZE)), help="WIDTHxHEIGHT (default 320x240)")
     p.add_argument("--check", action="store_true",
                    help="re-render and compare with the PNGs in --out exactly; exit 1 if any differs")

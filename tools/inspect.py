@@ -21,7 +21,9 @@ Options::
 
 In the window, hover over the image plane (or any point of the cloud) and
 press ``P`` to draw that pixel's chain.  User mistakes print one line on
-stderr and exit with status 2.
+stderr and exit with status 2.  pyvista is an optional dependency (the
+``inspect`` extra, :data:`INSTALL_HINT`); without it the command says how to
+install it, in one line, and exits with status 2 before rendering anything.
 """
 
 from __future__ import annotations
@@ -52,6 +54,23 @@ CHAIN_COLORS = ("magenta", "yellow", "cyan", "lime", "orange", "white")
 
 
 UsageError = ToolError  # this module's name for it before tools._common
+#: What the command prints when pyvista cannot be imported.
+INSTALL_HINT = ("the inspector needs pyvista, which is not installed: "
+                "pip install 'discrete-refraction[inspect]'")
+
+
+def require_pyvista() -> None:
+    """:class:`ToolError` with :data:`INSTALL_HINT` when pyvista is not installed.
+
+    The render path never imports pyvista (it is the ``inspect`` extra, VTK
+    being most of a venv), so only the inspector's command line checks it.
+    It looks the module up without importing it, so VTK still loads only
+    after the display settings (``VTK_DEFAULT_OPENGL_WINDOW``) are chosen.
+    """
+    from importlib.util import find_spec
+
+    if find_spec("pyvista") is None:
+        raise ToolError(INSTALL_HINT)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -465,6 +484,7 @@ def _inspect(args) -> int:
     from anim.sceneio import load
     from engine.render import Renderer
 
+    require_pyvista()  # before any work: a render without a window to show it in is wasted
     if args.max_points < 1:
         raise ToolError(f"--max-points must be >= 1, got {args.max_points}")
     window = parse_size(args.window, "--window")

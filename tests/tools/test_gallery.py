@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import imageio.v3 as iio
 import numpy as np
 import pytest
 
 from tools import gallery
 
-#: the gallery's own folder and size (the committed images)
-OUT = gallery.DEFAULT_OUT
+#: the committed gallery (the README's `python -m tools.gallery --out docs/gallery`) and its size
+OUT = Path(__file__).resolve().parents[2] / "docs" / "gallery"
 SIZE = "x".join(map(str, gallery.DEFAULT_SIZE))
 
 
@@ -21,13 +23,13 @@ def test_every_scene_has_a_committed_image():
 
 
 def test_one_scene_regenerates_exactly(capsys):
-    assert gallery.main(["--check", "--scene", "paper_cube"]) == 0
+    assert gallery.main(["--out", str(OUT), "--check", "--scene", "paper_cube"]) == 0
     assert "matches" in capsys.readouterr().out
 
 
 @pytest.mark.slow
 def test_gallery_regenerates_exactly(capsys):
-    assert gallery.main(["--check"]) == 0
+    assert gallery.main(["--out", str(OUT), "--check"]) == 0
 
 
 def test_check_names_the_scene_that_differs(tmp_path, capsys):
