@@ -109,6 +109,7 @@ def test_the_wheel_works_in_a_fresh_venv_from_another_folder(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
     # a copy of the sources: pip builds in the tree it is given, and the checkout stays untouched
     src = tmp_path / "src"
+    src.mkdir()
     for name in SOURCES:
         path = ROOT / name
         if path.is_dir():
@@ -138,6 +139,9 @@ def test_the_wheel_works_in_a_fresh_venv_from_another_folder(tmp_path):
 
     _run([script, "render", Path(scenes) / "paper_cube.toml", "--size", SIZE, "-o", "cube.png"], here, env)
     assert (here / "cube.png").stat().st_size > 0
+    mistake = subprocess.run([script, "render", "missing.toml", "-o", "x.png"], cwd=here, env=env,
+                             capture_output=True, text=True, timeout=600)
+    assert mistake.returncode == 2 and mistake.stderr.count("\n") == 1  # the script exits with main()'s int
 
     report = _run([python, "-m", "tools.accuracy", "--size", SIZE], here, env).stdout
     assert "slab" in report and "sphere" in report
