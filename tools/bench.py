@@ -35,7 +35,7 @@ import numpy as np
 
 from engine.render import Renderer, surface_points
 from engine.scene import Camera, Checker, Key, Light, Material, Scene, Surface
-from tools._common import ToolError, add_readme_option, check_section, replace_section
+from tools._common import ToolError, add_readme_option, check_section, replace_section, scene_folder
 
 SIZES = ((320, 240), (640, 480), (1280, 720), (1920, 1080))
 #: The section of the README that ``--readme`` rewrites.
@@ -212,13 +212,11 @@ def scene_file_rows(width, height, frames=12):
     """Per scene of ``scenes/``: store points, sequence lengths, and ms per
     frame of full rebuilds against incremental frames (medians over
     ``frames`` frames after a warm-up frame; the two runs alternate)."""
-    from pathlib import Path
-
     from anim.driver import Driver
     from anim.sceneio import load
 
     rows = []
-    root = Path(__file__).resolve().parent.parent / "scenes"
+    root = scene_folder()
     for path in sorted(list(root.glob("*.toml")) + [p for p in root.glob("*.py") if p.name != "__init__.py"]):
         scene = load(path).with_size(width, height)
         n = min(scene.frame_count, frames + 1)

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from engine.scene import Scene
 from tools._common import (ToolError, add_readme_option, check_section, parse_size, replace_section,
                            scene_folder)
 
@@ -55,13 +56,13 @@ def scene_paths(folder: Path = SCENES) -> list[Path]:
     return sorted(paths, key=lambda p: (p.stem, p.suffix))
 
 
-def render_still(path: Path, size: tuple[int, int]) -> tuple[np.ndarray, int]:
-    """The gallery frame of the scene in ``path`` at ``size`` and the scene's frame count.
+def render_still(path: Path, size: tuple[int, int]) -> tuple[np.ndarray, Scene]:
+    """The gallery frame of the scene in ``path`` at ``size``, and the scene.
 
     Returns
     -------
     image : ndarray of shape (H, W, 3), uint8
-    frame_count : int
+    scene : Scene
 
     Raises
     ------
@@ -79,7 +80,7 @@ def render_still(path: Path, size: tuple[int, int]) -> tuple[np.ndarray, int]:
     if not 0 <= frame < scene.frame_count:
         raise ToolError(f"{path.name}: gallery frame {frame} is not in 0..{scene.frame_count - 1}")
     image, _ = Driver(scene).render(frame)
-    return to_uint8(image), scene.frame_count
+    return to_uint8(image), scene
 
 
 def animation_command(path: Path, animated: bool) -> str:
@@ -89,15 +90,17 @@ def animation_command(path: Path, animated: bool) -> str:
     return f"python -m anim render {rel.as_posix()} -o {out}"
 
 
-def markdown_table(rows: list[tuple[Path, bool]], out: Path) -> str:
-    """The README snippet: one row per scene with its still and how to render it."""
+def markdown_table(rows: list[tuple[Path, Scene]], out: Path) -> str:
+    """The README snippet: one row per scene (its file and name) with its still
+    and how to render it."""
     # links relative to the current folder, where the README that --readme rewrites usually is
     here = Path.cwd()
     link_dir = (out.relative_to(here) if out.is_absolute() and out.is_relative_to(here) else out).as_posix()
     lines = ["| scene | still | render |", "|---|---|---|"]
-    for path, animated in rows:
-        lines.append(f"| `{path.name}` | ![{path.stem}]({link_dir}/{path.stem}.png) "
-                     f"| `{animation_command(path, animated)}` |")
+    for path, scene in rows:
+        title = f"`{path.name}`: {scene.name}" if scene.name else f"`{path.name}`"
+        lines.append(f"| {title} | ![{path.stem}]({link_dir}/{path.stem}.png) "
+                     f"| `{animation_command(path, scene.frame_count > 1)}` |")
     return "\n".join(lines)
 
 
@@ -152,7 +155,7 @@ def _run(args) -> int:
 
     rows, bad = [], []
     for path in paths:
-        image, frame_count = render_still(path, size)
+        image, scene = render_still(path, size)
         target = out / f"{path.stem}.png"
         if args.check:
             problem = _compare(target, image)
@@ -160,7 +163,7 @@ def _run(args) -> int:
                 bad.append(f"{path.stem}: {problem}")
         else:
             write_png(target, image)
-        rows.append((path, frame_count > 1))
+        rows.append((path, scene))
     if args.check:
         if bad:
             for line in bad:
