@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from tools import accuracy, bench, gallery, inspect
 from tools._common import ToolError, check_section, parse_size, replace_section
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 README = """# Title
