@@ -3,7 +3,11 @@
 
 Where each step of the paper is done (kernels in ``engine/_refract_kernels.py``):
 
-2.1-2.2 Direction
+2.1 Dynamic array
+    Per pixel, the points its trace finds, in order: the chain, recorded
+    by :func:`~engine._refract_kernels.trace_chain` and read back as
+    :class:`ChainPoint` (:meth:`Tracer.trace_pixel`).
+2.2 Refraction direction
     At a transparent point, the refracted direction T by Snell's law, with
     the square of eta (the paper prints eta: a typo); a total internal
     reflection, which the paper leaves out, mirrors:
