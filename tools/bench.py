@@ -24,8 +24,11 @@ Scenes (built here, so the benchmark does not drift with the demo files):
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 import math
+import os
+import shlex
 import statistics
 import sys
 import time
@@ -498,7 +501,10 @@ def _main(argv: list[str] | None) -> int:
         with open(args.json, "w") as f:
             json.dump({"rows": rows, "incremental_curve": curve}, f, indent=1)
     if args.readme is not None:
-        replace_section(args.readme, README_SECTION, table)
+        shown = " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
+        caption = (f"Measured {datetime.date.today().isoformat()} on {os.cpu_count()} cores: "
+                   f"`python -m tools.bench {shown}`.")
+        replace_section(args.readme, README_SECTION, f"{caption}\n\n{table}")
     return 0
 
 

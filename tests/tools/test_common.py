@@ -158,8 +158,12 @@ def test_bench_writes_its_table_into_the_readme(tmp_path, capsys):
                        "--readme", str(path)]) == 0
     printed = capsys.readouterr().out.strip()
     assert printed.startswith("| scene | size |")
-    assert path.read_text() == f"top\n<!-- begin performance table -->\n{printed}\n" \
-                               "<!-- end performance table -->\nbottom\n"
+    # the table as printed, under a caption with the date, the cores and the command
+    head, table = path.read_text().split("<!-- begin performance table -->\n")
+    caption, rest = table.split("\n\n", 1)
+    assert head == "top\n" and rest == f"{printed}\n<!-- end performance table -->\nbottom\n"
+    assert caption.startswith("Measured ") and caption.endswith(
+        f"`python -m tools.bench --sizes 16x12 --scenes glass --repeat 1 --no-reference --readme {path}`.")
 
 
 def test_bench_mistakes_are_one_line(capsys):
