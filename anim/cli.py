@@ -1,8 +1,13 @@
-"""Command line: ``python -m anim render SCENE -o OUT [options]``.
+"""Command line: ``python -m anim render SCENE -o OUT [-o OUT ...] [options]``.
 
-OUT ending in ``.png`` writes one frame (``--frame N``); ``.mp4`` writes the
-animation (``--frames A:B``, half-open frame indices).  User mistakes print
-one line on stderr and exit with status 2; nothing is written.  So does a
+OUT is named as people expect: ``.mp4`` (H.264) and ``.webm`` (VP9) write
+the animation (``--frames A:B``, half-open frame indices; ``--crf``
+quality), so do ``.gif`` and ``frames/f_####.png`` (numbered PNGs, the run
+of ``#`` the zero-padded frame index); ``out.png`` writes one frame
+(``--frame N``).  ``-o`` may be given more than once: one render, every
+output.  ``--bit-depth 16`` makes the PNGs 16-bit; ``--threads N`` sets
+numba's threads.  User mistakes print one line on stderr and exit with
+status 2; nothing is written.  So does a
 render whose estimated memory exceeds ``--max-memory`` (engine/budget.py).
 A full disk or exhausted memory mid-render prints one line and exits with
 status 1; a finished output is never replaced by a partial one.
@@ -17,18 +22,19 @@ from __future__ import annotations
 
 import argparse
 import sys
+from contextlib import contextmanager
 
 from anim.distributed import ClusterError, render_cluster
 from anim.driver import Driver
 from anim.request import (RenderRequest, UsageError, check_memory, parse_frames, parse_size)
 from anim.request import build_parser as _build_parser
 from anim.sink import FrameSink, finished_png
-from anim.video import OutputPathError, to_uint8
+from anim.video import OutputPathError
 from engine.loader import SceneError
 
 # names other modules and tests import from here
 __all__ = ["UsageError", "build_parser", "check_memory", "finished_png", "local_frames", "main",
-           "parse_size", "render"]
+           "numba_threads", "parse_size", "render"]
 _frames = parse_frames
 
 
@@ -62,9 +68,27 @@ def main(argv: list[str] | None = None) -> int:
 def render(request: RenderRequest) -> int:
     """Render ``request`` in this process or on its cluster; the exit status (0, or 130 after Ctrl-C)."""
     if request.cluster is not None:
-        return render_cluster(request)
+        return render_cluster(request)  # --threads goes to each task
     sink = FrameSink(request)
-    return sink.run(local_frames(request, sink.kept))
+    with numba_threads(request.threads):
+        return sink.run(local_frames(request, sink.kept))
+
+
+@contextmanager
+def numba_threads(threads: int | None):
+    """numba's parallel kernels run on ``threads`` threads inside the block (None: unchanged);
+    the previous number is restored after, for callers that render again in this process."""
+    if threads is None:
+        yield
+        return
+    import numba
+
+    previous = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(previous)
 
 
 def local_frames(request: RenderRequest, kept=None):
@@ -80,9 +104,11 @@ def local_frames(request: RenderRequest, kept=None):
     Yields
     ------
     k : int
-    frame : ndarray of shape (H, W, 3), uint8
+    frame : ndarray of shape (H, W, 3)
+        The linear image, float32 (the sink quantises it for each output),
+        or, kept by ``--resume``, the PNG's pixels (uint8 or uint16).
     stats : dict or None
-        ``FrameStats.as_dict()``.
+        ``FrameStats.as_dict()``; None for a kept frame.
     """
     driver = Driver(request.scene, full=request.full, hit_test=request.hit_test)
     for k in request.frames:
@@ -91,4 +117,4 @@ def local_frames(request: RenderRequest, kept=None):
             yield k, frame, None
             continue
         image, stats = driver.render(k)
-        yield k, to_uint8(image), stats.as_dict()
+        yield k, image, stats.as_dict()

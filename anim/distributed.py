@@ -4,8 +4,12 @@ The frames ``start..stop-1`` are split into contiguous chunks.  Each chunk
 is one task: it loads the scene itself from its path (scene modules may hold
 lambdas, so the ``Scene`` is never pickled), builds a :class:`~anim.driver.Driver`,
 renders its chunk incrementally after a full build at its first frame, and
-returns the frames losslessly as uint8 (``to_uint8``), or writes them as PNG
-into a folder every worker can reach and returns only their names.
+returns the frames losslessly as uint8 (``to_uint8``: what video and GIF
+take), or writes the numbered PNGs (``-o f_####.png``, ``--png-dir``, 8 or
+16 bits) into folders every worker can reach and returns only their names.
+Nothing travels that the client does not write: 8-bit PNGs are read back
+from the folder for a video, a chunk of 16-bit PNGs sends its uint8
+frames, a render to PNGs only sends none.
 Incremental frames equal full rebuilds bit for bit, so where a chunk starts
 does not change any pixel: the video equals the single-process render.
 
@@ -33,7 +37,7 @@ import numpy as np
 
 from anim.request import INSTALL_HINT, UsageError
 from anim.sink import FrameSink
-from anim.video import to_uint8
+from anim.video import to_uint16, to_uint8
 from engine.render import DEFAULT_HIT_TEST
 
 __all__ = ["ChunkJob", "ChunkResult", "ClusterError", "INSTALL_HINT", "render_chunk",
@@ -72,6 +76,14 @@ class ChunkJob:
     threads : int or None
         Threads for numba's parallel kernels in this task (``numba.set_num_threads``,
         at most what the worker started with); None leaves the worker's setting.
+    pngs : tuple of str
+        More numbered PNG outputs, each an absolute path whose file name is a
+        ``str.format`` pattern of the frame index (``/data/frames/f_{:04d}.png``).
+    bit_depth : {8, 16}
+        Of the PNGs written.
+    send : bool
+        The client needs the frames' pixels (it writes a video or a GIF);
+        False: return only the PNG names.
     """
 
     scene: str
@@ -83,6 +95,15 @@ class ChunkJob:
     hit_test: str = DEFAULT_HIT_TEST
     png_dir: str | None = None
     threads: int | None = None
+    pngs: tuple[str, ...] = ()
+    bit_depth: int = 8
+    send: bool = True
+
+    @property
+    def sequences(self) -> tuple[str, ...]:
+        """Every numbered PNG output as a path pattern, ``png_dir``'s first."""
+        alias = (str(Path(self.png_dir) / "frame_{:04d}.png"),) if self.png_dir else ()
+        return alias + tuple(self.pngs)
 
 
 @dataclass
@@ -94,9 +115,10 @@ class ChunkResult:
     start : int
         Index of its first frame.
     frames : ndarray of shape (n, H, W, 3), uint8, or None
-        The frames, or None when they were written to ``png_dir``.
+        The frames, or None when the client reads them back from the first
+        numbered PNG folder (8-bit) or does not need them (``send=False``).
     names : list of str or None
-        The PNG file names in ``png_dir``, in frame order.
+        The file names in the first numbered PNG folder, in frame order.
     stats : list of dict
         ``FrameStats.as_dict()`` per frame.
     """
@@ -130,18 +152,23 @@ def render_chunk(job: ChunkJob) -> ChunkResult:
         numba.set_num_threads(min(job.threads, numba.config.NUMBA_NUM_THREADS))
     scene = job_scene(job.scene, job.size, job.guard_band)
     driver = Driver(scene, full=job.full, hit_test=job.hit_test)
+    pngs = [PngSequenceWriter(Path(seq).parent, Path(seq).name, start=job.start)
+            for seq in job.sequences]
+    # 8-bit PNGs hold the frames exactly: the client reads them back instead
+    send = job.send and not (pngs and job.bit_depth == 8)
     frames, names, stats = [], [], []
-    pngs = PngSequenceWriter(job.png_dir, start=job.start) if job.png_dir else None
     for _, image, st in driver.frames(job.start, job.stop):
         frame = to_uint8(image)
-        if pngs:
-            names.append(pngs.write(frame).name)
-        else:
+        deep = to_uint16(image) if pngs and job.bit_depth == 16 else frame
+        for i, seq in enumerate(pngs):
+            written = seq.write(deep)
+            if i == 0:
+                names.append(written.name)
+        if send:
             frames.append(frame)
         stats.append(st.as_dict())
-    if pngs:
-        return ChunkResult(job.start, None, names, stats)
-    return ChunkResult(job.start, np.stack(frames), None, stats)
+    return ChunkResult(job.start, np.stack(frames) if send else None, names if pngs else None,
+                       stats)
 
 
 def split_frames(start: int, stop: int, workers: int, *, per_worker: int = CHUNKS_PER_WORKER,
@@ -184,8 +211,9 @@ def render_frames(client, job: ChunkJob, *, workers: int | None = None, bounds=N
     Yields
     ------
     k : int
-    frame : ndarray of shape (H, W, 3), uint8
-        Read back from ``job.png_dir`` when the workers wrote PNGs there.
+    frame : ndarray of shape (H, W, 3), uint8, or None
+        Read back from the first numbered PNG folder when the workers wrote
+        8-bit PNGs there; None when ``job.send`` is False.
     stats : dict
 
     Notes
@@ -212,8 +240,10 @@ def render_frames(client, job: ChunkJob, *, workers: int | None = None, bounds=N
             for i, st in enumerate(result.stats):
                 if result.frames is not None:
                     frame = result.frames[i]
+                elif job.send:
+                    frame = _read_png(Path(job.sequences[0]).parent / result.names[i])
                 else:
-                    frame = _read_png(Path(job.png_dir) / result.names[i])
+                    frame = None
                 yield a + i, frame, st
     finally:
         if pending:
@@ -244,7 +274,7 @@ def _connect(cluster):
 
 
 def render_cluster(request) -> int:
-    """Render ``request`` (an MP4, its ``cluster`` set) in chunks on Dask.
+    """Render ``request`` (video, GIF or numbered PNGs, its ``cluster`` set) in chunks on Dask.
 
     Parameters
     ----------
@@ -254,7 +284,7 @@ def render_cluster(request) -> int:
     Returns
     -------
     int
-        The exit status: 0, or 130 after Ctrl-C (the video so far is kept).
+        The exit status: 0, or 130 after Ctrl-C (the frames so far are kept).
 
     Raises
     ------
@@ -263,10 +293,13 @@ def render_cluster(request) -> int:
     ClusterError
         Every worker that ran one of the chunks died; no video is written.
     """
-    png_dir = str(Path(request.outputs.png_dir).resolve()) if request.outputs.png_dir else None
+    out = request.outputs
+    png_dir = str(Path(out.png_dir).resolve()) if out.png_dir else None
+    pngs = tuple(str(t.path.parent.resolve() / t.pattern) for t in out.targets if t.kind == "pngs")
+    send = any(t.kind in ("mp4", "webm", "gif") for t in out.targets)
     job = ChunkJob(request.scene_path, request.start, request.stop, request.size,
                    request.guard_band, request.full, request.hit_test, png_dir,
-                   request.cluster.threads)
+                   request.threads or request.cluster.threads, pngs, out.bit_depth, send)
     client, local, workers = _connect(request.cluster)
     try:
         if workers is None:

@@ -12,10 +12,12 @@ the Dask chunks (:mod:`anim.distributed`); their outputs go through
 :class:`anim.sink.FrameSink`.
 
 The checks run in a fixed order, so that of several mistakes the same one
-is reported as before: ``--frame`` with an MP4, the cluster flags, the
-output path, ``--guard-band``, ``--size``, the scene, the frame range,
-``--resume``, the memory, ``--stats``, and last the PNG folder, which is
-created (creating it is the only sure test that it can be written).
+is reported as before: the outputs' names (:func:`parse_output`),
+``--frame`` with a video, a still mixed with an animation, the cluster
+flags, the output paths, ``--crf``, ``--bit-depth``, ``--threads``,
+``--guard-band``, ``--size``, the scene, the frame range, ``--resume``, the
+memory, ``--stats``, and last the PNG folders, which are created (creating
+one is the only sure test that it can be written).
 """
 
 from __future__ import annotations
@@ -26,12 +28,13 @@ import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from anim.video import PngSequenceWriter, check_writable
+from anim.video import CRF, OutputPathError, PngSequenceWriter, check_writable, sequence_pattern
 from engine.render import DEFAULT_HIT_TEST, HIT_TESTS
 from engine.scene import Scene
 
-__all__ = ["Cluster", "INSTALL_HINT", "Outputs", "RenderRequest", "UsageError", "build_parser",
-           "check_memory", "parse_frames", "parse_size"]
+__all__ = ["Cluster", "INSTALL_HINT", "Output", "Outputs", "RenderRequest", "UsageError",
+           "build_parser", "check_memory", "package_version", "parse_frames", "parse_output",
+           "parse_size"]
 
 INSTALL_HINT = ("needs dask.distributed, which is not installed: "
                 "pip install '.[distributed]' (or pip install 'dask[distributed]')")
@@ -111,6 +114,21 @@ def check_memory(scene: Scene, a: int, b: int, max_memory: str | None) -> None:
             f"resolution or raise --max-memory")
 
 
+def package_version() -> str:
+    """The installed version of the project (``engine.__version__`` when it has one)."""
+    import engine
+
+    version = getattr(engine, "__version__", None)
+    if version:
+        return version
+    from importlib.metadata import PackageNotFoundError, version as installed
+
+    try:
+        return installed("discrete-refraction")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown"
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, with its mistakes on one line like every other error here (no usage block)."""
 
@@ -121,25 +139,39 @@ class _Parser(argparse.ArgumentParser):
 def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     """The parser of ``python -m anim``: one sub-command, ``render``."""
     p = _Parser(prog="python -m anim", description=description)
+    p.add_argument("--version", action="version", version=f"discrete-refraction {package_version()}")
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("render", help="render a scene to PNG or MP4")
+    r = sub.add_parser("render", help="render a scene to MP4, WebM, GIF or PNG")
     r.add_argument("scene", help="a .toml scene file or a .py scene module")
-    r.add_argument("-o", "--output", required=True, help="out.png (one frame) or out.mp4")
-    r.add_argument("--frame", type=int, help="frame index for a PNG (default 0), PNG only")
-    r.add_argument("--frames", help="A:B, frame indices to render (half-open), MP4 only")
+    r.add_argument("-o", "--output", required=True, action="append", metavar="OUT",
+                   help="out.mp4 (H.264), out.webm (VP9), out.gif, out.png (one frame) or "
+                        "frames/f_####.png (every frame, numbered: f_0000.png, ...); "
+                        "may be given more than once")
+    r.add_argument("--frame", type=int, help="frame index for a still PNG (default 0)")
+    r.add_argument("--frames", help="A:B, frame indices to render (half-open), for an animation")
     r.add_argument("--size", help="WIDTHxHEIGHT, overrides the camera's")
     r.add_argument("--full", action="store_true", help="rebuild the store every frame (reference path)")
     r.add_argument("--hit-test", choices=sorted(HIT_TESTS), default=DEFAULT_HIT_TEST)
     r.add_argument("--guard-band", type=float, help="fraction of the image beyond each side, in [0, 1]")
-    r.add_argument("--png-dir", help="also write every frame as DIR/frame_0000.png, ...")
+    r.add_argument("--png-dir", metavar="DIR",
+                   help="also write every frame as DIR/frame_0000.png, ... "
+                        "(the same as -o DIR/frame_####.png)")
+    r.add_argument("--crf", type=int, metavar="N",
+                   help="video quality, lower is better: H.264 0..51 (default 18), "
+                        "VP9 0..63 (default 24)")
+    r.add_argument("--bit-depth", type=int, choices=(8, 16), default=8,
+                   help="bits per channel of the PNGs (default 8); video and GIF are 8-bit")
+    r.add_argument("--threads", type=int, metavar="N",
+                   help="numba threads for the render (default: every core)")
     r.add_argument("--stats", help="write per-frame statistics as JSON lines to this file")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--max-memory", metavar="SIZE",
                    help="refuse to render when the estimated memory exceeds SIZE (2G, 500M, "
                         "or none; default half the physical memory)")
     r.add_argument("--resume", action="store_true",
-                   help="with --png-dir: keep the frames already there (those that decode at the "
-                        "right size) and render only the rest; resumed frames get no --stats row")
+                   help="with --png-dir or -o f_####.png: keep the frames already there (those "
+                        "that decode at the right size and bit depth) and render only the rest; "
+                        "resumed frames get no --stats row")
     cluster = r.add_mutually_exclusive_group()  # MP4 frame chunks on Dask (docs/distributed.md)
     cluster.add_argument("--workers", type=int, metavar="N",
                          help="render on a local Dask cluster of N worker processes")
@@ -148,33 +180,129 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     return p
 
 
+#: Output kinds by suffix; ``.png`` is a still or, with ``#`` in its name, a sequence.
+KINDS = {".mp4": "mp4", ".webm": "webm", ".gif": "gif", ".png": "png"}
+#: What messages call the animations.
+_NOUNS = {"mp4": "an MP4", "webm": "a WebM", "gif": "a GIF", "pngs": "a PNG sequence"}
+
+
+@dataclass(frozen=True)
+class Output:
+    """One output file, or one numbered sequence of PNG files.
+
+    Attributes
+    ----------
+    path : Path
+        As given (``-o``), or ``DIR/frame_####.png`` for ``--png-dir DIR``.
+    kind : {"mp4", "webm", "gif", "png", "pngs"}
+        Video, GIF, a still PNG, or numbered PNGs (``pngs``).
+    pattern : str or None
+        ``pngs``: the file name as a ``str.format`` pattern of the frame
+        index (``f_{:04d}.png``).
+    label : str
+        How messages name it: the path as given (``--png-dir``: the folder).
+    """
+
+    path: Path
+    kind: str
+    pattern: str | None = None
+    label: str = ""
+
+    @property
+    def is_video(self) -> bool:
+        """An MP4 or a WebM (``--crf`` applies)."""
+        return self.kind in ("mp4", "webm")
+
+    @property
+    def is_animation(self) -> bool:
+        """Takes a range of frames: video, GIF or numbered PNGs."""
+        return self.kind != "png"
+
+    def path_of(self, k: int) -> Path:
+        """``pngs``: the file of frame ``k``."""
+        return self.path.parent / self.pattern.format(k)
+
+
+def parse_output(text: str) -> Output:
+    """``-o TEXT`` -> its :class:`Output`, by the name alone (nothing is checked on disk).
+
+    Raises
+    ------
+    anim.video.OutputPathError
+        An extension that is not ``.mp4``, ``.webm``, ``.gif`` or ``.png``
+        (any case), or a PNG name with more than one run of ``#``.
+    """
+    path = Path(text)
+    kind = KINDS.get(path.suffix.lower())
+    if kind is None:
+        raise OutputPathError(f"{path}: output must be a .mp4, .webm, .gif or .png file "
+                              f"(numbered PNG frames: name_####.png), got extension "
+                              f"{path.suffix or '(none)'!r}")
+    pattern = sequence_pattern(path.name) if kind == "png" else None
+    return Output(path, "pngs" if pattern else kind, pattern, str(path))
+
+
 @dataclass(frozen=True)
 class Outputs:
     """Where the frames go.
 
     Attributes
     ----------
-    path : Path
-        ``.png`` (one frame) or ``.mp4``, checked writable.
+    targets : tuple of Output
+        Every ``-o``, in order; checked writable (the folders of numbered
+        PNGs exist).
     png_dir : str or None
         ``--png-dir`` as given (messages name it so); the folder exists.
     stats : Path or None
         ``--stats``: JSON lines, one per rendered frame; its folder is writable.
     resume : bool
-        Keep the frames already in ``png_dir`` that decode at the right size.
+        Keep the numbered PNGs already there that decode at the right size
+        and bit depth.
     quiet : bool
         No progress bar, no closing message, no odd-size note.
+    crf : int or None
+        ``--crf`` for the videos (None: each codec's default).
+    bit_depth : {8, 16}
+        Of the PNGs; video and GIF are 8-bit.
     """
 
-    path: Path
+    targets: tuple[Output, ...]
     png_dir: str | None = None
     stats: Path | None = None
     resume: bool = False
     quiet: bool = False
+    crf: int | None = None
+    bit_depth: int = 8
+
+    @property
+    def path(self) -> Path:
+        """The first ``-o``."""
+        return self.targets[0].path
+
+    @property
+    def label(self) -> str:
+        """The ``-o`` outputs as messages name them: ``a.mp4, frames/f_####.png``."""
+        return ", ".join(t.label for t in self.targets)
 
     @property
     def is_png(self) -> bool:
-        return self.path.suffix.lower() == ".png"
+        """The render is one still PNG frame (``--frame``)."""
+        return any(t.kind == "png" for t in self.targets)
+
+    @property
+    def sequences(self) -> tuple[Output, ...]:
+        """Every numbered PNG output: the ``-o`` ones, then ``--png-dir``'s."""
+        alias = ()
+        if self.png_dir:
+            alias = (Output(Path(self.png_dir) / "frame_####.png", "pngs", "frame_{:04d}.png",
+                            self.png_dir),)
+        return tuple(t for t in self.targets if t.kind == "pngs") + alias
+
+    @property
+    def needs_uint8(self) -> bool:
+        """Some output takes 8-bit frames that are not numbered PNGs: video, GIF, an 8-bit still."""
+        return any(t.kind in ("mp4", "webm", "gif") or (t.kind == "png" and self.bit_depth == 8)
+                   for t in self.targets)
 
 
 @dataclass(frozen=True)
@@ -220,6 +348,8 @@ class RenderRequest:
         ``--max-memory`` as given; the estimate was checked against it.
     cluster : Cluster or None
         Render the chunks on Dask; None renders in this process.
+    threads : int or None
+        ``--threads``: numba threads for the render (on a cluster: per task).
     """
 
     scene_path: str
@@ -232,6 +362,7 @@ class RenderRequest:
     hit_test: str = DEFAULT_HIT_TEST
     max_memory: str | None = None
     cluster: Cluster | None = None
+    threads: int | None = None
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> "RenderRequest":
@@ -245,14 +376,15 @@ class RenderRequest:
         """
         from anim.sceneio import load
 
-        out = Path(args.output)
-        if args.frame is not None and out.suffix.lower() == ".mp4":
-            raise UsageError("--frame is for PNG output; use --frames A:B for an MP4")
-        cluster = None
-        if args.workers is not None or args.scheduler:
-            cluster = _cluster(args, out)
-        else:
-            check_writable(out, suffixes=(".png", ".mp4"))
+        targets = tuple(parse_output(text) for text in args.output)
+        _check_frame_option(args, targets)
+        cluster = _cluster(args, targets) if args.workers is not None or args.scheduler else None
+        _check_targets(targets, args.png_dir)
+        _check_crf(args.crf, targets)
+        if args.bit_depth != 8 and not (args.png_dir or any(t.kind in ("png", "pngs")
+                                                            for t in targets)):
+            raise UsageError(f"--bit-depth {args.bit_depth} is for PNG output; video and GIF are 8-bit")
+        _check_threads(args.threads)
         if args.guard_band is not None and not (0.0 <= args.guard_band <= 1.0):
             raise UsageError(f"--guard-band must be in [0, 1], got {args.guard_band}")
         size = parse_size(args.size) if args.size is not None else None
@@ -261,18 +393,19 @@ class RenderRequest:
             scene = scene.with_size(*size)
         if args.guard_band is not None:
             scene = replace(scene, guard_band=args.guard_band)
-        a, b = _frame_range(args, out, scene.frame_count)
-        if args.resume and not args.png_dir:
-            raise UsageError("--resume needs --png-dir (the folder of the frames to keep)")
+        a, b = _frame_range(args, targets, scene.frame_count)
+        outputs = Outputs(targets, args.png_dir, Path(args.stats) if args.stats else None,
+                          args.resume, args.quiet, args.crf, args.bit_depth)
+        if args.resume and not outputs.sequences:
+            raise UsageError("--resume needs --png-dir or numbered PNG output (-o frames/f_####.png): "
+                             "the frames to keep")
         check_memory(scene, a, b, args.max_memory)
-        if args.stats:  # before the PNG folder is created: an error leaves nothing behind
+        if args.stats:  # before the PNG folders are created: an error leaves nothing behind
             check_writable(args.stats, suffixes=STATS_SUFFIXES)
-        if args.png_dir:
-            PngSequenceWriter(args.png_dir, start=a)  # creates the folder, checks it takes files
-        outputs = Outputs(out, args.png_dir, Path(args.stats) if args.stats else None,
-                          args.resume, args.quiet)
+        for seq in outputs.sequences:  # creates each folder, checks it takes files
+            PngSequenceWriter(seq.path.parent, seq.pattern, start=a)
         return cls(os.path.abspath(args.scene), scene, range(a, b), outputs, size, args.guard_band,
-                   args.full, args.hit_test, args.max_memory, cluster)
+                   args.full, args.hit_test, args.max_memory, cluster, args.threads)
 
     @classmethod
     def from_argv(cls, argv: list[str]) -> "RenderRequest":
@@ -288,7 +421,58 @@ class RenderRequest:
         return self.frames.stop
 
 
-def _cluster(args, out: Path) -> Cluster:
+def _check_frame_option(args, targets: tuple[Output, ...]) -> None:
+    """``--frame`` takes a still; a still does not go with a video or a GIF."""
+    still = next((t for t in targets if t.kind == "png"), None)
+    moving = next((t for t in targets if t.kind in ("mp4", "webm", "gif")), None)
+    if args.frame is not None and still is None and moving is not None:
+        noun = _NOUNS[moving.kind]
+        raise UsageError(f"--frame is for PNG output; use --frames A:B for {noun}")
+    if still is not None and moving is not None:
+        stem = still.path.with_name(f"{still.path.stem}_####{still.path.suffix}")
+        raise UsageError(f"-o {still.label} is one frame and -o {moving.label} an animation: "
+                         f"render them with two commands, or write the frames as -o {stem}")
+
+
+def _check_targets(targets: tuple[Output, ...], png_dir: str | None) -> None:
+    """Each file's folder exists and takes files; no output is named twice."""
+    seen = {}
+    for t in targets:
+        if t.kind != "pngs":
+            check_writable(t.path, suffixes=(t.path.suffix.lower(),))
+        key = os.path.abspath(t.path)
+        if key in seen:
+            raise UsageError(f"-o {t.label}: named twice (as -o {seen[key]})")
+        seen[key] = t.label
+    if png_dir and os.path.abspath(Path(png_dir) / "frame_####.png") in seen:
+        raise UsageError(f"--png-dir {png_dir}: the same files as -o "
+                         f"{seen[os.path.abspath(Path(png_dir) / 'frame_####.png')]}")
+
+
+def _check_crf(crf: int | None, targets: tuple[Output, ...]) -> None:
+    if crf is None:
+        return
+    videos = [t for t in targets if t.is_video]
+    if not videos:
+        raise UsageError(f"--crf is for video output (.mp4, .webm), got -o "
+                         f"{', '.join(t.label for t in targets)}")
+    for t in videos:
+        _, name, (low, high), _ = CRF[t.path.suffix.lower()]
+        if not low <= crf <= high:
+            raise UsageError(f"--crf must be in {low}..{high} for {name} ({t.path.suffix}), got {crf}")
+
+
+def _check_threads(threads: int | None) -> None:
+    if threads is None:
+        return
+    import numba
+
+    most = numba.config.NUMBA_NUM_THREADS
+    if not 1 <= threads <= most:
+        raise UsageError(f"--threads must be in 1..{most} (numba's NUMBA_NUM_THREADS), got {threads}")
+
+
+def _cluster(args, targets: tuple[Output, ...]) -> Cluster:
     cluster = Cluster(args.workers, args.scheduler)
     flag = cluster.flag
     try:
@@ -297,17 +481,23 @@ def _cluster(args, out: Path) -> Cluster:
         raise UsageError(f"{flag} {INSTALL_HINT}") from None
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
-    check_writable(out, suffixes=(".mp4",))
+    for t in targets:
+        if t.kind == "png":
+            raise OutputPathError(f"{t.path}: output must be a .mp4, .webm, .gif or numbered PNGs "
+                                  f"(name_####.png) with {flag}; one frame is not worth a cluster")
     if args.resume:
         raise UsageError(f"--resume is not supported with {flag}")
     return cluster
 
 
-def _frame_range(args, out: Path, count: int) -> tuple[int, int]:
-    if out.suffix.lower() != ".png":
+def _frame_range(args, targets: tuple[Output, ...], count: int) -> tuple[int, int]:
+    still = any(t.kind == "png" for t in targets)
+    if not still and args.frame is None:
         return parse_frames(args.frames, count) if args.frames else (0, count)
-    if args.frames:
+    if args.frames and still:
         raise UsageError("--frames is for MP4 output; use --frame N for a PNG")
+    if args.frames:
+        raise UsageError("give --frame N (one frame) or --frames A:B, not both")
     frame = 0 if args.frame is None else args.frame
     if not (0 <= frame < count):
         raise UsageError(f"--frame {frame}: the scene has frames 0..{count - 1}")

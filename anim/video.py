@@ -1,4 +1,4 @@
-"""Frames out: MP4 (H.264, yuv420p) and PNG, written atomically.
+"""Frames out: MP4 (H.264), WebM (VP9), GIF and PNG, written atomically.
 
 Every writer puts its output in a temporary file beside the target (same
 folder, so the final ``os.replace`` is an atomic rename) and renames it only
@@ -16,6 +16,8 @@ padded with one edge-replicated column or row, and the writer says so.
 from __future__ import annotations
 
 import os
+import re
+import struct
 import sys
 import tempfile
 from pathlib import Path
@@ -23,14 +25,25 @@ from pathlib import Path
 import numpy as np
 
 __all__ = [
+    "CRF",
+    "GifWriter",
     "OutputPathError",
     "PngSequenceWriter",
     "VideoWriter",
     "check_writable",
     "even_size",
+    "gif_delays",
+    "sequence_pattern",
+    "to_uint16",
     "to_uint8",
     "write_png",
 ]
+
+#: Video codecs by suffix: (ffmpeg encoder, what people call it, crf range, default crf).
+CRF = {
+    ".mp4": ("libx264", "H.264", (0, 51), 18),  # 18 looks lossless
+    ".webm": ("libvpx-vp9", "VP9", (0, 63), 24),
+}
 
 
 class OutputPathError(ValueError):
@@ -103,6 +116,28 @@ def to_uint8(image) -> np.ndarray:
     return x.astype(np.uint8)
 
 
+def to_uint16(image) -> np.ndarray:
+    """round(clip(c, 0, 1) * 65535) per channel as uint16: :func:`to_uint8` at 16 bits.
+
+    Parameters
+    ----------
+    image : ndarray of float (any shape, typically (H, W, 3))
+
+    Returns
+    -------
+    ndarray of the same shape, uint16
+        Rounded half to even; the product is exact in float64 for float32
+        input.  NaN becomes 0.
+    """
+    x = np.clip(np.asarray(image, dtype=np.float64), 0.0, 1.0)
+    x *= 65535.0
+    np.rint(x, out=x)
+    nan = np.isnan(x)
+    if nan.any():
+        x[nan] = 0.0
+    return x.astype(np.uint16)
+
+
 def even_size(width: int, height: int) -> tuple[int, int, str | None]:
     """The size libx264 yuv420p accepts for a width x height frame, and a note if it differs.
 
@@ -143,20 +178,21 @@ def _partial(target: Path, suffix: str) -> Path:
 
 
 class VideoWriter:
-    """Write frames to an MP4 file (H.264, yuv420p), frame by frame.
+    """Write frames to an MP4 (H.264) or WebM (VP9) file, yuv420p, frame by frame.
 
     Parameters
     ----------
     path : str or PathLike
-        The target ``.mp4``; checked with :func:`check_writable`.
+        The target ``.mp4`` or ``.webm``; checked with :func:`check_writable`.
     fps : float
         Frames per second.
     width, height : int
-        Frame size in pixels.  An odd side is padded by one edge-replicated
-        column / row (see :func:`even_size`); the note is in ``self.note`` and
-        is printed to stderr unless ``quiet``.
-    crf : int
-        libx264 constant rate factor (0-51, lower is better; 18 looks lossless).
+        Frame size in pixels.  For H.264 an odd side is padded by one
+        edge-replicated column / row (see :func:`even_size`); the note is in
+        ``self.note`` and is printed to stderr unless ``quiet``.
+    crf : int, optional
+        Constant rate factor, lower is better: H.264 0-51 (default 18, looks
+        lossless), VP9 0-63 (default 24; constant quality, ``-b:v 0``).
     quiet : bool
         Print nothing.
 
@@ -173,19 +209,26 @@ class VideoWriter:
     so Ctrl-C reaches Python only and the frames written so far can be kept.
     """
 
-    def __init__(self, path, fps: float, width: int, height: int, *, crf: int = 18,
+    def __init__(self, path, fps: float, width: int, height: int, *, crf: int | None = None,
                  quiet: bool = False):
-        self.path = check_writable(path)
+        self.path = check_writable(path, suffixes=tuple(CRF))
+        self.codec, name, (low, high), default = CRF[self.path.suffix.lower()]
+        crf = default if crf is None else int(crf)
+        if not low <= crf <= high:
+            raise ValueError(f"{self.path}: crf for {name} must be in {low}..{high}, got {crf}")
         if not fps > 0:
             raise ValueError(f"{self.path}: fps must be > 0, got {fps}")
         if width < 1 or height < 1:
             raise ValueError(f"{self.path}: frame size must be at least 1x1, got {width}x{height}")
         self.fps = fps
         self.width, self.height = int(width), int(height)
-        self.encoded_width, self.encoded_height, self.note = even_size(self.width, self.height)
+        if self.codec == "libx264":
+            self.encoded_width, self.encoded_height, self.note = even_size(self.width, self.height)
+        else:  # VP9 codes odd sides (the chroma planes round up)
+            self.encoded_width, self.encoded_height, self.note = self.width, self.height, None
         if self.note and not quiet:
             print(f"{self.path}: {self.note}", file=sys.stderr)
-        self.crf = int(crf)
+        self.crf = crf
         self.frames_written = 0
         self.closed = False
         self._kept = False
@@ -195,12 +238,16 @@ class VideoWriter:
     def _start(self):
         import imageio_ffmpeg
 
-        self._tmp = _partial(self.path, ".mp4")
+        self._tmp = _partial(self.path, self.path.suffix.lower())
+        if self.codec == "libx264":
+            params = ["-crf", str(self.crf), "-movflags", "+faststart"]
+        else:  # -b:v 0: constant quality; row-mt and cpu-used 4: several times faster, as sharp
+            params = ["-crf", str(self.crf), "-b:v", "0", "-row-mt", "1", "-deadline", "good",
+                      "-cpu-used", "4"]
         self._gen = imageio_ffmpeg.write_frames(
             str(self._tmp), (self.encoded_width, self.encoded_height),
-            fps=self.fps, codec="libx264", pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
-            quality=None, macro_block_size=1, ffmpeg_log_level="error",
-            output_params=["-crf", str(self.crf), "-movflags", "+faststart"],
+            fps=self.fps, codec=self.codec, pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
+            quality=None, macro_block_size=1, ffmpeg_log_level="error", output_params=params,
         )
         self._gen.send(None)  # runs up to the first yield: ffmpeg is started
 
@@ -278,23 +325,62 @@ def write_png(path, frame) -> Path:
     ----------
     path : str or PathLike
         Target ``.png``.
-    frame : ndarray of shape (H, W, 3), uint8
+    frame : ndarray of shape (H, W, 3), uint8 or uint16
+        uint8 gives an 8-bit PNG (imageio), uint16 a 16-bit one (:mod:`anim.pngio`).
     """
     import imageio.v3 as iio
 
+    from anim.pngio import encode_png16
+
     path = Path(path)
     frame = np.asarray(frame)
-    if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
-        raise ValueError(f"{path}: frame must be uint8 of shape (H, W, 3), got "
+    if frame.dtype not in (np.uint8, np.uint16) or frame.ndim != 3 or frame.shape[2] != 3:
+        raise ValueError(f"{path}: frame must be uint8 or uint16 of shape (H, W, 3), got "
                          f"{frame.dtype} of shape {frame.shape}")
     tmp = _partial(path, ".png")
     try:
-        iio.imwrite(tmp, frame, extension=".png")
+        if frame.dtype == np.uint16:
+            tmp.write_bytes(encode_png16(frame))
+        else:
+            iio.imwrite(tmp, frame, extension=".png")
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def sequence_pattern(name: str) -> str | None:
+    """The ``str.format`` pattern of a numbered PNG name, or None for a still.
+
+    Blender's convention: the run of ``#`` in the file name is the frame
+    index, zero-padded to the run's length (``f_####.png``: ``f_0000.png``,
+    ``f_0001.png``, ...; an index with more digits is written in full).
+
+    Parameters
+    ----------
+    name : str
+        A file name (no folder).
+
+    Returns
+    -------
+    str or None
+        ``"f_{:04d}.png"`` for ``"f_####.png"``; None when ``name`` has no ``#``.
+
+    Raises
+    ------
+    OutputPathError
+        More than one run of ``#``.
+    """
+    runs = re.findall(r"#+", name)
+    if not runs:
+        return None
+    if len(runs) > 1:
+        raise OutputPathError(f"{name}: a numbered PNG name holds one run of # (the frame "
+                              f"number), got {len(runs)}")
+    head, tail = name.split(runs[0])
+    escape = lambda text: text.replace("{", "{{").replace("}", "}}")  # noqa: E731
+    return f"{escape(head)}{{:0{len(runs[0])}d}}{escape(tail)}"
 
 
 class PngSequenceWriter:
@@ -303,6 +389,15 @@ class PngSequenceWriter:
     Same interface as :class:`VideoWriter` (``write``, ``close``, context
     manager); the folder is created if missing.  Frames already written stay
     on any exit, since each is a complete file.
+
+    Parameters
+    ----------
+    folder : str or PathLike
+    pattern : str
+        The file name as a ``str.format`` pattern of the frame index
+        (:func:`sequence_pattern` makes one from ``f_####.png``).
+    start : int
+        Index of the first frame ``write`` writes.
     """
 
     def __init__(self, folder, pattern: str = "frame_{:04d}.png", start: int = 0):
@@ -339,3 +434,140 @@ class PngSequenceWriter:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         self.close()
+
+
+def gif_delays(fps: float, count: int, start: int = 0) -> list[int]:
+    """GIF frame delays in hundredths of a second for frames ``start..start+count-1``.
+
+    GIF counts delays in centiseconds, so 1/fps is rarely a whole number of
+    them (24 fps: 4.17): frame k lasts ``round(100 (k+1) / fps) -
+    round(100 k / fps)``, so that the frames start at their times to within
+    5 ms and the whole lasts ``count / fps`` (24 fps: 4, 4, 4, 5, 4, 4, ...).
+
+    Returns
+    -------
+    list of int
+        Browsers show a delay under 2 (over 50 fps) as 10.
+    """
+    return [round(100 * (k + 1) / fps) - round(100 * k / fps) for k in range(start, start + count)]
+
+
+def _gif_palette_image(frame: np.ndarray):
+    """``frame`` (H, W, 3) uint8 as a Pillow "P" image: exact when it has at most
+    256 colours, else Pillow's median-cut quantisation to 256."""
+    from PIL import Image
+
+    h, w, _ = frame.shape
+    packed = (frame[..., 0].astype(np.uint32) << 16) | (frame[..., 1].astype(np.uint32) << 8) \
+        | frame[..., 2]
+    colours, index = np.unique(packed.ravel(), return_inverse=True)
+    if len(colours) <= 256:
+        image = Image.fromarray(index.reshape(h, w).astype(np.uint8), "P")
+        rgb = np.stack([(colours >> 16) & 255, (colours >> 8) & 255, colours & 255], axis=1)
+        image.putpalette(rgb.astype(np.uint8).tobytes())
+        return image
+    return Image.fromarray(frame, "RGB").quantize(256)
+
+
+class GifWriter:
+    """Write frames to an animated GIF that loops, frame by frame.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The target ``.gif``; checked with :func:`check_writable`.
+    fps : float
+        Frames per second; the delays are :func:`gif_delays`.
+    width, height : int
+        Frame size in pixels.
+    quiet : bool
+        Unused (the same signature as :class:`VideoWriter`).
+
+    Notes
+    -----
+    Each frame is a full image with its own colour table: exact for a frame
+    of at most 256 colours, quantised by Pillow (median cut) otherwise.
+    Pillow's ``save_all`` would hold every frame until the end and merge
+    equal consecutive frames into one; here Pillow only encodes each frame
+    (``GifImagePlugin.getdata``) as it comes, so the GIF has one frame per
+    rendered frame.  Frames go to ``.<name>.partial-XXXX.gif`` beside the
+    target, renamed by ``close()``, as with :class:`VideoWriter`.
+    """
+
+    def __init__(self, path, fps: float, width: int, height: int, *, quiet: bool = False):
+        self.path = check_writable(path, suffixes=(".gif",))
+        if not fps > 0:
+            raise ValueError(f"{self.path}: fps must be > 0, got {fps}")
+        if not (1 <= width <= 65535 and 1 <= height <= 65535):
+            raise ValueError(f"{self.path}: a GIF is 1..65535 pixels a side, got {width}x{height}")
+        self.fps = fps
+        self.width, self.height = int(width), int(height)
+        self.frames_written = 0
+        self.closed = False
+        self._kept = False
+        self._tmp: Path | None = None
+        self._file = None
+
+    def _start(self):
+        self._tmp = _partial(self.path, ".gif")
+        self._file = open(self._tmp, "wb")
+        # GIF89a, the logical screen (no global colour table: every frame has its own),
+        # then the NETSCAPE2.0 block that makes viewers loop forever (count 0)
+        self._file.write(b"GIF89a" + struct.pack("<HHBBB", self.width, self.height, 0, 0, 0))
+        self._file.write(b"!\xff\x0bNETSCAPE2.0\x03\x01" + struct.pack("<H", 0) + b"\x00")
+
+    def write(self, frame) -> None:
+        """Append one frame: ndarray of shape (height, width, 3), uint8."""
+        from PIL import GifImagePlugin
+
+        if self.closed:
+            raise ValueError(f"{self.path}: write to a closed GifWriter")
+        frame = _check_frame(frame, self.width, self.height)
+        if self._file is None:
+            self._start()
+        (delay,) = gif_delays(self.fps, 1, start=self.frames_written)
+        # Pillow writes the graphic control block from `duration` in ms (it divides by 10)
+        for part in GifImagePlugin.getdata(_gif_palette_image(frame), (0, 0), duration=10 * delay,
+                                           include_color_table=True, interlace=0):
+            self._file.write(part)
+        self.frames_written += 1
+
+    def close(self, keep: bool = True) -> Path | None:
+        """Finish the file; see :meth:`VideoWriter.close`."""
+        if self.closed:
+            return self.path if self._kept else None
+        self.closed = True
+        f, tmp, self._file = self._file, self._tmp, None
+        try:
+            if f is not None:
+                if keep and self.frames_written:
+                    f.write(b";")  # the trailer
+                f.close()
+        except BaseException:
+            keep = False
+            raise
+        finally:
+            if tmp is not None:
+                if keep and self.frames_written:
+                    os.replace(tmp, self.path)
+                    self._kept = True
+                else:
+                    tmp.unlink(missing_ok=True)
+        return self.path if self._kept else None
+
+    def abort(self) -> None:
+        """Discard the output: same as ``close(keep=False)``."""
+        self.close(keep=False)
+
+    def __enter__(self) -> "GifWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(keep=exc_type is None)
+
+    def __del__(self):
+        if getattr(self, "closed", True) is False and self._tmp is not None:
+            try:
+                self.close(keep=False)
+            except Exception:
+                pass

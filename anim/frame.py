@@ -1,0 +1,132 @@
+"""Frames in Python and in notebooks: :func:`render_frame` -> :class:`Frame`.
+
+>>> import anim                                          # doctest: +SKIP
+>>> scene = anim.load("scenes/rolling_ball.toml")
+>>> anim.render_frame(scene, 12)                         # Jupyter shows the image
+
+A :class:`Frame` holds the linear float image the renderer made;
+``np.asarray(frame)`` is that image, :meth:`Frame.to_uint8` what the command
+line writes to an 8-bit PNG, and ``_repr_png_`` the PNG bytes of it, which
+IPython and Jupyter display.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from anim.video import to_uint16, to_uint8
+
+__all__ = ["Frame", "render_frame"]
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One rendered frame.
+
+    Attributes
+    ----------
+    image : ndarray of shape (H, W, 3), float32
+        Linear RGB as the renderer made it (values may lie outside [0, 1];
+        the conversions clip).
+    index : int or None
+        The frame index in its scene.
+    time : float or None
+        The scene time of the frame, in seconds.
+    """
+
+    image: np.ndarray
+    index: int | None = None
+    time: float | None = None
+
+    @property
+    def width(self) -> int:
+        return self.image.shape[1]
+
+    @property
+    def height(self) -> int:
+        return self.image.shape[0]
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return self.image.shape
+
+    def to_uint8(self) -> np.ndarray:
+        """round(clip(c, 0, 1) * 255): ndarray of shape (H, W, 3), uint8, as the PNGs and videos get it."""
+        return to_uint8(self.image)
+
+    def to_uint16(self) -> np.ndarray:
+        """round(clip(c, 0, 1) * 65535): ndarray of shape (H, W, 3), uint16, as ``--bit-depth 16`` PNGs get it."""
+        return to_uint16(self.image)
+
+    def __array__(self, dtype=None, copy=None):
+        image = self.image if dtype is None else self.image.astype(dtype, copy=False)
+        return image.copy() if copy else image
+
+    def _repr_png_(self) -> bytes:
+        """The 8-bit PNG of the frame (IPython's display hook)."""
+        import imageio.v3 as iio
+
+        return iio.imwrite("<bytes>", self.to_uint8(), extension=".png")
+
+    def save(self, path, bit_depth: int = 8) -> Path:
+        """Write the frame as a PNG, 8- or 16-bit (atomically, like the command line)."""
+        from anim.video import write_png
+
+        if bit_depth not in (8, 16):
+            raise ValueError(f"bit_depth must be 8 or 16, got {bit_depth}")
+        return write_png(path, self.to_uint8() if bit_depth == 8 else self.to_uint16())
+
+    def __repr__(self) -> str:
+        at = "" if self.index is None else f" {self.index}"
+        return f"<Frame{at} {self.width}x{self.height}>"
+
+
+def render_frame(scene, k: int = 0, *, size: tuple[int, int] | None = None,
+                 guard_band: float | None = None, hit_test: str | None = None) -> Frame:
+    """Render frame ``k`` of ``scene``.
+
+    Parameters
+    ----------
+    scene : engine.scene.Scene or str or PathLike
+        A scene, or the path of a ``.toml`` file or ``.py`` scene module
+        (loaded with :func:`anim.load`).
+    k : int
+        Frame index, 0 <= k < the scene's frame count.
+    size : (int, int), optional
+        (width, height), overriding the camera's (``--size``).
+    guard_band : float, optional
+        Overrides the scene's (``--guard-band``).
+    hit_test : {"paper", "surfel"}, optional
+        Default: the renderer's.
+
+    Returns
+    -------
+    Frame
+        The same pixels as ``python -m anim render SCENE -o out.png --frame k``
+        (a full build of frame k equals the incremental frames bit for bit).
+
+    Raises
+    ------
+    ValueError
+        ``k`` out of range; engine.loader.SceneError for a bad scene file.
+    """
+    from anim.driver import Driver
+    from engine.render import DEFAULT_HIT_TEST
+
+    if isinstance(scene, (str, os.PathLike)):
+        from anim.sceneio import load
+
+        scene = load(scene)
+    if size is not None:
+        scene = scene.with_size(*size)
+    if guard_band is not None:
+        scene = replace(scene, guard_band=guard_band)
+    count = scene.frame_count
+    if not 0 <= k < count:
+        raise ValueError(f"frame {k}: the scene has frames 0..{count - 1}")
+    image, stats = Driver(scene, hit_test=hit_test or DEFAULT_HIT_TEST).render(k)
+    return Frame(image, k, stats.time)
