@@ -49,7 +49,8 @@ def finished_png(path, width: int, height: int, bit_depth: int = 8):
         from anim.pngio import decode_png16
 
         try:
-            frame = decode_png16(open(path, "rb").read())
+            with open(path, "rb") as f:
+                frame = decode_png16(f.read())
         except OSError:
             return None
         return frame if frame is not None and frame.shape == (height, width, 3) else None

@@ -18,7 +18,8 @@ from anim.cli import main
 from anim.distributed import ChunkJob, render_chunk, render_frames, split_frames
 from anim.driver import Driver
 from anim.sceneio import load
-from anim.video import to_uint8
+from anim.pngio import decode_png16
+from anim.video import to_uint16, to_uint8
 
 ROOT = Path(__file__).resolve().parents[2]
 EDITS = ROOT / "tests" / "data" / "anim" / "edits.toml"  # 10 frames at 10 fps, 64 x 48, one edit per frame
@@ -76,6 +77,24 @@ def test_render_chunk_in_process_equals_driver():
     assert np.array_equal(result.frames, np.stack(memory_frames(load(EDITS))[3:7]))
     assert [s["frame"] for s in result.stats] == [3, 4, 5, 6]
     assert result.stats[0]["rebuilt"]  # a chunk starts with a full build
+
+
+def test_render_chunk_writes_numbered_pngs_and_sends_what_the_client_needs(tmp_path):
+    images = [image for _, image, _ in Driver(load(EDITS)).frames(2, 5)]
+    pattern = str(tmp_path / "deep" / "d_{:04d}.png")
+    # 16-bit PNGs and a video: the 8-bit frames travel (the PNGs cannot give them back exactly)
+    result = render_chunk(ChunkJob(str(EDITS), 2, 5, pngs=(pattern,), bit_depth=16))
+    assert result.names == ["d_0002.png", "d_0003.png", "d_0004.png"]
+    assert np.array_equal(result.frames, np.stack([to_uint8(i) for i in images]))
+    for k, image in zip(range(2, 5), images):
+        assert np.array_equal(decode_png16((tmp_path / "deep" / f"d_{k:04d}.png").read_bytes()),
+                              to_uint16(image))
+    # 8-bit PNGs: the client reads them back; PNGs only (send=False): nothing travels
+    assert render_chunk(ChunkJob(str(EDITS), 2, 5, pngs=(pattern,))).frames is None
+    assert render_chunk(ChunkJob(str(EDITS), 2, 5, png_dir=str(tmp_path / "f"), pngs=(pattern,),
+                                 bit_depth=16, send=False)).frames is None
+    assert sorted(p.name for p in (tmp_path / "f").iterdir()) == ["frame_0002.png", "frame_0003.png",
+                                                                  "frame_0004.png"]
 
 
 @pytest.mark.parametrize("flag", [["--workers", "2"], ["--scheduler", "tcp://127.0.0.1:8786"]])
@@ -178,6 +197,22 @@ def test_command_line_on_a_scheduler(cluster, tmp_path, capsys):
         assert np.array_equal(iio.imread(folder / f"frame_{k:04d}.png"), want), f"frame {k}"
     assert imageio_ffmpeg.count_frames_and_secs(str(out))[0] == 9
     assert len(stats.read_text().splitlines()) == 9
+
+
+def test_command_line_gif_and_16_bit_pngs_on_a_scheduler(cluster, tmp_path, capsys):
+    """Other outputs than an MP4 on the cluster: the workers write the numbered PNGs."""
+    gif, seq = tmp_path / "e.gif", tmp_path / "deep" / "d_####.png"
+    rc = main(["render", str(EDITS), "-o", str(gif), "-o", str(seq), "--bit-depth", "16",
+               "--scheduler", cluster.scheduler_address, "--frames", "3:8", "--quiet"])
+    assert rc == 0, capsys.readouterr().err
+    images = [image for _, image, _ in Driver(load(EDITS)).frames(3, 8)]
+    decoded = iio.imread(gif, index=None)
+    assert decoded.shape == (5, 48, 64, 3)
+    for k, image in zip(range(3, 8), images):
+        png = decode_png16((tmp_path / "deep" / f"d_{k:04d}.png").read_bytes())
+        assert np.array_equal(png, to_uint16(image)), f"frame {k}"
+        if len(np.unique(to_uint8(image).reshape(-1, 3), axis=0)) <= 256:
+            assert np.array_equal(decoded[k - 3], to_uint8(image)), f"frame {k}"
 
 
 def test_command_line_starts_a_local_cluster(tmp_path, capsys):

@@ -6,8 +6,9 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from anim.video import (OutputPathError, PngSequenceWriter, VideoWriter, check_writable,
-                        even_size, to_uint8, write_png)
+from anim.pngio import decode_png16, encode_png16
+from anim.video import (GifWriter, OutputPathError, PngSequenceWriter, VideoWriter, check_writable,
+                        even_size, sequence_pattern, to_uint16, to_uint8, write_png)
 from conftest import read_video
 
 W, H = 64, 48
@@ -193,3 +194,118 @@ def test_png_sequence(tmp_path):
             writer.write(f)
     assert sorted(os.listdir(folder)) == ["frame_0000.png", "frame_0001.png", "frame_0002.png"]
     assert np.array_equal(iio.imread(folder / "frame_0002.png"), frames(3)[2])
+
+
+# --------------------------------------------------------------------------
+# WebM, GIF, 16-bit PNG (issue 16)
+
+
+def test_webm_frame_count_size_fps_and_odd_sides(tmp_path, capsys):
+    out = tmp_path / "clip.webm"
+    with VideoWriter(out, 12, 63, 47, crf=10) as writer:
+        for f in frames(4, 63, 47):
+            writer.write(f)
+    assert writer.codec == "libvpx-vp9" and writer.note is None and capsys.readouterr().err == ""
+    meta, decoded = read_video(out)
+    assert meta["codec"] == "vp9" and len(decoded) == 4 and meta["size"] == (63, 47)
+    assert meta["fps"] == 12.0
+    for k, f in enumerate(decoded):
+        assert abs(float(f[:, :20].mean()) - 20 * k) < 3
+    assert leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("name, crf, message", [("x.mp4", 52, r"crf for H\.264 must be in 0\.\.51"),
+                                                ("x.webm", -1, r"crf for VP9 must be in 0\.\.63")])
+def test_video_crf_range(tmp_path, name, crf, message):
+    with pytest.raises(ValueError, match=message):
+        VideoWriter(tmp_path / name, 24, W, H, crf=crf)
+
+
+def test_gif_writer(tmp_path):
+    out = tmp_path / "clip.gif"
+    with GifWriter(out, 10, W, H) as writer:
+        for f in frames(3):
+            writer.write(f)
+    decoded = iio.imread(out, index=None)
+    assert decoded.shape == (3, H, W, 3)
+    assert all(np.array_equal(d, f) for d, f in zip(decoded, frames(3)))  # two colours: exact
+    assert [iio.immeta(out, index=k)["duration"] for k in range(3)] == [100, 100, 100]
+    assert leftovers(tmp_path) == []
+
+
+def test_gif_of_many_colours_is_quantised(tmp_path):
+    rng = np.random.default_rng(3)
+    f = rng.integers(0, 256, (H, W, 3), dtype=np.uint8)
+    with GifWriter(tmp_path / "noise.gif", 5, W, H) as writer:
+        writer.write(f)
+    decoded = iio.imread(tmp_path / "noise.gif", index=None)
+    assert decoded.shape == (1, H, W, 3) and np.abs(decoded[0].astype(int) - f).mean() < 24
+
+
+def test_gif_exception_leaves_no_file(tmp_path):
+    (tmp_path / "keep.gif").write_bytes(b"old")
+    with pytest.raises(RuntimeError):
+        with GifWriter(tmp_path / "keep.gif", 10, W, H) as writer:
+            writer.write(frames(1)[0])
+            raise RuntimeError
+    assert (tmp_path / "keep.gif").read_bytes() == b"old" and leftovers(tmp_path) == []
+    assert GifWriter(tmp_path / "empty.gif", 10, W, H).close() is None
+    assert sorted(os.listdir(tmp_path)) == ["keep.gif"]
+
+
+def test_to_uint16_rounds_exactly():
+    c = np.array([-0.5, 0.0, 0.5 / 65535, 1.5 / 65535, 0.5, 1.0 / 3.0, 1.0, 7.0, np.nan])
+    expected = [round(min(max(x, 0.0), 1.0) * 65535) if x == x else 0 for x in c.tolist()]
+    assert to_uint16(c).dtype == np.uint16 and to_uint16(c).tolist() == expected
+
+
+def test_png16_roundtrip(tmp_path):
+    img = np.random.default_rng(0).integers(0, 65536, (H, W, 3), dtype=np.uint16)
+    out = write_png(tmp_path / "deep.png", img)
+    data = out.read_bytes()
+    assert data[24:26] == bytes([16, 2])  # IHDR: 16 bits, RGB
+    assert np.array_equal(decode_png16(data), img)
+    assert iio.imread(out).shape == (H, W, 3)  # Pillow reads it too (as 8 bits)
+    assert decode_png16(data[: len(data) // 2]) is None  # truncated
+    assert decode_png16(b"not a png") is None
+    assert decode_png16(iio.imwrite("<bytes>", img.astype(np.uint8), extension=".png")) is None  # 8-bit
+    assert leftovers(tmp_path) == []
+
+
+def test_png16_reads_rows_filtered_none_and_up():
+    import struct
+    import zlib
+
+    img = np.random.default_rng(1).integers(0, 65536, (3, 4, 3), dtype=np.uint16)
+    raw = img.astype(">u2").view(np.uint8).reshape(3, 24)
+    up = raw.copy()
+    up[1:] -= raw[:-1]
+    rows = np.concatenate([np.array([[0], [2], [2]], np.uint8), np.vstack([raw[0], up[1:]])], axis=1)
+    data = encode_png16(img)
+    ihdr_end = 8 + 25
+    idat = zlib.compress(rows.tobytes())
+    chunk = struct.pack(">I", len(idat)) + b"IDAT" + idat + struct.pack(">I", zlib.crc32(b"IDAT" + idat))
+    other = data[:ihdr_end] + chunk + data[-12:]
+    assert np.array_equal(decode_png16(other), img)
+
+
+@pytest.mark.parametrize("name, pattern", [
+    ("f_####.png", "f_{:04d}.png"), ("#.png", "{:01d}.png"), ("still.png", None),
+    ("a{b}_##.png", "a{{b}}_{:02d}.png"),
+])
+def test_sequence_pattern(name, pattern):
+    assert sequence_pattern(name) == pattern
+    if pattern:
+        assert pattern.format(7) == name.replace("#" * name.count("#"), f"{7:0{name.count('#')}d}")
+
+
+def test_sequence_pattern_one_run():
+    with pytest.raises(OutputPathError, match="one run of #"):
+        sequence_pattern("f_##_##.png")
+
+
+def test_png_sequence_with_a_pattern(tmp_path):
+    with PngSequenceWriter(tmp_path / "seq", sequence_pattern("x_##.png"), start=98) as writer:
+        for f in frames(3):
+            writer.write(f)
+    assert sorted(os.listdir(tmp_path / "seq")) == ["x_100.png", "x_98.png", "x_99.png"]

@@ -1,0 +1,56 @@
+"""anim.load / anim.render_frame / anim.Frame: frames in Python and in notebooks."""
+
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+import anim
+from anim.cli import main
+from anim.driver import Driver
+from anim.video import to_uint16, to_uint8
+
+ROOT = Path(__file__).resolve().parents[2]
+EDITS = ROOT / "tests" / "data" / "anim" / "edits.toml"  # 10 frames at 10 fps, 64 x 48
+SPIN = ROOT / "tests" / "data" / "anim" / "spin.py"  # a scene module, 4 frames, 48 x 36
+
+
+def test_render_frame_is_the_drivers_frame():
+    scene = anim.load(EDITS)
+    frame = anim.render_frame(scene, 7)
+    image, stats = Driver(scene).render(7)
+    assert isinstance(frame, anim.Frame) and frame.index == 7 and frame.time == stats.time
+    assert (frame.width, frame.height, frame.shape) == (64, 48, (48, 64, 3))
+    assert np.asarray(frame).dtype == np.float32 and np.array_equal(np.asarray(frame), image)
+    assert np.array_equal(frame.to_uint8(), to_uint8(image))
+    assert np.array_equal(frame.to_uint16(), to_uint16(image))
+    assert np.asarray(frame, dtype=np.float64).dtype == np.float64
+    assert repr(frame) == "<Frame 7 64x48>"
+
+
+def test_repr_png_decodes_to_the_uint8_frame():
+    frame = anim.render_frame(SPIN, 2)  # a path works too, a .py scene module here
+    data = frame._repr_png_()
+    assert isinstance(data, bytes) and data.startswith(b"\x89PNG\r\n\x1a\n")
+    decoded = iio.imread(data, extension=".png")
+    assert decoded.dtype == np.uint8 and decoded.shape == (36, 48, 3)
+    assert np.array_equal(decoded, frame.to_uint8())
+
+
+def test_render_frame_equals_the_command_line(tmp_path, capsys):
+    assert main(["render", str(EDITS), "-o", str(tmp_path / "f.png"), "--frame", "9", "--size", "40x30",
+                 "--guard-band", "0.1", "--quiet"]) == 0
+    frame = anim.render_frame(EDITS, 9, size=(40, 30), guard_band=0.1)
+    assert np.array_equal(iio.imread(tmp_path / "f.png"), frame.to_uint8())
+    frame.save(tmp_path / "again.png")
+    assert (tmp_path / "again.png").read_bytes() == (tmp_path / "f.png").read_bytes()
+    frame.save(tmp_path / "deep.png", bit_depth=16)
+    assert (tmp_path / "deep.png").read_bytes()[24] == 16  # IHDR bit depth
+
+
+def test_render_frame_mistakes():
+    with pytest.raises(ValueError, match=r"frame 10: the scene has frames 0\.\.9"):
+        anim.render_frame(EDITS, 10)
+    with pytest.raises(ValueError, match="bit_depth must be 8 or 16"):
+        anim.render_frame(EDITS, 0).save("x.png", bit_depth=12)
