@@ -213,11 +213,6 @@ class Output:
         """An MP4 or a WebM (``--crf`` applies)."""
         return self.kind in ("mp4", "webm")
 
-    @property
-    def is_animation(self) -> bool:
-        """Takes a range of frames: video, GIF or numbered PNGs."""
-        return self.kind != "png"
-
     def path_of(self, k: int) -> Path:
         """``pngs``: the file of frame ``k``."""
         return self.path.parent / self.pattern.format(k)
@@ -297,12 +292,6 @@ class Outputs:
             alias = (Output(Path(self.png_dir) / "frame_####.png", "pngs", "frame_{:04d}.png",
                             self.png_dir),)
         return tuple(t for t in self.targets if t.kind == "pngs") + alias
-
-    @property
-    def needs_uint8(self) -> bool:
-        """Some output takes 8-bit frames that are not numbered PNGs: video, GIF, an 8-bit still."""
-        return any(t.kind in ("mp4", "webm", "gif") or (t.kind == "png" and self.bit_depth == 8)
-                   for t in self.targets)
 
 
 @dataclass(frozen=True)
