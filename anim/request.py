@@ -172,7 +172,7 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
                    help="with --png-dir or -o f_####.png: keep the frames already there (those "
                         "that decode at the right size and bit depth) and render only the rest; "
                         "resumed frames get no --stats row")
-    cluster = r.add_mutually_exclusive_group()  # MP4 frame chunks on Dask (docs/distributed.md)
+    cluster = r.add_mutually_exclusive_group()  # frame chunks on Dask (docs/distributed.md)
     cluster.add_argument("--workers", type=int, metavar="N",
                          help="render on a local Dask cluster of N worker processes")
     cluster.add_argument("--scheduler", metavar="ADDRESS",

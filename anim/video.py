@@ -457,16 +457,17 @@ def _gif_palette_image(frame: np.ndarray):
     256 colours, else Pillow's median-cut quantisation to 256."""
     from PIL import Image
 
+    image = Image.fromarray(frame, "RGB")
+    if image.getcolors(256) is None:  # more than 256 colours (Pillow counts them fast, in C)
+        return image.quantize(256)
     h, w, _ = frame.shape
     packed = (frame[..., 0].astype(np.uint32) << 16) | (frame[..., 1].astype(np.uint32) << 8) \
         | frame[..., 2]
     colours, index = np.unique(packed.ravel(), return_inverse=True)
-    if len(colours) <= 256:
-        image = Image.fromarray(index.reshape(h, w).astype(np.uint8), "P")
-        rgb = np.stack([(colours >> 16) & 255, (colours >> 8) & 255, colours & 255], axis=1)
-        image.putpalette(rgb.astype(np.uint8).tobytes())
-        return image
-    return Image.fromarray(frame, "RGB").quantize(256)
+    exact = Image.fromarray(index.reshape(h, w).astype(np.uint8), "P")
+    rgb = np.stack([(colours >> 16) & 255, (colours >> 8) & 255, colours & 255], axis=1)
+    exact.putpalette(rgb.astype(np.uint8).tobytes())
+    return exact
 
 
 class GifWriter:
