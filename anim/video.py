@@ -241,9 +241,12 @@ class VideoWriter:
         self._tmp = _partial(self.path, self.path.suffix.lower())
         if self.codec == "libx264":
             params = ["-crf", str(self.crf), "-movflags", "+faststart"]
-        else:  # -b:v 0: constant quality; row-mt and cpu-used 4: several times faster, as sharp
+        else:
+            # -b:v 0: constant quality.  cpu-used 2 (default 1): the demo's 72 frames at
+            # 640x480 encode in 3.6 s instead of 4.6 s, 248 KiB instead of 239, the same
+            # mean error (1.68 levels); cpu-used 4 takes 2.7 s but makes 373 KiB.
             params = ["-crf", str(self.crf), "-b:v", "0", "-row-mt", "1", "-deadline", "good",
-                      "-cpu-used", "4"]
+                      "-cpu-used", "2"]
         self._gen = imageio_ffmpeg.write_frames(
             str(self._tmp), (self.encoded_width, self.encoded_height),
             fps=self.fps, codec=self.codec, pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
