@@ -29,7 +29,7 @@ from anim.driver import Driver
 from anim.request import (RenderRequest, UsageError, check_memory, parse_frames, parse_size)
 from anim.request import build_parser as _build_parser
 from anim.sink import FrameSink, finished_png
-from anim.video import OutputPathError
+from anim.video import OutputPathError, to_uint8  # noqa: F401  (to_uint8: importable here as before)
 from engine.loader import SceneError
 
 # names other modules and tests import from here
