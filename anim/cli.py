@@ -24,6 +24,7 @@ import argparse
 import sys
 from contextlib import contextmanager
 
+from anim.compiling import CompileNotice
 from anim.distributed import ClusterError, render_cluster
 from anim.driver import Driver
 from anim.request import (RenderRequest, UsageError, check_memory, parse_frames, parse_size)
@@ -70,7 +71,7 @@ def render(request: RenderRequest) -> int:
     if request.cluster is not None:
         return render_cluster(request)  # --threads goes to each task
     sink = FrameSink(request)
-    with numba_threads(request.threads):
+    with numba_threads(request.threads), CompileNotice(quiet=request.outputs.quiet):
         return sink.run(local_frames(request, sink.kept))
 
 

@@ -2,6 +2,9 @@
 
 On a terminal the line is redrawn in place with ``\\r``; otherwise (a log
 file, CI) a line is printed about every 10 % of the frames, so logs stay short.
+The time left is estimated from the frames after the first: the first one
+also compiles the kernels on a first run (:mod:`anim.compiling`) and builds
+the store, so it says little about the rest.
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ class Progress:
         self.label = label
         self._clock = clock
         self.start = clock()
+        self.first_done = None  # clock when the first frame was done
         self.done = 0
         self.closed = False
         try:
@@ -76,8 +80,9 @@ class Progress:
             bar = ""
         if self.done >= total:
             left = "done"
-        elif self.done:
-            left = "~" + format_seconds(elapsed / self.done * (total - self.done)) + " left"
+        elif self.done >= 2:
+            per_frame = (self._clock() - self.first_done) / (self.done - 1)
+            left = "~" + format_seconds(per_frame * (total - self.done)) + " left"
         else:
             left = "? left"
         width = len(str(total))
@@ -87,6 +92,8 @@ class Progress:
 
     def update(self, n: int = 1) -> None:
         """Count ``n`` more frames done."""
+        if self.first_done is None and n > 0:
+            self.first_done = self._clock()
         self.done += n
         if self.quiet or self.closed:
             return
