@@ -177,7 +177,77 @@ def _partial(target: Path, suffix: str) -> Path:
     return Path(tmp)
 
 
-class VideoWriter:
+class _PartialFileWriter:
+    """What every streaming writer shares: frames go to a partial file beside
+    the target (:func:`_partial`), which :meth:`close` renames to the target
+    or deletes.  A subclass sets ``path`` and calls :meth:`_init_partial`,
+    opens its partial file when the first frame comes (``self._tmp``), and
+    defines :meth:`_finish` (end the encoder, given whether the frames are
+    kept)."""
+
+    def _init_partial(self):
+        self.frames_written = 0
+        self.closed = False
+        self._kept = False
+        self._tmp: Path | None = None
+
+    def _finish(self, keep: bool) -> None:
+        raise NotImplementedError
+
+    def close(self, keep: bool = True) -> Path | None:
+        """Finish the file.
+
+        Parameters
+        ----------
+        keep : bool
+            True: finalise the frames written so far and rename the file to
+            the target.  False: discard them (the partial file is deleted).
+
+        Returns
+        -------
+        Path or None
+            The target, or None if nothing was kept (no frame written, or
+            ``keep=False``).  Closing twice does nothing.
+        """
+        if self.closed:
+            return self.path if self._kept else None
+        self.closed = True
+        self._kept = False
+        tmp = self._tmp
+        try:
+            self._finish(keep and self.frames_written > 0)
+        except BaseException:
+            keep = False
+            raise
+        finally:
+            if tmp is not None:
+                if keep and self.frames_written:
+                    os.replace(tmp, self.path)
+                    self._kept = True
+                else:
+                    tmp.unlink(missing_ok=True)
+        return self.path if self._kept else None
+
+    def abort(self) -> None:
+        """Discard the output: same as ``close(keep=False)``."""
+        self.close(keep=False)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(keep=exc_type is None)
+
+    def __del__(self):
+        # A writer dropped without close(): do not leave the partial file behind.
+        if getattr(self, "closed", True) is False and self._tmp is not None:
+            try:
+                self.close(keep=False)
+            except Exception:
+                pass
+
+
+class VideoWriter(_PartialFileWriter):
     """Write frames to an MP4 (H.264) or WebM (VP9) file, yuv420p, frame by frame.
 
     Parameters
@@ -229,10 +299,7 @@ class VideoWriter:
         if self.note and not quiet:
             print(f"{self.path}: {self.note}", file=sys.stderr)
         self.crf = crf
-        self.frames_written = 0
-        self.closed = False
-        self._kept = False
-        self._tmp: Path | None = None
+        self._init_partial()
         self._gen = None
 
     def _start(self):
@@ -267,58 +334,10 @@ class VideoWriter:
         self._gen.send(np.ascontiguousarray(frame))
         self.frames_written += 1
 
-    def close(self, keep: bool = True) -> Path | None:
-        """Finish the file.
-
-        Parameters
-        ----------
-        keep : bool
-            True: finalise the frames written so far and rename the file to
-            the target.  False: discard them (the partial file is deleted).
-
-        Returns
-        -------
-        Path or None
-            The target, or None if nothing was kept (no frame written, or
-            ``keep=False``).  Closing twice does nothing.
-        """
-        if self.closed:
-            return self.path if self._kept else None
-        self.closed = True
-        self._kept = False
-        gen, tmp, self._gen = self._gen, self._tmp, None
-        try:
-            if gen is not None:
-                gen.close()  # ffmpeg finishes encoding and exits
-        except BaseException:
-            keep = False
-            raise
-        finally:
-            if tmp is not None:
-                if keep and self.frames_written:
-                    os.replace(tmp, self.path)
-                    self._kept = True
-                else:
-                    tmp.unlink(missing_ok=True)
-        return self.path if self._kept else None
-
-    def abort(self) -> None:
-        """Discard the output: same as ``close(keep=False)``."""
-        self.close(keep=False)
-
-    def __enter__(self) -> "VideoWriter":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        self.close(keep=exc_type is None)
-
-    def __del__(self):
-        # A writer dropped without close(): do not leave the partial file behind.
-        if getattr(self, "closed", True) is False and self._tmp is not None:
-            try:
-                self.close(keep=False)
-            except Exception:
-                pass
+    def _finish(self, keep: bool) -> None:
+        gen, self._gen = self._gen, None
+        if gen is not None:
+            gen.close()  # ffmpeg finishes encoding and exits
 
 
 def write_png(path, frame) -> Path:
@@ -473,7 +492,7 @@ def _gif_palette_image(frame: np.ndarray):
     return exact
 
 
-class GifWriter:
+class GifWriter(_PartialFileWriter):
     """Write frames to an animated GIF that loops, frame by frame.
 
     Parameters
@@ -506,10 +525,7 @@ class GifWriter:
             raise ValueError(f"{self.path}: a GIF is 1..65535 pixels a side, got {width}x{height}")
         self.fps = fps
         self.width, self.height = int(width), int(height)
-        self.frames_written = 0
-        self.closed = False
-        self._kept = False
-        self._tmp: Path | None = None
+        self._init_partial()
         self._file = None
 
     def _start(self):
@@ -536,42 +552,9 @@ class GifWriter:
             self._file.write(part)
         self.frames_written += 1
 
-    def close(self, keep: bool = True) -> Path | None:
-        """Finish the file; see :meth:`VideoWriter.close`."""
-        if self.closed:
-            return self.path if self._kept else None
-        self.closed = True
-        f, tmp, self._file = self._file, self._tmp, None
-        try:
-            if f is not None:
-                if keep and self.frames_written:
-                    f.write(b";")  # the trailer
-                f.close()
-        except BaseException:
-            keep = False
-            raise
-        finally:
-            if tmp is not None:
-                if keep and self.frames_written:
-                    os.replace(tmp, self.path)
-                    self._kept = True
-                else:
-                    tmp.unlink(missing_ok=True)
-        return self.path if self._kept else None
-
-    def abort(self) -> None:
-        """Discard the output: same as ``close(keep=False)``."""
-        self.close(keep=False)
-
-    def __enter__(self) -> "GifWriter":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        self.close(keep=exc_type is None)
-
-    def __del__(self):
-        if getattr(self, "closed", True) is False and self._tmp is not None:
-            try:
-                self.close(keep=False)
-            except Exception:
-                pass
+    def _finish(self, keep: bool) -> None:
+        f, self._file = self._file, None
+        if f is not None:
+            if keep:
+                f.write(b";")  # the trailer
+            f.close()
