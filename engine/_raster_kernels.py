@@ -242,19 +242,25 @@ def spread_class(h, tot, s):
 
 
 @njit
-def _triangle(src, ras, t, write, out, out_start, limit):
-    """Count (write=False) or emit the points of triangle t; returns the count.
+def _triangle(src, ras, t, out, out_start, limit):
+    """Count (``limit`` < 0) or emit the points of triangle t; returns the count.
+
+    One signature serves both passes (int64 arguments, no literal flag), so
+    the function compiles once: a literal ``True``/``False`` argument, or
+    the parallel loop's unsigned index, would each compile another copy.
 
     Parameters
     ----------
     src : Triangles
     ras : RasterView
-    t : int
+    t : int64
         The triangle (row of ``src.tris``).
-    write : bool
-        Write the points to ``out`` (a :class:`engine.store.PointBatch`)
-        from row ``out_start`` on, at most ``limit`` of them.
+    out : PointBatch
+        Where the points go (:class:`engine.store.PointBatch`), from row
+        ``out_start`` on, at most ``limit`` of them; ``limit`` < 0 counts
+        without writing.
     """
+    write = limit >= 0
     v, tris, wpos, nrm, uv, eye = src.v, src.tris, src.pos, src.nrm, src.uv, src.eye
     a, b, gx, gy, s, near = ras.a, ras.b, ras.gx, ras.gy, ras.s, ras.near
     width = ras.width
@@ -364,7 +370,7 @@ def count_points(src, ras, counts):
                       np.zeros((1, 3), np.float32), np.zeros((1, 2), np.float32),
                       np.zeros(1, np.uint8), np.zeros(1, np.int32))
     for t in prange(src.tris.shape[0]):
-        counts[t] = _triangle(src, ras, t, False, none, 0, 0)
+        counts[t] = _triangle(src, ras, np.int64(t), none, np.int64(0), np.int64(-1))
 
 
 @pjit
@@ -378,7 +384,7 @@ def emit_points(src, ras, offsets, counts, out):
     """
     bad = 0
     for t in prange(src.tris.shape[0]):
-        n = _triangle(src, ras, t, True, out, offsets[t], counts[t])
+        n = _triangle(src, ras, np.int64(t), out, offsets[t], counts[t])
         if n != counts[t]:
             bad += 1
     return bad
