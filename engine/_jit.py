@@ -25,3 +25,35 @@ prange = numba.prange
 #: For hot functions that allocate nothing but take many arrays: without the
 #: runtime's reference counting of array arguments on every call.
 njit_nonrt = numba.njit(cache=True, nogil=True, fastmath=False, _nrt=False)
+
+
+_pool = None  # worker threads of split_run, made on first use
+_pool_size = 0
+
+
+def split_run(n: int, run, grain: int = 1) -> list:
+    """Call ``run(lo, hi)`` on contiguous chunks of range(n), one chunk per
+    numba thread (``numba.get_num_threads()``), concurrently; returns their
+    results in chunk order.
+
+    For kernels whose iterations write disjoint outputs: a serial ``njit``
+    kernel (``nogil``) over a chunk, run from Python threads, parallelises
+    like a ``prange`` with numba's static schedule (same contiguous chunks),
+    but compiles without parfor lowering, which cost 1.5-5 s a kernel on a
+    cold start.  The caller's thread runs the first chunk; chunks have at
+    least ``grain`` iterations (one chunk if n < 2 grain), so that small
+    inputs do not pay for waking a thread.
+    """
+    global _pool, _pool_size
+    threads = max(1, min(numba.get_num_threads(), n // max(grain, 1)))
+    if threads == 1:
+        return [run(0, n)]
+    if _pool is None or _pool_size < threads - 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _pool = ThreadPoolExecutor(max_workers=threads - 1, thread_name_prefix="engine-split")
+        _pool_size = threads - 1
+    bounds = [n * k // threads for k in range(threads + 1)]
+    futures = [_pool.submit(run, bounds[k], bounds[k + 1]) for k in range(1, threads)]
+    first = run(bounds[0], bounds[1])
+    return [first] + [f.result() for f in futures]

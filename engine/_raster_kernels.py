@@ -44,7 +44,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine._jit import njit, njit_inline, pjit, prange
+from engine._jit import njit, njit_inline
 from engine.store import PointBatch
 
 FRONT = 1  # flags bit: the eye sees the side the normal points to
@@ -361,29 +361,34 @@ def _triangle(src, ras, t, out, out_start, limit):
     return n
 
 
-@pjit
-def count_points(src, ras, counts):
-    """Points each triangle of ``src`` (:class:`Triangles`) back-projects to
-    on ``ras`` (:class:`RasterView`): counts (T,) int64."""
-    # never written (write=False): only their types matter
+@njit
+def count_points(src, ras, counts, t0, t1):
+    """Points each triangle t0 <= t < t1 of ``src`` (:class:`Triangles`)
+    back-projects to on ``ras`` (:class:`RasterView`): counts (T,) int64.
+
+    Serial: :func:`engine.raster.prepare` runs chunks of the triangles on
+    the numba threads (``engine._jit.split_run``).
+    """
+    # never written (limit -1): only their types matter
     none = PointBatch(np.zeros(1, np.int32), np.zeros(1, np.float32), np.zeros((1, 3), np.float32),
                       np.zeros((1, 3), np.float32), np.zeros((1, 2), np.float32),
                       np.zeros(1, np.uint8), np.zeros(1, np.int32))
-    for t in prange(src.tris.shape[0]):
+    for t in range(t0, t1):
         counts[t] = _triangle(src, ras, np.int64(t), none, np.int64(0), np.int64(-1))
 
 
-@pjit
-def emit_points(src, ras, offsets, counts, out):
-    """Write every triangle's points into ``out`` (:class:`engine.store.PointBatch`)
-    at its offset (offsets: the prefix sum of counts, both (T,) int64).
+@njit
+def emit_points(src, ras, offsets, counts, out, t0, t1):
+    """Write the points of triangles t0 <= t < t1 into ``out``
+    (:class:`engine.store.PointBatch`) at their offsets (offsets: the prefix
+    sum of counts, both (T,) int64).
 
-    Returns the number of triangles whose points found differ from
+    Returns the number of those triangles whose points found differ from
     ``counts`` (0 unless the two passes disagree; none is written past its
-    own slots either way).
+    own slots either way).  Serial, like :func:`count_points`.
     """
     bad = 0
-    for t in prange(src.tris.shape[0]):
+    for t in range(t0, t1):
         n = _triangle(src, ras, np.int64(t), out, offsets[t], counts[t])
         if n != counts[t]:
             bad += 1

@@ -34,8 +34,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba.extending import overload
 
-from engine._jit import njit, njit_inline, njit_nonrt, pjit, prange
+from engine._jit import njit, njit_inline, njit_nonrt
 from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE
 from engine.environment import environment_color
 from engine.shade import M_IOR, M_OPACITY, shade, surface_color
@@ -96,6 +97,7 @@ class Segment(NamedTuple):
     eps: float  # hits nearer P along the ray than this are P's own surface
     pix_t: float  # one pixel of path, in t
     hit_test: int
+    kind: tuple  # the hit test as a type: PaperTest or SurfelTest (see test_candidate)
 
 
 class Hit(NamedTuple):
@@ -487,6 +489,65 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
     return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
 
 
+class PaperTest(NamedTuple):
+    """The paper's hit test as a type (``TraceOptions.kind``): kernels given
+    it compile :func:`hit_paper` only."""
+
+    code: int = HIT_PAPER
+
+
+class SurfelTest(NamedTuple):
+    """The surfel hit test as a type (``TraceOptions.kind``): kernels given
+    it compile :func:`hit_surfel` only."""
+
+    code: int = HIT_SURFEL
+
+
+def test_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
+    """Stored point ``g`` of pixel ``cell`` tested against the ray by the
+    hit test ``kind`` (a :class:`PaperTest` or :class:`SurfelTest`): the hit
+    it makes if nearer than ``best``, else ``best``.
+
+    Chosen by the type of ``kind`` when a kernel compiles (``overload``), so
+    a scene compiles the one hit test it uses: both in one kernel, chosen at
+    run time, took a third more compile time.
+    """
+    raise NotImplementedError("numba only")
+
+
+def _paper_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
+    pos, nrm = store.pos, store.nrm
+    qx = pos[g, 0]
+    qy = pos[g, 1]
+    qz = pos[g, 2]
+    r = (qx - ray.px, qy - ray.py, qz - ray.pz)
+    ok, lam, thr = hit_paper(view, ray, seg, (qx, qy, qz), r, store.z[g], cell, best.lam)
+    if ok:
+        f64 = np.float64
+        return Hit(np.int64(g), lam, f64(qx), f64(qy), f64(qz), thr, cell[0], cell[1], f64(nrm[g, 0]),
+                   f64(nrm[g, 1]), f64(nrm[g, 2]), f64(store.uv[g, 0]), f64(store.uv[g, 1]))
+    return best
+
+
+def _surfel_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
+    pos = store.pos
+    r = (pos[g, 0] - ray.px, pos[g, 1] - ray.py, pos[g, 2] - ray.pz)
+    T = mesh.tri_off[store.sid[g]] + store.tri[g]
+    ok, lam, cx, cy, cz, thr, hnx, hny, hnz, hu, hv = hit_surfel(view, mesh, ray, seg, T, r, cell, best.lam)
+    if ok:
+        return Hit(np.int64(g), lam, cx, cy, cz, thr, cell[0], cell[1], hnx, hny, hnz, hu, hv)
+    return best
+
+
+@overload(test_candidate, inline="always")
+def _test_candidate_impl(kind, store, mesh, view, ray, seg, g, cell, best):
+    if getattr(kind, "instance_class", None) is PaperTest:
+        return _paper_candidate
+    if getattr(kind, "instance_class", None) is SurfelTest:
+        return _surfel_candidate
+    return None
+
+
 @njit_inline
 def _cell_candidates(store, mesh, view, ray, seg, cell, inv, window, best):
     """Test the points of pixel ``cell``'s sequence near the ray's depth there.
@@ -515,22 +576,7 @@ def _cell_candidates(store, mesh, view, ray, seg, cell, inv, window, best):
             continue
         if sid[g] == sid[cur] and ray.side * (ray.tx * nrm[g, 0] + ray.ty * nrm[g, 1] + ray.tz * nrm[g, 2]) < 0.0:
             continue
-        qx = pos[g, 0]
-        qy = pos[g, 1]
-        qz = pos[g, 2]
-        r = (qx - ray.px, qy - ray.py, qz - ray.pz)
-        if seg.hit_test == HIT_PAPER:
-            ok, lam, thr = hit_paper(view, ray, seg, (qx, qy, qz), r, zs[g], cell, best.lam)
-            if ok:
-                f64 = np.float64
-                best = Hit(np.int64(g), lam, f64(qx), f64(qy), f64(qz), thr, ci, cj, f64(nrm[g, 0]),
-                           f64(nrm[g, 1]), f64(nrm[g, 2]), f64(store.uv[g, 0]), f64(store.uv[g, 1]))
-        else:
-            T = mesh.tri_off[sid[g]] + store.tri[g]
-            ok, lam, cx, cy, cz, thr, hnx, hny, hnz, hu, hv = hit_surfel(view, mesh, ray, seg, T, r, cell,
-                                                                         best.lam)
-            if ok:
-                best = Hit(np.int64(g), lam, cx, cy, cz, thr, ci, cj, hnx, hny, hnz, hu, hv)
+        best = test_candidate(seg.kind, store, mesh, view, ray, seg, g, cell, best)
     return best
 
 
@@ -653,7 +699,8 @@ def _segment(view, opts, ray):
         inv1 = inv0 / (slack * s) if wz >= 0.0 else 1e300
     eps = 0.05 * s * vz  # a twentieth of a pixel footprint at P
     pix_t = 1.0 / length if length > 0.0 else 1.0  # one pixel of path, in t
-    return Segment(sx, sy, dx, dy, length, inv0, inv1, slack, s, opts.margin, eps, pix_t, opts.hit_test)
+    return Segment(sx, sy, dx, dy, length, inv0, inv1, slack, s, opts.margin, eps, pix_t, opts.hit_test,
+                   opts.kind)
 
 
 @njit_nonrt
@@ -831,10 +878,13 @@ def _trace_tile(t, store, pyramid, mesh, view, shading, opts, out, depth_out, ro
                 h = seq[seq_start[p]]
                 m = mat_of[sid[h]]
                 dx, dy, dz = pixel_ray(view, si, sj)
+                # float64 as in trace_chain: one signature of shade (exact, as
+                # float32 operands are widened before any arithmetic anyway)
+                f64 = np.float64
                 r, g, b = shade(materials, lights, shading.ambient, m,
-                                surface_color(materials, m, float(uv[h, 0]), float(uv[h, 1])),
-                                (float(pos[h, 0]), float(pos[h, 1]), float(pos[h, 2])),
-                                (float(nrm[h, 0]), float(nrm[h, 1]), float(nrm[h, 2])), (-dx, -dy, -dz))
+                                surface_color(materials, m, f64(uv[h, 0]), f64(uv[h, 1])),
+                                (f64(pos[h, 0]), f64(pos[h, 1]), f64(pos[h, 2])),
+                                (f64(nrm[h, 0]), f64(nrm[h, 1]), f64(nrm[h, 2])), (-dx, -dy, -dz))
                 n = 1
             else:
                 r, g, b, n = trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, chain, False, row)
@@ -844,7 +894,7 @@ def _trace_tile(t, store, pyramid, mesh, view, shading, opts, out, depth_out, ro
             depth_out[j, i] = n
 
 
-@pjit
+@njit
 def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, out, depth_out, reads):
     """Trace the image tiles (IMAGE_TILE x IMAGE_TILE pixels) listed in ``tile_list``.
 
@@ -855,15 +905,16 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, out, depth
     their own).  A pixel's result is a function of those groups' content
     only, so after an edit only the tiles whose reads meet the changed store
     tiles need tracing again, and the image stays bit-identical to a full
-    trace.
+    trace.  Serial: :meth:`engine.refract.Tracer.trace` runs chunks of the
+    list on the numba threads (``engine._jit.split_run``).
     """
-    for q in prange(tile_list.shape[0]):
+    for q in range(tile_list.shape[0]):
         t = tile_list[q]
         _trace_tile(t, store, pyramid, mesh, view, shading, opts, out, depth_out, reads[t],
                     np.zeros((1, CHAIN_COLS)))
 
 
-@pjit
+@njit
 def tile_intervals(tile_ids, store, view, pyramid):
     """Per store tile and layer, the depth interval of the sequences' entries,
     and per tile their largest depth spread, for the listed tiles (flat
@@ -885,7 +936,7 @@ def tile_intervals(tile_ids, store, view, pyramid):
     tiles, tile_m = pyramid.tiles, pyramid.tile_m
     s, W, H = view.s, view.W, view.H
     TW, KL = tiles.shape[1], tiles.shape[2]
-    for q in prange(tile_ids.shape[0]):
+    for q in range(tile_ids.shape[0]):
         tj = tile_ids[q] // TW
         ti = tile_ids[q] % TW
         for L in range(KL):
@@ -920,7 +971,7 @@ def spread(cls, s):
     return min((2.0 ** (cls / 8.0) - 1.0) * s, SPREAD_CAP)
 
 
-@pjit
+@njit
 def group_intervals(group_ids, pyramid):
     """Per group of GROUP x GROUP tiles and layer, the union of its tiles'
     intervals, and the largest of their depth spreads (see
@@ -929,7 +980,7 @@ def group_intervals(group_ids, pyramid):
     tiles, groups, tile_m, group_m = pyramid.tiles, pyramid.groups, pyramid.tile_m, pyramid.group_m
     TH, TW, KL = tiles.shape[0], tiles.shape[1], tiles.shape[2]
     GW = groups.shape[1]
-    for q in prange(group_ids.shape[0]):
+    for q in range(group_ids.shape[0]):
         gj = group_ids[q] // GW
         gi = group_ids[q] % GW
         for L in range(KL):

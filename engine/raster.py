@@ -14,11 +14,14 @@ from typing import NamedTuple
 import numpy as np
 
 from engine import _raster_kernels as K
+from engine._jit import split_run
 from engine._raster_kernels import RasterView, Triangles
 from engine.camera import View
 from engine.store import PointBatch, empty_batch
 
 NEAR = 1e-3  # near plane, view-space z: points closer than this are clipped
+#: Fewest triangles per thread of the back-projection kernels (``split_run``).
+GRAIN = 64
 
 
 def _grid_triangles(nu: int, nv: int, base: int) -> np.ndarray:
@@ -108,7 +111,7 @@ def prepare(view: View, mesh) -> Prepared:
     ras = raster_view(view)
     counts = np.zeros(tris.shape[0], np.int64)
     if tris.shape[0]:
-        K.count_points(src, ras, counts)
+        split_run(tris.shape[0], lambda t0, t1: K.count_points(src, ras, counts, t0, t1), GRAIN)
     offsets = np.zeros(tris.shape[0], np.int64)
     np.cumsum(counts[:-1], out=offsets[1:])
     return Prepared(src, ras, counts, offsets, int(counts.sum()))
@@ -118,7 +121,8 @@ def emit(prep: Prepared, out: PointBatch) -> None:
     """Write the prepared surface's points into ``out`` (arrays of length ``prep.n``,
     for example slices of the store's pool)."""
     if prep.n:
-        bad = K.emit_points(prep.triangles, prep.raster, prep.offsets, prep.counts, out)
+        bad = sum(split_run(prep.counts.shape[0], lambda t0, t1: K.emit_points(
+            prep.triangles, prep.raster, prep.offsets, prep.counts, out, t0, t1), GRAIN))
         if bad:  # the counting and the emitting pass must agree exactly
             raise RuntimeError(f"back-projection: {bad} triangle(s) emitted other than counted")
 

@@ -50,15 +50,20 @@ from typing import NamedTuple
 import numpy as np
 
 from engine import _refract_kernels as RK
+from engine._jit import split_run
 from engine.camera import View
 from engine.meshpool import MeshTable
 
 HIT_TESTS = {"paper": RK.HIT_PAPER, "surfel": RK.HIT_SURFEL}
+HIT_KINDS = {"paper": RK.PaperTest(), "surfel": RK.SurfelTest()}
 #: Candidates of a visited cell are read only if their depth lies within the
 #: ray's depth over the cell, widened by this many pixel footprints (the
 #: footprint at depth z is z * s): points a hit test could accept lie closer.
 DEPTH_MARGIN = 3.0
 DEFAULT_HIT_TEST = "surfel"  # the more accurate one on tools/accuracy (README)
+#: Fewest store tiles (or groups) per thread of the depth pyramid's kernels:
+#: below that, waking a thread costs more than it saves.
+INTERVAL_GRAIN = 64
 
 __all__ = ["ChainPoint", "DEFAULT_HIT_TEST", "DEPTH_MARGIN", "HIT_TESTS", "MeshTable", "Pyramid", "Shading",
            "StoreArrays", "TraceOptions", "Tracer", "ViewParams", "check_hit_test"]
@@ -204,10 +209,13 @@ class Shading(NamedTuple):
 
 class TraceOptions(NamedTuple):
     """hit_test: ``HIT_TESTS`` code; margin: relative depth margin of a
-    candidate (:data:`DEPTH_MARGIN` pixel footprints)."""
+    candidate (:data:`DEPTH_MARGIN` pixel footprints); kind: the hit test as
+    a type (``HIT_KINDS``), so that the kernels compile only the test a
+    scene uses."""
 
     hit_test: int
     margin: float
+    kind: tuple
 
 
 @dataclass(frozen=True)
@@ -248,7 +256,7 @@ class Tracer:
         self.view = view
         self.hit_test = hit_test
         self._params = ViewParams.of(view)
-        self._opts = TraceOptions(HIT_TESTS[hit_test], DEPTH_MARGIN * view.s)
+        self._opts = TraceOptions(HIT_TESTS[hit_test], DEPTH_MARGIN * view.s, HIT_KINDS[hit_test])
         th, tw = -(-view.store_height // RK.TILE), -(-view.store_width // RK.TILE)
         self._tile_grid = th, tw
         gh, gw = -(-th // RK.GROUP), -(-tw // RK.GROUP)
@@ -283,8 +291,10 @@ class Tracer:
             ids = np.flatnonzero(self._dirty).astype(np.int64)
             group_ids = np.unique((ids // tw) // RK.GROUP * gw + (ids % tw) // RK.GROUP)
         if ids.size:
-            RK.tile_intervals(ids, store, self._params, self._pyramid)
-            RK.group_intervals(group_ids, self._pyramid)
+            pyr, params = self._pyramid, self._params
+            # serial kernels over chunks of the lists, on the numba threads
+            split_run(ids.size, lambda a, b: RK.tile_intervals(ids[a:b], store, params, pyr), INTERVAL_GRAIN)
+            split_run(group_ids.size, lambda a, b: RK.group_intervals(group_ids[a:b], pyr), INTERVAL_GRAIN)
         return self._pyramid
 
     def trace(self, store: StoreArrays, meshes: MeshTable, shading: Shading, full: bool = False) -> np.ndarray:
@@ -317,8 +327,9 @@ class Tracer:
         pyramid = self._update_pyramid(store)
         self.last_retraced_tiles = int(todo.size)
         if todo.size:
-            RK.trace_tiles(todo, store, pyramid, meshes, self._params, shading, self._opts, self._image,
-                           self.last_depth, self._reads)
+            image, depth, reads, params, opts = self._image, self.last_depth, self._reads, self._params, self._opts
+            split_run(todo.size, lambda a, b: RK.trace_tiles(todo[a:b], store, pyramid, meshes, params, shading,
+                                                             opts, image, depth, reads))
         self._dirty = np.zeros(th * tw, bool)
         return self._image.copy()
 
@@ -348,6 +359,6 @@ class Tracer:
 
 def _interleave(n: int) -> np.ndarray:
     """0..n-1 dealt round-robin into two halves, so that the two contiguous
-    halves a 2-thread ``prange`` gets hold alternate image tiles (balanced)."""
+    halves two threads get (``split_run``) hold alternate image tiles (balanced)."""
     k = np.arange(n, dtype=np.int64)
     return np.concatenate([k[0::2], k[1::2]])

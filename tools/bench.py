@@ -1,5 +1,10 @@
 """Benchmarks: ``python -m tools.bench [--sizes 640x480,...] [--repeat N] [--json FILE] [--plot FILE] [--readme [PATH]]``.
 
+``--compile`` instead measures the cold start: the compile seconds of each
+numba kernel the still needs (numba's compile events, in a fresh process
+with an empty ``NUMBA_CACHE_DIR``), and the wall seconds of the still and of
+the README's demo in fresh processes, with an empty and a filled cache.
+
 Every number is the median of ``--repeat`` runs after a warm-up, and every
 ratio is computed from numbers measured in the same run (these machines are
 shared and noisy; compare ratios, not seconds, across runs).  ``--readme [PATH]``
@@ -423,6 +428,103 @@ def markdown(rows) -> str:
     return "\n".join(out)
 
 
+#: What ``--compile`` times with an empty numba cache: (label, ``python -m anim`` arguments).
+COLD_RUNS = (("still: paper_sphere.toml, 160x120 PNG", ("render", "{scenes}/paper_sphere.toml", "-o", "{out}/still.png",
+                                                        "--size", "160x120", "--quiet")),
+             ("demo: rolling_ball.toml, 640x480, 72 frames MP4",
+              ("render", "{scenes}/rolling_ball.toml", "-o", "{out}/rolling_ball.mp4", "--quiet")))
+
+#: Run in a fresh interpreter by ``compile_rows``: numba's compile events per
+#: dispatcher (exclusive of the compiles they trigger), printed as JSON.
+_PROFILE_SNIPPET = """
+import json, sys, time
+from numba.core import event
+stack, rows = [], []
+class Listener(event.Listener):
+    def on_start(self, e):
+        f = e.data["dispatcher"].py_func
+        stack.append((f.__module__ + "." + f.__qualname__, time.perf_counter(), []))
+    def on_end(self, e):
+        name, t0, kids = stack.pop()
+        dt = time.perf_counter() - t0
+        rows.append((name, dt - sum(kids), dt))
+        if stack:
+            stack[-1][2].append(dt)
+event.register("numba:compile", Listener())
+from anim.cli import main
+t = time.perf_counter()
+rc = main(sys.argv[1:])
+print(json.dumps({"rc": rc, "total": time.perf_counter() - t, "rows": rows}))
+"""
+
+
+def _fresh_env(cache: str) -> dict:
+    """The environment of a fresh subprocess: this tree's packages, an own numba cache."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p])
+    return env
+
+
+def compile_rows(repeat: int = 1) -> dict:
+    """Per-kernel compile seconds of the still (numba's event API, empty
+    cache), and the wall seconds of each of :data:`COLD_RUNS` in a fresh
+    subprocess with an empty cache, then again with the cache it filled
+    (medians of ``repeat`` runs)."""
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        fill = {"scenes": str(scene_folder()), "out": tmp}
+
+        def argv(run):
+            return [a.format(**fill) for a in run[1]]
+
+        cache = tempfile.mkdtemp(dir=tmp)
+        done = subprocess.run([sys.executable, "-c", _PROFILE_SNIPPET] + argv(COLD_RUNS[0]), env=_fresh_env(cache),
+                              capture_output=True, text=True, cwd=tmp)
+        if done.returncode != 0:
+            raise ToolError(f"profiling the still failed: {done.stderr.strip().splitlines()[-1:]}")
+        prof = json.loads(done.stdout.strip().splitlines()[-1])
+        walls = []
+        for run in COLD_RUNS:
+            cold, cached = [], []
+            for _ in range(repeat):
+                cache = tempfile.mkdtemp(dir=tmp)
+                for times in (cold, cached):
+                    t = time.perf_counter()
+                    subprocess.run([sys.executable, "-m", "anim"] + argv(run), env=_fresh_env(cache), check=True,
+                                   capture_output=True, cwd=tmp)
+                    times.append(time.perf_counter() - t)
+            walls.append({"run": run[0], "cold_s": statistics.median(cold), "cached_s": statistics.median(cached)})
+    kernels = {}
+    for name, excl, incl in prof["rows"]:
+        k = kernels.setdefault(name, {"kernel": name, "compiles": 0, "exclusive_s": 0.0})
+        k["compiles"] += 1
+        k["exclusive_s"] += excl
+    ranked = sorted(kernels.values(), key=lambda k: -k["exclusive_s"])
+    return {"kernels": ranked, "compile_total_s": sum(k["exclusive_s"] for k in ranked),
+            "still_in_process_s": prof["total"], "cold_starts": walls}
+
+
+def compile_markdown(res: dict, top: float = 0.1) -> str:
+    """The per-kernel table (kernels above ``top`` seconds, the rest summed) and the wall times."""
+    lines = ["| kernel (still, empty cache) | compiles | seconds |", "|---|---:|---:|"]
+    rest = [k for k in res["kernels"] if k["exclusive_s"] < top]
+    for k in res["kernels"]:
+        if k["exclusive_s"] >= top:
+            name = k["kernel"].replace("engine.", "", 1)
+            lines.append(f"| `{name}` | {k['compiles']} | {k['exclusive_s']:.2f} |")
+    lines.append(f"| {len(rest)} others below {top} s | {sum(k['compiles'] for k in rest)} | "
+                 f"{sum(k['exclusive_s'] for k in rest):.2f} |")
+    lines.append(f"| **all compiling** | {sum(k['compiles'] for k in res['kernels'])} | "
+                 f"**{res['compile_total_s']:.1f}** |")
+    lines += ["", "| run (fresh process) | empty cache s | cached s |", "|---|---:|---:|"]
+    for w in res["cold_starts"]:
+        lines.append(f"| {w['run']} | {w['cold_s']:.1f} | {w['cached_s']:.1f} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         return _main(argv)
@@ -449,6 +551,10 @@ def _main(argv: list[str] | None) -> int:
                    help="instead: ms per incremental frame (one small sphere moves) and per full "
                         f"frame among {', '.join(map(str, SCALING_COUNTS))} static surfaces, at "
                         "640x480 or the first --sizes entry given; PNG: also plot it there")
+    p.add_argument("--compile", action="store_true",
+                   help="instead: compile seconds per kernel with an empty numba cache (the still), and "
+                        "the wall seconds of the still and the README demo in fresh processes, with an "
+                        "empty cache and cached (medians of --repeat, default 1 here)")
     args = p.parse_args(argv)
     try:
         sizes = [tuple(int(x) for x in s.lower().split("x")) for s in args.sizes.split(",")]
@@ -460,6 +566,13 @@ def _main(argv: list[str] | None) -> int:
         if args.scene_files or args.scaling is not None:
             raise ToolError("--readme writes the performance table, not the --scene-files or --scaling one")
         check_section(args.readme, README_SECTION)
+    if args.compile:
+        res = compile_rows(args.repeat if "--repeat" in (sys.argv if argv is None else argv) else 1)
+        print(compile_markdown(res))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(res, f, indent=1)
+        return 0
     if args.scaling is not None:
         size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
         rows = scaling_rows(*size, frames=args.repeat)
