@@ -176,13 +176,15 @@ def _edge_inside(i, n, ny_y, sg, w, ras):
     return _inside(sg * (n[0] * x + ny_y + n[2]), w[0], w[1], w[2])
 
 
-@njit_inline
+@njit
 def _edge_span(lo, hi, guess, n, ny_y, sg, w, ras):
     """The pixels of lo..hi of a row that one edge accepts: (lo', hi'), empty if lo' > hi'.
 
     The test (:func:`_edge_inside`) is monotone in i (module docstring);
     ``guess`` estimates, as a float, the pixel where it flips and only sets
-    where the search starts.
+    where the search starts.  An ordinary call (once per row and edge, with
+    scalar arguments only): inlined into :func:`_triangle` at the IR level
+    three times, it cost 2 s of compiling.
     """
     if lo > hi:
         return lo, hi

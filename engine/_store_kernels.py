@@ -9,7 +9,7 @@ reclaimed by :func:`compact`).
 
 import numpy as np
 
-from engine._jit import njit, pjit, prange
+from engine._jit import njit
 
 
 @njit
@@ -65,19 +65,12 @@ def relocation_need(batch_pix, starts, seq_len, seq_cap):
     return need
 
 
-@pjit
-def insert_groups(batch, batch_pix, starts, seq, seq_start, seq_len, seq_cap, tail0,
-                  z, sid, idx):
-    """Merge pre-sorted per-pixel runs of new handles into their sequences.
-
-    ``batch`` holds new pool handles grouped by pixel (``starts`` from
-    :func:`group_starts`) and sorted by key inside each group.  Pixels that
-    overflow are moved to fresh slots at ``tail0`` onwards; the caller made
-    room (``relocation_need``).  Returns the number of sequence entries read
-    or written (the work).
-    """
+@njit
+def relocations(batch_pix, starts, seq_len, seq_cap, tail0):
+    """Where the pixels that a batch makes overflow move (``reloc``, (groups,)
+    int64, -1: stays), in group order from ``tail0`` on (deterministic), and
+    the new tail."""
     ngroups = starts.shape[0] - 1
-    # tail offsets for relocated pixels, in group order (deterministic)
     reloc = np.full(ngroups, -1, np.int64)
     t = tail0
     for g in range(ngroups):
@@ -86,8 +79,24 @@ def insert_groups(batch, batch_pix, starts, seq, seq_start, seq_len, seq_cap, ta
         if total > seq_cap[p]:
             reloc[g] = t
             t += total + (total >> 1) + 1
-    work = np.zeros(ngroups, np.int64)
-    for g in prange(ngroups):
+    return reloc, t
+
+
+@njit
+def insert_groups(batch, batch_pix, starts, reloc, seq, seq_start, seq_len, seq_cap, z, sid, idx, groups):
+    """Merge pre-sorted per-pixel runs of new handles into their sequences,
+    for the groups ``groups`` = (g0, g1), g0 <= g < g1.
+
+    ``batch`` holds new pool handles grouped by pixel (``starts`` from
+    :func:`group_starts`) and sorted by key inside each group.  Pixels that
+    overflow move to their slots ``reloc`` (:func:`relocations`); the caller
+    made room (``relocation_need``).  Returns the number of sequence entries
+    read or written (the work).  Serial: ``engine.store`` runs chunks of the
+    groups on the numba threads (``engine._jit.split_run``); the groups'
+    pixels are distinct, so chunks write disjoint entries.
+    """
+    work = 0
+    for g in range(groups[0], groups[1]):
         p = batch_pix[starts[g]]
         m = starts[g + 1] - starts[g]
         n = seq_len[p]
@@ -114,15 +123,18 @@ def insert_groups(batch, batch_pix, starts, seq, seq_start, seq_len, seq_cap, ta
                 bk -= 1
             w -= 1
         seq_len[p] = n + m
-        work[g] = n + m
-    return t, work.sum()
+        work += n + m
+    return work
 
 
-@pjit
+@njit
 def remove_surface(pixels, target, seq, seq_start, seq_len, sid):
-    """Drop every entry of surface ``target`` from the given (unique) pixels."""
-    work = np.zeros(pixels.shape[0], np.int64)
-    for g in prange(pixels.shape[0]):
+    """Drop every entry of surface ``target`` from the given (unique) pixels.
+
+    Returns the entries read.  Serial, run in chunks like :func:`insert_groups`.
+    """
+    work = 0
+    for g in range(pixels.shape[0]):
         p = pixels[g]
         s0 = seq_start[p]
         n = seq_len[p]
@@ -133,8 +145,8 @@ def remove_surface(pixels, target, seq, seq_start, seq_len, sid):
                 seq[s0 + w] = h
                 w += 1
         seq_len[p] = w
-        work[g] = n
-    return work.sum()
+        work += n
+    return work
 
 
 @njit
@@ -149,18 +161,21 @@ def layout(counts, slack, seq_start, seq_cap):
     return t
 
 
-@pjit
-def fill_sorted(n, pix, seq, seq_start, seq_len, z, sid, idx):
-    """Place handles 0..n-1 into their pixels, then sort each sequence.
-
-    Filling is serial (its order decides nothing: each run is then sorted by
-    the total key); sorting is parallel over pixels.
-    """
+@njit
+def fill_runs(n, pix, seq, seq_start, seq_len):
+    """Place handles 0..n-1 into their pixels' runs, in handle order (the
+    order decides nothing: :func:`sort_runs` sorts each run by the total key)."""
     for h in range(n):
         p = pix[h]
         seq[seq_start[p] + seq_len[p]] = h
         seq_len[p] += 1
-    for p in prange(seq_len.shape[0]):
+
+
+@njit
+def sort_runs(seq, seq_start, seq_len, z, sid, idx, p0, p1):
+    """Sort the sequences of pixels p0 <= p < p1 by the key (serial; chunks
+    of pixels run on the numba threads, ``engine._jit.split_run``)."""
+    for p in range(p0, p1):
         if seq_len[p] > 1:
             _sort_run(seq, seq_start[p], seq_start[p] + seq_len[p], z, sid, idx)
 

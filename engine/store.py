@@ -17,9 +17,13 @@ from typing import NamedTuple
 import numpy as np
 
 from engine import _store_kernels as K
+from engine._jit import split_run
 
 POOL_FIELDS = ("z", "pos", "nrm", "uv", "sid", "idx", "pix", "flags", "tri")
 SLACK = 2  # spare slots per pixel after a full build or a compaction
+#: Fewest pixels per thread of the sequence kernels (``split_run``): below
+#: that, waking a thread costs more than it saves.
+GRAIN = 256
 
 
 class PointBatch(NamedTuple):
@@ -188,9 +192,11 @@ class Store:
             need = K.relocation_need(gpix, starts, self.seq_len, self.seq_cap)
             if self.tail + need > self.seq.shape[0]:
                 self._make_room(need)
-        self.tail, work = K.insert_groups(grouped, gpix, starts, self.seq, self.seq_start,
-                                          self.seq_len, self.seq_cap, self.tail,
-                                          self.z, self.sid, self.idx)
+        reloc, self.tail = K.relocations(gpix, starts, self.seq_len, self.seq_cap, self.tail)
+        seq, seq_start, seq_len, seq_cap, z, sids, idx = (self.seq, self.seq_start, self.seq_len, self.seq_cap,
+                                                          self.z, self.sid, self.idx)
+        work = sum(split_run(starts.size - 1, lambda a, b: K.insert_groups(
+            grouped, gpix, starts, reloc, seq, seq_start, seq_len, seq_cap, z, sids, idx, (a, b)), GRAIN))
         self.surfaces[sid] = handles
         self._pixels[sid] = gpix[starts[:-1]]
         return int(work)
@@ -201,7 +207,9 @@ class Store:
         pixels = self._pixels.pop(int(sid), None)
         if pixels is None:  # after a full build, found when first needed
             pixels = np.unique(self.pix[handles])
-        work = K.remove_surface(pixels, np.int32(sid), self.seq, self.seq_start, self.seq_len, self.sid)
+        target, seq, seq_start, seq_len, sids = np.int32(sid), self.seq, self.seq_start, self.seq_len, self.sid
+        work = sum(split_run(pixels.size, lambda a, b: K.remove_surface(
+            pixels[a:b], target, seq, seq_start, seq_len, sids), GRAIN))
         self.sid[handles] = -1
         if self.nfree + handles.size > self.free.size:
             grown = np.empty(max(2 * self.free.size, self.nfree + handles.size), np.int32)
@@ -254,7 +262,9 @@ class Store:
             self.seq = np.zeros(need + need // 16 + 16, np.int32)
         self.tail = K.layout(counts, SLACK, self.seq_start, self.seq_cap)
         self.seq_len[:] = 0
-        K.fill_sorted(total, self.pix, self.seq, self.seq_start, self.seq_len, self.z, self.sid, self.idx)
+        K.fill_runs(total, self.pix, self.seq, self.seq_start, self.seq_len)
+        seq, seq_start, seq_len, z, sids, idx = self.seq, self.seq_start, self.seq_len, self.z, self.sid, self.idx
+        split_run(seq_len.size, lambda a, b: K.sort_runs(seq, seq_start, seq_len, z, sids, idx, a, b), GRAIN)
 
     def clear(self) -> None:
         self.build({})
