@@ -3,7 +3,9 @@
 ``njit`` caches compiled code on disk and never uses fastmath, so results do
 not change between runs; ``pjit`` adds ``parallel=True`` for kernels whose
 outer ``prange`` iterations write disjoint outputs (bit-identical for any
-thread count).
+thread count).  The engine's hot kernels are serial ``njit`` kernels over a
+range instead, run on the numba threads by :func:`split_run`: parfor
+lowering made a cold start (empty cache) cost 1.5-5 s more per kernel.
 """
 
 import os

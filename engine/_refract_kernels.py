@@ -508,9 +508,9 @@ def test_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
     hit test ``kind`` (a :class:`PaperTest` or :class:`SurfelTest`): the hit
     it makes if nearer than ``best``, else ``best``.
 
-    Chosen by the type of ``kind`` when a kernel compiles (``overload``), so
-    a scene compiles the one hit test it uses: both in one kernel, chosen at
-    run time, took a third more compile time.
+    Chosen by the type of ``kind`` when a kernel compiles (``overload``,
+    inlined), so a scene compiles the one hit test it uses; chosen at run
+    time, both were compiled into every march.
     """
     raise NotImplementedError("numba only")
 
@@ -556,7 +556,7 @@ def _cell_candidates(store, mesh, view, ray, seg, cell, inv, window, best):
     path, ``window`` = (c_lo, c_hi) the relative depths accepted (1 -+ the
     margin).  Returns the best hit so far (``best`` or a nearer one).
     """
-    seq, zs, sid, pos, nrm = store.seq, store.z, store.sid, store.pos, store.nrm
+    seq, zs, sid, nrm = store.seq, store.z, store.sid, store.nrm
     inv_lo, inv_hi = inv
     c_lo, c_hi = window
     ci, cj = cell
