@@ -182,7 +182,8 @@ def _edge_span(lo, hi, guess, n, ny_y, sg, w, ras):
 
     The test (:func:`_edge_inside`) is monotone in i (module docstring);
     ``guess`` estimates, as a float, the pixel where it flips and only sets
-    where the search starts.
+    where the search starts.  Inlined (an ordinary call, once per row and
+    edge, made back-projection 5 % slower and saved 1 s of compiling).
     """
     if lo > hi:
         return lo, hi
@@ -242,13 +243,12 @@ def spread_class(h, tot, s):
 
 
 @njit
-def _triangle(src, ras, t, write, out, out_start, limit):
-    """Count (write=False) or emit the points of triangle t; returns the count.
+def _triangle(src, ras, t, out, out_start, limit):
+    """Count (``limit`` < 0) or emit the points of triangle t; returns the count.
 
-    The callers pass ``write`` as a literal, so each pass compiles its own
-    specialisation (the counting one without the writes is 1.5x faster);
-    ``t`` is int64 in both (a ``prange``'s unsigned index once compiled two
-    more copies).
+    One signature serves both passes (int64 arguments, no literal flag), so
+    the function compiles once: a literal ``True``/``False`` argument, or
+    a ``prange``'s unsigned index, would each compile another copy.
 
     Parameters
     ----------
@@ -256,10 +256,12 @@ def _triangle(src, ras, t, write, out, out_start, limit):
     ras : RasterView
     t : int64
         The triangle (row of ``src.tris``).
-    write : bool
-        Write the points to ``out`` (a :class:`engine.store.PointBatch`)
-        from row ``out_start`` on, at most ``limit`` of them.
+    out : PointBatch
+        Where the points go (:class:`engine.store.PointBatch`), from row
+        ``out_start`` on, at most ``limit`` of them; ``limit`` < 0 counts
+        without writing.
     """
+    write = limit >= 0
     v, tris, wpos, nrm, uv, eye = src.v, src.tris, src.pos, src.nrm, src.uv, src.eye
     a, b, gx, gy, s, near = ras.a, ras.b, ras.gx, ras.gy, ras.s, ras.near
     width = ras.width
@@ -368,12 +370,12 @@ def count_points(src, ras, counts, t0, t1):
     Serial: :func:`engine.raster.prepare` runs chunks of the triangles on
     the numba threads (``engine._jit.split_run``).
     """
-    # never written (write=False): only their types matter
+    # never written (limit -1): only their types matter
     none = PointBatch(np.zeros(1, np.int32), np.zeros(1, np.float32), np.zeros((1, 3), np.float32),
                       np.zeros((1, 3), np.float32), np.zeros((1, 2), np.float32),
                       np.zeros(1, np.uint8), np.zeros(1, np.int32))
     for t in range(t0, t1):
-        counts[t] = _triangle(src, ras, np.int64(t), False, none, 0, 0)
+        counts[t] = _triangle(src, ras, np.int64(t), none, np.int64(0), np.int64(-1))
 
 
 @njit
@@ -388,7 +390,7 @@ def emit_points(src, ras, offsets, counts, out, t0, t1):
     """
     bad = 0
     for t in range(t0, t1):
-        n = _triangle(src, ras, np.int64(t), True, out, offsets[t], counts[t])
+        n = _triangle(src, ras, np.int64(t), out, offsets[t], counts[t])
         if n != counts[t]:
             bad += 1
     return bad
