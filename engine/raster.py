@@ -20,8 +20,9 @@ from engine.camera import View
 from engine.store import PointBatch, empty_batch
 
 NEAR = 1e-3  # near plane, view-space z: points closer than this are clipped
-#: Fewest triangles per thread of the back-projection kernels (``split_run``).
-GRAIN = 64
+#: Fewest triangles per thread of the back-projection kernels (``split_run``):
+#: one, as one triangle of a floor may cover half the image (8 ms to emit).
+GRAIN = 1
 
 
 def _grid_triangles(nu: int, nv: int, base: int) -> np.ndarray:
