@@ -17,54 +17,6 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba  # noqa: E402  (after the environment it reads)
 
-
-def _share_inline_copies() -> None:
-    """Make numba's IR inlining copy a callee's blocks with one memo.
-
-    numba 0.68 (``InlineWorker.inline_ir``) deep-copies a callee's IR block
-    by block, each with its own memo, so every block copies the callee's
-    whole variable scope again: quadratic in the callee's size, and 15 % of
-    a cold start here (the march inlines its levels into each other).  One
-    memo per ``inline_ir`` call gives the copy a single deep copy of the
-    blocks would (the same IR, so the same machine code); skipped if numba
-    changed.
-    """
-    import copy
-
-    from numba.core import inline_closurecall as icc
-
-    worker = getattr(icc, "InlineWorker", None)
-    if getattr(icc, "copy", None) is not copy or worker is None or not hasattr(worker, "inline_ir"):
-        return
-
-    class _SharedMemoCopy:
-        """``copy`` as inline_closurecall sees it: deepcopy with the memo of
-        the current inline_ir call."""
-
-        memo = None
-
-        def __getattr__(self, name):
-            return getattr(copy, name)
-
-        def deepcopy(self, x, memo=None):
-            return copy.deepcopy(x, self.memo if memo is None else memo)
-
-    shim = _SharedMemoCopy()
-    original = worker.inline_ir
-
-    def inline_ir(self, *args, **kwargs):
-        shim.memo = {}
-        try:
-            return original(self, *args, **kwargs)
-        finally:
-            shim.memo = None
-
-    icc.copy = shim
-    worker.inline_ir = inline_ir
-
-
-_share_inline_copies()
-
 njit = numba.njit(cache=True, nogil=True, fastmath=False)
 #: For small helpers called per visited pixel with array arguments: inlined
 #: at the numba IR level, so no per-call reference counting of the arrays
