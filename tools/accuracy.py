@@ -48,8 +48,8 @@ reference image does not depend on the guard band (only its
 ``on_path`` does), so it is traced once per scene for the image and once per
 band for ``on_path``.  The difference images are ``OUT/<scene>_<hit>_g<G>.png``.
 
-``--readme [PATH]`` also writes the markdown table (the one ``--markdown``
-prints) into PATH (default README.md in the current folder), between the
+``--readme [PATH]`` also writes the markdown table's accuracy columns (those
+a rerun reproduces exactly: not the times) into PATH (default README.md in the current folder), between the
 lines ``<!-- begin accuracy table -->`` and ``<!-- end accuracy table -->``
 (:func:`tools._common.replace_section`).
 
@@ -96,6 +96,9 @@ COLUMNS = (
     ("reference_seconds", "reference s", "{:.3f}"),
     ("speedup", "reference / ours", "{:.1f}x"),
 )
+#: The README's columns: the accuracy alone, which a rerun reproduces exactly
+#: (the times vary from run to run).
+README_COLUMNS = COLUMNS[:7]
 #: Columns of the guard-band sweep's tables.
 SWEEP_COLUMNS = (
     ("scene", "scene", "{}"),
@@ -439,7 +442,7 @@ def _report(args) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
     if args.readme is not None:
-        replace_section(args.readme, README_SECTION, _table(rows, True))
+        replace_section(args.readme, README_SECTION, _table(rows, True, README_COLUMNS))
     return 0
 
 
