@@ -107,13 +107,7 @@ def to_uint8(image) -> np.ndarray:
         product is taken in float64, so for float32 input it is exact and
         the result does not depend on the input's precision.  NaN becomes 0.
     """
-    x = np.clip(np.asarray(image, dtype=np.float64), 0.0, 1.0)
-    x *= 255.0
-    np.rint(x, out=x)
-    nan = np.isnan(x)
-    if nan.any():
-        x[nan] = 0.0
-    return x.astype(np.uint8)
+    return _quantise(image, 255, np.uint8)
 
 
 def to_uint16(image) -> np.ndarray:
@@ -129,13 +123,18 @@ def to_uint16(image) -> np.ndarray:
         Rounded half to even; the product is exact in float64 for float32
         input.  NaN becomes 0.
     """
+    return _quantise(image, 65535, np.uint16)
+
+
+def _quantise(image, top: int, dtype) -> np.ndarray:
+    """round(clip(c, 0, 1) * top) as ``dtype``, in float64, NaN as 0."""
     x = np.clip(np.asarray(image, dtype=np.float64), 0.0, 1.0)
-    x *= 65535.0
+    x *= float(top)
     np.rint(x, out=x)
     nan = np.isnan(x)
     if nan.any():
         x[nan] = 0.0
-    return x.astype(np.uint16)
+    return x.astype(dtype)
 
 
 def even_size(width: int, height: int) -> tuple[int, int, str | None]:
