@@ -132,6 +132,8 @@ FIELDS: dict[str, dict[str, Field]] = {
         "environment.rotate": Field(c.number, kinds=("image",)),
         "environment.path": Field(c.string, required=True, kinds=("image",)),
         "shadows": Field(c.boolean),
+        "shadow_resolution": Field(lambda w, n, v: c.integer(w, n, v, ge=c.MIN_SHADOW_RESOLUTION,
+                                                             le=c.MAX_SHADOW_RESOLUTION)),
     },
     "camera": {
         "eye": Field(c.point, LERP),

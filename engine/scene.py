@@ -145,6 +145,9 @@ class Scene:
     guard_band: float | None = None
     environment: Environment | None = None
     shadows: bool = False
+    #: Pixels per side of each light's store face; None: the engine's
+    #: default (:data:`engine.shadow.DEFAULT_SHADOW_RESOLUTION`).
+    shadow_resolution: int | None = None
     source: str = "<python>"  # file the scene came from, for messages
 
     def __post_init__(self):
