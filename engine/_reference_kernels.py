@@ -25,7 +25,7 @@ import numpy as np
 
 from engine._jit import njit, njit_inline, njit_nonrt, pjit, prange
 from engine.environment import environment_color
-from engine.shade import M_IOR, M_OPACITY, shade, surface_color
+from engine.shade import M_IOR, M_OPACITY, NoShadows, shade, surface_color
 
 # primitive kinds (analytic, object space)
 K_SPHERE, K_RECT, K_DISK, K_CYLINDER = 0, 1, 2, 3
@@ -490,7 +490,7 @@ def _shade_hit(shading, mat, u, v, point, normal, view_dir):
     """
     cr, cg, cb = surface_color(shading.materials, mat, u, v)
     ir, ig, ib = shade(shading.materials, shading.lights, shading.ambient, mat, (cr, cg, cb),
-                       point, normal, view_dir)
+                       point, normal, view_dir, NoShadows(0))
     return (cr, cg, cb), (ir, ig, ib)
 
 

@@ -39,7 +39,7 @@ from numba.extending import overload
 from engine._jit import njit, njit_inline, njit_nonrt
 from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE
 from engine.environment import environment_color
-from engine.shade import M_IOR, M_OPACITY, shade, surface_color
+from engine.shade import M_IOR, M_OPACITY, NoShadows, shade, surface_color
 
 HIT_PAPER = 0
 HIT_SURFEL = 1
@@ -823,7 +823,7 @@ def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, chain, record
         m = shading.mat_of[sid[cur]]
         t = materials[m, M_OPACITY]
         color = shade(materials, lights, ambient, m, surface_color(materials, m, cu, cv),
-                      (px, py, pz), (nx, ny, nz), (-dx, -dy, -dz))
+                      (px, py, pz), (nx, ny, nz), (-dx, -dy, -dz), NoShadows(0))
         if record:
             _record(chain, depth, (px, py, pz), (nx, ny, nz), sid[cur], t, thr, cur, (ci, cj))
         depth += 1
@@ -884,7 +884,7 @@ def _trace_tile(t, store, pyramid, mesh, view, shading, opts, out, depth_out, ro
                 r, g, b = shade(materials, lights, shading.ambient, m,
                                 surface_color(materials, m, f64(uv[h, 0]), f64(uv[h, 1])),
                                 (f64(pos[h, 0]), f64(pos[h, 1]), f64(pos[h, 2])),
-                                (f64(nrm[h, 0]), f64(nrm[h, 1]), f64(nrm[h, 2])), (-dx, -dy, -dz))
+                                (f64(nrm[h, 0]), f64(nrm[h, 1]), f64(nrm[h, 2])), (-dx, -dy, -dz), NoShadows(0))
                 n = 1
             else:
                 r, g, b, n = trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, chain, False, row)

@@ -128,6 +128,11 @@ class Environment:
     rotate: float = 0.0  # degrees about +y
 
 
+#: ``[scene] shadow_resolution`` when a scene does not set it: pixels per
+#: side of each light's store face (docs/scene-format.md gives the measurements).
+DEFAULT_SHADOW_RESOLUTION = 1024
+
+
 @dataclass(frozen=True)
 class Scene:
     camera: Camera = field(default_factory=Camera)
@@ -145,9 +150,8 @@ class Scene:
     guard_band: float | None = None
     environment: Environment | None = None
     shadows: bool = False
-    #: Pixels per side of each light's store face; None: the engine's
-    #: default (:data:`engine.shadow.DEFAULT_SHADOW_RESOLUTION`).
-    shadow_resolution: int | None = None
+    #: Pixels per side of each light's store face (SCENE_FORMAT.md "Shadows").
+    shadow_resolution: int = DEFAULT_SHADOW_RESOLUTION
     source: str = "<python>"  # file the scene came from, for messages
 
     def __post_init__(self):

@@ -13,8 +13,10 @@ Kernels read two flat tables built here:
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
+from numba.extending import overload
 
 from engine._jit import njit_inline
 from engine.scene import SHADINGS, Light, Material
@@ -62,6 +64,34 @@ def light_table(lights: tuple[Light, ...]) -> np.ndarray:
     return table
 
 
+class NoShadows(NamedTuple):
+    """The occluders of a scene without shadows: every light is fully
+    visible from every point (:func:`light_visibility` is 1)."""
+
+    off: int = 0
+
+
+def light_visibility(occ, k, p, n):
+    """Visibility of light ``k`` from point ``p`` with unit normal ``n``
+    (turned to face the viewer), in [0, 1] (SCENE_FORMAT.md "Shadows"):
+    the product of 1 - opacity over the surfaces crossed towards the light.
+
+    ``occ`` says what occludes: :class:`NoShadows`, the engine's light
+    stores (:mod:`engine._shadow_kernels`) or the reference tracer's exact
+    geometry (:mod:`engine._reference_kernels`).  Each registers an
+    implementation for its type (numba ``overload``, inlined), chosen when a
+    kernel compiles, so :func:`shade` is written once for all of them.
+    """
+    raise NotImplementedError("numba only")
+
+
+@overload(light_visibility, inline="always")
+def _no_shadows(occ, k, p, n):
+    if getattr(occ, "instance_class", None) is NoShadows:
+        return lambda occ, k, p, n: 1.0
+    return None
+
+
 @njit_inline
 def surface_color(materials, mat, u, v):
     """Material colour at (u, v), checker included (u = 1 is the last cell)."""
@@ -76,7 +106,7 @@ def surface_color(materials, mat, u, v):
 
 
 @njit_inline
-def shade(materials, lights, ambient, mat, color, p, n, v):
+def shade(materials, lights, ambient, mat, color, p, n, v, occ):
     """Shaded colour of a point.
 
     Parameters
@@ -95,6 +125,9 @@ def shade(materials, lights, ambient, mat, color, p, n, v):
         Unit normal (either orientation; it is turned to face V here).
     v : (float, float, float)
         V, the unit vector from the point back along the arriving ray.
+    occ : NoShadows or another occluder type (see :func:`light_visibility`)
+        Each light's lambert and phong terms are multiplied by its
+        visibility from the point; ``ambient`` never is.
 
     Returns
     -------
@@ -131,7 +164,13 @@ def shade(materials, lights, ambient, mat, color, p, n, v):
             ly /= ln
             lz /= ln
         ndl = nx * lx + ny * ly + nz * lz
-        er, eg, eb = lights[k, L_R], lights[k, L_G], lights[k, L_B]
+        if ndl <= 0.0 and code != PHONG:
+            continue  # no term: the light is behind the surface
+        vis = light_visibility(occ, k, (px, py, pz), (nx, ny, nz))
+        if vis <= 0.0:
+            continue
+        # exact when vis is 1: no shadow changes no bit
+        er, eg, eb = lights[k, L_R] * vis, lights[k, L_G] * vis, lights[k, L_B] * vis
         if ndl > 0.0:
             dr += er * ndl
             dg += eg * ndl
