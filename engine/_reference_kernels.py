@@ -32,6 +32,8 @@ K_SPHERE, K_RECT, K_DISK, K_CYLINDER = 0, 1, 2, 3
 # prim_i columns
 PI_KIND, PI_SURFACE, PI_MAT = 0, 1, 2
 PI_COLS = 3
+#: The read set shade's visibility lookups would mark (the reference records none).
+_NO_READS = np.zeros(1, np.uint64)
 # prim_f columns: inverse affine (3 x 4, row-major), normal matrix (3 x 3,
 # row-major, R diag(1/scale)), then the kind's parameters from PF_PAR:
 #   sphere:   center(3), radius
@@ -490,7 +492,7 @@ def _shade_hit(shading, mat, u, v, point, normal, view_dir):
     """
     cr, cg, cb = surface_color(shading.materials, mat, u, v)
     ir, ig, ib = shade(shading.materials, shading.lights, shading.ambient, mat, (cr, cg, cb),
-                       point, normal, view_dir, NoShadows(0))
+                       point, normal, view_dir, NoShadows(0), _NO_READS)
     return (cr, cg, cb), (ir, ig, ib)
 
 

@@ -38,8 +38,9 @@ from numba.extending import overload
 
 from engine._jit import njit, njit_inline, njit_nonrt
 from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE
+from engine._shadow_kernels import mark_bit as _mark
 from engine.environment import environment_color
-from engine.shade import M_IOR, M_OPACITY, NoShadows, shade, surface_color
+from engine.shade import M_IOR, M_OPACITY, shade, surface_color
 
 HIT_PAPER = 0
 HIT_SURFEL = 1
@@ -371,12 +372,6 @@ def _dda_step(i, j, tmax_i, tmax_j, step_i, step_j, tdel_i, tdel_j):
     if tmax_i < tmax_j:
         return i + step_i, j, tmax_i, tmax_i + tdel_i, tmax_j
     return i, j + step_j, tmax_j, tmax_i, tmax_j + tdel_j
-
-
-@njit_inline
-def _mark(row, bit):
-    """Set bit ``bit`` of the bitset ``row`` (uint64 words, little-endian bits)."""
-    row[bit >> 6] |= np.uint64(1) << np.uint64(bit & 63)
 
 
 @njit_inline
@@ -785,7 +780,7 @@ def _record(chain, depth, p, n, sid, opacity, thr, handle, cell):
 
 
 @njit_nonrt
-def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, chain, record, reads_row):
+def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, chain, record, reads_row):
     """Colour of store pixel (si, sj): its refraction chain (2.5).
 
     From the pixel's first point: shade, composite, refract (:func:`refract`)
@@ -793,10 +788,13 @@ def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, chain, record
     march that finds nothing (the environment), or ``shading.max_depth``
     refractions.  The chain's points go to the rows of ``chain``
     (depth, CHAIN_COLS) float64 if ``record``; the groups the marches read
-    are marked in ``reads_row``.  Returns (r, g, b, number of chain points).
+    are marked in ``reads_row``, and so are the light-store groups its
+    points' shadow lookups read (``lights``: an
+    :class:`engine._shadow_kernels.LightStoreArrays`).  Returns (r, g, b,
+    number of chain points).
     """
     pos, nrm, uv, sid = store.pos, store.nrm, store.uv, store.sid
-    materials, lights, ambient = shading.materials, shading.lights, shading.ambient
+    materials, light_rows, ambient = shading.materials, shading.lights, shading.ambient
     dx, dy, dz = pixel_ray(view, si, sj)
     p = sj * view.W + si
     if store.seq_len[p] == 0:
@@ -822,8 +820,8 @@ def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, chain, record
     while True:
         m = shading.mat_of[sid[cur]]
         t = materials[m, M_OPACITY]
-        color = shade(materials, lights, ambient, m, surface_color(materials, m, cu, cv),
-                      (px, py, pz), (nx, ny, nz), (-dx, -dy, -dz), NoShadows(0))
+        color = shade(materials, light_rows, ambient, m, surface_color(materials, m, cu, cv),
+                      (px, py, pz), (nx, ny, nz), (-dx, -dy, -dz), lights, reads_row)
         if record:
             _record(chain, depth, (px, py, pz), (nx, ny, nz), sid[cur], t, thr, cur, (ci, cj))
         depth += 1
@@ -850,13 +848,13 @@ def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, chain, record
 
 
 @njit_nonrt
-def _trace_tile(t, store, pyramid, mesh, view, shading, opts, out, depth_out, row, chain):
+def _trace_tile(t, store, pyramid, mesh, view, shading, opts, lights, out, depth_out, row, chain):
     """The pixels of image tile ``t`` (see :func:`trace_tiles`): without the
     runtime, so that reading the tuples' arrays counts no references per
     pixel; ``chain`` is scratch for :func:`trace_chain`."""
     seq, seq_start, seq_len, pos, nrm, uv, sid = (store.seq, store.seq_start, store.seq_len, store.pos,
                                                   store.nrm, store.uv, store.sid)
-    materials, mat_of, lights = shading.materials, shading.mat_of, shading.lights
+    materials, mat_of, light_rows = shading.materials, shading.mat_of, shading.lights
     h_img, w_img = out.shape[0], out.shape[1]
     twi = (w_img + IMAGE_TILE - 1) // IMAGE_TILE
     rgw = (pyramid.tiles.shape[1] + GROUP - 1) // GROUP
@@ -881,13 +879,14 @@ def _trace_tile(t, store, pyramid, mesh, view, shading, opts, out, depth_out, ro
                 # float64 as in trace_chain: one signature of shade (exact, as
                 # float32 operands are widened before any arithmetic anyway)
                 f64 = np.float64
-                r, g, b = shade(materials, lights, shading.ambient, m,
+                r, g, b = shade(materials, light_rows, shading.ambient, m,
                                 surface_color(materials, m, f64(uv[h, 0]), f64(uv[h, 1])),
                                 (f64(pos[h, 0]), f64(pos[h, 1]), f64(pos[h, 2])),
-                                (f64(nrm[h, 0]), f64(nrm[h, 1]), f64(nrm[h, 2])), (-dx, -dy, -dz), NoShadows(0))
+                                (f64(nrm[h, 0]), f64(nrm[h, 1]), f64(nrm[h, 2])), (-dx, -dy, -dz), lights, row)
                 n = 1
             else:
-                r, g, b, n = trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, chain, False, row)
+                r, g, b, n = trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, chain, False,
+                                         row)
             out[j, i, 0] = r
             out[j, i, 1] = g
             out[j, i, 2] = b
@@ -895,14 +894,14 @@ def _trace_tile(t, store, pyramid, mesh, view, shading, opts, out, depth_out, ro
 
 
 @njit
-def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, out, depth_out, reads):
+def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, out, depth_out, reads):
     """Trace the image tiles (IMAGE_TILE x IMAGE_TILE pixels) listed in ``tile_list``.
 
     Writes their pixels of ``out`` (h, w, 3) float32 and ``depth_out``
     (h, w) int32 chain lengths, and each tile's row of ``reads`` (image
     tiles, words) uint64: the bitset of the groups (GROUP x GROUP store
     tiles) its pixels' results depend on (those their marches walked, and
-    their own).  A pixel's result is a function of those groups' content
+    their own, and the light-store groups of its shadow lookups).  A pixel's result is a function of those groups' content
     only, so after an edit only the tiles whose reads meet the changed store
     tiles need tracing again, and the image stays bit-identical to a full
     trace.  Serial: :meth:`engine.refract.Tracer.trace` runs chunks of the
@@ -910,7 +909,7 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, out, depth
     """
     for q in range(tile_list.shape[0]):
         t = tile_list[q]
-        _trace_tile(t, store, pyramid, mesh, view, shading, opts, out, depth_out, reads[t],
+        _trace_tile(t, store, pyramid, mesh, view, shading, opts, lights, out, depth_out, reads[t],
                     np.zeros((1, CHAIN_COLS)))
 
 

@@ -106,10 +106,16 @@ def raster_view(view: View) -> RasterView:
 
 def prepare(view: View, mesh) -> Prepared:
     """Count the points of a surface's mesh (:func:`mesh_arrays`) as seen by ``view``."""
+    return prepare_in(to_view_elementwise(view, mesh[0]), raster_view(view), mesh, view.eye)
+
+
+def prepare_in(coords: np.ndarray, ras: RasterView, mesh, eye) -> Prepared:
+    """:func:`prepare` with the mesh's vertices already in the raster's view
+    coordinates (V, 3) (a light's orthographic face maps them to z = 1:
+    :mod:`engine.shadow`); ``eye`` decides front and back faces."""
     pos, nrm, uv, tris = mesh
-    src = Triangles(np.ascontiguousarray(to_view_elementwise(view, pos)), tris, pos, nrm, uv,
-                    np.ascontiguousarray(view.eye, np.float64))
-    ras = raster_view(view)
+    src = Triangles(np.ascontiguousarray(coords, np.float64), tris, pos, nrm, uv,
+                    np.ascontiguousarray(eye, np.float64))
     counts = np.zeros(tris.shape[0], np.int64)
     if tris.shape[0]:
         split_run(tris.shape[0], lambda t0, t1: K.count_points(src, ras, counts, t0, t1), GRAIN)

@@ -50,8 +50,10 @@ from typing import NamedTuple
 import numpy as np
 
 from engine import _refract_kernels as RK
+from engine import _shadow_kernels as SK
 from engine._jit import split_run
 from engine.camera import View
+from engine._shadow_kernels import LightStoreArrays
 from engine.meshpool import MeshTable
 
 HIT_TESTS = {"paper": RK.HIT_PAPER, "surfel": RK.HIT_SURFEL}
@@ -65,8 +67,8 @@ DEFAULT_HIT_TEST = "surfel"  # the more accurate one on tools/accuracy (README)
 #: below that, waking a thread costs more than it saves.
 INTERVAL_GRAIN = 64
 
-__all__ = ["ChainPoint", "DEFAULT_HIT_TEST", "DEPTH_MARGIN", "HIT_TESTS", "MeshTable", "Pyramid", "Shading",
-           "StoreArrays", "TraceOptions", "Tracer", "ViewParams", "check_hit_test"]
+__all__ = ["ChainPoint", "DEFAULT_HIT_TEST", "DEPTH_MARGIN", "HIT_TESTS", "LightStoreArrays", "MeshTable", "Pyramid",
+           "Shading", "StoreArrays", "TraceOptions", "Tracer", "ViewParams", "check_hit_test"]
 
 
 def check_hit_test(hit_test: str) -> None:
@@ -261,8 +263,11 @@ class Tracer:
         self._tile_grid = th, tw
         gh, gw = -(-th // RK.GROUP), -(-tw // RK.GROUP)
         #: rows and columns of the groups reads are recorded in, and the
-        #: 64-bit words of one image tile's read set
+        #: 64-bit words of one image tile's read set (after the store's
+        #: groups, the light stores' groups: :meth:`set_light_grid`)
         self._read_grid = gh, gw, -(-(gh * gw) // 64)
+        self._light_grid = (1, 0)  # light-store face side R, and read groups of the light stores
+        self._light_dirty = np.zeros(0, bool)
         self._dirty = None  # store tiles changed since the last trace; None: everything
         self._pyramid = None
         self._image = None
@@ -272,6 +277,25 @@ class Tracer:
         """Store pixels (flat indices, int32) whose sequences changed."""
         if self._dirty is not None and pix.size:
             RK.mark_tiles(pix, self.view.store_width, self._tile_grid[1], self._dirty)
+
+    def set_light_grid(self, R: int, groups: int) -> None:
+        """The light stores' face side and read groups
+        (:meth:`engine.shadow.ShadowStores.read_bits`); a change makes the
+        next trace trace everything."""
+        if (R, groups) != self._light_grid:
+            gh, gw, _ = self._read_grid
+            self._light_grid = (R, groups)
+            self._read_grid = gh, gw, -(-(gh * gw + groups) // 64)
+            self._light_dirty = np.zeros(groups, bool)
+            self._dirty = None
+
+    def mark_light_pixels(self, pix: np.ndarray) -> None:
+        """Light-store pixels (flat indices) whose sequences changed."""
+        if self._dirty is not None and pix.size:
+            R = self._light_grid[0]
+            g = SK.READ_GROUP
+            pix = pix.astype(np.int64)
+            self._light_dirty[(pix // R // g) * -(-R // g) + (pix % R) // g] = True
 
     def invalidate(self) -> None:
         """Everything must be traced again (new shading tables, a new store)."""
@@ -297,13 +321,16 @@ class Tracer:
             split_run(group_ids.size, lambda a, b: RK.group_intervals(group_ids[a:b], pyr), INTERVAL_GRAIN)
         return self._pyramid
 
-    def trace(self, store: StoreArrays, meshes: MeshTable, shading: Shading, full: bool = False) -> np.ndarray:
+    def trace(self, store: StoreArrays, meshes: MeshTable, shading: Shading, lights: LightStoreArrays,
+              full: bool = False) -> np.ndarray:
         """The frame as linear colours, (height, width, 3) float32 (a new array).
 
         Only the image tiles whose recorded reads meet store tiles changed
-        since the last trace (:meth:`mark_pixels`) are traced again, all of
-        them after :meth:`invalidate` or with ``full``; the result is
-        bit-identical to a full trace.
+        since the last trace (:meth:`mark_pixels`, :meth:`mark_light_pixels`)
+        are traced again, all of them after :meth:`invalidate` or with
+        ``full``; the result is bit-identical to a full trace.  ``lights``
+        are the light stores the shading looks shadows up in (any ``bit0``:
+        the tracer sets it).
         """
         v = self.view
         th, tw = self._tile_grid
@@ -318,23 +345,25 @@ class Tracer:
         else:
             dirty = np.zeros((gh * g, gw * g), bool)
             dirty[:th, :tw] = self._dirty.reshape(th, tw)
-            groups = dirty.reshape(gh, g, gw, g).any(axis=(1, 3)).ravel()
+            groups = np.concatenate([dirty.reshape(gh, g, gw, g).any(axis=(1, 3)).ravel(), self._light_dirty])
             # bit k of word k // 64, as the kernels set them (little-endian words)
             changed = np.packbits(np.pad(groups, (0, words * 64 - groups.size)),
                                   bitorder="little").view("<u8").astype(np.uint64)
             todo = np.flatnonzero((self._reads & changed).any(axis=1)).astype(np.int64)
             todo = todo[_interleave(todo.size)]
         pyramid = self._update_pyramid(store)
+        lights = lights._replace(bit0=gh * gw)
         self.last_retraced_tiles = int(todo.size)
         if todo.size:
             image, depth, reads, params, opts = self._image, self.last_depth, self._reads, self._params, self._opts
             split_run(todo.size, lambda a, b: RK.trace_tiles(todo[a:b], store, pyramid, meshes, params, shading,
-                                                             opts, image, depth, reads))
+                                                             opts, lights, image, depth, reads))
         self._dirty = np.zeros(th * tw, bool)
+        self._light_dirty[:] = False
         return self._image.copy()
 
-    def trace_pixel(self, store: StoreArrays, meshes: MeshTable, shading: Shading, x: int, y: int,
-                    surface_ids) -> tuple[tuple[float, float, float], list[ChainPoint]]:
+    def trace_pixel(self, store: StoreArrays, meshes: MeshTable, shading: Shading, lights: LightStoreArrays,
+                    x: int, y: int, surface_ids) -> tuple[tuple[float, float, float], list[ChainPoint]]:
         """The colour of image pixel (x, y) and the chain of points its trace found.
 
         ``surface_ids`` names the surfaces (by index) in the chain's points.
@@ -347,8 +376,10 @@ class Tracer:
         depth = int(shading.max_depth) + 1  # max_depth refractions, and what the last one finds
         chain = np.zeros((depth, RK.CHAIN_COLS))
         pyramid = self._update_pyramid(store)
+        gh, gw, words = self._read_grid
         r, g, b, n = RK.trace_chain(x + v.guard_x, y + v.guard_y, store, pyramid, meshes, self._params, shading,
-                                    self._opts, chain, True, np.zeros(self._read_grid[2], np.uint64))
+                                    self._opts, lights._replace(bit0=gh * gw), chain, True,
+                                    np.zeros(words, np.uint64))
         points = [ChainPoint(tuple(c[RK.C_X:RK.C_Z + 1]), int(c[RK.C_SID]), surface_ids[int(c[RK.C_SID])],
                              float(c[RK.C_OPACITY]), tuple(c[RK.C_NX:RK.C_NZ + 1]),
                              float(c[RK.C_THRESHOLD]), int(c[RK.C_HANDLE]),

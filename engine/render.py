@@ -9,11 +9,13 @@
 - the shading tables (:class:`engine.refract.Shading`): materials, lights,
   environment;
 - the tracer (:class:`engine.refract.Tracer`): the march's depth pyramid,
-  the read sets and the image.
+  the read sets and the image;
+- with ``[scene] shadows``, the light stores (:class:`engine.shadow.ShadowStores`):
+  every light's view of the surfaces, which shading looks shadows up in.
 
 A frame is ``update(state, changed)`` then ``render()``.  ``update`` replaces
 only the surfaces listed as changed, in the store and in the mesh pool, and
-tells the tracer which store pixels changed; it rebuilds everything when the
+tells the tracer which store pixels (and light-store pixels) changed; it rebuilds everything when the
 view changes, when surfaces come or go, or when the changed surfaces hold
 most of the store's points.  Nothing in an incremental frame costs in
 proportion to the surfaces that did not change.
@@ -32,7 +34,8 @@ from engine.raster import backproject, emit, mesh_arrays, prepare
 from engine.refract import (DEFAULT_HIT_TEST, DEPTH_MARGIN, HIT_TESTS, ChainPoint, Shading, StoreArrays, Tracer,
                             check_hit_test)
 from engine.scene import Scene, Surface
-from engine.shade import light_table, material_table
+from engine.shade import M_OPACITY, light_table, material_table
+from engine.shadow import ShadowStores, empty_arrays
 from engine.store import Store
 from engine.tessellate import tessellate
 
@@ -101,6 +104,8 @@ class Renderer:
     store : Store
     meshes : MeshPool
     tracer : Tracer
+    shadows : ShadowStores or None
+        The light stores, if the scene has shadows and lights.
     last_update : Update
         What the construction or the last :meth:`update` did.
     """
@@ -112,6 +117,7 @@ class Renderer:
         self.store = None
         self.meshes = MeshPool()
         self.tracer = None
+        self.shadows = None
         self._shading = None
         self._materials = None
         self.last_update = self.rebuild(scene)
@@ -135,7 +141,8 @@ class Renderer:
         """
         if (changed is None or _view_state(state) != _view_state(self.scene)
                 or len(state.surfaces) != len(self.scene.surfaces) or self._holds_most(changed)):
-            self.last_update = self.rebuild(state)
+            self.last_update = self.rebuild(state, None if len(state.surfaces) != len(self.scene.surfaces)
+                                            else changed)
             return self.last_update
         self.set_tables(state)
         removed = inserted = 0
@@ -143,6 +150,7 @@ class Renderer:
             out, put = self.update_surface(index, state.surfaces[index])
             removed += out
             inserted += put
+        self._sync_shadows({}, {}, [])  # the lights may have moved
         self.last_update = Update(False, tuple(changed), removed, inserted)
         return self.last_update
 
@@ -163,7 +171,9 @@ class Renderer:
             self._materials = materials
             self.materials = material_table(list(materials))
             self.mat_of = np.arange(max(len(materials), 1), dtype=np.int32)
+            self._opacity = np.ascontiguousarray(self.materials[self.mat_of, M_OPACITY]) if materials else np.ones(1)
         self.lights = light_table(scene.lights)
+        self._no_shadows = empty_arrays(len(scene.lights), len(materials), self.precision)
         self.env_params, self.env_image = environment_arrays(scene)
         shading = Shading(self.materials, self.mat_of, self.lights, float(scene.ambient),
                           float(scene.ambient_ior), int(scene.max_depth), self.env_params, self.env_image)
@@ -171,8 +181,12 @@ class Renderer:
             self.tracer.invalidate()  # every colour may change: trace everything again
         self._shading = shading
 
-    def rebuild(self, scene: Scene) -> Update:
-        """Full build: every visible surface, the store and the mesh pool from scratch."""
+    def rebuild(self, scene: Scene, changed: list[int] | None = None) -> Update:
+        """Full build: every visible surface, the store and the mesh pool from scratch.
+
+        ``changed`` (the surfaces whose geometry changed, if known) lets the
+        light stores keep what does not depend on the camera.
+        """
         removed = self.store.npoints if self.store is not None else 0
         self.scene = scene
         self.view = view_of(scene.camera, scene.guard_band)
@@ -180,10 +194,10 @@ class Renderer:
         if self.store is None or (self.store.width, self.store.height) != size:
             self.store = Store(*size, precision=self.precision)
         self.meshes.clear()
-        prepared = {}
+        prepared, meshes = {}, {}
         for k, s in enumerate(scene.surfaces):
             if s.visible:
-                mesh = mesh_arrays(tessellate(s))
+                mesh = meshes[k] = mesh_arrays(tessellate(s))
                 self.meshes.insert(k, mesh)
                 prepared[k] = prepare(self.view, mesh)
         # points go straight from the rasteriser into the store's pool
@@ -191,7 +205,31 @@ class Renderer:
                                 lambda k, views: emit(prepared[k], views))
         self.tracer = Tracer(self.view, self.hit_test)
         self.set_tables(scene)
+        receivers = {k: self.store.pos[self.store.surfaces[k]] if k in self.store.surfaces else np.zeros((0, 3))
+                     for k in range(len(scene.surfaces))}
+        self._sync_shadows(meshes if changed is None else {k: meshes[k] for k in changed if k in meshes},
+                           receivers, changed)
         return Update(True, tuple(prepared), removed, self.store.npoints)
+
+    def _sync_shadows(self, meshes: dict, receivers: dict, changed: list[int] | None) -> None:
+        """Bring the light stores to ``self.scene`` (see
+        :meth:`engine.shadow.ShadowStores.sync`) and tell the tracer what they changed."""
+        scene = self.scene
+        if not (scene.shadows and scene.lights):
+            self.shadows = None
+            self.tracer.set_light_grid(1, 0)
+            return
+        if self.shadows is None or self.shadows.R != scene.shadow_resolution:
+            self.shadows = ShadowStores(scene.shadow_resolution, self.precision)
+            if changed is not None:  # a new light store needs every surface
+                meshes = {k: mesh_arrays(tessellate(s)) for k, s in enumerate(scene.surfaces) if s.visible}
+                changed = None
+        rebuilt, pixels = self.shadows.sync(scene, meshes, receivers, changed)
+        self.tracer.set_light_grid(self.shadows.R, self.shadows.read_bits())
+        if rebuilt:
+            self.tracer.invalidate()
+        else:
+            self.tracer.mark_light_pixels(pixels)
 
     def update_surface(self, index: int, surface: Surface) -> tuple[int, int]:
         """Re-tessellate one surface and replace its points and triangles;
@@ -204,12 +242,16 @@ class Renderer:
             self.store.remove(index)
             self.meshes.remove(index)
         inserted = 0
+        meshes, receivers = {}, {index: np.zeros((0, 3))}
         if surface.visible:
             batch, mesh = surface_points_and_mesh(self.view, surface, self.precision)
             self.store.insert(index, batch)
             self.meshes.insert(index, mesh)
             self.tracer.mark_pixels(batch.pix)
             inserted = len(batch)
+            meshes[index], receivers[index] = mesh, batch.pos
+        if self.shadows is not None:
+            self._sync_shadows(meshes, receivers, [index])
         return removed, inserted
 
     def mesh_tables(self) -> MeshTable:
@@ -238,11 +280,20 @@ class Renderer:
         or a change of materials, lights or environment); the result is
         bit-identical to a full trace.
         """
-        return self.tracer.trace(StoreArrays.of(self.store), self.mesh_tables(), self._shading, full)
+        return self.tracer.trace(StoreArrays.of(self.store), self.mesh_tables(), self._shading,
+                                 self.light_arrays(), full)
+
+    def light_arrays(self):
+        """The light stores as the kernels read them (no face per light
+        without shadows: every light fully visible)."""
+        if self.shadows is None:
+            return self._no_shadows
+        return self.shadows.arrays(self._opacity, 0)
 
     def trace_pixel(self, x: int, y: int) -> tuple[tuple[float, float, float], list[ChainPoint]]:
         """The colour of image pixel (x, y) and the chain of points its trace found."""
-        return self.tracer.trace_pixel(StoreArrays.of(self.store), self.mesh_tables(), self._shading, x, y,
+        return self.tracer.trace_pixel(StoreArrays.of(self.store), self.mesh_tables(), self._shading,
+                                       self.light_arrays(), x, y,
                                        [s.id for s in self.scene.surfaces])
 
 

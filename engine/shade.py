@@ -71,24 +71,30 @@ class NoShadows(NamedTuple):
     off: int = 0
 
 
-def light_visibility(occ, k, p, n):
+def light_visibility(occ, reads, k, p, n):
     """Visibility of light ``k`` from point ``p`` with unit normal ``n``
     (turned to face the viewer), in [0, 1] (SCENE_FORMAT.md "Shadows"):
     the product of 1 - opacity over the surfaces crossed towards the light.
+    ``reads`` (uint64 bitset words) is where an implementation records what
+    it read, for incremental frames.
 
     ``occ`` says what occludes: :class:`NoShadows`, the engine's light
     stores (:mod:`engine._shadow_kernels`) or the reference tracer's exact
     geometry (:mod:`engine._reference_kernels`).  Each registers an
     implementation for its type (numba ``overload``, inlined), chosen when a
     kernel compiles, so :func:`shade` is written once for all of them.
+
+    (``reads`` is an argument of its own, not a field of ``occ``: numba
+    0.68 loses writes to an array held by a tuple built in jitted code and
+    passed to an inlined overload.)
     """
     raise NotImplementedError("numba only")
 
 
 @overload(light_visibility, inline="always")
-def _no_shadows(occ, k, p, n):
+def _no_shadows(occ, reads, k, p, n):
     if getattr(occ, "instance_class", None) is NoShadows:
-        return lambda occ, k, p, n: 1.0
+        return lambda occ, reads, k, p, n: 1.0
     return None
 
 
@@ -106,7 +112,7 @@ def surface_color(materials, mat, u, v):
 
 
 @njit_inline
-def shade(materials, lights, ambient, mat, color, p, n, v, occ):
+def shade(materials, lights, ambient, mat, color, p, n, v, occ, reads):
     """Shaded colour of a point.
 
     Parameters
@@ -128,6 +134,8 @@ def shade(materials, lights, ambient, mat, color, p, n, v, occ):
     occ : NoShadows or another occluder type (see :func:`light_visibility`)
         Each light's lambert and phong terms are multiplied by its
         visibility from the point; ``ambient`` never is.
+    reads : ndarray of uint64
+        Where the visibility lookups record what they read.
 
     Returns
     -------
@@ -166,7 +174,7 @@ def shade(materials, lights, ambient, mat, color, p, n, v, occ):
         ndl = nx * lx + ny * ly + nz * lz
         if ndl <= 0.0 and code != PHONG:
             continue  # no term: the light is behind the surface
-        vis = light_visibility(occ, k, (px, py, pz), (nx, ny, nz))
+        vis = light_visibility(occ, reads, k, (px, py, pz), (nx, ny, nz))
         if vis <= 0.0:
             continue
         # exact when vis is 1: no shadow changes no bit

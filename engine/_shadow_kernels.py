@@ -1,0 +1,205 @@
+"""numba side of shadows from light stores (SCENE_FORMAT.md "Shadows").
+
+Every light's view of the scene is a point store like the camera's
+(:mod:`engine.shadow` builds it by the same back-projection): one *face*
+for a directional light (orthographic, along the light), six for a point
+light (perspective, a cube around it).  All faces of all lights are stacked
+in one store of R x (R * faces) pixels: face f's pixel (i, j) is store
+pixel (f R + j) R + i.
+
+The visibility of light k from a shaded point P (:func:`store_visibility`,
+registered as :func:`engine.shade.light_visibility` for
+:class:`LightStoreArrays`)
+reads the sequence of the light pixel P projects into: every stored point
+nearer the light than P, by more than the depth bias, multiplies the
+visibility by 1 - its surface's opacity.
+
+Depth bias.  A stored point e is the centre sample of its light pixel; the
+plane of e's triangle, through the pixel, has depths within e's depth +-
+``spread(e)``, the first-order depth change over half a pixel in each axis
+(:func:`_spread`, from e's normal).  P lies in that pixel, so P on e's own
+plane is never shadowed by e (no acne), and an occluder is lost only where
+its plane passes within one light pixel of P (contact shadows stay within
+a light pixel).  P's own spread is added for creases (P on the next
+triangle of a bent surface), and both are capped at :data:`SPREAD_CAP_PIXELS`
+pixel footprints (a plane seen edge-on by the light, where P's light term
+is near zero anyway).
+"""
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba.extending import overload
+
+from engine._jit import njit_inline
+from engine.shade import light_visibility
+
+# face table columns (float64)
+F_KIND, F_OX, F_OY, F_OZ = range(4)  # kind: ORTHO or PERSPECTIVE; origin (the light's position)
+F_RX, F_RY, F_RZ, F_UX, F_UY, F_UZ, F_FX, F_FY, F_FZ = range(4, 13)  # basis rows right, up, forward
+F_CX, F_CY, F_HALF = range(13, 16)  # orthographic window: centre (right, up) and half its side
+F_A, F_S = range(16, 18)  # half-width of the face on its plane z = 1, and its pixel size there
+FACE_COLS = 18
+ORTHO, PERSPECTIVE = 0.0, 1.0
+#: Light pixels per side of the groups light-store reads are recorded in.
+READ_GROUP = 32
+#: Largest depth bias of one point, in light pixel footprints.
+SPREAD_CAP_PIXELS = 8.0
+#: Relative float rounding allowance of a stored depth (float32 points).
+DEPTH_EPS = 1e-6
+
+
+class LightStoreArrays(NamedTuple):
+    """The light stores as the kernels read them (:class:`engine.shadow.ShadowStores`).
+
+    Attributes
+    ----------
+    seq, seq_start, seq_len : ndarray
+        The stacked faces' sequences (as in ``engine.refract.StoreArrays``).
+    z : ndarray of shape (N,), float32 or float64
+        Per point: depth along its face's forward axis.
+    nrm : ndarray of shape (N, 3)
+        Unit normal.
+    sid : ndarray of shape (N,), int32
+        Surface index.
+    opacity : ndarray of shape (S,), float64
+        Per surface, its material's opacity.
+    faces : ndarray of shape (F, FACE_COLS), float64
+    light_face : ndarray of shape (L, 2), int64
+        Light k's first face and its number of faces (0: no shadows from k).
+    R : int
+        Pixels per side of a face.
+    bit0 : int
+        The read sets' bit of the first light-store group (the camera
+        store's groups come first).
+    """
+
+    seq: np.ndarray
+    seq_start: np.ndarray
+    seq_len: np.ndarray
+    z: np.ndarray
+    nrm: np.ndarray
+    sid: np.ndarray
+    opacity: np.ndarray
+    faces: np.ndarray
+    light_face: np.ndarray
+    R: int
+    bit0: int
+
+
+@njit_inline
+def _face_coords(faces, f, px, py, pz):
+    """P in face f: (x, y) on its plane z = 1 (orthographic: the window
+    scaled to [-1, 1]), depth along its forward axis, and the world size
+    of a pixel at that depth."""
+    if faces[f, F_KIND] == ORTHO:
+        qx = faces[f, F_RX] * px + faces[f, F_RY] * py + faces[f, F_RZ] * pz
+        qy = faces[f, F_UX] * px + faces[f, F_UY] * py + faces[f, F_UZ] * pz
+        qz = faces[f, F_FX] * px + faces[f, F_FY] * py + faces[f, F_FZ] * pz
+        half = faces[f, F_HALF]
+        return (qx - faces[f, F_CX]) / half, (qy - faces[f, F_CY]) / half, qz, half * faces[f, F_S]
+    dx = px - faces[f, F_OX]
+    dy = py - faces[f, F_OY]
+    dz = pz - faces[f, F_OZ]
+    qx = faces[f, F_RX] * dx + faces[f, F_RY] * dy + faces[f, F_RZ] * dz
+    qy = faces[f, F_UX] * dx + faces[f, F_UY] * dy + faces[f, F_UZ] * dz
+    qz = faces[f, F_FX] * dx + faces[f, F_FY] * dy + faces[f, F_FZ] * dz
+    return qx / qz, qy / qz, qz, qz * faces[f, F_S]
+
+
+@njit_inline
+def _spread(faces, f, x, y, w, nx, ny, nz):
+    """Depth change of the plane with normal n over half a pixel (footprint
+    w) in each axis, seen along face f's ray through (x, y): 0.5 w
+    (|n.r| + |n.u|) / |n.d|, d = (x, y, 1) in face coordinates (orthographic:
+    d = (0, 0, 1)); at most :data:`SPREAD_CAP_PIXELS` footprints."""
+    nr = faces[f, F_RX] * nx + faces[f, F_RY] * ny + faces[f, F_RZ] * nz
+    nu = faces[f, F_UX] * nx + faces[f, F_UY] * ny + faces[f, F_UZ] * nz
+    nf = faces[f, F_FX] * nx + faces[f, F_FY] * ny + faces[f, F_FZ] * nz
+    nd = nf if faces[f, F_KIND] == ORTHO else nr * x + nu * y + nf
+    lateral = 0.5 * (abs(nr) + abs(nu))
+    cap = SPREAD_CAP_PIXELS
+    if lateral >= cap * abs(nd):
+        return cap * w
+    return w * lateral / abs(nd)
+
+
+@njit_inline
+def _light_face(ls, k, px, py, pz):
+    """The face of light k that sees P (a point light: the cube face of
+    the largest component of P - position), or -1 if it has none."""
+    f0 = ls.light_face[k, 0]
+    nf = ls.light_face[k, 1]
+    if nf == 0:
+        return -1
+    if nf == 1:
+        return f0
+    faces = ls.faces
+    dx = px - faces[f0, F_OX]
+    dy = py - faces[f0, F_OY]
+    dz = pz - faces[f0, F_OZ]
+    ax, ay, az = abs(dx), abs(dy), abs(dz)
+    if ax >= ay and ax >= az:
+        return f0 + (1 if dx < 0.0 else 0)
+    if ay >= az:
+        return f0 + 2 + (1 if dy < 0.0 else 0)
+    return f0 + 4 + (1 if dz < 0.0 else 0)
+
+
+@njit_inline
+def mark_bit(row, bit):
+    """Set bit ``bit`` of the bitset ``row`` (uint64 words, little-endian bits)."""
+    row[bit >> 6] |= np.uint64(1) << np.uint64(bit & 63)
+
+
+def store_visibility(occ, reads, k, p, n):
+    """Visibility of light k from P (normal n): see the module's docstring
+    (the implementation of ``light_visibility`` for :class:`LightStoreArrays`);
+    the light-store group read is marked in ``reads``."""
+    ls = occ
+    px, py, pz = p
+    face = _light_face(ls, k, px, py, pz)
+    if face < 0:
+        return 1.0
+    faces = ls.faces
+    x, y, zp, w = _face_coords(faces, face, px, py, pz)
+    if not zp > 0.0 and faces[face, F_KIND] != ORTHO:
+        return 1.0
+    R = ls.R
+    a = faces[face, F_A]
+    s = faces[face, F_S]
+    fi = math.floor((x + a) / s)
+    fj = math.floor((a - y) / s)
+    if not (fi >= 0.0 and fj >= 0.0 and fi <= R and fj <= R):  # outside the face (or NaN)
+        return 1.0
+    i = min(int(fi), R - 1)
+    j = min(int(fj), R - 1)
+    lrow = face * R + j
+    bit = ls.bit0 + (lrow // READ_GROUP) * ((R + READ_GROUP - 1) // READ_GROUP) + i // READ_GROUP
+    mark_bit(reads, bit)
+    pix = lrow * R + i
+    nx, ny, nz = n
+    bias_p = _spread(faces, face, x, y, w, nx, ny, nz) + DEPTH_EPS * (abs(zp) + w * R)
+    vis = 1.0
+    s0 = ls.seq_start[pix]
+    for q in range(ls.seq_len[pix]):
+        e = ls.seq[s0 + q]
+        ze = np.float64(ls.z[e])
+        if ze >= zp - bias_p:
+            break  # sorted by depth: none nearer the light is left
+        we = w if faces[face, F_KIND] == ORTHO else ze * s
+        bias = bias_p + _spread(faces, face, x, y, we, np.float64(ls.nrm[e, 0]), np.float64(ls.nrm[e, 1]),
+                                np.float64(ls.nrm[e, 2]))
+        if ze < zp - bias:
+            vis *= 1.0 - ls.opacity[ls.sid[e]]
+            if vis <= 0.0:
+                return 0.0
+    return vis
+
+
+@overload(light_visibility, inline="always")
+def _light_store_visibility(occ, reads, k, p, n):
+    if getattr(occ, "instance_class", None) is LightStoreArrays:
+        return store_visibility
+    return None
