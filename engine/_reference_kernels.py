@@ -8,7 +8,11 @@ NamedTuples (pynndescent's ``FlatTree`` is the model):
 - :class:`Geometry`: the analytic primitives and the blocks of mesh triangles;
 - :class:`Shading`: materials, lights, ambient and the environment;
 - :class:`TraceParams`: ``max_depth``, the self-hit ``eps`` and the ambient ior;
-- :class:`ViewParams`: the eye rays and the store's view, for :func:`render_kernel`.
+- :class:`ViewParams`: the eye rays and the store's view, for :func:`render_kernel`;
+- the occluders handed to :func:`engine.shade.shade`: :class:`engine.shade.NoShadows`
+  or :class:`Occluders`, the exact shadow rays of SCENE_FORMAT.md "Shadows"
+  (:func:`visibility`, registered as :func:`engine.shade.light_visibility`
+  for that type, and :func:`transmission`).
 
 Every call into :mod:`engine.shade` and :mod:`engine.environment` is in two
 inline helpers, :func:`_shade_hit` and :func:`_background`.  One ``prange``
@@ -22,10 +26,11 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba.extending import overload
 
 from engine._jit import njit, njit_inline, njit_nonrt, pjit, prange
 from engine.environment import environment_color
-from engine.shade import M_IOR, M_OPACITY, NoShadows, shade, surface_color
+from engine.shade import L_KIND, L_X, L_Y, L_Z, M_IOR, M_OPACITY, light_visibility, shade, surface_color
 
 # primitive kinds (analytic, object space)
 K_SPHERE, K_RECT, K_DISK, K_CYLINDER = 0, 1, 2, 3
@@ -165,6 +170,37 @@ class ViewParams(NamedTuple):
     s: float
     store_width: float
     store_height: float
+
+
+class Occluders(NamedTuple):
+    """What casts shadows, for exact shadow rays (SCENE_FORMAT.md "Shadows").
+
+    Handed to :func:`engine.shade.shade` as its ``occ``: the light
+    visibility of this type is :func:`visibility`.  Flat (no nested
+    :class:`Geometry`): a parfor cannot take a tuple of tuples of arrays.
+
+    Attributes
+    ----------
+    prim_i, prim_f, tri, blk_i, blk_f : ndarray
+        The visible surfaces: :class:`Geometry`'s tables, the same the eye
+        rays intersect.
+    opacity : ndarray of shape (M,), float64
+        Per material row (``PI_MAT``, ``BI_MAT``): the opacity of a crossed surface.
+    lights : ndarray of shape (L, LIGHT_COLS), float64
+        :func:`engine.shade.light_table` (the shading's own).
+    offset : float
+        A shadow ray starts this far off P along the normal, on the light's
+        side (the scene's self-hit epsilon, see :func:`visibility`).
+    """
+
+    prim_i: np.ndarray
+    prim_f: np.ndarray
+    tri: np.ndarray
+    blk_i: np.ndarray
+    blk_f: np.ndarray
+    opacity: np.ndarray
+    lights: np.ndarray
+    offset: float
 
 
 # --------------------------------------------------------------------------
@@ -477,20 +513,153 @@ def nearest(geometry, origin, direction, tmin):
 
 
 # --------------------------------------------------------------------------
+# shadow rays (SCENE_FORMAT.md "Shadows")
+
+
+# Without reference counting, as nearest: called per hit and light.
+@njit_nonrt
+def transmission(occ, origin, direction, tmax):
+    """The product of 1 - opacity over every crossing of a surface by the
+    segment origin + t direction, 0 < t < ``tmax`` (``inf``: the half-line).
+
+    Every crossing counts: both of a sphere or a cylinder's side (a quadric
+    is crossed at most twice), one of a plane primitive, one per mesh
+    triangle (a closed mesh crossed through counts twice).  Clear surfaces
+    (opacity 0) are not intersected; an opaque crossing returns 0 at once.
+    A segment through a mesh edge or vertex (within the triangle test's
+    1e-12 of barycentric slack) counts each triangle there: a case of
+    measure zero, which a watertight test would remove.
+
+    Parameters
+    ----------
+    occ : Occluders
+    origin, direction : tuple of 3 floats
+        ``direction`` need not be a unit vector (t is in its units).
+    tmax : float
+
+    Returns
+    -------
+    float
+        In [0, 1].
+    """
+    prim_i = occ.prim_i
+    prim_f = occ.prim_f
+    tri = occ.tri
+    blk_i = occ.blk_i
+    blk_f = occ.blk_f
+    opacity = occ.opacity
+    ox, oy, oz = origin
+    dx, dy, dz = direction
+    vis = 1.0
+    for p in range(prim_i.shape[0]):
+        op = opacity[prim_i[p, PI_MAT]]
+        if op <= 0.0:
+            continue
+        f = prim_f[p]
+        lox = f[0] * ox + f[1] * oy + f[2] * oz + f[3]
+        loy = f[4] * ox + f[5] * oy + f[6] * oz + f[7]
+        loz = f[8] * ox + f[9] * oy + f[10] * oz + f[11]
+        ldx = f[0] * dx + f[1] * dy + f[2] * dz
+        ldy = f[4] * dx + f[5] * dy + f[6] * dz
+        ldz = f[8] * dx + f[9] * dy + f[10] * dz
+        kind = prim_i[p, PI_KIND]
+        tmin = 0.0
+        for _ in range(2):  # the next crossing after tmin, at most two
+            t = _hit_prim(f, kind, lox, loy, loz, ldx, ldy, ldz, tmin, tmax)[0]
+            if not t < tmax:  # none (inf; NaN too)
+                break
+            if op >= 1.0:
+                return 0.0
+            vis *= 1.0 - op
+            tmin = t
+    for b in range(blk_i.shape[0]):
+        op = opacity[blk_i[b, BI_MAT]]
+        if op <= 0.0 or not _box_range(blk_f, b, ox, oy, oz, dx, dy, dz, 0.0, tmax):
+            continue
+        start = blk_i[b, BI_START]
+        for k in range(start, start + blk_i[b, BI_COUNT]):
+            t = _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, 0.0, tmax)[0]
+            if t < tmax:
+                if op >= 1.0:
+                    return 0.0
+                vis *= 1.0 - op
+    return vis
+
+
+@njit_nonrt
+def visibility(occ, k, p, n):
+    """Light ``k``'s visibility from point ``p`` (SCENE_FORMAT.md "Shadows"):
+    :func:`transmission` along the segment from P towards the light
+    (directional: the half-line along the table's unit vector towards it;
+    point: up to its position, exclusive).
+
+    P's own point is not a crossing: the segment starts ``occ.offset`` off P
+    along the unit normal ``n`` (either orientation), on the side of the
+    surface the light is on (n.L >= 0 or < 0), and counts crossings at
+    t > 0 from there.  So it leaves P's tangent plane on the light's side
+    however grazing L is: a plane never meets itself (a crossing at
+    t = -offset / (n.L) < 0), a sphere lit from outside is not met again,
+    one lit from behind (its inside) is met where the segment leaves it.
+    The offset is the scene's self-hit epsilon (``EPS_REL`` times its
+    size), seven orders above the rounding of P, and far below anything
+    visible: a crossing nearer to P than that is missed.  Mesh kinds near
+    their terminator (the interpolated normal faces the light, the facet
+    does not) shadow themselves: the segment enters the mesh, as it would
+    the mesh's own surface, but not the smooth one.
+
+    Parameters
+    ----------
+    occ : Occluders
+    k : int
+        Row of ``occ.lights``.
+    p, n : tuple of 3 floats
+
+    Returns
+    -------
+    float
+        In [0, 1].
+    """
+    lights = occ.lights
+    px, py, pz = p
+    nx, ny, nz = n
+    directional = lights[k, L_KIND] == 0.0
+    if directional:
+        lx, ly, lz = lights[k, L_X], lights[k, L_Y], lights[k, L_Z]
+    else:
+        lx, ly, lz = lights[k, L_X] - px, lights[k, L_Y] - py, lights[k, L_Z] - pz
+    side = occ.offset if nx * lx + ny * ly + nz * lz >= 0.0 else -occ.offset
+    ox = px + side * nx
+    oy = py + side * ny
+    oz = pz + side * nz
+    if directional:
+        return transmission(occ, (ox, oy, oz), (lx, ly, lz), _INF)
+    # towards the light from the offset origin: t = 1 at the light
+    return transmission(occ, (ox, oy, oz), (lights[k, L_X] - ox, lights[k, L_Y] - oy, lights[k, L_Z] - oz), 1.0)
+
+
+@overload(light_visibility, inline="always")
+def _exact_shadows(occ, k, p, n):
+    if getattr(occ, "instance_class", None) is Occluders:
+        return lambda occ, k, p, n: visibility(occ, k, p, n)
+    return None
+
+
+# --------------------------------------------------------------------------
 # colour: the only calls into engine.shade and engine.environment
 
 
 @njit_inline
-def _shade_hit(shading, mat, u, v, point, normal, view_dir):
+def _shade_hit(shading, occ, mat, u, v, point, normal, view_dir):
     """C (material or checker colour at (u, v)) and I_near of one hit.
 
-    ``point``, ``normal`` and ``view_dir`` (unit, from the point back along
-    the arriving ray) are tuples of 3 floats; returns (C, I_near), two such
-    tuples.
+    ``occ`` is what casts shadows (:class:`engine.shade.NoShadows` or
+    :class:`Occluders`); ``point``, ``normal`` and ``view_dir`` (unit, from
+    the point back along the arriving ray) are tuples of 3 floats; returns
+    (C, I_near), two such tuples.
     """
     cr, cg, cb = surface_color(shading.materials, mat, u, v)
     ir, ig, ib = shade(shading.materials, shading.lights, shading.ambient, mat, (cr, cg, cb),
-                       point, normal, view_dir, NoShadows(0))
+                       point, normal, view_dir, occ)
     return (cr, cg, cb), (ir, ig, ib)
 
 
@@ -588,7 +757,7 @@ def _composite(rec, n, far):
 
 
 @njit
-def trace_chain(origin, direction, params, shading, geometry, rec):
+def trace_chain(origin, direction, params, shading, geometry, occ, rec):
     """Follow one ray through at most ``params.max_depth`` refractions.
 
     At each hit: C and I_near, then opacity 1 stops the chain, otherwise the
@@ -604,6 +773,8 @@ def trace_chain(origin, direction, params, shading, geometry, rec):
     params : TraceParams
     shading : Shading
     geometry : Geometry
+    occ : NoShadows or Occluders
+        What casts shadows on the chain's points (:func:`_shade_hit`).
     rec : ndarray of shape (max_depth + 1, REC_COLS), float64
         Filled with the chain's points, nearest first (output).
 
@@ -625,7 +796,7 @@ def trace_chain(origin, direction, params, shading, geometry, rec):
         py = oy + t * dy
         pz = oz + t * dz
         vx, vy, vz = -dx, -dy, -dz
-        color, shaded = _shade_hit(shading, mat, u, v, (px, py, pz), (nx, ny, nz), (vx, vy, vz))
+        color, shaded = _shade_hit(shading, occ, mat, u, v, (px, py, pz), (nx, ny, nz), (vx, vy, vz))
         opacity = shading.materials[mat, M_OPACITY]
         row = rec[k]
         _record(row, t, (px, py, pz), (nx, ny, nz), (u, v), (surf, mesh, index), color, shaded, opacity,
@@ -675,7 +846,7 @@ def _inside_store(view, rec, n):
 
 
 @pjit
-def render_kernel(view, params, shading, geometry, image, on_path, depth, hit_surface):
+def render_kernel(view, params, shading, geometry, occ, image, on_path, depth, hit_surface):
     """Trace every pixel's chain from the eye.
 
     Parameters
@@ -684,6 +855,8 @@ def render_kernel(view, params, shading, geometry, image, on_path, depth, hit_su
     params : TraceParams
     shading : Shading
     geometry : Geometry
+    occ : NoShadows or Occluders
+        What casts shadows (:func:`trace_chain`).
     image : ndarray of shape (h, w, 3), float64
         Composited colours (output).
     on_path : ndarray of shape (h, w), bool
@@ -701,7 +874,7 @@ def render_kernel(view, params, shading, geometry, image, on_path, depth, hit_su
         rec = np.zeros((params.max_depth + 1, REC_COLS))
         for i in range(w):
             n, r, g, b = trace_chain((eye[0], eye[1], eye[2]), (dirs[j, i, 0], dirs[j, i, 1], dirs[j, i, 2]),
-                                     params, shading, geometry, rec)
+                                     params, shading, geometry, occ, rec)
             image[j, i, 0] = r
             image[j, i, 1] = g
             image[j, i, 2] = b

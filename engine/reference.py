@@ -7,6 +7,14 @@ geometry instead of the point store:
 - At the nearest hit (ray parameter t > ``eps``): C = material or checker
   colour at the hit's exact (u, v) (:func:`engine.shade.surface_color`),
   I_near = :func:`engine.shade.shade` with V = -ray direction.
+- With ``[scene] shadows = true`` each light's term there is multiplied by
+  its visibility (SCENE_FORMAT.md "Shadows"), from an exact shadow ray
+  towards the light through the same geometry, not refracted: every
+  crossing of a surface multiplies by its 1 - opacity
+  (:func:`engine._reference_kernels.visibility`; the ray starts ``eps``
+  off P along the normal, on the light's side).  Without shadows the
+  kernels get :class:`engine.shade.NoShadows` and the image is the same,
+  bit for bit, as before shadows existed.
 - Opacity 1 stops the chain.  Otherwise the ray refracts (Snell; N turned to
   face V, cos1 = N.V, eta = ambient_ior / ior when entering, that is when
   D.N_outward < 0, else ior / ambient_ior; k = 1 - eta^2 (1 - cos1^2);
@@ -49,11 +57,11 @@ from engine._reference_kernels import (  # noqa: F401  (the table layout, public
     BI_COUNT, BI_MAT, BI_START, BI_SURFACE, K_CYLINDER, K_DISK, K_RECT, K_SPHERE, PF_COLS, PF_INV,
     PF_NRM, PF_PAR, PI_COLS, PI_KIND, PI_MAT, PI_SURFACE, R_CB, R_CG, R_CR, R_DX, R_DY, R_DZ,
     R_ENTERING, R_IB, R_IG, R_INDEX, R_IR, R_MESH, R_NX, R_NY, R_NZ, R_OPACITY, R_PX, R_PY, R_PZ,
-    R_SURFACE, R_T, R_TIR, R_TX, R_TY, R_TZ, R_U, R_V, REC_COLS, TRI_COLS, Geometry, Shading,
+    R_SURFACE, R_T, R_TIR, R_TX, R_TY, R_TZ, R_U, R_V, REC_COLS, TRI_COLS, Geometry, Occluders, Shading,
     TraceParams, ViewParams)
 from engine.camera import view_of
 from engine.environment import environment_arrays
-from engine.shade import light_table, material_table
+from engine.shade import M_OPACITY, NoShadows, light_table, material_table
 
 #: Triangles of a mesh kind are grouped in blocks of BLOCK x BLOCK quads, one bounding box each.
 BLOCK = 8
@@ -305,12 +313,24 @@ class Hit:
     total_internal_reflection: bool
 
 
-def _kernel_tables(scene, tables: ReferenceTables) -> tuple[TraceParams, Shading, Geometry]:
-    """The kernels' NamedTuples of one scene and its tables."""
+def _kernel_tables(scene, tables: ReferenceTables) -> tuple[TraceParams, Shading, Geometry,
+                                                             Occluders | NoShadows]:
+    """The kernels' NamedTuples of one scene and its tables: the trace's
+    parameters, shading and geometry, and what casts shadows
+    (:func:`_occluders`)."""
     params = TraceParams(int(scene.max_depth), float(tables.eps), float(scene.ambient_ior))
     shading = Shading(tables.materials, tables.lights, float(scene.ambient), tables.env_params, tables.env_image)
     geometry = Geometry(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f)
-    return params, shading, geometry
+    occ = _occluders(tables) if scene.shadows else NoShadows(0)
+    return params, shading, geometry, occ
+
+
+def _occluders(tables: ReferenceTables) -> Occluders:
+    """Exact shadow rays through the tables' geometry (the kernels' occluders
+    with ``[scene] shadows = true``; without, :class:`engine.shade.NoShadows`)."""
+    opacity = np.ascontiguousarray(tables.materials[:, M_OPACITY], dtype=np.float64)
+    return Occluders(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f, opacity,
+                     tables.lights, float(tables.eps))
 
 
 def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceResult:
@@ -371,3 +391,28 @@ def ray_color(scene, origin, direction, tables: ReferenceTables | None = None) -
     """The composited colour (3,) seen along one ray."""
     tables = build_tables(scene) if tables is None else tables
     return _chain(scene, tables, origin, direction)[1]
+
+
+def light_visibility(scene, light: int, point, normal, tables: ReferenceTables | None = None) -> float:
+    """Light ``light``'s exact visibility from ``point`` (SCENE_FORMAT.md
+    "Shadows"), whether or not ``scene.shadows`` is set: the product of
+    1 - opacity over the crossings of the segment towards the light.
+
+    Parameters
+    ----------
+    scene : engine.scene.Scene
+    light : int
+        Index into ``scene.lights``.
+    point, normal : array_like of shape (3,)
+        A point and its surface's unit normal (either orientation: the
+        shadow ray starts just off the point on the light's side).
+    tables : ReferenceTables, optional
+    """
+    tables = build_tables(scene) if tables is None else tables
+    if not 0 <= int(light) < tables.lights.shape[0]:
+        raise IndexError(f"light must be in [0, {tables.lights.shape[0]}), got {light}")
+    occ = _occluders(tables)
+    p = np.asarray(point, dtype=np.float64)
+    n = _unit(normal)
+    return float(K.visibility(occ, int(light), (float(p[0]), float(p[1]), float(p[2])),
+                              (float(n[0]), float(n[1]), float(n[2]))))
