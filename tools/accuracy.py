@@ -26,7 +26,11 @@ test a row gives
     ratio ``speedup`` (reference / ours), all measured in this run.
 
 Without SCENES it reports every packaged ``scenes/accuracy/*.toml``
-(:data:`SCENE_DIR`, installed with the package).  Each scene and hit test
+(:data:`SCENE_DIR`, installed with the package).  The ``shadow_*`` scenes
+set ``[scene] shadows = true`` (issue 17: the reference casts exact shadow
+rays, :mod:`engine.reference`); their goal is ``within`` >= 99 % at the
+default ``shadow_resolution``, and each row's ``shadows`` (in ``--json``)
+says whether its scene has shadows.  Each scene and hit test
 writes ``OUT/<scene>_<hit>.png`` (``--out``, default ``out/accuracy`` in the
 current folder): ours | reference | mismatch mask.
 In the mask, white is a pixel on path that disagrees, grey an off-path pixel
@@ -169,7 +173,7 @@ def measure(scene: Scene, hit_test: str, ref: tuple[ReferenceResult, float] | No
         The row's numbers (see the module docstring): ``hit_test``, ``width``,
         ``height``, ``size``, ``pixels``, ``within``, ``within_on_path``,
         ``on_path``, ``mae``, ``max_diff``, ``nonfinite`` (count of NaN / inf
-        channels in ours), ``seconds``, ``build_seconds``, ``trace_seconds``,
+        channels in ours), ``shadows`` (the scene's), ``seconds``, ``build_seconds``, ``trace_seconds``,
         ``reference_seconds``, ``speedup``;
         and ``images``: ``ours`` and ``reference`` (h, w, 3) uint8,
         ``diff`` (h, w) int32 (largest channel difference), ``on_path``
@@ -200,7 +204,7 @@ def compare(scene: Scene, hit_test: str, image, exact_image, on_path) -> dict:
 
     Returns ``hit_test``, ``width``, ``height``, ``size``, ``pixels``,
     ``within``, ``within_on_path``, ``on_path``, ``mae``, ``max_diff``,
-    ``nonfinite`` and ``images`` (as in :func:`measure`).
+    ``nonfinite``, ``shadows`` and ``images`` (as in :func:`measure`).
     """
     ours8, ref8 = to8(image), to8(exact_image)
     diff = np.abs(ours8 - ref8).max(axis=-1)
@@ -219,6 +223,7 @@ def compare(scene: Scene, hit_test: str, image, exact_image, on_path) -> dict:
         "mae": float(np.abs(ours8 - ref8).mean()),
         "max_diff": int(diff.max()),
         "nonfinite": int((~np.isfinite(image)).sum()),
+        "shadows": bool(scene.shadows),
         "images": {"ours": ours8.astype(np.uint8), "reference": ref8.astype(np.uint8),
                    "diff": diff, "on_path": on},
     }

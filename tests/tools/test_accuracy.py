@@ -59,3 +59,32 @@ def test_measure_agrees_with_itself_and_the_reference():
     assert np.array_equal(diff, images["diff"])
     assert row["within"] == (diff <= accuracy.TOLERANCE).mean()
     assert row["mae"] == np.abs(images["ours"].astype(int) - images["reference"].astype(int)).mean()
+
+
+SHADOW_SCENES = ("shadow_opaque", "shadow_glass", "shadow_pane", "shadow_point", "shadow_low_sun", "shadow_contact")
+
+
+def test_shadow_scenes_are_packaged_and_the_reference_draws_their_shadows():
+    from dataclasses import replace
+
+    from engine.reference import render_reference
+
+    assert {p.stem for p in accuracy.SCENE_DIR.glob("shadow_*.toml")} == set(SHADOW_SCENES)
+    for name in SHADOW_SCENES:
+        scene = load_scene(SCENES / f"{name}.toml")
+        assert scene.shadows and (scene.camera.width, scene.camera.height) == (320, 240)
+        small = scene.with_size(64, 48)
+        on = accuracy.to8(render_reference(small).image)
+        off = accuracy.to8(render_reference(replace(small, shadows=False)).image)
+        darker = (on.max(axis=-1) < off.max(axis=-1) - 8).mean()
+        assert 0.005 < darker < 0.5, name  # a visible shadow, not a dark image
+        assert (on <= off).all(), name  # shadows only take light away
+
+
+def test_rows_say_whether_the_scene_has_shadows(tmp_path):
+    rows_file = tmp_path / "rows.json"
+    code = accuracy.main([str(SCENES / "shadow_opaque.toml"), str(SCENES / "sphere.toml"), "--size", "32x24",
+                          "--out", str(tmp_path), "--hit-test", "surfel", "--json", str(rows_file)])
+    assert code == 0
+    rows = json.loads(rows_file.read_text())
+    assert [(r["scene"], r["shadows"]) for r in rows] == [("shadow_opaque", True), ("sphere", False)]
