@@ -33,11 +33,6 @@ def _scene(*surfaces, lights, camera=None, shadows=True):
                  shadows=shadows)
 
 
-def _unit(v):
-    v = np.asarray(v, dtype=np.float64)
-    return v / np.linalg.norm(v)
-
-
 def _seen(scene, point, eye=(3.0, 4.0, 6.0)):
     """The colour the reference sees along the ray from ``eye`` to ``point``."""
     return ray_color(scene, eye, np.asarray(point, dtype=np.float64) - np.asarray(eye, dtype=np.float64))
