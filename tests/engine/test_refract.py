@@ -8,7 +8,6 @@
 """
 
 import functools
-import importlib.util
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -42,11 +41,6 @@ FLOOR = {"surfel": 0.975, "paper": 0.85}
 #: surface just behind its exit point were about 10 % of the misses until
 #: crossings of one surface were made to alternate; tinted then passed.)
 SURFEL_MEASURED = {"lens": 0.9839, "two_spheres": 0.9934}
-#: The accuracy scenes with ``[scene] shadows = true`` compare the engine's
-#: shadows with the reference's exact shadow rays: expected to miss until the
-#: engine casts shadows (its light stores, engine/shadow.py, issue 17).
-SHADOW_SCENES = frozenset(n for n in ACCURACY if load_scene(ACCURACY_DIR / f"{n}.toml").shadows)
-ENGINE_SHADOWS = importlib.util.find_spec("engine.shadow") is not None
 GLASS = Material(opacity=0.0, ior=1.5, shading="unlit")
 CHECKER = Material(color=(0.9, 0.9, 0.9), shading="lambert", checker=Checker((16, 16), (0.1, 0.1, 0.1)))
 
@@ -87,16 +81,7 @@ def test_accuracy_scenes_exist():
     assert len(ACCURACY) >= 6
 
 
-def _shadow_case(name):
-    if name in SHADOW_SCENES and not ENGINE_SHADOWS:
-        return pytest.param(name, marks=pytest.mark.xfail(
-            strict=False, reason="the engine casts no shadows yet (engine/shadow.py, issue 17)"))
-    return name
-
-
 def _surfel_case(name):
-    if name in SHADOW_SCENES:
-        return _shadow_case(name)
     if name in SURFEL_MEASURED and SURFEL_MEASURED[name] < SURFEL_BAR:
         return pytest.param(name, marks=pytest.mark.xfail(
             strict=False, reason=f"measured {SURFEL_MEASURED[name]:.2%} on path at 320x240: "
@@ -111,7 +96,7 @@ def test_surfel_matches_reference_on_path(name):
 
 
 @pytest.mark.parametrize("hit_test", sorted(HIT_TESTS))
-@pytest.mark.parametrize("name", [_shadow_case(n) for n in ACCURACY])
+@pytest.mark.parametrize("name", ACCURACY)
 def test_hit_tests_clear_their_floor(name, hit_test):
     within, _ = _agreement(name, hit_test)
     assert within >= FLOOR[hit_test], f"{name} ({hit_test}): {within:.2%} of on-path pixels within {TOL8}/255"
