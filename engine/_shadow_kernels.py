@@ -32,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from engine._jit import njit_inline
+from engine._jit import njit, njit_inline
 from engine.shade import light_visibility
 
 # face table columns (float64)
@@ -179,11 +179,15 @@ def store_visibility(occ, reads, k, p, n):
     bit = ls.bit0 + (lrow // READ_GROUP) * ((R + READ_GROUP - 1) // READ_GROUP) + i // READ_GROUP
     mark_bit(reads, bit)
     pix = lrow * R + i
-    nx, ny, nz = n
-    bias_p = _spread(faces, face, x, y, w, nx, ny, nz) + DEPTH_EPS * (abs(zp) + w * R)
-    vis = 1.0
+    count = ls.seq_len[pix]
     s0 = ls.seq_start[pix]
-    for q in range(ls.seq_len[pix]):
+    eps = DEPTH_EPS * (abs(zp) + w * R)
+    if count == 0 or np.float64(ls.z[ls.seq[s0]]) >= zp - eps:
+        return 1.0  # nothing nearer the light (the common case: P's own point is first)
+    nx, ny, nz = n
+    bias_p = _spread(faces, face, x, y, w, nx, ny, nz) + eps
+    vis = 1.0
+    for q in range(count):
         e = ls.seq[s0 + q]
         ze = np.float64(ls.z[e])
         if ze >= zp - bias_p:
@@ -196,6 +200,14 @@ def store_visibility(occ, reads, k, p, n):
             if vis <= 0.0:
                 return 0.0
     return vis
+
+
+@njit
+def light_depths(pos, fx, fy, fz, z):
+    """Depth along the unit forward axis (fx, fy, fz) of each position (an
+    orthographic face's points: their back-projected z is the plane z = 1)."""
+    for q in range(pos.shape[0]):
+        z[q] = np.float64(pos[q, 0]) * fx + np.float64(pos[q, 1]) * fy + np.float64(pos[q, 2]) * fz
 
 
 @overload(light_visibility, inline="always")

@@ -176,10 +176,11 @@ class ShadowStores:
         return out
 
     # -- points -------------------------------------------------------------
-    def _surface_batch(self, mesh) -> PointBatch:
-        """One surface's points in every face, stacked (face f's pixels offset by f R R)."""
+    def _prepare_surface(self, mesh) -> list:
+        """(face, :class:`engine.raster.Prepared`) of one surface's mesh in
+        every face it has points in."""
         R = self.R
-        parts = []
+        preps = []
         if mesh[3].shape[0]:
             for f in range(self.faces.shape[0]):
                 face = self.faces[f]
@@ -189,21 +190,30 @@ class ShadowStores:
                                       RasterView(1.0, 1.0, 0, 0, 2.0 / R, R, R, NEAR), mesh, np.zeros(3))
                 else:
                     prep = prepare(self._views[f], mesh)
-                if not prep.n:
-                    continue
-                batch = empty_batch(prep.n, self.precision)
-                emit(prep, batch)
-                if f:
-                    batch.pix[:] += np.int32(f * R * R)
-                if face[SK.F_KIND] == SK.ORTHO:  # depth along the light, from the exact position
-                    p = batch.pos.astype(np.float64)
-                    batch.z[:] = p[:, 0] * face[SK.F_FX] + p[:, 1] * face[SK.F_FY] + p[:, 2] * face[SK.F_FZ]
-                parts.append(batch)
-        if not parts:
-            return empty_batch(0, self.precision)
-        if len(parts) == 1:
-            return parts[0]
-        return PointBatch(*(np.concatenate(c) for c in zip(*parts)))
+                if prep.n:
+                    preps.append((f, prep))
+        return preps
+
+    def _emit_surface(self, preps: list, out: PointBatch) -> None:
+        """Write the prepared faces' points into ``out`` (one after the
+        other; face f's pixels offset by f R R)."""
+        start = 0
+        for f, prep in preps:
+            part = PointBatch(*(a[start:start + prep.n] for a in out))
+            emit(prep, part)
+            if f:
+                part.pix[:] += np.int32(f * self.R * self.R)
+            face = self.faces[f]
+            if face[SK.F_KIND] == SK.ORTHO:  # depth along the light, from the exact position
+                SK.light_depths(part.pos, face[SK.F_FX], face[SK.F_FY], face[SK.F_FZ], part.z)
+            start += prep.n
+
+    def _surface_batch(self, mesh) -> PointBatch:
+        """One surface's points in every face, stacked."""
+        preps = self._prepare_surface(mesh)
+        out = empty_batch(sum(p.n for _, p in preps), self.precision)
+        self._emit_surface(preps, out)
+        return out
 
     @staticmethod
     def _ortho_coords(face, pos):
@@ -272,7 +282,10 @@ class ShadowStores:
         R, F = self.R, self.faces.shape[0]
         if self.store is None or (self.store.width, self.store.height) != (R, R * max(F, 1)):
             self.store = Store(R, R * max(F, 1), precision=self.precision)
-        self.store.build({k: self._surface_batch(m) for k, m in self._meshes.items()})
+        preps = {k: self._prepare_surface(m) for k, m in self._meshes.items()}
+        # points go straight from the rasteriser into the store's pool
+        self.store.build_direct({k: sum(p.n for _, p in v) for k, v in preps.items()},
+                                lambda k, views: self._emit_surface(preps[k], views))
         self.rebuilds += 1
 
     def arrays(self, opacity: np.ndarray, bit0: int) -> LightStoreArrays:
