@@ -109,7 +109,8 @@ def check_memory(scene: Scene, a: int, b: int, max_memory: str | None) -> None:
         raise UsageError(
             f"the render needs about {format_size(worst.total)} (store of "
             f"{worst.store_width}x{worst.store_height} pixels, {worst.points} points: "
-            f"{format_size(worst.store)}; meshes {format_size(worst.meshes)}{largest}), more than "
+            f"{format_size(worst.store)}; meshes {format_size(worst.meshes)}{largest}"
+            f"{f'; light stores {format_size(worst.lights)}' if worst.lights else ''}), more than "
             f"{what} ({format_size(limit)}); render smaller with --size, lower the surfaces' "
             f"resolution or raise --max-memory")
 

@@ -37,6 +37,15 @@ doubles when an insert runs out of free slots (``Store._grow_pool``), and
 ``seq`` grows to twice its live entries when a compaction cannot make room
 (``Store._make_room``).  tests/test_robustness.py compares the estimate with
 real builds (between 0.5x and 3x of ``stats()["bytes"]``).
+
+Light stores (``[scene] shadows``, :mod:`engine.shadow`): R x R pixels per
+face (R = ``shadow_resolution``; a directional light has one face, a point
+light six).  A directional light's window is fitted to what the camera's
+store holds, so its face is nearly covered; a point light's cube sees every
+direction.  Both are counted as fully covered, each pixel holding the
+camera store's mean layers (points per covered pixel, at least 1): the
+same store model then gives their bytes.  The read sets grow by one bit
+per 32 x 32 light pixels per image tile.
 """
 
 from __future__ import annotations
@@ -54,7 +63,7 @@ from engine.scene import Scene, Surface
 from engine.store import POOL_FIELDS, SLACK, Store
 
 __all__ = ["MemoryEstimate", "estimate_points", "estimate_store_bytes", "estimate_mesh_bytes",
-           "estimate_memory", "parse_size", "format_size", "physical_memory"]
+           "estimate_light_bytes", "estimate_memory", "light_faces", "parse_size", "format_size", "physical_memory"]
 
 #: Kinds whose surface is closed: a pixel they cover holds two of their points.
 CLOSED_KINDS = ("sphere", "box", "cylinder", "torus", "hair")
@@ -93,10 +102,11 @@ class MemoryEstimate(NamedTuple):
     store_width: int
     store_height: int
     largest_mesh: tuple[str, int] = ("", 0)  # the visible surface with the largest mesh: (id, bytes)
+    lights: int = 0  # the light stores (shadows) and their read sets
 
     @property
     def total(self) -> int:
-        return self.store + self.meshes + self.other
+        return self.store + self.meshes + self.other + self.lights
 
 
 # ---------------------------------------------------------------- geometry
@@ -331,6 +341,30 @@ def _mesh_bytes(scene: Scene) -> dict[str, int]:
     return out
 
 
+def light_faces(scene: Scene) -> int:
+    """Faces of the light stores a scene builds (0 without shadows)."""
+    if not (scene.shadows and scene.lights):
+        return 0
+    return sum(1 if light.kind == "directional" else 6 for light in scene.lights)
+
+
+def estimate_light_bytes(scene: Scene, points: int | None = None, covered: int | None = None) -> int:
+    """Bytes of the light stores (``ShadowStores.store.stats()["bytes"]``) and
+    of the read-set bits their lookups add; ``points`` and ``covered`` are the
+    camera store's (:func:`estimate_points`, computed if not given)."""
+    faces = light_faces(scene)
+    if not faces:
+        return 0
+    if points is None:
+        points, covered = estimate_points(scene)
+    R = int(scene.shadow_resolution)
+    npix = R * R * faces
+    layers = max(points / covered, 1.0) if covered else 1.0
+    tiles = -(-scene.camera.width // 8) * -(-scene.camera.height // 8)  # image tiles (engine._refract_kernels)
+    reads = tiles * (-(-(R * faces) // 32) * -(-R // 32)) // 8
+    return _store_bytes(int(math.ceil(layers * npix)), npix, npix) + 4 * _grown(int(layers * npix)) + reads
+
+
 def estimate_memory(scene: Scene) -> MemoryEstimate:
     """Store, meshes and frame buffers of one static scene state, in bytes."""
     view = view_of(scene.camera, scene.guard_band)
@@ -344,7 +378,7 @@ def estimate_memory(scene: Scene) -> MemoryEstimate:
     meshes = _mesh_bytes(scene)
     largest = max(meshes.items(), key=lambda item: item[1], default=("", 0))
     return MemoryEstimate(points, covered, store, sum(meshes.values()), 4 * cap + frame,
-                          view.store_width, view.store_height, largest)
+                          view.store_width, view.store_height, largest, estimate_light_bytes(scene, points, covered))
 
 
 # ---------------------------------------------------------------- sizes

@@ -129,8 +129,11 @@ class Environment:
 
 
 #: ``[scene] shadow_resolution`` when a scene does not set it: pixels per
-#: side of each light's store face (docs/scene-format.md gives the measurements).
-DEFAULT_SHADOW_RESOLUTION = 1024
+#: side of each light's store face.  Measured on the shadow accuracy scenes at
+#: 640x480: 512 keeps 99.3-99.9 % of pixels within 8/255 of the exact shadow
+#: rays (1024: 99.3-99.97 %) and costs a quarter of 1024's light-store build
+#: (docs/accuracy.md, docs/performance.md).
+DEFAULT_SHADOW_RESOLUTION = 512
 
 
 @dataclass(frozen=True)

@@ -499,3 +499,16 @@ def test_resume_needs_png_dir(capsys, out_dir):
     assert rc == 2
     one_line_error(err, "--resume needs --png-dir")
     assert os.listdir(out_dir) == []
+
+
+@pytest.mark.parametrize("name", ["shadow_opaque", "shadow_point", "shadow_low_sun", "shadow_pane"])
+def test_light_store_estimate_covers_the_real_light_stores(name):
+    """The memory estimate counts the light stores (shadows): not below the
+    real build, and not more than 4x above it."""
+    scene = validate_scene(load_scene(ROOT / "scenes" / "accuracy" / f"{name}.toml"))
+    shadows = Renderer(scene).shadows
+    real = shadows.store.stats()["bytes"]
+    estimate = estimate_memory(scene)
+    assert real <= estimate.lights <= 4 * real
+    assert estimate.total == estimate.store + estimate.meshes + estimate.other + estimate.lights
+    assert estimate_memory(replace(scene, shadows=False)).lights == 0

@@ -24,6 +24,14 @@ Scenes (built here, so the benchmark does not drift with the demo files):
 ``dense``
     nested spheres and slabs for about a million points at 640 x 480: the
     store build rate.
+``shadows``
+    ``glass`` with ``[scene] shadows = true`` (one directional light, the
+    default ``shadow_resolution``).
+
+``--shadows`` instead measures what shadows cost: the ``glass`` scene with
+and without them, alternating in one run (full frame, trace, and the
+incremental frame in which the small opaque ball moves), for each
+``--shadow-resolutions`` entry.
 """
 
 from __future__ import annotations
@@ -97,6 +105,59 @@ def dense_scene(width=640, height=480) -> Scene:
         surfaces.append(Surface(f"shell{k}", "sphere", {"center": (0.0, 1.0, 0.0), "radius": 1.6 - 0.3 * k},
                                 (96, 48), material=Material(opacity=0.3)))
     return replace(glass_scene(width, height), surfaces=tuple(surfaces))
+
+
+def shadow_scene(width=640, height=480, resolution=None) -> Scene:
+    scene = replace(glass_scene(width, height), shadows=True)
+    return scene if resolution is None else replace(scene, shadow_resolution=int(resolution))
+
+
+def shadow_rows(width: int, height: int, resolutions, repeat: int) -> list[dict]:
+    """Shadows off and on, alternating in one run: the medians of each
+    measurement and their ratios (see the module notes)."""
+    base = glass_scene(width, height)
+    index = [s.id for s in base.surfaces].index("mover")
+    rows = []
+    for res in resolutions:
+        scenes = {"off": base, "on": shadow_scene(width, height, res)}
+        renderers = {k: Renderer(s) for k, s in scenes.items()}
+        for r in renderers.values():
+            r.render()
+        times = {(k, m): [] for k in scenes for m in ("full", "trace", "incremental")}
+        for rep in range(repeat):
+            for k, scene in scenes.items():
+                r = renderers[k]
+                t = time.perf_counter()
+                r.rebuild(scene)
+                r.render()
+                times[k, "full"].append(time.perf_counter() - t)
+                t = time.perf_counter()
+                r.render(full=True)
+                times[k, "trace"].append(time.perf_counter() - t)
+                moved = replace(scene.surfaces[index], translate=(0.0, 0.0, 0.05 * (rep % 4 + 1)))
+                t = time.perf_counter()
+                r.update_surface(index, moved)
+                r.render()
+                times[k, "incremental"].append(time.perf_counter() - t)
+        ms = {key: 1e3 * statistics.median(v) for key, v in times.items()}
+        st = renderers["on"].shadows.stats()
+        rows.append({"size": f"{width}x{height}", "shadow_resolution": st["resolution"], "light_points": st["points"],
+                     **{f"{k}_{m}_ms": ms[k, m] for k, m in ms},
+                     "on_over_off_full": ms["on", "full"] / ms["off", "full"],
+                     "on_over_off_trace": ms["on", "trace"] / ms["off", "trace"],
+                     "incremental_over_full_on": ms["on", "incremental"] / ms["on", "full"]})
+    return rows
+
+
+def shadow_markdown(rows) -> str:
+    head = ("| size | shadow_resolution | light points | full ms off / on | on/off | trace ms off / on | on/off "
+            "| incremental ms on | incr./full (on) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    lines = [head] + [
+        f"| {r['size']} | {r['shadow_resolution']} | {r['light_points']:,} | {r['off_full_ms']:.1f} / "
+        f"{r['on_full_ms']:.1f} | {r['on_over_off_full']:.2f} | {r['off_trace_ms']:.1f} / {r['on_trace_ms']:.1f} "
+        f"| {r['on_over_off_trace']:.2f} | {r['on_incremental_ms']:.1f} | {r['incremental_over_full_on']:.3f} |"
+        for r in rows]
+    return "\n".join(lines)
 
 
 def _median_ms(fn, repeat):
@@ -551,6 +612,11 @@ def _main(argv: list[str] | None) -> int:
                    help="instead: ms per incremental frame (one small sphere moves) and per full "
                         f"frame among {', '.join(map(str, SCALING_COUNTS))} static surfaces, at "
                         "640x480 or the first --sizes entry given; PNG: also plot it there")
+    p.add_argument("--shadows", action="store_true",
+                   help="instead: the glass scene with and without shadows, alternating (full frame, "
+                        "trace, incremental frame), at the first --sizes entry given or 640x480")
+    p.add_argument("--shadow-resolutions", default="",
+                   help="comma-separated shadow_resolution values for --shadows (default: the engine's)")
     p.add_argument("--compile", action="store_true",
                    help="instead: compile seconds per kernel with an empty numba cache (the still), and "
                         "the wall seconds of the still and the README demo in fresh processes, with an "
@@ -573,6 +639,18 @@ def _main(argv: list[str] | None) -> int:
             with open(args.json, "w") as f:
                 json.dump(res, f, indent=1)
         return 0
+    if args.shadows:
+        size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
+        try:
+            res = [int(x) for x in args.shadow_resolutions.split(",")] if args.shadow_resolutions else [None]
+        except ValueError:
+            raise ToolError(f"--shadow-resolutions must be integers, got {args.shadow_resolutions!r}") from None
+        rows = shadow_rows(*size, res, args.repeat)
+        print(shadow_markdown(rows))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=1)
+        return 0
     if args.scaling is not None:
         size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
         rows = scaling_rows(*size, frames=args.repeat)
@@ -590,7 +668,8 @@ def _main(argv: list[str] | None) -> int:
             with open(args.json, "w") as f:
                 json.dump(rows, f, indent=1)
         return 0
-    makers = {"glass": (glass_scene, "mover"), "many": (many_scene, "s0"), "dense": (dense_scene, None)}
+    makers = {"glass": (glass_scene, "mover"), "shadows": (shadow_scene, "mover"), "many": (many_scene, "s0"),
+              "dense": (dense_scene, None)}
     names = args.scenes.split(",")
     for n in names:
         if n not in makers:
