@@ -7,12 +7,16 @@ the refraction chain of chosen pixels (paper, section 2) drawn through the
 cloud: a polyline from the eye through every point the trace found, the
 view ray and image-plane square of the pixel whose sequence held each hit,
 and the walked part of each checking segment on the image plane.
+With ``--light K`` the cloud is light K's store instead (the shadows'
+view of the scene, :mod:`engine.shadow`), with the light drawn: a
+directional light's arrow and window, a point light's position and cube.
 
 Options::
 
     --frame N            frame of an animated scene (default 0)
     --color MODE         rgb | surface | layer | depth | facing (default rgb)
     --pixel X Y          image pixel (column, row) whose chain to draw; repeatable
+    --light K            show light K's store instead of the camera's (needs shadows = true)
     --screenshot OUT.png render off screen and save, instead of a window
     --size WxH           render size, overrides the camera's
     --window WxH         window / screenshot size (default 1024x768)
@@ -51,6 +55,9 @@ PALETTE = np.array([
 FRONT, BACK = (66, 146, 198), (239, 101, 72)
 TRANSPARENT_ALPHA = 70  # cloud alpha (of 255) of points on transparent surfaces, so chains show through
 CHAIN_COLORS = ("magenta", "yellow", "cyan", "lime", "orange", "white")
+LIGHT_COLOR = "#ffd84a"
+#: A point light's cube faces, in engine.shadow.CUBE's order.
+CUBE_FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
 UsageError = ToolError  # this module's name for it before tools._common
@@ -144,6 +151,61 @@ def _opacity(renderer, sid):
     return renderer.materials[renderer.mat_of[sid], M_OPACITY]
 
 
+# -- a light's store as a cloud -------------------------------------------------
+def light_cloud(renderer, k: int) -> dict[str, np.ndarray]:
+    """Light ``k``'s points in the light stores, in canonical order (pixel, then key).
+
+    The light stores stack every light's faces in one store, face f holding
+    store pixels f R^2 .. (f + 1) R^2 - 1 (:mod:`engine._shadow_kernels`);
+    this is ``renderer.shadows.store.canonical()`` restricted to light k's
+    faces.  ``z`` is the depth along the point's face's forward axis,
+    ``layer`` its position in its light pixel's sequence (0: nearest the
+    light), and the added ``face`` (int32) the light's own face index (0 for
+    a directional light, 0..5 in :data:`CUBE_FACES` order for a point light).
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``Store.canonical()``'s fields (``pos`` of shape (N, 3), ``z``,
+        ``sid``, ``layer``, ...) for light k's N points, and ``face`` (N,), int32.
+    """
+    sh = renderer.shadows
+    first, count = (int(n) for n in sh.light_face[k])
+    rr = sh.R * sh.R
+    c = sh.store.canonical()
+    keep = (c["pix"] >= first * rr) & (c["pix"] < (first + count) * rr)
+    out = {name: a[keep] for name, a in c.items()}
+    out["face"] = (out["pix"] // rr - first).astype(np.int32)
+    return out
+
+
+def light_facing(renderer, k: int, cloud) -> np.ndarray:
+    """Whether each point of :func:`light_cloud` faces light ``k`` (bool (N,)).
+
+    From the normal and the face's geometry: a directional light's store
+    flags no front face (its eye is a placeholder), so the flag is not read.
+    """
+    from engine import _shadow_kernels as SK
+
+    sh = renderer.shadows
+    rows = sh.faces[int(sh.light_face[k, 0]) + cloud["face"]]
+    nrm = cloud["nrm"].astype(np.float64)
+    if rows.shape[0] and rows[0, SK.F_KIND] == SK.ORTHO:
+        towards = rows[:, SK.F_FX:SK.F_FZ + 1]
+    else:
+        towards = cloud["pos"].astype(np.float64) - rows[:, SK.F_OX:SK.F_OZ + 1]
+    return np.einsum("ij,ij->i", nrm, towards) < 0.0
+
+
+def check_light(renderer, k: int) -> None:
+    """:class:`ValueError` unless ``renderer`` has a light store for light ``k``."""
+    n = len(renderer.scene.lights)
+    if renderer.shadows is None:
+        raise ValueError("the scene has no light stores: it needs [scene] shadows = true and a light")
+    if not (0 <= k < n):
+        raise ValueError(f"light must be in 0..{n - 1}, got {k}")
+
+
 # -- text reports ---------------------------------------------------------------
 def summary(renderer, max_points: int) -> str:
     """Points per surface, the sequence-length histogram and the subsample size."""
@@ -161,6 +223,41 @@ def summary(renderer, max_points: int) -> str:
     lines.append(f"mean sequence {stats['mean_sequence']:.2f}, max {stats['max_sequence']}")
     shown = min(stats["points"], max_points)
     lines.append(f"showing {shown} of {stats['points']} points")
+    return "\n".join(lines)
+
+
+def light_summary(renderer, k: int, max_points: int) -> str:
+    """Light ``k``'s store: its faces, points per face and surface, sequence lengths."""
+    from engine import _shadow_kernels as SK
+
+    sh = renderer.shadows
+    first, count = (int(n) for n in sh.light_face[k])
+    c = light_cloud(renderer, k)
+    ids = [s.id for s in renderer.scene.surfaces]
+    light = renderer.scene.lights[k]
+    n = c["z"].shape[0]
+    surfaces = np.unique(c["sid"])
+    if light.kind == "directional":
+        face = sh.faces[first]
+        where = (f"directional along {_vec(face[SK.F_FX:SK.F_FZ + 1])}, window "
+                 f"{2.0 * face[SK.F_HALF]:.4g} wide")
+    else:
+        where = f"point at {_vec(sh.faces[first, SK.F_OX:SK.F_OZ + 1])}"
+    lines = [f"light {k} ({where}): {count} face(s) of {sh.R}x{sh.R}, {n} points, "
+             f"{surfaces.size} surfaces"]
+    if count > 1:
+        per_face = np.bincount(c["face"], minlength=count)
+        lines.append("  points per face: " + ", ".join(f"{CUBE_FACES[f]}: {per_face[f]}" for f in range(count)))
+    for s in surfaces:
+        lines.append(f"  surface {s} {ids[s]!r}: {int(np.count_nonzero(c['sid'] == s))} points")
+    rr = sh.R * sh.R
+    seq_len = sh.store.seq_len[first * rr:(first + count) * rr]
+    hist = np.bincount(seq_len)
+    lines.append("sequence lengths (length: light pixels): "
+                 + ", ".join(f"{m}: {h}" for m, h in enumerate(hist) if h))
+    lit = seq_len[seq_len > 0]
+    lines.append(f"mean sequence {lit.mean() if lit.size else 0.0:.2f}, max {int(seq_len.max(initial=0))}")
+    lines.append(f"showing {min(n, max_points)} of {n} points")
     return "\n".join(lines)
 
 
@@ -245,8 +342,70 @@ class _Scene3D:
         self.extent = float(np.linalg.norm(self.center - self.view.eye)) or 1.0
 
 
+def _scalar_title(color, light):
+    if color == "layer":
+        return "position in sequence" if light is None else "position in light sequence (0: lit)"
+    return "view depth z" if light is None else "light depth z"
+
+
+def _draw_light(plotter, renderer, k, cloud, geo, actors) -> dict:
+    """Light ``k`` in the world: a directional light's arrow along its
+    direction through its window's centre and the window's square (at the
+    near end of its points, with the box it sweeps to the far end, dimmer);
+    a point light's sphere, a small cube of its six faces around it and the
+    cube's corner rays (the faces' borders) out to its farthest point."""
+    import pyvista as pv
+
+    from engine import _shadow_kernels as SK
+
+    sh = renderer.shadows
+    first = int(sh.light_face[k, 0])
+    face = sh.faces[first]
+    z = cloud["z"].astype(np.float64)
+    out = {"kind": renderer.scene.lights[k].kind}
+    if face[SK.F_KIND] == SK.ORTHO:
+        r, u, f = (face[c:c + 3] for c in (SK.F_RX, SK.F_UX, SK.F_FX))
+        half = face[SK.F_HALF]
+        if z.size:
+            z0, z1 = z.min() - 0.1 * half, z.max()
+        else:
+            z0 = float(geo.center @ f) - half
+            z1 = z0 + 2.0 * half
+        sx = face[SK.F_CX] + half * np.array([-1.0, 1.0, 1.0, -1.0])
+        sy = face[SK.F_CY] + half * np.array([-1.0, -1.0, 1.0, 1.0])
+        near = sx[:, None] * r + sy[:, None] * u + z0 * f
+        far = sx[:, None] * r + sy[:, None] * u + z1 * f
+        square = [(e, (e + 1) % 4) for e in range(4)]
+        out["window"] = _lines(near, square)
+        actors["light_window"] = plotter.add_mesh(out["window"], color=LIGHT_COLOR, line_width=2,
+                                                  pickable=False)
+        out["box"] = _lines(np.vstack([near, far]), [(e, e + 4) for e in range(4)]
+                            + [(a + 4, b + 4) for a, b in square])
+        actors["light_box"] = plotter.add_mesh(out["box"], color=LIGHT_COLOR, line_width=1, opacity=0.35,
+                                               pickable=False)
+        centre = face[SK.F_CX] * r + face[SK.F_CY] * u + z0 * f
+        out["arrow"] = pv.Arrow(start=centre - 0.5 * half * f, direction=f, scale=half,
+                                shaft_radius=0.02, tip_radius=0.06, tip_length=0.2)
+        actors["light_arrow"] = plotter.add_mesh(out["arrow"], color=LIGHT_COLOR, pickable=False)
+    else:
+        eye = face[SK.F_OX:SK.F_OZ + 1]
+        out["sphere"] = pv.Sphere(radius=0.025 * geo.extent, center=eye)
+        actors["light_sphere"] = plotter.add_mesh(out["sphere"], color=LIGHT_COLOR, lighting=False,
+                                                  pickable=False)
+        corners = np.array([(x, y, w) for x in (-1.0, 1.0) for y in (-1.0, 1.0) for w in (-1.0, 1.0)])
+        edges = [(a, b) for a in range(8) for b in range(a + 1, 8)
+                 if np.count_nonzero(corners[a] != corners[b]) == 1]
+        out["cube"] = _lines(eye + 0.08 * geo.extent * corners, edges)
+        actors["light_cube"] = plotter.add_mesh(out["cube"], color=LIGHT_COLOR, line_width=2, pickable=False)
+        reach = float(z.max()) if z.size else geo.extent
+        out["corner_rays"] = _lines(np.vstack([eye, eye + reach * corners]), [(0, c + 1) for c in range(8)])
+        actors["light_corner_rays"] = plotter.add_mesh(out["corner_rays"], color=LIGHT_COLOR, line_width=1,
+                                                       opacity=0.35, pickable=False)
+    return out
+
+
 def build_plotter(renderer, image, *, color: str = "rgb", pixels=(), max_points: int = DEFAULT_MAX_POINTS,
-                  off_screen: bool = True, window_size=DEFAULT_WINDOW):
+                  off_screen: bool = True, window_size=DEFAULT_WINDOW, light: int | None = None):
     """A pyvista plotter of ``renderer``'s store, camera and the chains of ``pixels``.
 
     Parameters
@@ -262,6 +421,12 @@ def build_plotter(renderer, image, *, color: str = "rgb", pixels=(), max_points:
     off_screen : bool
         Without a window (for screenshots); interactive picking otherwise.
     window_size : (int, int)
+    light : int, optional
+        Show light ``light``'s store (:func:`light_cloud`) as the cloud
+        instead of the camera's, and draw the light; the camera and the
+        chains are drawn as without it.  For a light, ``depth`` is the depth
+        along the light's face, ``layer`` the position in the light pixel's
+        sequence (0: lit) and ``facing`` whether the normal faces the light.
 
     Returns
     -------
@@ -274,7 +439,10 @@ def build_plotter(renderer, image, *, color: str = "rgb", pixels=(), max_points:
         ``image_plane``, ``eye``, ``plane_depth``, ``far_depth``, ``chains``
         ({(x, y): {"chain", "colour", "polyline", "points", "rays", "marks",
         "segments", "exit"}}), ``actors`` (name -> actor) and ``add_chain(x, y)``,
-        the function the picking callback uses.
+        the function the picking callback uses.  With ``light``: ``light``
+        (its index) and ``light_marks`` ({"kind", and "arrow" and "window"
+        for a directional light, "sphere", "cube" and "corner_rays" for a
+        point light}).
     """
     import pyvista as pv
 
@@ -283,11 +451,18 @@ def build_plotter(renderer, image, *, color: str = "rgb", pixels=(), max_points:
     if color not in COLORS:
         raise ValueError(f"color must be one of {COLORS}, got {color!r}")
     v = renderer.view
-    canon = renderer.store.canonical()
+    camera = renderer.store.canonical()
+    geo = _Scene3D(renderer, camera["pos"], camera["z"])  # the camera's geometry, with or without a light
+    if light is None:
+        canon = camera
+        front = (canon["flags"] & 1).astype(bool)
+    else:
+        check_light(renderer, light)
+        canon = light_cloud(renderer, light)
+        front = light_facing(renderer, light, canon)
     total = canon["z"].shape[0]
     keep = subsample(total, max_points)
     pos = canon["pos"][keep]
-    geo = _Scene3D(renderer, canon["pos"], canon["z"])
 
     plotter = pv.Plotter(off_screen=off_screen, window_size=list(window_size))
     plotter.set_background("#1e2126")
@@ -300,7 +475,7 @@ def build_plotter(renderer, image, *, color: str = "rgb", pixels=(), max_points:
     cloud["sid"] = sid
     cloud["z"] = canon["z"][keep]
     cloud["layer"] = canon["layer"][keep]
-    cloud["front"] = (canon["flags"][keep] & 1).astype(np.uint8)
+    cloud["front"] = front[keep].astype(np.uint8)
     point_kw = dict(render_points_as_spheres=False, point_size=3, pickable=True, lighting=False)
     parts = []
     if color in ("rgb", "surface", "facing"):
@@ -324,18 +499,19 @@ def build_plotter(renderer, image, *, color: str = "rgb", pixels=(), max_points:
         name = "layer" if color == "layer" else "z"
         actors["cloud"] = plotter.add_mesh(
             cloud, scalars=name, cmap="viridis", **point_kw,
-            scalar_bar_args={"title": "position in sequence" if color == "layer" else "view depth z"})
+            scalar_bar_args={"title": _scalar_title(color, light)})
         parts.append(cloud)
     if color == "surface":
         ids = [s.id for s in renderer.scene.surfaces]
-        labels = [[f"{k} {ids[k]}", tuple(PALETTE[k % len(PALETTE)] / 255.0)]
-                  for k in sorted(renderer.store.surfaces)]
+        shown = sorted(renderer.store.surfaces) if light is None else np.unique(canon["sid"]).tolist()
+        labels = [[f"{k} {ids[k]}", tuple(PALETTE[k % len(PALETTE)] / 255.0)] for k in shown]
         if labels:
             plotter.add_legend(labels=labels, bcolor=(0.1, 0.1, 0.1), size=(0.18, 0.04 * len(labels)))
     elif color == "facing":
-        plotter.add_legend(labels=[["front face", tuple(np.array(FRONT) / 255.0)],
-                                   ["back face", tuple(np.array(BACK) / 255.0)]],
-                           bcolor=(0.1, 0.1, 0.1), size=(0.18, 0.08))
+        seen = "the camera" if light is None else "the light"
+        plotter.add_legend(labels=[[f"faces {seen}", tuple(np.array(FRONT) / 255.0)],
+                                   [f"faces away from {seen}", tuple(np.array(BACK) / 255.0)]],
+                           bcolor=(0.1, 0.1, 0.1), size=(0.22, 0.08))
 
     # the camera: eye, frustum (image corners out to the far end of the cloud), image plane
     eye = pv.Sphere(radius=0.02 * geo.extent, center=v.eye)
@@ -367,6 +543,9 @@ def build_plotter(renderer, image, *, color: str = "rgb", pixels=(), max_points:
     info = {"cloud": cloud, "cloud_meshes": parts, "shown": int(keep.size), "total": int(total),
             "frustum": frustum, "store_frustum": store_frustum, "image_plane": plane, "eye": eye,
             "chains": chains, "actors": actors, "plane_depth": geo.plane, "far_depth": geo.far}
+    if light is not None:
+        info["light"] = light
+        info["light_marks"] = _draw_light(plotter, renderer, light, canon, geo, actors)
 
     def add_chain(x: int, y: int):
         """Trace image pixel (x, y), print its sequence and chain, draw the chain."""
@@ -429,7 +608,8 @@ def build_plotter(renderer, image, *, color: str = "rgb", pixels=(), max_points:
     for x, y in pixels:
         add_chain(int(x), int(y))
 
-    plotter.add_text(f"{renderer.scene.name or renderer.scene.source}  [{color}]  "
+    what = "" if light is None else f"light {light} ({renderer.scene.lights[light].kind})  "
+    plotter.add_text(f"{renderer.scene.name or renderer.scene.source}  [{color}]  {what}"
                      f"{keep.size} of {total} points", font_size=10, color="white")
     # an oblique view from beside the camera, so eye, frustum, plane and cloud all show
     r, u, f = v.basis
@@ -459,6 +639,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--color", choices=COLORS, default="rgb", help="what the point colours show")
     p.add_argument("--pixel", nargs=2, type=int, action="append", default=[], metavar=("X", "Y"),
                    help="image pixel (column, row) whose refraction chain to draw; repeatable")
+    p.add_argument("--light", type=int, metavar="K",
+                   help="show light K's store (the shadows' view) instead of the camera's; "
+                        "needs [scene] shadows = true")
     p.add_argument("--screenshot", help="save a PNG off screen instead of opening a window")
     p.add_argument("--size", help="WIDTHxHEIGHT render size, overrides the camera's")
     p.add_argument("--window", default="x".join(map(str, DEFAULT_WINDOW)),
@@ -487,6 +670,8 @@ def _inspect(args) -> int:
     require_pyvista()  # before any work: a render without a window to show it in is wasted
     if args.max_points < 1:
         raise ToolError(f"--max-points must be >= 1, got {args.max_points}")
+    if args.light is not None and args.light < 0:
+        raise ToolError(f"--light must be >= 0, got {args.light}")
     window = parse_size(args.window, "--window")
     size = parse_size(args.size, "--size") if args.size else None
     if args.screenshot:
@@ -505,11 +690,19 @@ def _inspect(args) -> int:
     for x, y in args.pixel:
         if not (0 <= x < w and 0 <= y < h):
             raise ToolError(f"--pixel {x} {y} is outside the {w}x{h} image (x in 0..{w - 1}, y in 0..{h - 1})")
+    if args.light is not None:
+        n = len(scene.lights)
+        if not scene.shadows:
+            raise ToolError(f"--light {args.light}: {args.scene} has no shadows: set [scene] shadows = true")
+        if args.light >= n:
+            raise ToolError(f"--light {args.light}: the scene has {n} light{'' if n == 1 else 's'}"
+                            + (f" (0..{n - 1})" if n else ""))
 
     state = Driver(scene).state(args.frame)
     renderer = Renderer(state, args.hit_test)
     image = renderer.render()
-    print(summary(renderer, args.max_points), flush=True)
+    print(summary(renderer, args.max_points) if args.light is None
+          else light_summary(renderer, args.light, args.max_points), flush=True)
 
     off_screen = bool(args.screenshot)
     if off_screen and sys.platform.startswith("linux") \
@@ -517,7 +710,8 @@ def _inspect(args) -> int:
         # no display: EGL (a headless GPU or Mesa), unless the caller chose a window class
         os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     plotter, info = build_plotter(renderer, image, color=args.color, pixels=[tuple(p) for p in args.pixel],
-                                  max_points=args.max_points, off_screen=off_screen, window_size=window)
+                                  max_points=args.max_points, off_screen=off_screen, window_size=window,
+                                  light=args.light)
     if off_screen:
         plotter.screenshot(args.screenshot)
         plotter.close()

@@ -1,5 +1,6 @@
 """The pyvista inspector (tools/inspect.py), off screen on a small glass sphere scene."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import imageio.v3 as iio
@@ -8,12 +9,24 @@ import pytest
 
 from conftest import glass_scene
 from engine.render import Renderer
+from engine.scene import Light
 from engine.shade import surface_color
 from tools import inspect as I
 
 W, H = 64, 48
 PIXELS = [(32, 20), (29, 27)]  # through the ball: chains of several points
 TESTS = Path(__file__).resolve().parents[1]
+SHADOW_RESOLUTION = 64
+POINT_LIGHT = (0.9, 1.8, 1.2)
+#: (kind, lights) of the light-store scenes: the glass scene's sun, a point light, and both
+LIGHTS = {"directional": None, "point": (Light(kind="point", position=POINT_LIGHT),),
+          "both": (Light(direction=(-1.0, -2.0, -1.0)), Light(kind="point", position=POINT_LIGHT))}
+
+
+def shadow_scene(kind="directional", shadows=True):
+    """The glass scene with shadows from a directional light, a point light or both."""
+    scene = glass_scene(W, H, opacity=0.1, shadows=shadows, shadow_resolution=SHADOW_RESOLUTION)
+    return scene if LIGHTS[kind] is None else replace(scene, lights=LIGHTS[kind])
 
 
 @pytest.fixture(scope="module")
@@ -38,6 +51,31 @@ def scene_file(tmp_path_factory):
                     "from conftest import glass_scene\n\n\n"
                     f"def scene():\n    return glass_scene({W}, {H}, opacity=0.1)\n")
     return path
+
+
+@pytest.fixture(scope="module")
+def lit():
+    """kind -> a rendered Renderer of :func:`shadow_scene`."""
+    out = {}
+    for kind in LIGHTS:
+        out[kind] = Renderer(shadow_scene(kind))
+        out[kind].render()
+    return out
+
+
+@pytest.fixture(scope="module")
+def shadow_files(tmp_path_factory):
+    """kind -> :func:`shadow_scene` as a scene module, for the command line."""
+    folder = tmp_path_factory.mktemp("shadow_scenes")
+    out = {}
+    for kind in ("directional", "point"):
+        out[kind] = folder / f"{kind}.py"
+        lights = "" if LIGHTS[kind] is None else f", lights={LIGHTS[kind]!r}"
+        out[kind].write_text(f"import sys\nfrom dataclasses import replace\nsys.path.insert(0, {str(TESTS)!r})\n"
+                             "from conftest import glass_scene\nfrom engine.scene import Light\n\n\n"
+                             f"def scene():\n    return replace(glass_scene({W}, {H}, opacity=0.1, shadows=True, "
+                             f"shadow_resolution={SHADOW_RESOLUTION}){lights})\n")
+    return out
 
 
 def _datasets(plotter):
@@ -181,3 +219,151 @@ def test_guard_band_adds_the_store_frustum_and_keeps_image_pixels():
                                    [c.position for c in chain], rtol=1e-6, atol=1e-6)
     finally:
         plotter.close()
+
+
+# -- --light: a light's store as the cloud ---------------------------------------
+def _store_points(store, lo, hi):
+    """Positions of the live points of ``store`` in store pixels lo..hi-1, sorted (read from the pool)."""
+    h = np.concatenate([store.surfaces[k] for k in sorted(store.surfaces)])
+    h = h[(store.pix[h] >= lo) & (store.pix[h] < hi)]
+    pos = store.pos[h]
+    return pos[np.lexsort(pos.T[::-1])]
+
+
+def _sorted_rows(a):
+    return a[np.lexsort(a.T[::-1])]
+
+
+@pytest.mark.parametrize("kind", list(LIGHTS))
+def test_light_cloud_holds_exactly_the_light_stores_points(lit, kind):
+    r = lit[kind]
+    sh = r.shadows
+    rr = sh.R * sh.R
+    counts = []
+    for k in range(len(r.scene.lights)):
+        first, count = sh.light_face[k]
+        c = I.light_cloud(r, k)
+        assert c["pos"].shape[0] > 0
+        np.testing.assert_array_equal(_sorted_rows(c["pos"]),
+                                      _store_points(sh.store, first * rr, (first + count) * rr))
+        assert set(np.unique(c["face"])) <= set(range(count))
+        assert np.array_equal(c["face"], c["pix"] // rr - first)
+        counts.append(c["pos"].shape[0])
+    assert sum(counts) == sh.store.npoints  # the lights' clouds split the store
+
+
+@pytest.mark.parametrize("kind", ["directional", "point"])
+def test_light_plotter_cloud_is_the_light_cloud_subsampled(lit, kind):
+    r = lit[kind]
+    c = I.light_cloud(r, 0)
+    n = c["pos"].shape[0]
+    for max_points in (10 ** 7, n // 3):
+        plotter, info = I.build_plotter(r, r.render(), color="depth", pixels=[PIXELS[0]], max_points=max_points,
+                                        off_screen=True, window_size=(80, 60), light=0)
+        try:
+            keep = I.subsample(n, max_points)
+            assert info["total"] == n and info["shown"] == keep.size == min(n, max_points)
+            np.testing.assert_array_equal(info["cloud"].points, c["pos"][keep])
+            np.testing.assert_array_equal(info["cloud"]["z"], c["z"][keep])
+            assert info["light"] == 0 and PIXELS[0] in info["chains"]  # camera chains are kept
+        finally:
+            plotter.close()
+
+
+def test_light_depth_is_along_the_lights_faces(lit):
+    from engine import _shadow_kernels as SK
+
+    r = lit["point"]
+    c = I.light_cloud(r, 0)
+    faces = r.shadows.faces[c["face"]]
+    along = np.einsum("ij,ij->i", c["pos"] - np.array(POINT_LIGHT), faces[:, SK.F_FX:SK.F_FZ + 1])
+    np.testing.assert_allclose(c["z"], along, rtol=1e-5, atol=1e-5)
+
+
+def test_light_facing_follows_the_normals(lit):
+    r = lit["directional"]
+    c = I.light_cloud(r, 0)
+    facing = I.light_facing(r, 0, c)
+    ids = [s.id for s in r.scene.surfaces]
+    floor = c["sid"] == ids.index("floor")
+    assert facing[floor].all()  # the sun shines down on the floor
+    ball = c["sid"] == ids.index("ball")
+    assert 0.3 < facing[ball].mean() < 0.7  # it sees the ball's front and back
+
+
+def test_light_marks_directional_and_point(lit):
+    from engine import _shadow_kernels as SK
+
+    r = lit["both"]
+    for k, kind in enumerate(("directional", "point")):
+        plotter, info = I.build_plotter(r, r.render(), color="surface", max_points=2000, off_screen=True,
+                                        window_size=(80, 60), light=k)
+        try:
+            marks = info["light_marks"]
+            assert marks["kind"] == kind
+            if kind == "directional":
+                face = r.shadows.faces[r.shadows.light_face[k, 0]]
+                f = face[SK.F_FX:SK.F_FZ + 1]
+                assert marks["window"].n_lines == 4 and marks["box"].n_lines == 8
+                side = np.linalg.norm(np.diff(marks["window"].points, axis=0), axis=1)
+                np.testing.assert_allclose(side[:3], 2.0 * face[SK.F_HALF], rtol=1e-6)
+                # the arrow runs along the light through the window's centre
+                centre = marks["window"].points.mean(axis=0)
+                axis = marks["arrow"].points - centre
+                off = axis - np.outer(axis @ f, f)
+                assert np.linalg.norm(off, axis=1).min() < 1e-3 * face[SK.F_HALF]
+                assert _holds(plotter, marks["arrow"]) and _holds(plotter, marks["window"])
+            else:
+                np.testing.assert_allclose(marks["sphere"].center, POINT_LIGHT, atol=1e-6)
+                assert marks["cube"].n_lines == 12 and marks["corner_rays"].n_lines == 8
+                assert _holds(plotter, marks["sphere"]) and _holds(plotter, marks["cube"])
+        finally:
+            plotter.close()
+
+
+@pytest.mark.parametrize("color", I.COLORS)
+def test_every_colour_mode_builds_for_a_light(lit, color):
+    r = lit["point"]
+    plotter, info = I.build_plotter(r, r.render(), color=color, max_points=500, off_screen=True,
+                                    window_size=(80, 60), light=0)
+    try:
+        assert sum(m.n_points for m in info["cloud_meshes"]) == info["shown"] == 500
+    finally:
+        plotter.close()
+
+
+def test_build_plotter_refuses_a_missing_light(lit, renderer):
+    with pytest.raises(ValueError, match="shadows"):
+        I.build_plotter(renderer, renderer.render(), light=0)
+    with pytest.raises(ValueError, match="0..0"):
+        I.build_plotter(lit["point"], lit["point"].render(), light=1)
+
+
+@pytest.mark.parametrize("kind", ["directional", "point"])
+def test_light_screenshot_differs_from_the_camera_cloud(shadow_files, tmp_path, capsys, kind):
+    shots = {}
+    for name, extra in (("camera", []), ("light", ["--light", "0"])):
+        shots[name] = tmp_path / f"{name}.png"
+        assert I.main([str(shadow_files[kind]), "--size", "96x72", "--screenshot", str(shots[name]),
+                       "--window", "160x120", "--max-points", "3000"] + extra) == 0
+    text = capsys.readouterr().out
+    light, camera = iio.imread(shots["light"]), iio.imread(shots["camera"])
+    assert light.shape[:2] == (120, 160)
+    assert light.reshape(-1, light.shape[-1]).std(axis=0).max() > 5.0  # not a constant image
+    assert np.abs(light.astype(int) - camera.astype(int)).max() > 50
+    faces = 1 if kind == "directional" else 6
+    assert f"light 0 ({kind}" in text and f"{faces} face(s) of {SHADOW_RESOLUTION}x{SHADOW_RESOLUTION}" in text
+    assert "showing 3000 of" in text
+
+
+@pytest.mark.parametrize("scene, light, message", [
+    ("plain", "0", "has no shadows: set [scene] shadows = true"),
+    ("point", "1", "the scene has 1 light (0..0)"),
+    ("point", "-1", "--light must be >= 0"),
+    ("point", "one", "--light"),
+])
+def test_bad_light_exits_2_with_one_line(scene_file, shadow_files, capsys, scene, light, message):
+    path = scene_file if scene == "plain" else shadow_files[scene]
+    assert I.main([str(path), "--light", light]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error:") and message in err
