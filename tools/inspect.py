@@ -182,8 +182,8 @@ def light_cloud(renderer, k: int) -> dict[str, np.ndarray]:
 def light_facing(renderer, k: int, cloud) -> np.ndarray:
     """Whether each point of :func:`light_cloud` faces light ``k`` (bool (N,)).
 
-    From the normal and the face's geometry: a directional light's store
-    flags no front face (its eye is a placeholder), so the flag is not read.
+    From the normal and the face's geometry (what the store's front-face
+    flag says too, worked out here on its own).
     """
     from engine import _shadow_kernels as SK
 
