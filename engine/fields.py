@@ -97,6 +97,10 @@ def _light_colour(w, n, v):
     return c.colour(w, n, v, hdr=True)
 
 
+def _absorption(w, n, v):
+    return c.vec3(w, n, v, ge=0)
+
+
 def _enum(choices):
     def check(w, n, v):
         return c.enum(w, n, v, choices)
@@ -188,6 +192,9 @@ FIELDS: dict[str, dict[str, Field]] = {
             " as a whole; key its fields (material.checker.color, material.checker.checks)")),
         "material.checker.checks": Field(c.int_pair, STEP),
         "material.checker.color": Field(c.colour, LERP),
+        "material.mirror": Field(c.unit_interval, LERP),
+        "material.fresnel": Field(c.boolean, STEP),
+        "material.absorption": Field(_absorption, LERP),
         "keys": _SUB_TABLE,
     },
 }

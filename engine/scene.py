@@ -47,6 +47,13 @@ class Material:
     specular: float = 0.5
     shininess: float = 32.0
     checker: Checker | None = None
+    #: SCENE_FORMAT.md "Reflection, Fresnel and absorption": the share m of
+    #: the mirror-reflected ray's find in the point's colour
+    mirror: float = 0.0
+    #: transparent surfaces: I_far = F R + (1 - F) T, F the Fresnel reflectance
+    fresnel: bool = False
+    #: per channel, per scene unit: rays inside the surface take exp(-a d)
+    absorption: Vec3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)

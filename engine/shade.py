@@ -24,7 +24,9 @@ from engine.scene import SHADINGS, Light, Material
 # materials table columns
 M_R, M_G, M_B, M_OPACITY, M_IOR, M_SHADING, M_SPECULAR, M_SHININESS = range(8)
 M_CHECK_U, M_CHECK_V, M_CK_R, M_CK_G, M_CK_B = range(8, 13)
-MAT_COLS = 13
+M_MIRROR, M_FRESNEL, M_ABS_R, M_ABS_G, M_ABS_B = range(13, 18)  # mirror m, fresnel (0 or 1), absorption
+M_TEXTURE, M_TEX_REPEAT_U, M_TEX_REPEAT_V = range(18, 21)  # texture index (-1: none) and its repeat
+MAT_COLS = 21
 # lights table columns
 L_KIND, L_X, L_Y, L_Z, L_R, L_G, L_B = range(7)
 LIGHT_COLS = 7
@@ -42,6 +44,10 @@ def material_row(m: Material) -> np.ndarray:
     if m.checker is not None:
         row[M_CHECK_U], row[M_CHECK_V] = m.checker.checks
         row[M_CK_R:M_CK_B + 1] = m.checker.color
+    row[M_MIRROR] = m.mirror
+    row[M_FRESNEL] = float(m.fresnel)
+    row[M_ABS_R:M_ABS_B + 1] = m.absorption
+    row[M_TEXTURE] = -1.0
     return row
 
 
