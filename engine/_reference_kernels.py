@@ -30,7 +30,10 @@ from numba.extending import overload
 
 from engine._jit import njit, njit_inline, njit_nonrt, pjit, prange
 from engine.environment import environment_color
-from engine.shade import L_KIND, L_X, L_Y, L_Z, M_IOR, M_OPACITY, light_visibility, shade, surface_color
+from engine.shade import (BRANCH_CUTOFF, L_KIND, L_X, L_Y, L_Z, M_ABS_B, M_ABS_G, M_ABS_R, M_FRESNEL, M_IOR, M_MIRROR,
+                          M_OPACITY, S_AB, S_AG, S_AR, S_DX, S_DY, S_DZ, S_EVENTS, S_PX, S_PY, S_PZ, S_WB, S_WG, S_WR,
+                          STACK_COLS, absorbed, fresnel_reflectance, light_visibility, push_ray, shade, stack_rows,
+                          surface_color)
 
 # primitive kinds (analytic, object space)
 K_SPHERE, K_RECT, K_DISK, K_CYLINDER = 0, 1, 2, 3
@@ -73,6 +76,9 @@ R_DX, R_DY, R_DZ = 20, 21, 22  # arriving direction
 R_TX, R_TY, R_TZ = 23, 24, 25  # leaving direction (0 when opaque)
 R_TIR = 26
 REC_COLS = 27
+#: Points recorded per event a chain can have (a tree with mirrors or Fresnel
+#: interfaces has more points than max_depth + 1).
+RECORD_POINTS = 4
 
 _INF = np.inf
 
@@ -745,28 +751,22 @@ def _refract(view_dir, normal, dn, eta):
     return tx / ln, ty / ln, tz / ln, tir
 
 
-@njit_inline
-def _composite(rec, n, far):
-    """Colour of a chain of ``n`` recorded points, from the back (paper 2.5):
-    I = t I_near + (1 - t) I_far, starting from the colour ``far`` (r, g, b)."""
-    r, g, b = far
-    for k in range(n - 1, -1, -1):
-        op = rec[k, R_OPACITY]
-        r = op * rec[k, R_IR] + (1.0 - op) * r
-        g = op * rec[k, R_IG] + (1.0 - op) * g
-        b = op * rec[k, R_IB] + (1.0 - op) * b
-    return r, g, b
-
-
 @njit
-def trace_chain(origin, direction, params, shading, geometry, occ, rec):
-    """Follow one ray through at most ``params.max_depth`` refractions.
+def trace_chain(origin, direction, params, shading, geometry, occ, rec, stack):
+    """Follow one ray and the rays it branches into (at most
+    ``params.max_depth`` events on any path).
 
-    At each hit: C and I_near, then opacity 1 stops the chain, otherwise the
-    ray refracts (:func:`_refract`; eta = ambient_ior / ior entering, that
-    is D.N < 0, else ior / ambient_ior) and goes on from the hit.  A ray that
-    finds nothing, and the ray leaving the chain's point max_depth + 1, take
-    the environment's colour.
+    At each hit: C and I_near, composited front to back (the paper's
+    I = t I_near + (1 - t) I_far, unrolled); then the rays that leave it: the
+    refracted ray of a transparent point (:func:`_refract`; eta =
+    ambient_ior / ior entering, that is D.N < 0, else ior / ambient_ior),
+    weighted 1 - t (times 1 - F with ``fresnel``), and the mirror-reflected
+    ray, weighted t m + (1 - t) F (SCENE_FORMAT.md "Reflection, Fresnel and
+    absorption"); a ray going inside its surface is weighted exp(-a d) over
+    the distance d to what it finds.  A ray that finds nothing, and the rays
+    leaving a point found after max_depth events, take the environment's
+    colour; a ray weighing less than ``BRANCH_CUTOFF`` adds nothing.
+    Refracted rays are followed first; reflected ones wait on ``stack``.
 
     Parameters
     ----------
@@ -776,53 +776,99 @@ def trace_chain(origin, direction, params, shading, geometry, occ, rec):
     shading : Shading
     geometry : Geometry
     occ : NoShadows or Occluders
-        What casts shadows on the chain's points (:func:`_shade_hit`).
-    rec : ndarray of shape (max_depth + 1, REC_COLS), float64
-        Filled with the chain's points, nearest first (output).
+        What casts shadows on the points (:func:`_shade_hit`).
+    rec : ndarray of shape (R, REC_COLS), float64
+        Filled with the points found, in the order traced (output; as many
+        as fit).
+    stack : ndarray of shape (stack_rows(max_depth), STACK_COLS), float64
+        Scratch.
 
     Returns
     -------
     tuple
-        (n, r, g, b): the number of chain points and the composited colour.
+        (n, r, g, b): the number of points found and the colour.
     """
     ox, oy, oz = origin
     dx, dy, dz = direction
-    far = (0.0, 0.0, 0.0)
+    acc = (0.0, 0.0, 0.0)
+    w = (1.0, 1.0, 1.0)
+    ab = (0.0, 0.0, 0.0)
+    none = (0.0, 0.0, 0.0)
+    events = 0
     n = 0
-    for k in range(params.max_depth + 1):
-        t, surf, mat, mesh, index, u, v, nx, ny, nz = nearest(geometry, (ox, oy, oz), (dx, dy, dz), params.eps)
-        if surf < 0:
-            far = _background(shading, dx, dy, dz)
-            break
-        px = ox + t * dx
-        py = oy + t * dy
-        pz = oz + t * dz
-        vx, vy, vz = -dx, -dy, -dz
-        color, shaded = _shade_hit(shading, occ, mat, u, v, (px, py, pz), (nx, ny, nz), (vx, vy, vz))
-        opacity = shading.materials[mat, M_OPACITY]
-        row = rec[k]
-        _record(row, t, (px, py, pz), (nx, ny, nz), (u, v), (surf, mesh, index), color, shaded, opacity,
-                (dx, dy, dz))
-        n = k + 1
-        dn = dx * nx + dy * ny + dz * nz
-        entering = dn < 0.0
-        row[R_ENTERING] = 1.0 if entering else 0.0
-        if opacity >= 1.0:
-            break
-        ior = shading.materials[mat, M_IOR]
-        eta = params.ambient_ior / ior if entering else ior / params.ambient_ior
-        tx, ty, tz, tir = _refract((vx, vy, vz), (nx, ny, nz), dn, eta)
-        if tir:
-            row[R_TIR] = 1.0
-        row[R_TX] = tx
-        row[R_TY] = ty
-        row[R_TZ] = tz
-        ox, oy, oz = px, py, pz
-        dx, dy, dz = tx, ty, tz
-        if k == params.max_depth:
-            far = _background(shading, dx, dy, dz)
-    r, g, b = _composite(rec, n, far)
-    return n, r, g, b
+    top = 0
+    cur = -1
+    while True:
+        if events <= params.max_depth:
+            t, surf, mat, mesh, index, u, v, nx, ny, nz = nearest(geometry, (ox, oy, oz), (dx, dy, dz), params.eps)
+        else:  # sent on from a point after max_depth events: untraced
+            t, surf, mat, mesh, index, u, v, nx, ny, nz = np.inf, -1, -1, -1, -1, 0.0, 0.0, 0.0, 0.0, 0.0
+        w = absorbed(w, ab, t if surf >= 0 else np.inf)
+        if surf >= 0 and max(w[0], w[1], w[2]) >= BRANCH_CUTOFF:
+            px = ox + t * dx
+            py = oy + t * dy
+            pz = oz + t * dz
+            vx, vy, vz = -dx, -dy, -dz
+            color, shaded = _shade_hit(shading, occ, mat, u, v, (px, py, pz), (nx, ny, nz), (vx, vy, vz))
+            opacity = shading.materials[mat, M_OPACITY]
+            mirror = shading.materials[mat, M_MIRROR]
+            dn = dx * nx + dy * ny + dz * nz
+            entering = dn < 0.0
+            if n < rec.shape[0]:
+                row = rec[n]
+                _record(row, t, (px, py, pz), (nx, ny, nz), (u, v), (surf, mesh, index), color, shaded, opacity,
+                        (dx, dy, dz))
+                row[R_ENTERING] = 1.0 if entering else 0.0
+            n += 1
+            keep = 1.0 - mirror
+            acc = (acc[0] + w[0] * opacity * (keep * shaded[0]), acc[1] + w[1] * opacity * (keep * shaded[1]),
+                   acc[2] + w[2] * opacity * (keep * shaded[2]))
+            fres = 0.0
+            tw = (0.0, 0.0, 0.0)
+            tx, ty, tz, tir = dx, dy, dz, False
+            if opacity < 1.0:
+                ior = shading.materials[mat, M_IOR]
+                eta = params.ambient_ior / ior if entering else ior / params.ambient_ior
+                tx, ty, tz, tir = _refract((vx, vy, vz), (nx, ny, nz), dn, eta)
+                if n <= rec.shape[0]:
+                    rec[n - 1, R_TIR] = 1.0 if tir else 0.0
+                    rec[n - 1, R_TX] = tx
+                    rec[n - 1, R_TY] = ty
+                    rec[n - 1, R_TZ] = tz
+                if shading.materials[mat, M_FRESNEL] > 0.0:
+                    fres = fresnel_reflectance(abs(dn), eta)
+                tw = (w[0] * (1.0 - opacity) * (1.0 - fres), w[1] * (1.0 - opacity) * (1.0 - fres),
+                      w[2] * (1.0 - opacity) * (1.0 - fres))
+            share = opacity * mirror + (1.0 - opacity) * fres
+            absorb = (shading.materials[mat, M_ABS_R], shading.materials[mat, M_ABS_G],
+                      shading.materials[mat, M_ABS_B])
+            if share > 0.0 and max(w[0], w[1], w[2]) * share >= BRANCH_CUTOFF:
+                rx, ry, rz = dx - 2.0 * dn * nx, dy - 2.0 * dn * ny, dz - 2.0 * dn * nz
+                rl = math.sqrt(rx * rx + ry * ry + rz * rz)
+                inside = dn > 0.0
+                top = push_ray(stack, top, (px, py, pz), (rx / rl, ry / rl, rz / rl),
+                               (w[0] * share, w[1] * share, w[2] * share), events + 1, cur, 0.0,
+                               absorb if inside else none)
+            if max(tw[0], tw[1], tw[2]) >= BRANCH_CUTOFF:
+                inside = entering != tir
+                ox, oy, oz = px, py, pz
+                dx, dy, dz = tx, ty, tz
+                w = tw
+                ab = absorb if inside else none
+                events += 1
+                continue
+        elif surf < 0 and max(w[0], w[1], w[2]) >= BRANCH_CUTOFF:
+            env = _background(shading, dx, dy, dz)
+            acc = (acc[0] + w[0] * env[0], acc[1] + w[1] * env[1], acc[2] + w[2] * env[2])
+        if top == 0:
+            return n, acc[0], acc[1], acc[2]
+        top -= 1
+        row = stack[top]
+        ox, oy, oz = row[S_PX], row[S_PY], row[S_PZ]
+        dx, dy, dz = row[S_DX], row[S_DY], row[S_DZ]
+        w = (row[S_WR], row[S_WG], row[S_WB])
+        ab = (row[S_AR], row[S_AG], row[S_AB])
+        events = int(row[S_EVENTS])
 
 
 @njit_inline
@@ -873,13 +919,15 @@ def render_kernel(view, params, shading, geometry, occ, image, on_path, depth, h
     h = dirs.shape[0]
     w = dirs.shape[1]
     for j in prange(h):  # one row per iteration: disjoint outputs
-        rec = np.zeros((params.max_depth + 1, REC_COLS))
+        rec = np.zeros((RECORD_POINTS * (params.max_depth + 1), REC_COLS))
+        stack = np.zeros((stack_rows(params.max_depth), STACK_COLS))
         for i in range(w):
             n, r, g, b = trace_chain((eye[0], eye[1], eye[2]), (dirs[j, i, 0], dirs[j, i, 1], dirs[j, i, 2]),
-                                     params, shading, geometry, occ, rec)
+                                     params, shading, geometry, occ, rec, stack)
             image[j, i, 0] = r
             image[j, i, 1] = g
             image[j, i, 2] = b
             depth[j, i] = n
             hit_surface[j, i] = int(rec[0, R_SURFACE]) if n > 0 else -1
-            on_path[j, i] = _inside_store(view, rec, n)
+            # a tree larger than its record is not known to stay in the store's view
+            on_path[j, i] = n <= rec.shape[0] and _inside_store(view, rec, n)

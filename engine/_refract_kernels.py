@@ -40,7 +40,9 @@ from engine._jit import njit, njit_inline, njit_nonrt
 from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE
 from engine._shadow_kernels import mark_bit as _mark
 from engine.environment import environment_color
-from engine.shade import M_IOR, M_OPACITY, shade, surface_color
+from engine.shade import (BRANCH_CUTOFF, M_ABS_B, M_ABS_G, M_ABS_R, M_FRESNEL, M_IOR, M_MIRROR, M_OPACITY, S_AB, S_AG,
+                          S_AR, S_CUR, S_DX, S_DY, S_DZ, S_EVENTS, S_PX, S_PY, S_PZ, S_SIDE, S_WB, S_WG, S_WR, STACK_COLS,
+                          absorbed, fresnel_reflectance, push_ray, shade, stack_rows, surface_color)
 
 HIT_PAPER = 0
 HIT_SURFEL = 1
@@ -779,19 +781,31 @@ def _record(chain, depth, p, n, sid, opacity, thr, handle, cell):
     chain[depth, C_PJ] = cell[1]
 
 
-@njit_nonrt
-def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, chain, record, reads_row):
-    """Colour of store pixel (si, sj): its refraction chain (2.5).
+SCRATCH_COLS = max(STACK_COLS, CHAIN_COLS)
 
-    From the pixel's first point: shade, composite, refract (:func:`refract`)
-    and march (:func:`march`) to the next point, until an opaque point, a
-    march that finds nothing (the environment), or ``shading.max_depth``
-    refractions.  The chain's points go to the rows of ``chain``
-    (depth, CHAIN_COLS) float64 if ``record``; the groups the marches read
-    are marked in ``reads_row``, and so are the light-store groups its
-    points' shadow lookups read (``lights``: an
+
+@njit_nonrt
+def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, scratch, record, reads_row):
+    """Colour of store pixel (si, sj): its tree of refracted and reflected
+    rays (2.5, and SCENE_FORMAT.md "Reflection, Fresnel and absorption").
+
+    From the pixel's first point: shade, composite front to back, and follow
+    the rays that leave it (marching each, :func:`march`, to the next
+    point): the refracted ray (:func:`refract`) of a transparent point,
+    weighted 1 - t (times 1 - F with ``fresnel``), and the mirror-reflected
+    ray, weighted t m + (1 - t) F.  A ray that goes inside its surface is
+    weighted exp(-a d) by the surface's absorption over the distance d to
+    what it finds.  A ray that finds nothing takes the environment; a point
+    found after ``shading.max_depth`` events sends its rays to the
+    environment untraced; a ray weighing less than :data:`BRANCH_CUTOFF`
+    adds nothing.  Refracted rays are followed first, reflected ones wait on
+    a stack (the first :func:`stack_rows` rows of ``scratch``, float64);
+    with ``record`` the points found go, in that order, to the rows of
+    ``scratch`` after the stack (CHAIN_COLS columns; as many as fit).  The
+    groups the marches read are marked in ``reads_row``, and so are the
+    light-store groups its points' shadow lookups read (``lights``: an
     :class:`engine._shadow_kernels.LightStoreArrays`).  Returns (r, g, b,
-    number of chain points).
+    number of points found).
     """
     pos, nrm, uv, sid = store.pos, store.nrm, store.uv, store.sid
     materials, light_rows, ambient = shading.materials, shading.lights, shading.ambient
@@ -800,6 +814,7 @@ def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, chain
     if store.seq_len[p] == 0:
         r, g, b = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
         return r, g, b, 0
+    base = stack_rows(shading.max_depth)
     # float64 and int64 from the start: the loop carries the hits' values
     f64 = np.float64
     cur = np.int64(store.seq[store.seq_start[p]])
@@ -815,43 +830,102 @@ def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, chain
     ci = si
     cj = sj
     acc = (0.0, 0.0, 0.0)
-    w = 1.0
-    depth = 0
+    w = (1.0, 1.0, 1.0)
+    events = 0
+    found = 0
+    top = 0
     while True:
+        # -- the point found: its own colour, and the rays that leave it
         m = shading.mat_of[sid[cur]]
         t = materials[m, M_OPACITY]
+        mirror = materials[m, M_MIRROR]
         color = shade(materials, light_rows, ambient, m, surface_color(materials, m, cu, cv),
                       (px, py, pz), (nx, ny, nz), (-dx, -dy, -dz), lights, reads_row)
-        if record:
-            _record(chain, depth, (px, py, pz), (nx, ny, nz), sid[cur], t, thr, cur, (ci, cj))
-        depth += 1
-        acc, w = composite(acc, w, t, color)
-        if t >= 1.0:
-            return acc[0], acc[1], acc[2], depth
-        tx, ty, tz, tir = refract(dx, dy, dz, nx, ny, nz, materials[m, M_IOR], shading.ambient_ior)
-        # inside the surface after this event: entered and refracted, or reflected inside
-        inside = (dx * nx + dy * ny + dz * nz < 0.0) != tir
-        if depth <= shading.max_depth:  # this point's refraction is event number ``depth``
-            hit = march(store, pyramid, mesh, view, opts,
-                        Ray(px, py, pz, tx, ty, tz, cur, 1.0 if inside else -1.0), reads_row)
+        if record and base + found < scratch.shape[0]:
+            _record(scratch, base + found, (px, py, pz), (nx, ny, nz), sid[cur], t, thr, cur, (ci, cj))
+        found += 1
+        keep = 1.0 - mirror  # exact 1 without a mirror: (w t) C as the paper's chain
+        acc = (acc[0] + w[0] * t * (keep * color[0]), acc[1] + w[1] * t * (keep * color[1]),
+               acc[2] + w[2] * t * (keep * color[2]))
+        dn = dx * nx + dy * ny + dz * nz
+        fres = 0.0
+        tw = (0.0, 0.0, 0.0)
+        tx, ty, tz, tir = dx, dy, dz, False
+        if t < 1.0:
+            ior = materials[m, M_IOR]
+            tx, ty, tz, tir = refract(dx, dy, dz, nx, ny, nz, ior, shading.ambient_ior)
+            if materials[m, M_FRESNEL] > 0.0:
+                eta = ior / shading.ambient_ior if dn > 0.0 else shading.ambient_ior / ior
+                fres = fresnel_reflectance(abs(dn), eta)
+            tw = (w[0] * (1.0 - t) * (1.0 - fres), w[1] * (1.0 - t) * (1.0 - fres),
+                  w[2] * (1.0 - t) * (1.0 - fres))
+        share = t * mirror + (1.0 - t) * fres
+        absorb = (materials[m, M_ABS_R], materials[m, M_ABS_G], materials[m, M_ABS_B])
+        none = (0.0, 0.0, 0.0)
+        if share > 0.0 and max(w[0], w[1], w[2]) * share >= BRANCH_CUTOFF:
+            # reflected: stays on the side it arrived from (inside if it came from inside)
+            rx, ry, rz = dx - 2.0 * dn * nx, dy - 2.0 * dn * ny, dz - 2.0 * dn * nz
+            rl = math.sqrt(rx * rx + ry * ry + rz * rz)
+            inside = dn > 0.0
+            top = push_ray(scratch, top, (px, py, pz), (rx / rl, ry / rl, rz / rl),
+                        (w[0] * share, w[1] * share, w[2] * share), events + 1, cur, 1.0 if inside else -1.0,
+                        absorb if inside else none)
+        if max(tw[0], tw[1], tw[2]) >= BRANCH_CUTOFF:
+            # refracted: inside after entering, or after reflecting inside
+            inside = (dn < 0.0) != tir
+            ray = Ray(px, py, pz, tx, ty, tz, cur, 1.0 if inside else -1.0)
+            w = tw
+            ab = absorb if inside else none
+            events += 1
+            dx, dy, dz = tx, ty, tz
+        elif top > 0:
+            top -= 1
+            row = scratch[top]
+            ray = Ray(row[S_PX], row[S_PY], row[S_PZ], row[S_DX], row[S_DY], row[S_DZ], np.int64(row[S_CUR]),
+                      row[S_SIDE])
+            w = (row[S_WR], row[S_WG], row[S_WB])
+            ab = (row[S_AR], row[S_AG], row[S_AB])
+            events = int(row[S_EVENTS])
+            dx, dy, dz = ray.tx, ray.ty, ray.tz
         else:
-            hit = _no_hit()
-        if hit.h < 0:
-            acc, w = composite(acc, w, 1.0, environment_color(shading.env_params, shading.env_image, tx, ty, tz))
-            return acc[0], acc[1], acc[2], depth
+            return acc[0], acc[1], acc[2], found
+        # -- follow rays until one finds a point (or none is left)
+        while True:
+            if events <= shading.max_depth:  # the ray is event number ``events``
+                hit = march(store, pyramid, mesh, view, opts, ray, reads_row)
+            else:
+                hit = _no_hit()
+            if hit.h >= 0:
+                w = absorbed(w, ab, hit.lam)
+                if max(w[0], w[1], w[2]) >= BRANCH_CUTOFF:
+                    break
+            else:
+                w = absorbed(w, ab, np.inf)
+                if max(w[0], w[1], w[2]) >= BRANCH_CUTOFF:
+                    env = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
+                    acc = (acc[0] + w[0] * env[0], acc[1] + w[1] * env[1], acc[2] + w[2] * env[2])
+            if top == 0:
+                return acc[0], acc[1], acc[2], found
+            top -= 1
+            row = scratch[top]
+            ray = Ray(row[S_PX], row[S_PY], row[S_PZ], row[S_DX], row[S_DY], row[S_DZ], np.int64(row[S_CUR]),
+                      row[S_SIDE])
+            w = (row[S_WR], row[S_WG], row[S_WB])
+            ab = (row[S_AR], row[S_AG], row[S_AB])
+            events = int(row[S_EVENTS])
+            dx, dy, dz = ray.tx, ray.ty, ray.tz
         cur = hit.h
         px, py, pz = hit.x, hit.y, hit.z
         nx, ny, nz = hit.nx, hit.ny, hit.nz
         cu, cv = hit.u, hit.v
         thr, ci, cj = hit.thr, hit.i, hit.j
-        dx, dy, dz = tx, ty, tz
 
 
 @njit_nonrt
 def _trace_tile(t, store, pyramid, mesh, view, shading, opts, lights, out, depth_out, row, chain):
     """The pixels of image tile ``t`` (see :func:`trace_tiles`): without the
     runtime, so that reading the tuples' arrays counts no references per
-    pixel; ``chain`` is scratch for :func:`trace_chain`."""
+    pixel; ``chain`` is scratch for :func:`trace_chain` (its ray stack)."""
     seq, seq_start, seq_len, pos, nrm, uv, sid = (store.seq, store.seq_start, store.seq_len, store.pos,
                                                   store.nrm, store.uv, store.sid)
     materials, mat_of, light_rows = shading.materials, shading.mat_of, shading.lights
@@ -867,12 +941,13 @@ def _trace_tile(t, store, pyramid, mesh, view, shading, opts, lights, out, depth
             sj = j + view.GY
             _mark(row, (sj // TILE // GROUP) * rgw + si // TILE // GROUP)
             p = sj * view.W + si
-            # fast path (no call): an empty sequence or an opaque first point
+            # fast path (no call): an empty sequence or an opaque first point that is no mirror
             if seq_len[p] == 0:
                 dx, dy, dz = pixel_ray(view, si, sj)
                 r, g, b = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
                 n = 0
-            elif materials[mat_of[sid[seq[seq_start[p]]]], M_OPACITY] >= 1.0:
+            elif (materials[mat_of[sid[seq[seq_start[p]]]], M_OPACITY] >= 1.0
+                  and materials[mat_of[sid[seq[seq_start[p]]]], M_MIRROR] == 0.0):
                 h = seq[seq_start[p]]
                 m = mat_of[sid[h]]
                 dx, dy, dz = pixel_ray(view, si, sj)
@@ -910,7 +985,7 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, ou
     for q in range(tile_list.shape[0]):
         t = tile_list[q]
         _trace_tile(t, store, pyramid, mesh, view, shading, opts, lights, out, depth_out, reads[t],
-                    np.zeros((1, CHAIN_COLS)))
+                    np.zeros((stack_rows(shading.max_depth), SCRATCH_COLS)))
 
 
 @njit

@@ -362,9 +362,10 @@ def _chain(scene, tables, origin, direction):
     """The chain's records (n, REC_COLS) and its colour (3,) of one ray."""
     o = np.asarray(origin, dtype=np.float64)
     d = _unit(direction)
-    rec = np.zeros((int(scene.max_depth) + 1, REC_COLS))
+    rec = np.zeros((K.RECORD_POINTS * (int(scene.max_depth) + 1), REC_COLS))
+    stack = np.zeros((K.stack_rows(int(scene.max_depth)), K.STACK_COLS))
     n, r, g, b = K.trace_chain((float(o[0]), float(o[1]), float(o[2])), (float(d[0]), float(d[1]), float(d[2])),
-                               *_kernel_tables(scene, tables), rec)
+                               *_kernel_tables(scene, tables), rec, stack)
     return rec[:n].copy(), np.array([r, g, b])
 
 

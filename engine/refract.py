@@ -66,6 +66,9 @@ DEFAULT_HIT_TEST = "surfel"  # the more accurate one on tools/accuracy (README)
 #: Fewest store tiles (or groups) per thread of the depth pyramid's kernels:
 #: below that, waking a thread costs more than it saves.
 INTERVAL_GRAIN = 64
+#: :meth:`Tracer.trace_pixel` records at most this many points per event a
+#: chain can have (a ray tree with mirrors or Fresnel branches has more).
+RECORD_POINTS = 4
 
 __all__ = ["ChainPoint", "DEFAULT_HIT_TEST", "DEPTH_MARGIN", "HIT_TESTS", "LightStoreArrays", "MeshTable", "Pyramid",
            "Shading", "StoreArrays", "TraceOptions", "Tracer", "ViewParams", "check_hit_test"]
@@ -364,7 +367,9 @@ class Tracer:
 
     def trace_pixel(self, store: StoreArrays, meshes: MeshTable, shading: Shading, lights: LightStoreArrays,
                     x: int, y: int, surface_ids) -> tuple[tuple[float, float, float], list[ChainPoint]]:
-        """The colour of image pixel (x, y) and the chain of points its trace found.
+        """The colour of image pixel (x, y) and the chain of points its trace found
+        (with mirrors or Fresnel interfaces, the tree's points in the order
+        traced: refracted rays first; at most RECORD_POINTS per event).
 
         ``surface_ids`` names the surfaces (by index) in the chain's points.
         The pyramid is brought up to date; the image and read sets are not
@@ -373,8 +378,10 @@ class Tracer:
         v = self.view
         if not (0 <= x < v.width and 0 <= y < v.height):
             raise ValueError(f"pixel ({x}, {y}) is outside the {v.width}x{v.height} image")
-        depth = int(shading.max_depth) + 1  # max_depth refractions, and what the last one finds
-        chain = np.zeros((depth, RK.CHAIN_COLS))
+        # the ray stack, then the points found: a chain of max_depth events and what the last finds,
+        # and as many again for the branches of mirrors and Fresnel interfaces
+        base = RK.stack_rows(int(shading.max_depth))
+        chain = np.zeros((base + RECORD_POINTS * (int(shading.max_depth) + 1), RK.SCRATCH_COLS))
         pyramid = self._update_pyramid(store)
         gh, gw, words = self._read_grid
         r, g, b, n = RK.trace_chain(x + v.guard_x, y + v.guard_y, store, pyramid, meshes, self._params, shading,
@@ -384,7 +391,7 @@ class Tracer:
                              float(c[RK.C_OPACITY]), tuple(c[RK.C_NX:RK.C_NZ + 1]),
                              float(c[RK.C_THRESHOLD]), int(c[RK.C_HANDLE]),
                              (int(c[RK.C_PI]), int(c[RK.C_PJ])))
-                  for c in chain[:n]]
+                  for c in chain[base:base + n]]
         return (r, g, b), points
 
 

@@ -104,6 +104,66 @@ def _no_shadows(occ, reads, k, p, n):
     return None
 
 
+#: A branch whose weight (its largest channel) is below this is not traced
+#: and adds nothing (SCENE_FORMAT.md "Reflection, Fresnel and absorption").
+BRANCH_CUTOFF = 1.0 / 1024.0
+# columns of a ray stack (the tracers' trees): a ray waiting to be followed
+S_PX, S_PY, S_PZ, S_DX, S_DY, S_DZ, S_WR, S_WG, S_WB, S_EVENTS, S_CUR, S_SIDE, S_AR, S_AG, S_AB = range(15)
+STACK_COLS = 15
+
+
+@njit_inline
+def stack_rows(max_depth):
+    """Rows of the ray stack a tree of ``max_depth`` events needs: a ray
+    followed to its end pushes at most one sibling per event."""
+    return max_depth + 2
+
+
+@njit_inline
+def push_ray(stack, top, p, d, w, events, cur, side, absorb):
+    """Put a ray on row ``top`` of a ray stack (S_* columns); returns the new top."""
+    row = stack[top]
+    row[S_PX], row[S_PY], row[S_PZ] = p
+    row[S_DX], row[S_DY], row[S_DZ] = d
+    row[S_WR], row[S_WG], row[S_WB] = w
+    row[S_EVENTS] = events
+    row[S_CUR] = cur
+    row[S_SIDE] = side
+    row[S_AR], row[S_AG], row[S_AB] = absorb
+    return top + 1
+
+
+@njit_inline
+def absorbed(w, absorb, d):
+    """Weight w after the distance d inside a surface of absorption
+    ``absorb`` (per channel exp(-a d); d infinite: nothing is left where a > 0)."""
+    out0, out1, out2 = w
+    if absorb[0] > 0.0:
+        out0 *= math.exp(-absorb[0] * d)
+    if absorb[1] > 0.0:
+        out1 *= math.exp(-absorb[1] * d)
+    if absorb[2] > 0.0:
+        out2 *= math.exp(-absorb[2] * d)
+    return out0, out1, out2
+
+
+@njit_inline
+def fresnel_reflectance(cos1, eta):
+    """Unpolarised Fresnel reflectance of an interface (SCENE_FORMAT.md
+    "Reflection, Fresnel and absorption"): F = (r_s^2 + r_p^2) / 2 with
+    r_s = (eta cos1 - cos2) / (eta cos1 + cos2) and
+    r_p = (cos1 - eta cos2) / (cos1 + eta cos2); ``cos1`` = N.V (N facing V,
+    in [0, 1]), ``eta`` = ior_from / ior_to, cos2 the refracted cosine.
+    1 under total internal reflection (and at the critical angle)."""
+    k = 1.0 - eta * eta * (1.0 - cos1 * cos1)
+    if not k > 0.0:
+        return 1.0
+    cos2 = math.sqrt(k)
+    rs = (eta * cos1 - cos2) / (eta * cos1 + cos2)
+    rp = (cos1 - eta * cos2) / (cos1 + eta * cos2)
+    return 0.5 * (rs * rs + rp * rp)
+
+
 @njit_inline
 def surface_color(materials, mat, u, v):
     """Material colour at (u, v), checker included (u = 1 is the last cell)."""
