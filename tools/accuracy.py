@@ -19,6 +19,11 @@ test a row gives
     the fraction of pixels that are on path;
 ``mae``
     the mean absolute difference over all pixels and channels, 8-bit units;
+``clusters``
+    the number of CLUSTER_TILE x CLUSTER_TILE (8 x 8) tiles of the image with
+    more than :data:`CLUSTER_MIN` (8) on-path pixels that disagree
+    (:func:`cluster_count`): speckle clusters, which a share of all pixels
+    hides;
 ``seconds`` / ``reference_seconds``
     the render time of ours (``build_seconds``, the store, plus
     ``trace_seconds``, the refraction trace) and of the reference (tables and
@@ -82,6 +87,10 @@ from tools._common import (ToolError, add_readme_option, check_section, parse_si
 
 #: Largest per-channel 8-bit difference that still counts as agreement.
 TOLERANCE = 8
+#: Side in pixels of the image tiles a cluster count looks at.
+CLUSTER_TILE = 8
+#: A tile is a cluster when more than this many of its on-path pixels disagree.
+CLUSTER_MIN = 8
 #: The packaged accuracy scenes (package data of ``scenes``, not the repository's folder).
 SCENE_DIR = scene_folder("accuracy")
 #: Relative: in the current folder, wherever the package is installed.
@@ -95,6 +104,7 @@ COLUMNS = (
     ("within_on_path", "on path within 8/255", "{:.2%}"),
     ("on_path", "on path", "{:.1%}"),
     ("mae", "MAE (8-bit)", "{:.2f}"),
+    ("clusters", "clusters", "{}"),
     ("seconds", "ours s", "{:.3f}"),
     ("trace_seconds", "of it trace s", "{:.3f}"),
     ("reference_seconds", "reference s", "{:.3f}"),
@@ -102,7 +112,7 @@ COLUMNS = (
 )
 #: The README's columns: the accuracy alone, which a rerun reproduces exactly
 #: (the times vary from run to run).
-README_COLUMNS = COLUMNS[:7]
+README_COLUMNS = COLUMNS[:8]
 #: Columns of the guard-band sweep's tables.
 SWEEP_COLUMNS = (
     ("scene", "scene", "{}"),
@@ -135,6 +145,31 @@ def to8(image) -> np.ndarray:
     """round(clip(c, 0, 1) * 255) as int32, (h, w, 3); NaN counts as 0."""
     x = np.clip(np.nan_to_num(np.asarray(image, dtype=np.float64), nan=0.0), 0.0, 1.0)
     return np.rint(x * 255.0).astype(np.int32)
+
+
+def cluster_count(ours8, ref8, on_path, tolerance: int = TOLERANCE, tile: int = CLUSTER_TILE,
+                  least: int = CLUSTER_MIN) -> int:
+    """Tiles of ``tile`` x ``tile`` pixels with more than ``least`` wrong on-path pixels.
+
+    Parameters
+    ----------
+    ours8, ref8 : ndarray of shape (h, w, 3), integer
+        8-bit images (:func:`to8`).
+    on_path : ndarray of shape (h, w), bool
+        The reference's on-path mask.
+    tolerance : int
+        A pixel is wrong when some channel differs by more than this.
+
+    Tiles at the right and bottom edges may be smaller; they count alike.
+    """
+    wrong = (np.abs(np.asarray(ours8, np.int32) - np.asarray(ref8, np.int32)).max(axis=-1) > tolerance)
+    wrong &= np.asarray(on_path, dtype=bool)
+    h, w = wrong.shape
+    th, tw = -(-h // tile), -(-w // tile)
+    padded = np.zeros((th * tile, tw * tile), np.int32)
+    padded[:h, :w] = wrong
+    per_tile = padded.reshape(th, tile, tw, tile).sum(axis=(1, 3))
+    return int((per_tile > least).sum())
 
 
 def _best_time(fn, repeat: int):
@@ -172,7 +207,7 @@ def measure(scene: Scene, hit_test: str, ref: tuple[ReferenceResult, float] | No
     dict
         The row's numbers (see the module docstring): ``hit_test``, ``width``,
         ``height``, ``size``, ``pixels``, ``within``, ``within_on_path``,
-        ``on_path``, ``mae``, ``max_diff``, ``nonfinite`` (count of NaN / inf
+        ``on_path``, ``mae``, ``clusters``, ``max_diff``, ``nonfinite`` (count of NaN / inf
         channels in ours), ``shadows`` (the scene's), ``seconds``, ``build_seconds``, ``trace_seconds``,
         ``reference_seconds``, ``speedup``;
         and ``images``: ``ours`` and ``reference`` (h, w, 3) uint8,
@@ -203,8 +238,8 @@ def compare(scene: Scene, hit_test: str, image, exact_image, on_path) -> dict:
     """The accuracy numbers of :func:`measure` for a rendered ``image``.
 
     Returns ``hit_test``, ``width``, ``height``, ``size``, ``pixels``,
-    ``within``, ``within_on_path``, ``on_path``, ``mae``, ``max_diff``,
-    ``nonfinite``, ``shadows`` and ``images`` (as in :func:`measure`).
+    ``within``, ``within_on_path``, ``on_path``, ``mae``, ``clusters``,
+    ``max_diff``, ``nonfinite``, ``shadows`` and ``images`` (as in :func:`measure`).
     """
     ours8, ref8 = to8(image), to8(exact_image)
     diff = np.abs(ours8 - ref8).max(axis=-1)
@@ -221,6 +256,7 @@ def compare(scene: Scene, hit_test: str, image, exact_image, on_path) -> dict:
         "within_on_path": float(ok[on].mean()) if on.any() else float("nan"),
         "on_path": float(on.mean()),
         "mae": float(np.abs(ours8 - ref8).mean()),
+        "clusters": cluster_count(ours8, ref8, on),
         "max_diff": int(diff.max()),
         "nonfinite": int((~np.isfinite(image)).sum()),
         "shadows": bool(scene.shadows),

@@ -88,3 +88,29 @@ def test_rows_say_whether_the_scene_has_shadows(tmp_path):
     assert code == 0
     rows = json.loads(rows_file.read_text())
     assert [(r["scene"], r["shadows"]) for r in rows] == [("shadow_opaque", True), ("sphere", False)]
+
+
+def test_cluster_count_counts_tiles_with_more_than_8_wrong_on_path_pixels():
+    h, w = 20, 28  # 3 x 4 tiles, the last row and column of tiles partial
+    ref = np.zeros((h, w, 3), np.int32)
+    ours = ref.copy()
+    on = np.ones((h, w), bool)
+    assert accuracy.cluster_count(ours, ref, on) == 0
+    ours[0:3, 0:3, 1] = 9  # tile (0, 0): 9 wrong pixels (9 > 8/255 in one channel): a cluster
+    ours[0:2, 8:12, 0] = 200  # tile (0, 1): 8 wrong pixels: not one
+    ours[8:11, 16:19, 2] = 8  # tile (1, 2): 9 pixels off by exactly 8: they agree
+    ours[16:20, 24:27] = 255  # tile (2, 3), partial: 12 wrong pixels
+    assert accuracy.cluster_count(ours, ref, on) == 2
+    on[16:20, 24:26] = False  # 4 of them left on path
+    assert accuracy.cluster_count(ours, ref, on) == 1
+    ours[2:4, 6:11, 0] = 50  # 10 wrong pixels that straddle tiles (0, 0) and (0, 1)
+    assert accuracy.cluster_count(ours, ref, on) == 2  # (0, 1) now has 14; (0, 0) already counted
+
+
+def test_compare_reports_clusters(capsys, tmp_path):
+    rows_file = tmp_path / "rows.json"
+    assert accuracy.main([str(SCENES / "sphere.toml"), "--size", "48x36", "--out", str(tmp_path),
+                          "--hit-test", "surfel", "--json", str(rows_file)]) == 0
+    assert "clusters" in capsys.readouterr().out
+    row = json.loads(rows_file.read_text())[0]
+    assert isinstance(row["clusters"], int) and 0 <= row["clusters"] <= 6 * 5
