@@ -61,6 +61,10 @@ SPREAD_CAP = 1.0
 #: How far (in triangle sizes, as a barycentric below zero) a surfel hit's
 #: normal and (u, v) are extended beyond the point's triangle (:func:`_interpolate`).
 EXTRAPOLATE = 4.0
+#: Crossings of two surfaces this close along a ray (in units of the self-hit
+#: distance, a twentieth of a pixel footprint at the ray's start) coincide:
+#: the surface first in the scene wins (:func:`_bound`).
+COINCIDENT = 0.1
 # chain record columns (trace_pixel)
 C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, C_PJ = range(12)
 CHAIN_COLS = 12
@@ -512,13 +516,31 @@ def test_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
     raise NotImplementedError("numba only")
 
 
+@njit_inline
+def _bound(store, seg, g, best):
+    """How far along the ray a hit on stored point ``g`` must lie to beat
+    ``best``: nearer, except where the two crossings coincide (within
+    :data:`COINCIDENT` of a pixel footprint at P, touching or coplanar
+    surfaces: a glass cylinder's base on the floor), where the surface first
+    in the scene wins, as in the exact tracer (ties of
+    :func:`engine._reference_kernels.nearest`), whatever the march's order."""
+    if best.h < 0:
+        return best.lam
+    a = store.sid[g]
+    b = store.sid[best.h]
+    if a == b:
+        return best.lam
+    tol = COINCIDENT * seg.eps
+    return best.lam + tol if a < b else best.lam - tol
+
+
 def _paper_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
     pos, nrm = store.pos, store.nrm
     qx = pos[g, 0]
     qy = pos[g, 1]
     qz = pos[g, 2]
     r = (qx - ray.px, qy - ray.py, qz - ray.pz)
-    ok, lam, thr = hit_paper(view, ray, seg, (qx, qy, qz), r, store.z[g], cell, best.lam)
+    ok, lam, thr = hit_paper(view, ray, seg, (qx, qy, qz), r, store.z[g], cell, _bound(store, seg, g, best))
     if ok:
         f64 = np.float64
         return Hit(np.int64(g), lam, f64(qx), f64(qy), f64(qz), thr, cell[0], cell[1], f64(nrm[g, 0]),
@@ -530,7 +552,8 @@ def _surfel_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
     pos = store.pos
     r = (pos[g, 0] - ray.px, pos[g, 1] - ray.py, pos[g, 2] - ray.pz)
     T = mesh.tri_off[store.sid[g]] + store.tri[g]
-    ok, lam, cx, cy, cz, thr, hnx, hny, hnz, hu, hv = hit_surfel(view, mesh, ray, seg, T, r, cell, best.lam)
+    ok, lam, cx, cy, cz, thr, hnx, hny, hnz, hu, hv = hit_surfel(view, mesh, ray, seg, T, r, cell,
+                                                                 _bound(store, seg, g, best))
     if ok:
         return Hit(np.int64(g), lam, cx, cy, cz, thr, cell[0], cell[1], hnx, hny, hnz, hu, hv)
     return best
