@@ -427,6 +427,20 @@ def _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, tmin, tmax):
     return t, b1, b2
 
 
+@njit_inline
+def _nearer(t, surface, best, best_surface, tie):
+    """Does a hit at ``t`` on ``surface`` beat the best so far?  Nearer, but
+    crossings of two surfaces within ``tie`` (the self-hit epsilon) of each
+    other coincide (touching or coplanar surfaces: a box or a cylinder's
+    base on the floor), and there the surface first in the scene wins: a
+    rule, where rounding decided before (the speckles of issue 18)."""
+    if surface == best_surface:
+        return t < best
+    if surface < best_surface:
+        return t < best + tie
+    return t < best - tie
+
+
 # Without reference counting: unpacking the Geometry tuple into locals costs
 # ten atomic counts per call otherwise (4% of a sphere image); nothing here allocates.
 @njit_nonrt
@@ -471,8 +485,8 @@ def nearest(geometry, origin, direction, tmin):
         ldx = f[0] * dx + f[1] * dy + f[2] * dz
         ldy = f[4] * dx + f[5] * dy + f[6] * dz
         ldz = f[8] * dx + f[9] * dy + f[10] * dz
-        t, u, v, nx, ny, nz = _hit_prim(f, prim_i[p, PI_KIND], lox, loy, loz, ldx, ldy, ldz, tmin, best)
-        if t < best:
+        t, u, v, nx, ny, nz = _hit_prim(f, prim_i[p, PI_KIND], lox, loy, loz, ldx, ldy, ldz, tmin, best + tmin)
+        if _nearer(t, prim_i[p, PI_SURFACE], best, surf, tmin):
             best = t
             surf = prim_i[p, PI_SURFACE]
             mat = prim_i[p, PI_MAT]
@@ -489,12 +503,12 @@ def nearest(geometry, origin, direction, tmin):
             bny = wy / ln
             bnz = wz / ln
     for b in range(blk_i.shape[0]):
-        if not _box_range(blk_f, b, ox, oy, oz, dx, dy, dz, tmin, best):
+        if not _box_range(blk_f, b, ox, oy, oz, dx, dy, dz, tmin, best + tmin):
             continue
         start = blk_i[b, BI_START]
         for k in range(start, start + blk_i[b, BI_COUNT]):
-            t, b1, b2 = _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, tmin, best)
-            if t < best:
+            t, b1, b2 = _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, tmin, best + tmin)
+            if _nearer(t, blk_i[b, BI_SURFACE], best, surf, tmin):
                 best = t
                 surf = blk_i[b, BI_SURFACE]
                 mat = blk_i[b, BI_MAT]
