@@ -483,7 +483,16 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     X, Y = _to_screen(view, uvx, uvy, uvz)
     ci, cj = cell
-    if X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0:
+    ok = X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0
+    if not ok and X >= ci - 1.0 and X < ci + 2.0 and Y >= cj - 1.0 and Y < cj + 2.0:
+        # In a neighbouring pixel: accepted if on the point's own triangle.
+        # Along a surface's silhouette or border, the strip between the last
+        # pixel centre it covers and its edge holds no point of it.
+        ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
+        la = _sub_area(mesh.v, ib, ic, cx, cy, cz, nx, ny, nz)
+        lb = _sub_area(mesh.v, ic, ia, cx, cy, cz, nx, ny, nz)
+        ok = la >= 0.0 and lb >= 0.0 and la + lb <= nx * nx + ny * ny + nz * nz
+    if ok:
         hnx, hny, hnz, hu, hv = _interpolate(mesh.v, mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2],
                                              cx, cy, cz, nx, ny, nz)
         return True, lam, cx, cy, cz, 0.5 * seg.s * uvz, hnx, hny, hnz, hu, hv
@@ -631,7 +640,7 @@ def _walk_tile(store, mesh, view, ray, seg, tile, span, window, best, t_stop):
         had = best.h
         best = _cell_candidates(store, mesh, view, ray, seg, (ci, cj), (min(ia, ib), max(ia, ib)), window, best)
         if had < 0 and best.h >= 0:
-            t_stop = t_out + (seg.pix_t if seg.hit_test == HIT_PAPER else 0.0)
+            t_stop = t_out + seg.pix_t
         if t_out >= tc_out or t_out >= t_stop:
             break
         ci, cj, t_in, tmaxi, tmaxj = _dda_step(ci, cj, tmaxi, tmaxj, step_i, step_j, tdi, tdj)
