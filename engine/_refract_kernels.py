@@ -610,6 +610,16 @@ def _cell_candidates(store, mesh, view, ray, seg, cell, inv, window, best):
 
 
 @njit_inline
+def _off_cell(view, hit, ci, cj):
+    """Whether ``hit`` (a surfel crossing) lies outside pixel (ci, cj): one
+    accepted on its own triangle in a neighbouring pixel (:func:`hit_surfel`),
+    which the march may not have reached yet."""
+    vx, vy, vz = _to_view(view, hit.x, hit.y, hit.z)
+    X, Y = _to_screen(view, vx, vy, vz)
+    return not (X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0)
+
+
+@njit_inline
 def _walk_tile(store, mesh, view, ray, seg, tile, span, window, best, t_stop):
     """Walk the pixels of store tile ``tile`` = (ti, tj) that the segment
     crosses over its stretch ``span`` = (t_in, t_out), in order, testing
@@ -617,9 +627,10 @@ def _walk_tile(store, mesh, view, ray, seg, tile, span, window, best, t_stop):
 
     Returns the best hit and ``t_stop``, where the march may end: once a
     first hit is found, the surfel test stops after its pixel (crossings
-    further on lie further along the ray: the projection is monotone), the
-    paper's test one pixel of path later (its hits are stored points off
-    the ray).
+    further on lie further along the ray: the projection is monotone), or
+    one pixel of path later if the crossing lies in a neighbouring pixel;
+    the paper's test one pixel of path later (its hits are stored points
+    off the ray).
     """
     ti, tj = tile
     tc_in, tc_out = span
@@ -640,7 +651,7 @@ def _walk_tile(store, mesh, view, ray, seg, tile, span, window, best, t_stop):
         had = best.h
         best = _cell_candidates(store, mesh, view, ray, seg, (ci, cj), (min(ia, ib), max(ia, ib)), window, best)
         if had < 0 and best.h >= 0:
-            t_stop = t_out + seg.pix_t
+            t_stop = t_out + (seg.pix_t if seg.hit_test == HIT_PAPER or _off_cell(view, best, ci, cj) else 0.0)
         if t_out >= tc_out or t_out >= t_stop:
             break
         ci, cj, t_in, tmaxi, tmaxj = _dda_step(ci, cj, tmaxi, tmaxj, step_i, step_j, tdi, tdj)
