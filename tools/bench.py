@@ -28,6 +28,9 @@ Scenes (built here, so the benchmark does not drift with the demo files):
     ``glass`` with ``[scene] shadows = true`` (one directional light, the
     default ``shadow_resolution``).
 
+``--fresnel`` measures the glass scene with Fresnel reflection on its ball
+against without, alternating in one run.
+
 ``--shadows`` instead measures what shadows cost: the ``glass`` scene with
 and without them, alternating in one run (full frame, trace, and the
 incremental frame in which the small opaque ball moves), for each
@@ -112,41 +115,65 @@ def shadow_scene(width=640, height=480, resolution=None) -> Scene:
     return scene if resolution is None else replace(scene, shadow_resolution=int(resolution))
 
 
+def _alternating(scenes: dict, repeat: int, moving: str = "mover") -> dict:
+    """Median ms of the full frame, the trace and the incremental frame (the
+    surface ``moving`` moves) of each scene, measured alternating in one run."""
+    index = [s.id for s in next(iter(scenes.values())).surfaces].index(moving)
+    renderers = {k: Renderer(s) for k, s in scenes.items()}
+    for r in renderers.values():
+        r.render()
+    times = {(k, m): [] for k in scenes for m in ("full", "trace", "incremental")}
+    for rep in range(repeat):
+        for k, scene in scenes.items():
+            r = renderers[k]
+            t = time.perf_counter()
+            r.rebuild(scene)
+            r.render()
+            times[k, "full"].append(time.perf_counter() - t)
+            t = time.perf_counter()
+            r.render(full=True)
+            times[k, "trace"].append(time.perf_counter() - t)
+            moved = replace(scene.surfaces[index], translate=(0.0, 0.0, 0.05 * (rep % 4 + 1)))
+            t = time.perf_counter()
+            r.update_surface(index, moved)
+            r.render()
+            times[k, "incremental"].append(time.perf_counter() - t)
+    out = {key: 1e3 * statistics.median(v) for key, v in times.items()}
+    out["renderers"] = renderers
+    return out
+
+
 def shadow_rows(width: int, height: int, resolutions, repeat: int) -> list[dict]:
     """Shadows off and on, alternating in one run: the medians of each
     measurement and their ratios (see the module notes)."""
-    base = glass_scene(width, height)
-    index = [s.id for s in base.surfaces].index("mover")
     rows = []
     for res in resolutions:
-        scenes = {"off": base, "on": shadow_scene(width, height, res)}
-        renderers = {k: Renderer(s) for k, s in scenes.items()}
-        for r in renderers.values():
-            r.render()
-        times = {(k, m): [] for k in scenes for m in ("full", "trace", "incremental")}
-        for rep in range(repeat):
-            for k, scene in scenes.items():
-                r = renderers[k]
-                t = time.perf_counter()
-                r.rebuild(scene)
-                r.render()
-                times[k, "full"].append(time.perf_counter() - t)
-                t = time.perf_counter()
-                r.render(full=True)
-                times[k, "trace"].append(time.perf_counter() - t)
-                moved = replace(scene.surfaces[index], translate=(0.0, 0.0, 0.05 * (rep % 4 + 1)))
-                t = time.perf_counter()
-                r.update_surface(index, moved)
-                r.render()
-                times[k, "incremental"].append(time.perf_counter() - t)
-        ms = {key: 1e3 * statistics.median(v) for key, v in times.items()}
-        st = renderers["on"].shadows.stats()
+        ms = _alternating({"off": glass_scene(width, height), "on": shadow_scene(width, height, res)}, repeat)
+        st = ms.pop("renderers")["on"].shadows.stats()
         rows.append({"size": f"{width}x{height}", "shadow_resolution": st["resolution"], "light_points": st["points"],
-                     **{f"{k}_{m}_ms": ms[k, m] for k, m in ms},
+                     **{f"{k}_{m}_ms": v for (k, m), v in ms.items()},
                      "on_over_off_full": ms["on", "full"] / ms["off", "full"],
                      "on_over_off_trace": ms["on", "trace"] / ms["off", "trace"],
                      "incremental_over_full_on": ms["on", "incremental"] / ms["on", "full"]})
     return rows
+
+
+def fresnel_scene(width=640, height=480) -> Scene:
+    """``glass`` with Fresnel reflection on its glass ball."""
+    scene = glass_scene(width, height)
+    ball = scene.surfaces[0]
+    return replace(scene, surfaces=(replace(ball, material=replace(ball.material, fresnel=True)),) + scene.surfaces[1:])
+
+
+def fresnel_markdown(width: int, height: int, repeat: int) -> str:
+    """Fresnel off and on (the glass ball), alternating in one run."""
+    ms = _alternating({"off": glass_scene(width, height), "on": fresnel_scene(width, height)}, repeat)
+    ms.pop("renderers")
+    lines = ["| size | full ms off / on | on/off | trace ms off / on | on/off |", "|---|---:|---:|---:|---:|",
+             f"| {width}x{height} | {ms['off', 'full']:.1f} / {ms['on', 'full']:.1f} | "
+             f"{ms['on', 'full'] / ms['off', 'full']:.2f} | {ms['off', 'trace']:.1f} / {ms['on', 'trace']:.1f} | "
+             f"{ms['on', 'trace'] / ms['off', 'trace']:.2f} |"]
+    return "\n".join(lines)
 
 
 def shadow_markdown(rows) -> str:
@@ -615,6 +642,8 @@ def _main(argv: list[str] | None) -> int:
     p.add_argument("--shadows", action="store_true",
                    help="instead: the glass scene with and without shadows, alternating (full frame, "
                         "trace, incremental frame), at the first --sizes entry given or 640x480")
+    p.add_argument("--fresnel", action="store_true",
+                   help="instead: the glass scene with and without Fresnel reflection on its ball, alternating")
     p.add_argument("--shadow-resolutions", default="",
                    help="comma-separated shadow_resolution values for --shadows (default: the engine's)")
     p.add_argument("--compile", action="store_true",
@@ -638,6 +667,10 @@ def _main(argv: list[str] | None) -> int:
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(res, f, indent=1)
+        return 0
+    if args.fresnel:
+        size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
+        print(fresnel_markdown(*size, args.repeat))
         return 0
     if args.shadows:
         size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
