@@ -38,7 +38,7 @@ SHADINGS = ("unlit", "lambert", "phong")
 LIGHT_KINDS = ("directional", "point")
 ENVIRONMENT_KINDS = ("gradient", "image")
 #: Surface kinds, in the order messages list them.
-KINDS = ("sphere", "rectangle", "box", "disk", "cylinder", "torus", "bezier", "hair")
+KINDS = ("sphere", "rectangle", "box", "disk", "cylinder", "torus", "bezier", "hair", "mesh")
 
 #: ``interpolation`` of a field that blends between keys (when both values
 #: are numbers, or tuples of one shape of them; else it steps).
@@ -174,6 +174,10 @@ FIELDS: dict[str, dict[str, Field]] = {
         "caps": _geometry(c.boolean, "cylinder", interpolation=STEP, default=True),
         "major": _geometry(c.positive, "torus"),
         "minor": _geometry(c.positive, "torus"),
+        # a mesh file (engine.meshfile), relative to the scene file; the loader resolves it
+        "path": Field(_nonempty, None, required=True, kinds=("mesh",), not_keyable=(
+            ": a mesh's file is read once; animate its transform (translate, rotate, scale)")),
+        "smooth": _geometry(c.boolean, "mesh", interpolation=STEP, default=True),
         # every kind
         "resolution": Field(c.int_pair, STEP),
         "visible": Field(c.boolean, STEP),

@@ -17,7 +17,9 @@ from engine import _raster_kernels as K
 from engine._jit import split_run
 from engine._raster_kernels import RasterView, Triangles
 from engine.camera import View
+from engine.meshfile import placed_mesh
 from engine.store import PointBatch, empty_batch
+from engine.tessellate import tessellate
 
 NEAR = 1e-3  # near plane, view-space z: points closer than this are clipped
 #: Fewest triangles per thread of the back-projection kernels (``split_run``):
@@ -63,6 +65,20 @@ def mesh_arrays(patches):
             np.ascontiguousarray(np.concatenate(nrm), np.float64),
             np.ascontiguousarray(np.concatenate(uv), np.float64),
             np.ascontiguousarray(np.concatenate(tris), np.int32))
+
+
+def surface_mesh(surface):
+    """One surface's mesh arrays ``(pos, nrm, uv, tris)`` in world space.
+
+    A parametric kind's are :func:`mesh_arrays` of its tessellation
+    (:func:`engine.tessellate.tessellate`); a mesh's triangles are given,
+    so its arrays come from the cached file through its transform
+    (:func:`engine.meshfile.placed_mesh`).  Either goes through
+    back-projection alike.
+    """
+    if surface.kind == "mesh":
+        return placed_mesh(surface)
+    return mesh_arrays(tessellate(surface))
 
 
 def to_view_elementwise(view: View, pos: np.ndarray) -> np.ndarray:

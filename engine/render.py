@@ -30,14 +30,13 @@ import numpy as np
 from engine.camera import View, view_of
 from engine.environment import environment_arrays
 from engine.meshpool import MeshPool, MeshTable
-from engine.raster import backproject, emit, mesh_arrays, prepare
+from engine.raster import backproject, emit, mesh_arrays, prepare, surface_mesh
 from engine.refract import (DEFAULT_HIT_TEST, DEPTH_MARGIN, HIT_TESTS, ChainPoint, Shading, StoreArrays, Tracer,
                             check_hit_test)
 from engine.scene import Scene, Surface
 from engine.shade import M_OPACITY, light_table, material_table
 from engine.shadow import ShadowStores, empty_arrays
 from engine.store import Store
-from engine.tessellate import tessellate
 
 __all__ = ["ChainPoint", "DEFAULT_HIT_TEST", "DEPTH_MARGIN", "HIT_TESTS", "REBUILD_SHARE", "Renderer", "Update",
            "render", "surface_points", "surface_points_and_mesh", "view_of"]
@@ -54,8 +53,9 @@ def surface_points(view: View, surface: Surface, real=np.float32):
 
 
 def surface_points_and_mesh(view: View, surface: Surface, real=np.float32):
-    """(points, mesh) of one surface; the mesh is :func:`engine.raster.mesh_arrays`."""
-    mesh = mesh_arrays(tessellate(surface) if surface.visible else [])
+    """(points, mesh) of one surface; the mesh is :func:`engine.raster.surface_mesh`
+    (empty if invisible)."""
+    mesh = surface_mesh(surface) if surface.visible else mesh_arrays([])
     return backproject(view, None, mesh, real), mesh
 
 
@@ -197,7 +197,7 @@ class Renderer:
         prepared, meshes = {}, {}
         for k, s in enumerate(scene.surfaces):
             if s.visible:
-                mesh = meshes[k] = mesh_arrays(tessellate(s))
+                mesh = meshes[k] = surface_mesh(s)
                 self.meshes.insert(k, mesh)
                 prepared[k] = prepare(self.view, mesh)
         # points go straight from the rasteriser into the store's pool
@@ -222,7 +222,7 @@ class Renderer:
         if self.shadows is None or self.shadows.R != scene.shadow_resolution:
             self.shadows = ShadowStores(scene.shadow_resolution, self.precision)
             if changed is not None:  # a new light store needs every surface
-                meshes = {k: mesh_arrays(tessellate(s)) for k, s in enumerate(scene.surfaces) if s.visible}
+                meshes = {k: surface_mesh(s) for k, s in enumerate(scene.surfaces) if s.visible}
                 changed = None
         rebuilt, pixels = self.shadows.sync(scene, meshes, receivers, changed)
         self.tracer.set_light_grid(self.shadows.R, self.shadows.read_bits())

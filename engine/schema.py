@@ -221,11 +221,40 @@ def _surface_keys(where: Where, s: Surface, kind: str, material: Material, check
     return check_keys(where, s.keys, keyed, not_keyable=reasons)
 
 
+def _check_mesh(where: Where, geometry: dict[str, Any], base_dir: str | None,
+                opacities: list[float]) -> None:
+    """A mesh's file: resolved from ``base_dir`` (made absolute in ``geometry``),
+    read once (cached for the frames) and checked; a transparent mesh that is
+    open or inconsistently wound gets a :class:`engine.meshfile.MeshWarning`."""
+    import warnings
+
+    from engine.meshfile import MeshFileError, MeshWarning, read_mesh
+
+    path = geometry["path"]
+    full = os.path.normpath(os.path.join(base_dir if base_dir is not None else os.getcwd(), path))
+    if not os.path.isfile(full):
+        raise where.error(f"path must name an existing mesh file, got {show(path)} (looked for {full})")
+    try:
+        mesh = read_mesh(full)
+    except MeshFileError as exc:
+        raise where.error(f"path {show(path)} {exc}") from None
+    except OSError as exc:
+        raise where.error(f"path {show(path)} cannot be read: {exc.strerror or exc}") from None
+    geometry["path"] = full
+    if mesh.open_edges and min(opacities) < 1.0:
+        warnings.warn(MeshWarning(str(where.error(
+            f"path {show(path)} is transparent but not closed and consistently wound: "
+            f"{mesh.open_edges} open edge{'s' if mesh.open_edges != 1 else ''} (refraction takes the "
+            "normal's side as inside or outside, so rays through it may bend the wrong way)"))),
+            stacklevel=2)
+
+
 def check_surface(where: Where, s: Any, index: int, *, fps: float = 24.0,
-                  count: int = 1) -> Surface:
+                  count: int = 1, base_dir: str | None = None) -> Surface:
     """The surface checked and normalised; its keyed states are checked at
     time 0, at its key times and at the frame times ``k / fps`` (``k < count``)
-    in between (see :func:`engine.timeline.states`)."""
+    in between (see :func:`engine.timeline.states`).  A mesh's ``path`` is
+    taken from ``base_dir`` (default: the working folder) and made absolute."""
     where = where.at(surface_label(s, index))
     if not isinstance(s, Surface):
         raise where.error(f"must be a Surface, got {show(s)}")
@@ -250,6 +279,10 @@ def check_surface(where: Where, s: Any, index: int, *, fps: float = 24.0,
     frames = dict(fps=fps, count=count)
     for label, g in _check_states(where, geometry, keys, animators, checks, frames, "surface"):
         _surface_relations(where, kind, g, label)
+    if kind == "mesh":
+        opacities = [material.opacity] + [k.values["material.opacity"] for k in keys
+                                          if "material.opacity" in k.values]
+        _check_mesh(where, geometry, base_dir, opacities)
     return Surface(id=sid, kind=kind, geometry=geometry, material=material, keys=keys,
                    animators=animators, **common)
 
@@ -359,7 +392,8 @@ def check_scene(scene: Any, base_dir: str | None = None) -> Scene:
         raise top.error(f"surfaces must be a list of surfaces, got {show(surfaces)}")
     if not surfaces:
         raise top.error("a scene needs at least one surface ([[surface]]), got none")
-    surfaces = tuple(check_surface(top, s, i, **frames) for i, s in enumerate(surfaces))
+    folder = base_dir if base_dir is not None else _base_dir(source)
+    surfaces = tuple(check_surface(top, s, i, **frames, base_dir=folder) for i, s in enumerate(surfaces))
     ids: set[str] = set()
     for s in surfaces:
         if s.id in ids:

@@ -186,6 +186,9 @@ def tessellate(surface: Surface) -> list[Patch]:
         side then bottom cap then top cap (caps only if ``caps``); hair, one
         per strand.  See docs/surfaces.md.
     """
+    if surface.kind == "mesh":
+        raise ValueError(f"surface {surface.id!r}: a mesh has no (u, v) grid; its triangles are "
+                         "engine.raster.surface_mesh(surface)")
     builder = _BUILDERS.get(surface.kind)
     if builder is None:
         raise ValueError(f"surface {surface.id!r}: unknown kind {surface.kind!r}")
