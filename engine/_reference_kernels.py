@@ -5,7 +5,8 @@
 kernels hold no state and check nothing; their tables come in small
 NamedTuples (pynndescent's ``FlatTree`` is the model):
 
-- :class:`Geometry`: the analytic primitives and the blocks of mesh triangles;
+- :class:`Geometry`: the analytic primitives, the blocks of mesh triangles and
+  a bounding volume hierarchy over the blocks (:func:`build_bvh`);
 - :class:`Shading`: materials, lights, ambient and the environment;
 - :class:`TraceParams`: ``max_depth``, the self-hit ``eps`` and the ambient ior;
 - :class:`ViewParams`: the eye rays and the store's view, for :func:`render_kernel`;
@@ -56,6 +57,11 @@ BI_START, BI_COUNT, BI_SURFACE, BI_MAT = 0, 1, 2, 3
 BI_COLS = 4
 # blk_f columns: the block's bounding box xmin, ymin, zmin, xmax, ymax, zmax
 BF_COLS = 6
+# node_i columns of the BVH over the blocks (:func:`build_bvh`): first block and
+# block count of a leaf (count 0: an inner node, whose children follow it), and
+# the node after its subtree (depth-first order, so no stack is needed)
+N_FIRST, N_COUNT, N_SKIP = 0, 1, 2
+N_COLS = 3
 
 # chain record columns (one row per chain point)
 R_T = 0
@@ -96,6 +102,11 @@ class Geometry(NamedTuple):
         Per block of triangles: first triangle, count, surface index, material row.
     blk_f : ndarray of shape (B, BF_COLS), float64
         The block's bounding box (widened by the self-hit epsilon).
+    node_i : ndarray of shape (N, N_COLS), int64
+    node_f : ndarray of shape (N, BF_COLS), float64
+        A bounding volume hierarchy over the blocks (:func:`build_bvh`), in
+        depth-first order: its leaves hold one block each, its boxes are the
+        blocks' (widened alike).
     """
 
     prim_i: np.ndarray
@@ -103,6 +114,8 @@ class Geometry(NamedTuple):
     tri: np.ndarray
     blk_i: np.ndarray
     blk_f: np.ndarray
+    node_i: np.ndarray
+    node_f: np.ndarray
 
 
 class Shading(NamedTuple):
@@ -183,7 +196,7 @@ class Occluders(NamedTuple):
 
     Attributes
     ----------
-    prim_i, prim_f, tri, blk_i, blk_f : ndarray
+    prim_i, prim_f, tri, blk_i, blk_f, node_i, node_f : ndarray
         The visible surfaces: :class:`Geometry`'s tables, the same the eye
         rays intersect.
     opacity : ndarray of shape (M,), float64
@@ -200,6 +213,8 @@ class Occluders(NamedTuple):
     tri: np.ndarray
     blk_i: np.ndarray
     blk_f: np.ndarray
+    node_i: np.ndarray
+    node_f: np.ndarray
     opacity: np.ndarray
     lights: np.ndarray
     offset: float
@@ -421,6 +436,111 @@ def _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, tmin, tmax):
     return t, b1, b2
 
 
+@njit
+def build_bvh(lo, hi, leaf_size):
+    """A bounding volume hierarchy over N boxes, split at the median of the
+    box centres along the longest axis of their spread, down to
+    ``leaf_size`` boxes a leaf.
+
+    Parameters
+    ----------
+    lo, hi : ndarray of shape (N, 3), float64
+        The boxes' corners.
+    leaf_size : int
+
+    Returns
+    -------
+    perm : ndarray of shape (N,), int64
+        The boxes in leaf order: leaf k holds ``perm[first:first + count]``.
+    node_i : ndarray of shape (M, N_COLS), int64
+        first, count (0 for an inner node) and the index of the node after
+        the node's subtree, in depth-first order: an inner node's first
+        child is the next node, a ray that misses a node's box goes on at
+        its ``N_SKIP``, so traversal needs no stack.
+    node_f : ndarray of shape (M, BF_COLS), float64
+        Each node's box (the union of its boxes).
+    """
+    n = lo.shape[0]
+    perm = np.arange(n)
+    cap = max(2 * n, 1)
+    first = np.zeros(cap, np.int64)
+    count = np.zeros(cap, np.int64)
+    left = np.full(cap, -1, np.int64)
+    right = np.full(cap, -1, np.int64)
+    box = np.zeros((cap, BF_COLS))
+    stack = np.zeros((cap, 3), np.int64)  # node, start, end
+    sp = 0
+    made = 1
+    if n > 0:
+        stack[0, 0], stack[0, 1], stack[0, 2] = 0, 0, n
+        sp = 1
+    while sp > 0:
+        sp -= 1
+        node, start, end = stack[sp, 0], stack[sp, 1], stack[sp, 2]
+        clo0 = clo1 = clo2 = np.inf
+        chi0 = chi1 = chi2 = -np.inf
+        for a in range(6):
+            box[node, a] = np.inf if a < 3 else -np.inf
+        for q in range(start, end):
+            k = perm[q]
+            for a in range(3):
+                box[node, a] = min(box[node, a], lo[k, a])
+                box[node, a + 3] = max(box[node, a + 3], hi[k, a])
+            c0 = 0.5 * (lo[k, 0] + hi[k, 0])
+            c1 = 0.5 * (lo[k, 1] + hi[k, 1])
+            c2 = 0.5 * (lo[k, 2] + hi[k, 2])
+            clo0, chi0 = min(clo0, c0), max(chi0, c0)
+            clo1, chi1 = min(clo1, c1), max(chi1, c1)
+            clo2, chi2 = min(clo2, c2), max(chi2, c2)
+        ext0, ext1, ext2 = chi0 - clo0, chi1 - clo1, chi2 - clo2
+        if end - start <= leaf_size or max(ext0, ext1, ext2) <= 0.0:
+            first[node], count[node] = start, end - start
+            continue
+        axis = 0 if ext0 >= ext1 and ext0 >= ext2 else (1 if ext1 >= ext2 else 2)
+        keys = np.empty(end - start)
+        for q in range(start, end):
+            k = perm[q]
+            keys[q - start] = lo[k, axis] + hi[k, axis]
+        order = np.argsort(keys, kind="mergesort")  # stable: the same tree every run
+        part = perm[start:end].copy()
+        for q in range(end - start):
+            perm[start + q] = part[order[q]]
+        mid = (start + end) // 2
+        left[node], right[node] = made, made + 1
+        made += 2
+        stack[sp, 0], stack[sp, 1], stack[sp, 2] = made - 1, mid, end
+        stack[sp + 1, 0], stack[sp + 1, 1], stack[sp + 1, 2] = made - 2, start, mid
+        sp += 2
+    if n == 0:
+        made = 0
+    # subtree sizes (children are made after their parent), then depth-first numbering
+    size = np.ones(made, np.int64)
+    for k in range(made - 1, -1, -1):
+        if left[k] >= 0:
+            size[k] = 1 + size[left[k]] + size[right[k]]
+    node_i = np.zeros((made, N_COLS), np.int64)
+    node_f = np.zeros((made, BF_COLS))
+    sp = 0
+    if made:
+        stack[0, 0] = 0
+        sp = 1
+    index = 0
+    while sp > 0:
+        sp -= 1
+        k = stack[sp, 0]
+        node_i[index, N_FIRST] = first[k]
+        node_i[index, N_COUNT] = count[k]
+        node_i[index, N_SKIP] = index + size[k]
+        for a in range(BF_COLS):
+            node_f[index, a] = box[k, a]
+        index += 1
+        if left[k] >= 0:
+            stack[sp, 0] = right[k]
+            stack[sp + 1, 0] = left[k]
+            sp += 2
+    return perm, node_i, node_f
+
+
 # Without reference counting: unpacking the Geometry tuple into locals costs
 # ten atomic counts per call otherwise (4% of a sphere image); nothing here allocates.
 @njit_nonrt
@@ -443,7 +563,6 @@ def nearest(geometry, origin, direction, tmin):
     prim_f = geometry.prim_f
     tri = geometry.tri
     blk_i = geometry.blk_i
-    blk_f = geometry.blk_f
     ox, oy, oz = origin
     dx, dy, dz = direction
     best = _INF
@@ -482,35 +601,47 @@ def nearest(geometry, origin, direction, tmin):
             bnx = wx / ln
             bny = wy / ln
             bnz = wz / ln
-    for b in range(blk_i.shape[0]):
-        if not _box_range(blk_f, b, ox, oy, oz, dx, dy, dz, tmin, best):
+    node_i = geometry.node_i
+    node_f = geometry.node_f
+    i = 0
+    while i < node_i.shape[0]:  # the BVH, depth first without a stack
+        if not _box_range(node_f, i, ox, oy, oz, dx, dy, dz, tmin, best):
+            i = node_i[i, N_SKIP]
             continue
-        start = blk_i[b, BI_START]
-        for k in range(start, start + blk_i[b, BI_COUNT]):
-            t, b1, b2 = _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, tmin, best)
-            if t < best:
-                best = t
-                surf = blk_i[b, BI_SURFACE]
-                mat = blk_i[b, BI_MAT]
-                mesh = 1
-                index = k
-                b0 = 1.0 - b1 - b2
-                bu = b0 * tri[k, 18] + b1 * tri[k, 20] + b2 * tri[k, 22]
-                bv = b0 * tri[k, 19] + b1 * tri[k, 21] + b2 * tri[k, 23]
-                wx = b0 * tri[k, 9] + b1 * tri[k, 12] + b2 * tri[k, 15]
-                wy = b0 * tri[k, 10] + b1 * tri[k, 13] + b2 * tri[k, 16]
-                wz = b0 * tri[k, 11] + b1 * tri[k, 14] + b2 * tri[k, 17]
-                ln = math.sqrt(wx * wx + wy * wy + wz * wz)
-                if ln == 0.0:  # degenerate vertex normals: the facet's normal
-                    e1x, e1y, e1z = tri[k, 3] - tri[k, 0], tri[k, 4] - tri[k, 1], tri[k, 5] - tri[k, 2]
-                    e2x, e2y, e2z = tri[k, 6] - tri[k, 0], tri[k, 7] - tri[k, 1], tri[k, 8] - tri[k, 2]
-                    wx = e1y * e2z - e1z * e2y
-                    wy = e1z * e2x - e1x * e2z
-                    wz = e1x * e2y - e1y * e2x
+        if node_i[i, N_COUNT] == 0:
+            i += 1  # an inner node: its first child
+            continue
+        # a leaf: its blocks (one, unless their centres coincide)
+        first = node_i[i, N_FIRST]
+        last = first + node_i[i, N_COUNT]
+        i = node_i[i, N_SKIP]
+        for b in range(first, last):
+            start = blk_i[b, BI_START]
+            for k in range(start, start + blk_i[b, BI_COUNT]):
+                t, b1, b2 = _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, tmin, best)
+                if t < best:
+                    best = t
+                    surf = blk_i[b, BI_SURFACE]
+                    mat = blk_i[b, BI_MAT]
+                    mesh = 1
+                    index = k
+                    b0 = 1.0 - b1 - b2
+                    bu = b0 * tri[k, 18] + b1 * tri[k, 20] + b2 * tri[k, 22]
+                    bv = b0 * tri[k, 19] + b1 * tri[k, 21] + b2 * tri[k, 23]
+                    wx = b0 * tri[k, 9] + b1 * tri[k, 12] + b2 * tri[k, 15]
+                    wy = b0 * tri[k, 10] + b1 * tri[k, 13] + b2 * tri[k, 16]
+                    wz = b0 * tri[k, 11] + b1 * tri[k, 14] + b2 * tri[k, 17]
                     ln = math.sqrt(wx * wx + wy * wy + wz * wz)
-                bnx = wx / ln
-                bny = wy / ln
-                bnz = wz / ln
+                    if ln == 0.0:  # degenerate vertex normals: the facet's normal
+                        e1x, e1y, e1z = tri[k, 3] - tri[k, 0], tri[k, 4] - tri[k, 1], tri[k, 5] - tri[k, 2]
+                        e2x, e2y, e2z = tri[k, 6] - tri[k, 0], tri[k, 7] - tri[k, 1], tri[k, 8] - tri[k, 2]
+                        wx = e1y * e2z - e1z * e2y
+                        wy = e1z * e2x - e1x * e2z
+                        wz = e1x * e2y - e1y * e2x
+                        ln = math.sqrt(wx * wx + wy * wy + wz * wz)
+                    bnx = wx / ln
+                    bny = wy / ln
+                    bnz = wz / ln
     return best, surf, mat, mesh, index, bu, bv, bnx, bny, bnz
 
 
@@ -548,7 +679,6 @@ def transmission(occ, origin, direction, tmax):
     prim_f = occ.prim_f
     tri = occ.tri
     blk_i = occ.blk_i
-    blk_f = occ.blk_f
     opacity = occ.opacity
     ox, oy, oz = origin
     dx, dy, dz = direction
@@ -574,17 +704,30 @@ def transmission(occ, origin, direction, tmax):
                 return 0.0
             vis *= 1.0 - op
             tmin = t
-    for b in range(blk_i.shape[0]):
-        op = opacity[blk_i[b, BI_MAT]]
-        if op <= 0.0 or not _box_range(blk_f, b, ox, oy, oz, dx, dy, dz, 0.0, tmax):
+    node_i = occ.node_i
+    node_f = occ.node_f
+    i = 0
+    while i < node_i.shape[0]:  # the BVH, as in nearest
+        if not _box_range(node_f, i, ox, oy, oz, dx, dy, dz, 0.0, tmax):
+            i = node_i[i, N_SKIP]
             continue
-        start = blk_i[b, BI_START]
-        for k in range(start, start + blk_i[b, BI_COUNT]):
-            t = _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, 0.0, tmax)[0]
-            if t < tmax:
-                if op >= 1.0:
-                    return 0.0
-                vis *= 1.0 - op
+        if node_i[i, N_COUNT] == 0:
+            i += 1
+            continue
+        first = node_i[i, N_FIRST]
+        last = first + node_i[i, N_COUNT]
+        i = node_i[i, N_SKIP]
+        for b in range(first, last):
+            op = opacity[blk_i[b, BI_MAT]]
+            if op <= 0.0:
+                continue
+            start = blk_i[b, BI_START]
+            for k in range(start, start + blk_i[b, BI_COUNT]):
+                t = _hit_triangle(tri, k, ox, oy, oz, dx, dy, dz, 0.0, tmax)[0]
+                if t < tmax:
+                    if op >= 1.0:
+                        return 0.0
+                    vis *= 1.0 - op
     return vis
 
 

@@ -8,7 +8,8 @@ Model (DESIGN.md "The store")
 -----------------------------
 Every visible surface is bounded by a parallelepiped (its kind's local
 bounding box, through the surface's transform); hair by one box per strand
-segment, the strand's polyline widened by the tube's radius.  Each face of
+segment, the strand's polyline widened by the tube's radius; a mesh by its
+file's bounding box (and its bytes by its vertex and triangle counts).  Each face of
 the box is clipped to the near plane (``engine.raster.NEAR``), projected
 onto the image plane and clipped to the store's view (guard band included),
 and its area is counted in store pixels.  A convex box's faces cover its
@@ -16,8 +17,8 @@ silhouette twice, so
 
     points ~= layers * (sum of the projected face areas) / 2
 
-with ``layers`` = 2 for closed kinds (sphere, box, cylinder, torus, hair:
-a front and a back point per covered pixel) and 1 for open ones
+with ``layers`` = 2 for closed kinds (sphere, box, cylinder, torus, hair,
+mesh: a front and a back point per covered pixel) and 1 for open ones
 (rectangle, disk, bezier).  A flat surface's box is flat: its two big faces
 coincide and the estimate is the surface's own projected area.  The box's
 silhouette is larger than a curved surface's (4/pi for a sphere seen
@@ -58,6 +59,7 @@ import numpy as np
 
 from engine import surfaces as sf
 from engine.camera import view_of
+from engine.meshfile import read_mesh
 from engine.raster import NEAR
 from engine.scene import Scene, Surface
 from engine.store import POOL_FIELDS, SLACK, Store
@@ -66,7 +68,7 @@ __all__ = ["MemoryEstimate", "estimate_points", "estimate_store_bytes", "estimat
            "estimate_light_bytes", "estimate_memory", "light_faces", "parse_size", "format_size", "physical_memory"]
 
 #: Kinds whose surface is closed: a pixel they cover holds two of their points.
-CLOSED_KINDS = ("sphere", "box", "cylinder", "torus", "hair")
+CLOSED_KINDS = ("sphere", "box", "cylinder", "torus", "hair", "mesh")
 #: Bytes per tessellated vertex alive at once: the patch (position, normal,
 #: uv, float64), ``mesh_arrays``' copy, the renderer's concatenated mesh table
 #: and the view coordinates of the back-projection.
@@ -138,6 +140,9 @@ def _local_boxes(kind: str, g) -> np.ndarray:
         return np.concatenate([lo[:, None], (hi - lo)[:, :, None] * eye3], axis=1)
     if kind == "rectangle":
         return np.stack([v(g["corner"]), v(g["edge_u"]), v(g["edge_v"]), zero], axis=1)
+    if kind == "mesh":  # the file's bounding box (read once at load, cached)
+        lo, hi = read_mesh(g["path"]).bounds
+        return np.concatenate([lo[None, None], (hi - lo)[None, :, None] * eye3], axis=1)
     if kind == "hair":
         r = float(g["radius"])
         seg = [np.asarray(s, dtype=np.float64).reshape(-1, 3) for s in g["strands"]]
@@ -334,7 +339,13 @@ def _mesh_bytes(scene: Scene) -> dict[str, int]:
     """Each visible surface's tessellation and mesh tables, in bytes, by id."""
     out = {}
     for s in scene.surfaces:
-        if s.visible:
+        if s.visible and s.kind == "mesh":
+            # a flat mesh has three vertices per triangle; a triangle is half a quad
+            m = read_mesh(s.geometry["path"])
+            tris = m.faces.shape[0]
+            verts = m.positions.shape[0] if s.geometry.get("smooth", True) else 3 * tris
+            out[s.id] = verts * MESH_BYTES_PER_VERTEX + (tris * MESH_BYTES_PER_QUAD + 1) // 2
+        elif s.visible:
             patches, quads = _patch_grid(s)
             nu, nv = (int(x) for x in s.resolution)
             out[s.id] = patches * ((nu + 1) * (nv + 1) * MESH_BYTES_PER_VERTEX + quads * MESH_BYTES_PER_QUAD)

@@ -36,7 +36,14 @@ scale is exact.  (u, v) are solved from each kind's parameterisation
 meshes from :func:`engine.tessellate.tessellate` at a higher resolution
 (:data:`MESH_REFINE` times the surface's, at least :data:`MESH_MIN_RES`),
 with normal and (u, v) interpolated barycentrically (Moller-Trumbore), and
-a bounding box per block of :data:`BLOCK` x :data:`BLOCK` quads.
+a bounding box per block of :data:`BLOCK` x :data:`BLOCK` quads.  A mesh
+file's triangles (``kind = "mesh"``) are traced as they are, with the
+vertices, normals and (u, v) the engine back-projects
+(:func:`engine.raster.surface_mesh`), in blocks of :data:`MESH_LEAF`
+triangles that a BVH over them groups (:func:`engine._reference_kernels.build_bvh`).
+The blocks of every surface are then the leaves of one BVH, which the
+kernels walk depth first: a ray costs in proportion to the log of the
+triangles it could meet, not to their number (100k triangles and more).
 
 This module is the Python side: it flattens the scene into
 :class:`ReferenceTables` and hands them to the numba kernels of
@@ -69,6 +76,8 @@ BLOCK = 8
 MESH_REFINE = 4
 #: ... and at least at these (u, v) resolutions.
 MESH_MIN_RES = {"torus": (256, 128), "bezier": (64, 64), "hair": (16, 64)}
+#: Triangles of a mesh file per block (a leaf of the BVH over its triangles).
+MESH_LEAF = 4
 #: Hits closer than EPS_REL * scene size along the ray are ignored (self hits).
 EPS_REL = 1e-9
 
@@ -102,7 +111,10 @@ class ReferenceTables:
     blk_i : ndarray of shape (B, 4), int64
     blk_f : ndarray of shape (B, 6), float64
         The mesh kinds' triangles and their blocks' bounding boxes
-        (xmin, ymin, zmin, xmax, ymax, zmax).
+        (xmin, ymin, zmin, xmax, ymax, zmax), in the BVH's leaf order.
+    node_i : ndarray of shape (N, 3), int64
+    node_f : ndarray of shape (N, 6), float64
+        The BVH over the blocks (:func:`engine._reference_kernels.build_bvh`).
     materials, lights, env_params, env_image : ndarray
         The shading tables (:class:`engine._reference_kernels.Shading`).
     eps : float
@@ -117,6 +129,8 @@ class ReferenceTables:
     tri: np.ndarray
     blk_i: np.ndarray
     blk_f: np.ndarray
+    node_i: np.ndarray
+    node_f: np.ndarray
     materials: np.ndarray
     lights: np.ndarray
     env_params: np.ndarray
@@ -210,6 +224,27 @@ def _mesh_triangles(patches):
     return np.vstack(tris), blocks
 
 
+def _file_mesh_triangles(surface):
+    """A mesh surface's triangles, exactly as the engine back-projects them
+    (:func:`engine.raster.surface_mesh`: the same vertices, normals and uv),
+    grouped into blocks of at most :data:`MESH_LEAF` by a BVH over them.
+
+    Returns (tri (T, TRI_COLS), [(start, count)] per block).
+    """
+    from engine.raster import surface_mesh
+
+    pos, nrm, uv, tris = surface_mesh(surface)
+    if not tris.shape[0]:
+        return np.zeros((0, TRI_COLS)), []
+    corners = pos[tris]  # (T, 3, 3)
+    perm, node_i, _ = K.build_bvh(np.ascontiguousarray(corners.min(axis=1)),
+                                  np.ascontiguousarray(corners.max(axis=1)), MESH_LEAF)
+    t = tris[perm]
+    tri = np.hstack([pos[t].reshape(-1, 9), nrm[t].reshape(-1, 9), uv[t].reshape(-1, 6)])
+    leaves = node_i[node_i[:, K.N_COUNT] > 0]
+    return np.ascontiguousarray(tri), [(int(a), int(c)) for a, c in leaves[:, :2]]
+
+
 def build_tables(scene) -> ReferenceTables:
     """Flatten a static scene into the kernels' tables.
 
@@ -225,8 +260,9 @@ def build_tables(scene) -> ReferenceTables:
     for k, surface in enumerate(scene.surfaces):
         if not surface.visible:
             continue
-        if surface.kind in ("torus", "bezier", "hair"):
-            tri, blocks = _mesh_triangles(_mesh_patches(surface))
+        if surface.kind in ("torus", "bezier", "hair", "mesh"):
+            tri, blocks = (_file_mesh_triangles(surface) if surface.kind == "mesh"
+                           else _mesh_triangles(_mesh_patches(surface)))
             for start, count in blocks:
                 pts = tri[start:start + count, 0:9].reshape(-1, 3)
                 blk_i.append((ntri + start, count, k, k))
@@ -249,12 +285,18 @@ def build_tables(scene) -> ReferenceTables:
     if blk_f.shape[0]:
         blk_f[:, :3] -= eps  # flat blocks (a planar bezier) stay hittable
         blk_f[:, 3:] += eps
+    blk_i = np.array(blk_i, dtype=np.int64).reshape(-1, 4)
+    # the blocks in the BVH's leaf order: leaf k is block k
+    perm, node_i, node_f = K.build_bvh(np.ascontiguousarray(blk_f[:, :3]), np.ascontiguousarray(blk_f[:, 3:]), 1)
+    blk_i, blk_f = blk_i[perm], blk_f[perm]
     return ReferenceTables(
         prim_i=np.ascontiguousarray(np.array(prim_i, dtype=np.int64).reshape(-1, PI_COLS)),
         prim_f=np.ascontiguousarray(np.array(prim_f, dtype=np.float64).reshape(-1, PF_COLS)),
         tri=np.ascontiguousarray(np.vstack(tri_parts) if tri_parts else np.zeros((0, TRI_COLS))),
-        blk_i=np.ascontiguousarray(np.array(blk_i, dtype=np.int64).reshape(-1, 4)),
+        blk_i=np.ascontiguousarray(blk_i),
         blk_f=np.ascontiguousarray(blk_f),
+        node_i=np.ascontiguousarray(node_i),
+        node_f=np.ascontiguousarray(node_f),
         materials=materials if materials.shape[0] else np.zeros((1, materials.shape[1])),
         lights=np.ascontiguousarray(lights),
         env_params=env_params,
@@ -303,7 +345,7 @@ class Hit:
     v: float
     surface: int  # index into scene.surfaces
     surface_id: str
-    mesh: bool  # traced as a triangle mesh (torus, bezier, hair)
+    mesh: bool  # traced as a triangle mesh (torus, bezier, hair, mesh)
     color: np.ndarray  # C: material or checker colour at (u, v)
     shaded: np.ndarray  # I_near
     opacity: float
@@ -320,7 +362,8 @@ def _kernel_tables(scene, tables: ReferenceTables) -> tuple[TraceParams, Shading
     (:func:`_occluders`)."""
     params = TraceParams(int(scene.max_depth), float(tables.eps), float(scene.ambient_ior))
     shading = Shading(tables.materials, tables.lights, float(scene.ambient), tables.env_params, tables.env_image)
-    geometry = Geometry(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f)
+    geometry = Geometry(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f, tables.node_i,
+                        tables.node_f)
     occ = _occluders(tables) if scene.shadows else NoShadows(0)
     return params, shading, geometry, occ
 
@@ -329,7 +372,8 @@ def _occluders(tables: ReferenceTables) -> Occluders:
     """Exact shadow rays through the tables' geometry (the kernels' occluders
     with ``[scene] shadows = true``; without, :class:`engine.shade.NoShadows`)."""
     opacity = np.ascontiguousarray(tables.materials[:, M_OPACITY], dtype=np.float64)
-    return Occluders(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f, opacity,
+    return Occluders(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f, tables.node_i,
+                     tables.node_f, opacity,
                      tables.lights, float(tables.eps))
 
 
