@@ -55,6 +55,8 @@ EXTENSIONS = (".ply", ".obj", ".stl", ".off")
 #: Names of the texture coordinates in PLY vertex properties, in the order tried.
 _UV_NAMES = (("u", "v"), ("s", "t"), ("texture_u", "texture_v"), ("texture_s", "texture_t"))
 _NORMAL_NAMES = ("nx", "ny", "nz")
+#: File normals whose lengths are all within this of 1 are used as given; else normalised.
+UNIT_TOLERANCE = 1e-9
 
 
 class MeshFileError(ValueError):
@@ -72,7 +74,8 @@ class MeshFile(NamedTuple):
     ----------
     positions : ndarray of shape (V, 3), float64
     normals : ndarray of shape (V, 3), float64 or None
-        The file's vertex normals, normalised (None if it has none).
+        The file's vertex normals, normalised unless they are unit to
+        :data:`UNIT_TOLERANCE` already (None if it has none, or if any is zero).
     uv : ndarray of shape (V, 2), float64
         Texture coordinates (see the module notes), zeros if none.
     faces : ndarray of shape (T, 3), int32
@@ -162,6 +165,8 @@ def _file_normals(point_data, n):
     length = np.sqrt(sf._dot(nrm, nrm))
     if not (length > 0.0).all():
         return None  # a zero normal cannot be interpolated: compute them instead
+    if np.all(np.abs(length - 1.0) <= UNIT_TOLERANCE):
+        return nrm  # unit already: as given, bit for bit (a tessellation written out reads back the same)
     return nrm / length[:, None]
 
 
@@ -171,24 +176,39 @@ def wrap_uv(uv: np.ndarray) -> np.ndarray:
     return np.where((uv >= 0.0) & (uv <= 1.0), uv, uv - np.floor(uv))
 
 
+def _weld(positions: np.ndarray) -> np.ndarray:
+    """Per vertex, the index of the first vertex with the same position
+    (a lexicographic sort; ``np.unique(axis=0)`` is several times slower)."""
+    n = positions.shape[0]
+    order = np.lexsort((positions[:, 2], positions[:, 1], positions[:, 0]))
+    p = positions[order]
+    new = np.ones(n, dtype=bool)
+    new[1:] = np.any(p[1:] != p[:-1], axis=1)
+    group = np.cumsum(new) - 1
+    out = np.empty(n, np.int64)
+    out[order] = group
+    return out
+
+
 def count_open_edges(positions: np.ndarray, faces: np.ndarray) -> int:
     """Edges of ``faces`` (T, 3) not used exactly once in each direction,
     with vertices welded where their ``positions`` (V, 3) are equal."""
     if not faces.shape[0]:
         return 0
-    _, weld = np.unique(positions, axis=0, return_inverse=True)
-    f = weld.reshape(-1)[faces]
+    f = _weld(np.asarray(positions, np.float64))[faces]
     a = f.reshape(-1)
     b = f[:, [1, 2, 0]].reshape(-1)
     keep = a != b  # a degenerate triangle's collapsed edge is no edge
     a, b = a[keep], b[keep]
     lo, hi = np.minimum(a, b), np.maximum(a, b)
-    forward = (a < b).astype(np.int64)
-    key = lo.astype(np.int64) * (int(weld.max()) + 1) + hi
-    uniq, inverse = np.unique(key, return_inverse=True)
-    n_fwd = np.bincount(inverse, weights=forward, minlength=uniq.size)
-    n_all = np.bincount(inverse, minlength=uniq.size)
-    return int(np.count_nonzero(~((n_all == 2) & (n_fwd == 1))))
+    key = lo * (int(f.max()) + 1) + hi
+    order = np.argsort(key)
+    key = key[order]
+    forward = (a < b)[order]
+    start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    uses = np.diff(np.r_[start, key.size])
+    n_fwd = np.add.reduceat(forward.astype(np.int64), start)
+    return int(np.count_nonzero(~((uses == 2) & (n_fwd == 1))))
 
 
 def read_mesh(path: str | os.PathLike) -> MeshFile:
@@ -279,8 +299,10 @@ def _read_cached(path: str, size: int, mtime_ns: int) -> MeshFile:
     if faces.min() < 0 or faces.max() >= pos.shape[0]:
         bad = int(faces.max()) if faces.max() >= pos.shape[0] else int(faces.min())
         raise MeshFileError(f"has a face that uses vertex {bad}, but its vertices are 0 to {pos.shape[0] - 1}")
-    used = np.unique(faces)
-    finite = np.isfinite(pos[used]).all(axis=1)
+    finite = np.isfinite(pos).all(axis=1)
+    if not finite.all():  # only vertices that faces use must be finite
+        used = np.unique(faces)
+        finite = np.isfinite(pos[used]).all(axis=1)
     if not finite.all():
         k = int(used[np.flatnonzero(~finite)[0]])
         raise MeshFileError(f"has a non-finite vertex: vertex {k} is {pos[k].tolist()}")

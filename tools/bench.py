@@ -1,5 +1,9 @@
 """Benchmarks: ``python -m tools.bench [--sizes 640x480,...] [--repeat N] [--json FILE] [--plot FILE] [--readme [PATH]]``.
 
+``--meshes`` instead measures the mesh kind's goals (issue 19): reading a
+100k-triangle binary PLY, re-placing it in a frame (no file reads), and the
+back-projection of a sphere against the same triangles from a mesh file.
+
 ``--compile`` instead measures the cold start: the compile seconds of each
 numba kernel the still needs (numba's compile events, in a fresh process
 with an empty ``NUMBA_CACHE_DIR``), and the wall seconds of the still and of
@@ -586,6 +590,127 @@ def compile_markdown(res: dict, top: float = 0.1) -> str:
     return "\n".join(lines)
 
 
+# ---------------------------------------------------------------- meshes (issue 19)
+
+#: Quads per side of the displaced grid whose 2 n^2 triangles the load is timed on (224: 100,352).
+MESH_GRID = 224
+
+
+def _write_binary_ply(path, pos, tris, nrm=None, uv=None):
+    import meshio  # noqa: PLC0415  (a dependency of the mesh kind)
+
+    data = {}
+    if nrm is not None:
+        data.update(nx=nrm[:, 0], ny=nrm[:, 1], nz=nrm[:, 2])
+    if uv is not None:
+        data.update(u=uv[:, 0], v=uv[:, 1])
+    meshio.write_points_cells(str(path), pos, [("triangle", tris)], point_data=data, binary=True)
+
+
+def _displaced_grid(n):
+    """A wavy (n+1) x (n+1) height field over [-1, 1]^2: (positions, triangles) with 2 n^2 triangles."""
+    from engine.raster import _grid_triangles  # noqa: PLC0415
+
+    x, z = np.meshgrid(np.linspace(-1.0, 1.0, n + 1), np.linspace(-1.0, 1.0, n + 1), indexing="ij")
+    y = 0.1 * np.sin(7.0 * x) * np.cos(5.0 * z)
+    return np.stack([x, y, z], axis=-1).reshape(-1, 3), _grid_triangles(n, n, 0)
+
+
+def mesh_rows(width, height, repeat):
+    """The mesh kind's goals (issue 19), each ratio from numbers of this run.
+
+    - load: a 100k-triangle binary PLY read, triangulated and checked
+      (:func:`engine.meshfile.read_mesh`, cache cleared each time), then its
+      first placement (smooth normals computed), and the file reads that
+      the frames after it cost (meshio's reader counted: none);
+    - re-place: one frame of the mesh moved, from the cache;
+    - back-projection: the parametric sphere against the same sphere's
+      tessellation exported as a mesh file (the same triangles, so the same
+      points): ms of back-projection alone, and of geometry plus
+      back-projection (tessellate + ``mesh_arrays`` against ``placed_mesh``).
+    """
+    import tempfile  # noqa: PLC0415
+
+    import meshio.ply  # noqa: PLC0415
+
+    from engine import meshfile  # noqa: PLC0415
+    from engine.raster import backproject, mesh_arrays, surface_mesh  # noqa: PLC0415
+    from engine.tessellate import tessellate  # noqa: PLC0415
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        pos, tris = _displaced_grid(MESH_GRID)
+        big = os.path.join(tmp, "grid.ply")
+        _write_binary_ply(big, pos, tris)
+        surface = Surface("grid", "mesh", {"path": big, "smooth": True})
+
+        def cold():
+            meshfile._read_cached.cache_clear()
+            meshfile._object_cached.cache_clear()
+            return meshfile.read_mesh(big)
+
+        read_ms = _median_ms(cold, repeat)
+        def cold_and_placed():
+            cold()
+            meshfile.placed_mesh(surface)
+        load_ms = _median_ms(cold_and_placed, repeat)
+        reads = []
+        real = meshio.ply.read
+        meshio.ply.read = lambda p: reads.append(p) or real(p)
+        try:
+            moved = [replace(surface, translate=(0.01 * k, 0.0, 0.0), rotate=(0.0, float(k), 0.0))
+                     for k in range(repeat + 1)]
+            frames = iter(moved * 2)
+            place_ms = _median_ms(lambda: meshfile.placed_mesh(next(frames)), repeat)
+        finally:
+            meshio.ply.read = real
+        rows.append({"what": f"load a {tris.shape[0]:,}-triangle binary PLY", "size": "",
+                     "read_ms": read_ms, "load_and_place_ms": load_ms, "replace_ms": place_ms,
+                     "file_reads_in_frames": len(reads), "triangles": int(tris.shape[0])})
+
+        scene = glass_scene(width, height)
+        view = Renderer(replace(scene, surfaces=scene.surfaces[1:3])).view
+        sphere = replace(scene.surfaces[0], resolution=(128, 64), material=Material())
+        p_, n_, uv_, t_ = mesh_arrays(tessellate(sphere))
+        sph = os.path.join(tmp, "sphere.ply")
+        _write_binary_ply(sph, p_, t_, n_, uv_)
+        mesh = Surface("ball", "mesh", {"path": sph}, material=Material())
+        a, b = mesh_arrays(tessellate(sphere)), surface_mesh(mesh)
+        same = all(np.array_equal(x, y) for x, y in zip(a, b))
+        points = len(backproject(view, None, a))
+        t_param, t_mesh, g_param, g_mesh = [], [], [], []
+        for _ in range(repeat + 1):  # alternate, so both see the same machine
+            for fn, out in ((lambda: backproject(view, None, a), t_param), (lambda: backproject(view, None, b), t_mesh),
+                            (lambda: backproject(view, None, mesh_arrays(tessellate(sphere))), g_param),
+                            (lambda: backproject(view, None, surface_mesh(mesh)), g_mesh)):
+                t = time.perf_counter()
+                fn()
+                out.append(time.perf_counter() - t)
+        med = lambda v: 1e3 * statistics.median(v[1:])  # noqa: E731  (the first is the warm-up)
+        rows.append({"what": "back-projection: sphere (128 x 64) against its mesh file", "size": f"{width}x{height}",
+                     "points": points, "same_triangles": same,
+                     "param_backproject_ms": med(t_param), "mesh_backproject_ms": med(t_mesh),
+                     "mesh_over_param": med(t_mesh) / med(t_param),
+                     "param_geometry_backproject_ms": med(g_param), "mesh_geometry_backproject_ms": med(g_mesh),
+                     "mesh_over_param_with_geometry": med(g_mesh) / med(g_param)})
+    return rows
+
+
+def mesh_markdown(rows) -> str:
+    load, bp = rows
+    return "\n".join([
+        "| mesh benchmark | measured |", "|---|---|",
+        f"| {load['what']}: read and check (goal <= 500 ms) | {load['read_ms']:.0f} ms |",
+        f"| ... and its first placement (smooth normals) | {load['load_and_place_ms']:.0f} ms |",
+        f"| re-place it in a frame (moved, from the cache) | {load['replace_ms']:.1f} ms, "
+        f"{load['file_reads_in_frames']} file reads |",
+        f"| {bp['what']} at {bp['size']}: {bp['points']:,} points each, same triangles: {bp['same_triangles']} | |",
+        f"| back-projection ms, parametric / mesh (goal: mesh <= 1.2x) | {bp['param_backproject_ms']:.2f} / "
+        f"{bp['mesh_backproject_ms']:.2f} = {bp['mesh_over_param']:.2f}x |",
+        f"| geometry + back-projection ms (tessellate / place) | {bp['param_geometry_backproject_ms']:.2f} / "
+        f"{bp['mesh_geometry_backproject_ms']:.2f} = {bp['mesh_over_param_with_geometry']:.2f}x |"])
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         return _main(argv)
@@ -617,6 +742,10 @@ def _main(argv: list[str] | None) -> int:
                         "trace, incremental frame), at the first --sizes entry given or 640x480")
     p.add_argument("--shadow-resolutions", default="",
                    help="comma-separated shadow_resolution values for --shadows (default: the engine's)")
+    p.add_argument("--meshes", action="store_true",
+                   help="instead: the mesh kind's goals: loading a 100k-triangle binary PLY, re-placing it in "
+                        "a frame, and back-projection of a sphere against its mesh file (at the first --sizes "
+                        "entry given or 640x480)")
     p.add_argument("--compile", action="store_true",
                    help="instead: compile seconds per kernel with an empty numba cache (the still), and "
                         "the wall seconds of the still and the README demo in fresh processes, with an "
@@ -638,6 +767,14 @@ def _main(argv: list[str] | None) -> int:
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(res, f, indent=1)
+        return 0
+    if args.meshes:
+        size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
+        rows = mesh_rows(*size, args.repeat)
+        print(mesh_markdown(rows))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=1)
         return 0
     if args.shadows:
         size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
