@@ -50,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # argparse already printed its message
         return 2 if exc.code else 0
     try:
-        return render(RenderRequest.from_args(args))
+        with _scene_warnings():
+            return render(RenderRequest.from_args(args))
     except (SceneError, UsageError, OutputPathError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -64,6 +65,29 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # a full disk, a folder that went away: the partial outputs are gone
         print(f"error: {exc} (finished outputs were not replaced)", file=sys.stderr)
         return 1
+
+
+@contextmanager
+def _scene_warnings():
+    """A scene's warnings (engine.meshfile.MeshWarning: a transparent mesh that
+    is open) as one ``warning: ...`` line on stderr each, like the errors."""
+    import warnings
+
+    from engine.meshfile import MeshWarning
+
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, MeshWarning):
+            print(f"warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+    try:
+        yield
+    finally:
+        warnings.showwarning = shown
 
 
 def render(request: RenderRequest) -> int:
