@@ -604,7 +604,8 @@ def _write_binary_ply(path, pos, tris, nrm=None, uv=None):
         data.update(nx=nrm[:, 0], ny=nrm[:, 1], nz=nrm[:, 2])
     if uv is not None:
         data.update(u=uv[:, 0], v=uv[:, 1])
-    meshio.write_points_cells(str(path), pos, [("triangle", tris)], point_data=data, binary=True)
+    meshio.write_points_cells(str(path), pos, [("triangle", np.asarray(tris, np.int32))], point_data=data,
+                              binary=True)
 
 
 def _displaced_grid(n):
