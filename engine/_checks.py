@@ -281,6 +281,21 @@ def int_pair(where: Where, name: str, value: Any, *, ge: int = 1) -> tuple[int, 
     return pair
 
 
+def positive_pair(where: Where, name: str, value: Any) -> tuple[float, float]:
+    """Two finite numbers, each > 0 (a texture's ``repeat``)."""
+    value = plain(value)
+    if not is_seq(value) or len(value) != 2 or not all(is_number(plain(x)) for x in value):
+        raise where.error(f"{name} must be 2 numbers, got {show(value)}")
+    pair = tuple(_float(plain(x)) for x in value)
+    if not all(math.isfinite(x) for x in pair):
+        raise where.error(f"{name} must be finite, got {show(value)}")
+    if not all(x > 0 for x in pair):
+        raise where.error(f"{name} must have each component > 0, got {show(value)}")
+    for x in pair:
+        _magnitude(where, name, x, value, positive=True, each="have each component")
+    return pair
+
+
 def scale3(where: Where, name: str, value: Any) -> tuple[float, float, float]:
     """A number > 0 (uniform) or 3 numbers > 0, as a 3-tuple."""
     value = plain(value)

@@ -119,6 +119,9 @@ class Shading(NamedTuple):
     env_params : ndarray of shape (ENV_COLS,), float64
     env_image : ndarray of shape (H, W, 3), float32
         :func:`engine.environment.environment_arrays`.
+    tex_atlas : ndarray of shape (T, 3), float32
+    tex_table : ndarray of shape (K, TEX_COLS), int64
+        :func:`engine.texture.texture_arrays`.
     """
 
     materials: np.ndarray
@@ -126,6 +129,8 @@ class Shading(NamedTuple):
     ambient: float
     env_params: np.ndarray
     env_image: np.ndarray
+    tex_atlas: np.ndarray
+    tex_table: np.ndarray
 
 
 class TraceParams(NamedTuple):
@@ -652,14 +657,14 @@ def _exact_shadows(occ, reads, k, p, n):
 
 @njit_inline
 def _shade_hit(shading, occ, mat, u, v, point, normal, view_dir):
-    """C (material or checker colour at (u, v)) and I_near of one hit.
+    """C (texture, checker or material colour at (u, v)) and I_near of one hit.
 
     ``occ`` is what casts shadows (:class:`engine.shade.NoShadows` or
     :class:`Occluders`); ``point``, ``normal`` and ``view_dir`` (unit, from
     the point back along the arriving ray) are tuples of 3 floats; returns
     (C, I_near), two such tuples.
     """
-    cr, cg, cb = surface_color(shading.materials, mat, u, v)
+    cr, cg, cb = surface_color(shading, mat, u, v)
     ir, ig, ib = shade(shading.materials, shading.lights, shading.ambient, mat, (cr, cg, cb),
                        point, normal, view_dir, occ, _NO_READS)
     return (cr, cg, cb), (ir, ig, ib)

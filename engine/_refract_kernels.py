@@ -820,7 +820,7 @@ def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, chain
     while True:
         m = shading.mat_of[sid[cur]]
         t = materials[m, M_OPACITY]
-        color = shade(materials, light_rows, ambient, m, surface_color(materials, m, cu, cv),
+        color = shade(materials, light_rows, ambient, m, surface_color(shading, m, cu, cv),
                       (px, py, pz), (nx, ny, nz), (-dx, -dy, -dz), lights, reads_row)
         if record:
             _record(chain, depth, (px, py, pz), (nx, ny, nz), sid[cur], t, thr, cur, (ci, cj))
@@ -880,7 +880,7 @@ def _trace_tile(t, store, pyramid, mesh, view, shading, opts, lights, out, depth
                 # float32 operands are widened before any arithmetic anyway)
                 f64 = np.float64
                 r, g, b = shade(materials, light_rows, shading.ambient, m,
-                                surface_color(materials, m, f64(uv[h, 0]), f64(uv[h, 1])),
+                                surface_color(shading, m, f64(uv[h, 0]), f64(uv[h, 1])),
                                 (f64(pos[h, 0]), f64(pos[h, 1]), f64(pos[h, 2])),
                                 (f64(nrm[h, 0]), f64(nrm[h, 1]), f64(nrm[h, 2])), (-dx, -dy, -dz), lights, row)
                 n = 1

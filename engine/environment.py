@@ -52,17 +52,21 @@ ENV_COLS = 14
 _KIND_CODES = {"gradient": ENV_GRADIENT, "image": ENV_IMAGE}
 
 
-def load_environment_image(path: str) -> np.ndarray:
-    """Read an equirectangular image as linear float32 (H, W, 3) in [0, 1].
+def load_image(path: str) -> np.ndarray:
+    """Read an image (an environment's, a texture's) as linear float32 (H, W, 3).
 
-    Integer images are divided by their type's maximum (8-bit: 255); float
-    images are taken as they are.  Grey images are repeated over the three
-    channels and an alpha channel is dropped.  No gamma is applied.  The
-    result is cached per file (path, size and modification time), so frames
-    and validation do not decode it again; it is read-only.
+    Integer images are divided by their type's maximum (8-bit: 255, 16-bit:
+    65535); float images are taken as they are.  Grey images are repeated
+    over the three channels and an alpha channel is dropped.  No gamma is
+    applied.  The result is cached per file (path, size and modification
+    time), so frames and validation do not decode it again; it is read-only.
     """
     st = os.stat(path)
     return _load_cached(os.path.abspath(path), st.st_size, st.st_mtime_ns)
+
+
+#: The name environments have always used.
+load_environment_image = load_image
 
 
 @functools.lru_cache(maxsize=8)
@@ -79,7 +83,7 @@ def _decode(path: str) -> np.ndarray:
     if img.ndim == 2:
         img = np.repeat(img[:, :, None], 3, axis=2)
     if img.ndim != 3 or img.shape[2] not in (1, 2, 3, 4):
-        raise ValueError(f"environment image {path!r}: expected (H, W, 3) pixels, got shape {img.shape}")
+        raise ValueError(f"image {path!r}: expected (H, W, 3) pixels, got shape {img.shape}")
     if img.shape[2] in (1, 2):
         img = np.repeat(img[:, :, :1], 3, axis=2)
     img = img[:, :, :3]

@@ -192,6 +192,11 @@ FIELDS: dict[str, dict[str, Field]] = {
             " as a whole; key its fields (material.checker.color, material.checker.checks)")),
         "material.checker.checks": Field(c.int_pair, STEP),
         "material.checker.color": Field(c.colour, LERP),
+        "material.texture": Field(None, not_keyable=(
+            " as a whole; key its repeat (material.texture.repeat)")),
+        "material.texture.path": Field(_nonempty, required=True, not_keyable=(
+            ": the image is read once, when the scene is loaded")),
+        "material.texture.repeat": Field(c.positive_pair, LERP),
         "material.mirror": Field(c.unit_interval, LERP),
         "material.fresnel": Field(c.boolean, STEP),
         "material.absorption": Field(_absorption, LERP),

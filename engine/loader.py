@@ -24,7 +24,7 @@ from engine import _checks as v
 from engine._checks import SceneError, Where
 from engine.fields import FIELDS, attributes, children, required_keys
 from engine.schema import check_scene
-from engine.scene import Camera, Checker, Environment, Key, Light, Material, Scene, Surface
+from engine.scene import Camera, Checker, Environment, Key, Light, Material, Scene, Surface, Texture
 
 __all__ = ["SceneError", "load_scene", "scene_from_dict", "validate_scene", "FORMAT_VERSION"]
 
@@ -196,10 +196,16 @@ def _surface(top: Where, t: Mapping, index: int) -> Surface:
 def _material(where: Where, t: Any) -> Material:
     v.table(where, "material", t)
     v.no_unknown_keys(where, t, children("surface", "material."), prefix="material.")
-    fields = {k: x for k, x in t.items() if k != "checker"}
+    fields = {k: x for k, x in t.items() if k not in ("checker", "texture")}
     if "checker" in t:
         ck = v.table(where, "material.checker", t["checker"])
         v.no_unknown_keys(where, ck, children("surface", "material.checker."),
                           prefix="material.checker.")
         fields["checker"] = Checker(**ck)
+    if "texture" in t:
+        tx = v.table(where, "material.texture", t["texture"])
+        v.no_unknown_keys(where, tx, children("surface", "material.texture."),
+                          prefix="material.texture.")
+        v.required(where, tx, required_keys("surface", "material.texture."), prefix="material.texture.")
+        fields["texture"] = Texture(**tx)
     return Material(**fields)

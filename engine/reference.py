@@ -4,7 +4,7 @@ It follows the rules of DESIGN.md "The refraction trace" with exact ray
 geometry instead of the point store:
 
 - Eye rays go through the pixel centres (:meth:`engine.camera.View.world_directions`).
-- At the nearest hit (ray parameter t > ``eps``): C = material or checker
+- At the nearest hit (ray parameter t > ``eps``): C = texture, material or checker
   colour at the hit's exact (u, v) (:func:`engine.shade.surface_color`),
   I_near = :func:`engine.shade.shade` with V = -ray direction.
 - With ``[scene] shadows = true`` each light's term there is multiplied by
@@ -62,6 +62,7 @@ from engine._reference_kernels import (  # noqa: F401  (the table layout, public
 from engine.camera import view_of
 from engine.environment import environment_arrays
 from engine.shade import M_OPACITY, NoShadows, light_table, material_table
+from engine.texture import texture_arrays
 
 #: Triangles of a mesh kind are grouped in blocks of BLOCK x BLOCK quads, one bounding box each.
 BLOCK = 8
@@ -103,7 +104,7 @@ class ReferenceTables:
     blk_f : ndarray of shape (B, 6), float64
         The mesh kinds' triangles and their blocks' bounding boxes
         (xmin, ymin, zmin, xmax, ymax, zmax).
-    materials, lights, env_params, env_image : ndarray
+    materials, lights, env_params, env_image, tex_atlas, tex_table : ndarray
         The shading tables (:class:`engine._reference_kernels.Shading`).
     eps : float
         Self-hit epsilon along a ray, ``EPS_REL * scale``.
@@ -123,6 +124,8 @@ class ReferenceTables:
     env_image: np.ndarray
     eps: float
     scale: float
+    tex_atlas: np.ndarray
+    tex_table: np.ndarray
 
 
 def _prim_row(kind, a, b, params):
@@ -219,6 +222,7 @@ def build_tables(scene) -> ReferenceTables:
     materials = material_table([s.material for s in scene.surfaces])
     lights = light_table(tuple(scene.lights))
     env_params, env_image = environment_arrays(scene)
+    tex_atlas, tex_table = texture_arrays([s.material for s in scene.surfaces])
     prim_i, prim_f, corners = [], [], [np.asarray(scene.camera.eye, dtype=np.float64)]
     tri_parts, blk_i, blk_f = [], [], []
     ntri = 0
@@ -259,6 +263,8 @@ def build_tables(scene) -> ReferenceTables:
         lights=np.ascontiguousarray(lights),
         env_params=env_params,
         env_image=env_image,
+        tex_atlas=tex_atlas,
+        tex_table=tex_table,
         eps=eps,
         scale=scale,
     )
@@ -319,7 +325,8 @@ def _kernel_tables(scene, tables: ReferenceTables) -> tuple[TraceParams, Shading
     parameters, shading and geometry, and what casts shadows
     (:func:`_occluders`)."""
     params = TraceParams(int(scene.max_depth), float(tables.eps), float(scene.ambient_ior))
-    shading = Shading(tables.materials, tables.lights, float(scene.ambient), tables.env_params, tables.env_image)
+    shading = Shading(tables.materials, tables.lights, float(scene.ambient), tables.env_params, tables.env_image,
+                      tables.tex_atlas, tables.tex_table)
     geometry = Geometry(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f)
     occ = _occluders(tables) if scene.shadows else NoShadows(0)
     return params, shading, geometry, occ

@@ -191,6 +191,9 @@ class Shading(NamedTuple):
     env_params : ndarray of shape (ENV_COLS,), float64
     env_image : ndarray of shape (h, w, 3), float32
         :func:`engine.environment.environment_arrays`.
+    tex_atlas : ndarray of shape (T, 3), float32
+    tex_table : ndarray of shape (K, TEX_COLS), int64
+        Every texture of the scene: :func:`engine.texture.texture_arrays`.
     """
 
     materials: np.ndarray
@@ -201,11 +204,15 @@ class Shading(NamedTuple):
     max_depth: int
     env_params: np.ndarray
     env_image: np.ndarray
+    tex_atlas: np.ndarray
+    tex_table: np.ndarray
 
     def same_as(self, other: Shading | None) -> bool:
-        """Whether ``other`` colours every point as this does."""
+        """Whether ``other`` colours every point as this does (arrays that
+        are the same object, as cached images are, compare at once)."""
         return other is not None and all(
-            (a == b) if not isinstance(a, np.ndarray) else (a.shape == b.shape and np.array_equal(a, b))
+            (a == b) if not isinstance(a, np.ndarray)
+            else (a is b or (a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b)))
             for a, b in zip(self, other))
 
 

@@ -35,6 +35,7 @@ from engine.refract import (DEFAULT_HIT_TEST, DEPTH_MARGIN, HIT_TESTS, ChainPoin
                             check_hit_test)
 from engine.scene import Scene, Surface
 from engine.shade import M_OPACITY, light_table, material_table
+from engine.texture import texture_arrays
 from engine.shadow import ShadowStores, empty_arrays
 from engine.store import Store
 from engine.tessellate import tessellate
@@ -170,13 +171,15 @@ class Renderer:
         if materials != self._materials:  # identical objects compare at once
             self._materials = materials
             self.materials = material_table(list(materials))
+            self.tex_atlas, self.tex_table = texture_arrays(materials)
             self.mat_of = np.arange(max(len(materials), 1), dtype=np.int32)
             self._opacity = np.ascontiguousarray(self.materials[self.mat_of, M_OPACITY]) if materials else np.ones(1)
         self.lights = light_table(scene.lights)
         self._no_shadows = empty_arrays(len(scene.lights), len(materials), self.precision)
         self.env_params, self.env_image = environment_arrays(scene)
         shading = Shading(self.materials, self.mat_of, self.lights, float(scene.ambient),
-                          float(scene.ambient_ior), int(scene.max_depth), self.env_params, self.env_image)
+                          float(scene.ambient_ior), int(scene.max_depth), self.env_params, self.env_image,
+                          self.tex_atlas, self.tex_table)
         if self.tracer is not None and not shading.same_as(self._shading):
             self.tracer.invalidate()  # every colour may change: trace everything again
         self._shading = shading

@@ -25,7 +25,7 @@ Vec3 = tuple[float, float, float]
 # The table of the fields (engine.fields) owns these; the model re-exports them.
 __all__ = ["AUTO_GUARD_BAND", "DEFAULT_RESOLUTION", "EASES", "KIND_DEFAULTS", "KIND_FIELDS",
            "SHADINGS", "STEP_FIELDS", "Animator", "Camera", "Checker", "Environment", "Key",
-           "Light", "Material", "Scene", "Surface", "Vec3", "default_guard_band"]
+           "Light", "Material", "Scene", "Surface", "Texture", "Vec3", "default_guard_band"]
 
 DEFAULT_RESOLUTION = (32, 16)
 
@@ -39,6 +39,19 @@ class Checker:
 
 
 @dataclass(frozen=True)
+class Texture:
+    """An image as the material colour (SCENE_FORMAT.md ``texture``).
+
+    C at (u, v) is the image sampled bilinearly at
+    (fract(u * repeat[0]) W - 0.5, fract(v * repeat[1]) H - 0.5), wrapping;
+    :mod:`engine.texture`.
+    """
+
+    path: str  # absolute, or relative to the scene file (resolved by validation)
+    repeat: tuple[float, float] = (1.0, 1.0)
+
+
+@dataclass(frozen=True)
 class Material:
     color: Vec3 = (1.0, 1.0, 1.0)
     opacity: float = 1.0  # the paper's t: 1 opaque, 0 fully transparent
@@ -47,6 +60,8 @@ class Material:
     specular: float = 0.5
     shininess: float = 32.0
     checker: Checker | None = None
+    #: instead of ``color`` and ``checker``: the colour is the image's
+    texture: Texture | None = None
     #: SCENE_FORMAT.md "Reflection, Fresnel and absorption": the share m of
     #: the mirror-reflected ray's find in the point's colour
     mirror: float = 0.0

@@ -24,10 +24,10 @@ from engine._checks import (MIN_POSITIVE, MIN_TEXT, FieldCheck, SceneError, Wher
 from engine.fields import (EASES, FIELDS, GEOMETRY_CHECKS, KIND_DEFAULTS, KIND_FIELDS, attributes,
                            children, keyable)
 from engine.fields import not_keyable as unkeyable
-from engine.scene import Camera, Checker, Environment, Key, Light, Material, Scene, Surface
+from engine.scene import Camera, Checker, Environment, Key, Light, Material, Scene, Surface, Texture
 from engine.timeline import frame_label, states
 
-__all__ = ["check_animated", "check_animators", "check_camera", "check_environment", "check_keys",
+__all__ = ["check_animated", "check_animators", "check_camera", "check_environment", "check_image_path", "check_keys",
            "check_light", "check_material", "check_scene", "check_surface", "flatten_values",
            "surface_label"]
 
@@ -38,6 +38,7 @@ _SUB_TABLES = frozenset(p for p, f in FIELDS["surface"].items() if f.check is No
 _SURFACE = attributes("surface")
 _MATERIAL = attributes("surface", "material.")
 _CHECKER = attributes("surface", "material.checker.")
+_TEXTURE = attributes("surface", "material.texture.")
 _CAMERA = attributes("camera")
 _LIGHT = attributes("light")
 _ENVIRONMENT = attributes("scene", "environment.")
@@ -164,7 +165,10 @@ def _check_states(where: Where, base: Mapping[str, Any], keys, animators, checks
 
 # ---------------------------------------------------------------- objects
 
-def check_material(where: Where, m: Any) -> Material:
+def check_material(where: Where, m: Any, base_dir: str | None = None) -> Material:
+    """The material checked and normalised; a texture's image is resolved
+    from ``base_dir`` (default: the working folder), decoded and cached
+    (:func:`check_image_path`)."""
     if not isinstance(m, Material):
         raise where.error(f"material must be a Material, got {show(m)}")
     fields = {k: c(where, f"material.{k}", getattr(m, k)) for k, c in _MATERIAL.items()}
@@ -174,7 +178,18 @@ def check_material(where: Where, m: Any) -> Material:
             raise where.error(f"material.checker must be a Checker, got {show(checker)}")
         checker = Checker(**{k: c(where, f"material.checker.{k}", getattr(checker, k))
                              for k, c in _CHECKER.items()})
-    return Material(**fields, checker=checker)
+    texture = m.texture
+    if texture is not None:
+        if not isinstance(texture, Texture):
+            raise where.error(f"material.texture must be a Texture, got {show(texture)}")
+        if checker is not None:
+            raise where.error("material.texture and material.checker cannot both be given: "
+                              "the texture is the colour")
+        tex = {k: c(where, f"material.texture.{k}", getattr(texture, k)) for k, c in _TEXTURE.items()}
+        tex["path"] = check_image_path(where, "material.texture.path", tex["path"],
+                                       base_dir if base_dir is not None else os.getcwd())
+        texture = Texture(**tex)
+    return Material(**fields, checker=checker, texture=texture)
 
 
 def surface_label(s: Any, index: int) -> str:
@@ -214,15 +229,16 @@ def _surface_keys(where: Where, s: Surface, kind: str, material: Material, check
     on whether its material has a checker (nothing to interpolate from)."""
     keyed = dict(checks)
     reasons = unkeyable("surface")
-    if material.checker is None:
-        for f in _CHECKER:
-            del keyed[f"material.checker.{f}"]
-            reasons[f"material.checker.{f}"] = ": the surface has no material.checker to animate"
+    for part, fields in (("checker", _CHECKER), ("texture", _TEXTURE)):
+        if getattr(material, part) is None:
+            for f in fields:
+                keyed.pop(f"material.{part}.{f}", None)
+                reasons[f"material.{part}.{f}"] = f": the surface has no material.{part} to animate"
     return check_keys(where, s.keys, keyed, not_keyable=reasons)
 
 
 def check_surface(where: Where, s: Any, index: int, *, fps: float = 24.0,
-                  count: int = 1) -> Surface:
+                  count: int = 1, base_dir: str | None = None) -> Surface:
     """The surface checked and normalised; its keyed states are checked at
     time 0, at its key times and at the frame times ``k / fps`` (``k < count``)
     in between (see :func:`engine.timeline.states`)."""
@@ -233,7 +249,7 @@ def check_surface(where: Where, s: Any, index: int, *, fps: float = 24.0,
     kind = FIELDS["surface"]["kind"].check(where, "kind", s.kind)
     geometry = _geometry(where, kind, s.geometry)
     common = {f: c(where, f, getattr(s, f)) for f, c in _SURFACE.items()}
-    material = check_material(where, s.material)
+    material = check_material(where, s.material, base_dir)
 
     checks = keyable("surface", kind)
     keys = _surface_keys(where, s, kind, material, checks)
@@ -304,6 +320,23 @@ def _base_dir(source: str) -> str:
     return os.path.dirname(os.path.abspath(source))
 
 
+def check_image_path(where: Where, name: str, path: str, base_dir: str) -> str:
+    """The absolute path of an image file that exists and decodes: decoded
+    once here and cached for the frames (:func:`engine.environment.load_image`)."""
+    if not path:
+        raise where.error(f'{name} must name an image file, got ""')
+    full = os.path.normpath(os.path.join(base_dir, path))
+    if not os.path.isfile(full):
+        raise where.error(f"{name} must name an existing file, got {show(path)} (looked for {full})")
+    from engine.environment import load_image
+    try:
+        load_image(full)
+    except Exception:  # any decoder failure: the file is not an image we can read
+        raise where.error(f"{name} must name an image file (PNG, JPEG, ...), got "
+                          f"{show(path)}, which cannot be decoded as one") from None
+    return full
+
+
 def check_environment(where: Where, env: Any, base_dir: str) -> Environment | None:
     if env is None:
         return None
@@ -311,20 +344,7 @@ def check_environment(where: Where, env: Any, base_dir: str) -> Environment | No
         raise where.error(f"environment must be an Environment, got {show(env)}")
     fields = {f: c(where, f"environment.{f}", getattr(env, f)) for f, c in _ENVIRONMENT.items()}
     if fields["kind"] == "image":
-        path = fields["path"]
-        if not path:
-            raise where.error('environment.path must name an image file, got ""')
-        full = os.path.normpath(os.path.join(base_dir, path))
-        if not os.path.isfile(full):
-            raise where.error(f"environment.path must name an existing file, got {show(path)} "
-                              f"(looked for {full})")
-        from engine.environment import load_environment_image
-        try:
-            load_environment_image(full)  # decoded once here, cached for the frames
-        except Exception:  # any decoder failure: the file is not an image we can read
-            raise where.error(f"environment.path must name an image file (PNG, JPEG, ...), got "
-                              f"{show(path)}, which cannot be decoded as one") from None
-        fields["path"] = full
+        fields["path"] = check_image_path(where, "environment.path", fields["path"], base_dir)
     return Environment(**fields)
 
 
@@ -340,10 +360,10 @@ def check_scene(scene: Any, base_dir: str | None = None) -> Scene:
     top = Where(source)
     where = top.at("scene")
     settings = {}
+    base_dir = base_dir if base_dir is not None else _base_dir(source)
     for f, field in children("scene").items():  # in the table's order, as messages come
         if f == "environment":
-            settings[f] = check_environment(
-                where, scene.environment, base_dir if base_dir is not None else _base_dir(source))
+            settings[f] = check_environment(where, scene.environment, base_dir)
         else:
             settings[f] = field.check(where, f, getattr(scene, f))
     # keyed states are checked at every frame time (frame k at k / fps), as rendered
@@ -359,7 +379,7 @@ def check_scene(scene: Any, base_dir: str | None = None) -> Scene:
         raise top.error(f"surfaces must be a list of surfaces, got {show(surfaces)}")
     if not surfaces:
         raise top.error("a scene needs at least one surface ([[surface]]), got none")
-    surfaces = tuple(check_surface(top, s, i, **frames) for i, s in enumerate(surfaces))
+    surfaces = tuple(check_surface(top, s, i, base_dir=base_dir, **frames) for i, s in enumerate(surfaces))
     ids: set[str] = set()
     for s in surfaces:
         if s.id in ids:

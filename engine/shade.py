@@ -4,7 +4,9 @@ Kernels read two flat tables built here:
 
 ``materials`` : ndarray of shape (M, MAT_COLS), float64
     One row per material: colour, opacity, ior, shading code, specular,
-    shininess, checker counts and checker colour.
+    shininess, checker counts and checker colour, mirror, Fresnel,
+    absorption, and the texture's index in the scene's texture atlas
+    (:mod:`engine.texture`; -1: none) and its repeat.
 ``lights`` : ndarray of shape (L, LIGHT_COLS), float64
     kind (0 directional, 1 point), direction or position, and
     E = intensity * colour.
@@ -20,6 +22,7 @@ from numba.extending import overload
 
 from engine._jit import njit_inline
 from engine.scene import SHADINGS, Light, Material
+from engine.texture import sample_texture, texture_paths
 
 # materials table columns
 M_R, M_G, M_B, M_OPACITY, M_IOR, M_SHADING, M_SPECULAR, M_SHININESS = range(8)
@@ -33,7 +36,9 @@ LIGHT_COLS = 7
 UNLIT, LAMBERT, PHONG = 0, 1, 2
 
 
-def material_row(m: Material) -> np.ndarray:
+def material_row(m: Material, texture: int = -1) -> np.ndarray:
+    """The table row of one material; ``texture`` is its texture's index in
+    the atlas (:func:`engine.texture.texture_arrays`), -1 for none."""
     row = np.zeros(MAT_COLS)
     row[M_R:M_B + 1] = m.color
     row[M_OPACITY] = m.opacity
@@ -47,12 +52,17 @@ def material_row(m: Material) -> np.ndarray:
     row[M_MIRROR] = m.mirror
     row[M_FRESNEL] = float(m.fresnel)
     row[M_ABS_R:M_ABS_B + 1] = m.absorption
-    row[M_TEXTURE] = -1.0
+    row[M_TEXTURE] = float(texture)
+    if m.texture is not None:
+        row[M_TEX_REPEAT_U], row[M_TEX_REPEAT_V] = m.texture.repeat
     return row
 
 
 def material_table(materials) -> np.ndarray:
-    rows = [material_row(m) for m in materials]
+    """Rows of ``materials`` (a sequence of Material), their texture indices
+    those of :func:`engine.texture.texture_arrays` of the same sequence."""
+    index = {p: k for k, p in enumerate(texture_paths(materials))}
+    rows = [material_row(m, -1 if m.texture is None else index[m.texture.path]) for m in materials]
     return np.ascontiguousarray(np.array(rows, dtype=np.float64).reshape(-1, MAT_COLS))
 
 
@@ -105,8 +115,22 @@ def _no_shadows(occ, reads, k, p, n):
 
 
 @njit_inline
-def surface_color(materials, mat, u, v):
-    """Material colour at (u, v), checker included (u = 1 is the last cell)."""
+def surface_color(shading, mat, u, v):
+    """The colour C of material row ``mat`` at (u, v): its texture's
+    bilinear sample, or the checker's colour (u = 1 is the last cell), or
+    the material colour.
+
+    ``shading`` is any tuple with ``materials`` (:func:`material_table`),
+    ``tex_atlas`` and ``tex_table`` (:func:`engine.texture.texture_arrays`):
+    the engine's :class:`engine.refract.Shading` and the reference tracer's
+    :class:`engine._reference_kernels.Shading` alike, so both evaluate one
+    function.
+    """
+    materials = shading.materials
+    tex = materials[mat, M_TEXTURE]
+    if tex >= 0.0:
+        return sample_texture(shading.tex_atlas, shading.tex_table, int(tex),
+                              u * materials[mat, M_TEX_REPEAT_U], v * materials[mat, M_TEX_REPEAT_V])
     cu = materials[mat, M_CHECK_U]
     cv = materials[mat, M_CHECK_V]
     if cu > 0.0 and cv > 0.0:
@@ -129,7 +153,7 @@ def shade(materials, lights, ambient, mat, color, p, n, v, occ, reads):
     mat : int
         Row of ``materials``.
     color : (float, float, float)
-        The point's colour C (material or checker colour at its (u, v):
+        The point's colour C (texture, checker or material colour at its (u, v):
         :func:`surface_color`).
     p : (float, float, float)
         World position.

@@ -32,7 +32,7 @@ Sequences come out as (nested) tuples.
 Field paths are those of :data:`engine.fields.FIELDS` whose interpolation is
 not None: for surfaces, the kind's geometry fields, ``scale``, ``rotate``,
 ``translate``, ``pivot``, ``visible``, ``resolution``, ``material.<field>``
-and ``material.checker.<field>``; for the camera ``eye``, ``look_at``, ``up``,
+``material.checker.<field>`` and ``material.texture.repeat``; for the camera ``eye``, ``look_at``, ``up``,
 ``fov`` (the image size is not keyable); for lights ``direction``,
 ``position``, ``color``, ``intensity``.
 """
@@ -289,12 +289,18 @@ def states(base: Mapping[str, Any], keys: Sequence[Key], *, fps: float = 24.0, c
 # one object (camera, light or surface): where its fields live on the model
 
 
+#: The material's own sub-objects whose fields keys set (``material.checker.<f>``).
+_MATERIAL_PARTS = ("checker", "texture")
+
+
 def _on_surface(path: str) -> str:
     """Where a surface field lives: ``"checker"`` (``material.checker.<f>``),
-    ``"material"``, ``"surface"`` (an attribute) or ``"geometry"`` (the mapping:
-    the kinds' fields, and any other name the scene gives there)."""
-    if path.startswith("material.checker."):
-        return "checker"
+    ``"texture"`` (``material.texture.<f>``), ``"material"``, ``"surface"``
+    (an attribute) or ``"geometry"`` (the mapping: the kinds' fields, and any
+    other name the scene gives there)."""
+    for part in _MATERIAL_PARTS:
+        if path.startswith(f"material.{part}."):
+            return part
     if path.startswith("material."):
         return "material"
     f = FIELDS["surface"].get(path)
@@ -303,9 +309,9 @@ def _on_surface(path: str) -> str:
 
 def _surface_base(surface: Surface, path: str):
     place, name = _on_surface(path), path.rsplit(".", 1)[-1]
-    if place == "checker":
-        checker = surface.material.checker
-        return MISSING if checker is None else getattr(checker, name)
+    if place in _MATERIAL_PARTS:
+        part = getattr(surface.material, place)
+        return MISSING if part is None else getattr(part, name)
     if place == "material":
         return getattr(surface.material, name)
     if place == "surface":
@@ -314,13 +320,16 @@ def _surface_base(surface: Surface, path: str):
 
 
 def _surface_apply(surface: Surface, values: dict[str, Any]) -> Surface:
-    parts: dict[str, dict[str, Any]] = {"surface": {}, "geometry": {}, "material": {}, "checker": {}}
+    parts: dict[str, dict[str, Any]] = {"surface": {}, "geometry": {}, "material": {}, "checker": {},
+                                        "texture": {}}
     for path, value in values.items():
         parts[_on_surface(path)][path.rsplit(".", 1)[-1]] = value
     top, material, checker = parts["surface"], parts["material"], parts["checker"]
     if checker:
         base = surface.material.checker
         material["checker"] = replace(base if base is not None else Checker(), **checker)
+    if parts["texture"] and surface.material.texture is not None:  # validation: only then keyed
+        material["texture"] = replace(surface.material.texture, **parts["texture"])
     if material:
         top["material"] = replace(surface.material, **material)
     if parts["geometry"]:

@@ -127,13 +127,15 @@ def subsample(total: int, max_points: int) -> np.ndarray:
     return np.sort(rng.choice(total, size=max_points, replace=False))
 
 
-def point_colors(materials, mat_of, sid, uv) -> np.ndarray:
-    """Each point's own colour (material or checker colour at its uv), uint8 (N, 3).
+def point_colors(materials, mat_of, sid, uv, tex_atlas=None, tex_table=None) -> np.ndarray:
+    """Each point's own colour (texture, checker or material colour at its uv), uint8 (N, 3).
 
     A vectorised ``engine.shade.surface_color``: unlit, so the cloud shows
-    what the points carry rather than how a light falls on them.
+    what the points carry rather than how a light falls on them.  Textures
+    need the atlas and its table (:func:`engine.texture.texture_arrays`).
     """
-    from engine.shade import M_B, M_CHECK_U, M_CHECK_V, M_CK_B, M_CK_R, M_R
+    from engine.shade import M_B, M_CHECK_U, M_CHECK_V, M_CK_B, M_CK_R, M_R, M_TEX_REPEAT_U, M_TEX_REPEAT_V, M_TEXTURE
+    from engine.texture import TEX_H, TEX_OFFSET, TEX_W
 
     m = materials[mat_of[sid]]
     cu, cv = m[:, M_CHECK_U], m[:, M_CHECK_V]
@@ -142,6 +144,22 @@ def point_colors(materials, mat_of, sid, uv) -> np.ndarray:
     iv = np.minimum(np.floor(uv[:, 1] * cv), cv - 1.0).astype(np.int64)
     odd = checker & ((iu + iv) % 2 == 1)
     rgb = np.where(odd[:, None], m[:, M_CK_R:M_CK_B + 1], m[:, M_R:M_B + 1])
+    textured = m[:, M_TEXTURE] >= 0.0
+    if tex_table is not None and textured.any():
+        k = m[textured, M_TEXTURE].astype(np.int64)
+        off, w, h = (tex_table[k, c] for c in (TEX_OFFSET, TEX_W, TEX_H))
+        s = uv[textured, 0].astype(np.float64) * m[textured, M_TEX_REPEAT_U]
+        t = uv[textured, 1].astype(np.float64) * m[textured, M_TEX_REPEAT_V]
+        x = (s - np.floor(s)) * w - 0.5
+        y = (t - np.floor(t)) * h - 0.5
+        x0, y0 = np.floor(x), np.floor(y)
+        fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+        x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
+        texel = [[tex_atlas[off + ((y0 + dy) % h) * w + (x0 + dx) % w].astype(np.float64)
+                  for dx in (0, 1)] for dy in (0, 1)]
+        rgb = rgb.copy()
+        rgb[textured] = ((1 - fy) * ((1 - fx) * texel[0][0] + fx * texel[0][1])
+                         + fy * ((1 - fx) * texel[1][0] + fx * texel[1][1]))
     return np.rint(np.clip(rgb, 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
@@ -480,7 +498,8 @@ def build_plotter(renderer, image, *, color: str = "rgb", pixels=(), max_points:
     parts = []
     if color in ("rgb", "surface", "facing"):
         if color == "rgb":
-            rgb = point_colors(renderer.materials, renderer.mat_of, sid, canon["uv"][keep])
+            rgb = point_colors(renderer.materials, renderer.mat_of, sid, canon["uv"][keep],
+                               renderer.tex_atlas, renderer.tex_table)
         elif color == "surface":
             rgb = PALETTE[sid % len(PALETTE)]
         else:

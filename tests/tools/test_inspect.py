@@ -154,7 +154,7 @@ def test_every_colour_mode_builds(renderer, color):
 def test_point_colours_match_the_shading_kernel(renderer):
     c = renderer.store.canonical()
     got = I.point_colors(renderer.materials, renderer.mat_of, c["sid"], c["uv"])
-    ref = np.array([surface_color(renderer.materials, renderer.mat_of[s], u, v)
+    ref = np.array([surface_color(renderer._shading, renderer.mat_of[s], u, v)
                     for s, (u, v) in zip(c["sid"], c["uv"].astype(np.float64))])
     np.testing.assert_array_equal(got, np.rint(np.clip(ref, 0.0, 1.0) * 255.0).astype(np.uint8))
     assert len(np.unique(got, axis=0)) >= 4  # checker floor and wall, the ball
