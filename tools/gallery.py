@@ -41,6 +41,7 @@ FRAMES: dict[str, int] = {
     "editing": 40,  # ball, box, torus and cylinder all present (1.5 s to 2.0 s)
     "orbit": 20,
     "hair_sway": 12,  # the swing at its widest
+    "planet": 48,  # turned by 45 degrees
 }
 
 
