@@ -84,6 +84,8 @@ class ChunkJob:
     send : bool
         The client needs the frames' pixels (it writes a video or a GIF);
         False: return only the PNG names.
+    samples : int or None
+        ``--samples``, overriding the camera's.
     """
 
     scene: str
@@ -98,6 +100,7 @@ class ChunkJob:
     pngs: tuple[str, ...] = ()
     bit_depth: int = 8
     send: bool = True
+    samples: int | None = None
 
     @property
     def sequences(self) -> tuple[str, ...]:
@@ -129,13 +132,15 @@ class ChunkResult:
     stats: list[dict]
 
 
-def job_scene(scene: str, size=None, guard_band=None):
+def job_scene(scene: str, size=None, guard_band=None, samples=None):
     """The scene at path ``scene`` with the command line's overrides applied."""
     from anim.sceneio import load
 
     s = load(scene)
     if size:
         s = s.with_size(*size)
+    if samples is not None:
+        s = s.with_samples(samples)
     if guard_band is not None:
         s = replace(s, guard_band=guard_band)
     return s
@@ -150,7 +155,7 @@ def render_chunk(job: ChunkJob) -> ChunkResult:
         import numba
 
         numba.set_num_threads(min(job.threads, numba.config.NUMBA_NUM_THREADS))
-    scene = job_scene(job.scene, job.size, job.guard_band)
+    scene = job_scene(job.scene, job.size, job.guard_band, job.samples)
     driver = Driver(scene, full=job.full, hit_test=job.hit_test)
     pngs = [PngSequenceWriter(Path(seq).parent, Path(seq).name, start=job.start)
             for seq in job.sequences]
@@ -299,7 +304,8 @@ def render_cluster(request) -> int:
     send = any(t.kind in ("mp4", "webm", "gif") for t in out.targets)
     job = ChunkJob(request.scene_path, request.start, request.stop, request.size,
                    request.guard_band, request.full, request.hit_test, png_dir,
-                   request.threads or request.cluster.threads, pngs, out.bit_depth, send)
+                   request.threads or request.cluster.threads, pngs, out.bit_depth, send,
+                   request.samples)
     client, local, workers = _connect(request.cluster)
     try:
         if workers is None:

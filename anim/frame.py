@@ -86,7 +86,8 @@ class Frame:
 
 
 def render_frame(scene, k: int = 0, *, size: tuple[int, int] | None = None,
-                 guard_band: float | None = None, hit_test: str | None = None) -> Frame:
+                 guard_band: float | None = None, hit_test: str | None = None,
+                 samples: int | None = None) -> Frame:
     """Render frame ``k`` of ``scene``.
 
     Parameters
@@ -102,6 +103,9 @@ def render_frame(scene, k: int = 0, *, size: tuple[int, int] | None = None,
         Overrides the scene's (``--guard-band``).
     hit_test : {"paper", "surfel"}, optional
         Default: the renderer's.
+    samples : int, optional
+        N x N samples per pixel, overriding the camera's (``--samples``),
+        an integer in 1..8.
 
     Returns
     -------
@@ -112,7 +116,7 @@ def render_frame(scene, k: int = 0, *, size: tuple[int, int] | None = None,
     Raises
     ------
     ValueError
-        ``k`` out of range; engine.loader.SceneError for a bad scene file.
+        ``k`` out of range, bad ``samples``; engine.loader.SceneError for a bad scene file.
     """
     from anim.driver import Driver
     from engine.render import DEFAULT_HIT_TEST
@@ -125,6 +129,12 @@ def render_frame(scene, k: int = 0, *, size: tuple[int, int] | None = None,
         scene = scene.with_size(*size)
     if guard_band is not None:
         scene = replace(scene, guard_band=guard_band)
+    if samples is not None:
+        from engine._checks import MAX_SAMPLES
+
+        if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= MAX_SAMPLES:
+            raise ValueError(f"samples must be an integer in 1..{MAX_SAMPLES}, got {samples!r}")
+        scene = scene.with_samples(samples)
     count = scene.frame_count
     if not 0 <= k < count:
         raise ValueError(f"frame {k}: the scene has frames 0..{count - 1}")

@@ -1,8 +1,8 @@
 """The render request: ``python -m anim render ...`` parsed and checked once.
 
 :meth:`RenderRequest.from_args` turns the command line into one immutable
-:class:`RenderRequest`: the scene loaded (with ``--size`` and
-``--guard-band`` applied), the frame range, the outputs, the memory
+:class:`RenderRequest`: the scene loaded (with ``--size``,
+``--samples`` and ``--guard-band`` applied), the frame range, the outputs, the memory
 estimate checked, the cluster settings.  Every user mistake is found here,
 before any frame is rendered, and raised as :class:`UsageError`,
 :class:`anim.video.OutputPathError` or :class:`engine.loader.SceneError`
@@ -15,7 +15,7 @@ The checks run in a fixed order, so that of several mistakes the same one
 is reported as before: the outputs' names (:func:`parse_output`),
 ``--frame`` with a video, a still mixed with an animation, the cluster
 flags, the output paths, ``--crf``, ``--bit-depth``, ``--threads``,
-``--guard-band``, ``--size``, the scene, the frame range, ``--resume``, the
+``--guard-band``, ``--size``, ``--samples``, the scene, the frame range, ``--resume``, the
 memory, ``--stats``, and last the PNG folders, which are created (creating
 one is the only sure test that it can be written).
 """
@@ -29,6 +29,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from anim.video import CRF, OutputPathError, PngSequenceWriter, check_writable, sequence_pattern
+from engine._checks import MAX_SAMPLES
 from engine.render import DEFAULT_HIT_TEST, HIT_TESTS
 from engine.scene import Scene
 
@@ -111,8 +112,9 @@ def check_memory(scene: Scene, a: int, b: int, max_memory: str | None) -> None:
             f"{worst.store_width}x{worst.store_height} pixels, {worst.points} points: "
             f"{format_size(worst.store)}; meshes {format_size(worst.meshes)}{largest}"
             f"{f'; light stores {format_size(worst.lights)}' if worst.lights else ''}), more than "
-            f"{what} ({format_size(limit)}); render smaller with --size, lower the surfaces' "
-            f"resolution or raise --max-memory")
+            f"{what} ({format_size(limit)}); render smaller with --size"
+            f"{f' or fewer --samples (now {scene.camera.samples})' if scene.camera.samples > 1 else ''}, "
+            f"lower the surfaces' resolution or raise --max-memory")
 
 
 def package_version() -> str:
@@ -151,6 +153,9 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     r.add_argument("--frame", type=int, help="frame index for a still PNG (default 0)")
     r.add_argument("--frames", help="A:B, frame indices to render (half-open), for an animation")
     r.add_argument("--size", help="WIDTHxHEIGHT, overrides the camera's")
+    r.add_argument("--samples", type=int, metavar="N",
+                   help=f"N x N samples per pixel (anti-aliasing), 1..{MAX_SAMPLES}; "
+                        "overrides the camera's samples")
     r.add_argument("--full", action="store_true", help="rebuild the store every frame (reference path)")
     r.add_argument("--hit-test", choices=sorted(HIT_TESTS), default=DEFAULT_HIT_TEST)
     r.add_argument("--guard-band", type=float, help="fraction of the image beyond each side, in [0, 1]")
@@ -323,7 +328,7 @@ class RenderRequest:
     scene_path : str
         Absolute path of the scene file (workers load it themselves).
     scene : Scene
-        The loaded scene, ``size`` and ``guard_band`` applied.
+        The loaded scene, ``size``, ``samples`` and ``guard_band`` applied.
     frames : range
         The frame indices to render, in order.
     outputs : Outputs
@@ -331,6 +336,8 @@ class RenderRequest:
         ``--size`` (width, height).
     guard_band : float or None
         ``--guard-band``.
+    samples : int or None
+        ``--samples``.
     full : bool
         Rebuild the store every frame.
     hit_test : {"paper", "surfel"}
@@ -353,6 +360,7 @@ class RenderRequest:
     max_memory: str | None = None
     cluster: Cluster | None = None
     threads: int | None = None
+    samples: int | None = None
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> "RenderRequest":
@@ -378,9 +386,13 @@ class RenderRequest:
         if args.guard_band is not None and not (0.0 <= args.guard_band <= 1.0):
             raise UsageError(f"--guard-band must be in [0, 1], got {args.guard_band}")
         size = parse_size(args.size) if args.size is not None else None
+        if args.samples is not None and not 1 <= args.samples <= MAX_SAMPLES:
+            raise UsageError(f"--samples must be in 1..{MAX_SAMPLES}, got {args.samples}")
         scene = load(args.scene)
         if size:
             scene = scene.with_size(*size)
+        if args.samples is not None:
+            scene = scene.with_samples(args.samples)
         if args.guard_band is not None:
             scene = replace(scene, guard_band=args.guard_band)
         a, b = _frame_range(args, targets, scene.frame_count)
@@ -395,7 +407,7 @@ class RenderRequest:
         for seq in outputs.sequences:  # creates each folder, checks it takes files
             PngSequenceWriter(seq.path.parent, seq.pattern, start=a)
         return cls(os.path.abspath(args.scene), scene, range(a, b), outputs, size, args.guard_band,
-                   args.full, args.hit_test, args.max_memory, cluster, args.threads)
+                   args.full, args.hit_test, args.max_memory, cluster, args.threads, args.samples)
 
     @classmethod
     def from_argv(cls, argv: list[str]) -> "RenderRequest":

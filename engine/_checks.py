@@ -42,6 +42,8 @@ MAX_COUNT = 2**31 - 1
 #: Largest image side (as ``--size`` on the command line) and refraction depth.
 MAX_SIDE = 16384
 MAX_DEPTH = 1000
+#: ``[camera] samples``: N x N samples per pixel, N at most this (SCENE_FORMAT.md).
+MAX_SAMPLES = 8
 #: ``[scene] shadow_resolution``: pixels per side of a light's store face
 #: (a point light has six faces, so 8192 is already 1.6 G pixels of sequences).
 MIN_SHADOW_RESOLUTION = 16

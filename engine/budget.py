@@ -46,6 +46,12 @@ direction.  Both are counted as fully covered, each pixel holding the
 camera store's mean layers (points per covered pixel, at least 1): the
 same store model then gives their bytes.  The read sets grow by one bit
 per 32 x 32 light pixels per image tile.
+
+Anti-aliasing (``[camera] samples = N``): the store, the trace's frame
+buffers and its tiles are those of the camera's N width x N height sample
+grid (:func:`engine.camera.sample_view_of`), so the store's pixels, and
+about its points, grow N^2-fold; the image the frame returns is the
+camera's size.
 """
 
 from __future__ import annotations
@@ -57,7 +63,7 @@ from typing import NamedTuple
 import numpy as np
 
 from engine import surfaces as sf
-from engine.camera import view_of
+from engine.camera import sample_view_of
 from engine.raster import NEAR
 from engine.scene import Scene, Surface
 from engine.store import POOL_FIELDS, SLACK, Store
@@ -288,7 +294,7 @@ def estimate_points(scene: Scene) -> tuple[int, int]:
 
     ``scene`` is a static, validated state (a timeline's ``at(t)``).
     """
-    view = view_of(scene.camera, scene.guard_band)
+    view = sample_view_of(scene.camera, scene.guard_band)
     npix = view.store_width * view.store_height
     with np.errstate(all="ignore"):  # huge coordinates overflow; the areas say so
         points, covered = _coverage(view, [s for s in scene.surfaces if s.visible])
@@ -320,7 +326,7 @@ def estimate_store_bytes(scene: Scene) -> int:
     int
         See the module notes for the model and its accuracy.
     """
-    view = view_of(scene.camera, scene.guard_band)
+    view = sample_view_of(scene.camera, scene.guard_band)
     points, covered = estimate_points(scene)
     return _store_bytes(points, covered, view.store_width * view.store_height)
 
@@ -360,21 +366,25 @@ def estimate_light_bytes(scene: Scene, points: int | None = None, covered: int |
     R = int(scene.shadow_resolution)
     npix = R * R * faces
     layers = max(points / covered, 1.0) if covered else 1.0
-    tiles = -(-scene.camera.width // 8) * -(-scene.camera.height // 8)  # image tiles (engine._refract_kernels)
+    view = sample_view_of(scene.camera, scene.guard_band)
+    tiles = -(-view.width // 8) * -(-view.height // 8)  # image tiles of the sample grid (engine._refract_kernels)
     reads = tiles * (-(-(R * faces) // 32) * -(-R // 32)) // 8
     return _store_bytes(int(math.ceil(layers * npix)), npix, npix) + 4 * _grown(int(layers * npix)) + reads
 
 
 def estimate_memory(scene: Scene) -> MemoryEstimate:
     """Store, meshes and frame buffers of one static scene state, in bytes."""
-    view = view_of(scene.camera, scene.guard_band)
+    view = sample_view_of(scene.camera, scene.guard_band)
     npix = view.store_width * view.store_height
     points, covered = estimate_points(scene)
     store = _store_bytes(points, covered, npix)
     # the free-slot stack (int32): the spare slots after a full build; frames
     # that replace surfaces push their handles back, up to about the pool's size
     cap = _grown(points)
-    frame = view.width * view.height * (3 * 4 + 4 + 3 * 8)  # float32 rgb, depth, uint8 conversion
+    # the trace's float32 rgb, depth and copy of the samples, and the frame
+    # (float32 rgb, uint8 conversion; with samples the float64 block mean)
+    c = scene.camera
+    frame = view.width * view.height * (3 * 4 + 4 + 3 * 4) + c.width * c.height * (3 * 4 + 3 * 8)
     meshes = _mesh_bytes(scene)
     largest = max(meshes.items(), key=lambda item: item[1], default=("", 0))
     return MemoryEstimate(points, covered, store, sum(meshes.values()), 4 * cap + frame,

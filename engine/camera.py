@@ -10,6 +10,14 @@ A guard band widens the *store's* view by ``guard_x`` / ``guard_y`` pixels on
 each side at the same pixel density; the image is the central
 ``width`` x ``height`` part.  Store pixel (I, J) is image pixel
 (I - guard_x, J - guard_y).
+
+Anti-aliasing (``[camera] samples = N``, SCENE_FORMAT.md) is a camera N
+times wider and higher: :func:`sample_view_of` is the view of its N width x
+N height *sample grid*, which the store and the trace run at (the guard band
+is a fraction of that grid's size, so it scales with N), and
+:func:`block_mean` averages the N x N samples of each image pixel.  Sample
+(I, J) lies in image pixel (I // N, J // N), at the centre of its sub-pixel
+(I % N, J % N).
 """
 
 from __future__ import annotations
@@ -119,6 +127,11 @@ def make_view(eye, look_at, up, fov, width, height, guard_band: float = 0.0) -> 
     return View(eye, np.stack([r, u, f]), a, b, s, int(width), int(height), gx, gy)
 
 
+def samples_of(camera) -> int:
+    """N of a camera's N x N samples per pixel (1 for an object without ``samples``)."""
+    return int(getattr(camera, "samples", 1))
+
+
 def view_of(camera, guard_band: float = 0.0) -> View:
     """The :class:`View` of a camera: its ``eye``, ``look_at``, ``up``,
     ``fov``, ``width`` and ``height`` (an :class:`engine.scene.Camera` or any
@@ -126,3 +139,41 @@ def view_of(camera, guard_band: float = 0.0) -> View:
     (a fraction of the image size on each side, SCENE_FORMAT.md)."""
     return make_view(camera.eye, camera.look_at, camera.up, camera.fov,
                      camera.width, camera.height, guard_band)
+
+
+def sample_view_of(camera, guard_band: float = 0.0) -> View:
+    """The :class:`View` of a camera's sample grid: :func:`view_of` the same
+    camera at ``samples`` times its width and height (itself when
+    ``samples`` is 1).  The store, the trace and the exact tracer run at
+    this view; the guard band is ``guard_band`` of the grid's size, exactly
+    as for a camera of that size with one sample, so a supersampled frame is
+    the box-filtered frame of that camera, bit for bit."""
+    n = samples_of(camera)
+    return make_view(camera.eye, camera.look_at, camera.up, camera.fov,
+                     camera.width * n, camera.height * n, guard_band)
+
+
+def block_mean(image: np.ndarray, n: int, dtype=np.float32) -> np.ndarray:
+    """The mean of each n x n block of an image (the box filter of supersampling).
+
+    Parameters
+    ----------
+    image : ndarray of shape (n * h, n * w, ...)
+        The samples (any float dtype).
+    n : int
+        Samples per pixel side.
+    dtype : numpy dtype
+        Of the result.  The mean is taken in float64 (the n^2 float32 samples
+        sum exactly there for the colours of a frame) and rounded once to
+        ``dtype``.
+
+    Returns
+    -------
+    ndarray of shape (h, w, ...), ``dtype``
+        A new array; with ``n = 1`` a copy of ``image`` in ``dtype``.
+    """
+    if n == 1:
+        return np.array(image, dtype=dtype)
+    hh, ww = image.shape[0] // n, image.shape[1] // n
+    blocks = image.reshape((hh, n, ww, n) + image.shape[2:])
+    return blocks.mean(axis=(1, 3), dtype=np.float64).astype(dtype)

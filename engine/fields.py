@@ -93,6 +93,10 @@ def _side(w, n, v):
     return c.integer(w, n, v, ge=1, le=c.MAX_SIDE)
 
 
+def _samples(w, n, v):
+    return c.integer(w, n, v, ge=1, le=c.MAX_SAMPLES)
+
+
 def _light_colour(w, n, v):
     return c.colour(w, n, v, hdr=True)
 
@@ -146,6 +150,9 @@ FIELDS: dict[str, dict[str, Field]] = {
         "fov": Field(_fov, LERP),
         "width": Field(_side),
         "height": Field(_side),
+        # N x N samples per pixel: the store and the trace run at N width x N
+        # height, so like the size it cannot be keyed (a change rebuilds the store)
+        "samples": Field(_samples),
         "keys": _SUB_TABLE,
     },
     "light": {

@@ -4,6 +4,9 @@ It follows the rules of DESIGN.md "The refraction trace" with exact ray
 geometry instead of the point store:
 
 - Eye rays go through the pixel centres (:meth:`engine.camera.View.world_directions`).
+  With ``[camera] samples = N`` they go through the N x N sub-pixel centres
+  (the camera's sample grid, :func:`engine.camera.sample_view_of`) and each
+  pixel is the mean of its samples, exactly as the renderer does it.
 - At the nearest hit (ray parameter t > ``eps``): C = material or checker
   colour at the hit's exact (u, v) (:func:`engine.shade.surface_color`),
   I_near = :func:`engine.shade.shade` with V = -ray direction.
@@ -59,7 +62,7 @@ from engine._reference_kernels import (  # noqa: F401  (the table layout, public
     R_ENTERING, R_IB, R_IG, R_INDEX, R_IR, R_MESH, R_NX, R_NY, R_NZ, R_OPACITY, R_PX, R_PY, R_PZ,
     R_SURFACE, R_T, R_TIR, R_TX, R_TY, R_TZ, R_U, R_V, REC_COLS, TRI_COLS, Geometry, Occluders, Shading,
     TraceParams, ViewParams)
-from engine.camera import view_of
+from engine.camera import block_mean, sample_view_of, samples_of
 from engine.environment import environment_arrays
 from engine.shade import M_OPACITY, NoShadows, light_table, material_table
 
@@ -272,18 +275,22 @@ def build_tables(scene) -> ReferenceTables:
 class ReferenceResult:
     """The exact image and facts about each pixel's chain.
 
+    With ``[camera] samples = N`` each pixel sums up its N x N samples as
+    said below; with one sample it is the sample.
+
     Attributes
     ----------
     image : ndarray of shape (h, w, 3), float64
-        Linear colours, not clipped.
+        Linear colours, not clipped (the mean of the samples).
     on_path : ndarray of shape (h, w), bool
         Every point of the exact chain projects inside the store's view
         (guard band included, z > 0): the pixels the discrete method could
-        possibly get right.
+        possibly get right.  With samples: every sample's chain does.
     depth : ndarray of shape (h, w), int32
-        Number of chain points.
+        Number of chain points (the most of any sample).
     hit_surface : ndarray of shape (h, w), int32
-        Index into ``scene.surfaces`` of the first surface hit, -1 for none.
+        Index into ``scene.surfaces`` of the first surface hit, -1 for none;
+        with samples, the surface every sample hits first, -1 if they differ.
     """
 
     image: np.ndarray
@@ -343,7 +350,7 @@ def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceR
         From :func:`build_tables` (built here if not given).
     """
     tables = build_tables(scene) if tables is None else tables
-    view = view_of(scene.camera, scene.guard_band)
+    view = sample_view_of(scene.camera, scene.guard_band)
     rays = ViewParams(eye=np.ascontiguousarray(view.eye, dtype=np.float64),
                       dirs=np.ascontiguousarray(view.world_directions()),
                       basis=np.ascontiguousarray(view.basis, dtype=np.float64),
@@ -355,7 +362,18 @@ def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceR
     depth = np.zeros((h, w), dtype=np.int32)
     hit = np.zeros((h, w), dtype=np.int32)
     K.render_kernel(rays, *_kernel_tables(scene, tables), image, on_path, depth, hit)
-    return ReferenceResult(image=image, on_path=on_path, depth=depth, hit_surface=hit)
+    n = samples_of(scene.camera)
+    if n == 1:
+        return ReferenceResult(image=image, on_path=on_path, depth=depth, hit_surface=hit)
+    h, w = h // n, w // n
+
+    def blocks(a):
+        return a.reshape(h, n, w, n)
+
+    first = hit[::n, ::n]
+    same = (blocks(hit) == first[:, None, :, None]).all(axis=(1, 3))
+    return ReferenceResult(image=block_mean(image, n, np.float64), on_path=blocks(on_path).all(axis=(1, 3)),
+                           depth=blocks(depth).max(axis=(1, 3)), hit_surface=np.where(same, first, -1).astype(np.int32))
 
 
 def _chain(scene, tables, origin, direction):

@@ -19,6 +19,16 @@ tells the tracer which store pixels (and light-store pixels) changed; it rebuild
 view changes, when surfaces come or go, or when the changed surfaces hold
 most of the store's points.  Nothing in an incremental frame costs in
 proportion to the surfaces that did not change.
+
+Anti-aliasing (``[camera] samples = N``): the store, the mesh pool's
+back-projection, the light stores' receivers and the trace all run at the
+camera's N width x N height *sample grid* (:func:`engine.camera.sample_view_of`,
+guard band included), exactly as for a camera of that size with one sample;
+only :meth:`Renderer.render` differs, returning the mean of each pixel's
+N x N samples (:func:`engine.camera.block_mean`).  So incremental equals
+full at any N, and whatever holds of the grid holds of the samples: the
+renderer's ``view``, ``last_depth``, ``last_retraced_tiles`` and
+:meth:`Renderer.trace_pixel` are in sample-grid pixels.
 """
 
 from __future__ import annotations
@@ -27,7 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine.camera import View, view_of
+from engine.camera import View, block_mean, sample_view_of, samples_of, view_of
 from engine.environment import environment_arrays
 from engine.meshpool import MeshPool, MeshTable
 from engine.raster import backproject, emit, mesh_arrays, prepare
@@ -62,7 +72,7 @@ def surface_points_and_mesh(view: View, surface: Surface, real=np.float32):
 def _view_state(scene: Scene):
     """What decides the store's view: a change rebuilds the store."""
     c = scene.camera
-    return (c.eye, c.look_at, c.up, c.fov, c.width, c.height, scene.guard_band)
+    return (c.eye, c.look_at, c.up, c.fov, c.width, c.height, samples_of(c), scene.guard_band)
 
 
 class Update(NamedTuple):
@@ -100,7 +110,11 @@ class Renderer:
     ----------
     scene : Scene
         The state the renderer holds.
+    samples : int
+        N of the camera's N x N samples per pixel.
     view : View
+        The view of the sample grid (:func:`engine.camera.sample_view_of`):
+        ``view.width`` is N times the image's.
     store : Store
     meshes : MeshPool
     tracer : Tracer
@@ -189,7 +203,8 @@ class Renderer:
         """
         removed = self.store.npoints if self.store is not None else 0
         self.scene = scene
-        self.view = view_of(scene.camera, scene.guard_band)
+        self.samples = samples_of(scene.camera)
+        self.view = sample_view_of(scene.camera, scene.guard_band)
         size = (self.view.store_width, self.view.store_height)
         if self.store is None or (self.store.width, self.store.height) != size:
             self.store = Store(*size, precision=self.precision)
@@ -262,12 +277,13 @@ class Renderer:
     # -- frames -------------------------------------------------------------
     @property
     def last_depth(self) -> np.ndarray:
-        """Chain length per image pixel in the last frame, (height, width) int32."""
+        """Chain length per sample in the last frame, (N height, N width) int32
+        (per image pixel with one sample)."""
         return self.tracer.last_depth
 
     @property
     def last_retraced_tiles(self) -> int:
-        """Image tiles the last frame traced."""
+        """Tiles of the sample grid (8 x 8 samples) the last frame traced."""
         return self.tracer.last_retraced_tiles
 
     def render(self, full: bool = False) -> np.ndarray:
@@ -278,10 +294,14 @@ class Renderer:
         Only the image tiles whose recorded reads meet store tiles changed
         since the last render are traced again (all of them after a rebuild
         or a change of materials, lights or environment); the result is
-        bit-identical to a full trace.
+        bit-identical to a full trace.  With N x N samples the trace makes
+        the (N height, N width) samples and each pixel is the mean of its
+        N x N block, taken in float64 and rounded once to float32
+        (:func:`engine.camera.block_mean`).
         """
-        return self.tracer.trace(StoreArrays.of(self.store), self.mesh_tables(), self._shading,
-                                 self.light_arrays(), full)
+        samples = self.tracer.trace(StoreArrays.of(self.store), self.mesh_tables(), self._shading,
+                                    self.light_arrays(), full)
+        return samples if self.samples == 1 else block_mean(samples, self.samples)
 
     def light_arrays(self):
         """The light stores as the kernels read them (no face per light
@@ -291,7 +311,12 @@ class Renderer:
         return self.shadows.arrays(self._opacity, 0)
 
     def trace_pixel(self, x: int, y: int) -> tuple[tuple[float, float, float], list[ChainPoint]]:
-        """The colour of image pixel (x, y) and the chain of points its trace found."""
+        """The colour of sample (x, y) and the chain of points its trace found.
+
+        (x, y) is a pixel of the sample grid (``view``), the image pixel
+        itself with one sample; with N x N samples, image pixel (i, j) is the
+        mean of samples (N i + a, N j + b), 0 <= a, b < N.
+        """
         return self.tracer.trace_pixel(StoreArrays.of(self.store), self.mesh_tables(), self._shading,
                                        self.light_arrays(), x, y,
                                        [s.id for s in self.scene.surfaces])

@@ -108,6 +108,10 @@ class Camera:
     fov: float = 40.0
     width: int = 640
     height: int = 480
+    #: N x N samples per pixel (SCENE_FORMAT.md "Anti-aliasing"): the store
+    #: and the trace run at N width x N height (:func:`engine.camera.sample_view_of`);
+    #: not keyable, like the size
+    samples: int = 1
     keys: tuple[Key, ...] = ()
     animators: Mapping[str, Animator] = field(default_factory=dict)
 
@@ -184,6 +188,10 @@ class Scene:
 
     def with_size(self, width: int, height: int) -> "Scene":
         return replace(self, camera=replace(self.camera, width=int(width), height=int(height)))
+
+    def with_samples(self, samples: int) -> "Scene":
+        """The scene with ``[camera] samples`` replaced (``--samples``)."""
+        return replace(self, camera=replace(self.camera, samples=int(samples)))
 
 
 #: The guard band a scene gets when it does not set one and any surface

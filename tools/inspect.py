@@ -16,6 +16,7 @@ Options::
     --frame N            frame of an animated scene (default 0)
     --color MODE         rgb | surface | layer | depth | facing (default rgb)
     --pixel X Y          image pixel (column, row) whose chain to draw; repeatable
+                         (with [camera] samples = N: a pixel of the N-times-larger sample grid)
     --light K            show light K's store instead of the camera's (needs shadows = true)
     --screenshot OUT.png render off screen and save, instead of a window
     --size WxH           render size, overrides the camera's
@@ -686,10 +687,12 @@ def _inspect(args) -> int:
     count = scene.frame_count
     if not (0 <= args.frame < count):
         raise ToolError(f"--frame {args.frame}: the scene has frames 0..{count - 1}")
-    w, h = scene.camera.width, scene.camera.height
+    n = scene.camera.samples  # with samples, pixels are those of the sample grid (engine.render)
+    w, h = scene.camera.width * n, scene.camera.height * n
+    grid = "image" if n == 1 else f"sample grid ({n} x {n} samples per pixel)"
     for x, y in args.pixel:
         if not (0 <= x < w and 0 <= y < h):
-            raise ToolError(f"--pixel {x} {y} is outside the {w}x{h} image (x in 0..{w - 1}, y in 0..{h - 1})")
+            raise ToolError(f"--pixel {x} {y} is outside the {w}x{h} {grid} (x in 0..{w - 1}, y in 0..{h - 1})")
     if args.light is not None:
         n = len(scene.lights)
         if not scene.shadows:
