@@ -27,6 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from engine._jit import split_run
+from engine._sample_kernels import block_mean_rows
+
 
 def _unit(v):
     v = np.asarray(v, dtype=np.float64)
@@ -159,7 +162,7 @@ def block_mean(image: np.ndarray, n: int, dtype=np.float32) -> np.ndarray:
     Parameters
     ----------
     image : ndarray of shape (n * h, n * w, ...)
-        The samples (any float dtype).
+        The samples (float32 or float64; other dtypes are taken as float64).
     n : int
         Samples per pixel side.
     dtype : numpy dtype
@@ -170,10 +173,19 @@ def block_mean(image: np.ndarray, n: int, dtype=np.float32) -> np.ndarray:
     Returns
     -------
     ndarray of shape (h, w, ...), ``dtype``
-        A new array; with ``n = 1`` a copy of ``image`` in ``dtype``.
+        A new array; with ``n = 1`` a copy of ``image`` in ``dtype``.  Each
+        value is the float64 sum of its block, rows then columns, divided by
+        n^2 and rounded once (:func:`engine._sample_kernels.block_mean_rows`),
+        so the same for any number of threads.
     """
     if n == 1:
         return np.array(image, dtype=dtype)
-    hh, ww = image.shape[0] // n, image.shape[1] // n
-    blocks = image.reshape((hh, n, ww, n) + image.shape[2:])
-    return blocks.mean(axis=(1, 3), dtype=np.float64).astype(dtype)
+    samples = np.ascontiguousarray(image)
+    if samples.dtype not in (np.float32, np.float64):
+        samples = samples.astype(np.float64)
+    shape = samples.shape
+    flat = samples.reshape(shape[0], shape[1], -1)
+    out = np.empty((shape[0] // n, shape[1] // n, flat.shape[2]), dtype)
+    # rows of the result on the numba threads (each writes its own rows)
+    split_run(out.shape[0], lambda lo, hi: block_mean_rows(flat, n, lo, hi, out), 16)
+    return out.reshape(out.shape[:2] + shape[2:])

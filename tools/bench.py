@@ -32,6 +32,12 @@ Scenes (built here, so the benchmark does not drift with the demo files):
 and without them, alternating in one run (full frame, trace, and the
 incremental frame in which the small opaque ball moves), for each
 ``--shadow-resolutions`` entry.
+
+``--samples 1,2,3`` instead measures what anti-aliasing costs: the ``glass``
+scene at each ``[camera] samples`` value, alternating in one run (full
+frame, trace, and the incremental frame in which the small opaque ball
+moves), and each one's ratio to the first value's (issue 18's goal:
+``samples = 2`` at most 4.4x the frame without it, at 640 x 480).
 """
 
 from __future__ import annotations
@@ -49,6 +55,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from engine._checks import MAX_SAMPLES
 from engine.render import Renderer, surface_points
 from engine.scene import Camera, Checker, Key, Light, Material, Scene, Surface
 from tools._common import ToolError, add_readme_option, check_section, replace_section, scene_folder
@@ -156,6 +163,58 @@ def shadow_markdown(rows) -> str:
         f"| {r['size']} | {r['shadow_resolution']} | {r['light_points']:,} | {r['off_full_ms']:.1f} / "
         f"{r['on_full_ms']:.1f} | {r['on_over_off_full']:.2f} | {r['off_trace_ms']:.1f} / {r['on_trace_ms']:.1f} "
         f"| {r['on_over_off_trace']:.2f} | {r['on_incremental_ms']:.1f} | {r['incremental_over_full_on']:.3f} |"
+        for r in rows]
+    return "\n".join(lines)
+
+
+def sample_rows(width: int, height: int, samples, repeat: int) -> list[dict]:
+    """The glass scene at each ``samples`` value, alternating in one run: the
+    medians of each measurement and their ratios to the first value's (see
+    the module notes)."""
+    base = glass_scene(width, height)
+    index = [s.id for s in base.surfaces].index("mover")
+    scenes = {n: base.with_samples(n) for n in samples}
+    renderers = {n: Renderer(s) for n, s in scenes.items()}
+    for r in renderers.values():
+        r.render()
+    times = {(n, m): [] for n in scenes for m in ("full", "trace", "incremental")}
+    for rep in range(repeat):
+        for n, scene in scenes.items():
+            r = renderers[n]
+            t = time.perf_counter()
+            r.rebuild(scene)
+            r.render()
+            times[n, "full"].append(time.perf_counter() - t)
+            t = time.perf_counter()
+            r.render(full=True)
+            times[n, "trace"].append(time.perf_counter() - t)
+            moved = replace(scene.surfaces[index], translate=(0.0, 0.0, 0.05 * (rep % 4 + 1)))
+            t = time.perf_counter()
+            r.update_surface(index, moved)
+            r.render()
+            times[n, "incremental"].append(time.perf_counter() - t)
+    ms = {key: 1e3 * statistics.median(v) for key, v in times.items()}
+    first = samples[0]
+    rows = []
+    for n in scenes:
+        st = renderers[n].store.stats()
+        v = renderers[n].view
+        rows.append({"size": f"{width}x{height}", "samples": n, "grid": f"{v.width}x{v.height}",
+                     "points": st["points"], "store_mb": st["bytes"] / 2 ** 20,
+                     **{f"{m}_ms": ms[n, m] for m in ("full", "trace", "incremental")},
+                     **{f"{m}_ratio": ms[n, m] / ms[first, m] for m in ("full", "trace", "incremental")}})
+    return rows
+
+
+def sample_markdown(rows) -> str:
+    first = rows[0]["samples"]
+    head = (f"| size | samples | sample grid | points | store MB | full ms | full / {first} | trace ms | "
+            f"trace / {first} | incremental ms | incr. / {first} |\n"
+            "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    lines = [head] + [
+        f"| {r['size']} | {r['samples']} | {r['grid']} | {r['points']:,} | {r['store_mb']:.1f} | "
+        f"{r['full_ms']:.1f} | {r['full_ratio']:.2f} | {r['trace_ms']:.1f} | {r['trace_ratio']:.2f} | "
+        f"{r['incremental_ms']:.1f} | {r['incremental_ratio']:.2f} |"
         for r in rows]
     return "\n".join(lines)
 
@@ -617,6 +676,10 @@ def _main(argv: list[str] | None) -> int:
                         "trace, incremental frame), at the first --sizes entry given or 640x480")
     p.add_argument("--shadow-resolutions", default="",
                    help="comma-separated shadow_resolution values for --shadows (default: the engine's)")
+    p.add_argument("--samples", metavar="N1,N2,...",
+                   help="instead: the glass scene at each [camera] samples value, alternating (full frame, "
+                        "trace, incremental frame; ratios to the first), at the first --sizes entry given "
+                        "or 640x480")
     p.add_argument("--compile", action="store_true",
                    help="instead: compile seconds per kernel with an empty numba cache (the still), and "
                         "the wall seconds of the still and the README demo in fresh processes, with an "
@@ -647,6 +710,20 @@ def _main(argv: list[str] | None) -> int:
             raise ToolError(f"--shadow-resolutions must be integers, got {args.shadow_resolutions!r}") from None
         rows = shadow_rows(*size, res, args.repeat)
         print(shadow_markdown(rows))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=1)
+        return 0
+    if args.samples is not None:
+        size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
+        try:
+            counts = [int(x) for x in args.samples.split(",")]
+        except ValueError:
+            raise ToolError(f"--samples must be comma-separated integers, got {args.samples!r}") from None
+        if not counts or any(not 1 <= n <= MAX_SAMPLES for n in counts) or len(set(counts)) != len(counts):
+            raise ToolError(f"--samples must be distinct integers in 1..{MAX_SAMPLES}, got {args.samples!r}")
+        rows = sample_rows(*size, counts, args.repeat)
+        print(sample_markdown(rows))
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(rows, f, indent=1)

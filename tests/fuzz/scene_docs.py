@@ -163,6 +163,8 @@ def valid_docs(draw):
     cam = {"eye": eye, "look_at": look, "fov": draw(st.floats(10.0, 120.0)),
            "width": draw(st.integers(8, 48)), "height": draw(st.integers(6, 36))}
     if draw(st.integers(0, 4)) == 0:
+        cam["samples"] = draw(st.integers(1, 3))
+    if draw(st.integers(0, 4)) == 0:
         cam["keys"] = [{"time": 0.5, "fov": draw(st.floats(10.0, 120.0))}]
     doc["camera"] = cam
     lights = []
