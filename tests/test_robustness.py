@@ -26,6 +26,7 @@ import pytest
 
 import anim.sink as sink  # the frame sink writes the PNGs (anim.cli before)
 from anim.cli import main
+from anim.request import check_memory
 from anim.driver import Driver
 from anim.sceneio import load
 from anim.timeline import Timeline
@@ -224,6 +225,19 @@ def test_max_memory_for_a_huge_size(capsys, out_dir, no_rendering):
     assert rc == 2
     one_line_error(err, "store of 24576x24576 pixels")  # with the scene's guard band
     assert os.listdir(out_dir) == []
+
+
+def test_max_memory_knows_the_samples(capsys, out_dir, no_rendering):
+    """--samples 8 makes the store 64 times larger: refused where one sample fits."""
+    one = estimate_memory(load_scene(EDITS)).total
+    limit = f"{(4 * one) >> 10}K"
+    rc, err = cli_render(capsys, EDITS, "-o", out_dir / "x.png", "--samples", "8", "--max-memory", limit)
+    assert rc == 2
+    one_line_error(err, "store of 768x576 pixels")  # 64 x 48 at 8 x 8 samples and a guard band
+    assert "render smaller with --size or fewer --samples (now 8)" in err
+    assert os.listdir(out_dir) == []
+    scene = load(EDITS)
+    check_memory(scene, 0, scene.frame_count, limit)  # one sample fits
 
 
 def test_max_memory_names_the_surface_whose_mesh_is_too_large(capsys, out_dir, no_rendering):

@@ -187,6 +187,31 @@ def test_size(tmp_path, capsys):
         assert np.array_equal(iio.imread(folder / f"frame_{k:04d}.png"), expected[k])
 
 
+def test_samples(tmp_path, capsys):
+    """--samples N: the frames are W x H, the mean of the N x N samples, as
+    the driver makes them; incremental frames equal --full ones."""
+    out, folder = tmp_path / "aa.mp4", tmp_path / "frames"
+    rc, _ = render(capsys, EDITS, "-o", out, "--samples", "2", "--frames", "0:3", "--png-dir", folder,
+                   "--quiet")
+    assert rc == 0
+    meta, decoded = read_video(out)
+    assert len(decoded) == 3 and meta["size"] == (64, 48)
+    scene = load(EDITS).with_samples(2)
+    expected = memory_frames(scene, 0, 3)
+    plain = memory_frames(load(EDITS), 0, 3)
+    for k in range(3):
+        got = iio.imread(folder / f"frame_{k:04d}.png")
+        assert got.shape == (48, 64, 3)
+        assert np.array_equal(got, expected[k])
+    assert not np.array_equal(expected[0], plain[0])  # the edges are smoothed
+    full = [to_uint8(image) for _, image, _ in Driver(scene, full=True).frames(0, 3)]
+    assert all(np.array_equal(a, b) for a, b in zip(expected, full))
+    rc, _ = render(capsys, EDITS, "-o", tmp_path / "one.png", "--frame", 1, "--samples", 3, "--size", "32x24")
+    assert rc == 0
+    image, _ = Driver(load(EDITS).with_size(32, 24).with_samples(3)).render(1)
+    assert np.array_equal(iio.imread(tmp_path / "one.png"), to_uint8(image))
+
+
 def test_odd_size(tmp_path, capsys):
     out, folder = tmp_path / "odd.mp4", tmp_path / "frames"
     rc, err = render(capsys, EDITS, "-o", out, "--size", "65x49", "--frames", "0:3",
@@ -322,6 +347,9 @@ def out_dir(tmp_path):
     (["--guard-band", "-0.1"], "--guard-band must be in [0, 1]"),
     (["--guard-band", "x"], "invalid float value: 'x'"),
     (["--hit-test", "exact"], "invalid choice: 'exact'"),
+    (["--samples", "0"], "--samples must be in 1..8, got 0"),
+    (["--samples", "9"], "--samples must be in 1..8, got 9"),
+    (["--samples", "2.5"], "argument --samples: invalid int value: '2.5'"),
     (["--frame", "3"], "--frame is for PNG output; use --frames A:B for an MP4"),
     (["--frame", "0", "--workers", "2"], "--frame is for PNG output"),
 ], ids=lambda v: " ".join(v) if isinstance(v, list) else None)

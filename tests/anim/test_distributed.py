@@ -79,6 +79,12 @@ def test_render_chunk_in_process_equals_driver():
     assert result.stats[0]["rebuilt"]  # a chunk starts with a full build
 
 
+def test_render_chunk_with_samples_equals_driver():
+    result = render_chunk(ChunkJob(str(EDITS), 3, 5, samples=2))
+    assert result.frames.shape == (2, 48, 64, 3)
+    assert np.array_equal(result.frames, np.stack(memory_frames(load(EDITS).with_samples(2), 3, 5)))
+
+
 def test_render_chunk_writes_numbered_pngs_and_sends_what_the_client_needs(tmp_path):
     images = [image for _, image, _ in Driver(load(EDITS)).frames(2, 5)]
     pattern = str(tmp_path / "deep" / "d_{:04d}.png")
@@ -197,6 +203,16 @@ def test_command_line_on_a_scheduler(cluster, tmp_path, capsys):
         assert np.array_equal(iio.imread(folder / f"frame_{k:04d}.png"), want), f"frame {k}"
     assert imageio_ffmpeg.count_frames_and_secs(str(out))[0] == 9
     assert len(stats.read_text().splitlines()) == 9
+
+
+def test_command_line_samples_on_a_scheduler(cluster, tmp_path, capsys):
+    """--samples reaches the workers: their frames are the single-process ones."""
+    folder = tmp_path / "frames"
+    rc = main(["render", str(EDITS), "-o", str(tmp_path / "aa.mp4"), "--samples", "2",
+               "--scheduler", cluster.scheduler_address, "--png-dir", str(folder), "--frames", "0:4", "--quiet"])
+    assert rc == 0, capsys.readouterr().err
+    for k, want in enumerate(memory_frames(load(EDITS).with_samples(2), 0, 4)):
+        assert np.array_equal(iio.imread(folder / f"frame_{k:04d}.png"), want), f"frame {k}"
 
 
 def test_command_line_gif_and_16_bit_pngs_on_a_scheduler(cluster, tmp_path, capsys):

@@ -49,8 +49,20 @@ def test_render_frame_equals_the_command_line(tmp_path, capsys):
     assert (tmp_path / "deep.png").read_bytes()[24] == 16  # IHDR bit depth
 
 
+def test_render_frame_with_samples_equals_the_command_line(tmp_path, capsys):
+    assert main(["render", str(EDITS), "-o", str(tmp_path / "f.png"), "--frame", "4", "--samples", "2",
+                 "--quiet"]) == 0
+    frame = anim.render_frame(EDITS, 4, samples=2)
+    assert frame.shape == (48, 64, 3)
+    assert np.array_equal(iio.imread(tmp_path / "f.png"), frame.to_uint8())
+    assert np.array_equal(np.asarray(frame), Driver(anim.load(EDITS).with_samples(2)).render(4)[0])
+
+
 def test_render_frame_mistakes():
     with pytest.raises(ValueError, match=r"frame 10: the scene has frames 0\.\.9"):
         anim.render_frame(EDITS, 10)
     with pytest.raises(ValueError, match="bit_depth must be 8 or 16"):
         anim.render_frame(EDITS, 0).save("x.png", bit_depth=12)
+    for bad in (0, 9, 2.0, True):
+        with pytest.raises(ValueError, match=r"samples must be an integer in 1\.\.8, got "):
+            anim.render_frame(EDITS, 0, samples=bad)
