@@ -1,4 +1,4 @@
-"""Accuracy report: ``python -m tools.accuracy [SCENES...] [--size WxH] [--out DIR]
+"""Accuracy report: ``python -m tools.accuracy [SCENES...] [--size WxH] [--samples N] [--out DIR]
 [--hit-test paper|surfel|both] [--repeat N] [--json FILE] [--markdown]
 [--guard-bands G0,G1,...] [--readme [PATH]]``.
 
@@ -73,6 +73,7 @@ from pathlib import Path
 
 import numpy as np
 
+from engine._checks import MAX_SAMPLES
 from engine.loader import SceneError
 from engine.reference import ReferenceResult, build_tables, render_reference
 from engine.render import HIT_TESTS, Renderer
@@ -210,12 +211,13 @@ def compare(scene: Scene, hit_test: str, image, exact_image, on_path) -> dict:
     diff = np.abs(ours8 - ref8).max(axis=-1)
     ok = diff <= TOLERANCE
     on = np.asarray(on_path, dtype=bool)
-    w, h = scene.camera.width, scene.camera.height
+    w, h, n = scene.camera.width, scene.camera.height, scene.camera.samples
     return {
         "hit_test": hit_test,
         "width": int(w),
         "height": int(h),
-        "size": f"{w}x{h}",
+        "samples": int(n),
+        "size": f"{w}x{h}" if n == 1 else f"{w}x{h} ({n}x{n} samples)",
         "pixels": int(w * h),
         "within": float(ok.mean()),
         "within_on_path": float(ok[on].mean()) if on.any() else float("nan"),
@@ -374,6 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m tools.accuracy", description=__doc__.splitlines()[0])
     p.add_argument("scenes", nargs="*", help="scene files (.toml or .py); default the packaged scenes/accuracy/*.toml")
     p.add_argument("--size", help="WIDTHxHEIGHT, overrides each scene's camera")
+    p.add_argument("--samples", type=int, metavar="N",
+                   help="N x N samples per pixel, overrides each scene's camera (ours and the reference)")
     p.add_argument("--out", default=str(DEFAULT_OUT), help="folder for the difference PNGs (default out/accuracy in the current folder)")
     p.add_argument("--hit-test", choices=sorted(HIT_TESTS) + ["both"],
                    help="default both; surfel with --guard-bands")
@@ -422,10 +426,13 @@ def _report(args) -> int:
         if bands is not None:
             raise ToolError("--readme writes the accuracy table, not a --guard-bands sweep")
         check_section(args.readme, README_SECTION)
+    if args.samples is not None and not 1 <= args.samples <= MAX_SAMPLES:
+        raise ToolError(f"--samples must be in 1..{MAX_SAMPLES}, got {args.samples}")
     scenes = []
     for path in paths:  # every scene is checked before anything is rendered
         scene = evaluate(load(path), 0.0)
-        scenes.append((path.stem, scene.with_size(*size) if size else scene))
+        scene = scene.with_size(*size) if size else scene
+        scenes.append((path.stem, scene.with_samples(args.samples) if args.samples else scene))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.json:
