@@ -57,7 +57,11 @@ a rerun reproduces exactly: not the times) into PATH (default README.md in the c
 lines ``<!-- begin accuracy table -->`` and ``<!-- end accuracy table -->``
 (:func:`tools._common.replace_section`).
 
-User mistakes (a missing scene, a bad ``--size`` or ``--guard-bands``, a
+``--samples N`` replaces every scene's ``[camera] samples`` (ours and the
+reference alike average N x N sub-pixel samples; the size column then says
+``320x240 (2x2 samples)``, the JSON rows hold ``samples``).
+
+User mistakes (a missing scene, a bad ``--size``, ``--samples`` or ``--guard-bands``, a
 README without the markers) print one line on stderr and exit with status 2.
 """
 

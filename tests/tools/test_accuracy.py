@@ -88,3 +88,21 @@ def test_rows_say_whether_the_scene_has_shadows(tmp_path):
     assert code == 0
     rows = json.loads(rows_file.read_text())
     assert [(r["scene"], r["shadows"]) for r in rows] == [("shadow_opaque", True), ("sphere", False)]
+
+
+def test_samples_override_every_scene(tmp_path, capsys):
+    rows_file = tmp_path / "rows.json"
+    code = accuracy.main([str(SCENES / "samples2.toml"), str(SCENES / "slab.toml"), "--size", "32x24",
+                          "--samples", "3", "--out", str(tmp_path), "--hit-test", "surfel", "--json", str(rows_file)])
+    assert code == 0
+    assert "32x24 (3x3 samples)" in capsys.readouterr().out
+    rows = json.loads(rows_file.read_text())
+    assert [(r["scene"], r["samples"], r["width"]) for r in rows] == [("samples2", 3, 32), ("slab", 3, 32)]
+    assert iio.imread(tmp_path / "slab_surfel.png").shape == (24, 3 * 32 + 4, 3)
+
+
+def test_bad_samples_is_exit_2(tmp_path, capsys):
+    assert accuracy.main([str(SCENES / "sphere.toml"), "--samples", "9", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err == "error: --samples must be in 1..8, got 9\n"
+    assert not (tmp_path / "o").exists()
