@@ -42,6 +42,8 @@ MAX_COUNT = 2**31 - 1
 #: Largest image side (as ``--size`` on the command line) and refraction depth.
 MAX_SIDE = 16384
 MAX_DEPTH = 1000
+#: ``[camera] samples``: N x N samples per pixel, N at most this (SCENE_FORMAT.md).
+MAX_SAMPLES = 8
 #: ``[scene] shadow_resolution``: pixels per side of a light's store face
 #: (a point light has six faces, so 8192 is already 1.6 G pixels of sequences).
 MIN_SHADOW_RESOLUTION = 16
@@ -278,6 +280,21 @@ def int_pair(where: Where, name: str, value: Any, *, ge: int = 1) -> tuple[int, 
         raise where.error(f"{name} must have each component >= {ge}, got {show(value)}")
     if max(pair) > MAX_COUNT:
         raise where.error(f"{name} must have each component <= {MAX_COUNT}, got {show(value)}")
+    return pair
+
+
+def positive_pair(where: Where, name: str, value: Any) -> tuple[float, float]:
+    """Two finite numbers, each > 0 (a texture's ``repeat``)."""
+    value = plain(value)
+    if not is_seq(value) or len(value) != 2 or not all(is_number(plain(x)) for x in value):
+        raise where.error(f"{name} must be 2 numbers, got {show(value)}")
+    pair = tuple(_float(plain(x)) for x in value)
+    if not all(math.isfinite(x) for x in pair):
+        raise where.error(f"{name} must be finite, got {show(value)}")
+    if not all(x > 0 for x in pair):
+        raise where.error(f"{name} must have each component > 0, got {show(value)}")
+    for x in pair:
+        _magnitude(where, name, x, value, positive=True, each="have each component")
     return pair
 
 

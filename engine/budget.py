@@ -8,7 +8,8 @@ Model (DESIGN.md "The store")
 -----------------------------
 Every visible surface is bounded by a parallelepiped (its kind's local
 bounding box, through the surface's transform); hair by one box per strand
-segment, the strand's polyline widened by the tube's radius.  Each face of
+segment, the strand's polyline widened by the tube's radius; a mesh by its
+file's bounding box (and its bytes by its vertex and triangle counts).  Each face of
 the box is clipped to the near plane (``engine.raster.NEAR``), projected
 onto the image plane and clipped to the store's view (guard band included),
 and its area is counted in store pixels.  A convex box's faces cover its
@@ -16,8 +17,8 @@ silhouette twice, so
 
     points ~= layers * (sum of the projected face areas) / 2
 
-with ``layers`` = 2 for closed kinds (sphere, box, cylinder, torus, hair:
-a front and a back point per covered pixel) and 1 for open ones
+with ``layers`` = 2 for closed kinds (sphere, box, cylinder, torus, hair,
+mesh: a front and a back point per covered pixel) and 1 for open ones
 (rectangle, disk, bezier).  A flat surface's box is flat: its two big faces
 coincide and the estimate is the surface's own projected area.  The box's
 silhouette is larger than a curved surface's (4/pi for a sphere seen
@@ -46,6 +47,12 @@ direction.  Both are counted as fully covered, each pixel holding the
 camera store's mean layers (points per covered pixel, at least 1): the
 same store model then gives their bytes.  The read sets grow by one bit
 per 32 x 32 light pixels per image tile.
+
+Anti-aliasing (``[camera] samples = N``): the store, the trace's frame
+buffers and its tiles are those of the camera's N width x N height sample
+grid (:func:`engine.camera.sample_view_of`), so the store's pixels, and
+about its points, grow N^2-fold; the image the frame returns is the
+camera's size.
 """
 
 from __future__ import annotations
@@ -57,7 +64,8 @@ from typing import NamedTuple
 import numpy as np
 
 from engine import surfaces as sf
-from engine.camera import view_of
+from engine.camera import sample_view_of
+from engine.meshfile import read_mesh
 from engine.raster import NEAR
 from engine.scene import Scene, Surface
 from engine.store import POOL_FIELDS, SLACK, Store
@@ -66,7 +74,7 @@ __all__ = ["MemoryEstimate", "estimate_points", "estimate_store_bytes", "estimat
            "estimate_light_bytes", "estimate_memory", "light_faces", "parse_size", "format_size", "physical_memory"]
 
 #: Kinds whose surface is closed: a pixel they cover holds two of their points.
-CLOSED_KINDS = ("sphere", "box", "cylinder", "torus", "hair")
+CLOSED_KINDS = ("sphere", "box", "cylinder", "torus", "hair", "mesh")
 #: Bytes per tessellated vertex alive at once: the patch (position, normal,
 #: uv, float64), ``mesh_arrays``' copy, the renderer's concatenated mesh table
 #: and the view coordinates of the back-projection.
@@ -138,6 +146,9 @@ def _local_boxes(kind: str, g) -> np.ndarray:
         return np.concatenate([lo[:, None], (hi - lo)[:, :, None] * eye3], axis=1)
     if kind == "rectangle":
         return np.stack([v(g["corner"]), v(g["edge_u"]), v(g["edge_v"]), zero], axis=1)
+    if kind == "mesh":  # the file's bounding box (read once at load, cached)
+        lo, hi = read_mesh(g["path"]).bounds
+        return np.concatenate([lo[None, None], (hi - lo)[None, :, None] * eye3], axis=1)
     if kind == "hair":
         r = float(g["radius"])
         seg = [np.asarray(s, dtype=np.float64).reshape(-1, 3) for s in g["strands"]]
@@ -288,7 +299,7 @@ def estimate_points(scene: Scene) -> tuple[int, int]:
 
     ``scene`` is a static, validated state (a timeline's ``at(t)``).
     """
-    view = view_of(scene.camera, scene.guard_band)
+    view = sample_view_of(scene.camera, scene.guard_band)
     npix = view.store_width * view.store_height
     with np.errstate(all="ignore"):  # huge coordinates overflow; the areas say so
         points, covered = _coverage(view, [s for s in scene.surfaces if s.visible])
@@ -320,7 +331,7 @@ def estimate_store_bytes(scene: Scene) -> int:
     int
         See the module notes for the model and its accuracy.
     """
-    view = view_of(scene.camera, scene.guard_band)
+    view = sample_view_of(scene.camera, scene.guard_band)
     points, covered = estimate_points(scene)
     return _store_bytes(points, covered, view.store_width * view.store_height)
 
@@ -334,7 +345,13 @@ def _mesh_bytes(scene: Scene) -> dict[str, int]:
     """Each visible surface's tessellation and mesh tables, in bytes, by id."""
     out = {}
     for s in scene.surfaces:
-        if s.visible:
+        if s.visible and s.kind == "mesh":
+            # a flat mesh has three vertices per triangle; a triangle is half a quad
+            m = read_mesh(s.geometry["path"])
+            tris = m.faces.shape[0]
+            verts = m.positions.shape[0] if s.geometry.get("smooth", True) else 3 * tris
+            out[s.id] = verts * MESH_BYTES_PER_VERTEX + (tris * MESH_BYTES_PER_QUAD + 1) // 2
+        elif s.visible:
             patches, quads = _patch_grid(s)
             nu, nv = (int(x) for x in s.resolution)
             out[s.id] = patches * ((nu + 1) * (nv + 1) * MESH_BYTES_PER_VERTEX + quads * MESH_BYTES_PER_QUAD)
@@ -360,21 +377,25 @@ def estimate_light_bytes(scene: Scene, points: int | None = None, covered: int |
     R = int(scene.shadow_resolution)
     npix = R * R * faces
     layers = max(points / covered, 1.0) if covered else 1.0
-    tiles = -(-scene.camera.width // 8) * -(-scene.camera.height // 8)  # image tiles (engine._refract_kernels)
+    view = sample_view_of(scene.camera, scene.guard_band)
+    tiles = -(-view.width // 8) * -(-view.height // 8)  # image tiles of the sample grid (engine._refract_kernels)
     reads = tiles * (-(-(R * faces) // 32) * -(-R // 32)) // 8
     return _store_bytes(int(math.ceil(layers * npix)), npix, npix) + 4 * _grown(int(layers * npix)) + reads
 
 
 def estimate_memory(scene: Scene) -> MemoryEstimate:
     """Store, meshes and frame buffers of one static scene state, in bytes."""
-    view = view_of(scene.camera, scene.guard_band)
+    view = sample_view_of(scene.camera, scene.guard_band)
     npix = view.store_width * view.store_height
     points, covered = estimate_points(scene)
     store = _store_bytes(points, covered, npix)
     # the free-slot stack (int32): the spare slots after a full build; frames
     # that replace surfaces push their handles back, up to about the pool's size
     cap = _grown(points)
-    frame = view.width * view.height * (3 * 4 + 4 + 3 * 8)  # float32 rgb, depth, uint8 conversion
+    # the trace's float32 rgb, depth and copy of the samples, and the frame
+    # (float32 rgb, uint8 conversion; with samples the float64 block mean)
+    c = scene.camera
+    frame = view.width * view.height * (3 * 4 + 4 + 3 * 4) + c.width * c.height * (3 * 4 + 3 * 8)
     meshes = _mesh_bytes(scene)
     largest = max(meshes.items(), key=lambda item: item[1], default=("", 0))
     return MemoryEstimate(points, covered, store, sum(meshes.values()), 4 * cap + frame,

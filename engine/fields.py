@@ -38,7 +38,7 @@ SHADINGS = ("unlit", "lambert", "phong")
 LIGHT_KINDS = ("directional", "point")
 ENVIRONMENT_KINDS = ("gradient", "image")
 #: Surface kinds, in the order messages list them.
-KINDS = ("sphere", "rectangle", "box", "disk", "cylinder", "torus", "bezier", "hair")
+KINDS = ("sphere", "rectangle", "box", "disk", "cylinder", "torus", "bezier", "hair", "mesh")
 
 #: ``interpolation`` of a field that blends between keys (when both values
 #: are numbers, or tuples of one shape of them; else it steps).
@@ -91,6 +91,10 @@ def _fov(w, n, v):
 
 def _side(w, n, v):
     return c.integer(w, n, v, ge=1, le=c.MAX_SIDE)
+
+
+def _samples(w, n, v):
+    return c.integer(w, n, v, ge=1, le=c.MAX_SAMPLES)
 
 
 def _light_colour(w, n, v):
@@ -146,6 +150,9 @@ FIELDS: dict[str, dict[str, Field]] = {
         "fov": Field(_fov, LERP),
         "width": Field(_side),
         "height": Field(_side),
+        # N x N samples per pixel: the store and the trace run at N width x N
+        # height, so like the size it cannot be keyed (a change rebuilds the store)
+        "samples": Field(_samples),
         "keys": _SUB_TABLE,
     },
     "light": {
@@ -174,6 +181,10 @@ FIELDS: dict[str, dict[str, Field]] = {
         "caps": _geometry(c.boolean, "cylinder", interpolation=STEP, default=True),
         "major": _geometry(c.positive, "torus"),
         "minor": _geometry(c.positive, "torus"),
+        # a mesh file (engine.meshfile), relative to the scene file; the loader resolves it
+        "path": Field(_nonempty, None, required=True, kinds=("mesh",), not_keyable=(
+            ": a mesh's file is read once; animate its transform (translate, rotate, scale)")),
+        "smooth": _geometry(c.boolean, "mesh", interpolation=STEP, default=True),
         # every kind
         "resolution": Field(c.int_pair, STEP),
         "visible": Field(c.boolean, STEP),
@@ -192,6 +203,11 @@ FIELDS: dict[str, dict[str, Field]] = {
             " as a whole; key its fields (material.checker.color, material.checker.checks)")),
         "material.checker.checks": Field(c.int_pair, STEP),
         "material.checker.color": Field(c.colour, LERP),
+        "material.texture": Field(None, not_keyable=(
+            " as a whole; key its repeat (material.texture.repeat)")),
+        "material.texture.path": Field(_nonempty, required=True, not_keyable=(
+            ": the image is read once, when the scene is loaded")),
+        "material.texture.repeat": Field(c.positive_pair, LERP),
         "material.mirror": Field(c.unit_interval, LERP),
         "material.fresnel": Field(c.boolean, STEP),
         "material.absorption": Field(_absorption, LERP),

@@ -4,7 +4,10 @@ It follows the rules of DESIGN.md "The refraction trace" with exact ray
 geometry instead of the point store:
 
 - Eye rays go through the pixel centres (:meth:`engine.camera.View.world_directions`).
-- At the nearest hit (ray parameter t > ``eps``): C = material or checker
+  With ``[camera] samples = N`` they go through the N x N sub-pixel centres
+  (the camera's sample grid, :func:`engine.camera.sample_view_of`) and each
+  pixel is the mean of its samples, exactly as the renderer does it.
+- At the nearest hit (ray parameter t > ``eps``): C = texture, material or checker
   colour at the hit's exact (u, v) (:func:`engine.shade.surface_color`),
   I_near = :func:`engine.shade.shade` with V = -ray direction.
 - With ``[scene] shadows = true`` each light's term there is multiplied by
@@ -36,7 +39,14 @@ scale is exact.  (u, v) are solved from each kind's parameterisation
 meshes from :func:`engine.tessellate.tessellate` at a higher resolution
 (:data:`MESH_REFINE` times the surface's, at least :data:`MESH_MIN_RES`),
 with normal and (u, v) interpolated barycentrically (Moller-Trumbore), and
-a bounding box per block of :data:`BLOCK` x :data:`BLOCK` quads.
+a bounding box per block of :data:`BLOCK` x :data:`BLOCK` quads.  A mesh
+file's triangles (``kind = "mesh"``) are traced as they are, with the
+vertices, normals and (u, v) the engine back-projects
+(:func:`engine.raster.surface_mesh`), in blocks of :data:`MESH_LEAF`
+triangles that a BVH over them groups (:func:`engine._reference_kernels.build_bvh`).
+The blocks of every surface are then the leaves of one BVH, which the
+kernels walk depth first: a ray costs in proportion to the log of the
+triangles it could meet, not to their number (100k triangles and more).
 
 This module is the Python side: it flattens the scene into
 :class:`ReferenceTables` and hands them to the numba kernels of
@@ -59,9 +69,10 @@ from engine._reference_kernels import (  # noqa: F401  (the table layout, public
     R_ENTERING, R_IB, R_IG, R_INDEX, R_IR, R_MESH, R_NX, R_NY, R_NZ, R_OPACITY, R_PX, R_PY, R_PZ,
     R_SURFACE, R_T, R_TIR, R_TX, R_TY, R_TZ, R_U, R_V, REC_COLS, TRI_COLS, Geometry, Occluders, Shading,
     TraceParams, ViewParams)
-from engine.camera import view_of
+from engine.camera import block_mean, sample_view_of, samples_of
 from engine.environment import environment_arrays
 from engine.shade import M_OPACITY, NoShadows, light_table, material_table
+from engine.texture import texture_arrays
 
 #: Triangles of a mesh kind are grouped in blocks of BLOCK x BLOCK quads, one bounding box each.
 BLOCK = 8
@@ -69,6 +80,8 @@ BLOCK = 8
 MESH_REFINE = 4
 #: ... and at least at these (u, v) resolutions.
 MESH_MIN_RES = {"torus": (256, 128), "bezier": (64, 64), "hair": (16, 64)}
+#: Triangles of a mesh file per block (a leaf of the BVH over its triangles).
+MESH_LEAF = 4
 #: Hits closer than EPS_REL * scene size along the ray are ignored (self hits).
 EPS_REL = 1e-9
 
@@ -102,8 +115,11 @@ class ReferenceTables:
     blk_i : ndarray of shape (B, 4), int64
     blk_f : ndarray of shape (B, 6), float64
         The mesh kinds' triangles and their blocks' bounding boxes
-        (xmin, ymin, zmin, xmax, ymax, zmax).
-    materials, lights, env_params, env_image : ndarray
+        (xmin, ymin, zmin, xmax, ymax, zmax), in the BVH's leaf order.
+    node_i : ndarray of shape (N, 3), int64
+    node_f : ndarray of shape (N, 6), float64
+        The BVH over the blocks (:func:`engine._reference_kernels.build_bvh`).
+    materials, lights, env_params, env_image, tex_atlas, tex_table : ndarray
         The shading tables (:class:`engine._reference_kernels.Shading`).
     eps : float
         Self-hit epsilon along a ray, ``EPS_REL * scale``.
@@ -117,12 +133,16 @@ class ReferenceTables:
     tri: np.ndarray
     blk_i: np.ndarray
     blk_f: np.ndarray
+    node_i: np.ndarray
+    node_f: np.ndarray
     materials: np.ndarray
     lights: np.ndarray
     env_params: np.ndarray
     env_image: np.ndarray
     eps: float
     scale: float
+    tex_atlas: np.ndarray
+    tex_table: np.ndarray
 
 
 def _prim_row(kind, a, b, params):
@@ -210,6 +230,27 @@ def _mesh_triangles(patches):
     return np.vstack(tris), blocks
 
 
+def _file_mesh_triangles(surface):
+    """A mesh surface's triangles, exactly as the engine back-projects them
+    (:func:`engine.raster.surface_mesh`: the same vertices, normals and uv),
+    grouped into blocks of at most :data:`MESH_LEAF` by a BVH over them.
+
+    Returns (tri (T, TRI_COLS), [(start, count)] per block).
+    """
+    from engine.raster import surface_mesh
+
+    pos, nrm, uv, tris = surface_mesh(surface)
+    if not tris.shape[0]:
+        return np.zeros((0, TRI_COLS)), []
+    corners = pos[tris]  # (T, 3, 3)
+    perm, node_i, _ = K.build_bvh(np.ascontiguousarray(corners.min(axis=1)),
+                                  np.ascontiguousarray(corners.max(axis=1)), MESH_LEAF)
+    t = tris[perm]
+    tri = np.hstack([pos[t].reshape(-1, 9), nrm[t].reshape(-1, 9), uv[t].reshape(-1, 6)])
+    leaves = node_i[node_i[:, K.N_COUNT] > 0]
+    return np.ascontiguousarray(tri), [(int(a), int(c)) for a, c in leaves[:, :2]]
+
+
 def build_tables(scene) -> ReferenceTables:
     """Flatten a static scene into the kernels' tables.
 
@@ -219,14 +260,16 @@ def build_tables(scene) -> ReferenceTables:
     materials = material_table([s.material for s in scene.surfaces])
     lights = light_table(tuple(scene.lights))
     env_params, env_image = environment_arrays(scene)
+    tex_atlas, tex_table = texture_arrays([s.material for s in scene.surfaces])
     prim_i, prim_f, corners = [], [], [np.asarray(scene.camera.eye, dtype=np.float64)]
     tri_parts, blk_i, blk_f = [], [], []
     ntri = 0
     for k, surface in enumerate(scene.surfaces):
         if not surface.visible:
             continue
-        if surface.kind in ("torus", "bezier", "hair"):
-            tri, blocks = _mesh_triangles(_mesh_patches(surface))
+        if surface.kind in ("torus", "bezier", "hair", "mesh"):
+            tri, blocks = (_file_mesh_triangles(surface) if surface.kind == "mesh"
+                           else _mesh_triangles(_mesh_patches(surface)))
             for start, count in blocks:
                 pts = tri[start:start + count, 0:9].reshape(-1, 3)
                 blk_i.append((ntri + start, count, k, k))
@@ -249,16 +292,24 @@ def build_tables(scene) -> ReferenceTables:
     if blk_f.shape[0]:
         blk_f[:, :3] -= eps  # flat blocks (a planar bezier) stay hittable
         blk_f[:, 3:] += eps
+    blk_i = np.array(blk_i, dtype=np.int64).reshape(-1, 4)
+    # the blocks in the BVH's leaf order: leaf k is block k
+    perm, node_i, node_f = K.build_bvh(np.ascontiguousarray(blk_f[:, :3]), np.ascontiguousarray(blk_f[:, 3:]), 1)
+    blk_i, blk_f = blk_i[perm], blk_f[perm]
     return ReferenceTables(
         prim_i=np.ascontiguousarray(np.array(prim_i, dtype=np.int64).reshape(-1, PI_COLS)),
         prim_f=np.ascontiguousarray(np.array(prim_f, dtype=np.float64).reshape(-1, PF_COLS)),
         tri=np.ascontiguousarray(np.vstack(tri_parts) if tri_parts else np.zeros((0, TRI_COLS))),
-        blk_i=np.ascontiguousarray(np.array(blk_i, dtype=np.int64).reshape(-1, 4)),
+        blk_i=np.ascontiguousarray(blk_i),
         blk_f=np.ascontiguousarray(blk_f),
+        node_i=np.ascontiguousarray(node_i),
+        node_f=np.ascontiguousarray(node_f),
         materials=materials if materials.shape[0] else np.zeros((1, materials.shape[1])),
         lights=np.ascontiguousarray(lights),
         env_params=env_params,
         env_image=env_image,
+        tex_atlas=tex_atlas,
+        tex_table=tex_table,
         eps=eps,
         scale=scale,
     )
@@ -272,18 +323,22 @@ def build_tables(scene) -> ReferenceTables:
 class ReferenceResult:
     """The exact image and facts about each pixel's chain.
 
+    With ``[camera] samples = N`` each pixel sums up its N x N samples as
+    said below; with one sample it is the sample.
+
     Attributes
     ----------
     image : ndarray of shape (h, w, 3), float64
-        Linear colours, not clipped.
+        Linear colours, not clipped (the mean of the samples).
     on_path : ndarray of shape (h, w), bool
         Every point of the exact chain projects inside the store's view
         (guard band included, z > 0): the pixels the discrete method could
-        possibly get right.
+        possibly get right.  With samples: every sample's chain does.
     depth : ndarray of shape (h, w), int32
-        Number of chain points.
+        Number of chain points (the most of any sample).
     hit_surface : ndarray of shape (h, w), int32
-        Index into ``scene.surfaces`` of the first surface hit, -1 for none.
+        Index into ``scene.surfaces`` of the first surface hit, -1 for none;
+        with samples, the surface every sample hits first, -1 if they differ.
     """
 
     image: np.ndarray
@@ -303,7 +358,7 @@ class Hit:
     v: float
     surface: int  # index into scene.surfaces
     surface_id: str
-    mesh: bool  # traced as a triangle mesh (torus, bezier, hair)
+    mesh: bool  # traced as a triangle mesh (torus, bezier, hair, mesh)
     color: np.ndarray  # C: material or checker colour at (u, v)
     shaded: np.ndarray  # I_near
     opacity: float
@@ -319,8 +374,10 @@ def _kernel_tables(scene, tables: ReferenceTables) -> tuple[TraceParams, Shading
     parameters, shading and geometry, and what casts shadows
     (:func:`_occluders`)."""
     params = TraceParams(int(scene.max_depth), float(tables.eps), float(scene.ambient_ior))
-    shading = Shading(tables.materials, tables.lights, float(scene.ambient), tables.env_params, tables.env_image)
-    geometry = Geometry(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f)
+    shading = Shading(tables.materials, tables.lights, float(scene.ambient), tables.env_params, tables.env_image,
+                      tables.tex_atlas, tables.tex_table)
+    geometry = Geometry(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f, tables.node_i,
+                        tables.node_f)
     occ = _occluders(tables) if scene.shadows else NoShadows(0)
     return params, shading, geometry, occ
 
@@ -329,7 +386,8 @@ def _occluders(tables: ReferenceTables) -> Occluders:
     """Exact shadow rays through the tables' geometry (the kernels' occluders
     with ``[scene] shadows = true``; without, :class:`engine.shade.NoShadows`)."""
     opacity = np.ascontiguousarray(tables.materials[:, M_OPACITY], dtype=np.float64)
-    return Occluders(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f, opacity,
+    return Occluders(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f, tables.node_i,
+                     tables.node_f, opacity,
                      tables.lights, float(tables.eps))
 
 
@@ -343,7 +401,7 @@ def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceR
         From :func:`build_tables` (built here if not given).
     """
     tables = build_tables(scene) if tables is None else tables
-    view = view_of(scene.camera, scene.guard_band)
+    view = sample_view_of(scene.camera, scene.guard_band)
     rays = ViewParams(eye=np.ascontiguousarray(view.eye, dtype=np.float64),
                       dirs=np.ascontiguousarray(view.world_directions()),
                       basis=np.ascontiguousarray(view.basis, dtype=np.float64),
@@ -355,7 +413,18 @@ def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceR
     depth = np.zeros((h, w), dtype=np.int32)
     hit = np.zeros((h, w), dtype=np.int32)
     K.render_kernel(rays, *_kernel_tables(scene, tables), image, on_path, depth, hit)
-    return ReferenceResult(image=image, on_path=on_path, depth=depth, hit_surface=hit)
+    n = samples_of(scene.camera)
+    if n == 1:
+        return ReferenceResult(image=image, on_path=on_path, depth=depth, hit_surface=hit)
+    h, w = h // n, w // n
+
+    def blocks(a):
+        return a.reshape(h, n, w, n)
+
+    first = hit[::n, ::n]
+    same = (blocks(hit) == first[:, None, :, None]).all(axis=(1, 3))
+    return ReferenceResult(image=block_mean(image, n, np.float64), on_path=blocks(on_path).all(axis=(1, 3)),
+                           depth=blocks(depth).max(axis=(1, 3)), hit_surface=np.where(same, first, -1).astype(np.int32))
 
 
 def _chain(scene, tables, origin, direction):

@@ -19,6 +19,16 @@ tells the tracer which store pixels (and light-store pixels) changed; it rebuild
 view changes, when surfaces come or go, or when the changed surfaces hold
 most of the store's points.  Nothing in an incremental frame costs in
 proportion to the surfaces that did not change.
+
+Anti-aliasing (``[camera] samples = N``): the store, the mesh pool's
+back-projection, the light stores' receivers and the trace all run at the
+camera's N width x N height *sample grid* (:func:`engine.camera.sample_view_of`,
+guard band included), exactly as for a camera of that size with one sample;
+only :meth:`Renderer.render` differs, returning the mean of each pixel's
+N x N samples (:func:`engine.camera.block_mean`).  So incremental equals
+full at any N, and whatever holds of the grid holds of the samples: the
+renderer's ``view``, ``last_depth``, ``last_retraced_tiles`` and
+:meth:`Renderer.trace_pixel` are in sample-grid pixels.
 """
 
 from __future__ import annotations
@@ -27,17 +37,17 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine.camera import View, view_of
+from engine.camera import View, block_mean, sample_view_of, samples_of, view_of
 from engine.environment import environment_arrays
 from engine.meshpool import MeshPool, MeshTable
-from engine.raster import backproject, emit, mesh_arrays, prepare
+from engine.raster import backproject, emit, mesh_arrays, prepare, surface_mesh
 from engine.refract import (DEFAULT_HIT_TEST, DEPTH_MARGIN, HIT_TESTS, ChainPoint, Shading, StoreArrays, Tracer,
                             check_hit_test)
 from engine.scene import Scene, Surface
 from engine.shade import M_OPACITY, light_table, material_table
+from engine.texture import texture_arrays
 from engine.shadow import ShadowStores, empty_arrays
 from engine.store import Store
-from engine.tessellate import tessellate
 
 __all__ = ["ChainPoint", "DEFAULT_HIT_TEST", "DEPTH_MARGIN", "HIT_TESTS", "REBUILD_SHARE", "Renderer", "Update",
            "render", "surface_points", "surface_points_and_mesh", "view_of"]
@@ -54,15 +64,16 @@ def surface_points(view: View, surface: Surface, real=np.float32):
 
 
 def surface_points_and_mesh(view: View, surface: Surface, real=np.float32):
-    """(points, mesh) of one surface; the mesh is :func:`engine.raster.mesh_arrays`."""
-    mesh = mesh_arrays(tessellate(surface) if surface.visible else [])
+    """(points, mesh) of one surface; the mesh is :func:`engine.raster.surface_mesh`
+    (empty if invisible)."""
+    mesh = surface_mesh(surface) if surface.visible else mesh_arrays([])
     return backproject(view, None, mesh, real), mesh
 
 
 def _view_state(scene: Scene):
     """What decides the store's view: a change rebuilds the store."""
     c = scene.camera
-    return (c.eye, c.look_at, c.up, c.fov, c.width, c.height, scene.guard_band)
+    return (c.eye, c.look_at, c.up, c.fov, c.width, c.height, samples_of(c), scene.guard_band)
 
 
 class Update(NamedTuple):
@@ -100,7 +111,11 @@ class Renderer:
     ----------
     scene : Scene
         The state the renderer holds.
+    samples : int
+        N of the camera's N x N samples per pixel.
     view : View
+        The view of the sample grid (:func:`engine.camera.sample_view_of`):
+        ``view.width`` is N times the image's.
     store : Store
     meshes : MeshPool
     tracer : Tracer
@@ -170,13 +185,15 @@ class Renderer:
         if materials != self._materials:  # identical objects compare at once
             self._materials = materials
             self.materials = material_table(list(materials))
+            self.tex_atlas, self.tex_table = texture_arrays(materials)
             self.mat_of = np.arange(max(len(materials), 1), dtype=np.int32)
             self._opacity = np.ascontiguousarray(self.materials[self.mat_of, M_OPACITY]) if materials else np.ones(1)
         self.lights = light_table(scene.lights)
         self._no_shadows = empty_arrays(len(scene.lights), len(materials), self.precision)
         self.env_params, self.env_image = environment_arrays(scene)
         shading = Shading(self.materials, self.mat_of, self.lights, float(scene.ambient),
-                          float(scene.ambient_ior), int(scene.max_depth), self.env_params, self.env_image)
+                          float(scene.ambient_ior), int(scene.max_depth), self.env_params, self.env_image,
+                          self.tex_atlas, self.tex_table)
         if self.tracer is not None and not shading.same_as(self._shading):
             self.tracer.invalidate()  # every colour may change: trace everything again
         self._shading = shading
@@ -189,7 +206,8 @@ class Renderer:
         """
         removed = self.store.npoints if self.store is not None else 0
         self.scene = scene
-        self.view = view_of(scene.camera, scene.guard_band)
+        self.samples = samples_of(scene.camera)
+        self.view = sample_view_of(scene.camera, scene.guard_band)
         size = (self.view.store_width, self.view.store_height)
         if self.store is None or (self.store.width, self.store.height) != size:
             self.store = Store(*size, precision=self.precision)
@@ -197,7 +215,7 @@ class Renderer:
         prepared, meshes = {}, {}
         for k, s in enumerate(scene.surfaces):
             if s.visible:
-                mesh = meshes[k] = mesh_arrays(tessellate(s))
+                mesh = meshes[k] = surface_mesh(s)
                 self.meshes.insert(k, mesh)
                 prepared[k] = prepare(self.view, mesh)
         # points go straight from the rasteriser into the store's pool
@@ -222,7 +240,7 @@ class Renderer:
         if self.shadows is None or self.shadows.R != scene.shadow_resolution:
             self.shadows = ShadowStores(scene.shadow_resolution, self.precision)
             if changed is not None:  # a new light store needs every surface
-                meshes = {k: mesh_arrays(tessellate(s)) for k, s in enumerate(scene.surfaces) if s.visible}
+                meshes = {k: surface_mesh(s) for k, s in enumerate(scene.surfaces) if s.visible}
                 changed = None
         rebuilt, pixels = self.shadows.sync(scene, meshes, receivers, changed)
         self.tracer.set_light_grid(self.shadows.R, self.shadows.read_bits())
@@ -262,12 +280,13 @@ class Renderer:
     # -- frames -------------------------------------------------------------
     @property
     def last_depth(self) -> np.ndarray:
-        """Chain length per image pixel in the last frame, (height, width) int32."""
+        """Chain length per sample in the last frame, (N height, N width) int32
+        (per image pixel with one sample)."""
         return self.tracer.last_depth
 
     @property
     def last_retraced_tiles(self) -> int:
-        """Image tiles the last frame traced."""
+        """Tiles of the sample grid (8 x 8 samples) the last frame traced."""
         return self.tracer.last_retraced_tiles
 
     def render(self, full: bool = False) -> np.ndarray:
@@ -278,10 +297,14 @@ class Renderer:
         Only the image tiles whose recorded reads meet store tiles changed
         since the last render are traced again (all of them after a rebuild
         or a change of materials, lights or environment); the result is
-        bit-identical to a full trace.
+        bit-identical to a full trace.  With N x N samples the trace makes
+        the (N height, N width) samples and each pixel is the mean of its
+        N x N block, taken in float64 and rounded once to float32
+        (:func:`engine.camera.block_mean`).
         """
-        return self.tracer.trace(StoreArrays.of(self.store), self.mesh_tables(), self._shading,
-                                 self.light_arrays(), full)
+        samples = self.tracer.trace(StoreArrays.of(self.store), self.mesh_tables(), self._shading,
+                                    self.light_arrays(), full)
+        return samples if self.samples == 1 else block_mean(samples, self.samples)
 
     def light_arrays(self):
         """The light stores as the kernels read them (no face per light
@@ -291,7 +314,12 @@ class Renderer:
         return self.shadows.arrays(self._opacity, 0)
 
     def trace_pixel(self, x: int, y: int) -> tuple[tuple[float, float, float], list[ChainPoint]]:
-        """The colour of image pixel (x, y) and the chain of points its trace found."""
+        """The colour of sample (x, y) and the chain of points its trace found.
+
+        (x, y) is a pixel of the sample grid (``view``), the image pixel
+        itself with one sample; with N x N samples, image pixel (i, j) is the
+        mean of samples (N i + a, N j + b), 0 <= a, b < N.
+        """
         return self.tracer.trace_pixel(StoreArrays.of(self.store), self.mesh_tables(), self._shading,
                                        self.light_arrays(), x, y,
                                        [s.id for s in self.scene.surfaces])

@@ -1,5 +1,9 @@
 """Benchmarks: ``python -m tools.bench [--sizes 640x480,...] [--repeat N] [--json FILE] [--plot FILE] [--readme [PATH]]``.
 
+``--meshes`` instead measures the mesh kind's goals (issue 19): reading a
+100k-triangle binary PLY, re-placing it in a frame (no file reads), and the
+back-projection of a sphere against the same triangles from a mesh file.
+
 ``--compile`` instead measures the cold start: the compile seconds of each
 numba kernel the still needs (numba's compile events, in a fresh process
 with an empty ``NUMBA_CACHE_DIR``), and the wall seconds of the still and of
@@ -28,10 +32,19 @@ Scenes (built here, so the benchmark does not drift with the demo files):
     ``glass`` with ``[scene] shadows = true`` (one directional light, the
     default ``shadow_resolution``).
 
+``--fresnel`` measures the glass scene with Fresnel reflection on its ball
+against without, alternating in one run.
+
 ``--shadows`` instead measures what shadows cost: the ``glass`` scene with
 and without them, alternating in one run (full frame, trace, and the
 incremental frame in which the small opaque ball moves), for each
 ``--shadow-resolutions`` entry.
+
+``--samples 1,2,3`` instead measures what anti-aliasing costs: the ``glass``
+scene at each ``[camera] samples`` value, alternating in one run (full
+frame, trace, and the incremental frame in which the small opaque ball
+moves), and each one's ratio to the first value's (issue 18's goal:
+``samples = 2`` at most 4.4x the frame without it, at 640 x 480).
 """
 
 from __future__ import annotations
@@ -49,6 +62,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from engine._checks import MAX_SAMPLES
 from engine.render import Renderer, surface_points
 from engine.scene import Camera, Checker, Key, Light, Material, Scene, Surface
 from tools._common import ToolError, add_readme_option, check_section, replace_section, scene_folder
@@ -112,41 +126,65 @@ def shadow_scene(width=640, height=480, resolution=None) -> Scene:
     return scene if resolution is None else replace(scene, shadow_resolution=int(resolution))
 
 
+def _alternating(scenes: dict, repeat: int, moving: str = "mover") -> dict:
+    """Median ms of the full frame, the trace and the incremental frame (the
+    surface ``moving`` moves) of each scene, measured alternating in one run."""
+    index = [s.id for s in next(iter(scenes.values())).surfaces].index(moving)
+    renderers = {k: Renderer(s) for k, s in scenes.items()}
+    for r in renderers.values():
+        r.render()
+    times = {(k, m): [] for k in scenes for m in ("full", "trace", "incremental")}
+    for rep in range(repeat):
+        for k, scene in scenes.items():
+            r = renderers[k]
+            t = time.perf_counter()
+            r.rebuild(scene)
+            r.render()
+            times[k, "full"].append(time.perf_counter() - t)
+            t = time.perf_counter()
+            r.render(full=True)
+            times[k, "trace"].append(time.perf_counter() - t)
+            moved = replace(scene.surfaces[index], translate=(0.0, 0.0, 0.05 * (rep % 4 + 1)))
+            t = time.perf_counter()
+            r.update_surface(index, moved)
+            r.render()
+            times[k, "incremental"].append(time.perf_counter() - t)
+    out = {key: 1e3 * statistics.median(v) for key, v in times.items()}
+    out["renderers"] = renderers
+    return out
+
+
 def shadow_rows(width: int, height: int, resolutions, repeat: int) -> list[dict]:
     """Shadows off and on, alternating in one run: the medians of each
     measurement and their ratios (see the module notes)."""
-    base = glass_scene(width, height)
-    index = [s.id for s in base.surfaces].index("mover")
     rows = []
     for res in resolutions:
-        scenes = {"off": base, "on": shadow_scene(width, height, res)}
-        renderers = {k: Renderer(s) for k, s in scenes.items()}
-        for r in renderers.values():
-            r.render()
-        times = {(k, m): [] for k in scenes for m in ("full", "trace", "incremental")}
-        for rep in range(repeat):
-            for k, scene in scenes.items():
-                r = renderers[k]
-                t = time.perf_counter()
-                r.rebuild(scene)
-                r.render()
-                times[k, "full"].append(time.perf_counter() - t)
-                t = time.perf_counter()
-                r.render(full=True)
-                times[k, "trace"].append(time.perf_counter() - t)
-                moved = replace(scene.surfaces[index], translate=(0.0, 0.0, 0.05 * (rep % 4 + 1)))
-                t = time.perf_counter()
-                r.update_surface(index, moved)
-                r.render()
-                times[k, "incremental"].append(time.perf_counter() - t)
-        ms = {key: 1e3 * statistics.median(v) for key, v in times.items()}
-        st = renderers["on"].shadows.stats()
+        ms = _alternating({"off": glass_scene(width, height), "on": shadow_scene(width, height, res)}, repeat)
+        st = ms.pop("renderers")["on"].shadows.stats()
         rows.append({"size": f"{width}x{height}", "shadow_resolution": st["resolution"], "light_points": st["points"],
-                     **{f"{k}_{m}_ms": ms[k, m] for k, m in ms},
+                     **{f"{k}_{m}_ms": v for (k, m), v in ms.items()},
                      "on_over_off_full": ms["on", "full"] / ms["off", "full"],
                      "on_over_off_trace": ms["on", "trace"] / ms["off", "trace"],
                      "incremental_over_full_on": ms["on", "incremental"] / ms["on", "full"]})
     return rows
+
+
+def fresnel_scene(width=640, height=480) -> Scene:
+    """``glass`` with Fresnel reflection on its glass ball."""
+    scene = glass_scene(width, height)
+    ball = scene.surfaces[0]
+    return replace(scene, surfaces=(replace(ball, material=replace(ball.material, fresnel=True)),) + scene.surfaces[1:])
+
+
+def fresnel_markdown(width: int, height: int, repeat: int) -> str:
+    """Fresnel off and on (the glass ball), alternating in one run."""
+    ms = _alternating({"off": glass_scene(width, height), "on": fresnel_scene(width, height)}, repeat)
+    ms.pop("renderers")
+    lines = ["| size | full ms off / on | on/off | trace ms off / on | on/off |", "|---|---:|---:|---:|---:|",
+             f"| {width}x{height} | {ms['off', 'full']:.1f} / {ms['on', 'full']:.1f} | "
+             f"{ms['on', 'full'] / ms['off', 'full']:.2f} | {ms['off', 'trace']:.1f} / {ms['on', 'trace']:.1f} | "
+             f"{ms['on', 'trace'] / ms['off', 'trace']:.2f} |"]
+    return "\n".join(lines)
 
 
 def shadow_markdown(rows) -> str:
@@ -156,6 +194,58 @@ def shadow_markdown(rows) -> str:
         f"| {r['size']} | {r['shadow_resolution']} | {r['light_points']:,} | {r['off_full_ms']:.1f} / "
         f"{r['on_full_ms']:.1f} | {r['on_over_off_full']:.2f} | {r['off_trace_ms']:.1f} / {r['on_trace_ms']:.1f} "
         f"| {r['on_over_off_trace']:.2f} | {r['on_incremental_ms']:.1f} | {r['incremental_over_full_on']:.3f} |"
+        for r in rows]
+    return "\n".join(lines)
+
+
+def sample_rows(width: int, height: int, samples, repeat: int) -> list[dict]:
+    """The glass scene at each ``samples`` value, alternating in one run: the
+    medians of each measurement and their ratios to the first value's (see
+    the module notes)."""
+    base = glass_scene(width, height)
+    index = [s.id for s in base.surfaces].index("mover")
+    scenes = {n: base.with_samples(n) for n in samples}
+    renderers = {n: Renderer(s) for n, s in scenes.items()}
+    for r in renderers.values():
+        r.render()
+    times = {(n, m): [] for n in scenes for m in ("full", "trace", "incremental")}
+    for rep in range(repeat):
+        for n, scene in scenes.items():
+            r = renderers[n]
+            t = time.perf_counter()
+            r.rebuild(scene)
+            r.render()
+            times[n, "full"].append(time.perf_counter() - t)
+            t = time.perf_counter()
+            r.render(full=True)
+            times[n, "trace"].append(time.perf_counter() - t)
+            moved = replace(scene.surfaces[index], translate=(0.0, 0.0, 0.05 * (rep % 4 + 1)))
+            t = time.perf_counter()
+            r.update_surface(index, moved)
+            r.render()
+            times[n, "incremental"].append(time.perf_counter() - t)
+    ms = {key: 1e3 * statistics.median(v) for key, v in times.items()}
+    first = samples[0]
+    rows = []
+    for n in scenes:
+        st = renderers[n].store.stats()
+        v = renderers[n].view
+        rows.append({"size": f"{width}x{height}", "samples": n, "grid": f"{v.width}x{v.height}",
+                     "points": st["points"], "store_mb": st["bytes"] / 2 ** 20,
+                     **{f"{m}_ms": ms[n, m] for m in ("full", "trace", "incremental")},
+                     **{f"{m}_ratio": ms[n, m] / ms[first, m] for m in ("full", "trace", "incremental")}})
+    return rows
+
+
+def sample_markdown(rows) -> str:
+    first = rows[0]["samples"]
+    head = (f"| size | samples | sample grid | points | store MB | full ms | full / {first} | trace ms | "
+            f"trace / {first} | incremental ms | incr. / {first} |\n"
+            "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    lines = [head] + [
+        f"| {r['size']} | {r['samples']} | {r['grid']} | {r['points']:,} | {r['store_mb']:.1f} | "
+        f"{r['full_ms']:.1f} | {r['full_ratio']:.2f} | {r['trace_ms']:.1f} | {r['trace_ratio']:.2f} | "
+        f"{r['incremental_ms']:.1f} | {r['incremental_ratio']:.2f} |"
         for r in rows]
     return "\n".join(lines)
 
@@ -586,6 +676,128 @@ def compile_markdown(res: dict, top: float = 0.1) -> str:
     return "\n".join(lines)
 
 
+# ---------------------------------------------------------------- meshes (issue 19)
+
+#: Quads per side of the displaced grid whose 2 n^2 triangles the load is timed on (224: 100,352).
+MESH_GRID = 224
+
+
+def _write_binary_ply(path, pos, tris, nrm=None, uv=None):
+    import meshio  # noqa: PLC0415  (a dependency of the mesh kind)
+
+    data = {}
+    if nrm is not None:
+        data.update(nx=nrm[:, 0], ny=nrm[:, 1], nz=nrm[:, 2])
+    if uv is not None:
+        data.update(u=uv[:, 0], v=uv[:, 1])
+    meshio.write_points_cells(str(path), pos, [("triangle", np.asarray(tris, np.int32))], point_data=data,
+                              binary=True)
+
+
+def _displaced_grid(n):
+    """A wavy (n+1) x (n+1) height field over [-1, 1]^2: (positions, triangles) with 2 n^2 triangles."""
+    from engine.raster import _grid_triangles  # noqa: PLC0415
+
+    x, z = np.meshgrid(np.linspace(-1.0, 1.0, n + 1), np.linspace(-1.0, 1.0, n + 1), indexing="ij")
+    y = 0.1 * np.sin(7.0 * x) * np.cos(5.0 * z)
+    return np.stack([x, y, z], axis=-1).reshape(-1, 3), _grid_triangles(n, n, 0)
+
+
+def mesh_rows(width, height, repeat):
+    """The mesh kind's goals (issue 19), each ratio from numbers of this run.
+
+    - load: a 100k-triangle binary PLY read, triangulated and checked
+      (:func:`engine.meshfile.read_mesh`, cache cleared each time), then its
+      first placement (smooth normals computed), and the file reads that
+      the frames after it cost (meshio's reader counted: none);
+    - re-place: one frame of the mesh moved, from the cache;
+    - back-projection: the parametric sphere against the same sphere's
+      tessellation exported as a mesh file (the same triangles, so the same
+      points): ms of back-projection alone, and of geometry plus
+      back-projection (tessellate + ``mesh_arrays`` against ``placed_mesh``).
+    """
+    import tempfile  # noqa: PLC0415
+
+    import meshio.ply  # noqa: PLC0415
+
+    from engine import meshfile  # noqa: PLC0415
+    from engine.raster import backproject, mesh_arrays, surface_mesh  # noqa: PLC0415
+    from engine.tessellate import tessellate  # noqa: PLC0415
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        pos, tris = _displaced_grid(MESH_GRID)
+        big = os.path.join(tmp, "grid.ply")
+        _write_binary_ply(big, pos, tris)
+        surface = Surface("grid", "mesh", {"path": big, "smooth": True})
+
+        def cold():
+            meshfile._read_cached.cache_clear()
+            meshfile._object_cached.cache_clear()
+            return meshfile.read_mesh(big)
+
+        read_ms = _median_ms(cold, repeat)
+        def cold_and_placed():
+            cold()
+            meshfile.placed_mesh(surface)
+        load_ms = _median_ms(cold_and_placed, repeat)
+        reads = []
+        real = meshio.ply.read
+        meshio.ply.read = lambda p: reads.append(p) or real(p)
+        try:
+            moved = [replace(surface, translate=(0.01 * k, 0.0, 0.0), rotate=(0.0, float(k), 0.0))
+                     for k in range(repeat + 1)]
+            frames = iter(moved * 2)
+            place_ms = _median_ms(lambda: meshfile.placed_mesh(next(frames)), repeat)
+        finally:
+            meshio.ply.read = real
+        rows.append({"what": f"load a {tris.shape[0]:,}-triangle binary PLY", "size": "",
+                     "read_ms": read_ms, "load_and_place_ms": load_ms, "replace_ms": place_ms,
+                     "file_reads_in_frames": len(reads), "triangles": int(tris.shape[0])})
+
+        scene = glass_scene(width, height)
+        view = Renderer(replace(scene, surfaces=scene.surfaces[1:3])).view
+        sphere = replace(scene.surfaces[0], resolution=(128, 64), material=Material())
+        p_, n_, uv_, t_ = mesh_arrays(tessellate(sphere))
+        sph = os.path.join(tmp, "sphere.ply")
+        _write_binary_ply(sph, p_, t_, n_, uv_)
+        mesh = Surface("ball", "mesh", {"path": sph}, material=Material())
+        a, b = mesh_arrays(tessellate(sphere)), surface_mesh(mesh)
+        same = all(np.array_equal(x, y) for x, y in zip(a, b))
+        points = len(backproject(view, None, a))
+        t_param, t_mesh, g_param, g_mesh = [], [], [], []
+        for _ in range(repeat + 1):  # alternate, so both see the same machine
+            for fn, out in ((lambda: backproject(view, None, a), t_param), (lambda: backproject(view, None, b), t_mesh),
+                            (lambda: backproject(view, None, mesh_arrays(tessellate(sphere))), g_param),
+                            (lambda: backproject(view, None, surface_mesh(mesh)), g_mesh)):
+                t = time.perf_counter()
+                fn()
+                out.append(time.perf_counter() - t)
+        med = lambda v: 1e3 * statistics.median(v[1:])  # noqa: E731  (the first is the warm-up)
+        rows.append({"what": "back-projection: sphere (128 x 64) against its mesh file", "size": f"{width}x{height}",
+                     "points": points, "same_triangles": same,
+                     "param_backproject_ms": med(t_param), "mesh_backproject_ms": med(t_mesh),
+                     "mesh_over_param": med(t_mesh) / med(t_param),
+                     "param_geometry_backproject_ms": med(g_param), "mesh_geometry_backproject_ms": med(g_mesh),
+                     "mesh_over_param_with_geometry": med(g_mesh) / med(g_param)})
+    return rows
+
+
+def mesh_markdown(rows) -> str:
+    load, bp = rows
+    return "\n".join([
+        "| mesh benchmark | measured |", "|---|---|",
+        f"| {load['what']}: read and check (goal <= 500 ms) | {load['read_ms']:.0f} ms |",
+        f"| ... and its first placement (smooth normals) | {load['load_and_place_ms']:.0f} ms |",
+        f"| re-place it in a frame (moved, from the cache) | {load['replace_ms']:.1f} ms, "
+        f"{load['file_reads_in_frames']} file reads |",
+        f"| {bp['what']} at {bp['size']}: {bp['points']:,} points each, same triangles: {bp['same_triangles']} | |",
+        f"| back-projection ms, parametric / mesh (goal: mesh <= 1.2x) | {bp['param_backproject_ms']:.2f} / "
+        f"{bp['mesh_backproject_ms']:.2f} = {bp['mesh_over_param']:.2f}x |",
+        f"| geometry + back-projection ms (tessellate / place) | {bp['param_geometry_backproject_ms']:.2f} / "
+        f"{bp['mesh_geometry_backproject_ms']:.2f} = {bp['mesh_over_param_with_geometry']:.2f}x |"])
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         return _main(argv)
@@ -615,8 +827,18 @@ def _main(argv: list[str] | None) -> int:
     p.add_argument("--shadows", action="store_true",
                    help="instead: the glass scene with and without shadows, alternating (full frame, "
                         "trace, incremental frame), at the first --sizes entry given or 640x480")
+    p.add_argument("--fresnel", action="store_true",
+                   help="instead: the glass scene with and without Fresnel reflection on its ball, alternating")
     p.add_argument("--shadow-resolutions", default="",
                    help="comma-separated shadow_resolution values for --shadows (default: the engine's)")
+    p.add_argument("--meshes", action="store_true",
+                   help="instead: the mesh kind's goals: loading a 100k-triangle binary PLY, re-placing it in "
+                        "a frame, and back-projection of a sphere against its mesh file (at the first --sizes "
+                        "entry given or 640x480)")
+    p.add_argument("--samples", metavar="N1,N2,...",
+                   help="instead: the glass scene at each [camera] samples value, alternating (full frame, "
+                        "trace, incremental frame; ratios to the first), at the first --sizes entry given "
+                        "or 640x480")
     p.add_argument("--compile", action="store_true",
                    help="instead: compile seconds per kernel with an empty numba cache (the still), and "
                         "the wall seconds of the still and the README demo in fresh processes, with an "
@@ -639,6 +861,18 @@ def _main(argv: list[str] | None) -> int:
             with open(args.json, "w") as f:
                 json.dump(res, f, indent=1)
         return 0
+    if args.fresnel:
+        size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
+        print(fresnel_markdown(*size, args.repeat))
+        return 0
+    if args.meshes:
+        size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
+        rows = mesh_rows(*size, args.repeat)
+        print(mesh_markdown(rows))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=1)
+        return 0
     if args.shadows:
         size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
         try:
@@ -647,6 +881,20 @@ def _main(argv: list[str] | None) -> int:
             raise ToolError(f"--shadow-resolutions must be integers, got {args.shadow_resolutions!r}") from None
         rows = shadow_rows(*size, res, args.repeat)
         print(shadow_markdown(rows))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=1)
+        return 0
+    if args.samples is not None:
+        size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
+        try:
+            counts = [int(x) for x in args.samples.split(",")]
+        except ValueError:
+            raise ToolError(f"--samples must be comma-separated integers, got {args.samples!r}") from None
+        if not counts or any(not 1 <= n <= MAX_SAMPLES for n in counts) or len(set(counts)) != len(counts):
+            raise ToolError(f"--samples must be distinct integers in 1..{MAX_SAMPLES}, got {args.samples!r}")
+        rows = sample_rows(*size, counts, args.repeat)
+        print(sample_markdown(rows))
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(rows, f, indent=1)
