@@ -43,7 +43,7 @@ FLOOR = {"surfel": 0.975, "paper": 0.85}
 SURFEL_MEASURED = {"lens": 0.9842, "two_spheres": 0.9941,
                    # mirror and Fresnel rays near a sphere's rim and a floor's grazing
                    # reflections: measured again 2026-12-17 (docs/accuracy.md, "Speckles")
-                   "fresnel_sphere": 0.9898, "mirror_floor": 0.9902}
+                   "fresnel_sphere": 0.9898, "mirror_floor": 0.9903}
 #: Scenes where a hit test's measured floor is below FLOOR (the paper's test
 #: on mirror rays that leave the floor at grazing angles: 84.9 %).
 FLOOR_MEASURED = {("mirror_floor", "paper"): 0.84}
