@@ -22,6 +22,10 @@ njit = numba.njit(cache=True, nogil=True, fastmath=False)
 #: at the numba IR level, so no per-call reference counting of the arrays
 #: (which cost ~100 ns a call in the march).
 njit_inline = numba.njit(cache=True, nogil=True, fastmath=False, inline="always")
+#: For a helper that would be inlined at the IR level many times over: it
+#: compiles once on its own and LLVM inlines it (``alwaysinline``), so the
+#: machine code is as inlined but numba types and copies its IR only once.
+njit_force = numba.njit(cache=True, nogil=True, fastmath=False, forceinline=True, _nrt=False)
 pjit = numba.njit(cache=True, nogil=True, fastmath=False, parallel=True)
 prange = numba.prange
 #: For hot functions that allocate nothing but take many arrays: without the

@@ -27,7 +27,12 @@ Two hit tests:
 All 3-vector arithmetic is scalar: small array temporaries in these loops
 cost an order of magnitude.  The helpers of the march are inlined at the
 numba IR level (``njit_inline``): an ordinary call per visited pixel or
-candidate would cost its arguments' reference counting.
+candidate would cost its arguments' reference counting.  :func:`hit_surfel`
+is inlined by LLVM instead (``njit_force``): the hit test's ``overload``
+(:func:`test_candidate`) runs its implementation through numba's front end
+and type inference three or four times, and with the surfel test inlined
+into it that was 2-3 s of a cold start; compiled once on its own, the trace
+is as fast (warm A/B 1.00-1.01) and bit-identical.
 """
 
 import math
@@ -36,7 +41,7 @@ from typing import NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from engine._jit import njit, njit_inline, njit_nonrt
+from engine._jit import njit, njit_force, njit_inline, njit_nonrt
 from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE
 from engine.environment import environment_color
 from engine.shade import M_IOR, M_OPACITY, shade, surface_color
@@ -451,7 +456,7 @@ def hit_paper(view, ray, seg, q, r, zq, cell, blam):
     return d2 < thr * thr, lam, thr
 
 
-@njit_inline
+@njit_force
 def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
     """Our tangent-plane test: does L1 cross the plane of triangle ``T`` of
     ``mesh`` (the stored point's own) inside pixel ``cell``'s footprint,
