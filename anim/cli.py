@@ -31,6 +31,7 @@ from anim.request import (RenderRequest, UsageError, check_memory, parse_frames,
 from anim.request import build_parser as _build_parser
 from anim.sink import FrameSink, finished_png
 from anim.video import OutputPathError, to_uint8  # noqa: F401  (to_uint8: importable here as before)
+from engine import warmup
 from engine.loader import SceneError
 
 # names other modules and tests import from here
@@ -72,7 +73,13 @@ def render(request: RenderRequest) -> int:
         return render_cluster(request)  # --threads goes to each task
     sink = FrameSink(request)
     with numba_threads(request.threads), CompileNotice(quiet=request.outputs.quiet):
-        return sink.run(local_frames(request, sink.kept))
+        # with an empty numba cache, the trace kernels compile in a second
+        # process while this one compiles back-projection (engine/warmup.py)
+        warmup.start(hit_test=request.hit_test)
+        try:
+            return sink.run(local_frames(request, sink.kept))
+        finally:
+            warmup.cancel()
 
 
 @contextmanager

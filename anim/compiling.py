@@ -7,7 +7,9 @@ to numba's ``"numba:compile"`` events and, from the first compile on, prints
 ``compiling kernels (first run only) 12 s``: redrawn in place every second
 on a terminal, a line every :attr:`CompileNotice.LOG_EVERY` seconds in a
 log.  Loading a kernel from the cache raises no such event, so a warm run
-prints nothing.
+prints nothing.  Waiting for the process that compiles the trace kernels
+meanwhile (:mod:`engine.warmup`) is compiling too: its event
+(``engine._compiling.EVENT``) counts alike.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ import threading
 import time
 
 from numba.core import event
+
+from engine._compiling import EVENT as HELPER_EVENT
 
 __all__ = ["CompileNotice"]
 
@@ -136,6 +140,7 @@ class CompileNotice:
     # -- context ------------------------------------------------------------
     def __enter__(self) -> CompileNotice:
         event.register("numba:compile", self._listener)
+        event.register(HELPER_EVENT, self._listener)  # waiting for a helper process that compiles
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -144,6 +149,7 @@ class CompileNotice:
     def close(self) -> None:
         """Stop listening (and close the message if one is showing)."""
         event.unregister("numba:compile", self._listener)
+        event.unregister(HELPER_EVENT, self._listener)
         self._stop.set()
         if self._thread is not None:
             self._thread.join()

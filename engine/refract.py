@@ -49,6 +49,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from engine import _compiling
 from engine import _refract_kernels as RK
 from engine._jit import split_run
 from engine.camera import View
@@ -325,6 +326,7 @@ class Tracer:
             todo = np.flatnonzero((self._reads & changed).any(axis=1)).astype(np.int64)
             todo = todo[_interleave(todo.size)]
         pyramid = self._update_pyramid(store)
+        _compiling.wait()  # for a helper compiling the trace kernels (engine/warmup.py); then load them
         self.last_retraced_tiles = int(todo.size)
         if todo.size:
             image, depth, reads, params, opts = self._image, self.last_depth, self._reads, self._params, self._opts
@@ -347,6 +349,7 @@ class Tracer:
         depth = int(shading.max_depth) + 1  # max_depth refractions, and what the last one finds
         chain = np.zeros((depth, RK.CHAIN_COLS))
         pyramid = self._update_pyramid(store)
+        _compiling.wait()
         r, g, b, n = RK.trace_chain(x + v.guard_x, y + v.guard_y, store, pyramid, meshes, self._params, shading,
                                     self._opts, chain, True, np.zeros(self._read_grid[2], np.uint64))
         points = [ChainPoint(tuple(c[RK.C_X:RK.C_Z + 1]), int(c[RK.C_SID]), surface_ids[int(c[RK.C_SID])],

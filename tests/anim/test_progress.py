@@ -69,3 +69,19 @@ def test_quiet_says_nothing(monkeypatch):
     with CompileNotice(stream=out, quiet=True) as notice:
         _fresh_kernel()(1.0)
     assert notice.compiled and notice.seconds > 0.0 and out.getvalue() == ""
+
+
+def test_waiting_for_the_compile_helper_counts_as_compiling(monkeypatch):
+    import subprocess
+    import sys
+
+    from engine import _compiling
+
+    monkeypatch.setattr(CompileNotice, "DELAY", 0.0)
+    monkeypatch.setattr(CompileNotice, "POLL", 0.005)
+    monkeypatch.setattr(_compiling, "_helper", subprocess.Popen([sys.executable, "-c", "import time; time.sleep(0.3)"]))
+    out = io.StringIO()
+    with CompileNotice(stream=out) as notice:
+        _compiling.wait()
+    assert notice.compiled and notice.seconds >= 0.2
+    assert out.getvalue().splitlines()[0].startswith("compiling kernels (first run only) ")

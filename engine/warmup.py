@@ -1,0 +1,171 @@
+"""Compile the trace kernels in a second process while this one back-projects.
+
+With an empty numba cache, a first render spends most of its time compiling,
+and the refraction trace's kernels (:func:`engine._refract_kernels.trace_tiles`
+and what it calls: the march, the chain, the tile) are more than half of
+it; they are compiled one after another (a caller is typed only once its
+callees are compiled), on one core.  :func:`start` runs that compile in a
+helper process (``python -m engine.warmup``) on tiny arguments of exactly
+the types the real trace passes (:func:`trace_example`), so numba writes
+the kernels' cache entries while this process compiles back-projection and
+builds the store; :func:`wait` (:mod:`engine._compiling`, called by the
+tracer before it traces) waits for the helper, and the trace then loads the
+kernels from the cache.  Meanwhile this process compiles the trace's leaf
+kernels (:func:`leaf_examples`), which the helper then loads.
+
+Nothing depends on the helper for correctness: if it fails, is slow to
+start, or writes nothing (a read-only cache, other argument types), the
+trace finds no cache entry and compiles in this process as it would have
+without the helper; the compiled code is the same either way.  The helper
+is started only when the cache holds no entry for the trace's types
+(:func:`cached`), so a warm run starts nothing.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from engine._compiling import EVENT, TIMEOUT, cancel, pending, set_helper, wait
+
+__all__ = ["EVENT", "TIMEOUT", "cached", "cancel", "compile_leaves", "compile_trace", "leaf_examples", "pending", "start",
+           "trace_example", "wait"]
+
+_PRECISIONS = {"float32": np.float32, "float64": np.float64}
+
+
+def trace_example(precision=np.float32, hit_test: str = "surfel") -> tuple:
+    """Arguments of :func:`engine._refract_kernels.trace_tiles` of the types
+    :meth:`engine.refract.Tracer.trace` passes, for a store of ``precision``
+    and hit test ``hit_test``, on a 1 x 1 image (and no tile to trace).
+
+    KEEP IN STEP with ``Tracer.trace``'s call of ``RK.trace_tiles``: the
+    helper's cache entry is used only if every argument's numba type (dtype,
+    ndim, layout, writability, the NamedTuple classes) is the real one.
+    ``tests/engine/test_warmup.py`` compares them with a real render's.
+    """
+    from engine import _refract_kernels as RK
+    from engine.camera import view_of
+    from engine.environment import environment_arrays
+    from engine.meshpool import MeshPool
+    from engine.refract import Pyramid, Shading, StoreArrays, Tracer
+    from engine.scene import Camera, Material, Scene
+    from engine.shade import light_table, material_table
+    from engine.store import Store
+
+    scene = Scene(camera=Camera(width=1, height=1), guard_band=0.0)
+    view = view_of(scene.camera, scene.guard_band)
+    tracer = Tracer(view, hit_test)
+    store = StoreArrays.of(Store(view.store_width, view.store_height, capacity=1, precision=precision))
+    pyramid = Pyramid(np.zeros((1, 1, RK.TILE_LAYERS, 2), np.float32), np.zeros((1, 1, RK.TILE_LAYERS, 2), np.float32),
+                      np.zeros((1, 1)), np.zeros((1, 1)))
+    shading = Shading(material_table([Material()]), np.zeros(1, np.int32), light_table(scene.lights),
+                      float(scene.ambient), float(scene.ambient_ior), int(scene.max_depth),
+                      *environment_arrays(scene))
+    image = np.zeros((view.height, view.width, 3), np.float32)
+    depth = np.zeros((view.height, view.width), np.int32)
+    reads = np.zeros((1, 1), np.uint64)
+    return (np.zeros(0, np.int64), store, pyramid, MeshPool().table(), tracer._params, shading, tracer._opts,
+            image, depth, reads)
+
+
+def leaf_examples(precision=np.float32, hit_test: str = "surfel") -> list:
+    """``(dispatcher, arguments)`` of the trace's leaf kernels (compiled on
+    their own, called by the kernels of the trace) as the trace calls them.
+
+    :func:`start` compiles these here while the helper begins (it needs them
+    only seconds later, and then loads them from the cache): the compile of
+    the trace proper is a chain, each kernel typed after its callees, and
+    this shortens the helper's part.  Arguments of other types would only
+    make these compiles useless, not wrong; ``tests/engine/test_warmup.py``
+    checks them against a real trace.
+    """
+    from engine import _refract_kernels as RK
+    from engine import environment as E
+
+    _, _, _, mesh, view, shading, opts, _, _, _ = trace_example(precision, hit_test)
+    leaves = [(E.sample_equirect, (shading.env_image, 0.5, 0.5)), (E.direction_to_uv, (0.0, 0.0, 1.0, 0.0)),
+              (RK.refract, (0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.5, 1.0)), (RK._clip, (0.0, 0.0, 1.0, 1.0, view.W, view.H)),
+              (RK._dda_setup, (0, 0.5, 1.0))]
+    if hit_test == "surfel":
+        ray = RK.Ray(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, np.int64(0), 1.0)
+        seg = RK.Segment(0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.5, view.s, opts.margin, 0.0, 1.0, opts.hit_test,
+                         opts.kind)
+        leaves.append((RK.hit_surfel, (view, mesh, ray, seg, np.int64(0), (0.0, 0.0, 0.0), (0, 0), 1e300)))
+    return leaves
+
+
+def compile_leaves(precision=np.float32, hit_test: str = "surfel") -> None:
+    """Compile (or load from the cache) :func:`leaf_examples`, without running them."""
+    for disp, args in leaf_examples(precision, hit_test):
+        disp.compile(tuple(disp.typeof_pyval(a) for a in args))
+
+
+def compile_trace(precision=np.float32, hit_test: str = "surfel") -> None:
+    """Compile (or load from the cache) the trace kernels for these types."""
+    from engine import _refract_kernels as RK
+
+    RK.trace_tiles(*trace_example(precision, hit_test))
+
+
+def cached(precision=np.float32, hit_test: str = "surfel") -> bool | None:
+    """Whether numba's disk cache holds :func:`~engine._refract_kernels.trace_tiles`
+    for these types (then nothing of the trace compiles); None if that
+    cannot be told (caching off, or a numba whose cache is laid out
+    otherwise: then :func:`start` starts nothing).
+
+    Reads the cache's index only (a few ms), through numba's cache object
+    of the dispatcher; loading the entry is left to the first call.
+    """
+    from engine import _refract_kernels as RK
+
+    try:
+        disp = RK.trace_tiles
+        sig = tuple(disp.typeof_pyval(a) for a in trace_example(precision, hit_test))
+        cache = disp._cache
+        key = cache._index_key(sig, disp.targetctx.codegen())
+        return key in cache._cache_file._load_index()
+    except Exception:  # numba internals differ, or the cache is a NullCache: unknown
+        return None
+
+
+def start(precision=np.float32, hit_test: str = "surfel") -> bool:
+    """Start compiling the trace kernels in a helper process, unless they are
+    cached (or that cannot be told) or numba runs one thread; whether a
+    helper was started.  Compiles :func:`leaf_examples` here meanwhile.
+
+    The helper is ``sys.executable`` running this module, with this
+    process's environment (so the same ``NUMBA_CACHE_DIR``) and this
+    package's folder first on its path (a source tree or site-packages
+    alike); it writes numba's cache and exits.  :func:`wait` waits for it.
+    """
+    import numba
+
+    # one thread for the render (--threads 1, one core): no core for a helper
+    if pending() or numba.get_num_threads() < 2 or cached(precision, hit_test) is not False:
+        return False
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    code = f"import sys; sys.path.insert(0, {root!r}); from engine.warmup import main; sys.exit(main())"
+    try:
+        set_helper(subprocess.Popen([sys.executable, "-c", code, np.dtype(precision).name, hit_test],
+                                    stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.DEVNULL))
+    except OSError:  # no helper: this process compiles, as without one
+        return False
+    compile_leaves(precision, hit_test)
+    return True
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The helper: ``python -m engine.warmup [float32|float64] [surfel|paper]``."""
+    argv = sys.argv[1:] if argv is None else argv
+    precision = _PRECISIONS[argv[0]] if argv else np.float32
+    compile_trace(precision, argv[1] if len(argv) > 1 else "surfel")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
