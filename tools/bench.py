@@ -2,8 +2,10 @@
 
 ``--compile`` instead measures the cold start: the compile seconds of each
 numba kernel the still needs (numba's compile events, in a fresh process
-with an empty ``NUMBA_CACHE_DIR``), and the wall seconds of the still and of
-the README's demo in fresh processes, with an empty and a filled cache.
+with an empty ``NUMBA_CACHE_DIR``, every kernel compiled in that process:
+no compile helper), and the wall seconds of the still and of the README's
+demo in fresh processes as users run them (with the helper of
+engine/warmup.py), with an empty and a filled cache.
 
 Every number is the median of ``--repeat`` runs after a warm-up, and every
 ratio is computed from numbers measured in the same run (these machines are
@@ -435,10 +437,14 @@ COLD_RUNS = (("still: paper_sphere.toml, 160x120 PNG", ("render", "{scenes}/pape
               ("render", "{scenes}/rolling_ball.toml", "-o", "{out}/rolling_ball.mp4", "--quiet")))
 
 #: Run in a fresh interpreter by ``compile_rows``: numba's compile events per
-#: dispatcher (exclusive of the compiles they trigger), printed as JSON.
+#: dispatcher (exclusive of the compiles they trigger), printed as JSON.  The
+#: compile helper (engine/warmup.py) is not started, so that every kernel
+#: compiles in this process, where the events are seen.
 _PROFILE_SNIPPET = """
 import json, sys, time
 from numba.core import event
+import engine.warmup
+engine.warmup.start = lambda *args, **kwargs: False
 stack, rows = [], []
 class Listener(event.Listener):
     def on_start(self, e):
