@@ -44,7 +44,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine._jit import njit, njit_inline
+from engine._jit import njit, njit_force, njit_inline
 from engine.store import PointBatch
 
 FRONT = 1  # flags bit: the eye sees the side the normal points to
@@ -176,14 +176,17 @@ def _edge_inside(i, n, ny_y, sg, w, ras):
     return _inside(sg * (n[0] * x + ny_y + n[2]), w[0], w[1], w[2])
 
 
-@njit_inline
+@njit_force
 def _edge_span(lo, hi, guess, n, ny_y, sg, w, ras):
     """The pixels of lo..hi of a row that one edge accepts: (lo', hi'), empty if lo' > hi'.
 
     The test (:func:`_edge_inside`) is monotone in i (module docstring);
     ``guess`` estimates, as a float, the pixel where it flips and only sets
-    where the search starts.  Inlined (an ordinary call, once per row and
-    edge, made back-projection 5 % slower and saved 1 s of compiling).
+    where the search starts.  Inlined by LLVM (``njit_force``): an ordinary
+    call, once per row and edge, made back-projection 5 % slower and saved
+    1 s of compiling; IR inlining copied it (and its four edge tests) into
+    _triangle three times.  Compiled once and force-inlined: about 0.4 s
+    less CPU to compile back-projection, as fast (A/B 0.99-1.02, noisy).
     """
     if lo > hi:
         return lo, hi

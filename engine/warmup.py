@@ -99,9 +99,20 @@ def leaf_examples(precision=np.float32, hit_test: str = "surfel") -> list:
 
 
 def compile_leaves(precision=np.float32, hit_test: str = "surfel") -> None:
-    """Compile (or load from the cache) :func:`leaf_examples`, without running them."""
-    for disp, args in leaf_examples(precision, hit_test):
-        disp.compile(tuple(disp.typeof_pyval(a) for a in args))
+    """Compile (or load from the cache) :func:`leaf_examples`, without running them.
+
+    A leaf that does not compile for its example (a signature changed) is
+    skipped: the trace compiles what it needs anyway.
+    """
+    try:
+        leaves = leaf_examples(precision, hit_test)
+    except Exception:  # a warm-up never fails a render
+        return
+    for disp, args in leaves:
+        try:
+            disp.compile(tuple(disp.typeof_pyval(a) for a in args))
+        except Exception:
+            pass
 
 
 def compile_trace(precision=np.float32, hit_test: str = "surfel") -> None:
