@@ -31,8 +31,8 @@ import numpy as np
 
 from engine._compiling import EVENT, TIMEOUT, cancel, pending, set_helper, wait
 
-__all__ = ["EVENT", "TIMEOUT", "cached", "cancel", "compile_leaves", "compile_trace", "leaf_examples", "pending", "start",
-           "trace_example", "wait"]
+__all__ = ["EVENT", "TIMEOUT", "cached", "cancel", "compile_leaves", "compile_trace", "leaf_examples", "pending",
+           "start", "trace_example", "wait"]
 
 _PRECISIONS = {"float32": np.float32, "float64": np.float64}
 
@@ -60,8 +60,8 @@ def trace_example(precision=np.float32, hit_test: str = "surfel") -> tuple:
     view = view_of(scene.camera, scene.guard_band)
     tracer = Tracer(view, hit_test)
     store = StoreArrays.of(Store(view.store_width, view.store_height, capacity=1, precision=precision))
-    pyramid = Pyramid(np.zeros((1, 1, RK.TILE_LAYERS, 2), np.float32), np.zeros((1, 1, RK.TILE_LAYERS, 2), np.float32),
-                      np.zeros((1, 1)), np.zeros((1, 1)))
+    layers = np.zeros((1, 1, RK.TILE_LAYERS, 2), np.float32)
+    pyramid = Pyramid(layers, layers.copy(), np.zeros((1, 1)), np.zeros((1, 1)))
     shading = Shading(material_table([Material()]), np.zeros(1, np.int32), light_table(scene.lights),
                       float(scene.ambient), float(scene.ambient_ior), int(scene.max_depth),
                       *environment_arrays(scene))
