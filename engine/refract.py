@@ -49,6 +49,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from engine import _compiling
 from engine import _refract_kernels as RK
 from engine import _shadow_kernels as SK
 from engine._jit import split_run
@@ -363,6 +364,7 @@ class Tracer:
             todo = todo[_interleave(todo.size)]
         pyramid = self._update_pyramid(store)
         lights = lights._replace(bit0=gh * gw)
+        _compiling.wait()  # for a helper compiling the trace kernels (engine/warmup.py); then load them
         self.last_retraced_tiles = int(todo.size)
         if todo.size:
             image, depth, reads, params, opts = self._image, self.last_depth, self._reads, self._params, self._opts
@@ -391,6 +393,7 @@ class Tracer:
         chain = np.zeros((base + RECORD_POINTS * (int(shading.max_depth) + 1), RK.SCRATCH_COLS))
         pyramid = self._update_pyramid(store)
         gh, gw, words = self._read_grid
+        _compiling.wait()
         r, g, b, n = RK.trace_chain(x + v.guard_x, y + v.guard_y, store, pyramid, meshes, self._params, shading,
                                     self._opts, lights._replace(bit0=gh * gw), chain, True,
                                     np.zeros(words, np.uint64))
