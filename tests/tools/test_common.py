@@ -148,7 +148,7 @@ def test_accuracy_writes_its_markdown_table_into_the_readme(tmp_path, capsys):
     table = lines[2:-2]
     assert len(table) == 3 and all(line.startswith("|") for line in table)
     assert table[0].startswith("| scene | size | hit test |") and "| slab | 16x12 | paper |" in table[2]
-    assert table[0].endswith("| MAE (8-bit) |")  # no times: a rerun writes the same table
+    assert table[0].endswith("| MAE (8-bit) | clusters |")  # no times: a rerun writes the same table
     assert accuracy.main([*args, "--guard-bands", "0,0.1", "--readme", str(path)]) == 2
     assert "not a --guard-bands sweep" in capsys.readouterr().err
 
