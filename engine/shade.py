@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from engine._jit import njit_inline
+from engine._jit import njit_force, njit_inline
 from engine.scene import SHADINGS, Light, Material
 from engine.texture import sample_texture, texture_paths
 
@@ -174,7 +174,7 @@ def fresnel_reflectance(cos1, eta):
     return 0.5 * (rs * rs + rp * rp)
 
 
-@njit_inline
+@njit_force
 def surface_color(shading, mat, u, v):
     """The colour C of material row ``mat`` at (u, v): its texture's
     bilinear sample, or the checker's colour (u = 1 is the last cell), or
@@ -201,7 +201,7 @@ def surface_color(shading, mat, u, v):
     return materials[mat, M_R], materials[mat, M_G], materials[mat, M_B]
 
 
-@njit_inline
+@njit_force
 def shade(materials, lights, ambient, mat, color, p, n, v, occ, reads):
     """Shaded colour of a point.
 
