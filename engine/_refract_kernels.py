@@ -832,6 +832,14 @@ def _record(chain, depth, p, n, sid, opacity, thr, handle, cell):
 SCRATCH_COLS = max(STACK_COLS, CHAIN_COLS)
 
 
+@njit_inline
+def _pop_ray(row):
+    """The ray of a ray-stack row (S_* columns): its Ray, weight, absorption
+    and event number."""
+    return (Ray(row[S_PX], row[S_PY], row[S_PZ], row[S_DX], row[S_DY], row[S_DZ], np.int64(row[S_CUR]), row[S_SIDE]),
+            (row[S_WR], row[S_WG], row[S_WB]), (row[S_AR], row[S_AG], row[S_AB]), int(row[S_EVENTS]))
+
+
 @njit_nonrt
 def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, scratch, record, reads_row):
     """Colour of store pixel (si, sj): its tree of refracted and reflected
@@ -928,12 +936,7 @@ def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, scrat
             dx, dy, dz = tx, ty, tz
         elif top > 0:
             top -= 1
-            row = scratch[top]
-            ray = Ray(row[S_PX], row[S_PY], row[S_PZ], row[S_DX], row[S_DY], row[S_DZ], np.int64(row[S_CUR]),
-                      row[S_SIDE])
-            w = (row[S_WR], row[S_WG], row[S_WB])
-            ab = (row[S_AR], row[S_AG], row[S_AB])
-            events = int(row[S_EVENTS])
+            ray, w, ab, events = _pop_ray(scratch[top])
             dx, dy, dz = ray.tx, ray.ty, ray.tz
         else:
             return acc[0], acc[1], acc[2], found
@@ -955,12 +958,7 @@ def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, scrat
             if top == 0:
                 return acc[0], acc[1], acc[2], found
             top -= 1
-            row = scratch[top]
-            ray = Ray(row[S_PX], row[S_PY], row[S_PZ], row[S_DX], row[S_DY], row[S_DZ], np.int64(row[S_CUR]),
-                      row[S_SIDE])
-            w = (row[S_WR], row[S_WG], row[S_WB])
-            ab = (row[S_AR], row[S_AG], row[S_AB])
-            events = int(row[S_EVENTS])
+            ray, w, ab, events = _pop_ray(scratch[top])
             dx, dy, dz = ray.tx, ray.ty, ray.tz
         cur = hit.h
         px, py, pz = hit.x, hit.y, hit.z

@@ -1,4 +1,8 @@
 import os
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -64,3 +68,32 @@ def read_video(path):
             meta = reader.get_meta_data()
             decoded = [np.asarray(f) for f in reader]
     return meta, decoded
+
+
+def edited_states(scene, edits):
+    """``(index, state)`` after each edit ``(index, dx, dz, visible)`` of
+    ``scene``: surface ``index`` moved by (dx, 0, dz) and shown or hidden
+    (surface 0 stays visible), each edit on top of the last."""
+    for index, dx, dz, visible in edits:
+        s = scene.surfaces[index]
+        moved = replace(s, translate=(dx, 0.0, dz), visible=visible or index == 0)
+        scene = replace(scene, surfaces=scene.surfaces[:index] + (moved,) + scene.surfaces[index + 1:])
+        yield index, scene
+
+
+def images_per_thread_count(tmp_path, code: str, folder) -> list:
+    """The images fresh processes render with 1 and 2 numba threads.
+
+    ``code`` runs with this tree, the tests' folder and ``folder`` on
+    ``sys.path`` and saves its image (``np.save``) to ``sys.argv[1]``.
+    """
+    here = Path(__file__).resolve()
+    paths = [str(here.parents[1]), str(here.parent), str(folder)]
+    prelude = f"import sys\nsys.path[:0] = {paths!r}\n"
+    images = []
+    for threads in ("1", "2"):
+        out = tmp_path / f"t{threads}.npy"
+        subprocess.run([sys.executable, "-c", prelude + code, str(out)], env=dict(os.environ, NUMBA_NUM_THREADS=threads),
+                       check=True, timeout=300)
+        images.append(np.load(out))
+    return images

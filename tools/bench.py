@@ -205,28 +205,9 @@ def sample_rows(width: int, height: int, samples, repeat: int) -> list[dict]:
     medians of each measurement and their ratios to the first value's (see
     the module notes)."""
     base = glass_scene(width, height)
-    index = [s.id for s in base.surfaces].index("mover")
     scenes = {n: base.with_samples(n) for n in samples}
-    renderers = {n: Renderer(s) for n, s in scenes.items()}
-    for r in renderers.values():
-        r.render()
-    times = {(n, m): [] for n in scenes for m in ("full", "trace", "incremental")}
-    for rep in range(repeat):
-        for n, scene in scenes.items():
-            r = renderers[n]
-            t = time.perf_counter()
-            r.rebuild(scene)
-            r.render()
-            times[n, "full"].append(time.perf_counter() - t)
-            t = time.perf_counter()
-            r.render(full=True)
-            times[n, "trace"].append(time.perf_counter() - t)
-            moved = replace(scene.surfaces[index], translate=(0.0, 0.0, 0.05 * (rep % 4 + 1)))
-            t = time.perf_counter()
-            r.update_surface(index, moved)
-            r.render()
-            times[n, "incremental"].append(time.perf_counter() - t)
-    ms = {key: 1e3 * statistics.median(v) for key, v in times.items()}
+    ms = _alternating(scenes, repeat)
+    renderers = ms.pop("renderers")
     first = samples[0]
     rows = []
     for n in scenes:

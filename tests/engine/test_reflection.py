@@ -4,8 +4,6 @@ against closed forms."""
 
 import math
 import os
-import subprocess
-import sys
 from dataclasses import replace
 
 import numpy as np
@@ -13,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import edited_states, images_per_thread_count
 from engine.reference import render_reference
 from engine.render import Renderer
 from engine.scene import Camera, Checker, Environment, Light, Material, Scene, Surface
@@ -145,21 +144,15 @@ edit = st.tuples(st.integers(0, len(MIRRORED.surfaces) - 1), st.floats(-0.4, 0.4
 @settings(max_examples=15, deadline=None)
 @given(st.lists(edit, min_size=1, max_size=4))
 def test_random_edits_with_reflection_equal_a_full_rebuild(edits):
-    scene = MIRRORED
-    renderer = Renderer(scene)
+    renderer = Renderer(MIRRORED)
     renderer.render()
-    for index, dx, dz, visible in edits:
-        s = scene.surfaces[index]
-        moved = replace(s, translate=(dx, 0.0, dz), visible=visible or index == 0)
-        scene = replace(scene, surfaces=scene.surfaces[:index] + (moved,) + scene.surfaces[index + 1:])
+    for index, scene in edited_states(MIRRORED, edits):
         renderer.update(scene, [index])
         assert np.array_equal(renderer.render(), Renderer(scene).render())
 
 
 _SCRIPT = """
-import sys, numpy as np
-sys.path.insert(0, {root!r})
-sys.path.insert(0, {here!r})
+import numpy as np
 from test_reflection import MIRRORED
 from engine.render import Renderer
 np.save(sys.argv[1], Renderer(MIRRORED).render())
@@ -167,15 +160,7 @@ np.save(sys.argv[1], Renderer(MIRRORED).render())
 
 
 def test_reflected_images_are_identical_for_one_and_two_threads(tmp_path):
-    here = os.path.dirname(os.path.abspath(__file__))
-    root = os.path.dirname(os.path.dirname(here))
-    images = []
-    for threads in ("1", "2"):
-        out = tmp_path / f"t{threads}.npy"
-        env = dict(os.environ, NUMBA_NUM_THREADS=threads)
-        subprocess.run([sys.executable, "-c", _SCRIPT.format(root=root, here=here), str(out)], env=env,
-                       check=True, timeout=300)
-        images.append(np.load(out))
+    images = images_per_thread_count(tmp_path, _SCRIPT, os.path.dirname(os.path.abspath(__file__)))
     assert np.array_equal(images[0], images[1])
 
 

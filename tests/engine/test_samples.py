@@ -4,8 +4,6 @@ the renderer and the exact tracer; incremental frames equal full ones; any
 thread count gives the same bits; the memory estimate grows about N^2."""
 
 import os
-import subprocess
-import sys
 from dataclasses import replace
 
 import numpy as np
@@ -13,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import glass_scene
+from conftest import edited_states, glass_scene, images_per_thread_count
 from engine.budget import estimate_memory
 from engine.camera import block_mean, sample_view_of, view_of
 import tomllib
@@ -106,13 +104,9 @@ edit = st.tuples(st.integers(0, len(MOVING.surfaces) - 1), st.floats(-0.4, 0.4),
 @settings(max_examples=10, deadline=None)
 @given(st.sampled_from([2, 3]), st.lists(edit, min_size=1, max_size=4))
 def test_incremental_equals_full_with_samples(n, edits):
-    scene = MOVING.with_samples(n)
-    renderer = Renderer(scene)
+    renderer = Renderer(MOVING.with_samples(n))
     renderer.render()
-    for index, dx, dz, visible in edits:
-        s = scene.surfaces[index]
-        moved = replace(s, translate=(dx, 0.0, dz), visible=visible or index == 0)
-        scene = replace(scene, surfaces=scene.surfaces[:index] + (moved,) + scene.surfaces[index + 1:])
+    for index, scene in edited_states(MOVING.with_samples(n), edits):
         renderer.update(scene, [index])
         image = renderer.render()
         fresh = Renderer(scene)
@@ -130,9 +124,7 @@ def test_a_change_of_samples_rebuilds():
 
 
 _SCRIPT = """
-import sys, numpy as np
-sys.path.insert(0, {root!r})
-sys.path.insert(0, {tests!r})
+import numpy as np
 from conftest import glass_scene
 from engine.render import Renderer
 np.save(sys.argv[1], Renderer(glass_scene(40, 30, guard_band=0.25).with_samples(3)).render())
@@ -140,15 +132,7 @@ np.save(sys.argv[1], Renderer(glass_scene(40, 30, guard_band=0.25).with_samples(
 
 
 def test_images_are_identical_for_one_and_two_threads(tmp_path):
-    tests = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    root = os.path.dirname(tests)
-    images = []
-    for threads in ("1", "2"):
-        out = tmp_path / f"t{threads}.npy"
-        env = dict(os.environ, NUMBA_NUM_THREADS=threads)
-        subprocess.run([sys.executable, "-c", _SCRIPT.format(root=root, tests=tests), str(out)], env=env,
-                       check=True, timeout=300)
-        images.append(np.load(out))
+    images = images_per_thread_count(tmp_path, _SCRIPT, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     assert images[0].shape == (30, 40, 3)
     assert np.array_equal(images[0], images[1])
 

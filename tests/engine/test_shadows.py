@@ -3,8 +3,6 @@ analytic shadows, against the images without shadows where nothing is in
 the way, and incrementally against full rebuilds."""
 
 import os
-import subprocess
-import sys
 from dataclasses import replace
 
 import numpy as np
@@ -12,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import edited_states, images_per_thread_count
 from engine.camera import view_of
 from engine.render import Renderer
 from engine.scene import Camera, Light, Material, Scene, Surface
@@ -204,13 +203,9 @@ def test_random_edits_with_shadows_equal_a_full_rebuild(edits):
     """Moved and hidden surfaces are replaced in the light stores too, and
     the pixels whose lookups read changed light-store groups are traced
     again: the image equals a fresh renderer's, bit for bit."""
-    scene = SHADOWED
-    renderer = Renderer(scene)
+    renderer = Renderer(SHADOWED)
     renderer.render()
-    for index, dx, dz, visible in edits:
-        s = scene.surfaces[index]
-        moved = replace(s, translate=(dx, 0.0, dz), visible=visible or index == 0)
-        scene = replace(scene, surfaces=scene.surfaces[:index] + (moved,) + scene.surfaces[index + 1:])
+    for index, scene in edited_states(SHADOWED, edits):
         renderer.update(scene, [index])
         image = renderer.render()
         fresh = Renderer(scene)
@@ -255,9 +250,7 @@ def test_shadows_off_or_no_lights_build_no_light_store():
 
 
 _SCRIPT = """
-import sys, numpy as np
-sys.path.insert(0, {root!r})
-sys.path.insert(0, {here!r})
+import numpy as np
 from test_shadows import SHADOWED
 from engine.render import Renderer
 np.save(sys.argv[1], Renderer(SHADOWED).render())
@@ -265,14 +258,6 @@ np.save(sys.argv[1], Renderer(SHADOWED).render())
 
 
 def test_shadowed_images_are_identical_for_one_and_two_threads(tmp_path):
-    tests = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    root = os.path.dirname(tests)
-    images = []
-    for threads in ("1", "2"):
-        out = tmp_path / f"t{threads}.npy"
-        env = dict(os.environ, NUMBA_NUM_THREADS=threads)
-        subprocess.run([sys.executable, "-c", _SCRIPT.format(root=root, here=os.path.dirname(os.path.abspath(__file__))),
-                        str(out)], env=env, check=True, timeout=300)
-        images.append(np.load(out))
+    images = images_per_thread_count(tmp_path, _SCRIPT, os.path.dirname(os.path.abspath(__file__)))
     assert np.array_equal(images[0], images[1])
     assert not np.array_equal(images[0], Renderer(replace(SHADOWED, shadows=False)).render())
