@@ -223,20 +223,24 @@ class Renderer:
                                 lambda k, views: emit(prepared[k], views))
         self.tracer = Tracer(self.view, self.hit_test)
         self.set_tables(scene)
-        receivers = {k: self.store.pos[self.store.surfaces[k]] if k in self.store.surfaces else np.zeros((0, 3))
-                     for k in range(len(scene.surfaces))}
         self._sync_shadows(meshes if changed is None else {k: meshes[k] for k in changed if k in meshes},
-                           receivers, changed)
+                           None, changed)
         return Update(True, tuple(prepared), removed, self.store.npoints)
 
-    def _sync_shadows(self, meshes: dict, receivers: dict, changed: list[int] | None) -> None:
+    def _sync_shadows(self, meshes: dict, receivers: dict | None, changed: list[int] | None) -> None:
         """Bring the light stores to ``self.scene`` (see
-        :meth:`engine.shadow.ShadowStores.sync`) and tell the tracer what they changed."""
+        :meth:`engine.shadow.ShadowStores.sync`) and tell the tracer what they changed.
+
+        ``receivers`` None: every surface's points changed (a new store).
+        """
         scene = self.scene
         if not (scene.shadows and scene.lights):
             self.shadows = None
             self.tracer.set_light_grid(1, 0)
             return
+        if receivers is None:
+            receivers = {k: self.store.pos[self.store.surfaces[k]] if k in self.store.surfaces
+                         else np.zeros((0, 3)) for k in range(len(scene.surfaces))}
         if self.shadows is None or self.shadows.R != scene.shadow_resolution:
             self.shadows = ShadowStores(scene.shadow_resolution, self.precision)
             if changed is not None:  # a new light store needs every surface
