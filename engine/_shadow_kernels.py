@@ -203,6 +203,27 @@ def store_visibility(occ, reads, k, p, n):
 
 
 @njit
+def surface_bounds(pos, sid, basis, out):
+    """Per surface s, the (min, max) of P.r and of P.u (rows 0 and 1 of
+    ``basis``) over the points with sid == s (free slots have -1), into row s
+    of ``out`` (S, 4) float64, which starts at (inf, -inf, inf, -inf).  The
+    same arithmetic as ``engine.shadow.ShadowStores._receiver_bounds``."""
+    for q in range(pos.shape[0]):
+        k = sid[q]
+        if k < 0 or k >= out.shape[0]:
+            continue
+        px = np.float64(pos[q, 0])
+        py = np.float64(pos[q, 1])
+        pz = np.float64(pos[q, 2])
+        x = px * basis[0, 0] + py * basis[0, 1] + pz * basis[0, 2]
+        y = px * basis[1, 0] + py * basis[1, 1] + pz * basis[1, 2]
+        out[k, 0] = min(out[k, 0], x)
+        out[k, 1] = max(out[k, 1], x)
+        out[k, 2] = min(out[k, 2], y)
+        out[k, 3] = max(out[k, 3], y)
+
+
+@njit
 def light_depths(pos, fx, fy, fz, z):
     """Depth along the unit forward axis (fx, fy, fz) of each position (an
     orthographic face's points: their back-projected z is the plane z = 1)."""

@@ -238,14 +238,15 @@ class Renderer:
             self.shadows = None
             self.tracer.set_light_grid(1, 0)
             return
-        if receivers is None:
-            receivers = {k: self.store.pos[self.store.surfaces[k]] if k in self.store.surfaces
-                         else np.zeros((0, 3)) for k in range(len(scene.surfaces))}
         if self.shadows is None or self.shadows.R != scene.shadow_resolution:
             self.shadows = ShadowStores(scene.shadow_resolution, self.precision)
             if changed is not None:  # a new light store needs every surface
                 meshes = {k: surface_mesh(s) for k, s in enumerate(scene.surfaces) if s.visible}
                 changed = None
+            receivers = None
+        if receivers is None:  # every surface's points are new: their bounds in one pass over the store
+            self.shadows.receivers_of_store(scene, self.store)
+            receivers = {}
         rebuilt, pixels = self.shadows.sync(scene, meshes, receivers, changed)
         self.tracer.set_light_grid(self.shadows.R, self.shadows.read_bits())
         if rebuilt:

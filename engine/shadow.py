@@ -175,6 +175,19 @@ class ShadowStores:
             out[k] = x.min(), x.max(), y.min(), y.max()
         return out
 
+    def receivers_of_store(self, scene: Scene, store) -> None:
+        """Every surface's receiver bounds from a camera store's points (one
+        pass over its pool): what :meth:`sync` needs after the camera's
+        store is built anew."""
+        bases = self._directional_bases(scene)
+        bounds = np.full((len(scene.surfaces), len(scene.lights), 4), np.inf)
+        for k, basis in bases.items():
+            per = np.tile(np.array([np.inf, -np.inf, np.inf, -np.inf]), (len(scene.surfaces), 1))
+            SK.surface_bounds(store.pos, store.sid, np.ascontiguousarray(basis), per)
+            bounds[:, k] = per
+        bounds[~np.isfinite(bounds[..., 0])] = np.inf  # surfaces with no point, as _receiver_bounds says
+        self._bounds = {s: bounds[s] for s in range(len(scene.surfaces))}
+
     # -- points -------------------------------------------------------------
     def _prepare_surface(self, mesh) -> list:
         """(face, :class:`engine.raster.Prepared`) of one surface's mesh in
@@ -256,7 +269,6 @@ class ShadowStores:
         rebuild = changed is None or lights != self._lights or self.store is None
         if changed is None:
             self._meshes = {}
-            self._bounds = {}
         for k in (range(len(scene.surfaces)) if changed is None else changed):
             self._meshes.pop(k, None)
             if k in meshes:
