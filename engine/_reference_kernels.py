@@ -286,6 +286,19 @@ def _hit_sphere(f, ox, oy, oz, dx, dy, dz, tmin, tmax):
 
 
 @njit_inline
+def _plane_hit(p, n, o, d, tmin, tmax):
+    """Where the ray o + t d crosses the plane through p with normal n, if
+    tmin < t < tmax: (t, the crossing minus p); t is inf otherwise."""
+    den = n[0] * d[0] + n[1] * d[1] + n[2] * d[2]
+    if den == 0.0:
+        return _INF, 0.0, 0.0, 0.0
+    t = (n[0] * (p[0] - o[0]) + n[1] * (p[1] - o[1]) + n[2] * (p[2] - o[2])) / den
+    if t <= tmin or t >= tmax:
+        return _INF, 0.0, 0.0, 0.0
+    return t, o[0] + t * d[0] - p[0], o[1] + t * d[1] - p[1], o[2] + t * d[2] - p[2]
+
+
+@njit_inline
 def _hit_rect(f, ox, oy, oz, dx, dy, dz, tmin, tmax):
     """Two-sided parallelogram corner + u edge_u + v edge_v, (u, v) in [0, 1]^2."""
     q = PF_PAR
@@ -293,15 +306,9 @@ def _hit_rect(f, ox, oy, oz, dx, dy, dz, tmin, tmax):
     ux, uy, uz = f[q + 3], f[q + 4], f[q + 5]
     vx, vy, vz = f[q + 6], f[q + 7], f[q + 8]
     nx, ny, nz = f[q + 9], f[q + 10], f[q + 11]
-    den = nx * dx + ny * dy + nz * dz
-    if den == 0.0:
+    t, hx, hy, hz = _plane_hit((px, py, pz), (nx, ny, nz), (ox, oy, oz), (dx, dy, dz), tmin, tmax)
+    if t == _INF:
         return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-    t = (nx * (px - ox) + ny * (py - oy) + nz * (pz - oz)) / den
-    if t <= tmin or t >= tmax:
-        return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-    hx = ox + t * dx - px
-    hy = oy + t * dy - py
-    hz = oz + t * dz - pz
     g11 = ux * ux + uy * uy + uz * uz
     g12 = ux * vx + uy * vy + uz * vz
     g22 = vx * vx + vy * vy + vz * vz
@@ -324,15 +331,9 @@ def _hit_disk(f, ox, oy, oz, dx, dy, dz, tmin, tmax):
     e1x, e1y, e1z = f[q + 6], f[q + 7], f[q + 8]
     nx, ny, nz = f[q + 9], f[q + 10], f[q + 11]
     r = f[q + 12]
-    den = nx * dx + ny * dy + nz * dz
-    if den == 0.0:
+    t, hx, hy, hz = _plane_hit((cx, cy, cz), (nx, ny, nz), (ox, oy, oz), (dx, dy, dz), tmin, tmax)
+    if t == _INF:
         return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-    t = (nx * (cx - ox) + ny * (cy - oy) + nz * (cz - oz)) / den
-    if t <= tmin or t >= tmax:
-        return _INF, 0.0, 0.0, 0.0, 0.0, 0.0
-    hx = ox + t * dx - cx
-    hy = oy + t * dy - cy
-    hz = oz + t * dz - cz
     x = hx * e0x + hy * e0y + hz * e0z
     y = hx * e1x + hy * e1y + hz * e1z
     rr = math.sqrt(x * x + y * y)
