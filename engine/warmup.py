@@ -89,15 +89,18 @@ def leaf_examples(precision=np.float32, hit_test: str = "surfel") -> list:
     from engine import _refract_kernels as RK
     from engine import environment as E
 
-    _, _, _, mesh, view, shading, opts, _, _, _, _ = trace_example(precision, hit_test)
+    _, store, pyramid, mesh, view, shading, opts, _, _, _, reads = trace_example(precision, hit_test)
+    ray = RK.Ray(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, np.int64(0), 1.0)
     leaves = [(E.sample_equirect, (shading.env_image, 0.5, 0.5)), (E.direction_to_uv, (0.0, 0.0, 1.0, 0.0)),
               (RK.refract, (0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.5, 1.0)), (RK._clip, (0.0, 0.0, 1.0, 1.0, view.W, view.H)),
               (RK._dda_setup, (0, 0.5, 1.0))]
     if hit_test == "surfel":
-        ray = RK.Ray(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, np.int64(0), 1.0)
         seg = RK.Segment(0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.5, view.s, opts.margin, 0.0, 1.0, opts.hit_test,
                          opts.kind)
         leaves.append((RK.hit_surfel, (view, mesh, ray, seg, np.int64(0), (0.0, 0.0, 0.0), (0, 0), 1e300)))
+    # the march last (it calls the leaves above): the helper's trace_chain types shade first, and
+    # then finds the march in the cache
+    leaves.append((RK.march, (store, pyramid, mesh, view, opts, ray, reads[0])))
     return leaves
 
 
