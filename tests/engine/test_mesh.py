@@ -25,9 +25,8 @@ import numpy as np
 import pytest
 
 from conftest import to8
-from engine import meshfile
 from engine.loader import load_scene, validate_scene
-from engine.meshfile import MeshWarning, count_open_edges, object_arrays, placed_mesh, read_mesh, wrap_uv
+from engine.meshfile import MeshWarning, count_open_edges, object_arrays, read_mesh, wrap_uv
 from engine.raster import mesh_arrays, surface_mesh
 from engine.reference import render_reference
 from engine.render import Renderer

@@ -4,7 +4,6 @@ against closed forms."""
 
 import math
 import os
-from dataclasses import replace
 
 import numpy as np
 import pytest
