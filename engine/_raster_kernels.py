@@ -55,6 +55,9 @@ FRONT = 1  # flags bit: the eye sees the side the normal points to
 #: (nearly) edge-on, whose depths over the pixel are unbounded.
 SPREAD_FREE = 2.0
 SPREAD_EDGE_ON = 127
+#: :func:`graze_step`: below this cosine between a ray and the curved
+#: surface, the step onto it is that of this cosine.
+GRAZE = 0.05
 
 
 class RasterView(NamedTuple):
@@ -96,8 +99,12 @@ class Triangles(NamedTuple):
     pos, nrm : ndarray of shape (V, 3), float64
         World positions and normals of the vertices.
     uv : ndarray of shape (V, 2), float64
+    bend : ndarray of shape (V,), float64
+        Phong tessellation's blend (:data:`engine.tessellate.CURVED`), 0 for
+        a flat triangle (:func:`curved_point`).
     eye : ndarray of shape (3,), float64
-        The eye in world coordinates (front or back face).
+        The eye in world coordinates (front or back face; the rays along
+        which curved points move).
     """
 
     v: np.ndarray
@@ -105,6 +112,7 @@ class Triangles(NamedTuple):
     pos: np.ndarray
     nrm: np.ndarray
     uv: np.ndarray
+    bend: np.ndarray
     eye: np.ndarray
 
 
@@ -245,6 +253,83 @@ def spread_class(h, tot, s):
     return min(int(c), SPREAD_EDGE_ON)
 
 
+@njit_inline
+def curved_offset(pos, nrm, bend, ia, ib, ic, la, lb, lc, px, py, pz, nx, ny, nz):
+    """(C - P).n for the curved point C of flat point P (barycentrics la,
+    lb, lc on triangle (ia, ib, ic)) and a unit normal n.
+
+    C is Phong tessellation's point, P + sum_k bend_k l_k ((V_k - P).N_k) N_k
+    with the vertices' positions V_k and unit normals N_k (``pos``, ``nrm``):
+    bend 1/2 follows a quadric to second order (:data:`engine.tessellate.CURVED`).
+    """
+    wa = bend[ia] * la * ((pos[ia, 0] - px) * nrm[ia, 0] + (pos[ia, 1] - py) * nrm[ia, 1]
+                          + (pos[ia, 2] - pz) * nrm[ia, 2])
+    wb = bend[ib] * lb * ((pos[ib, 0] - px) * nrm[ib, 0] + (pos[ib, 1] - py) * nrm[ib, 1]
+                          + (pos[ib, 2] - pz) * nrm[ib, 2])
+    wc = bend[ic] * lc * ((pos[ic, 0] - px) * nrm[ic, 0] + (pos[ic, 1] - py) * nrm[ic, 1]
+                          + (pos[ic, 2] - pz) * nrm[ic, 2])
+    ox = wa * nrm[ia, 0] + wb * nrm[ib, 0] + wc * nrm[ic, 0]
+    oy = wa * nrm[ia, 1] + wb * nrm[ib, 1] + wc * nrm[ic, 1]
+    oz = wa * nrm[ia, 2] + wb * nrm[ib, 2] + wc * nrm[ic, 2]
+    return ox * nx + oy * ny + oz * nz
+
+
+@njit_inline
+def _bent(pos, nrm, bend, k, px, py, pz):
+    """bend_k ((P - V_k).N_k) for flat point P (:func:`curved_offset`)."""
+    return bend[k] * ((px - pos[k, 0]) * nrm[k, 0] + (py - pos[k, 1]) * nrm[k, 1] + (pz - pos[k, 2]) * nrm[k, 2])
+
+
+@njit_inline
+def _bent_tangent(pos, nrm, bend, ia, ib, ic, la, lb, lc, ea, eb, ec, sa, sb, sc):
+    """The curved point's derivative along barycentric direction e (sum 0):
+    dP - sum_k bend_k (e_k (P - V_k).N_k + l_k dP.N_k) N_k, dP = sum e_k V_k;
+    s_k = bend_k (P - V_k).N_k (:func:`_bent`)."""
+    dx = ea * pos[ia, 0] + eb * pos[ib, 0] + ec * pos[ic, 0]
+    dy = ea * pos[ia, 1] + eb * pos[ib, 1] + ec * pos[ic, 1]
+    dz = ea * pos[ia, 2] + eb * pos[ib, 2] + ec * pos[ic, 2]
+    ka = ea * sa + la * bend[ia] * (dx * nrm[ia, 0] + dy * nrm[ia, 1] + dz * nrm[ia, 2])
+    kb = eb * sb + lb * bend[ib] * (dx * nrm[ib, 0] + dy * nrm[ib, 1] + dz * nrm[ib, 2])
+    kc = ec * sc + lc * bend[ic] * (dx * nrm[ic, 0] + dy * nrm[ic, 1] + dz * nrm[ic, 2])
+    return (dx - ka * nrm[ia, 0] - kb * nrm[ib, 0] - kc * nrm[ic, 0],
+            dy - ka * nrm[ia, 1] - kb * nrm[ib, 1] - kc * nrm[ic, 1],
+            dz - ka * nrm[ia, 2] - kb * nrm[ib, 2] - kc * nrm[ic, 2])
+
+
+@njit_inline
+def curved_normal(pos, nrm, bend, ia, ib, ic, la, lb, lc, px, py, pz, nx, ny, nz):
+    """The unit normal of the curved surface (:func:`curved_offset`) at flat
+    point P, turned to the side of n (the blended vertex normal); n itself
+    where the curved surface's tangents are degenerate."""
+    sa = _bent(pos, nrm, bend, ia, px, py, pz)
+    sb = _bent(pos, nrm, bend, ib, px, py, pz)
+    sc = _bent(pos, nrm, bend, ic, px, py, pz)
+    ux, uy, uz = _bent_tangent(pos, nrm, bend, ia, ib, ic, la, lb, lc, -1.0, 1.0, 0.0, sa, sb, sc)
+    vx, vy, vz = _bent_tangent(pos, nrm, bend, ia, ib, ic, la, lb, lc, -1.0, 0.0, 1.0, sa, sb, sc)
+    gx, gy, gz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    gl = math.sqrt(gx * gx + gy * gy + gz * gz)
+    if not gl > 0.0:
+        return nx, ny, nz
+    if gx * nx + gy * ny + gz * nz < 0.0:
+        gl = -gl
+    return gx / gl, gy / gl, gz / gl
+
+
+@njit_inline
+def graze_step(off, dx, dy, dz, nx, ny, nz):
+    """How far along direction d a line crosses the plane with unit normal
+    n that lies ``off`` along n from the line's point: off / (d.n), with
+    |d.n| taken at least GRAZE |d|, so that at a grazing angle the step
+    stays within 1 / GRAZE of the offset (and is 0 for a zero d)."""
+    dn = dx * nx + dy * ny + dz * nz
+    lim = GRAZE * math.sqrt(dx * dx + dy * dy + dz * dz)
+    if abs(dn) < lim:
+        dn = lim if dn >= 0.0 else -lim
+    if dn == 0.0:
+        return 0.0
+    return off / dn
+
+
 @njit
 def _triangle(src, ras, t, out, out_start, limit):
     """Count (``limit`` < 0) or emit the points of triangle t; returns the count.
@@ -265,13 +350,14 @@ def _triangle(src, ras, t, out, out_start, limit):
         without writing.
     """
     write = limit >= 0
-    v, tris, wpos, nrm, uv, eye = src.v, src.tris, src.pos, src.nrm, src.uv, src.eye
+    v, tris, wpos, nrm, uv, bend, eye = src.v, src.tris, src.pos, src.nrm, src.uv, src.bend, src.eye
     a, b, gx, gy, s, near = ras.a, ras.b, ras.gx, ras.gy, ras.s, ras.near
     width = ras.width
     o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri = (out.pix, out.z, out.pos, out.nrm, out.uv,
                                                       out.flags, out.tri)
     tri = tris[t]
     ia, ib, ic = tri[0], tri[1], tri[2]
+    curved = bend[ia] > 0.0 or bend[ib] > 0.0 or bend[ic] > 0.0
     ax, ay, az = v[ia, 0], v[ia, 1], v[ia, 2]
     bx, by, bz = v[ib, 0], v[ib, 1], v[ib, 2]
     cx, cy, cz = v[ic, 0], v[ic, 1], v[ic, 2]
@@ -342,9 +428,6 @@ def _triangle(src, ras, t, out, out_start, limit):
                 px = la * wpos[ia, 0] + lb * wpos[ib, 0] + lc * wpos[ic, 0]
                 py = la * wpos[ia, 1] + lb * wpos[ib, 1] + lc * wpos[ic, 1]
                 pz = la * wpos[ia, 2] + lb * wpos[ib, 2] + lc * wpos[ic, 2]
-                o_pos[k, 0] = px
-                o_pos[k, 1] = py
-                o_pos[k, 2] = pz
                 qx = la * nrm[ia, 0] + lb * nrm[ib, 0] + lc * nrm[ic, 0]
                 qy = la * nrm[ia, 1] + lb * nrm[ib, 1] + lc * nrm[ic, 1]
                 qz = la * nrm[ia, 2] + lb * nrm[ib, 2] + lc * nrm[ic, 2]
@@ -353,6 +436,21 @@ def _triangle(src, ras, t, out, out_start, limit):
                     qx /= ql
                     qy /= ql
                     qz /= ql
+                if curved:
+                    # along the pixel's ray from the eye onto the curved surface
+                    f = graze_step(curved_offset(wpos, nrm, bend, ia, ib, ic, la, lb, lc, px, py, pz,
+                                                 qx, qy, qz),
+                                   px - eye[0], py - eye[1], pz - eye[2], qx, qy, qz)
+                    qx, qy, qz = curved_normal(wpos, nrm, bend, ia, ib, ic, la, lb, lc, px, py, pz,
+                                               qx, qy, qz)
+                    px += f * (px - eye[0])
+                    py += f * (py - eye[1])
+                    pz += f * (pz - eye[2])
+                    z += f * z
+                    o_z[k] = z
+                o_pos[k, 0] = px
+                o_pos[k, 1] = py
+                o_pos[k, 2] = pz
                 o_nrm[k, 0] = qx
                 o_nrm[k, 1] = qy
                 o_nrm[k, 2] = qz

@@ -42,7 +42,7 @@ import numpy as np
 from numba.extending import overload
 
 from engine._jit import njit, njit_force, njit_inline, njit_nonrt
-from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE
+from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE, curved_normal, curved_offset, graze_step
 from engine._shadow_kernels import mark_bit as _mark
 from engine.environment import environment_color
 from engine.shade import (BRANCH_CUTOFF, M_ABS_B, M_ABS_G, M_ABS_R, M_FRESNEL, M_IOR, M_MIRROR, M_OPACITY, S_AB, S_AG,
@@ -66,6 +66,9 @@ SPREAD_CAP = 1.0
 #: How far (in triangle sizes, as a barycentric below zero) a surfel hit's
 #: normal and (u, v) are extended beyond the point's triangle (:func:`_interpolate`).
 EXTRAPOLATE = 4.0
+#: The column of a mesh vertex's bend (``MeshTable.v``: position, normal,
+#: (u, v), bend; :class:`engine.tessellate.Mesh`).
+V_BEND = 8
 #: Crossings of two surfaces this close along a ray (in units of the self-hit
 #: distance, a twentieth of a pixel footprint at the ray's start) coincide:
 #: the surface first in the scene wins (:func:`_bound`).
@@ -278,8 +281,8 @@ def _clip(sx, sy, ex, ey, W, H):
 
 @njit_inline
 def _interpolate(mesh_v, ia, ib, ic, cx, cy, cz, nx, ny, nz):
-    """Unit normal and (u, v) at point C of the plane of triangle (a, b, c)
-    with face normal n, from its vertices' values.
+    """Unit normal, (u, v) and the barycentrics used at point C of the
+    plane of triangle (a, b, c) with face normal n, from its vertices' values.
 
     A crossing of the triangle's plane may lie outside the triangle (within
     the point's pixel, when triangles are smaller than pixels): the
@@ -308,7 +311,7 @@ def _interpolate(mesh_v, ia, ib, ic, cx, cy, cz, nx, ny, nz):
         qz /= ql
     u = la * mesh_v[ia, 6] + lb * mesh_v[ib, 6] + lc * mesh_v[ic, 6]
     v = la * mesh_v[ia, 7] + lb * mesh_v[ib, 7] + lc * mesh_v[ic, 7]
-    return qx, qy, qz, min(max(u, 0.0), 1.0), min(max(v, 0.0), 1.0)
+    return qx, qy, qz, min(max(u, 0.0), 1.0), min(max(v, 0.0), 1.0), la, lb, lc
 
 
 @njit_inline
@@ -498,8 +501,26 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
         lb = _sub_area(mesh.v, ic, ia, cx, cy, cz, nx, ny, nz)
         ok = la >= 0.0 and lb >= 0.0 and la + lb <= nx * nx + ny * ny + nz * nz
     if ok:
-        hnx, hny, hnz, hu, hv = _interpolate(mesh.v, mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2],
-                                             cx, cy, cz, nx, ny, nz)
+        ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
+        mv = mesh.v
+        hnx, hny, hnz, hu, hv, la, lb, lc = _interpolate(mv, ia, ib, ic, cx, cy, cz, nx, ny, nz)
+        if mv[ia, V_BEND] > 0.0 or mv[ib, V_BEND] > 0.0 or mv[ic, V_BEND] > 0.0:
+            # onto the curved surface: the tangent plane at the curved point of
+            # X's foot on the triangle (engine._raster_kernels.curved_offset)
+            f = ((cx - mv[ia, 0]) * nx + (cy - mv[ia, 1]) * ny + (cz - mv[ia, 2]) * nz) / (
+                nx * nx + ny * ny + nz * nz)
+            fx, fy, fz = cx - f * nx, cy - f * ny, cz - f * nz
+            off = (curved_offset(mv[:, 0:3], mv[:, 3:6], mv[:, V_BEND], ia, ib, ic, la, lb, lc, fx, fy, fz,
+                                 hnx, hny, hnz)
+                   + (fx - cx) * hnx + (fy - cy) * hny + (fz - cz) * hnz)
+            lam += graze_step(off, tx, ty, tz, hnx, hny, hnz)
+            hnx, hny, hnz = curved_normal(mv[:, 0:3], mv[:, 3:6], mv[:, V_BEND], ia, ib, ic, la, lb, lc,
+                                          fx, fy, fz, hnx, hny, hnz)
+            if lam <= seg.eps or lam >= blam:
+                return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            cx = ray.px + lam * tx
+            cy = ray.py + lam * ty
+            cz = ray.pz + lam * tz
         return True, lam, cx, cy, cz, 0.5 * seg.s * uvz, hnx, hny, hnz, hu, hv
     return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
 

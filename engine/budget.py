@@ -76,9 +76,9 @@ __all__ = ["MemoryEstimate", "estimate_points", "estimate_store_bytes", "estimat
 #: Kinds whose surface is closed: a pixel they cover holds two of their points.
 CLOSED_KINDS = ("sphere", "box", "cylinder", "torus", "hair", "mesh")
 #: Bytes per tessellated vertex alive at once: the patch (position, normal,
-#: uv, float64), ``mesh_arrays``' copy, the renderer's concatenated mesh table
-#: and the view coordinates of the back-projection.
-MESH_BYTES_PER_VERTEX = 3 * 64 + 24
+#: uv, float64), ``mesh_arrays``' copy and the renderer's concatenated mesh
+#: table (both with the bend too) and the view coordinates of the back-projection.
+MESH_BYTES_PER_VERTEX = 64 + 2 * 72 + 24
 #: Bytes per quad: two int32 triangles, twice (mesh and global table), plus
 #: the back-projection's per-triangle counts and offsets (int64).
 MESH_BYTES_PER_QUAD = 2 * (2 * 12) + 2 * (2 * 8)

@@ -46,6 +46,7 @@ from typing import NamedTuple
 import numpy as np
 
 from engine import surfaces as sf
+from engine.tessellate import Mesh
 
 __all__ = ["EXTENSIONS", "MeshFile", "MeshFileError", "MeshWarning", "count_open_edges", "object_arrays",
            "placed_mesh", "read_mesh", "wrap_uv"]
@@ -361,8 +362,7 @@ def object_arrays(path: str, smooth: bool = True):
 
 
 def placed_mesh(surface):
-    """A mesh surface's mesh arrays in world space, ``(pos, nrm, uv, tris)``
-    (:func:`engine.raster.mesh_arrays`' layout): the cached file through the
+    """A mesh surface's :class:`engine.tessellate.Mesh` in world space: the cached file through the
     surface's transform.  ``uv`` and ``tris`` are the cache's read-only arrays.
 
     Parameters
@@ -371,5 +371,6 @@ def placed_mesh(surface):
         ``kind = "mesh"``, ``geometry["path"]`` resolved (the loader makes it absolute).
     """
     pos, nrm, uv, tris = object_arrays(surface.geometry["path"], surface.geometry.get("smooth", True))
-    return (np.ascontiguousarray(sf.transform_points(surface, pos)),
-            np.ascontiguousarray(sf.transform_normals(surface, nrm)), uv, tris)
+    # a mesh's triangles are its surface: no vertex bends (engine.tessellate.Mesh)
+    return Mesh(np.ascontiguousarray(sf.transform_points(surface, pos)),
+                np.ascontiguousarray(sf.transform_normals(surface, nrm)), uv, tris, np.zeros(pos.shape[0]))

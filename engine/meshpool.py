@@ -26,13 +26,18 @@ import numpy as np
 from engine import _refract_kernels as RK
 
 
+#: Columns of a vertex row of :class:`MeshTable`.
+V_COLS = RK.V_BEND + 1
+
+
 class MeshTable(NamedTuple):
     """Every stored surface's triangles, as the trace kernels read them.
 
     Attributes
     ----------
-    v : ndarray of shape (NV, 8), float64
-        Per vertex: position, normal, (u, v).
+    v : ndarray of shape (NV, 9), float64
+        Per vertex: position, normal, (u, v), bend
+        (:class:`engine.tessellate.Mesh`).
     t : ndarray of shape (NT, 3), int32
         Per triangle: its vertices' rows of ``v``.
     n : ndarray of shape (NT, 3), float64
@@ -168,7 +173,7 @@ class MeshPool:
     def __init__(self, vertex_capacity: int = 1 << 12, triangle_capacity: int = 1 << 13):
         self._vx = _Extents(max(int(vertex_capacity), 1))
         self._tx = _Extents(max(int(triangle_capacity), 1))
-        self._v = np.zeros((self._vx.capacity, 8))
+        self._v = np.zeros((self._vx.capacity, V_COLS))
         self._t = np.zeros((self._tx.capacity, 3), np.int32)
         self._n = np.zeros((self._tx.capacity, 3))
         self._tri_off = np.zeros(16, np.int64)
@@ -191,17 +196,14 @@ class MeshPool:
         ----------
         sid : int
             The surface's index in the scene (>= 0): a point's ``sid``.
-        mesh : tuple
-            ``(pos, nrm, uv, tris)`` as :func:`engine.raster.mesh_arrays`
-            returns them: ``pos``, ``nrm`` of shape (V, 3), ``uv`` of shape
-            (V, 2), float64; ``tris`` of shape (T, 3), int32, indices of the
-            surface's own vertices.
+        mesh : engine.tessellate.Mesh
+            As :func:`engine.raster.mesh_arrays` returns it; ``tris`` are
+            indices of the surface's own vertices.
         """
         sid = int(sid)
         if sid < 0:
             raise ValueError(f"surface index must be >= 0, got {sid}")
-        pos, nrm, uv, tris = mesh
-        nv, nt = int(pos.shape[0]), int(tris.shape[0])
+        nv, nt = int(mesh.pos.shape[0]), int(mesh.tris.shape[0])
         old = self._slots.get(sid)
         if old is not None and (old.nv, old.nt) == (nv, nt):
             slot = old  # the same size: overwrite its own rows
@@ -211,7 +213,7 @@ class MeshPool:
             slot = self._place(sid, nv, nt)
         self._slots[sid] = slot
         self._freed.pop(sid, None)
-        self._write(sid, slot, (pos, nrm, uv, tris))
+        self._write(sid, slot, mesh)
 
     def remove(self, sid: int) -> None:
         """Drop surface ``sid``'s mesh (KeyError if it is not stored)."""
@@ -265,13 +267,14 @@ class MeshPool:
         return _Slot(v0, nv, t0, nt)
 
     def _write(self, sid: int, slot: _Slot, mesh) -> None:
-        pos, nrm, uv, tris = mesh
+        pos, nrm, uv, tris, bend = mesh
         v0, nv, t0, nt = slot
         v = self._v[v0:v0 + nv]
-        # the columns mesh_tables() concatenated: position, normal, uv
+        # the columns: position, normal, uv, bend
         v[:, 0:3] = pos
         v[:, 3:6] = nrm
         v[:, 6:8] = uv
+        v[:, RK.V_BEND] = bend
         tris = np.ascontiguousarray(tris, np.int32)
         np.add(tris, np.int32(v0), out=self._t[t0:t0 + nt])
         if nt:
@@ -291,7 +294,7 @@ class MeshPool:
         :func:`_capacity`)."""
         vcap = _capacity(self._vx.capacity, self._vx.live + nv)
         tcap = _capacity(self._tx.capacity, self._tx.live + nt)
-        v = np.zeros((vcap, 8))
+        v = np.zeros((vcap, V_COLS))
         t = np.zeros((tcap, 3), np.int32)
         n = np.zeros((tcap, 3))
         self._vx = _Extents(vcap)

@@ -19,7 +19,7 @@ from engine._raster_kernels import RasterView, Triangles
 from engine.camera import View
 from engine.meshfile import placed_mesh
 from engine.store import PointBatch, empty_batch
-from engine.tessellate import tessellate
+from engine.tessellate import CURVED, Mesh, tessellate
 
 NEAR = 1e-3  # near plane, view-space z: points closer than this are clipped
 #: Fewest triangles per thread of the back-projection kernels (``split_run``):
@@ -38,37 +38,40 @@ def _grid_triangles(nu: int, nv: int, base: int) -> np.ndarray:
     return np.stack([t1, t2], axis=2).reshape(-1, 3)
 
 
-def mesh_arrays(patches):
-    """Flatten patch grids into vertex arrays and triangles.
+def mesh_arrays(patches) -> Mesh:
+    """Flatten patch grids into one :class:`engine.tessellate.Mesh`.
 
-    Returns
-    -------
-    pos, nrm : ndarray of shape (V, 3), float64
-    uv : ndarray of shape (V, 2), float64
-    tris : ndarray of shape (T, 3), int32
+    A patch whose normals all agree is flat: its vertices get ``bend`` 0,
+    so its points stay on its triangles bit for bit; a curved patch's get
+    :data:`engine.tessellate.CURVED`.
     """
     if not patches:
-        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 3), np.int32)
-    pos, nrm, uv, tris = [], [], [], []
+        return Mesh(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 3), np.int32),
+                    np.zeros(0))
+    pos, nrm, uv, tris, bend = [], [], [], [], []
     base = 0
     template = {}  # one triangle grid per patch shape, offset per patch
     for p in patches:
         nu, nv = p.positions.shape[0] - 1, p.positions.shape[1] - 1
         pos.append(p.positions.reshape(-1, 3))
-        nrm.append(p.normals.reshape(-1, 3))
+        normals = p.normals.reshape(-1, 3)
+        nrm.append(normals)
         uv.append(p.uv.reshape(-1, 2))
+        flat = bool(np.all(normals == normals[0]))
+        bend.append(np.full(normals.shape[0], 0.0 if flat else CURVED))
         if (nu, nv) not in template:
             template[nu, nv] = _grid_triangles(nu, nv, 0)
         tris.append(template[nu, nv] + base)
         base += (nu + 1) * (nv + 1)
-    return (np.ascontiguousarray(np.concatenate(pos), np.float64),
-            np.ascontiguousarray(np.concatenate(nrm), np.float64),
-            np.ascontiguousarray(np.concatenate(uv), np.float64),
-            np.ascontiguousarray(np.concatenate(tris), np.int32))
+    return Mesh(np.ascontiguousarray(np.concatenate(pos), np.float64),
+                np.ascontiguousarray(np.concatenate(nrm), np.float64),
+                np.ascontiguousarray(np.concatenate(uv), np.float64),
+                np.ascontiguousarray(np.concatenate(tris), np.int32),
+                np.ascontiguousarray(np.concatenate(bend), np.float64))
 
 
 def surface_mesh(surface):
-    """One surface's mesh arrays ``(pos, nrm, uv, tris)`` in world space.
+    """One surface's :class:`engine.tessellate.Mesh` in world space.
 
     A parametric kind's are :func:`mesh_arrays` of its tessellation
     (:func:`engine.tessellate.tessellate`); a mesh's triangles are given,
@@ -120,18 +123,20 @@ def raster_view(view: View) -> RasterView:
                       view.store_height, NEAR)
 
 
-def prepare(view: View, mesh) -> Prepared:
+def prepare(view: View, mesh: Mesh) -> Prepared:
     """Count the points of a surface's mesh (:func:`mesh_arrays`) as seen by ``view``."""
-    return prepare_in(to_view_elementwise(view, mesh[0]), raster_view(view), mesh, view.eye)
+    return prepare_in(to_view_elementwise(view, mesh.pos), raster_view(view), mesh, view.eye)
 
 
-def prepare_in(coords: np.ndarray, ras: RasterView, mesh, eye) -> Prepared:
+def prepare_in(coords: np.ndarray, ras: RasterView, mesh: Mesh, eye) -> Prepared:
     """:func:`prepare` with the mesh's vertices already in the raster's view
     coordinates (V, 3) (a light's orthographic face maps them to z = 1:
-    :mod:`engine.shadow`); ``eye`` decides front and back faces."""
-    pos, nrm, uv, tris = mesh
+    :mod:`engine.shadow`); ``eye`` decides front and back faces, and points
+    of curved triangles (``mesh.bend``) move along the line from ``eye``
+    onto the curved surface (a far eye for the orthographic face)."""
+    pos, nrm, uv, tris, bend = mesh
     src = Triangles(np.ascontiguousarray(coords, np.float64), tris, pos, nrm, uv,
-                    np.ascontiguousarray(eye, np.float64))
+                    np.ascontiguousarray(bend, np.float64), np.ascontiguousarray(eye, np.float64))
     counts = np.zeros(tris.shape[0], np.int64)
     if tris.shape[0]:
         split_run(tris.shape[0], lambda t0, t1: K.count_points(src, ras, counts, t0, t1), GRAIN)

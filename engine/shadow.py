@@ -194,15 +194,16 @@ class ShadowStores:
         every face it has points in."""
         R = self.R
         preps = []
-        if mesh[3].shape[0]:
+        if mesh.tris.shape[0]:
             for f in range(self.faces.shape[0]):
                 face = self.faces[f]
                 if face[SK.F_KIND] == SK.ORTHO:
-                    # the eye decides only the points' front-face flag (no lookup reads it): far
-                    # back along the light, so that "front" means facing the light
+                    # the eye decides the points' front-face flag (no lookup reads it) and the
+                    # line curved points move along: far back along the light, so that
+                    # "front" means facing the light
                     centre = face[SK.F_CX] * face[SK.F_RX:SK.F_RZ + 1] + face[SK.F_CY] * face[SK.F_UX:SK.F_UZ + 1]
                     eye = centre - 1e6 * max(face[SK.F_HALF], 1.0) * face[SK.F_FX:SK.F_FZ + 1]
-                    prep = prepare_in(self._ortho_coords(face, mesh[0]),
+                    prep = prepare_in(self._ortho_coords(face, mesh.pos),
                                       RasterView(1.0, 1.0, 0, 0, 2.0 / R, R, R, NEAR), mesh, eye)
                 else:
                     prep = prepare(self._views[f], mesh)

@@ -45,6 +45,38 @@ class Patch(NamedTuple):
     uv: np.ndarray
 
 
+#: Phong tessellation's blend for a curved surface's triangles: the point
+#: (1 - b) p + b sum_i l_i pi_i(p) (p the flat point of barycentrics l_i,
+#: pi_i the projection onto vertex i's tangent plane).  b = 1/2 reproduces
+#: a quadric exactly to second order: on a 64 x 32 ellipsoid it lies 6e-6
+#: of its size from the exact surface on average, the flat triangle 7e-4.
+CURVED = 0.5
+
+
+class Mesh(NamedTuple):
+    """One surface's triangles in world space, as back-projection and the
+    trace read them.
+
+    Attributes
+    ----------
+    pos, nrm : ndarray of shape (V, 3), float64
+        Vertex positions and unit normals.
+    uv : ndarray of shape (V, 2), float64
+    tris : ndarray of shape (T, 3), int32
+        Vertex rows of each triangle.
+    bend : ndarray of shape (V,), float64
+        Per vertex, how far a triangle's points follow the curved surface
+        its vertex normals describe (:data:`CURVED`), or 0 where the
+        triangles themselves are the surface (flat patches, mesh files).
+    """
+
+    pos: np.ndarray
+    nrm: np.ndarray
+    uv: np.ndarray
+    tris: np.ndarray
+    bend: np.ndarray
+
+
 def _params(nu, nv):
     u = np.arange(nu + 1, dtype=np.float64) / nu
     v = np.arange(nv + 1, dtype=np.float64) / nv

@@ -745,12 +745,12 @@ def mesh_rows(width, height, repeat):
         scene = glass_scene(width, height)
         view = Renderer(replace(scene, surfaces=scene.surfaces[1:3])).view
         sphere = replace(scene.surfaces[0], resolution=(128, 64), material=Material())
-        p_, n_, uv_, t_ = mesh_arrays(tessellate(sphere))
+        p_, n_, uv_, t_, _ = mesh_arrays(tessellate(sphere))
         sph = os.path.join(tmp, "sphere.ply")
         _write_binary_ply(sph, p_, t_, n_, uv_)
         mesh = Surface("ball", "mesh", {"path": sph}, material=Material())
         a, b = mesh_arrays(tessellate(sphere)), surface_mesh(mesh)
-        same = all(np.array_equal(x, y) for x, y in zip(a, b))
+        same = all(np.array_equal(x, y) for x, y in zip(a[:4], b[:4]))  # the mesh's triangles are flat
         points = len(backproject(view, None, a))
         t_param, t_mesh, g_param, g_mesh = [], [], [], []
         for _ in range(repeat + 1):  # alternate, so both see the same machine

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from engine import _refract_kernels as RK
-from engine.meshpool import MeshPool, MeshTable
+from engine.meshpool import V_COLS, MeshPool, MeshTable
 from engine.raster import mesh_arrays
 from engine.scene import Surface
 from engine.tessellate import tessellate
@@ -34,13 +34,13 @@ def _reference(meshes: dict, surfaces: int) -> MeshTable:
     verts, tris = [], []
     nv = nt = 0
     for k in sorted(meshes):
-        pos, nrm, uv, t = meshes[k]
-        verts.append(np.concatenate([pos, nrm, uv], axis=1))
+        pos, nrm, uv, t, bend = meshes[k]
+        verts.append(np.concatenate([pos, nrm, uv, bend[:, None]], axis=1))
         tris.append(t + nv)
         tri_off[k] = nt
         nv += pos.shape[0]
         nt += t.shape[0]
-    v = np.ascontiguousarray(np.concatenate(verts) if verts else np.zeros((1, 8)))
+    v = np.ascontiguousarray(np.concatenate(verts) if verts else np.zeros((1, V_COLS)))
     t = np.ascontiguousarray(np.concatenate(tris) if tris else np.zeros((1, 3), np.int32), np.int32)
     return MeshTable(v, t, RK.face_normals(v, t), tri_off)
 
@@ -48,14 +48,14 @@ def _reference(meshes: dict, surfaces: int) -> MeshTable:
 def _assert_same_triangles(pool: MeshPool, meshes: dict) -> None:
     got = pool.table()
     ref = _reference(meshes, max(meshes, default=0) + 1)
-    assert got.v.dtype == np.float64 and got.v.shape[1] == 8 and got.v.flags.c_contiguous
+    assert got.v.dtype == np.float64 and got.v.shape[1] == V_COLS and got.v.flags.c_contiguous
     assert got.t.dtype == np.int32 and got.t.shape[1] == 3 and got.t.flags.c_contiguous
     assert got.n.dtype == np.float64 and got.n.shape == got.t.shape and got.n.flags.c_contiguous
     assert got.tri_off.dtype == np.int64 and got.tri_off.size >= max(meshes, default=0) + 1
     assert len(pool) == len(meshes)
     for k, mesh in meshes.items():
         assert k in pool
-        nt = mesh[3].shape[0]
+        nt = mesh.tris.shape[0]
         rows = got.tri_off[k] + np.arange(nt)
         ref_rows = ref.tri_off[k] + np.arange(nt)
         # vertices through the triangles, and face normals: bit for bit
@@ -129,7 +129,7 @@ def test_growth_is_amortised():
 
 def test_table_of_an_empty_pool_has_a_row_and_a_surface():
     t = MeshPool().table()
-    assert t.v.shape == (1, 8) and t.t.shape == (1, 3) and t.n.shape == (1, 3) and t.tri_off.shape == (1,)
+    assert t.v.shape == (1, V_COLS) and t.t.shape == (1, 3) and t.n.shape == (1, 3) and t.tri_off.shape == (1,)
 
 
 def test_negative_surface_index_is_refused():

@@ -396,9 +396,10 @@ def test_hit_normals_follow_a_sphere_finer_than_the_pixels():
     """A sphere tessellated finer than the pixels: a surfel hit's crossing
     often lies outside the candidate point's own (small) triangle.  Its
     normal must still be the mesh's normal at the crossing, which on a
-    sphere mesh (vertices c + r n_i, normals n_i) is exactly the direction
-    from the centre to the crossing; clamping to the triangle was off by up
-    to 0.018 rad here."""
+    sphere mesh (vertices c + r n_i, normals n_i) is the direction from the
+    centre to the crossing, to within the curved surface's (Phong
+    tessellation's) own error; clamping to the triangle was off by up to
+    0.018 rad here.  The crossing itself lies on the exact sphere."""
     ball = Surface("ball", "sphere", {"center": (0.0, 0.0, -4.0), "radius": 1.0}, (512, 256), material=GLASS)
     scene = Scene(camera=Camera(eye=(0.0, 0.0, 0.0), look_at=(0.0, 0.0, -1.0), fov=40.0, width=160, height=120),
                   surfaces=(ball, _wall(-9.0)))
@@ -408,7 +409,9 @@ def test_hit_normals_follow_a_sphere_finer_than_the_pixels():
         for x in range(50, 110, 4):
             for c in renderer.trace_pixel(x, y)[1][1:]:
                 if c.surface_id == "ball":
-                    radial = _unit(np.subtract(c.position, (0.0, 0.0, -4.0)))
-                    assert np.dot(radial, c.normal) == pytest.approx(1.0, abs=1e-9), (x, y)
+                    offset = np.subtract(c.position, (0.0, 0.0, -4.0))
+                    assert np.linalg.norm(offset) == pytest.approx(1.0, abs=1e-6), (x, y)
+                    cross = np.linalg.norm(np.cross(_unit(offset), c.normal))
+                    assert cross < 1e-4 and np.dot(offset, c.normal) > 0.0, (x, y)  # radians
                     hits += 1
     assert hits > 200
