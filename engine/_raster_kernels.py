@@ -58,6 +58,10 @@ SPREAD_EDGE_ON = 127
 #: :func:`graze_step`: below this cosine between a ray and the curved
 #: surface, the step onto it is that of this cosine.
 GRAZE = 0.05
+#: :func:`curved_crossing`: Newton steps onto a curved triangle, and how far
+#: (in triangle sizes, as a barycentric below zero) they may leave it.
+CURVE_STEPS = 3
+EXTEND = 1.0
 
 
 class RasterView(NamedTuple):
@@ -316,6 +320,62 @@ def curved_normal(pos, nrm, bend, ia, ib, ic, la, lb, lc, px, py, pz, nx, ny, nz
 
 
 @njit_inline
+def _barycentric(pos, i, j, cx, cy, cz, nx, ny, nz, nn):
+    """((V_j - V_i) x (C - V_i)).n / |n|^2: the barycentric of the third
+    vertex at C's foot on the plane of normal n through the triangle."""
+    ax = pos[j, 0] - pos[i, 0]
+    ay = pos[j, 1] - pos[i, 1]
+    az = pos[j, 2] - pos[i, 2]
+    bx = cx - pos[i, 0]
+    by = cy - pos[i, 1]
+    bz = cz - pos[i, 2]
+    return ((ay * bz - az * by) * nx + (az * bx - ax * bz) * ny + (ax * by - ay * bx) * nz) / nn
+
+
+@njit_inline
+def curved_crossing(pos, nrm, bend, ia, ib, ic, nx, ny, nz, ox, oy, oz, dx, dy, dz, s):
+    """Where the line O + s d crosses the curved surface of triangle (ia, ib,
+    ic) (face normal n, unnormalised), from its crossing s of some plane
+    near it: CURVE_STEPS Newton steps, each to the tangent plane at the
+    curved point (:func:`curved_offset`, :func:`curved_normal`) of the
+    current crossing's foot on the triangle.  The barycentrics may leave
+    the triangle (a smooth surface's extension) up to EXTEND triangle
+    sizes; the steps stop there.
+
+    Returns (steps, s, la, lb, lc, gx, gy, gz): the steps taken (0 if the
+    first crossing is already too far off the triangle: nothing else is
+    then meaningful), the crossing, the barycentrics of the foot it was
+    stepped from, and the curved surface's unit normal there.
+    """
+    nn = nx * nx + ny * ny + nz * nz
+    la = lb = lc = 1.0 / 3.0
+    gx, gy, gz = 0.0, 0.0, 0.0
+    steps = 0
+    for _ in range(CURVE_STEPS):
+        cx, cy, cz = ox + s * dx, oy + s * dy, oz + s * dz
+        ma = _barycentric(pos, ib, ic, cx, cy, cz, nx, ny, nz, nn)
+        mb = _barycentric(pos, ic, ia, cx, cy, cz, nx, ny, nz, nn)
+        mc = 1.0 - ma - mb
+        if min(ma, mb, mc) < -EXTEND:
+            break
+        la, lb, lc = ma, mb, mc
+        steps += 1
+        f = ((cx - pos[ia, 0]) * nx + (cy - pos[ia, 1]) * ny + (cz - pos[ia, 2]) * nz) / nn
+        fx, fy, fz = cx - f * nx, cy - f * ny, cz - f * nz
+        qx = la * nrm[ia, 0] + lb * nrm[ib, 0] + lc * nrm[ic, 0]
+        qy = la * nrm[ia, 1] + lb * nrm[ib, 1] + lc * nrm[ic, 1]
+        qz = la * nrm[ia, 2] + lb * nrm[ib, 2] + lc * nrm[ic, 2]
+        ql = math.sqrt(qx * qx + qy * qy + qz * qz)
+        if ql > 0.0:
+            qx, qy, qz = qx / ql, qy / ql, qz / ql
+        gx, gy, gz = curved_normal(pos, nrm, bend, ia, ib, ic, la, lb, lc, fx, fy, fz, qx, qy, qz)
+        off = (curved_offset(pos, nrm, bend, ia, ib, ic, la, lb, lc, fx, fy, fz, gx, gy, gz)
+               + (fx - cx) * gx + (fy - cy) * gy + (fz - cz) * gz)
+        s += graze_step(off, dx, dy, dz, gx, gy, gz)
+    return steps, s, la, lb, lc, gx, gy, gz
+
+
+@njit_inline
 def graze_step(off, dx, dy, dz, nx, ny, nz):
     """How far along direction d a line crosses the plane with unit normal
     n that lies ``off`` along n from the line's point: off / (d.n), with
@@ -358,6 +418,12 @@ def _triangle(src, ras, t, out, out_start, limit):
     tri = tris[t]
     ia, ib, ic = tri[0], tri[1], tri[2]
     curved = bend[ia] > 0.0 or bend[ib] > 0.0 or bend[ic] > 0.0
+    fnx = fny = fnz = 0.0
+    if curved:  # the face normal in world coordinates
+        e1x, e1y, e1z = wpos[ib, 0] - wpos[ia, 0], wpos[ib, 1] - wpos[ia, 1], wpos[ib, 2] - wpos[ia, 2]
+        e2x, e2y, e2z = wpos[ic, 0] - wpos[ia, 0], wpos[ic, 1] - wpos[ia, 1], wpos[ic, 2] - wpos[ia, 2]
+        fnx, fny, fnz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+        curved = fnx * fnx + fny * fny + fnz * fnz > 0.0
     ax, ay, az = v[ia, 0], v[ia, 1], v[ia, 2]
     bx, by, bz = v[ib, 0], v[ib, 1], v[ib, 2]
     cx, cy, cz = v[ic, 0], v[ic, 1], v[ic, 2]
@@ -436,26 +502,27 @@ def _triangle(src, ras, t, out, out_start, limit):
                     qx /= ql
                     qy /= ql
                     qz /= ql
+                hu = la * uv[ia, 0] + lb * uv[ib, 0] + lc * uv[ic, 0]
+                hv = la * uv[ia, 1] + lb * uv[ib, 1] + lc * uv[ic, 1]
                 if curved:
-                    # along the pixel's ray from the eye onto the curved surface
-                    f = graze_step(curved_offset(wpos, nrm, bend, ia, ib, ic, la, lb, lc, px, py, pz,
-                                                 qx, qy, qz),
-                                   px - eye[0], py - eye[1], pz - eye[2], qx, qy, qz)
-                    qx, qy, qz = curved_normal(wpos, nrm, bend, ia, ib, ic, la, lb, lc, px, py, pz,
-                                               qx, qy, qz)
-                    px += f * (px - eye[0])
-                    py += f * (py - eye[1])
-                    pz += f * (pz - eye[2])
-                    z += f * z
+                    # along the pixel's ray from the eye onto the curved surface: the
+                    # point, its normal and (u, v) there
+                    dx, dy, dz = px - eye[0], py - eye[1], pz - eye[2]
+                    _, f, ma, mb, mc, qx, qy, qz = curved_crossing(wpos, nrm, bend, ia, ib, ic, fnx, fny, fnz,
+                                                                eye[0], eye[1], eye[2], dx, dy, dz, 1.0)
+                    px, py, pz = eye[0] + f * dx, eye[1] + f * dy, eye[2] + f * dz
+                    z *= f
                     o_z[k] = z
+                    hu = min(max(ma * uv[ia, 0] + mb * uv[ib, 0] + mc * uv[ic, 0], 0.0), 1.0)
+                    hv = min(max(ma * uv[ia, 1] + mb * uv[ib, 1] + mc * uv[ic, 1], 0.0), 1.0)
                 o_pos[k, 0] = px
                 o_pos[k, 1] = py
                 o_pos[k, 2] = pz
                 o_nrm[k, 0] = qx
                 o_nrm[k, 1] = qy
                 o_nrm[k, 2] = qz
-                o_uv[k, 0] = la * uv[ia, 0] + lb * uv[ib, 0] + lc * uv[ic, 0]
-                o_uv[k, 1] = la * uv[ia, 1] + lb * uv[ib, 1] + lc * uv[ic, 1]
+                o_uv[k, 0] = hu
+                o_uv[k, 1] = hv
                 facing = qx * (px - eye[0]) + qy * (py - eye[1]) + qz * (pz - eye[2])
                 o_flags[k] = (FRONT if facing < 0.0 else 0) | (spread_class(h, tot, s) << 1)
                 o_tri[k] = t

@@ -42,7 +42,7 @@ import numpy as np
 from numba.extending import overload
 
 from engine._jit import njit, njit_force, njit_inline, njit_nonrt
-from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE, curved_normal, curved_offset, graze_step
+from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE, curved_crossing
 from engine._shadow_kernels import mark_bit as _mark
 from engine.environment import environment_color
 from engine.shade import (BRANCH_CUTOFF, M_ABS_B, M_ABS_G, M_ABS_R, M_FRESNEL, M_IOR, M_MIRROR, M_OPACITY, S_AB, S_AG,
@@ -468,7 +468,10 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
 
     ``r`` is Q - P for the stored point Q.  The crossing X is located on the
     triangle: the hit is X, with the normal and (u, v) there
-    (:func:`_interpolate`).
+    (:func:`_interpolate`).  On a curved triangle (a bend, as back-projection
+    places its points) X is the crossing of its curved surface
+    (:func:`engine._raster_kernels.curved_crossing`) found from the plane's,
+    with the curved surface's normal, and the pixel test applies to it.
 
     Returns (accepted, lam, X x, y, z, threshold, normal x, y, z, u, v).
     """
@@ -489,6 +492,28 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
     uvx, uvy, uvz = _to_view(view, cx, cy, cz)
     if uvz <= NEAR:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    mv = mesh.v
+    ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
+    curved = mv[ia, V_BEND] > 0.0 or mv[ib, V_BEND] > 0.0 or mv[ic, V_BEND] > 0.0
+    hnx = hny = hnz = hu = hv = 0.0
+    if curved:
+        # onto the triangle's curved surface (engine._raster_kernels.curved_crossing),
+        # unless the plane's crossing is too far off the triangle to follow it
+        steps, cl, la, lb, lc, hnx, hny, hnz = curved_crossing(mv[:, 0:3], mv[:, 3:6], mv[:, V_BEND], ia, ib, ic,
+                                                               nx, ny, nz, ray.px, ray.py, ray.pz, tx, ty, tz, lam)
+        curved = steps > 0
+    if curved:
+        lam = cl
+        if lam <= seg.eps or lam >= blam:
+            return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        cx = ray.px + lam * tx
+        cy = ray.py + lam * ty
+        cz = ray.pz + lam * tz
+        uvx, uvy, uvz = _to_view(view, cx, cy, cz)
+        if uvz <= NEAR:
+            return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        hu = min(max(la * mv[ia, 6] + lb * mv[ib, 6] + lc * mv[ic, 6], 0.0), 1.0)
+        hv = min(max(la * mv[ia, 7] + lb * mv[ib, 7] + lc * mv[ic, 7], 0.0), 1.0)
     X, Y = _to_screen(view, uvx, uvy, uvz)
     ci, cj = cell
     ok = X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0
@@ -496,33 +521,14 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
         # In a neighbouring pixel: accepted if on the point's own triangle.
         # Along a surface's silhouette or border, the strip between the last
         # pixel centre it covers and its edge holds no point of it.
-        ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
-        la = _sub_area(mesh.v, ib, ic, cx, cy, cz, nx, ny, nz)
-        lb = _sub_area(mesh.v, ic, ia, cx, cy, cz, nx, ny, nz)
+        la = _sub_area(mv, ib, ic, cx, cy, cz, nx, ny, nz)
+        lb = _sub_area(mv, ic, ia, cx, cy, cz, nx, ny, nz)
         ok = la >= 0.0 and lb >= 0.0 and la + lb <= nx * nx + ny * ny + nz * nz
-    if ok:
-        ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
-        mv = mesh.v
-        hnx, hny, hnz, hu, hv, la, lb, lc = _interpolate(mv, ia, ib, ic, cx, cy, cz, nx, ny, nz)
-        if mv[ia, V_BEND] > 0.0 or mv[ib, V_BEND] > 0.0 or mv[ic, V_BEND] > 0.0:
-            # onto the curved surface: the tangent plane at the curved point of
-            # X's foot on the triangle (engine._raster_kernels.curved_offset)
-            f = ((cx - mv[ia, 0]) * nx + (cy - mv[ia, 1]) * ny + (cz - mv[ia, 2]) * nz) / (
-                nx * nx + ny * ny + nz * nz)
-            fx, fy, fz = cx - f * nx, cy - f * ny, cz - f * nz
-            off = (curved_offset(mv[:, 0:3], mv[:, 3:6], mv[:, V_BEND], ia, ib, ic, la, lb, lc, fx, fy, fz,
-                                 hnx, hny, hnz)
-                   + (fx - cx) * hnx + (fy - cy) * hny + (fz - cz) * hnz)
-            lam += graze_step(off, tx, ty, tz, hnx, hny, hnz)
-            hnx, hny, hnz = curved_normal(mv[:, 0:3], mv[:, 3:6], mv[:, V_BEND], ia, ib, ic, la, lb, lc,
-                                          fx, fy, fz, hnx, hny, hnz)
-            if lam <= seg.eps or lam >= blam:
-                return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-            cx = ray.px + lam * tx
-            cy = ray.py + lam * ty
-            cz = ray.pz + lam * tz
-        return True, lam, cx, cy, cz, 0.5 * seg.s * uvz, hnx, hny, hnz, hu, hv
-    return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if not ok:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if not curved:
+        hnx, hny, hnz, hu, hv, _, _, _ = _interpolate(mv, ia, ib, ic, cx, cy, cz, nx, ny, nz)
+    return True, lam, cx, cy, cz, 0.5 * seg.s * uvz, hnx, hny, hnz, hu, hv
 
 
 class PaperTest(NamedTuple):

@@ -399,7 +399,10 @@ def test_hit_normals_follow_a_sphere_finer_than_the_pixels():
     sphere mesh (vertices c + r n_i, normals n_i) is the direction from the
     centre to the crossing, to within the curved surface's (Phong
     tessellation's) own error; clamping to the triangle was off by up to
-    0.018 rad here.  The crossing itself lies on the exact sphere."""
+    0.018 rad here.  The crossing lies within 1e-3 of the exact sphere: a
+    crossing far off its triangle is the plane's, and a plane through a
+    point of the unit sphere is within d^2 / 2 of it at distance d, here
+    under 1.5 pixel footprints (0.045)."""
     ball = Surface("ball", "sphere", {"center": (0.0, 0.0, -4.0), "radius": 1.0}, (512, 256), material=GLASS)
     scene = Scene(camera=Camera(eye=(0.0, 0.0, 0.0), look_at=(0.0, 0.0, -1.0), fov=40.0, width=160, height=120),
                   surfaces=(ball, _wall(-9.0)))
@@ -410,7 +413,7 @@ def test_hit_normals_follow_a_sphere_finer_than_the_pixels():
             for c in renderer.trace_pixel(x, y)[1][1:]:
                 if c.surface_id == "ball":
                     offset = np.subtract(c.position, (0.0, 0.0, -4.0))
-                    assert np.linalg.norm(offset) == pytest.approx(1.0, abs=1e-6), (x, y)
+                    assert np.linalg.norm(offset) == pytest.approx(1.0, abs=1e-3), (x, y)
                     cross = np.linalg.norm(np.cross(_unit(offset), c.normal))
                     assert cross < 1e-4 and np.dot(offset, c.normal) > 0.0, (x, y)  # radians
                     hits += 1
