@@ -58,9 +58,10 @@ SPREAD_EDGE_ON = 127
 #: :func:`graze_step`: below this cosine between a ray and the curved
 #: surface, the step onto it is that of this cosine.
 GRAZE = 0.05
-#: :func:`curved_crossing`: Newton steps onto a curved triangle, and how far
-#: (in triangle sizes, as a barycentric below zero) they may leave it.
-CURVE_STEPS = 3
+#: :func:`curved_crossing`: Newton steps onto a curved triangle (one was as
+#: accurate as three on every accuracy scene), and how far (in triangle
+#: sizes, as a barycentric below zero) they may leave the triangle.
+CURVE_STEPS = 1
 EXTEND = 1.0
 
 
@@ -320,7 +321,7 @@ def curved_normal(pos, nrm, bend, ia, ib, ic, la, lb, lc, px, py, pz, nx, ny, nz
 
 
 @njit_inline
-def _barycentric(pos, i, j, cx, cy, cz, nx, ny, nz, nn):
+def barycentric(pos, i, j, cx, cy, cz, nx, ny, nz, nn):
     """((V_j - V_i) x (C - V_i)).n / |n|^2: the barycentric of the third
     vertex at C's foot on the plane of normal n through the triangle."""
     ax = pos[j, 0] - pos[i, 0]
@@ -333,46 +334,76 @@ def _barycentric(pos, i, j, cx, cy, cz, nx, ny, nz, nn):
 
 
 @njit_inline
-def curved_crossing(pos, nrm, bend, ia, ib, ic, nx, ny, nz, ox, oy, oz, dx, dy, dz, s):
-    """Where the line O + s d crosses the curved surface of triangle (ia, ib,
-    ic) (face normal n, unnormalised), from its crossing s of some plane
-    near it: CURVE_STEPS Newton steps, each to the tangent plane at the
-    curved point (:func:`curved_offset`, :func:`curved_normal`) of the
-    current crossing's foot on the triangle.  The barycentrics may leave
-    the triangle (a smooth surface's extension) up to EXTEND triangle
-    sizes; the steps stop there.
+def mid_normals(pos, nrm, bend, ia, ib, ic):
+    """The curved surface's unit normals (:func:`curved_normal`) at the
+    midpoints of triangle (ia, ib, ic)'s edges ab, bc and ca: 9 numbers."""
+    abx, aby, abz = curved_normal(pos, nrm, bend, ia, ib, ic, 0.5, 0.5, 0.0,
+                                  0.5 * (pos[ia, 0] + pos[ib, 0]), 0.5 * (pos[ia, 1] + pos[ib, 1]),
+                                  0.5 * (pos[ia, 2] + pos[ib, 2]), nrm[ia, 0] + nrm[ib, 0],
+                                  nrm[ia, 1] + nrm[ib, 1], nrm[ia, 2] + nrm[ib, 2])
+    bcx, bcy, bcz = curved_normal(pos, nrm, bend, ia, ib, ic, 0.0, 0.5, 0.5,
+                                  0.5 * (pos[ib, 0] + pos[ic, 0]), 0.5 * (pos[ib, 1] + pos[ic, 1]),
+                                  0.5 * (pos[ib, 2] + pos[ic, 2]), nrm[ib, 0] + nrm[ic, 0],
+                                  nrm[ib, 1] + nrm[ic, 1], nrm[ib, 2] + nrm[ic, 2])
+    cax, cay, caz = curved_normal(pos, nrm, bend, ia, ib, ic, 0.5, 0.0, 0.5,
+                                  0.5 * (pos[ic, 0] + pos[ia, 0]), 0.5 * (pos[ic, 1] + pos[ia, 1]),
+                                  0.5 * (pos[ic, 2] + pos[ia, 2]), nrm[ic, 0] + nrm[ia, 0],
+                                  nrm[ic, 1] + nrm[ia, 1], nrm[ic, 2] + nrm[ia, 2])
+    return abx, aby, abz, bcx, bcy, bcz, cax, cay, caz
 
-    Returns (steps, s, la, lb, lc, gx, gy, gz): the steps taken (0 if the
-    first crossing is already too far off the triangle: nothing else is
-    then meaningful), the crossing, the barycentrics of the foot it was
-    stepped from, and the curved surface's unit normal there.
+
+@njit_inline
+def smooth_normal(nrm, mids, ia, ib, ic, la, lb, lc):
+    """A curved triangle's unit normal at barycentrics (la, lb, lc): the
+    quadratic that takes the vertex normals at the vertices and the curved
+    surface's normals ``mids`` (:func:`mid_normals`) at the edge midpoints.
+    On a 64 x 32 ellipsoid it is 0.039 degrees off on average (the curved
+    surface's own normal 0.056, the blended vertex normals 0.15)."""
+    abx, aby, abz, bcx, bcy, bcz, cax, cay, caz = mids
+    wa, wb, wc = la * (2.0 * la - 1.0), lb * (2.0 * lb - 1.0), lc * (2.0 * lc - 1.0)
+    wab, wbc, wca = 4.0 * la * lb, 4.0 * lb * lc, 4.0 * lc * la
+    qx = wa * nrm[ia, 0] + wb * nrm[ib, 0] + wc * nrm[ic, 0] + wab * abx + wbc * bcx + wca * cax
+    qy = wa * nrm[ia, 1] + wb * nrm[ib, 1] + wc * nrm[ic, 1] + wab * aby + wbc * bcy + wca * cay
+    qz = wa * nrm[ia, 2] + wb * nrm[ib, 2] + wc * nrm[ic, 2] + wab * abz + wbc * bcz + wca * caz
+    ql = math.sqrt(qx * qx + qy * qy + qz * qz)
+    if not ql > 0.0:
+        return abx, aby, abz
+    return qx / ql, qy / ql, qz / ql
+
+
+@njit_inline
+def curved_crossing(pos, nrm, bend, mids, ia, ib, ic, nx, ny, nz, ox, oy, oz, dx, dy, dz, s, la, lb, lc,
+                    gx, gy, gz):
+    """Where the line O + s d crosses the curved surface of triangle (ia, ib,
+    ic) (face normal n, unnormalised; edge-midpoint normals ``mids``), from
+    its crossing s of some plane near it, whose foot on the triangle has
+    barycentrics (la, lb, lc): CURVE_STEPS Newton steps, each to the plane
+    through the curved point (:func:`curved_offset`) of the current foot,
+    normal to g (first the given unit normal, then the smooth normal,
+    :func:`smooth_normal`).  The barycentrics may leave the triangle (a
+    smooth surface's extension) up to EXTEND triangle sizes; the steps stop
+    there.
+
+    Returns (s, la, lb, lc, gx, gy, gz): the crossing, the barycentrics of
+    its foot (of the last foot within reach) and the smooth normal there.
     """
     nn = nx * nx + ny * ny + nz * nz
-    la = lb = lc = 1.0 / 3.0
-    gx, gy, gz = 0.0, 0.0, 0.0
-    steps = 0
     for _ in range(CURVE_STEPS):
         cx, cy, cz = ox + s * dx, oy + s * dy, oz + s * dz
-        ma = _barycentric(pos, ib, ic, cx, cy, cz, nx, ny, nz, nn)
-        mb = _barycentric(pos, ic, ia, cx, cy, cz, nx, ny, nz, nn)
+        f = ((cx - pos[ia, 0]) * nx + (cy - pos[ia, 1]) * ny + (cz - pos[ia, 2]) * nz) / nn
+        fx, fy, fz = cx - f * nx, cy - f * ny, cz - f * nz
+        off = (curved_offset(pos, nrm, bend, ia, ib, ic, la, lb, lc, fx, fy, fz, gx, gy, gz)
+               + (fx - cx) * gx + (fy - cy) * gy + (fz - cz) * gz)
+        s += graze_step(off, dx, dy, dz, gx, gy, gz)
+        cx, cy, cz = ox + s * dx, oy + s * dy, oz + s * dz
+        ma = barycentric(pos, ib, ic, cx, cy, cz, nx, ny, nz, nn)
+        mb = barycentric(pos, ic, ia, cx, cy, cz, nx, ny, nz, nn)
         mc = 1.0 - ma - mb
         if min(ma, mb, mc) < -EXTEND:
             break
         la, lb, lc = ma, mb, mc
-        steps += 1
-        f = ((cx - pos[ia, 0]) * nx + (cy - pos[ia, 1]) * ny + (cz - pos[ia, 2]) * nz) / nn
-        fx, fy, fz = cx - f * nx, cy - f * ny, cz - f * nz
-        qx = la * nrm[ia, 0] + lb * nrm[ib, 0] + lc * nrm[ic, 0]
-        qy = la * nrm[ia, 1] + lb * nrm[ib, 1] + lc * nrm[ic, 1]
-        qz = la * nrm[ia, 2] + lb * nrm[ib, 2] + lc * nrm[ic, 2]
-        ql = math.sqrt(qx * qx + qy * qy + qz * qz)
-        if ql > 0.0:
-            qx, qy, qz = qx / ql, qy / ql, qz / ql
-        gx, gy, gz = curved_normal(pos, nrm, bend, ia, ib, ic, la, lb, lc, fx, fy, fz, qx, qy, qz)
-        off = (curved_offset(pos, nrm, bend, ia, ib, ic, la, lb, lc, fx, fy, fz, gx, gy, gz)
-               + (fx - cx) * gx + (fy - cy) * gy + (fz - cz) * gz)
-        s += graze_step(off, dx, dy, dz, gx, gy, gz)
-    return steps, s, la, lb, lc, gx, gy, gz
+        gx, gy, gz = smooth_normal(nrm, mids, ia, ib, ic, la, lb, lc)
+    return s, la, lb, lc, gx, gy, gz
 
 
 @njit_inline
@@ -424,6 +455,9 @@ def _triangle(src, ras, t, out, out_start, limit):
         e2x, e2y, e2z = wpos[ic, 0] - wpos[ia, 0], wpos[ic, 1] - wpos[ia, 1], wpos[ic, 2] - wpos[ia, 2]
         fnx, fny, fnz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
         curved = fnx * fnx + fny * fny + fnz * fnz > 0.0
+    mids = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    if curved and write:
+        mids = mid_normals(wpos, nrm, bend, ia, ib, ic)
     ax, ay, az = v[ia, 0], v[ia, 1], v[ia, 2]
     bx, by, bz = v[ib, 0], v[ib, 1], v[ib, 2]
     cx, cy, cz = v[ic, 0], v[ic, 1], v[ic, 2]
@@ -508,8 +542,9 @@ def _triangle(src, ras, t, out, out_start, limit):
                     # along the pixel's ray from the eye onto the curved surface: the
                     # point, its normal and (u, v) there
                     dx, dy, dz = px - eye[0], py - eye[1], pz - eye[2]
-                    _, f, ma, mb, mc, qx, qy, qz = curved_crossing(wpos, nrm, bend, ia, ib, ic, fnx, fny, fnz,
-                                                                eye[0], eye[1], eye[2], dx, dy, dz, 1.0)
+                    f, ma, mb, mc, qx, qy, qz = curved_crossing(wpos, nrm, bend, mids, ia, ib, ic,
+                                                             fnx, fny, fnz, eye[0], eye[1], eye[2],
+                                                             dx, dy, dz, 1.0, la, lb, lc, qx, qy, qz)
                     px, py, pz = eye[0] + f * dx, eye[1] + f * dy, eye[2] + f * dz
                     z *= f
                     o_z[k] = z

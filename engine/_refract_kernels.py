@@ -42,7 +42,7 @@ import numpy as np
 from numba.extending import overload
 
 from engine._jit import njit, njit_force, njit_inline, njit_nonrt
-from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE, curved_crossing
+from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE, EXTEND, barycentric, curved_crossing, mid_normals, smooth_normal
 from engine._shadow_kernels import mark_bit as _mark
 from engine.environment import environment_color
 from engine.shade import (BRANCH_CUTOFF, M_ABS_B, M_ABS_G, M_ABS_R, M_FRESNEL, M_IOR, M_MIRROR, M_OPACITY, S_AB, S_AG,
@@ -69,10 +69,19 @@ EXTRAPOLATE = 4.0
 #: The column of a mesh vertex's bend (``MeshTable.v``: position, normal,
 #: (u, v), bend; :class:`engine.tessellate.Mesh`).
 V_BEND = 8
+#: Columns of a triangle's row of ``MeshTable.n``: the face normal, then from
+#: N_MIDS on its edge-midpoint normals (:func:`face_normals`).
+N_MIDS = 3
+N_COLS = 12
 #: Crossings of two surfaces this close along a ray (in units of the self-hit
 #: distance, a twentieth of a pixel footprint at the ray's start) coincide:
 #: the surface first in the scene wins (:func:`_bound`).
 COINCIDENT = 0.1
+#: :func:`hit_surfel`: a plane crossing more than this many pixels off the
+#: candidate's pixel is not followed onto its curved surface (the accepted
+#: crossings lie within a pixel of it, and the curved one within a small
+#: fraction of a pixel of the plane's except at grazing angles).
+NEAR_CELLS = 2.0
 # chain record columns (trace_pixel)
 C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, C_PJ = range(12)
 CHAIN_COLS = 12
@@ -337,9 +346,13 @@ def _sub_area(mesh_v, i, j, cx, cy, cz, nx, ny, nz):
 
 @njit
 def face_normals(mesh_v, mesh_t):
-    """(NT, 3) float64: (b - a) x (c - a) of every triangle (unnormalised), the
-    plane the surfel hit test crosses (computed once per mesh, not per test)."""
-    out = np.empty((mesh_t.shape[0], 3))
+    """(NT, N_COLS) float64 of every triangle: (b - a) x (c - a)
+    (unnormalised), the plane the surfel hit test crosses, and on a curved
+    triangle (a bend) its edge-midpoint normals
+    (:func:`engine._raster_kernels.mid_normals`; zeros on a flat one), all
+    computed once per mesh, not per test."""
+    out = np.zeros((mesh_t.shape[0], N_COLS))
+    pos, nrm, bend = mesh_v[:, 0:3], mesh_v[:, 3:6], mesh_v[:, V_BEND]
     for T in range(mesh_t.shape[0]):
         ia, ib, ic = mesh_t[T, 0], mesh_t[T, 1], mesh_t[T, 2]
         e1x = mesh_v[ib, 0] - mesh_v[ia, 0]
@@ -351,6 +364,10 @@ def face_normals(mesh_v, mesh_t):
         out[T, 0] = e1y * e2z - e1z * e2y
         out[T, 1] = e1z * e2x - e1x * e2z
         out[T, 2] = e1x * e2y - e1y * e2x
+        if bend[ia] > 0.0 or bend[ib] > 0.0 or bend[ic] > 0.0:
+            mids = mid_normals(pos, nrm, bend, ia, ib, ic)
+            for k in range(9):
+                out[T, N_MIDS + k] = mids[k]
     return out
 
 
@@ -496,12 +513,29 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
     ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
     curved = mv[ia, V_BEND] > 0.0 or mv[ib, V_BEND] > 0.0 or mv[ic, V_BEND] > 0.0
     hnx = hny = hnz = hu = hv = 0.0
+    cl = lam
+    X, Y = _to_screen(view, uvx, uvy, uvz)
+    ci, cj = cell
+    if not (X >= ci - NEAR_CELLS and X < ci + 1.0 + NEAR_CELLS and Y >= cj - NEAR_CELLS
+            and Y < cj + 1.0 + NEAR_CELLS):
+        # far from the pixel: neither the crossing nor the curved one beside it is in reach
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     if curved:
         # onto the triangle's curved surface (engine._raster_kernels.curved_crossing),
         # unless the plane's crossing is too far off the triangle to follow it
-        steps, cl, la, lb, lc, hnx, hny, hnz = curved_crossing(mv[:, 0:3], mv[:, 3:6], mv[:, V_BEND], ia, ib, ic,
-                                                               nx, ny, nz, ray.px, ray.py, ray.pz, tx, ty, tz, lam)
-        curved = steps > 0
+        mn = mesh.n
+        mids = (mn[T, N_MIDS], mn[T, N_MIDS + 1], mn[T, N_MIDS + 2], mn[T, N_MIDS + 3], mn[T, N_MIDS + 4],
+                mn[T, N_MIDS + 5], mn[T, N_MIDS + 6], mn[T, N_MIDS + 7], mn[T, N_MIDS + 8])
+        nn = nx * nx + ny * ny + nz * nz
+        la = barycentric(mv, ib, ic, cx, cy, cz, nx, ny, nz, nn)
+        lb = barycentric(mv, ic, ia, cx, cy, cz, nx, ny, nz, nn)
+        lc = 1.0 - la - lb
+        curved = min(la, lb, lc) >= -EXTEND
+        if curved:
+            hnx, hny, hnz = smooth_normal(mv[:, 3:6], mids, ia, ib, ic, la, lb, lc)
+            cl, la, lb, lc, hnx, hny, hnz = curved_crossing(mv[:, 0:3], mv[:, 3:6], mv[:, V_BEND], mids, ia, ib, ic,
+                                                            nx, ny, nz, ray.px, ray.py, ray.pz, tx, ty, tz, lam,
+                                                            la, lb, lc, hnx, hny, hnz)
     if curved:
         lam = cl
         if lam <= seg.eps or lam >= blam:
@@ -514,8 +548,7 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
             return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         hu = min(max(la * mv[ia, 6] + lb * mv[ib, 6] + lc * mv[ic, 6], 0.0), 1.0)
         hv = min(max(la * mv[ia, 7] + lb * mv[ib, 7] + lc * mv[ic, 7], 0.0), 1.0)
-    X, Y = _to_screen(view, uvx, uvy, uvz)
-    ci, cj = cell
+        X, Y = _to_screen(view, uvx, uvy, uvz)
     ok = X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0
     if not ok and X >= ci - 1.0 and X < ci + 2.0 and Y >= cj - 1.0 and Y < cj + 2.0:
         # In a neighbouring pixel: accepted if on the point's own triangle.

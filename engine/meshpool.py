@@ -40,9 +40,10 @@ class MeshTable(NamedTuple):
         (:class:`engine.tessellate.Mesh`).
     t : ndarray of shape (NT, 3), int32
         Per triangle: its vertices' rows of ``v``.
-    n : ndarray of shape (NT, 3), float64
+    n : ndarray of shape (NT, N_COLS), float64
         Per triangle: (b - a) x (c - a), unnormalised (the plane the surfel
-        hit test crosses).
+        hit test crosses), and a curved triangle's edge-midpoint normals
+        (:func:`engine._refract_kernels.face_normals`).
     tri_off : ndarray of shape (S,), int64
         Surface ``k``'s triangle ``t`` (a point's ``tri``) is row
         ``tri_off[k] + t`` of ``t`` and ``n``.
@@ -175,7 +176,7 @@ class MeshPool:
         self._tx = _Extents(max(int(triangle_capacity), 1))
         self._v = np.zeros((self._vx.capacity, V_COLS))
         self._t = np.zeros((self._tx.capacity, 3), np.int32)
-        self._n = np.zeros((self._tx.capacity, 3))
+        self._n = np.zeros((self._tx.capacity, RK.N_COLS))
         self._tri_off = np.zeros(16, np.int64)
         self._surfaces = 1  # length of the table's tri_off: max surface index + 1, at least 1
         self._slots: dict[int, _Slot] = {}
@@ -296,7 +297,7 @@ class MeshPool:
         tcap = _capacity(self._tx.capacity, self._tx.live + nt)
         v = np.zeros((vcap, V_COLS))
         t = np.zeros((tcap, 3), np.int32)
-        n = np.zeros((tcap, 3))
+        n = np.zeros((tcap, RK.N_COLS))
         self._vx = _Extents(vcap)
         self._tx = _Extents(tcap)
         # in the order the rows sat, so neighbours stay neighbours

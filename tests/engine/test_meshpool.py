@@ -50,7 +50,7 @@ def _assert_same_triangles(pool: MeshPool, meshes: dict) -> None:
     ref = _reference(meshes, max(meshes, default=0) + 1)
     assert got.v.dtype == np.float64 and got.v.shape[1] == V_COLS and got.v.flags.c_contiguous
     assert got.t.dtype == np.int32 and got.t.shape[1] == 3 and got.t.flags.c_contiguous
-    assert got.n.dtype == np.float64 and got.n.shape == got.t.shape and got.n.flags.c_contiguous
+    assert got.n.dtype == np.float64 and got.n.shape == (got.t.shape[0], RK.N_COLS) and got.n.flags.c_contiguous
     assert got.tri_off.dtype == np.int64 and got.tri_off.size >= max(meshes, default=0) + 1
     assert len(pool) == len(meshes)
     for k, mesh in meshes.items():
@@ -129,7 +129,7 @@ def test_growth_is_amortised():
 
 def test_table_of_an_empty_pool_has_a_row_and_a_surface():
     t = MeshPool().table()
-    assert t.v.shape == (1, V_COLS) and t.t.shape == (1, 3) and t.n.shape == (1, 3) and t.tri_off.shape == (1,)
+    assert t.v.shape == (1, V_COLS) and t.t.shape == (1, 3) and t.n.shape == (1, RK.N_COLS) and t.tri_off.shape == (1,)
 
 
 def test_negative_surface_index_is_refused():
