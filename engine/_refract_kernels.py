@@ -895,14 +895,15 @@ def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, scrat
         m = shading.mat_of[sid[cur]]
         t = materials[m, M_OPACITY]
         mirror = materials[m, M_MIRROR]
-        color = shade(materials, light_rows, ambient, m, surface_color(shading, m, cu, cv),
-                      (px, py, pz), (nx, ny, nz), (-dx, -dy, -dz), lights, reads_row)
         if record and base + found < scratch.shape[0]:
             _record(scratch, base + found, (px, py, pz), (nx, ny, nz), sid[cur], t, thr, cur, (ci, cj))
         found += 1
-        keep = 1.0 - mirror  # exact 1 without a mirror: (w t) C as the paper's chain
-        acc = (acc[0] + w[0] * t * (keep * color[0]), acc[1] + w[1] * t * (keep * color[1]),
-               acc[2] + w[2] * t * (keep * color[2]))
+        if t > 0.0:  # a fully transparent point's own colour adds w 0 C = 0: not shaded (exact)
+            color = shade(materials, light_rows, ambient, m, surface_color(shading, m, cu, cv),
+                          (px, py, pz), (nx, ny, nz), (-dx, -dy, -dz), lights, reads_row)
+            keep = 1.0 - mirror  # exact 1 without a mirror: (w t) C as the paper's chain
+            acc = (acc[0] + w[0] * t * (keep * color[0]), acc[1] + w[1] * t * (keep * color[1]),
+                   acc[2] + w[2] * t * (keep * color[2]))
         dn = dx * nx + dy * ny + dz * nz
         fres = 0.0
         tw = (0.0, 0.0, 0.0)
