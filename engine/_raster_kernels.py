@@ -44,6 +44,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from engine._curved_kernels import CurvedTriangle, curved_crossing, mid_normals
 from engine._jit import njit, njit_force, njit_inline
 from engine.store import PointBatch
 
@@ -55,15 +56,6 @@ FRONT = 1  # flags bit: the eye sees the side the normal points to
 #: (nearly) edge-on, whose depths over the pixel are unbounded.
 SPREAD_FREE = 2.0
 SPREAD_EDGE_ON = 127
-#: :func:`graze_step`: below this cosine between a ray and the curved
-#: surface, the step onto it is that of this cosine.
-GRAZE = 0.05
-#: :func:`curved_crossing`: Newton steps onto a curved triangle (one was as
-#: accurate as three on every accuracy scene), and how far (in triangle
-#: sizes, as a barycentric below zero) they may leave the triangle.
-CURVE_STEPS = 1
-EXTEND = 1.0
-
 
 class RasterView(NamedTuple):
     """The store's pixel grid as back-projection sees it (``engine.camera.View``).
@@ -106,7 +98,7 @@ class Triangles(NamedTuple):
     uv : ndarray of shape (V, 2), float64
     bend : ndarray of shape (V,), float64
         Phong tessellation's blend (:data:`engine.tessellate.CURVED`), 0 for
-        a flat triangle (:func:`curved_point`).
+        a flat triangle (:mod:`engine._curved_kernels`).
     eye : ndarray of shape (3,), float64
         The eye in world coordinates (front or back face; the rays along
         which curved points move).
@@ -258,169 +250,6 @@ def spread_class(h, tot, s):
     return min(int(c), SPREAD_EDGE_ON)
 
 
-@njit_inline
-def curved_offset(pos, nrm, bend, ia, ib, ic, la, lb, lc, px, py, pz, nx, ny, nz):
-    """(C - P).n for the curved point C of flat point P (barycentrics la,
-    lb, lc on triangle (ia, ib, ic)) and a unit normal n.
-
-    C is Phong tessellation's point, P + sum_k bend_k l_k ((V_k - P).N_k) N_k
-    with the vertices' positions V_k and unit normals N_k (``pos``, ``nrm``):
-    bend 1/2 follows a quadric to second order (:data:`engine.tessellate.CURVED`).
-    """
-    wa = bend[ia] * la * ((pos[ia, 0] - px) * nrm[ia, 0] + (pos[ia, 1] - py) * nrm[ia, 1]
-                          + (pos[ia, 2] - pz) * nrm[ia, 2])
-    wb = bend[ib] * lb * ((pos[ib, 0] - px) * nrm[ib, 0] + (pos[ib, 1] - py) * nrm[ib, 1]
-                          + (pos[ib, 2] - pz) * nrm[ib, 2])
-    wc = bend[ic] * lc * ((pos[ic, 0] - px) * nrm[ic, 0] + (pos[ic, 1] - py) * nrm[ic, 1]
-                          + (pos[ic, 2] - pz) * nrm[ic, 2])
-    ox = wa * nrm[ia, 0] + wb * nrm[ib, 0] + wc * nrm[ic, 0]
-    oy = wa * nrm[ia, 1] + wb * nrm[ib, 1] + wc * nrm[ic, 1]
-    oz = wa * nrm[ia, 2] + wb * nrm[ib, 2] + wc * nrm[ic, 2]
-    return ox * nx + oy * ny + oz * nz
-
-
-@njit_inline
-def _bent(pos, nrm, bend, k, px, py, pz):
-    """bend_k ((P - V_k).N_k) for flat point P (:func:`curved_offset`)."""
-    return bend[k] * ((px - pos[k, 0]) * nrm[k, 0] + (py - pos[k, 1]) * nrm[k, 1] + (pz - pos[k, 2]) * nrm[k, 2])
-
-
-@njit_inline
-def _bent_tangent(pos, nrm, bend, ia, ib, ic, la, lb, lc, ea, eb, ec, sa, sb, sc):
-    """The curved point's derivative along barycentric direction e (sum 0):
-    dP - sum_k bend_k (e_k (P - V_k).N_k + l_k dP.N_k) N_k, dP = sum e_k V_k;
-    s_k = bend_k (P - V_k).N_k (:func:`_bent`)."""
-    dx = ea * pos[ia, 0] + eb * pos[ib, 0] + ec * pos[ic, 0]
-    dy = ea * pos[ia, 1] + eb * pos[ib, 1] + ec * pos[ic, 1]
-    dz = ea * pos[ia, 2] + eb * pos[ib, 2] + ec * pos[ic, 2]
-    ka = ea * sa + la * bend[ia] * (dx * nrm[ia, 0] + dy * nrm[ia, 1] + dz * nrm[ia, 2])
-    kb = eb * sb + lb * bend[ib] * (dx * nrm[ib, 0] + dy * nrm[ib, 1] + dz * nrm[ib, 2])
-    kc = ec * sc + lc * bend[ic] * (dx * nrm[ic, 0] + dy * nrm[ic, 1] + dz * nrm[ic, 2])
-    return (dx - ka * nrm[ia, 0] - kb * nrm[ib, 0] - kc * nrm[ic, 0],
-            dy - ka * nrm[ia, 1] - kb * nrm[ib, 1] - kc * nrm[ic, 1],
-            dz - ka * nrm[ia, 2] - kb * nrm[ib, 2] - kc * nrm[ic, 2])
-
-
-@njit_inline
-def curved_normal(pos, nrm, bend, ia, ib, ic, la, lb, lc, px, py, pz, nx, ny, nz):
-    """The unit normal of the curved surface (:func:`curved_offset`) at flat
-    point P, turned to the side of n (the blended vertex normal); n itself
-    where the curved surface's tangents are degenerate."""
-    sa = _bent(pos, nrm, bend, ia, px, py, pz)
-    sb = _bent(pos, nrm, bend, ib, px, py, pz)
-    sc = _bent(pos, nrm, bend, ic, px, py, pz)
-    ux, uy, uz = _bent_tangent(pos, nrm, bend, ia, ib, ic, la, lb, lc, -1.0, 1.0, 0.0, sa, sb, sc)
-    vx, vy, vz = _bent_tangent(pos, nrm, bend, ia, ib, ic, la, lb, lc, -1.0, 0.0, 1.0, sa, sb, sc)
-    gx, gy, gz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-    gl = math.sqrt(gx * gx + gy * gy + gz * gz)
-    if not gl > 0.0:
-        return nx, ny, nz
-    if gx * nx + gy * ny + gz * nz < 0.0:
-        gl = -gl
-    return gx / gl, gy / gl, gz / gl
-
-
-@njit_inline
-def barycentric(pos, i, j, cx, cy, cz, nx, ny, nz, nn):
-    """((V_j - V_i) x (C - V_i)).n / |n|^2: the barycentric of the third
-    vertex at C's foot on the plane of normal n through the triangle."""
-    ax = pos[j, 0] - pos[i, 0]
-    ay = pos[j, 1] - pos[i, 1]
-    az = pos[j, 2] - pos[i, 2]
-    bx = cx - pos[i, 0]
-    by = cy - pos[i, 1]
-    bz = cz - pos[i, 2]
-    return ((ay * bz - az * by) * nx + (az * bx - ax * bz) * ny + (ax * by - ay * bx) * nz) / nn
-
-
-@njit_inline
-def mid_normals(pos, nrm, bend, ia, ib, ic):
-    """The curved surface's unit normals (:func:`curved_normal`) at the
-    midpoints of triangle (ia, ib, ic)'s edges ab, bc and ca: 9 numbers."""
-    abx, aby, abz = curved_normal(pos, nrm, bend, ia, ib, ic, 0.5, 0.5, 0.0,
-                                  0.5 * (pos[ia, 0] + pos[ib, 0]), 0.5 * (pos[ia, 1] + pos[ib, 1]),
-                                  0.5 * (pos[ia, 2] + pos[ib, 2]), nrm[ia, 0] + nrm[ib, 0],
-                                  nrm[ia, 1] + nrm[ib, 1], nrm[ia, 2] + nrm[ib, 2])
-    bcx, bcy, bcz = curved_normal(pos, nrm, bend, ia, ib, ic, 0.0, 0.5, 0.5,
-                                  0.5 * (pos[ib, 0] + pos[ic, 0]), 0.5 * (pos[ib, 1] + pos[ic, 1]),
-                                  0.5 * (pos[ib, 2] + pos[ic, 2]), nrm[ib, 0] + nrm[ic, 0],
-                                  nrm[ib, 1] + nrm[ic, 1], nrm[ib, 2] + nrm[ic, 2])
-    cax, cay, caz = curved_normal(pos, nrm, bend, ia, ib, ic, 0.5, 0.0, 0.5,
-                                  0.5 * (pos[ic, 0] + pos[ia, 0]), 0.5 * (pos[ic, 1] + pos[ia, 1]),
-                                  0.5 * (pos[ic, 2] + pos[ia, 2]), nrm[ic, 0] + nrm[ia, 0],
-                                  nrm[ic, 1] + nrm[ia, 1], nrm[ic, 2] + nrm[ia, 2])
-    return abx, aby, abz, bcx, bcy, bcz, cax, cay, caz
-
-
-@njit_inline
-def smooth_normal(nrm, mids, ia, ib, ic, la, lb, lc):
-    """A curved triangle's unit normal at barycentrics (la, lb, lc): the
-    quadratic that takes the vertex normals at the vertices and the curved
-    surface's normals ``mids`` (:func:`mid_normals`) at the edge midpoints.
-    On a 64 x 32 ellipsoid it is 0.039 degrees off on average (the curved
-    surface's own normal 0.056, the blended vertex normals 0.15)."""
-    abx, aby, abz, bcx, bcy, bcz, cax, cay, caz = mids
-    wa, wb, wc = la * (2.0 * la - 1.0), lb * (2.0 * lb - 1.0), lc * (2.0 * lc - 1.0)
-    wab, wbc, wca = 4.0 * la * lb, 4.0 * lb * lc, 4.0 * lc * la
-    qx = wa * nrm[ia, 0] + wb * nrm[ib, 0] + wc * nrm[ic, 0] + wab * abx + wbc * bcx + wca * cax
-    qy = wa * nrm[ia, 1] + wb * nrm[ib, 1] + wc * nrm[ic, 1] + wab * aby + wbc * bcy + wca * cay
-    qz = wa * nrm[ia, 2] + wb * nrm[ib, 2] + wc * nrm[ic, 2] + wab * abz + wbc * bcz + wca * caz
-    ql = math.sqrt(qx * qx + qy * qy + qz * qz)
-    if not ql > 0.0:
-        return abx, aby, abz
-    return qx / ql, qy / ql, qz / ql
-
-
-@njit_inline
-def curved_crossing(pos, nrm, bend, mids, ia, ib, ic, nx, ny, nz, ox, oy, oz, dx, dy, dz, s, la, lb, lc,
-                    gx, gy, gz):
-    """Where the line O + s d crosses the curved surface of triangle (ia, ib,
-    ic) (face normal n, unnormalised; edge-midpoint normals ``mids``), from
-    its crossing s of some plane near it, whose foot on the triangle has
-    barycentrics (la, lb, lc): CURVE_STEPS Newton steps, each to the plane
-    through the curved point (:func:`curved_offset`) of the current foot,
-    normal to g (first the given unit normal, then the smooth normal,
-    :func:`smooth_normal`).  The barycentrics may leave the triangle (a
-    smooth surface's extension) up to EXTEND triangle sizes; the steps stop
-    there.
-
-    Returns (s, la, lb, lc, gx, gy, gz): the crossing, the barycentrics of
-    its foot (of the last foot within reach) and the smooth normal there.
-    """
-    nn = nx * nx + ny * ny + nz * nz
-    for _ in range(CURVE_STEPS):
-        cx, cy, cz = ox + s * dx, oy + s * dy, oz + s * dz
-        f = ((cx - pos[ia, 0]) * nx + (cy - pos[ia, 1]) * ny + (cz - pos[ia, 2]) * nz) / nn
-        fx, fy, fz = cx - f * nx, cy - f * ny, cz - f * nz
-        off = (curved_offset(pos, nrm, bend, ia, ib, ic, la, lb, lc, fx, fy, fz, gx, gy, gz)
-               + (fx - cx) * gx + (fy - cy) * gy + (fz - cz) * gz)
-        s += graze_step(off, dx, dy, dz, gx, gy, gz)
-        cx, cy, cz = ox + s * dx, oy + s * dy, oz + s * dz
-        ma = barycentric(pos, ib, ic, cx, cy, cz, nx, ny, nz, nn)
-        mb = barycentric(pos, ic, ia, cx, cy, cz, nx, ny, nz, nn)
-        mc = 1.0 - ma - mb
-        if min(ma, mb, mc) < -EXTEND:
-            break
-        la, lb, lc = ma, mb, mc
-        gx, gy, gz = smooth_normal(nrm, mids, ia, ib, ic, la, lb, lc)
-    return s, la, lb, lc, gx, gy, gz
-
-
-@njit_inline
-def graze_step(off, dx, dy, dz, nx, ny, nz):
-    """How far along direction d a line crosses the plane with unit normal
-    n that lies ``off`` along n from the line's point: off / (d.n), with
-    |d.n| taken at least GRAZE |d|, so that at a grazing angle the step
-    stays within 1 / GRAZE of the offset (and is 0 for a zero d)."""
-    dn = dx * nx + dy * ny + dz * nz
-    lim = GRAZE * math.sqrt(dx * dx + dy * dy + dz * dz)
-    if abs(dn) < lim:
-        dn = lim if dn >= 0.0 else -lim
-    if dn == 0.0:
-        return 0.0
-    return off / dn
-
-
 @njit
 def _triangle(src, ras, t, out, out_start, limit):
     """Count (``limit`` < 0) or emit the points of triangle t; returns the count.
@@ -458,6 +287,8 @@ def _triangle(src, ras, t, out, out_start, limit):
     mids = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     if curved and write:
         mids = mid_normals(wpos, nrm, bend, ia, ib, ic)
+    ct = CurvedTriangle(wpos, nrm, bend, ia, ib, ic, (fnx, fny, fnz), mids)
+    e3 = (eye[0], eye[1], eye[2])
     ax, ay, az = v[ia, 0], v[ia, 1], v[ia, 2]
     bx, by, bz = v[ib, 0], v[ib, 1], v[ib, 2]
     cx, cy, cz = v[ic, 0], v[ic, 1], v[ic, 2]
@@ -542,9 +373,8 @@ def _triangle(src, ras, t, out, out_start, limit):
                     # along the pixel's ray from the eye onto the curved surface: the
                     # point, its normal and (u, v) there
                     dx, dy, dz = px - eye[0], py - eye[1], pz - eye[2]
-                    f, ma, mb, mc, qx, qy, qz = curved_crossing(wpos, nrm, bend, mids, ia, ib, ic,
-                                                             fnx, fny, fnz, eye[0], eye[1], eye[2],
-                                                             dx, dy, dz, 1.0, la, lb, lc, qx, qy, qz)
+                    f, (ma, mb, mc), (qx, qy, qz) = curved_crossing(ct, e3, (dx, dy, dz), 1.0, (la, lb, lc),
+                                                                    (qx, qy, qz))
                     px, py, pz = eye[0] + f * dx, eye[1] + f * dy, eye[2] + f * dz
                     z *= f
                     o_z[k] = z

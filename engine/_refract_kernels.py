@@ -42,7 +42,9 @@ import numpy as np
 from numba.extending import overload
 
 from engine._jit import njit, njit_force, njit_inline, njit_nonrt
-from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE, EXTEND, barycentric, curved_crossing, mid_normals, smooth_normal
+from engine._curved_kernels import (EXTEND, CurvedTriangle, barycentrics, curved_crossing, mid_normals,
+                                    smooth_normal)
+from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE
 from engine._shadow_kernels import mark_bit as _mark
 from engine.environment import environment_color
 from engine.shade import (BRANCH_CUTOFF, M_ABS_B, M_ABS_G, M_ABS_R, M_FRESNEL, M_IOR, M_MIRROR, M_OPACITY, S_AB, S_AG,
@@ -290,8 +292,8 @@ def _clip(sx, sy, ex, ey, W, H):
 
 @njit_inline
 def _interpolate(mesh_v, ia, ib, ic, cx, cy, cz, nx, ny, nz):
-    """Unit normal, (u, v) and the barycentrics used at point C of the
-    plane of triangle (a, b, c) with face normal n, from its vertices' values.
+    """Unit normal and (u, v) at point C of the plane of triangle (a, b, c)
+    with face normal n, from its vertices' values.
 
     A crossing of the triangle's plane may lie outside the triangle (within
     the point's pixel, when triangles are smaller than pixels): the
@@ -320,7 +322,7 @@ def _interpolate(mesh_v, ia, ib, ic, cx, cy, cz, nx, ny, nz):
         qz /= ql
     u = la * mesh_v[ia, 6] + lb * mesh_v[ib, 6] + lc * mesh_v[ic, 6]
     v = la * mesh_v[ia, 7] + lb * mesh_v[ib, 7] + lc * mesh_v[ic, 7]
-    return qx, qy, qz, min(max(u, 0.0), 1.0), min(max(v, 0.0), 1.0), la, lb, lc
+    return qx, qy, qz, min(max(u, 0.0), 1.0), min(max(v, 0.0), 1.0)
 
 
 @njit_inline
@@ -487,7 +489,7 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
     triangle: the hit is X, with the normal and (u, v) there
     (:func:`_interpolate`).  On a curved triangle (a bend, as back-projection
     places its points) X is the crossing of its curved surface
-    (:func:`engine._raster_kernels.curved_crossing`) found from the plane's,
+    (:func:`engine._curved_kernels.curved_crossing`) found from the plane's,
     with the curved surface's normal, and the pixel test applies to it.
 
     Returns (accepted, lam, X x, y, z, threshold, normal x, y, z, u, v).
@@ -513,6 +515,7 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
     ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
     curved = mv[ia, V_BEND] > 0.0 or mv[ib, V_BEND] > 0.0 or mv[ic, V_BEND] > 0.0
     hnx = hny = hnz = hu = hv = 0.0
+    la = lb = lc = 0.0
     cl = lam
     X, Y = _to_screen(view, uvx, uvy, uvz)
     ci, cj = cell
@@ -521,21 +524,17 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
         # far from the pixel: neither the crossing nor the curved one beside it is in reach
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     if curved:
-        # onto the triangle's curved surface (engine._raster_kernels.curved_crossing),
+        # onto the triangle's curved surface (engine._curved_kernels.curved_crossing),
         # unless the plane's crossing is too far off the triangle to follow it
         mn = mesh.n
         mids = (mn[T, N_MIDS], mn[T, N_MIDS + 1], mn[T, N_MIDS + 2], mn[T, N_MIDS + 3], mn[T, N_MIDS + 4],
                 mn[T, N_MIDS + 5], mn[T, N_MIDS + 6], mn[T, N_MIDS + 7], mn[T, N_MIDS + 8])
-        nn = nx * nx + ny * ny + nz * nz
-        la = barycentric(mv, ib, ic, cx, cy, cz, nx, ny, nz, nn)
-        lb = barycentric(mv, ic, ia, cx, cy, cz, nx, ny, nz, nn)
-        lc = 1.0 - la - lb
-        curved = min(la, lb, lc) >= -EXTEND
+        ct = CurvedTriangle(mv[:, 0:3], mv[:, 3:6], mv[:, V_BEND], ia, ib, ic, (nx, ny, nz), mids)
+        lam3 = barycentrics(ct, (cx, cy, cz))
+        curved = min(lam3[0], lam3[1], lam3[2]) >= -EXTEND
         if curved:
-            hnx, hny, hnz = smooth_normal(mv[:, 3:6], mids, ia, ib, ic, la, lb, lc)
-            cl, la, lb, lc, hnx, hny, hnz = curved_crossing(mv[:, 0:3], mv[:, 3:6], mv[:, V_BEND], mids, ia, ib, ic,
-                                                            nx, ny, nz, ray.px, ray.py, ray.pz, tx, ty, tz, lam,
-                                                            la, lb, lc, hnx, hny, hnz)
+            cl, (la, lb, lc), (hnx, hny, hnz) = curved_crossing(ct, (ray.px, ray.py, ray.pz), (tx, ty, tz), lam,
+                                                                lam3, smooth_normal(ct, lam3))
     if curved:
         lam = cl
         if lam <= seg.eps or lam >= blam:
@@ -560,7 +559,7 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
     if not ok:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     if not curved:
-        hnx, hny, hnz, hu, hv, _, _, _ = _interpolate(mv, ia, ib, ic, cx, cy, cz, nx, ny, nz)
+        hnx, hny, hnz, hu, hv = _interpolate(mv, ia, ib, ic, cx, cy, cz, nx, ny, nz)
     return True, lam, cx, cy, cz, 0.5 * seg.s * uvz, hnx, hny, hnz, hu, hv
 
 
