@@ -34,16 +34,13 @@ SURFEL_BAR = 0.995
 #: regressions; the issue's bar above is the goal.
 FLOOR = {"surfel": 0.975, "paper": 0.85}
 #: Measured on-path agreement of the surfel test at 320 x 240 where it is
-#: below SURFEL_BAR (the others measured 99.6-99.9 %).  Most misses left are
-#: at pattern edges: the chain lands within about a pixel of the exact point
-#: (median 0.4 px on the sphere, 0.8 px on the lens, 1.5 px through two
-#: spheres), on the wrong side of an edge.  (Re-hits of the same curved
-#: surface just behind its exit point were about 10 % of the misses until
-#: crossings of one surface were made to alternate; tinted then passed.)
-SURFEL_MEASURED = {"lens": 0.9842, "two_spheres": 0.9941,
-                   # mirror and Fresnel rays near a sphere's rim and a floor's grazing
-                   # reflections: measured again 2026-12-17 (docs/accuracy.md, "Speckles")
-                   "fresnel_sphere": 0.9898, "mirror_floor": 0.9903}
+#: below SURFEL_BAR (the others measured 99.57-99.98 % on 2026-12-17, with
+#: curved triangles; lens, two_spheres and fresnel_sphere were below it
+#: until then).  Most misses left are at pattern edges: the chain lands
+#: within about a pixel of the exact point, on the wrong side of an edge.
+#: mirror_floor's mirror rays off the floor also see the red ball's
+#: underside near its contact (docs/accuracy.md).
+SURFEL_MEASURED = {"mirror_floor": 0.9933}
 #: Scenes where a hit test's measured floor is below FLOOR (the paper's test
 #: on mirror rays that leave the floor at grazing angles: 84.9 %).
 FLOOR_MEASURED = {("mirror_floor", "paper"): 0.84}
