@@ -66,6 +66,9 @@ SPREAD_CAP = 1.0
 #: How far (in triangle sizes, as a barycentric below zero) a surfel hit's
 #: normal and (u, v) are extended beyond the point's triangle (:func:`_interpolate`).
 EXTRAPOLATE = 4.0
+#: Edge neighbours a surfel crossing in a neighbouring pixel may walk to
+#: from the point's own triangle (:func:`hit_surfel`).
+WALK = 4
 #: Crossings of two surfaces this close along a ray (in units of the self-hit
 #: distance, a twentieth of a pixel footprint at the ray's start) coincide:
 #: the surface first in the scene wins (:func:`_bound`).
@@ -465,7 +468,10 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
 
     ``r`` is Q - P for the stored point Q.  The crossing X is located on the
     triangle: the hit is X, with the normal and (u, v) there
-    (:func:`_interpolate`).
+    (:func:`_interpolate`).  A crossing in a neighbouring pixel counts
+    where it lies on the triangle, or on a triangle up to :data:`WALK`
+    edge neighbours away (``mesh.adj``, each across the edge the last
+    crossing lies beyond), whose plane it then is.
 
     Returns (accepted, lam, X x, y, z, threshold, normal x, y, z, u, v).
     """
@@ -494,9 +500,48 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
         # Along a surface's silhouette or border, the strip between the last
         # pixel centre it covers and its edge holds no point of it.
         ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
+        nn = nx * nx + ny * ny + nz * nz
         la = _sub_area(mesh.v, ib, ic, cx, cy, cz, nx, ny, nz)
         lb = _sub_area(mesh.v, ic, ia, cx, cy, cz, nx, ny, nz)
-        ok = la >= 0.0 and lb >= 0.0 and la + lb <= nx * nx + ny * ny + nz * nz
+        lc = nn - la - lb
+        ok = la >= 0.0 and lb >= 0.0 and lc >= 0.0
+        # Or a few edge neighbours further (``mesh.adj``), across the edge
+        # the crossing lies beyond each time: a facet seen edge-on (a
+        # silhouette) covers no pixel centre, and a ray that leaves by it
+        # crosses its neighbours' planes outside their pixels.
+        hops = 0
+        while not ok and hops < WALK:
+            hops += 1
+            N = mesh.adj[T, 0 if la <= lb and la <= lc else (1 if lb <= lc else 2)]
+            if N < 0:
+                break
+            mx = mesh.n[N, 0]
+            my = mesh.n[N, 1]
+            mz = mesh.n[N, 2]
+            den = tx * mx + ty * my + tz * mz
+            if den == 0.0:
+                break
+            ia, ib, ic = mesh.t[N, 0], mesh.t[N, 1], mesh.t[N, 2]
+            lam = ((mesh.v[ia, 0] - ray.px) * mx + (mesh.v[ia, 1] - ray.py) * my
+                   + (mesh.v[ia, 2] - ray.pz) * mz) / den
+            if lam <= seg.eps or lam >= blam:
+                break
+            cx = ray.px + lam * tx
+            cy = ray.py + lam * ty
+            cz = ray.pz + lam * tz
+            uvx, uvy, uvz = _to_view(view, cx, cy, cz)
+            if uvz <= NEAR:
+                break
+            X, Y = _to_screen(view, uvx, uvy, uvz)
+            if not (X >= ci - 1.0 and X < ci + 2.0 and Y >= cj - 1.0 and Y < cj + 2.0):
+                break
+            T = N
+            nx, ny, nz = mx, my, mz
+            nn = mx * mx + my * my + mz * mz
+            la = _sub_area(mesh.v, ib, ic, cx, cy, cz, mx, my, mz)
+            lb = _sub_area(mesh.v, ic, ia, cx, cy, cz, mx, my, mz)
+            lc = nn - la - lb
+            ok = la >= 0.0 and lb >= 0.0 and lc >= 0.0
     if ok:
         hnx, hny, hnz, hu, hv = _interpolate(mesh.v, mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2],
                                              cx, cy, cz, nx, ny, nz)

@@ -79,9 +79,10 @@ CLOSED_KINDS = ("sphere", "box", "cylinder", "torus", "hair", "mesh")
 #: uv, float64), ``mesh_arrays``' copy, the renderer's concatenated mesh table
 #: and the view coordinates of the back-projection.
 MESH_BYTES_PER_VERTEX = 3 * 64 + 24
-#: Bytes per quad: two int32 triangles, twice (mesh and global table), plus
-#: the back-projection's per-triangle counts and offsets (int64).
-MESH_BYTES_PER_QUAD = 2 * (2 * 12) + 2 * (2 * 8)
+#: Bytes per quad: two int32 triangles, twice (mesh and global table), and
+#: their edge neighbours (int32, the global table's ``adj``), plus the
+#: back-projection's per-triangle counts and offsets (int64).
+MESH_BYTES_PER_QUAD = 2 * (2 * 12) + 2 * 12 + 2 * (2 * 8)
 _INITIAL_CAPACITY = 1 << 16  # Store() default (engine.store.Store.__init__)
 
 

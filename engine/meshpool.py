@@ -13,7 +13,7 @@ Usage (the renderer's side)::
     pool = MeshPool()
     pool.insert(k, mesh_arrays(tessellate(surface)))   # also replaces k
     pool.remove(k)
-    mesh_v, mesh_t, mesh_n, tri_off = pool.table()
+    mesh_v, mesh_t, mesh_n, tri_off, adj = pool.table()
 """
 
 from __future__ import annotations
@@ -40,13 +40,80 @@ class MeshTable(NamedTuple):
         hit test crosses).
     tri_off : ndarray of shape (S,), int64
         Surface ``k``'s triangle ``t`` (a point's ``tri``) is row
-        ``tri_off[k] + t`` of ``t`` and ``n``.
+        ``tri_off[k] + t`` of ``t``, ``n`` and ``adj``.
+    adj : ndarray of shape (NT, 3), int32
+        Per triangle: the row of the triangle of the same surface across
+        the edge opposite its vertex a, b, c (edges (b, c), (c, a),
+        (a, b)), -1 where there is none (a border, or an edge of more than
+        two triangles) (:func:`triangle_neighbours`).
     """
 
     v: np.ndarray
     t: np.ndarray
     n: np.ndarray
     tri_off: np.ndarray
+    adj: np.ndarray
+
+
+#: Vertices of one surface closer than this times its extent are one vertex
+#: to :func:`triangle_neighbours` (a grid's seam and its patches' shared
+#: borders repeat a vertex, evaluated apart by rounding).
+WELD = 1e-7
+
+
+def triangle_neighbours(pos: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """Edge neighbours of one surface's triangles.
+
+    Parameters
+    ----------
+    pos : ndarray of shape (V, 3), float64
+    tris : ndarray of shape (T, 3), int32
+
+    Returns
+    -------
+    ndarray of shape (T, 3), int32
+        Column e: the triangle (an index into ``tris``) sharing the edge
+        opposite vertex e, or -1.  Vertices within :data:`WELD` of the
+        surface's extent of each other count as one, so that a seam or
+        the border between two patches of a surface (a cylinder's side and
+        cap) joins its triangles; an edge with other than two triangles has
+        none, and a triangle with a repeated vertex (a sphere's pole row)
+        neither has nor is a neighbour.
+    """
+    nt = int(tris.shape[0])
+    out = np.full((nt, 3), -1, np.int32)
+    if nt == 0:
+        return out
+    pos = np.asarray(pos, np.float64)
+    extent = float(np.ptp(pos, axis=0).max()) if pos.shape[0] else 0.0
+    q = np.rint(pos / (WELD * extent)).astype(np.int64) if extent > 0.0 else np.zeros(pos.shape, np.int64)
+    by = np.lexsort((q[:, 2], q[:, 1], q[:, 0]))
+    qs = q[by]
+    new = np.ones(by.size, np.int64)
+    new[1:] = (qs[1:] != qs[:-1]).any(axis=1)
+    weld = np.empty(by.size, np.int64)
+    weld[by] = np.cumsum(new) - 1
+    w = weld[np.asarray(tris, np.int64)]  # (T, 3) welded vertex ids
+    # edge e of a triangle is opposite vertex e: (b, c), (c, a), (a, b)
+    a = w[:, [1, 2, 0]].reshape(-1)
+    b = w[:, [2, 0, 1]].reshape(-1)
+    key = np.minimum(a, b) * (int(weld.max()) + 1) + np.maximum(a, b)
+    # a triangle with a repeated vertex (a sphere's pole row) joins nothing
+    flat_tri = (w[:, 0] == w[:, 1]) | (w[:, 1] == w[:, 2]) | (w[:, 2] == w[:, 0])
+    key = np.where(np.repeat(flat_tri, 3), -1 - np.arange(3 * nt), key)
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    same = key[1:] == key[:-1]
+    # a pair k, k + 1 of equal keys with no third: both ends differ from their outer neighbours
+    pair = same.copy()
+    pair[1:] &= ~same[:-1]
+    pair[:-1] &= ~same[1:]
+    k = np.nonzero(pair)[0]
+    e0, e1 = order[k], order[k + 1]
+    flat = out.reshape(-1)
+    flat[e0] = e1 // 3
+    flat[e1] = e0 // 3
+    return out
 
 
 class _Slot(NamedTuple):
@@ -171,6 +238,7 @@ class MeshPool:
         self._v = np.zeros((self._vx.capacity, 8))
         self._t = np.zeros((self._tx.capacity, 3), np.int32)
         self._n = np.zeros((self._tx.capacity, 3))
+        self._adj = np.full((self._tx.capacity, 3), -1, np.int32)
         self._tri_off = np.zeros(16, np.int64)
         self._surfaces = 1  # length of the table's tri_off: max surface index + 1, at least 1
         self._slots: dict[int, _Slot] = {}
@@ -239,12 +307,13 @@ class MeshPool:
         point refers to them.  Every array has at least one row.
         """
         return MeshTable(self._v[:max(self._vx.tail, 1)], self._t[:max(self._tx.tail, 1)],
-                         self._n[:max(self._tx.tail, 1)], self._tri_off[:self._surfaces])
+                         self._n[:max(self._tx.tail, 1)], self._tri_off[:self._surfaces],
+                         self._adj[:max(self._tx.tail, 1)])
 
     @property
     def nbytes(self) -> int:
         """Bytes of the pooled arrays (their capacity, not only the rows in use)."""
-        return self._v.nbytes + self._t.nbytes + self._n.nbytes + self._tri_off.nbytes
+        return self._v.nbytes + self._t.nbytes + self._n.nbytes + self._adj.nbytes + self._tri_off.nbytes
 
     # -- rows -----------------------------------------------------------------
     def _place(self, sid: int, nv: int, nt: int) -> _Slot:
@@ -278,6 +347,8 @@ class MeshPool:
             # on the surface's own rows: per triangle the same arithmetic as
             # on a concatenation of every mesh, so the same bits
             self._n[t0:t0 + nt] = RK.face_normals(v, tris)
+            adj = triangle_neighbours(pos, tris)
+            self._adj[t0:t0 + nt] = np.where(adj >= 0, adj + np.int32(t0), np.int32(-1))
         if sid >= self._tri_off.size:
             grown = np.zeros(max(2 * self._tri_off.size, sid + 1), np.int64)
             grown[:self._tri_off.size] = self._tri_off
@@ -294,6 +365,7 @@ class MeshPool:
         v = np.zeros((vcap, 8))
         t = np.zeros((tcap, 3), np.int32)
         n = np.zeros((tcap, 3))
+        adj = np.full((tcap, 3), -1, np.int32)
         self._vx = _Extents(vcap)
         self._tx = _Extents(tcap)
         # in the order the rows sat, so neighbours stay neighbours
@@ -303,8 +375,10 @@ class MeshPool:
             v[w0:w0 + sv] = self._v[v0:v0 + sv]
             np.add(self._t[t0:t0 + st], np.int32(w0 - v0), out=t[u0:u0 + st])
             n[u0:u0 + st] = self._n[t0:t0 + st]
+            old = self._adj[t0:t0 + st]
+            adj[u0:u0 + st] = np.where(old >= 0, old + np.int32(u0 - t0), np.int32(-1))
             self._tri_off[sid] = u0
             self._slots[sid] = _Slot(w0, sv, u0, st)
-        self._v, self._t, self._n = v, t, n
+        self._v, self._t, self._n, self._adj = v, t, n, adj
         self._freed.clear()
         self.compactions += 1

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from engine import _refract_kernels as RK
-from engine.meshpool import MeshPool, MeshTable
+from engine.meshpool import MeshPool, MeshTable, triangle_neighbours
 from engine.raster import mesh_arrays
 from engine.scene import Surface
 from engine.tessellate import tessellate
@@ -31,18 +31,21 @@ MESHES = ([mesh_arrays(tessellate(s)) for s in SURFACES]
 def _reference(meshes: dict, surfaces: int) -> MeshTable:
     """The concatenation that Renderer.mesh_tables() built, written again."""
     tri_off = np.zeros(max(surfaces, 1), np.int64)
-    verts, tris = [], []
+    verts, tris, adj = [], [], []
     nv = nt = 0
     for k in sorted(meshes):
         pos, nrm, uv, t = meshes[k]
         verts.append(np.concatenate([pos, nrm, uv], axis=1))
         tris.append(t + nv)
+        a = triangle_neighbours(pos, t)
+        adj.append(np.where(a >= 0, a + nt, -1))
         tri_off[k] = nt
         nv += pos.shape[0]
         nt += t.shape[0]
     v = np.ascontiguousarray(np.concatenate(verts) if verts else np.zeros((1, 8)))
     t = np.ascontiguousarray(np.concatenate(tris) if tris else np.zeros((1, 3), np.int32), np.int32)
-    return MeshTable(v, t, RK.face_normals(v, t), tri_off)
+    a = np.ascontiguousarray(np.concatenate(adj) if adj else np.full((1, 3), -1), np.int32)
+    return MeshTable(v, t, RK.face_normals(v, t), tri_off, a)
 
 
 def _assert_same_triangles(pool: MeshPool, meshes: dict) -> None:
@@ -61,6 +64,9 @@ def _assert_same_triangles(pool: MeshPool, meshes: dict) -> None:
         # vertices through the triangles, and face normals: bit for bit
         assert np.array_equal(got.v[got.t[rows]], ref.v[ref.t[ref_rows]])
         assert np.array_equal(got.n[rows], ref.n[ref_rows])
+        # edge neighbours: the same triangles (by their offset in the surface)
+        assert np.array_equal(got.adj[rows] - np.where(got.adj[rows] >= 0, got.tri_off[k], 0),
+                              ref.adj[ref_rows] - np.where(ref.adj[ref_rows] >= 0, ref.tri_off[k], 0))
         assert np.all(got.t[rows] < got.v.shape[0])
 
 
@@ -135,3 +141,20 @@ def test_table_of_an_empty_pool_has_a_row_and_a_surface():
 def test_negative_surface_index_is_refused():
     with pytest.raises(ValueError, match="surface index must be >= 0, got -1"):
         MeshPool().insert(-1, MESHES[0])
+
+
+def test_triangle_neighbours_join_a_closed_surface_across_its_seam_and_patches():
+    # a sphere's grid repeats its seam's and poles' vertices; a box is six patches
+    for s in (SURFACES[0], SURFACES[2], SURFACES[4]):
+        pos, _, _, t = mesh_arrays(tessellate(s))
+        adj = triangle_neighbours(pos, t)
+        area = np.linalg.norm(np.cross(pos[t[:, 1]] - pos[t[:, 0]], pos[t[:, 2]] - pos[t[:, 0]]), axis=1)
+        real = area > 1e-12 * area.max()
+        assert (adj[real] >= 0).all()  # closed: every edge of a real triangle has its neighbour
+        for e in range(3):  # symmetric: my neighbour across e has me as a neighbour
+            n = adj[:, e]
+            ok = n >= 0
+            assert (adj[n[ok]] == np.nonzero(ok)[0][:, None]).any(axis=1).all()
+    # an open rectangle: its border edges have none
+    pos, _, _, t = mesh_arrays(tessellate(SURFACES[3]))
+    assert (triangle_neighbours(pos, t) < 0).sum() == 2 * (3 + 2)
