@@ -40,10 +40,11 @@ FLOOR = {"surfel": 0.975, "paper": 0.85}
 #: spheres), on the wrong side of an edge.  (Re-hits of the same curved
 #: surface just behind its exit point were about 10 % of the misses until
 #: crossings of one surface were made to alternate; tinted then passed.)
-SURFEL_MEASURED = {"lens": 0.9842, "two_spheres": 0.9941,
+SURFEL_MEASURED = {"lens": 0.9846,
                    # mirror and Fresnel rays near a sphere's rim and a floor's grazing
-                   # reflections: measured again 2026-12-17 (docs/accuracy.md, "Speckles")
-                   "fresnel_sphere": 0.9898, "mirror_floor": 0.9903}
+                   # reflections: measured again 2026-12-17 after the surfel test's walk
+                   # over edge neighbours (two_spheres then 99.53 %, above the bar)
+                   "fresnel_sphere": 0.9924, "mirror_floor": 0.9940}
 #: Scenes where a hit test's measured floor is below FLOOR (the paper's test
 #: on mirror rays that leave the floor at grazing angles: 84.9 %).
 FLOOR_MEASURED = {("mirror_floor", "paper"): 0.84}
