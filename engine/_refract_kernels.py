@@ -75,6 +75,9 @@ V_BEND = 8
 #: N_MIDS on its edge-midpoint normals (:func:`face_normals`).
 N_MIDS = 3
 N_COLS = 12
+#: Edge neighbours a surfel crossing in a neighbouring pixel may walk to
+#: from the point's own triangle (:func:`hit_surfel`).
+WALK = 4
 #: Crossings of two surfaces this close along a ray (in units of the self-hit
 #: distance, a twentieth of a pixel footprint at the ray's start) coincide:
 #: the surface first in the scene wins (:func:`_bound`).
@@ -479,6 +482,41 @@ def hit_paper(view, ray, seg, q, r, zq, cell, blam):
     return d2 < thr * thr, lam, thr
 
 
+@njit_inline
+def _onto_curved(mesh, T, ray, lam, c):
+    """A plane's crossing ``lam`` (point ``c``) of triangle ``T``'s ray moved
+    onto the triangle's curved surface (:func:`engine._curved_kernels.curved_crossing`):
+    (followed, lam, normal x, y, z, u, v); not followed (False) when ``T`` is
+    flat or the crossing lies more than EXTEND triangle sizes off it."""
+    mv, mn = mesh.v, mesh.n
+    ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
+    if not (mv[ia, V_BEND] > 0.0 or mv[ib, V_BEND] > 0.0 or mv[ic, V_BEND] > 0.0):
+        return False, lam, 0.0, 0.0, 0.0, 0.0, 0.0
+    mids = (mn[T, N_MIDS], mn[T, N_MIDS + 1], mn[T, N_MIDS + 2], mn[T, N_MIDS + 3], mn[T, N_MIDS + 4],
+            mn[T, N_MIDS + 5], mn[T, N_MIDS + 6], mn[T, N_MIDS + 7], mn[T, N_MIDS + 8])
+    ct = CurvedTriangle(mv[:, 0:3], mv[:, 3:6], mv[:, V_BEND], ia, ib, ic, (mn[T, 0], mn[T, 1], mn[T, 2]), mids)
+    lam3 = barycentrics(ct, c)
+    if min(lam3[0], lam3[1], lam3[2]) < -EXTEND:
+        return False, lam, 0.0, 0.0, 0.0, 0.0, 0.0
+    lam, (la, lb, lc), (hx, hy, hz) = curved_crossing(ct, (ray.px, ray.py, ray.pz), (ray.tx, ray.ty, ray.tz), lam,
+                                                      lam3, smooth_normal(ct, lam3))
+    hu = min(max(la * mv[ia, 6] + lb * mv[ib, 6] + lc * mv[ic, 6], 0.0), 1.0)
+    hv = min(max(la * mv[ia, 7] + lb * mv[ib, 7] + lc * mv[ic, 7], 0.0), 1.0)
+    return True, lam, hx, hy, hz, hu, hv
+
+
+@njit_inline
+def _on_triangle(mesh, T, cx, cy, cz):
+    """Barycentric areas (times |n|^2) of C's foot on triangle ``T``, and
+    whether it lies on it."""
+    ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
+    nx, ny, nz = mesh.n[T, 0], mesh.n[T, 1], mesh.n[T, 2]
+    la = _sub_area(mesh.v, ib, ic, cx, cy, cz, nx, ny, nz)
+    lb = _sub_area(mesh.v, ic, ia, cx, cy, cz, nx, ny, nz)
+    lc = nx * nx + ny * ny + nz * nz - la - lb
+    return la, lb, lc, la >= 0.0 and lb >= 0.0 and lc >= 0.0
+
+
 @njit_force
 def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
     """Our tangent-plane test: does L1 cross the plane of triangle ``T`` of
@@ -488,9 +526,12 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
     ``r`` is Q - P for the stored point Q.  The crossing X is located on the
     triangle: the hit is X, with the normal and (u, v) there
     (:func:`_interpolate`).  On a curved triangle (a bend, as back-projection
-    places its points) X is the crossing of its curved surface
-    (:func:`engine._curved_kernels.curved_crossing`) found from the plane's,
-    with the curved surface's normal, and the pixel test applies to it.
+    places its points) X is the crossing of its curved surface found from the
+    plane's (:func:`_onto_curved`), with its normal, and the pixel test applies
+    to it.  A crossing in a neighbouring pixel counts where it lies on the
+    triangle, or on a triangle up to :data:`WALK` edge neighbours away
+    (``mesh.adj``, each across the edge the last crossing lies beyond),
+    whose plane (or curved surface) it then is.
 
     Returns (accepted, lam, X x, y, z, threshold, normal x, y, z, u, v).
     """
@@ -511,32 +552,14 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
     uvx, uvy, uvz = _to_view(view, cx, cy, cz)
     if uvz <= NEAR:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    mv = mesh.v
-    ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
-    curved = mv[ia, V_BEND] > 0.0 or mv[ib, V_BEND] > 0.0 or mv[ic, V_BEND] > 0.0
-    hnx = hny = hnz = hu = hv = 0.0
-    la = lb = lc = 0.0
-    cl = lam
     X, Y = _to_screen(view, uvx, uvy, uvz)
     ci, cj = cell
     if not (X >= ci - NEAR_CELLS and X < ci + 1.0 + NEAR_CELLS and Y >= cj - NEAR_CELLS
             and Y < cj + 1.0 + NEAR_CELLS):
         # far from the pixel: neither the crossing nor the curved one beside it is in reach
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    curved, lam, hnx, hny, hnz, hu, hv = _onto_curved(mesh, T, ray, lam, (cx, cy, cz))
     if curved:
-        # onto the triangle's curved surface (engine._curved_kernels.curved_crossing),
-        # unless the plane's crossing is too far off the triangle to follow it
-        mn = mesh.n
-        mids = (mn[T, N_MIDS], mn[T, N_MIDS + 1], mn[T, N_MIDS + 2], mn[T, N_MIDS + 3], mn[T, N_MIDS + 4],
-                mn[T, N_MIDS + 5], mn[T, N_MIDS + 6], mn[T, N_MIDS + 7], mn[T, N_MIDS + 8])
-        ct = CurvedTriangle(mv[:, 0:3], mv[:, 3:6], mv[:, V_BEND], ia, ib, ic, (nx, ny, nz), mids)
-        lam3 = barycentrics(ct, (cx, cy, cz))
-        curved = min(lam3[0], lam3[1], lam3[2]) >= -EXTEND
-        if curved:
-            cl, (la, lb, lc), (hnx, hny, hnz) = curved_crossing(ct, (ray.px, ray.py, ray.pz), (tx, ty, tz), lam,
-                                                                lam3, smooth_normal(ct, lam3))
-    if curved:
-        lam = cl
         if lam <= seg.eps or lam >= blam:
             return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         cx = ray.px + lam * tx
@@ -545,21 +568,57 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
         uvx, uvy, uvz = _to_view(view, cx, cy, cz)
         if uvz <= NEAR:
             return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        hu = min(max(la * mv[ia, 6] + lb * mv[ib, 6] + lc * mv[ic, 6], 0.0), 1.0)
-        hv = min(max(la * mv[ia, 7] + lb * mv[ib, 7] + lc * mv[ic, 7], 0.0), 1.0)
         X, Y = _to_screen(view, uvx, uvy, uvz)
     ok = X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0
     if not ok and X >= ci - 1.0 and X < ci + 2.0 and Y >= cj - 1.0 and Y < cj + 2.0:
         # In a neighbouring pixel: accepted if on the point's own triangle.
         # Along a surface's silhouette or border, the strip between the last
         # pixel centre it covers and its edge holds no point of it.
-        la = _sub_area(mv, ib, ic, cx, cy, cz, nx, ny, nz)
-        lb = _sub_area(mv, ic, ia, cx, cy, cz, nx, ny, nz)
-        ok = la >= 0.0 and lb >= 0.0 and la + lb <= nx * nx + ny * ny + nz * nz
+        la, lb, lc, ok = _on_triangle(mesh, T, cx, cy, cz)
+        # Or a few edge neighbours further (``mesh.adj``), across the edge
+        # the crossing lies beyond each time: a facet seen edge-on (a
+        # silhouette) covers no pixel centre, and a ray that leaves by it
+        # crosses its neighbours' planes outside their pixels.
+        hops = 0
+        while not ok and hops < WALK:
+            hops += 1
+            N = mesh.adj[T, 0 if la <= lb and la <= lc else (1 if lb <= lc else 2)]
+            if N < 0:
+                break
+            mx = mesh.n[N, 0]
+            my = mesh.n[N, 1]
+            mz = mesh.n[N, 2]
+            dn = tx * mx + ty * my + tz * mz
+            if dn == 0.0:
+                break
+            va = mesh.t[N, 0]
+            s = ((mesh.v[va, 0] - ray.px) * mx + (mesh.v[va, 1] - ray.py) * my + (mesh.v[va, 2] - ray.pz) * mz) / dn
+            if s <= seg.eps or s >= blam:
+                break
+            qx = ray.px + s * tx
+            qy = ray.py + s * ty
+            qz = ray.pz + s * tz
+            qvx, qvy, qvz = _to_view(view, qx, qy, qz)
+            if qvz <= NEAR:
+                break
+            QX, QY = _to_screen(view, qvx, qvy, qvz)
+            if not (QX >= ci - 1.0 and QX < ci + 2.0 and QY >= cj - 1.0 and QY < cj + 2.0):
+                break
+            T, lam, cx, cy, cz, uvz = N, s, qx, qy, qz, qvz
+            la, lb, lc, ok = _on_triangle(mesh, T, cx, cy, cz)
+            if ok:
+                curved, lam, hnx, hny, hnz, hu, hv = _onto_curved(mesh, T, ray, lam, (cx, cy, cz))
+                if curved:
+                    if lam <= seg.eps or lam >= blam:
+                        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+                    cx = ray.px + lam * tx
+                    cy = ray.py + lam * ty
+                    cz = ray.pz + lam * tz
     if not ok:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     if not curved:
-        hnx, hny, hnz, hu, hv = _interpolate(mv, ia, ib, ic, cx, cy, cz, nx, ny, nz)
+        hnx, hny, hnz, hu, hv = _interpolate(mesh.v, mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2], cx, cy, cz,
+                                             mesh.n[T, 0], mesh.n[T, 1], mesh.n[T, 2])
     return True, lam, cx, cy, cz, 0.5 * seg.s * uvz, hnx, hny, hnz, hu, hv
 
 

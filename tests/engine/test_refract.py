@@ -34,13 +34,12 @@ SURFEL_BAR = 0.995
 #: regressions; the issue's bar above is the goal.
 FLOOR = {"surfel": 0.975, "paper": 0.85}
 #: Measured on-path agreement of the surfel test at 320 x 240 where it is
-#: below SURFEL_BAR (the others measured 99.57-99.98 % on 2026-12-17, with
-#: curved triangles; lens, two_spheres and fresnel_sphere were below it
-#: until then).  Most misses left are at pattern edges: the chain lands
-#: within about a pixel of the exact point, on the wrong side of an edge.
-#: mirror_floor's mirror rays off the floor also see the red ball's
-#: underside near its contact (docs/accuracy.md).
-SURFEL_MEASURED = {"mirror_floor": 0.9933}
+#: below SURFEL_BAR: none since 2026-12-17 (curved triangles and the walk
+#: over edge neighbours: every accuracy scene at 99.64-99.99 %; lens,
+#: two_spheres, fresnel_sphere and mirror_floor were below it until then).
+#: Most misses left are at pattern edges: the chain lands within about a
+#: pixel of the exact point, on the wrong side of an edge.
+SURFEL_MEASURED: dict[str, float] = {}
 #: Scenes where a hit test's measured floor is below FLOOR (the paper's test
 #: on mirror rays that leave the floor at grazing angles: 84.9 %).
 FLOOR_MEASURED = {("mirror_floor", "paper"): 0.84}
