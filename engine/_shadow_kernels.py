@@ -32,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from engine._jit import njit, njit_inline
+from engine._jit import njit, njit_force, njit_inline
 from engine.shade import light_visibility
 
 # face table columns (float64)
@@ -153,6 +153,7 @@ def mark_bit(row, bit):
     row[bit >> 6] |= np.uint64(1) << np.uint64(bit & 63)
 
 
+@njit_force
 def store_visibility(occ, reads, k, p, n):
     """Visibility of light k from P (normal n): see the module's docstring
     (the implementation of ``light_visibility`` for :class:`LightStoreArrays`);
@@ -234,5 +235,5 @@ def light_depths(pos, fx, fy, fz, z):
 @overload(light_visibility, inline="always")
 def _light_store_visibility(occ, reads, k, p, n):
     if getattr(occ, "instance_class", None) is LightStoreArrays:
-        return store_visibility
+        return lambda occ, reads, k, p, n: store_visibility(occ, reads, k, p, n)
     return None
