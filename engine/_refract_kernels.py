@@ -968,54 +968,7 @@ def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, scrat
 
 
 @njit_nonrt
-def _trace_tile(t, store, pyramid, mesh, view, shading, opts, lights, out, depth_out, row, chain):
-    """The pixels of image tile ``t`` (see :func:`trace_tiles`): without the
-    runtime, so that reading the tuples' arrays counts no references per
-    pixel; ``chain`` is scratch for :func:`trace_chain` (its ray stack)."""
-    seq, seq_start, seq_len, pos, nrm, uv, sid = (store.seq, store.seq_start, store.seq_len, store.pos,
-                                                  store.nrm, store.uv, store.sid)
-    materials, mat_of, light_rows = shading.materials, shading.mat_of, shading.lights
-    h_img, w_img = out.shape[0], out.shape[1]
-    twi = (w_img + IMAGE_TILE - 1) // IMAGE_TILE
-    rgw = (pyramid.tiles.shape[1] + GROUP - 1) // GROUP
-    oi = t % twi
-    oj = t // twi
-    row[:] = 0
-    for j in range(oj * IMAGE_TILE, min(oj * IMAGE_TILE + IMAGE_TILE, h_img)):
-        for i in range(oi * IMAGE_TILE, min(oi * IMAGE_TILE + IMAGE_TILE, w_img)):
-            si = i + view.GX
-            sj = j + view.GY
-            _mark(row, (sj // TILE // GROUP) * rgw + si // TILE // GROUP)
-            p = sj * view.W + si
-            # fast path (no call): an empty sequence or an opaque first point that is no mirror
-            if seq_len[p] == 0:
-                dx, dy, dz = pixel_ray(view, si, sj)
-                r, g, b = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
-                n = 0
-            elif (materials[mat_of[sid[seq[seq_start[p]]]], M_OPACITY] >= 1.0
-                  and materials[mat_of[sid[seq[seq_start[p]]]], M_MIRROR] == 0.0):
-                h = seq[seq_start[p]]
-                m = mat_of[sid[h]]
-                dx, dy, dz = pixel_ray(view, si, sj)
-                # float64 as in trace_chain: one signature of shade (exact, as
-                # float32 operands are widened before any arithmetic anyway)
-                f64 = np.float64
-                r, g, b = shade(materials, light_rows, shading.ambient, m,
-                                surface_color(shading, m, f64(uv[h, 0]), f64(uv[h, 1])),
-                                (f64(pos[h, 0]), f64(pos[h, 1]), f64(pos[h, 2])),
-                                (f64(nrm[h, 0]), f64(nrm[h, 1]), f64(nrm[h, 2])), (-dx, -dy, -dz), lights, row)
-                n = 1
-            else:
-                r, g, b, n = trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, chain, False,
-                                         row)
-            out[j, i, 0] = r
-            out[j, i, 1] = g
-            out[j, i, 2] = b
-            depth_out[j, i] = n
-
-
-@njit
-def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, out, depth_out, reads):
+def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, out, depth_out, reads, chain):
     """Trace the image tiles (IMAGE_TILE x IMAGE_TILE pixels) listed in ``tile_list``.
 
     Writes their pixels of ``out`` (h, w, 3) float32 and ``depth_out``
@@ -1025,13 +978,62 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, ou
     their own, and the light-store groups of its shadow lookups).  A pixel's result is a function of those groups' content
     only, so after an edit only the tiles whose reads meet the changed store
     tiles need tracing again, and the image stays bit-identical to a full
-    trace.  Serial: :meth:`engine.refract.Tracer.trace` runs chunks of the
-    list on the numba threads (``engine._jit.split_run``).
+    trace.  ``chain`` is scratch for :func:`trace_chain` (its ray stack:
+    (:func:`stack_rows` (max_depth), SCRATCH_COLS) float64), zeroed per
+    tile.  Serial: :meth:`engine.refract.Tracer.trace` runs chunks of the
+    list on the numba threads (``engine._jit.split_run``), each with a
+    ``chain`` of its own.
+
+    Without the runtime, so that reading the tuples' arrays counts no
+    references per pixel; one kernel (not a tile kernel called per tile):
+    every kernel level re-optimises and re-emits the machine code of all
+    the trace it links, which cost a cold start 1.5-2 s for that level.
     """
+    seq, seq_start, seq_len, pos, nrm, uv, sid = (store.seq, store.seq_start, store.seq_len, store.pos,
+                                                  store.nrm, store.uv, store.sid)
+    materials, mat_of, light_rows = shading.materials, shading.mat_of, shading.lights
+    h_img, w_img = out.shape[0], out.shape[1]
+    twi = (w_img + IMAGE_TILE - 1) // IMAGE_TILE
+    rgw = (pyramid.tiles.shape[1] + GROUP - 1) // GROUP
     for q in range(tile_list.shape[0]):
         t = tile_list[q]
-        _trace_tile(t, store, pyramid, mesh, view, shading, opts, lights, out, depth_out, reads[t],
-                    np.zeros((stack_rows(shading.max_depth), SCRATCH_COLS)))
+        row = reads[t]
+        oi = t % twi
+        oj = t // twi
+        row[:] = 0
+        chain[:] = 0.0
+        for j in range(oj * IMAGE_TILE, min(oj * IMAGE_TILE + IMAGE_TILE, h_img)):
+            for i in range(oi * IMAGE_TILE, min(oi * IMAGE_TILE + IMAGE_TILE, w_img)):
+                si = i + view.GX
+                sj = j + view.GY
+                _mark(row, (sj // TILE // GROUP) * rgw + si // TILE // GROUP)
+                p = sj * view.W + si
+                # fast path (no call): an empty sequence or an opaque first point that is no mirror
+                if seq_len[p] == 0:
+                    dx, dy, dz = pixel_ray(view, si, sj)
+                    r, g, b = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
+                    n = 0
+                elif (materials[mat_of[sid[seq[seq_start[p]]]], M_OPACITY] >= 1.0
+                      and materials[mat_of[sid[seq[seq_start[p]]]], M_MIRROR] == 0.0):
+                    h = seq[seq_start[p]]
+                    m = mat_of[sid[h]]
+                    dx, dy, dz = pixel_ray(view, si, sj)
+                    # float64 as in trace_chain: one signature of shade (exact, as
+                    # float32 operands are widened before any arithmetic anyway)
+                    f64 = np.float64
+                    r, g, b = shade(materials, light_rows, shading.ambient, m,
+                                    surface_color(shading, m, f64(uv[h, 0]), f64(uv[h, 1])),
+                                    (f64(pos[h, 0]), f64(pos[h, 1]), f64(pos[h, 2])),
+                                    (f64(nrm[h, 0]), f64(nrm[h, 1]), f64(nrm[h, 2])), (-dx, -dy, -dz), lights,
+                                    row)
+                    n = 1
+                else:
+                    r, g, b, n = trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, chain,
+                                             False, row)
+                out[j, i, 0] = r
+                out[j, i, 1] = g
+                out[j, i, 2] = b
+                depth_out[j, i] = n
 
 
 @njit

@@ -368,8 +368,10 @@ class Tracer:
         self.last_retraced_tiles = int(todo.size)
         if todo.size:
             image, depth, reads, params, opts = self._image, self.last_depth, self._reads, self._params, self._opts
+            rows = RK.stack_rows.py_func(int(shading.max_depth))  # the chain's ray stack, one per chunk
             split_run(todo.size, lambda a, b: RK.trace_tiles(todo[a:b], store, pyramid, meshes, params, shading,
-                                                             opts, lights, image, depth, reads))
+                                                             opts, lights, image, depth, reads,
+                                                             np.zeros((rows, RK.SCRATCH_COLS))))
         self._dirty = np.zeros(th * tw, bool)
         self._light_dirty[:] = False
         return self._image.copy()

@@ -31,8 +31,8 @@ import numpy as np
 
 from engine._compiling import EVENT, TIMEOUT, cancel, pending, set_helper, wait
 
-__all__ = ["EVENT", "TIMEOUT", "cached", "cancel", "compile_leaves", "compile_trace", "leaf_examples", "pending",
-           "start", "trace_example", "wait"]
+__all__ = ["EVENT", "TIMEOUT", "cached", "cancel", "compile_leaves", "compile_trace", "leaf_examples",
+           "march_examples", "pending", "start", "trace_example", "wait"]
 
 _PRECISIONS = {"float32": np.float32, "float64": np.float64}
 
@@ -71,54 +71,83 @@ def trace_example(precision=np.float32, hit_test: str = "surfel") -> tuple:
     image = np.zeros((view.height, view.width, 3), np.float32)
     depth = np.zeros((view.height, view.width), np.int32)
     reads = np.zeros((1, 1), np.uint64)
+    chain = np.zeros((RK.stack_rows.py_func(int(scene.max_depth)), RK.SCRATCH_COLS))
     return (np.zeros(0, np.int64), store, pyramid, MeshPool().table(), tracer._params, shading, tracer._opts,
-            empty_arrays(len(scene.lights), len(materials), precision), image, depth, reads)
+            empty_arrays(len(scene.lights), len(materials), precision), image, depth, reads, chain)
 
 
 def leaf_examples(precision=np.float32, hit_test: str = "surfel") -> list:
     """``(dispatcher, arguments)`` of the trace's leaf kernels (compiled on
-    their own, called by the kernels of the trace) as the trace calls them.
+    their own, called by the kernels of the trace) as the trace calls them,
+    but for the march's own (:func:`march_examples`).
 
-    :func:`start` compiles these here while the helper begins (it needs them
-    only seconds later, and then loads them from the cache): the compile of
-    the trace proper is a chain, each kernel typed after its callees, and
-    this shortens the helper's part.  Arguments of other types would only
-    make these compiles useless, not wrong; ``tests/engine/test_warmup.py``
-    checks them against a real trace.
+    :func:`start` compiles these here while the helper compiles the march
+    (the helper needs them only seconds later, and then loads them from the
+    cache): the compile of the trace proper is a chain, each kernel typed
+    after its callees, and this shortens the helper's part.  Arguments of
+    other types would only make these compiles useless, not wrong;
+    ``tests/engine/test_warmup.py`` checks them against a real trace.
     """
     from engine import _refract_kernels as RK
     from engine import environment as E
+    from engine import shade as S
+    from engine._shadow_kernels import store_visibility
 
-    _, store, pyramid, mesh, view, shading, opts, _, _, _, reads = trace_example(precision, hit_test)
+    _, store, pyramid, mesh, view, shading, opts, lights, _, _, reads, _ = trace_example(precision, hit_test)
+    m = shading.mat_of[0]  # a material row as the kernels read it (int32)
+    p = (0.0, 0.0, 0.0)
+    # first what the march calls (in the helper it types them soon after it starts), then the
+    # chain's refraction, environment and shading (reached once the march is compiled)
+    return [(RK._clip, (0.0, 0.0, 1.0, 1.0, view.W, view.H)), (RK._dda_setup, (0, 0.5, 1.0)),
+            (RK.refract, (0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.5, 1.0)),
+            (E.sample_equirect, (shading.env_image, 0.5, 0.5)), (E.direction_to_uv, (0.0, 0.0, 1.0, 0.0)),
+            (store_visibility, (lights, reads[0], 0, p, p)), (S.surface_color, (shading, m, 0.5, 0.5)),
+            (S.shade, (shading.materials, shading.lights, shading.ambient, m, p, p, p, p, lights, reads[0]))]
+
+
+def march_examples(precision=np.float32, hit_test: str = "surfel") -> list:
+    """``(dispatcher, arguments)`` of the march (:func:`engine._refract_kernels.march`)
+    and of the hit test it calls, as the trace calls them.
+
+    The helper compiles these first, then the trace: the march is the
+    longest compile of the chain (march -> trace_chain -> trace_tiles, each
+    typed after its callees), and ``trace_tiles`` would type the shading of
+    its fast path first, which this process compiles meanwhile
+    (:func:`leaf_examples`): typed in both, it would compile twice.
+    """
+    from engine import _refract_kernels as RK
+
+    _, store, pyramid, mesh, view, shading, opts, _, _, _, reads, _ = trace_example(precision, hit_test)
     ray = RK.Ray(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, np.int64(0), 1.0)
-    leaves = [(E.sample_equirect, (shading.env_image, 0.5, 0.5)), (E.direction_to_uv, (0.0, 0.0, 1.0, 0.0)),
-              (RK.refract, (0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.5, 1.0)), (RK._clip, (0.0, 0.0, 1.0, 1.0, view.W, view.H)),
-              (RK._dda_setup, (0, 0.5, 1.0))]
+    examples = []
     if hit_test == "surfel":
         seg = RK.Segment(0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.5, view.s, opts.margin, 0.0, 1.0, opts.hit_test,
                          opts.kind)
-        leaves.append((RK.hit_surfel, (view, mesh, ray, seg, np.int64(0), (0.0, 0.0, 0.0), (0, 0), 1e300)))
-    # the march last (it calls the leaves above): the helper's trace_chain types shade first, and
-    # then finds the march in the cache
-    leaves.append((RK.march, (store, pyramid, mesh, view, opts, ray, reads[0])))
-    return leaves
+        examples.append((RK.hit_surfel, (view, mesh, ray, seg, np.int64(0), (0.0, 0.0, 0.0), (0, 0), 1e300)))
+    examples.append((RK.march, (store, pyramid, mesh, view, opts, ray, reads[0])))
+    return examples
 
 
-def compile_leaves(precision=np.float32, hit_test: str = "surfel") -> None:
-    """Compile (or load from the cache) :func:`leaf_examples`, without running them.
+def _compile_examples(examples) -> None:
+    """Compile (or load from the cache) ``(dispatcher, arguments)`` pairs, without running them.
 
-    A leaf that does not compile for its example (a signature changed) is
+    One that does not compile for its example (a signature changed) is
     skipped: the trace compiles what it needs anyway.
     """
     try:
-        leaves = leaf_examples(precision, hit_test)
+        pairs = examples()
     except Exception:  # a warm-up never fails a render
         return
-    for disp, args in leaves:
+    for disp, args in pairs:
         try:
             disp.compile(tuple(disp.typeof_pyval(a) for a in args))
         except Exception:
             pass
+
+
+def compile_leaves(precision=np.float32, hit_test: str = "surfel") -> None:
+    """Compile (or load from the cache) :func:`leaf_examples`, without running them."""
+    _compile_examples(lambda: leaf_examples(precision, hit_test))
 
 
 def compile_trace(precision=np.float32, hit_test: str = "surfel") -> None:
@@ -180,7 +209,9 @@ def main(argv: list[str] | None = None) -> int:
     """The helper: ``python -m engine.warmup [float32|float64] [surfel|paper]``."""
     argv = sys.argv[1:] if argv is None else argv
     precision = _PRECISIONS[argv[0]] if argv else np.float32
-    compile_trace(precision, argv[1] if len(argv) > 1 else "surfel")
+    hit_test = argv[1] if len(argv) > 1 else "surfel"
+    _compile_examples(lambda: march_examples(precision, hit_test))
+    compile_trace(precision, hit_test)
     return 0
 
 

@@ -44,7 +44,7 @@ from engine.render import Renderer
 from tests.conftest import glass_scene
 for hit in ("surfel", "paper"):
     Renderer(glass_scene(16, 12), hit).render()
-    for disp, args in warmup.leaf_examples(np.float32, hit):
+    for disp, args in warmup.leaf_examples(np.float32, hit) + warmup.march_examples(np.float32, hit):
         sig = tuple(disp.typeof_pyval(a) for a in args)
         assert sig in disp.signatures, (disp.py_func.__name__, sig, disp.signatures)
 print("ok")
