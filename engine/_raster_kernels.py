@@ -45,7 +45,6 @@ from typing import NamedTuple
 import numpy as np
 
 from engine._jit import njit, njit_force, njit_inline
-from engine.store import PointBatch
 
 FRONT = 1  # flags bit: the eye sees the side the normal points to
 #: Flags bits 1-7 hold a point's *spread class* c (:func:`spread_class`):
@@ -366,17 +365,17 @@ def _triangle(src, ras, t, out, out_start, limit):
 
 
 @njit
-def count_points(src, ras, counts, t0, t1):
+def count_points(src, ras, counts, t0, t1, none):
     """Points each triangle t0 <= t < t1 of ``src`` (:class:`Triangles`)
     back-projects to on ``ras`` (:class:`RasterView`): counts (T,) int64.
 
-    Serial: :func:`engine.raster.prepare` runs chunks of the triangles on
-    the numba threads (``engine._jit.split_run``).
+    ``none`` is a :class:`engine.store.PointBatch` that is never written
+    (limit -1): only its types matter, float32 ones (those of the store's
+    usual batches, so :func:`_triangle` compiles once for both passes).
+    Passed in, not made here: four ``np.zeros`` compiled for it cost a
+    cold start about a second.  Serial: :func:`engine.raster.prepare` runs
+    chunks of the triangles on the numba threads (``engine._jit.split_run``).
     """
-    # never written (limit -1): only their types matter
-    none = PointBatch(np.zeros(1, np.int32), np.zeros(1, np.float32), np.zeros((1, 3), np.float32),
-                      np.zeros((1, 3), np.float32), np.zeros((1, 2), np.float32),
-                      np.zeros(1, np.uint8), np.zeros(1, np.int32))
     for t in range(t0, t1):
         counts[t] = _triangle(src, ras, np.int64(t), none, np.int64(0), np.int64(-1))
 

@@ -548,6 +548,7 @@ def _bound(store, seg, g, best):
     return best.lam + tol if a < b else best.lam - tol
 
 
+@njit_force
 def _paper_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
     pos, nrm = store.pos, store.nrm
     qx = pos[g, 0]
@@ -562,6 +563,7 @@ def _paper_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
     return best
 
 
+@njit_force
 def _surfel_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
     pos = store.pos
     r = (pos[g, 0] - ray.px, pos[g, 1] - ray.py, pos[g, 2] - ray.pz)
@@ -575,10 +577,14 @@ def _surfel_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
 
 @overload(test_candidate, inline="always")
 def _test_candidate_impl(kind, store, mesh, view, ray, seg, g, cell, best):
+    # a one-call lambda: the overload types what it returns several times, and the tests
+    # themselves compile once (njit_force) and are inlined by LLVM
     if getattr(kind, "instance_class", None) is PaperTest:
-        return _paper_candidate
+        return lambda kind, store, mesh, view, ray, seg, g, cell, best: _paper_candidate(
+            kind, store, mesh, view, ray, seg, g, cell, best)
     if getattr(kind, "instance_class", None) is SurfelTest:
-        return _surfel_candidate
+        return lambda kind, store, mesh, view, ray, seg, g, cell, best: _surfel_candidate(
+            kind, store, mesh, view, ray, seg, g, cell, best)
     return None
 
 

@@ -120,6 +120,10 @@ def raster_view(view: View) -> RasterView:
                       view.store_height, NEAR)
 
 
+#: The output batch :func:`engine._raster_kernels.count_points` is given and never writes to.
+_COUNT_ONLY = empty_batch(1, np.float32)
+
+
 def prepare(view: View, mesh) -> Prepared:
     """Count the points of a surface's mesh (:func:`mesh_arrays`) as seen by ``view``."""
     return prepare_in(to_view_elementwise(view, mesh[0]), raster_view(view), mesh, view.eye)
@@ -134,7 +138,7 @@ def prepare_in(coords: np.ndarray, ras: RasterView, mesh, eye) -> Prepared:
                     np.ascontiguousarray(eye, np.float64))
     counts = np.zeros(tris.shape[0], np.int64)
     if tris.shape[0]:
-        split_run(tris.shape[0], lambda t0, t1: K.count_points(src, ras, counts, t0, t1), GRAIN)
+        split_run(tris.shape[0], lambda t0, t1: K.count_points(src, ras, counts, t0, t1, _COUNT_ONLY), GRAIN)
     offsets = np.zeros(tris.shape[0], np.int64)
     np.cumsum(counts[:-1], out=offsets[1:])
     return Prepared(src, ras, counts, offsets, int(counts.sum()))
