@@ -2,16 +2,18 @@
 
 With an empty numba cache, a first render spends most of its time compiling,
 and the refraction trace's kernels (:func:`engine._refract_kernels.trace_tiles`
-and what it calls: the march, the chain, the tile) are more than half of
-it; they are compiled one after another (a caller is typed only once its
+and what it calls: the hit test, the march, the chain) are more than half
+of it; they are compiled one after another (a caller is typed only once its
 callees are compiled), on one core.  :func:`start` runs that compile in a
 helper process (``python -m engine.warmup``) on tiny arguments of exactly
-the types the real trace passes (:func:`trace_example`), so numba writes
-the kernels' cache entries while this process compiles back-projection and
-builds the store; :func:`wait` (:mod:`engine._compiling`, called by the
-tracer before it traces) waits for the helper, and the trace then loads the
-kernels from the cache.  Meanwhile this process compiles the trace's leaf
-kernels (:func:`leaf_examples`), which the helper then loads.
+the types the real trace passes (:func:`march_examples` first, then
+:func:`trace_example`), so numba writes the kernels' cache entries while
+this process compiles back-projection and builds the store; :func:`wait`
+(:mod:`engine._compiling`, called by the tracer before it traces) waits for
+the helper, and the trace then loads the kernels from the cache.  Before
+back-projection, this process compiles the trace's other leaf kernels
+(:func:`leaf_examples`: the shading, the environment, refraction), which
+the helper reaches only once the march is compiled, and then loads.
 
 Nothing depends on the helper for correctness: if it fails, is slow to
 start, or writes nothing (a read-only cache, other argument types), the
