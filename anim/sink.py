@@ -57,7 +57,11 @@ def finished_png(path, width: int, height: int, bit_depth: int = 8):
     import imageio.v3 as iio
 
     try:
-        frame = iio.imread(path, extension=".png")
+        # read the bytes first: imageio leaves its file open when decoding fails
+        # (a ResourceWarning whenever the garbage collector gets to it)
+        with open(path, "rb") as f:
+            data = f.read()
+        frame = iio.imread(data, extension=".png")
     except Exception:  # missing, truncated, not a PNG: render it again
         return None
     if frame.dtype != "uint8" or frame.shape != (height, width, 3):

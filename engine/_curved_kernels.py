@@ -14,11 +14,15 @@ the flat triangle 7e-4.  A triangle whose vertices have bend 0 (a flat
 patch, a mesh file) is never curved: callers test the bend first.
 
 Its normal (:func:`smooth_normal`) is the quadratic that takes the vertex
-normals at the vertices and the curved surface's own normals
-(:func:`curved_normal`) at the edge midpoints (:func:`mid_normals`, computed
-once per triangle): 0.039 degrees off on the same ellipsoid on average,
+normals at the vertices and the curved surface's own normals at the edge
+midpoints (:func:`mid_normals`, computed once per triangle): 0.039 degrees off on the same ellipsoid on average,
 against 0.056 for the curved surface's own normal and 0.15 for the blended
 vertex normals.
+
+:func:`curved_crossing`, which the kernels call, is compiled once and inlined
+by LLVM (``njit_force``); IR-inlining it into the hit test and the
+rasteriser cost a cold start about 20 s of compiling.  The midpoint normals
+are computed with numpy (:func:`mid_normals`), once per mesh.
 """
 
 import math
@@ -26,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine._jit import njit_inline
+from engine._jit import njit_force, njit_inline
 
 #: :func:`graze_step`: below this cosine between a line and the plane's
 #: normal, the step onto the plane is that of this cosine.
@@ -39,25 +43,31 @@ CURVE_STEPS = 1
 EXTEND = 1.0
 
 
+#: Columns of a vertex row (``engine.meshpool.MeshTable.v``): position,
+#: normal, (u, v), bend.
+V_POS = 0
+V_NRM = 3
+V_UV = 6
+V_BEND = 8
+V_COLS = 9
+
+
 class CurvedTriangle(NamedTuple):
     """One triangle of a curved surface, as the kernels read it.
 
     Attributes
     ----------
-    pos, nrm : ndarray of shape (V, 3), float64
-        Vertex positions and unit normals (world space).
-    bend : ndarray of shape (V,), float64
+    v : ndarray of shape (V, V_COLS), float64
+        Vertex rows: world position, unit normal, (u, v), bend.
     ia, ib, ic : int
         The triangle's vertex rows.
     n : (float, float, float)
         Its face normal (b - a) x (c - a), unnormalised.
     mids : tuple of 9 floats
-        :func:`mid_normals` (zeros where only :func:`curved_normal` is used).
+        Its row of :func:`mid_normals`.
     """
 
-    pos: np.ndarray
-    nrm: np.ndarray
-    bend: np.ndarray
+    v: np.ndarray
     ia: int
     ib: int
     ic: int
@@ -66,101 +76,88 @@ class CurvedTriangle(NamedTuple):
 
 
 @njit_inline
+def _weights(tri, lam, p):
+    """w_k = bend_k l_k ((V_k - P).N_k) for the three vertices."""
+    v = tri.v
+    px, py, pz = p
+    ia, ib, ic = tri.ia, tri.ib, tri.ic
+    wa = v[ia, V_BEND] * lam[0] * ((v[ia, 0] - px) * v[ia, 3] + (v[ia, 1] - py) * v[ia, 4] + (v[ia, 2] - pz) * v[ia, 5])
+    wb = v[ib, V_BEND] * lam[1] * ((v[ib, 0] - px) * v[ib, 3] + (v[ib, 1] - py) * v[ib, 4] + (v[ib, 2] - pz) * v[ib, 5])
+    wc = v[ic, V_BEND] * lam[2] * ((v[ic, 0] - px) * v[ic, 3] + (v[ic, 1] - py) * v[ic, 4] + (v[ic, 2] - pz) * v[ic, 5])
+    return wa, wb, wc
+
+
+@njit_inline
+def _along_normals(tri, w):
+    """sum_k w_k N_k."""
+    v = tri.v
+    ia, ib, ic = tri.ia, tri.ib, tri.ic
+    return (w[0] * v[ia, 3] + w[1] * v[ib, 3] + w[2] * v[ic, 3],
+            w[0] * v[ia, 4] + w[1] * v[ib, 4] + w[2] * v[ic, 4],
+            w[0] * v[ia, 5] + w[1] * v[ib, 5] + w[2] * v[ic, 5])
+
+
+@njit_inline
 def curved_offset(tri, lam, p, g):
     """(C - P).g for the curved point C of flat point P (barycentrics
     ``lam`` = (la, lb, lc)) and a unit normal g."""
-    pos, nrm, bend = tri.pos, tri.nrm, tri.bend
-    px, py, pz = p
-    ox = oy = oz = 0.0
-    for k, lk in ((tri.ia, lam[0]), (tri.ib, lam[1]), (tri.ic, lam[2])):
-        w = bend[k] * lk * ((pos[k, 0] - px) * nrm[k, 0] + (pos[k, 1] - py) * nrm[k, 1]
-                            + (pos[k, 2] - pz) * nrm[k, 2])
-        ox += w * nrm[k, 0]
-        oy += w * nrm[k, 1]
-        oz += w * nrm[k, 2]
+    ox, oy, oz = _along_normals(tri, _weights(tri, lam, p))
     return ox * g[0] + oy * g[1] + oz * g[2]
 
 
-@njit_inline
-def _bent(tri, k, p):
-    """bend_k ((P - V_k).N_k) for flat point P."""
-    pos, nrm = tri.pos, tri.nrm
-    return tri.bend[k] * ((p[0] - pos[k, 0]) * nrm[k, 0] + (p[1] - pos[k, 1]) * nrm[k, 1]
-                          + (p[2] - pos[k, 2]) * nrm[k, 2])
+def mid_normals(v: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """(T, 9) float64: each triangle's curved-surface unit normals at the
+    midpoints of its edges ab, bc and ca (:attr:`CurvedTriangle.mids`),
+    zeros for a triangle with no bend.  numpy, once per mesh (no compile).
 
-
-@njit_inline
-def _bent_tangent(tri, lam, e, sv):
-    """The curved point's derivative along barycentric direction e (sum 0):
-    dP - sum_k (e_k s_k + l_k bend_k dP.N_k) N_k, dP = sum e_k V_k, with
-    s_k = :func:`_bent` of vertex k at P (``sv``)."""
-    pos, nrm, bend = tri.pos, tri.nrm, tri.bend
-    dx = dy = dz = 0.0
-    for k, ek in ((tri.ia, e[0]), (tri.ib, e[1]), (tri.ic, e[2])):
-        dx += ek * pos[k, 0]
-        dy += ek * pos[k, 1]
-        dz += ek * pos[k, 2]
-    tx, ty, tz = dx, dy, dz
-    for k, ek, lk, sk in ((tri.ia, e[0], lam[0], sv[0]), (tri.ib, e[1], lam[1], sv[1]),
-                          (tri.ic, e[2], lam[2], sv[2])):
-        w = ek * sk + lk * bend[k] * (dx * nrm[k, 0] + dy * nrm[k, 1] + dz * nrm[k, 2])
-        tx -= w * nrm[k, 0]
-        ty -= w * nrm[k, 1]
-        tz -= w * nrm[k, 2]
-    return tx, ty, tz
-
-
-@njit_inline
-def curved_normal(tri, lam, p, q):
-    """The unit normal of the curved surface at flat point P (barycentrics
-    ``lam``), turned to the side of q; q itself where the curved surface's
-    tangents are degenerate."""
-    sv = (_bent(tri, tri.ia, p), _bent(tri, tri.ib, p), _bent(tri, tri.ic, p))
-    ux, uy, uz = _bent_tangent(tri, lam, (-1.0, 1.0, 0.0), sv)
-    vx, vy, vz = _bent_tangent(tri, lam, (-1.0, 0.0, 1.0), sv)
-    gx, gy, gz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-    gl = math.sqrt(gx * gx + gy * gy + gz * gz)
-    if not gl > 0.0:
-        return q
-    if gx * q[0] + gy * q[1] + gz * q[2] < 0.0:
-        gl = -gl
-    return gx / gl, gy / gl, gz / gl
-
-
-@njit_inline
-def _mid(tri, i, j, lam):
-    """:func:`curved_normal` at the midpoint of edge (i, j) (barycentrics ``lam``)."""
-    pos, nrm = tri.pos, tri.nrm
-    p = (0.5 * (pos[i, 0] + pos[j, 0]), 0.5 * (pos[i, 1] + pos[j, 1]), 0.5 * (pos[i, 2] + pos[j, 2]))
-    q = (nrm[i, 0] + nrm[j, 0], nrm[i, 1] + nrm[j, 1], nrm[i, 2] + nrm[j, 2])
-    return curved_normal(tri, lam, p, q)
-
-
-@njit_inline
-def mid_normals(pos, nrm, bend, ia, ib, ic):
-    """The curved surface's unit normals at the midpoints of triangle (ia,
-    ib, ic)'s edges ab, bc and ca: 9 numbers (:attr:`CurvedTriangle.mids`)."""
-    zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    tri = CurvedTriangle(pos, nrm, bend, ia, ib, ic, (0.0, 0.0, 0.0), zero)
-    abx, aby, abz = _mid(tri, ia, ib, (0.5, 0.5, 0.0))
-    bcx, bcy, bcz = _mid(tri, ib, ic, (0.0, 0.5, 0.5))
-    cax, cay, caz = _mid(tri, ic, ia, (0.5, 0.0, 0.5))
-    return abx, aby, abz, bcx, bcy, bcz, cax, cay, caz
+    The curved point C(l) = P + sum_k w_k N_k, w_k = bend_k l_k ((V_k - P).N_k),
+    P = sum_k l_k V_k; its tangents along barycentric directions e = (-1, 1, 0)
+    and (-1, 0, 1) are dP - sum_k (e_k s_k + l_k bend_k dP.N_k) N_k with
+    s_k = bend_k (P - V_k).N_k, and the normal is their cross product,
+    turned to the side of N_i + N_j for edge (i, j).
+    """
+    tris = np.asarray(tris, np.int64)
+    out = np.zeros((tris.shape[0], 9))
+    if not tris.shape[0]:
+        return out
+    bend = v[tris, V_BEND]  # (T, 3)
+    curved = (bend > 0.0).any(axis=1)
+    t = tris[curved]
+    pos, nrm, bend = v[t, 0:3], v[t, 3:6], v[t, V_BEND]  # (C, 3, 3), (C, 3, 3), (C, 3)
+    for m, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
+        lam = np.zeros(3)
+        lam[i] = lam[j] = 0.5
+        p = 0.5 * (pos[:, i] + pos[:, j])  # (C, 3)
+        s = bend * np.einsum("ckd,ckd->ck", p[:, None, :] - pos, nrm)  # (C, 3)
+        tangents = []
+        for e in ((-1.0, 1.0, 0.0), (-1.0, 0.0, 1.0)):
+            e = np.asarray(e)
+            d = np.einsum("k,ckd->cd", e, pos)  # (C, 3)
+            w = e[None, :] * s + lam[None, :] * bend * np.einsum("cd,ckd->ck", d, nrm)
+            tangents.append(d - np.einsum("ck,ckd->cd", w, nrm))
+        g = np.cross(tangents[0], tangents[1])
+        q = nrm[:, i] + nrm[:, j]
+        gl = np.linalg.norm(g, axis=1)
+        gl = np.where(np.einsum("cd,cd->c", g, q) < 0.0, -gl, gl)
+        ok = gl != 0.0
+        g = np.where(ok[:, None], g / np.where(ok, gl, 1.0)[:, None], q)
+        out[np.flatnonzero(curved), 3 * m:3 * m + 3] = g
+    return out
 
 
 @njit_inline
 def smooth_normal(tri, lam):
     """The curved triangle's unit normal at barycentrics ``lam`` (module
     docstring)."""
-    nrm = tri.nrm
+    v = tri.v
     abx, aby, abz, bcx, bcy, bcz, cax, cay, caz = tri.mids
     la, lb, lc = lam
     wa, wb, wc = la * (2.0 * la - 1.0), lb * (2.0 * lb - 1.0), lc * (2.0 * lc - 1.0)
     wab, wbc, wca = 4.0 * la * lb, 4.0 * lb * lc, 4.0 * lc * la
     ia, ib, ic = tri.ia, tri.ib, tri.ic
-    qx = wa * nrm[ia, 0] + wb * nrm[ib, 0] + wc * nrm[ic, 0] + wab * abx + wbc * bcx + wca * cax
-    qy = wa * nrm[ia, 1] + wb * nrm[ib, 1] + wc * nrm[ic, 1] + wab * aby + wbc * bcy + wca * cay
-    qz = wa * nrm[ia, 2] + wb * nrm[ib, 2] + wc * nrm[ic, 2] + wab * abz + wbc * bcz + wca * caz
+    qx = wa * v[ia, 3] + wb * v[ib, 3] + wc * v[ic, 3] + wab * abx + wbc * bcx + wca * cax
+    qy = wa * v[ia, 4] + wb * v[ib, 4] + wc * v[ic, 4] + wab * aby + wbc * bcy + wca * cay
+    qz = wa * v[ia, 5] + wb * v[ib, 5] + wc * v[ic, 5] + wab * abz + wbc * bcz + wca * caz
     ql = math.sqrt(qx * qx + qy * qy + qz * qz)
     if not ql > 0.0:
         return abx, aby, abz
@@ -168,10 +165,10 @@ def smooth_normal(tri, lam):
 
 
 @njit_inline
-def _sub(pos, i, j, c, n):
+def _sub(v, i, j, c, n):
     """((V_j - V_i) x (C - V_i)).n."""
-    ax, ay, az = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
-    bx, by, bz = c[0] - pos[i, 0], c[1] - pos[i, 1], c[2] - pos[i, 2]
+    ax, ay, az = v[j, 0] - v[i, 0], v[j, 1] - v[i, 1], v[j, 2] - v[i, 2]
+    bx, by, bz = c[0] - v[i, 0], c[1] - v[i, 1], c[2] - v[i, 2]
     return (ay * bz - az * by) * n[0] + (az * bx - ax * bz) * n[1] + (ax * by - ay * bx) * n[2]
 
 
@@ -180,8 +177,8 @@ def barycentrics(tri, c):
     """The barycentrics of point C's foot on the triangle's plane."""
     n = tri.n
     nn = n[0] * n[0] + n[1] * n[1] + n[2] * n[2]
-    la = _sub(tri.pos, tri.ib, tri.ic, c, n) / nn
-    lb = _sub(tri.pos, tri.ic, tri.ia, c, n) / nn
+    la = _sub(tri.v, tri.ib, tri.ic, c, n) / nn
+    lb = _sub(tri.v, tri.ic, tri.ia, c, n) / nn
     return la, lb, 1.0 - la - lb
 
 
@@ -200,7 +197,7 @@ def graze_step(off, d, g):
     return off / dn
 
 
-@njit_inline
+@njit_force
 def curved_crossing(tri, o, d, s, lam, g):
     """Where the line O + s d crosses the curved triangle, from its
     crossing s of some plane near it, whose foot on the triangle has
@@ -213,12 +210,11 @@ def curved_crossing(tri, o, d, s, lam, g):
     Returns (s, lam, g): the crossing, the barycentrics of its foot (of the
     last foot within reach) and the smooth normal there.
     """
-    pos, n = tri.pos, tri.n
+    v, n = tri.v, tri.n
     nn = n[0] * n[0] + n[1] * n[1] + n[2] * n[2]
     for _ in range(CURVE_STEPS):
         c = (o[0] + s * d[0], o[1] + s * d[1], o[2] + s * d[2])
-        f = ((c[0] - pos[tri.ia, 0]) * n[0] + (c[1] - pos[tri.ia, 1]) * n[1]
-             + (c[2] - pos[tri.ia, 2]) * n[2]) / nn
+        f = ((c[0] - v[tri.ia, 0]) * n[0] + (c[1] - v[tri.ia, 1]) * n[1] + (c[2] - v[tri.ia, 2]) * n[2]) / nn
         foot = (c[0] - f * n[0], c[1] - f * n[1], c[2] - f * n[2])
         off = (curved_offset(tri, lam, foot, g) + (foot[0] - c[0]) * g[0] + (foot[1] - c[1]) * g[1]
                + (foot[2] - c[2]) * g[2])

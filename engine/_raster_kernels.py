@@ -44,7 +44,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine._curved_kernels import CurvedTriangle, curved_crossing, mid_normals
+from engine._curved_kernels import V_BEND, CurvedTriangle, curved_crossing
 from engine._jit import njit, njit_force, njit_inline
 
 FRONT = 1  # flags bit: the eye sees the side the normal points to
@@ -95,9 +95,13 @@ class Triangles(NamedTuple):
     pos, nrm : ndarray of shape (V, 3), float64
         World positions and normals of the vertices.
     uv : ndarray of shape (V, 2), float64
-    bend : ndarray of shape (V,), float64
-        Phong tessellation's blend (:data:`engine.tessellate.CURVED`), 0 for
-        a flat triangle (:mod:`engine._curved_kernels`).
+    vtx : ndarray of shape (V, V_COLS), float64
+        The same vertices as rows of position, normal, (u, v) and bend
+        (Phong tessellation's blend, :data:`engine.tessellate.CURVED`, 0
+        for a flat triangle): what :mod:`engine._curved_kernels` reads.
+    mids : ndarray of shape (T, 9), float64
+        Each triangle's edge-midpoint normals
+        (:func:`engine._curved_kernels.mid_normals`).
     eye : ndarray of shape (3,), float64
         The eye in world coordinates (front or back face; the rays along
         which curved points move).
@@ -108,7 +112,8 @@ class Triangles(NamedTuple):
     pos: np.ndarray
     nrm: np.ndarray
     uv: np.ndarray
-    bend: np.ndarray
+    vtx: np.ndarray
+    mids: np.ndarray
     eye: np.ndarray
 
 
@@ -269,24 +274,23 @@ def _triangle(src, ras, t, out, out_start, limit):
         without writing.
     """
     write = limit >= 0
-    v, tris, wpos, nrm, uv, bend, eye = src.v, src.tris, src.pos, src.nrm, src.uv, src.bend, src.eye
+    v, tris, wpos, nrm, uv, vtx, eye = src.v, src.tris, src.pos, src.nrm, src.uv, src.vtx, src.eye
     a, b, gx, gy, s, near = ras.a, ras.b, ras.gx, ras.gy, ras.s, ras.near
     width = ras.width
     o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri = (out.pix, out.z, out.pos, out.nrm, out.uv,
                                                       out.flags, out.tri)
     tri = tris[t]
     ia, ib, ic = tri[0], tri[1], tri[2]
-    curved = bend[ia] > 0.0 or bend[ib] > 0.0 or bend[ic] > 0.0
+    curved = vtx[ia, V_BEND] > 0.0 or vtx[ib, V_BEND] > 0.0 or vtx[ic, V_BEND] > 0.0
     fnx = fny = fnz = 0.0
     if curved:  # the face normal in world coordinates
         e1x, e1y, e1z = wpos[ib, 0] - wpos[ia, 0], wpos[ib, 1] - wpos[ia, 1], wpos[ib, 2] - wpos[ia, 2]
         e2x, e2y, e2z = wpos[ic, 0] - wpos[ia, 0], wpos[ic, 1] - wpos[ia, 1], wpos[ic, 2] - wpos[ia, 2]
         fnx, fny, fnz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
         curved = fnx * fnx + fny * fny + fnz * fnz > 0.0
-    mids = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    if curved and write:
-        mids = mid_normals(wpos, nrm, bend, ia, ib, ic)
-    ct = CurvedTriangle(wpos, nrm, bend, ia, ib, ic, (fnx, fny, fnz), mids)
+    m = src.mids
+    ct = CurvedTriangle(vtx, ia, ib, ic, (fnx, fny, fnz),
+                        (m[t, 0], m[t, 1], m[t, 2], m[t, 3], m[t, 4], m[t, 5], m[t, 6], m[t, 7], m[t, 8]))
     e3 = (eye[0], eye[1], eye[2])
     ax, ay, az = v[ia, 0], v[ia, 1], v[ia, 2]
     bx, by, bz = v[ib, 0], v[ib, 1], v[ib, 2]

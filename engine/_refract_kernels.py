@@ -42,8 +42,7 @@ import numpy as np
 from numba.extending import overload
 
 from engine._jit import njit, njit_force, njit_inline, njit_nonrt
-from engine._curved_kernels import (EXTEND, CurvedTriangle, barycentrics, curved_crossing, mid_normals,
-                                    smooth_normal)
+from engine._curved_kernels import EXTEND, V_BEND, CurvedTriangle, barycentrics, curved_crossing, smooth_normal
 from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE
 from engine._shadow_kernels import mark_bit as _mark
 from engine.environment import environment_color
@@ -68,11 +67,9 @@ SPREAD_CAP = 1.0
 #: How far (in triangle sizes, as a barycentric below zero) a surfel hit's
 #: normal and (u, v) are extended beyond the point's triangle (:func:`_interpolate`).
 EXTRAPOLATE = 4.0
-#: The column of a mesh vertex's bend (``MeshTable.v``: position, normal,
-#: (u, v), bend; :class:`engine.tessellate.Mesh`).
-V_BEND = 8
-#: Columns of a triangle's row of ``MeshTable.n``: the face normal, then from
-#: N_MIDS on its edge-midpoint normals (:func:`face_normals`).
+#: Columns of a triangle's row of ``MeshTable.n``: the face normal
+#: (:func:`face_normals`), then from N_MIDS on its edge-midpoint normals
+#: (:func:`engine._curved_kernels.mid_normals`).
 N_MIDS = 3
 N_COLS = 12
 #: Edge neighbours a surfel crossing in a neighbouring pixel may walk to
@@ -351,13 +348,9 @@ def _sub_area(mesh_v, i, j, cx, cy, cz, nx, ny, nz):
 
 @njit
 def face_normals(mesh_v, mesh_t):
-    """(NT, N_COLS) float64 of every triangle: (b - a) x (c - a)
-    (unnormalised), the plane the surfel hit test crosses, and on a curved
-    triangle (a bend) its edge-midpoint normals
-    (:func:`engine._raster_kernels.mid_normals`; zeros on a flat one), all
-    computed once per mesh, not per test."""
-    out = np.zeros((mesh_t.shape[0], N_COLS))
-    pos, nrm, bend = mesh_v[:, 0:3], mesh_v[:, 3:6], mesh_v[:, V_BEND]
+    """(NT, 3) float64: (b - a) x (c - a) of every triangle (unnormalised), the
+    plane the surfel hit test crosses (computed once per mesh, not per test)."""
+    out = np.empty((mesh_t.shape[0], 3))
     for T in range(mesh_t.shape[0]):
         ia, ib, ic = mesh_t[T, 0], mesh_t[T, 1], mesh_t[T, 2]
         e1x = mesh_v[ib, 0] - mesh_v[ia, 0]
@@ -369,10 +362,6 @@ def face_normals(mesh_v, mesh_t):
         out[T, 0] = e1y * e2z - e1z * e2y
         out[T, 1] = e1z * e2x - e1x * e2z
         out[T, 2] = e1x * e2y - e1y * e2x
-        if bend[ia] > 0.0 or bend[ib] > 0.0 or bend[ic] > 0.0:
-            mids = mid_normals(pos, nrm, bend, ia, ib, ic)
-            for k in range(9):
-                out[T, N_MIDS + k] = mids[k]
     return out
 
 
@@ -482,7 +471,7 @@ def hit_paper(view, ray, seg, q, r, zq, cell, blam):
     return d2 < thr * thr, lam, thr
 
 
-@njit_inline
+@njit_force
 def _onto_curved(mesh, T, ray, lam, c):
     """A plane's crossing ``lam`` (point ``c``) of triangle ``T``'s ray moved
     onto the triangle's curved surface (:func:`engine._curved_kernels.curved_crossing`):
@@ -494,7 +483,7 @@ def _onto_curved(mesh, T, ray, lam, c):
         return False, lam, 0.0, 0.0, 0.0, 0.0, 0.0
     mids = (mn[T, N_MIDS], mn[T, N_MIDS + 1], mn[T, N_MIDS + 2], mn[T, N_MIDS + 3], mn[T, N_MIDS + 4],
             mn[T, N_MIDS + 5], mn[T, N_MIDS + 6], mn[T, N_MIDS + 7], mn[T, N_MIDS + 8])
-    ct = CurvedTriangle(mv[:, 0:3], mv[:, 3:6], mv[:, V_BEND], ia, ib, ic, (mn[T, 0], mn[T, 1], mn[T, 2]), mids)
+    ct = CurvedTriangle(mv, ia, ib, ic, (mn[T, 0], mn[T, 1], mn[T, 2]), mids)
     lam3 = barycentrics(ct, c)
     if min(lam3[0], lam3[1], lam3[2]) < -EXTEND:
         return False, lam, 0.0, 0.0, 0.0, 0.0, 0.0
@@ -582,7 +571,7 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
         hops = 0
         while not ok and hops < WALK:
             hops += 1
-            N = mesh.adj[T, 0 if la <= lb and la <= lc else (1 if lb <= lc else 2)]
+            N = np.int64(mesh.adj[T, 0 if la <= lb and la <= lc else (1 if lb <= lc else 2)])
             if N < 0:
                 break
             mx = mesh.n[N, 0]

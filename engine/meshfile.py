@@ -373,4 +373,5 @@ def placed_mesh(surface):
     pos, nrm, uv, tris = object_arrays(surface.geometry["path"], surface.geometry.get("smooth", True))
     # a mesh's triangles are its surface: no vertex bends (engine.tessellate.Mesh)
     return Mesh(np.ascontiguousarray(sf.transform_points(surface, pos)),
-                np.ascontiguousarray(sf.transform_normals(surface, nrm)), uv, tris, np.zeros(pos.shape[0]))
+                np.ascontiguousarray(sf.transform_normals(surface, nrm)), uv, tris, np.zeros(pos.shape[0]),
+                np.zeros((tris.shape[0], 9)))

@@ -24,10 +24,21 @@ from typing import NamedTuple
 import numpy as np
 
 from engine import _refract_kernels as RK
+from engine._curved_kernels import V_BEND, V_COLS, mid_normals  # V_COLS: columns of a vertex row of MeshTable.v
 
 
-#: Columns of a vertex row of :class:`MeshTable`.
-V_COLS = RK.V_BEND + 1
+__all__ = ["V_COLS", "MeshPool", "MeshTable", "triangle_neighbours", "triangle_rows"]
+
+
+def triangle_rows(v: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """The rows of ``MeshTable.n`` of one surface's triangles (vertex rows
+    ``v``, triangles ``tris`` indexing them): the face normals
+    (:func:`engine._refract_kernels.face_normals`) and the curved triangles'
+    edge-midpoint normals (:func:`engine._curved_kernels.mid_normals`)."""
+    out = np.empty((tris.shape[0], RK.N_COLS))
+    out[:, :RK.N_MIDS] = RK.face_normals(v, tris)
+    out[:, RK.N_MIDS:] = mid_normals(v, tris)
+    return out
 
 
 class MeshTable(NamedTuple):
@@ -337,20 +348,21 @@ class MeshPool:
         return _Slot(v0, nv, t0, nt)
 
     def _write(self, sid: int, slot: _Slot, mesh) -> None:
-        pos, nrm, uv, tris, bend = mesh
+        pos, nrm, uv, tris, bend = mesh.pos, mesh.nrm, mesh.uv, mesh.tris, mesh.bend
         v0, nv, t0, nt = slot
         v = self._v[v0:v0 + nv]
         # the columns: position, normal, uv, bend
         v[:, 0:3] = pos
         v[:, 3:6] = nrm
         v[:, 6:8] = uv
-        v[:, RK.V_BEND] = bend
+        v[:, V_BEND] = bend
         tris = np.ascontiguousarray(tris, np.int32)
         np.add(tris, np.int32(v0), out=self._t[t0:t0 + nt])
         if nt:
             # on the surface's own rows: per triangle the same arithmetic as
             # on a concatenation of every mesh, so the same bits
-            self._n[t0:t0 + nt] = RK.face_normals(v, tris)
+            self._n[t0:t0 + nt, :RK.N_MIDS] = RK.face_normals(v, tris)
+            self._n[t0:t0 + nt, RK.N_MIDS:] = mesh.mids
             adj = triangle_neighbours(pos, tris)
             self._adj[t0:t0 + nt] = np.where(adj >= 0, adj + np.int32(t0), np.int32(-1))
         if sid >= self._tri_off.size:

@@ -15,6 +15,7 @@ import numpy as np
 
 from engine import _raster_kernels as K
 from engine._jit import split_run
+from engine._curved_kernels import V_COLS, mid_normals
 from engine._raster_kernels import RasterView, Triangles
 from engine.camera import View
 from engine.meshfile import placed_mesh
@@ -47,7 +48,7 @@ def mesh_arrays(patches) -> Mesh:
     """
     if not patches:
         return Mesh(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 3), np.int32),
-                    np.zeros(0))
+                    np.zeros(0), np.zeros((0, 9)))
     pos, nrm, uv, tris, bend = [], [], [], [], []
     base = 0
     template = {}  # one triangle grid per patch shape, offset per patch
@@ -63,11 +64,25 @@ def mesh_arrays(patches) -> Mesh:
             template[nu, nv] = _grid_triangles(nu, nv, 0)
         tris.append(template[nu, nv] + base)
         base += (nu + 1) * (nv + 1)
-    return Mesh(np.ascontiguousarray(np.concatenate(pos), np.float64),
-                np.ascontiguousarray(np.concatenate(nrm), np.float64),
-                np.ascontiguousarray(np.concatenate(uv), np.float64),
-                np.ascontiguousarray(np.concatenate(tris), np.int32),
-                np.ascontiguousarray(np.concatenate(bend), np.float64))
+    pos, nrm = np.ascontiguousarray(np.concatenate(pos), np.float64), np.ascontiguousarray(np.concatenate(nrm), np.float64)
+    uv, bend = np.ascontiguousarray(np.concatenate(uv), np.float64), np.ascontiguousarray(np.concatenate(bend), np.float64)
+    tris = np.ascontiguousarray(np.concatenate(tris), np.int32)
+    return with_mids(Mesh(pos, nrm, uv, tris, bend, np.zeros((tris.shape[0], 9))))
+
+
+def vertex_rows(mesh: Mesh) -> np.ndarray:
+    """(V, V_COLS) float64: the mesh's vertices as rows of position, normal,
+    (u, v) and bend (``engine.meshpool.MeshTable.v``'s layout)."""
+    out = np.empty((mesh.pos.shape[0], V_COLS))
+    out[:, 0:3], out[:, 3:6], out[:, 6:8], out[:, 8] = mesh.pos, mesh.nrm, mesh.uv, mesh.bend
+    return out
+
+
+def with_mids(mesh: Mesh) -> Mesh:
+    """``mesh`` with its curved triangles' edge-midpoint normals filled in."""
+    if not mesh.bend.any():
+        return mesh
+    return mesh._replace(mids=mid_normals(vertex_rows(mesh), mesh.tris))
 
 
 def surface_mesh(surface):
@@ -138,9 +153,10 @@ def prepare_in(coords: np.ndarray, ras: RasterView, mesh: Mesh, eye) -> Prepared
     :mod:`engine.shadow`); ``eye`` decides front and back faces, and points
     of curved triangles (``mesh.bend``) move along the line from ``eye``
     onto the curved surface (a far eye for the orthographic face)."""
-    pos, nrm, uv, tris, bend = mesh
-    src = Triangles(np.ascontiguousarray(coords, np.float64), tris, pos, nrm, uv,
-                    np.ascontiguousarray(bend, np.float64), np.ascontiguousarray(eye, np.float64))
+    pos, nrm, uv, tris = mesh.pos, mesh.nrm, mesh.uv, mesh.tris
+    vtx = vertex_rows(mesh)
+    src = Triangles(np.ascontiguousarray(coords, np.float64), tris, pos, nrm, uv, vtx, mesh.mids,
+                    np.ascontiguousarray(eye, np.float64))
     counts = np.zeros(tris.shape[0], np.int64)
     if tris.shape[0]:
         split_run(tris.shape[0], lambda t0, t1: K.count_points(src, ras, counts, t0, t1, _COUNT_ONLY), GRAIN)

@@ -239,7 +239,8 @@ def _file_mesh_triangles(surface):
     """
     from engine.raster import surface_mesh
 
-    pos, nrm, uv, tris, _ = surface_mesh(surface)
+    m = surface_mesh(surface)
+    pos, nrm, uv, tris = m.pos, m.nrm, m.uv, m.tris
     if not tris.shape[0]:
         return np.zeros((0, TRI_COLS)), []
     corners = pos[tris]  # (T, 3, 3)

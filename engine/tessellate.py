@@ -68,6 +68,10 @@ class Mesh(NamedTuple):
         Per vertex, how far a triangle's points follow the curved surface
         its vertex normals describe (:data:`CURVED`), or 0 where the
         triangles themselves are the surface (flat patches, mesh files).
+    mids : ndarray of shape (T, 9), float64
+        Per triangle, the curved surface's normals at its edge midpoints
+        (:func:`engine._curved_kernels.mid_normals`; zeros where it is flat),
+        computed once with the mesh.
     """
 
     pos: np.ndarray
@@ -75,6 +79,7 @@ class Mesh(NamedTuple):
     uv: np.ndarray
     tris: np.ndarray
     bend: np.ndarray
+    mids: np.ndarray
 
 
 def _params(nu, nv):

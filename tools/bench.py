@@ -745,7 +745,7 @@ def mesh_rows(width, height, repeat):
         scene = glass_scene(width, height)
         view = Renderer(replace(scene, surfaces=scene.surfaces[1:3])).view
         sphere = replace(scene.surfaces[0], resolution=(128, 64), material=Material())
-        p_, n_, uv_, t_, _ = mesh_arrays(tessellate(sphere))
+        p_, n_, uv_, t_ = mesh_arrays(tessellate(sphere))[:4]
         sph = os.path.join(tmp, "sphere.ply")
         _write_binary_ply(sph, p_, t_, n_, uv_)
         mesh = Surface("ball", "mesh", {"path": sph}, material=Material())

@@ -44,7 +44,7 @@ MATERIAL = Material(color=(0.9, 0.8, 0.7), checker=Checker((4, 4), (0.1, 0.2, 0.
 
 def _box_file(tmp_path) -> Path:
     """The parametric box's tessellation at (1, 1), in object space, as a PLY file."""
-    pos, nrm, uv, tris, _ = mesh_arrays(tessellate(Surface("b", "box", BOX, (1, 1))))
+    pos, nrm, uv, tris = mesh_arrays(tessellate(Surface("b", "box", BOX, (1, 1))))[:4]
     path = tmp_path / "box.ply"
     write_ply(path, pos, tris.tolist(), normals=nrm, uv=uv)
     return path

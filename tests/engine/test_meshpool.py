@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from engine import _refract_kernels as RK
-from engine.meshpool import V_COLS, MeshPool, MeshTable, triangle_neighbours
+from engine.meshpool import V_COLS, MeshPool, MeshTable, triangle_neighbours, triangle_rows
 from engine.raster import mesh_arrays
 from engine.scene import Surface
 from engine.tessellate import tessellate
@@ -34,7 +34,7 @@ def _reference(meshes: dict, surfaces: int) -> MeshTable:
     verts, tris, adj = [], [], []
     nv = nt = 0
     for k in sorted(meshes):
-        pos, nrm, uv, t, bend = meshes[k]
+        pos, nrm, uv, t, bend = meshes[k][:5]
         verts.append(np.concatenate([pos, nrm, uv, bend[:, None]], axis=1))
         tris.append(t + nv)
         a = triangle_neighbours(pos, t)
@@ -45,7 +45,7 @@ def _reference(meshes: dict, surfaces: int) -> MeshTable:
     v = np.ascontiguousarray(np.concatenate(verts) if verts else np.zeros((1, V_COLS)))
     t = np.ascontiguousarray(np.concatenate(tris) if tris else np.zeros((1, 3), np.int32), np.int32)
     a = np.ascontiguousarray(np.concatenate(adj) if adj else np.full((1, 3), -1), np.int32)
-    return MeshTable(v, t, RK.face_normals(v, t), tri_off, a)
+    return MeshTable(v, t, triangle_rows(v, t), tri_off, a)
 
 
 def _assert_same_triangles(pool: MeshPool, meshes: dict) -> None:
@@ -146,7 +146,7 @@ def test_negative_surface_index_is_refused():
 def test_triangle_neighbours_join_a_closed_surface_across_its_seam_and_patches():
     # a sphere's grid repeats its seam's and poles' vertices; a box is six patches
     for s in (SURFACES[0], SURFACES[2], SURFACES[4]):
-        pos, _, _, t, _ = mesh_arrays(tessellate(s))
+        pos, _, _, t = mesh_arrays(tessellate(s))[:4]
         adj = triangle_neighbours(pos, t)
         area = np.linalg.norm(np.cross(pos[t[:, 1]] - pos[t[:, 0]], pos[t[:, 2]] - pos[t[:, 0]]), axis=1)
         real = area > 1e-12 * area.max()
@@ -156,5 +156,5 @@ def test_triangle_neighbours_join_a_closed_surface_across_its_seam_and_patches()
             ok = n >= 0
             assert (adj[n[ok]] == np.nonzero(ok)[0][:, None]).any(axis=1).all()
     # an open rectangle: its border edges have none
-    pos, _, _, t, _ = mesh_arrays(tessellate(SURFACES[3]))
+    pos, _, _, t = mesh_arrays(tessellate(SURFACES[3]))[:4]
     assert (triangle_neighbours(pos, t) < 0).sum() == 2 * (3 + 2)

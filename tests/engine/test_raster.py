@@ -159,7 +159,7 @@ def test_row_spans_cover_exactly_the_pixels_of_the_per_pixel_rule(seed):
                            (view.b - (k[:, 1] - view.guard_y + 0.5) * view.s) * 2.0,
                            np.full(10, -2.0)], axis=1)
     tris = rng.integers(0, 40, size=(150, 3)).astype(np.int32)
-    mesh = Mesh(world, np.tile([0.0, 0.0, 1.0], (40, 1)), np.zeros((40, 2)), tris, np.zeros(40))
+    mesh = Mesh(world, np.tile([0.0, 0.0, 1.0], (40, 1)), np.zeros((40, 2)), tris, np.zeros(40), np.zeros((150, 9)))
     batch = backproject(view, None, mesh)
     v = to_view_elementwise(view, world)
     for t in range(tris.shape[0]):
