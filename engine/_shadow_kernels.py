@@ -48,6 +48,11 @@ READ_GROUP = 32
 SPREAD_CAP_PIXELS = 8.0
 #: Relative float rounding allowance of a stored depth (float32 points).
 DEPTH_EPS = 1e-6
+#: A triangle's plane within a light pixel of P whose normal's cosine with
+#: P's is above sqrt(OWN_COS2) is P's own surface to the exact lookup.
+OWN_COS2 = 0.81
+#: Edge neighbours the exact lookup walks (as the surfel hit test's WALK).
+WALK = 4
 
 
 class LightStoreArrays(NamedTuple):
@@ -63,6 +68,9 @@ class LightStoreArrays(NamedTuple):
         Unit normal.
     sid : ndarray of shape (N,), int32
         Surface index.
+    tri : ndarray of shape (N,), int32
+        The point's triangle in its surface's mesh (a row of ``mesh``
+        after ``mesh.tri_off[sid]``).
     opacity : ndarray of shape (S,), float64
         Per surface, its material's opacity.
     faces : ndarray of shape (F, FACE_COLS), float64
@@ -73,6 +81,9 @@ class LightStoreArrays(NamedTuple):
     bit0 : int
         The read sets' bit of the first light-store group (the camera
         store's groups come first).
+    mesh : engine.meshpool.MeshTable
+        Every stored surface's triangles (the renderer's mesh pool), where
+        the lookup locates an occluder's edge within a light pixel.
     """
 
     seq: np.ndarray
@@ -81,11 +92,13 @@ class LightStoreArrays(NamedTuple):
     z: np.ndarray
     nrm: np.ndarray
     sid: np.ndarray
+    tri: np.ndarray
     opacity: np.ndarray
     faces: np.ndarray
     light_face: np.ndarray
     R: int
     bit0: int
+    mesh: tuple
 
 
 @njit_inline
@@ -153,11 +166,143 @@ def mark_bit(row, bit):
     row[bit >> 6] |= np.uint64(1) << np.uint64(bit & 63)
 
 
+@njit_inline
+def _sub_area(mesh_v, i, j, cx, cy, cz, nx, ny, nz):
+    """((Vj - Vi) x (C - Vi)) . n: twice the signed area of (Vi, Vj, C) times |n|."""
+    ax = mesh_v[j, 0] - mesh_v[i, 0]
+    ay = mesh_v[j, 1] - mesh_v[i, 1]
+    az = mesh_v[j, 2] - mesh_v[i, 2]
+    bx = cx - mesh_v[i, 0]
+    by = cy - mesh_v[i, 1]
+    bz = cz - mesh_v[i, 2]
+    return (ay * bz - az * by) * nx + (az * bx - ax * bz) * ny + (ax * by - ay * bx) * nz
+
+
+@njit
+def _crossing(mesh, T, p, d, tmin, tmax, n, near):
+    """The triangle (a row of ``mesh``) that P's light ray P + lam d,
+    tmin < lam < tmax, crosses: ``T`` or one up to :data:`WALK` edge
+    neighbours away (``mesh.adj``, across the edge the crossing of the last
+    one's plane lies beyond: a facet seen edge-on by the light covers no
+    light pixel centre); (-1, 0) if none.  A plane within ``near`` of P
+    with its normal within about 25 degrees of n's is P's own surface
+    (a curved triangle's point lies off its facet): no crossing."""
+    px, py, pz = p
+    dx, dy, dz = d
+    nx, ny, nz = n
+    mv = mesh.v
+    for _ in range(WALK + 1):
+        ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
+        fx, fy, fz = mesh.n[T, 0], mesh.n[T, 1], mesh.n[T, 2]
+        nn = fx * fx + fy * fy + fz * fz
+        if nn == 0.0:
+            return -1, 0.0
+        h = (mv[ia, 0] - px) * fx + (mv[ia, 1] - py) * fy + (mv[ia, 2] - pz) * fz
+        c = nx * fx + ny * fy + nz * fz
+        if h * h < near * near * nn and c * c > OWN_COS2 * nn:
+            return -1, 0.0
+        den = dx * fx + dy * fy + dz * fz
+        if den == 0.0:
+            return -1, 0.0
+        lam = h / den
+        if not (lam > tmin and lam < tmax):
+            return -1, 0.0
+        cx = px + lam * dx
+        cy = py + lam * dy
+        cz = pz + lam * dz
+        la = _sub_area(mv, ib, ic, cx, cy, cz, fx, fy, fz)
+        lb = _sub_area(mv, ic, ia, cx, cy, cz, fx, fy, fz)
+        lc = nn - la - lb
+        if la >= 0.0 and lb >= 0.0 and lc >= 0.0:
+            return T, lam
+        T = mesh.adj[T, 0 if la <= lb and la <= lc else (1 if lb <= lc else 2)]
+        if T < 0:
+            return -1, 0.0
+    return -1, 0.0
+
+
+@njit_inline
+def _band(ls, faces, face, x, y, w, s, zp, spread_p, eps, e):
+    """Depth of stored point e and half the width of the band around P's
+    depth within which e's plane may pass P's light ray in the 2 x 2
+    pixels around it (twice the spreads: P's ray is within a pixel of each
+    centre)."""
+    ze = np.float64(ls.z[e])
+    we = w if faces[face, F_KIND] == ORTHO else ze * s
+    se = _spread(faces, face, x, y, we, np.float64(ls.nrm[e, 0]), np.float64(ls.nrm[e, 1]),
+                 np.float64(ls.nrm[e, 2]))
+    return ze, se, 2.0 * (spread_p + se) + eps, 2.0 * (spread_p + SPREAD_CAP_PIXELS * we) + eps
+
+
+@njit
+def _exact_visibility(ls, block, p, n, x, y, w, zp, spread_p, eps, near):
+    """Visibility from the crossings of P's light ray with the triangles of
+    the points stored in the 2 x 2 light pixels ``block`` (face, i0, j0,
+    and the pixels' count in each axis) within their bands (:func:`_band`),
+    each triangle counted once: a crossing is counted by the first
+    candidate (in reading order) that reaches it."""
+    face, i0, j0, ni, nj = block
+    faces = ls.faces
+    mesh = ls.mesh
+    R = ls.R
+    s = faces[face, F_S]
+    px, py, pz = p
+    if faces[face, F_KIND] == ORTHO:
+        d = (-faces[face, F_FX], -faces[face, F_FY], -faces[face, F_FZ])
+        tmax = math.inf
+        tmin = eps
+    else:
+        d = (faces[face, F_OX] - px, faces[face, F_OY] - py, faces[face, F_OZ] - pz)
+        tmax = 1.0
+        tmin = eps / max(math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), 1e-300)
+    vis = 1.0
+    for c in range(ni * nj):
+        pix = (face * R + j0 + c // ni) * R + i0 + c % ni
+        s0 = ls.seq_start[pix]
+        for q in range(ls.seq_len[pix]):
+            e = ls.seq[s0 + q]
+            ze, se, band, stop = _band(ls, faces, face, x, y, w, s, zp, spread_p, eps, e)
+            if ze >= zp + stop:
+                break
+            if ze >= zp + band:
+                continue
+            sid = ls.sid[e]
+            row = mesh.tri_off[sid] + ls.tri[e]
+            T, lam = _crossing(mesh, row, p, d, tmin, tmax, n, near)
+            if T < 0:
+                continue
+            # counted already by an earlier candidate?  (the same triangle, or one walking to T)
+            seen = False
+            for c2 in range(c + 1):
+                pix2 = (face * R + j0 + c2 // ni) * R + i0 + c2 % ni
+                s2 = ls.seq_start[pix2]
+                for q2 in range(ls.seq_len[pix2] if c2 < c else q):
+                    e2 = ls.seq[s2 + q2]
+                    if ls.sid[e2] != sid:
+                        continue
+                    z2, _, band2, stop2 = _band(ls, faces, face, x, y, w, s, zp, spread_p, eps, e2)
+                    if z2 >= zp + stop2:
+                        break
+                    if z2 >= zp + band2:
+                        continue
+                    row2 = mesh.tri_off[sid] + ls.tri[e2]
+                    if row2 == row or _crossing(mesh, row2, p, d, tmin, tmax, n, near)[0] == T:
+                        seen = True
+                        break
+                if seen:
+                    break
+            if not seen:
+                vis *= 1.0 - ls.opacity[sid]
+                if vis <= 0.0:
+                    return 0.0
+    return vis
+
+
 @njit_force
 def store_visibility(occ, reads, k, p, n):
     """Visibility of light k from P (normal n): see the module's docstring
     (the implementation of ``light_visibility`` for :class:`LightStoreArrays`);
-    the light-store group read is marked in ``reads``."""
+    the light-store groups read are marked in ``reads``."""
     ls = occ
     px, py, pz = p
     face = _light_face(ls, k, px, py, pz)
@@ -170,37 +315,62 @@ def store_visibility(occ, reads, k, p, n):
     R = ls.R
     a = faces[face, F_A]
     s = faces[face, F_S]
-    fi = math.floor((x + a) / s)
-    fj = math.floor((a - y) / s)
-    if not (fi >= 0.0 and fj >= 0.0 and fi <= R and fj <= R):  # outside the face (or NaN)
+    fu = (x + a) / s
+    fv = (a - y) / s
+    if not (fu >= 0.0 and fv >= 0.0 and fu <= R and fv <= R):  # outside the face (or NaN)
         return 1.0
-    i = min(int(fi), R - 1)
-    j = min(int(fj), R - 1)
-    lrow = face * R + j
-    bit = ls.bit0 + (lrow // READ_GROUP) * ((R + READ_GROUP - 1) // READ_GROUP) + i // READ_GROUP
-    mark_bit(reads, bit)
-    pix = lrow * R + i
-    count = ls.seq_len[pix]
-    s0 = ls.seq_start[pix]
+    i = min(int(fu), R - 1)
+    j = min(int(fv), R - 1)
+    # the 2 x 2 pixels whose centres surround P's ray (fewer at the face's border)
+    i0 = max(int(math.floor(fu - 0.5)), 0)
+    j0 = max(int(math.floor(fv - 0.5)), 0)
+    ni = min(i0 + 2, R) - i0
+    nj = min(j0 + 2, R) - j0
+    groups = (R + READ_GROUP - 1) // READ_GROUP
+    for c in range(ni * nj):
+        lrow = face * R + j0 + c // ni
+        mark_bit(reads, ls.bit0 + (lrow // READ_GROUP) * groups + (i0 + c % ni) // READ_GROUP)
     eps = DEPTH_EPS * (abs(zp) + w * R)
-    if count == 0 or np.float64(ls.z[ls.seq[s0]]) >= zp - eps:
-        return 1.0  # nothing nearer the light (the common case: P's own point is first)
     nx, ny, nz = n
-    bias_p = _spread(faces, face, x, y, w, nx, ny, nz) + eps
+    spread_p = _spread(faces, face, x, y, w, nx, ny, nz)
+    bias_p = spread_p + eps
+    # P's own pixel's answer (every point nearer the light by more than the depth bias), and
+    # whether the 2 x 2 pixels agree on it: each pixel's points nearer by more than their
+    # band (:func:`_band`), and no point of another orientation than P's within it
     vis = 1.0
-    for q in range(count):
-        e = ls.seq[s0 + q]
-        ze = np.float64(ls.z[e])
-        if ze >= zp - bias_p:
-            break  # sorted by depth: none nearer the light is left
-        we = w if faces[face, F_KIND] == ORTHO else ze * s
-        bias = bias_p + _spread(faces, face, x, y, we, np.float64(ls.nrm[e, 0]), np.float64(ls.nrm[e, 1]),
-                                np.float64(ls.nrm[e, 2]))
-        if ze < zp - bias:
-            vis *= 1.0 - ls.opacity[ls.sid[e]]
-            if vis <= 0.0:
-                return 0.0
-    return vis
+    first = -1.0
+    doubt = False
+    for c in range(ni * nj):
+        bi = i0 + c % ni
+        bj = j0 + c // ni
+        own = bi == i and bj == j
+        pix = (face * R + bj) * R + bi
+        s0 = ls.seq_start[pix]
+        vq = 1.0
+        for q in range(ls.seq_len[pix]):
+            e = ls.seq[s0 + q]
+            ze, se, band, stop = _band(ls, faces, face, x, y, w, s, zp, spread_p, eps, e)
+            if ze >= zp + stop:
+                break
+            if own and ze < zp - bias_p - se:
+                vis *= 1.0 - ls.opacity[ls.sid[e]]
+            if ze < zp - band:
+                vq *= 1.0 - ls.opacity[ls.sid[e]]
+                if vq <= 0.0:
+                    break
+            elif ze < zp + band:
+                dn = nx * np.float64(ls.nrm[e, 0]) + ny * np.float64(ls.nrm[e, 1]) + nz * np.float64(ls.nrm[e, 2])
+                if dn * dn < OWN_COS2:
+                    doubt = True
+        if own and vq != vis:
+            doubt = True
+        if first < 0.0:
+            first = vq
+        elif vq != first:
+            doubt = True
+    if not doubt:
+        return vis
+    return _exact_visibility(ls, (face, i0, j0, ni, nj), p, n, x, y, w, zp, spread_p, eps, w)
 
 
 @njit

@@ -316,7 +316,7 @@ class Renderer:
         without shadows: every light fully visible)."""
         if self.shadows is None:
             return self._no_shadows
-        return self.shadows.arrays(self._opacity, 0)
+        return self.shadows.arrays(self._opacity, 0, self.mesh_tables())
 
     def trace_pixel(self, x: int, y: int) -> tuple[tuple[float, float, float], list[ChainPoint]]:
         """The colour of sample (x, y) and the chain of points its trace found.

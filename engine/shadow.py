@@ -33,6 +33,7 @@ from engine import _shadow_kernels as SK
 from engine._raster_kernels import RasterView
 from engine._shadow_kernels import FACE_COLS, LightStoreArrays
 from engine.camera import make_view
+from engine.meshpool import MeshPool, MeshTable
 from engine.raster import NEAR, emit, prepare, prepare_in
 from engine.scene import Scene
 from engine.store import PointBatch, Store, empty_batch
@@ -83,8 +84,8 @@ def empty_arrays(nlights: int, nsurfaces: int, real=np.float32) -> LightStoreArr
     """Light stores with no face: every light fully visible (shadows off)."""
     return LightStoreArrays(np.zeros(1, np.int32), np.zeros(1, np.int64), np.zeros(1, np.int32),
                             np.zeros(1, real), np.zeros((1, 3), real), np.zeros(1, np.int32),
-                            np.zeros(max(nsurfaces, 1)), np.zeros((1, FACE_COLS)),
-                            np.zeros((max(nlights, 1), 2), np.int64), 1, 0)
+                            np.zeros(1, np.int32), np.zeros(max(nsurfaces, 1)), np.zeros((1, FACE_COLS)),
+                            np.zeros((max(nlights, 1), 2), np.int64), 1, 0, MeshPool().table())
 
 
 def _light_state(scene: Scene):
@@ -304,11 +305,13 @@ class ShadowStores:
                                 lambda k, views: self._emit_surface(preps[k], views))
         self.rebuilds += 1
 
-    def arrays(self, opacity: np.ndarray, bit0: int) -> LightStoreArrays:
-        """The kernels' view (:class:`engine._shadow_kernels.LightStoreArrays`)."""
+    def arrays(self, opacity: np.ndarray, bit0: int, mesh: MeshTable) -> LightStoreArrays:
+        """The kernels' view (:class:`engine._shadow_kernels.LightStoreArrays`);
+        ``mesh`` holds every surface of the light stores (the renderer's
+        :meth:`engine.meshpool.MeshPool.table`: the same meshes)."""
         s = self.store
-        return LightStoreArrays(s.seq, s.seq_start, s.seq_len, s.z, s.nrm, s.sid, opacity, self.faces,
-                                self.light_face, self.R, bit0)
+        return LightStoreArrays(s.seq, s.seq_start, s.seq_len, s.z, s.nrm, s.sid, s.tri, opacity, self.faces,
+                                self.light_face, self.R, bit0, mesh)
 
     def read_bits(self) -> int:
         """Bits of the read sets that light-store lookups mark."""
