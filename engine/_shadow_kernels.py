@@ -334,6 +334,8 @@ def store_visibility(occ, reads, k, p, n):
     nx, ny, nz = n
     spread_p = _spread(faces, face, x, y, w, nx, ny, nz)
     bias_p = spread_p + eps
+    lo = spread_p + eps  # no point at zp - lo or beyond is counted by either rule
+    ortho = faces[face, F_KIND] == ORTHO
     # P's own pixel's answer (every point nearer the light by more than the depth bias), and
     # whether the 2 x 2 pixels agree on it: each pixel's points nearer by more than their
     # band (:func:`_band`), and no point of another orientation than P's within it
@@ -349,9 +351,16 @@ def store_visibility(occ, reads, k, p, n):
         vq = 1.0
         for q in range(ls.seq_len[pix]):
             e = ls.seq[s0 + q]
+            ze = np.float64(ls.z[e])
+            if ze >= zp - lo:
+                # not counted by either rule: only a point of another orientation in its band matters
+                if ze >= zp + 2.0 * lo + 2.0 * SPREAD_CAP_PIXELS * (w if ortho else ze * s):
+                    break  # beyond every band (the largest spread)
+                dn = nx * np.float64(ls.nrm[e, 0]) + ny * np.float64(ls.nrm[e, 1]) + nz * np.float64(ls.nrm[e, 2])
+                if dn * dn < OWN_COS2 and ze < zp + _band(ls, faces, face, x, y, w, s, zp, spread_p, eps, e)[2]:
+                    doubt = True
+                continue
             ze, se, band, stop = _band(ls, faces, face, x, y, w, s, zp, spread_p, eps, e)
-            if ze >= zp + stop:
-                break
             if own and ze < zp - bias_p - se:
                 vis *= 1.0 - ls.opacity[ls.sid[e]]
             if ze < zp - band:
