@@ -24,6 +24,20 @@ a light pixel).  P's own spread is added for creases (P on the next
 triangle of a bent surface), and both are capped at :data:`SPREAD_CAP_PIXELS`
 pixel footprints (a plane seen edge-on by the light, where P's light term
 is near zero anyway).
+
+Within a light pixel.  That answer places an occluder's edge only to a
+light pixel, and loses an occluder whose plane passes within the bias of P
+(a contact shadow).  So the lookup also reads the 2 x 2 light pixels whose
+centres surround P's ray, and keeps the answer only where they agree: each
+gives the same product over its points nearer than P by more than their
+band (:func:`_band`: twice the spreads, P's ray being within a pixel of
+each centre), and none holds a point of another orientation than P's
+within its band.  Elsewhere, near an edge of occlusion or a contact
+(:func:`_exact_visibility`), the visibility is the product over the
+triangles P's light ray crosses of 1 - their surface's opacity, each
+triangle once: the triangles of those pixels' points, or up to
+:data:`WALK` edge neighbours away from one (:func:`_crossing`), but P's own
+surface (a plane within a light pixel of P, facing nearly as P does).
 """
 
 import math
