@@ -165,6 +165,12 @@ def smooth_normal(tri, lam):
 
 
 @njit_inline
+def sub_area(mesh_v, i, j, cx, cy, cz, nx, ny, nz):
+    """((Vj - Vi) x (C - Vi)) . n: twice the signed area of (Vi, Vj, C) times |n|."""
+    return _sub(mesh_v, i, j, (cx, cy, cz), (nx, ny, nz))
+
+
+@njit_inline
 def _sub(v, i, j, c, n):
     """((V_j - V_i) x (C - V_i)).n."""
     ax, ay, az = v[j, 0] - v[i, 0], v[j, 1] - v[i, 1], v[j, 2] - v[i, 2]

@@ -43,6 +43,7 @@ from numba.extending import overload
 
 from engine._jit import njit, njit_force, njit_inline, njit_nonrt
 from engine._curved_kernels import EXTEND, V_BEND, CurvedTriangle, barycentrics, curved_crossing, smooth_normal
+from engine._curved_kernels import sub_area as _sub_area
 from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE
 from engine._shadow_kernels import mark_bit as _mark
 from engine.environment import environment_color
@@ -334,18 +335,6 @@ def _blend_normal(mesh_v, ia, ib, ic, la, lb, lc):
     return qx, qy, qz, math.sqrt(qx * qx + qy * qy + qz * qz)
 
 
-@njit_inline
-def _sub_area(mesh_v, i, j, cx, cy, cz, nx, ny, nz):
-    """((Vj - Vi) x (C - Vi)) . n: twice the signed area of (Vi, Vj, C) times |n|."""
-    ax = mesh_v[j, 0] - mesh_v[i, 0]
-    ay = mesh_v[j, 1] - mesh_v[i, 1]
-    az = mesh_v[j, 2] - mesh_v[i, 2]
-    bx = cx - mesh_v[i, 0]
-    by = cy - mesh_v[i, 1]
-    bz = cz - mesh_v[i, 2]
-    return (ay * bz - az * by) * nx + (az * bx - ax * bz) * ny + (ax * by - ay * bx) * nz
-
-
 @njit
 def face_normals(mesh_v, mesh_t):
     """(NT, 3) float64: (b - a) x (c - a) of every triangle (unnormalised), the
@@ -506,6 +495,21 @@ def _on_triangle(mesh, T, cx, cy, cz):
     return la, lb, lc, la >= 0.0 and lb >= 0.0 and lc >= 0.0
 
 
+@njit_inline
+def _ray_point(view, ray, seg, lam, blam):
+    """Ray L1's point at ``lam``: (ahead, x, y, z, view depth, screen X, Y);
+    not ahead (False) if lam is not in (seg.eps, blam) or the point is not
+    in front of the eye."""
+    cx = ray.px + lam * ray.tx
+    cy = ray.py + lam * ray.ty
+    cz = ray.pz + lam * ray.tz
+    uvx, uvy, uvz = _to_view(view, cx, cy, cz)
+    if lam <= seg.eps or lam >= blam or uvz <= NEAR:
+        return False, cx, cy, cz, uvz, 0.0, 0.0
+    X, Y = _to_screen(view, uvx, uvy, uvz)
+    return True, cx, cy, cz, uvz, X, Y
+
+
 @njit_force
 def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
     """Our tangent-plane test: does L1 cross the plane of triangle ``T`` of
@@ -533,15 +537,9 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
     if den == 0.0:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     lam = (rx * nx + ry * ny + rz * nz) / den
-    if lam <= seg.eps or lam >= blam:
+    ahead, cx, cy, cz, uvz, X, Y = _ray_point(view, ray, seg, lam, blam)
+    if not ahead:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    cx = ray.px + lam * tx
-    cy = ray.py + lam * ty
-    cz = ray.pz + lam * tz
-    uvx, uvy, uvz = _to_view(view, cx, cy, cz)
-    if uvz <= NEAR:
-        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    X, Y = _to_screen(view, uvx, uvy, uvz)
     ci, cj = cell
     if not (X >= ci - NEAR_CELLS and X < ci + 1.0 + NEAR_CELLS and Y >= cj - NEAR_CELLS
             and Y < cj + 1.0 + NEAR_CELLS):
@@ -549,15 +547,9 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     curved, lam, hnx, hny, hnz, hu, hv = _onto_curved(mesh, T, ray, lam, (cx, cy, cz))
     if curved:
-        if lam <= seg.eps or lam >= blam:
+        ahead, cx, cy, cz, uvz, X, Y = _ray_point(view, ray, seg, lam, blam)
+        if not ahead:
             return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        cx = ray.px + lam * tx
-        cy = ray.py + lam * ty
-        cz = ray.pz + lam * tz
-        uvx, uvy, uvz = _to_view(view, cx, cy, cz)
-        if uvz <= NEAR:
-            return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        X, Y = _to_screen(view, uvx, uvy, uvz)
     ok = X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0
     if not ok and X >= ci - 1.0 and X < ci + 2.0 and Y >= cj - 1.0 and Y < cj + 2.0:
         # In a neighbouring pixel: accepted if on the point's own triangle.

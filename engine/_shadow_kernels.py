@@ -46,6 +46,7 @@ from typing import NamedTuple
 import numpy as np
 from numba.extending import overload
 
+from engine._curved_kernels import sub_area as _sub_area
 from engine._jit import njit, njit_force, njit_inline
 from engine.shade import light_visibility
 
@@ -178,18 +179,6 @@ def _light_face(ls, k, px, py, pz):
 def mark_bit(row, bit):
     """Set bit ``bit`` of the bitset ``row`` (uint64 words, little-endian bits)."""
     row[bit >> 6] |= np.uint64(1) << np.uint64(bit & 63)
-
-
-@njit_inline
-def _sub_area(mesh_v, i, j, cx, cy, cz, nx, ny, nz):
-    """((Vj - Vi) x (C - Vi)) . n: twice the signed area of (Vi, Vj, C) times |n|."""
-    ax = mesh_v[j, 0] - mesh_v[i, 0]
-    ay = mesh_v[j, 1] - mesh_v[i, 1]
-    az = mesh_v[j, 2] - mesh_v[i, 2]
-    bx = cx - mesh_v[i, 0]
-    by = cy - mesh_v[i, 1]
-    bz = cz - mesh_v[i, 2]
-    return (ay * bz - az * by) * nx + (az * bx - ax * bz) * ny + (ax * by - ay * bx) * nz
 
 
 @njit
