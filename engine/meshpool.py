@@ -24,21 +24,9 @@ from typing import NamedTuple
 import numpy as np
 
 from engine import _refract_kernels as RK
-from engine._curved_kernels import V_BEND, V_COLS, mid_normals  # V_COLS: columns of a vertex row of MeshTable.v
+from engine._curved_kernels import V_BEND, V_COLS  # V_COLS: columns of a vertex row of MeshTable.v
 
-
-__all__ = ["V_COLS", "MeshPool", "MeshTable", "triangle_neighbours", "triangle_rows"]
-
-
-def triangle_rows(v: np.ndarray, tris: np.ndarray) -> np.ndarray:
-    """The rows of ``MeshTable.n`` of one surface's triangles (vertex rows
-    ``v``, triangles ``tris`` indexing them): the face normals
-    (:func:`engine._refract_kernels.face_normals`) and the curved triangles'
-    edge-midpoint normals (:func:`engine._curved_kernels.mid_normals`)."""
-    out = np.empty((tris.shape[0], RK.N_COLS))
-    out[:, :RK.N_MIDS] = RK.face_normals(v, tris)
-    out[:, RK.N_MIDS:] = mid_normals(v, tris)
-    return out
+__all__ = ["V_COLS", "MeshPool", "MeshTable", "triangle_neighbours"]
 
 
 class MeshTable(NamedTuple):

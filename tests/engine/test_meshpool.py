@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from engine import _refract_kernels as RK
-from engine.meshpool import V_COLS, MeshPool, MeshTable, triangle_neighbours, triangle_rows
+from engine._curved_kernels import mid_normals
+from engine.meshpool import V_COLS, MeshPool, MeshTable, triangle_neighbours
 from engine.raster import mesh_arrays
 from engine.scene import Surface
 from engine.tessellate import tessellate
@@ -45,7 +46,8 @@ def _reference(meshes: dict, surfaces: int) -> MeshTable:
     v = np.ascontiguousarray(np.concatenate(verts) if verts else np.zeros((1, V_COLS)))
     t = np.ascontiguousarray(np.concatenate(tris) if tris else np.zeros((1, 3), np.int32), np.int32)
     a = np.ascontiguousarray(np.concatenate(adj) if adj else np.full((1, 3), -1), np.int32)
-    return MeshTable(v, t, triangle_rows(v, t), tri_off, a)
+    n = np.concatenate([RK.face_normals(v, t), mid_normals(v, t)], axis=1)  # the rows written again
+    return MeshTable(v, t, n, tri_off, a)
 
 
 def _assert_same_triangles(pool: MeshPool, meshes: dict) -> None:
