@@ -50,10 +50,20 @@ def _norm(a):
     return np.sqrt(_dot(a, a))
 
 
+#: Lengths outside [TINY, HUGE] are measured on the vector scaled to its
+#: largest component first: their squares would underflow or overflow.
+TINY, HUGE = 1e-100, 1e100
+
+
 def _normalize(a):
-    """Unit vectors along ``a`` (..., 3); zero vectors stay zero."""
+    """Unit vectors along ``a`` (..., 3), at any finite scale; zero vectors stay zero."""
     a = np.asarray(a, dtype=np.float64)
     n = _norm(a)
+    extreme = ~((n >= TINY) & (n <= HUGE))
+    if extreme.any():
+        big = np.max(np.abs(a), axis=-1, keepdims=True)
+        a = np.where(extreme[..., None], a / np.where(big > 0.0, big, 1.0), a)
+        n = _norm(a)
     safe = np.where(n > 0.0, n, 1.0)
     return a / safe[..., None]
 
@@ -86,10 +96,9 @@ def axis_frame(a):
         A right-handed orthonormal frame (``e0 x e1 = ahat``).
     """
     a = _vec3(a)
-    n = float(_norm(a))
-    if not (n > 0.0 and math.isfinite(n)):
+    if not (np.all(np.isfinite(a)) and np.any(a != 0.0)):
         raise ValueError(f"axis must be a finite non-zero vector, got {a.tolist()}")
-    ahat = a / n
+    ahat = _normalize(a)
     h = np.array([1.0, 0.0, 0.0]) if abs(ahat[0]) <= 0.9 else np.array([0.0, 0.0, -1.0])
     e0 = h - float(_dot(h, ahat)) * ahat
     e0 = e0 / float(_norm(e0))
@@ -451,15 +460,14 @@ def transport_frames(centres, tangents):
         r[c, 0] = axis_frame(t[c, 0])[0]
     for j in range(n - 1):
         ri, ti = r[:, j], t[:, j]
-        v1 = x[:, j + 1] - x[:, j]
-        c1 = _dot(v1, v1)
-        c1s = np.where(c1 > 0.0, c1, 1.0)[:, None]
-        rl = np.where(c1[:, None] > 0.0, ri - (2.0 / c1s) * _dot(v1, ri)[:, None] * v1, ri)
-        tl = np.where(c1[:, None] > 0.0, ti - (2.0 / c1s) * _dot(v1, ti)[:, None] * v1, ti)
-        v2 = t[:, j + 1] - tl
-        c2 = _dot(v2, v2)
-        c2s = np.where(c2 > 0.0, c2, 1.0)[:, None]
-        rn = np.where(c2[:, None] > 0.0, rl - (2.0 / c2s) * _dot(v2, rl)[:, None] * v2, rl)
+        # reflections in the planes normal to the unit chord, then to the
+        # unit difference of tangents (unit: the squared chord of a strand
+        # at 1e-154 scene units underflows); a zero one reflects nothing
+        u1 = _normalize(x[:, j + 1] - x[:, j])
+        rl = ri - 2.0 * _dot(u1, ri)[:, None] * u1
+        tl = ti - 2.0 * _dot(u1, ti)[:, None] * u1
+        u2 = _normalize(t[:, j + 1] - tl)
+        rn = rl - 2.0 * _dot(u2, rl)[:, None] * u2
         # Re-orthogonalise against the tangent so rounding does not drift.
         tn = t[:, j + 1]
         r[:, j + 1] = _normalize(rn - _dot(rn, tn)[:, None] * tn)

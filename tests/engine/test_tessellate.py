@@ -428,6 +428,23 @@ def test_hair_frame_is_rotation_minimising_on_a_helix():
     np.testing.assert_allclose(np.cross(r[0], b[0]), t[0], atol=1e-12)
 
 
+
+@pytest.mark.parametrize("scale", [1e-154, 1e-200, 1e150])
+def test_hair_frames_do_not_depend_on_the_strand_scale(scale):
+    # The frames are those of the curve's shape: scaling every sample scales
+    # the chords, not the frames.  Squared chords of a strand 1e-154 across
+    # are near the smallest normal double, where 2 / |chord|^2 overflows.
+    th = np.linspace(0, 4 * math.pi, 30)
+    helix = np.stack([np.cos(th), np.sin(th), 0.3 * th], axis=-1)
+    v = np.arange(41) / 40
+    c, d = sf.catmull_rom(helix, v)
+    r1, b1, t1 = sf.transport_frames(c[None], d[None])
+    rs, bs, ts = sf.transport_frames(scale * c[None], scale * d[None])
+    assert np.all(np.isfinite(rs)) and np.all(np.isfinite(bs))
+    np.testing.assert_allclose(rs, r1, atol=1e-12)
+    np.testing.assert_allclose(bs, b1, atol=1e-12)
+    np.testing.assert_allclose(ts, t1, atol=1e-12)
+
 # -- transform ----------------------------------------------------------------------------
 
 
