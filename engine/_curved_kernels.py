@@ -164,7 +164,7 @@ def smooth_normal(tri, lam):
     return qx / ql, qy / ql, qz / ql
 
 
-@njit_inline
+@njit_force
 def sub_area(mesh_v, i, j, cx, cy, cz, nx, ny, nz):
     """((Vj - Vi) x (C - Vi)) . n: twice the signed area of (Vi, Vj, C) times |n|."""
     return _sub(mesh_v, i, j, (cx, cy, cz), (nx, ny, nz))

@@ -224,7 +224,7 @@ def _crossing(mesh, T, p, d, tmin, tmax, n, near):
     return -1, 0.0
 
 
-@njit_inline
+@njit_force
 def _band(ls, faces, face, x, y, w, s, zp, spread_p, eps, e):
     """Depth of stored point e and half the width of the band around P's
     depth within which e's plane may pass P's light ray in the 2 x 2

@@ -38,7 +38,7 @@ import os
 
 import numpy as np
 
-from engine._jit import njit, njit_inline
+from engine._jit import njit, njit_force, njit_inline
 
 ENV_NONE, ENV_GRADIENT, ENV_IMAGE = 0, 1, 2
 ENV_KIND = 0
@@ -191,7 +191,7 @@ def direction_to_uv(rotate, dx, dy, dz):
     return u, v
 
 
-@njit_inline
+@njit_force
 def environment_color(env_params, env_image, dx, dy, dz):
     """Colour seen along the unit world direction (dx, dy, dz).
 
