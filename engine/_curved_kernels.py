@@ -19,6 +19,10 @@ midpoints (:func:`mid_normals`, computed once per triangle): 0.039 degrees off o
 against 0.056 for the curved surface's own normal and 0.15 for the blended
 vertex normals.
 
+:func:`curved_gap` is how far a point lies off the curved surface: the surfel
+hit test takes a crossing only where it is small (a ray that passes just
+outside a silhouette has no crossing for the Newton steps to find).
+
 :func:`curved_crossing`, which the kernels call, is compiled once and inlined
 by LLVM (``njit_force``); IR-inlining it into the hit test and the
 rasteriser cost a cold start about 20 s of compiling.  The midpoint normals
@@ -201,6 +205,21 @@ def graze_step(off, d, g):
     if dn == 0.0:
         return 0.0
     return off / dn
+
+
+@njit_inline
+def curved_gap(tri, o, d, s):
+    """How far point X = O + s d lies off the curved triangle, along its
+    unit face normal: (C - X).n / |n|, C the curved point of X's foot on
+    the triangle's plane.  The curved surface is a polynomial of the
+    barycentrics, so the gap is defined beyond the triangle too (its
+    smooth extension); 0 on the surface."""
+    v, n = tri.v, tri.n
+    nl = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    c = (o[0] + s * d[0], o[1] + s * d[1], o[2] + s * d[2])
+    f = ((c[0] - v[tri.ia, 0]) * n[0] + (c[1] - v[tri.ia, 1]) * n[1] + (c[2] - v[tri.ia, 2]) * n[2]) / (nl * nl)
+    foot = (c[0] - f * n[0], c[1] - f * n[1], c[2] - f * n[2])
+    return curved_offset(tri, barycentrics(tri, c), foot, (n[0] / nl, n[1] / nl, n[2] / nl)) - f * nl
 
 
 @njit_force

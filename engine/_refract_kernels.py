@@ -42,7 +42,8 @@ import numpy as np
 from numba.extending import overload
 
 from engine._jit import njit, njit_force, njit_inline, njit_nonrt
-from engine._curved_kernels import EXTEND, V_BEND, CurvedTriangle, barycentrics, curved_crossing, smooth_normal
+from engine._curved_kernels import (EXTEND, V_BEND, CurvedTriangle, barycentrics, curved_crossing, curved_gap,
+                                     smooth_normal)
 from engine._curved_kernels import sub_area as _sub_area
 from engine._raster_kernels import SPREAD_EDGE_ON, SPREAD_FREE
 from engine._shadow_kernels import mark_bit as _mark
@@ -85,6 +86,23 @@ COINCIDENT = 0.1
 #: crossings lie within a pixel of it, and the curved one within a small
 #: fraction of a pixel of the plane's except at grazing angles).
 NEAR_CELLS = 2.0
+#: :func:`hit_surfel`: a crossing of a curved triangle (or of its plane, far
+#: off it) is a hit only if it lies within this many pixel footprints (at its
+#: depth) of the curved surface (:func:`engine._curved_kernels.curved_gap`).
+#: A ray that passes a convex surface just outside its silhouette crosses the
+#: planes of the triangles there, which lie outside the surface, and the
+#: Newton step from such a crossing has no root to go to: it stopped up to a
+#: pixel off the surface, and that was taken as a hit (the speckle clusters of
+#: scenes/paper_solids.toml).  A crossing that converged lies far closer.
+#: Measured (paper_solids and ten curved accuracy scenes, on-path agreement):
+#: 0.5, 0.25, 0.1, 0.05, 0.02, 0.01 and 0.003 each a little better than the
+#: one before, from 0.02 on by at most 0.006 points a step.
+ON_SURFACE = 0.01
+#: Newton steps a curved crossing is given, beyond the first, while it lies
+#: further off its surface than ON_SURFACE: a ray that meets the surface at a
+#: grazing angle converges more slowly.  Measured as ON_SURFACE: 0 lost up to
+#: 0.007 points, 3 was within 0.002 points of 1.
+MORE_STEPS = 1
 # chain record columns (trace_pixel)
 C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, C_PJ = range(12)
 CHAIN_COLS = 12
@@ -461,26 +479,37 @@ def hit_paper(view, ray, seg, q, r, zq, cell, blam):
 
 
 @njit_force
-def _onto_curved(mesh, T, ray, lam, c):
+def _onto_curved(mesh, T, ray, lam, c, tol):
     """A plane's crossing ``lam`` (point ``c``) of triangle ``T``'s ray moved
-    onto the triangle's curved surface (:func:`engine._curved_kernels.curved_crossing`):
-    (followed, lam, normal x, y, z, u, v); not followed (False) when ``T`` is
-    flat or the crossing lies more than EXTEND triangle sizes off it."""
+    onto the triangle's curved surface (:func:`engine._curved_kernels.curved_crossing`,
+    with up to MORE_STEPS more steps while it lies more than ``tol`` off it):
+    (followed, on, lam, normal x, y, z, u, v).  Not followed when ``T`` is
+    flat (on: True) or the crossing lies more than EXTEND triangle sizes off
+    it (on: whether the plane's crossing lies within ``tol`` of the curved
+    surface's extension); followed, ``on`` says whether the crossing found
+    lies within ``tol`` of the surface."""
     mv, mn = mesh.v, mesh.n
     ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
     if not (mv[ia, V_BEND] > 0.0 or mv[ib, V_BEND] > 0.0 or mv[ic, V_BEND] > 0.0):
-        return False, lam, 0.0, 0.0, 0.0, 0.0, 0.0
+        return False, True, lam, 0.0, 0.0, 0.0, 0.0, 0.0
     mids = (mn[T, N_MIDS], mn[T, N_MIDS + 1], mn[T, N_MIDS + 2], mn[T, N_MIDS + 3], mn[T, N_MIDS + 4],
             mn[T, N_MIDS + 5], mn[T, N_MIDS + 6], mn[T, N_MIDS + 7], mn[T, N_MIDS + 8])
     ct = CurvedTriangle(mv, ia, ib, ic, (mn[T, 0], mn[T, 1], mn[T, 2]), mids)
+    o = (ray.px, ray.py, ray.pz)
+    d = (ray.tx, ray.ty, ray.tz)
     lam3 = barycentrics(ct, c)
     if min(lam3[0], lam3[1], lam3[2]) < -EXTEND:
-        return False, lam, 0.0, 0.0, 0.0, 0.0, 0.0
-    lam, (la, lb, lc), (hx, hy, hz) = curved_crossing(ct, (ray.px, ray.py, ray.pz), (ray.tx, ray.ty, ray.tz), lam,
-                                                      lam3, smooth_normal(ct, lam3))
+        return False, abs(curved_gap(ct, o, d, lam)) <= tol, lam, 0.0, 0.0, 0.0, 0.0, 0.0
+    lam, (la, lb, lc), (hx, hy, hz) = curved_crossing(ct, o, d, lam, lam3, smooth_normal(ct, lam3))
+    gap = curved_gap(ct, o, d, lam)
+    k = 0
+    while abs(gap) > tol and k < MORE_STEPS:
+        lam, (la, lb, lc), (hx, hy, hz) = curved_crossing(ct, o, d, lam, (la, lb, lc), (hx, hy, hz))
+        gap = curved_gap(ct, o, d, lam)
+        k += 1
     hu = min(max(la * mv[ia, 6] + lb * mv[ib, 6] + lc * mv[ic, 6], 0.0), 1.0)
     hv = min(max(la * mv[ia, 7] + lb * mv[ib, 7] + lc * mv[ic, 7], 0.0), 1.0)
-    return True, lam, hx, hy, hz, hu, hv
+    return True, abs(gap) <= tol, lam, hx, hy, hz, hu, hv
 
 
 @njit_inline
@@ -524,7 +553,10 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
     to it.  A crossing in a neighbouring pixel counts where it lies on the
     triangle, or on a triangle up to :data:`WALK` edge neighbours away
     (``mesh.adj``, each across the edge the last crossing lies beyond),
-    whose plane (or curved surface) it then is.
+    whose plane (or curved surface) it then is.  On a curved triangle the
+    crossing counts only where it lies within :data:`ON_SURFACE` pixel
+    footprints of the curved surface: a ray passing just outside a
+    silhouette crosses the planes there but not the surface.
 
     Returns (accepted, lam, X x, y, z, threshold, normal x, y, z, u, v).
     """
@@ -545,17 +577,18 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
             and Y < cj + 1.0 + NEAR_CELLS):
         # far from the pixel: neither the crossing nor the curved one beside it is in reach
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    curved, lam, hnx, hny, hnz, hu, hv = _onto_curved(mesh, T, ray, lam, (cx, cy, cz))
+    curved, on, lam, hnx, hny, hnz, hu, hv = _onto_curved(mesh, T, ray, lam, (cx, cy, cz), ON_SURFACE * seg.s * uvz)
     if curved:
         ahead, cx, cy, cz, uvz, X, Y = _ray_point(view, ray, seg, lam, blam)
         if not ahead:
             return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    ok = X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0
+    ok = on and X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0
     if not ok and X >= ci - 1.0 and X < ci + 2.0 and Y >= cj - 1.0 and Y < cj + 2.0:
         # In a neighbouring pixel: accepted if on the point's own triangle.
         # Along a surface's silhouette or border, the strip between the last
         # pixel centre it covers and its edge holds no point of it.
         la, lb, lc, ok = _on_triangle(mesh, T, cx, cy, cz)
+        ok = ok and on
         # Or a few edge neighbours further (``mesh.adj``), across the edge
         # the crossing lies beyond each time: a facet seen edge-on (a
         # silhouette) covers no pixel centre, and a ray that leaves by it
@@ -588,7 +621,10 @@ def hit_surfel(view, mesh, ray, seg, T, r, cell, blam):
             T, lam, cx, cy, cz, uvz = N, s, qx, qy, qz, qvz
             la, lb, lc, ok = _on_triangle(mesh, T, cx, cy, cz)
             if ok:
-                curved, lam, hnx, hny, hnz, hu, hv = _onto_curved(mesh, T, ray, lam, (cx, cy, cz))
+                curved, on, lam, hnx, hny, hnz, hu, hv = _onto_curved(mesh, T, ray, lam, (cx, cy, cz),
+                                                                      ON_SURFACE * seg.s * uvz)
+                if not on:
+                    return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
                 if curved:
                     if lam <= seg.eps or lam >= blam:
                         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0

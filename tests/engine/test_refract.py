@@ -20,7 +20,7 @@ from engine import _refract_kernels as RK
 from engine.loader import load_scene
 from engine.camera import make_view
 from engine.reference import build_tables, render_reference, trace_ray
-from engine.refract import ViewParams
+from engine.refract import StoreArrays, ViewParams
 from engine.render import HIT_TESTS, Renderer
 from engine.scene import Camera, Checker, Light, Material, Scene, Surface
 
@@ -386,6 +386,59 @@ def test_trace_pixel_matches_the_image(hit_test):
 
 def _project_view(view, p):
     return view.project(view.to_view(np.asarray(p)))
+
+
+def _first_hit(renderer, origin, direction, cur):
+    """The march's first hit (``RK.Hit``) of the ray origin + lam direction
+    over the renderer's store, as a chain's ray from stored point ``cur``
+    (outside its surface) would find it."""
+    tracer = renderer.tracer
+    store = StoreArrays.of(renderer.store)
+    ray = RK.Ray(*map(float, origin), *map(float, _unit(direction)), int(cur), -1.0)
+    return RK.march(store, tracer._update_pyramid(store), renderer.mesh_tables(), tracer._params, tracer._opts,
+                    ray, np.zeros(tracer._read_grid[2], np.uint64))
+
+
+def test_rays_passing_a_curved_silhouette_miss_it():
+    """Rays that pass a sphere just outside (0.1 and 0.3 pixel footprints at
+    its silhouette, seen from the eye), nearly along the eye's rays, miss it:
+    they cross the planes of the triangles there, which lie outside the
+    sphere, and the Newton step from such a crossing onto the curved
+    triangle has no root to go to; it stopped off the surface and was taken
+    as a hit (107 and 47 of these 200 rays until 2026-12-17: the speckle
+    clusters of scenes/paper_solids.toml, rays from the glass ball's rim
+    meeting the torus).  Rays 0.3 footprints inside it hit it, on the
+    sphere."""
+    ball = Surface("ball", "sphere", {"center": (0.0, 0.0, -5.0), "radius": 1.0}, (32, 16),
+                   material=Material(color=(0.9, 0.5, 0.1), shading="lambert"))
+    scene = Scene(camera=Camera(eye=(0.0, 0.0, 0.0), look_at=(0.0, 0.0, -1.0), fov=40.0, width=160, height=120),
+                  surfaces=(ball, _wall(-12.0)))
+    renderer = Renderer(scene, "surfel")
+    sid = renderer.store.sid[:renderer.store.z.shape[0]]
+    cur = np.flatnonzero(sid == 1)[0]  # a wall point: the rays' origin is on no surface they may meet
+    centre = np.array([0.0, 0.0, -5.0])
+    sin_t = 1.0 / 5.0  # the silhouette: where the eye's rays touch the sphere
+    rng = np.random.default_rng(7)
+    for delta in (-0.3, 0.1, 0.3):  # pixel footprints, outwards
+        taken = 0
+        for _ in range(200):
+            a = rng.uniform(0.0, 2.0 * math.pi)
+            n = math.sqrt(1.0 - sin_t ** 2) * np.array([math.cos(a), math.sin(a), 0.0]) + sin_t * np.array([0, 0, 1.0])
+            q = centre + n  # on the silhouette, normal n
+            along = _unit(q - (q @ n) * n)  # the eye's ray there, tangent to the sphere
+            side = _unit(np.cross(n, along))
+            tilt = rng.uniform(-0.35, 0.35)
+            d = math.cos(tilt) * along + math.sin(tilt) * side
+            foot = renderer.view.s * -q[2]
+            hit = _first_hit(renderer, q + delta * foot * n - 1.2 * d, d, cur)
+            on_ball = hit.h >= 0 and sid[hit.h] == 0
+            taken += on_ball
+            if on_ball:
+                assert np.linalg.norm(np.array([hit.x, hit.y, hit.z]) - centre) == pytest.approx(1.0, abs=2e-3)
+        if delta > 0.0:
+            assert taken == 0, delta
+        else:
+            assert taken >= 190  # measured 199 of 200
 
 
 def test_hit_normals_follow_a_sphere_finer_than_the_pixels():
