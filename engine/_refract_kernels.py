@@ -498,15 +498,22 @@ def _onto_curved(mesh, T, ray, lam, c, tol):
     o = (ray.px, ray.py, ray.pz)
     d = (ray.tx, ray.ty, ray.tz)
     lam3 = barycentrics(ct, c)
-    if min(lam3[0], lam3[1], lam3[2]) < -EXTEND:
-        return False, abs(curved_gap(ct, o, d, lam)) <= tol, lam, 0.0, 0.0, 0.0, 0.0, 0.0
-    lam, (la, lb, lc), (hx, hy, hz) = curved_crossing(ct, o, d, lam, lam3, smooth_normal(ct, lam3))
-    gap = curved_gap(ct, o, d, lam)
+    followed = min(lam3[0], lam3[1], lam3[2]) >= -EXTEND
+    g = smooth_normal(ct, lam3) if followed else (0.0, 0.0, 0.0)
+    # one call site each (both are inlined): steps, then the gap after each
+    steps = 1 + MORE_STEPS if followed else 0
     k = 0
-    while abs(gap) > tol and k < MORE_STEPS:
-        lam, (la, lb, lc), (hx, hy, hz) = curved_crossing(ct, o, d, lam, (la, lb, lc), (hx, hy, hz))
+    while True:
+        if k < steps:
+            lam, lam3, g = curved_crossing(ct, o, d, lam, lam3, g)
+            k += 1
         gap = curved_gap(ct, o, d, lam)
-        k += 1
+        if k >= steps or abs(gap) <= tol:
+            break
+    if not followed:
+        return False, abs(gap) <= tol, lam, 0.0, 0.0, 0.0, 0.0, 0.0
+    la, lb, lc = lam3
+    hx, hy, hz = g
     hu = min(max(la * mv[ia, 6] + lb * mv[ib, 6] + lc * mv[ic, 6], 0.0), 1.0)
     hv = min(max(la * mv[ia, 7] + lb * mv[ib, 7] + lc * mv[ic, 7], 0.0), 1.0)
     return True, abs(gap) <= tol, lam, hx, hy, hz, hu, hv
