@@ -99,7 +99,8 @@ def render(request: RenderRequest) -> int:
     with numba_threads(request.threads), CompileNotice(quiet=request.outputs.quiet):
         # with an empty numba cache, the trace kernels compile in a second
         # process while this one compiles back-projection (engine/warmup.py)
-        warmup.start(hit_test=request.hit_test)
+        # and, for an animation, the incremental frames' kernels while it waits for them
+        warmup.start(hit_test=request.hit_test, animated=len(request.frames) > 1)
         try:
             return sink.run(local_frames(request, sink.kept))
         finally:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import subprocess
 
-__all__ = ["EVENT", "TIMEOUT", "cancel", "pending", "set_helper", "wait"]
+__all__ = ["EVENT", "TIMEOUT", "cancel", "pending", "set_helper", "wait", "while_waiting"]
 
 #: Seconds :func:`wait` waits for the helper before compiling in this process.
 TIMEOUT = 600.0
@@ -16,11 +16,21 @@ TIMEOUT = 600.0
 EVENT = "engine:compile-helper"
 
 _helper = None  # the running helper's subprocess.Popen, or None
+_jobs = []  # what this process compiles when it would otherwise wait for the helper
 
 
 def set_helper(process: subprocess.Popen | None) -> None:
     global _helper
     _helper = process
+    _jobs.clear()
+
+
+def while_waiting(job) -> None:
+    """Call ``job()`` (compiling kernels needed later, after the first
+    trace) at :func:`wait`, if the helper is still running then: the time
+    this process would spend idle.  Forgotten by the next :func:`set_helper`
+    or :func:`cancel`."""
+    _jobs.append(job)
 
 
 def pending() -> bool:
@@ -34,8 +44,13 @@ def wait(timeout: float = TIMEOUT) -> None:
     kernel loads it from the cache or compiles it here."""
     global _helper
     helper, _helper = _helper, None
+    jobs = _jobs[:]
+    _jobs.clear()
     if helper is None:
         return
+    for job in jobs:
+        if helper.poll() is None:
+            job()
     from numba.core import event
 
     with event.trigger_event(EVENT):
@@ -51,6 +66,7 @@ def cancel() -> None:
     its first trace: an error, Ctrl-C, every frame kept by ``--resume``)."""
     global _helper
     helper, _helper = _helper, None
+    _jobs.clear()
     if helper is not None and helper.poll() is None:
         helper.kill()
         helper.wait()

@@ -1,11 +1,15 @@
 """The project's jit decorators (one place, so every kernel compiles alike).
 
 ``njit`` caches compiled code on disk and never uses fastmath, so results do
-not change between runs; ``pjit`` adds ``parallel=True`` for kernels whose
-outer ``prange`` iterations write disjoint outputs (bit-identical for any
-thread count).  The engine's hot kernels are serial ``njit`` kernels over a
-range instead, run on the numba threads by :func:`split_run`: parfor
-lowering made a cold start (empty cache) cost 1.5-5 s more per kernel.
+not change between runs.  All use numpy's error model: a float division by
+zero gives inf or NaN instead of raising ZeroDivisionError, so no division
+carries a test and a branch to raise (the kernels guard their divisors, so
+results are the same; a cold start compiles about 7 % less code).
+``pjit`` adds ``parallel=True`` for kernels whose outer ``prange``
+iterations write disjoint outputs (bit-identical for any thread count).
+The engine's hot kernels are serial ``njit`` kernels over a range instead,
+run on the numba threads by :func:`split_run`: parfor lowering made a cold
+start (empty cache) cost 1.5-5 s more per kernel.
 """
 
 import os
@@ -17,20 +21,20 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba  # noqa: E402  (after the environment it reads)
 
-njit = numba.njit(cache=True, nogil=True, fastmath=False)
+njit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 #: For small helpers called per visited pixel with array arguments: inlined
 #: at the numba IR level, so no per-call reference counting of the arrays
 #: (which cost ~100 ns a call in the march).
-njit_inline = numba.njit(cache=True, nogil=True, fastmath=False, inline="always")
+njit_inline = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
 #: For a helper that would be inlined at the IR level many times over: it
 #: compiles once on its own and LLVM inlines it (``alwaysinline``), so the
 #: machine code is as inlined but numba types and copies its IR only once.
-njit_force = numba.njit(cache=True, nogil=True, fastmath=False, forceinline=True, _nrt=False)
-pjit = numba.njit(cache=True, nogil=True, fastmath=False, parallel=True)
+njit_force = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", forceinline=True, _nrt=False)
+pjit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", parallel=True)
 prange = numba.prange
 #: For hot functions that allocate nothing but take many arrays: without the
 #: runtime's reference counting of array arguments on every call.
-njit_nonrt = numba.njit(cache=True, nogil=True, fastmath=False, _nrt=False)
+njit_nonrt = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", _nrt=False)
 
 
 _pool = None  # worker threads of split_run, made on first use

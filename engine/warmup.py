@@ -31,9 +31,9 @@ import sys
 
 import numpy as np
 
-from engine._compiling import EVENT, TIMEOUT, cancel, pending, set_helper, wait
+from engine._compiling import EVENT, TIMEOUT, cancel, pending, set_helper, wait, while_waiting
 
-__all__ = ["EVENT", "TIMEOUT", "cached", "cancel", "compile_leaves", "compile_trace", "leaf_examples",
+__all__ = ["EVENT", "TIMEOUT", "cached", "cancel", "compile_edits", "compile_leaves", "compile_trace", "leaf_examples",
            "march_examples", "pending", "start", "trace_example", "wait"]
 
 _PRECISIONS = {"float32": np.float32, "float64": np.float64}
@@ -152,6 +152,29 @@ def compile_leaves(precision=np.float32, hit_test: str = "surfel") -> None:
     _compile_examples(lambda: leaf_examples(precision, hit_test))
 
 
+def compile_edits(precision=np.float32) -> None:
+    """Compile (or load from the cache) the kernels of an incremental frame,
+    which an animation needs from its second frame on: a surface's points
+    removed from the store and inserted again (:class:`engine.store.Store`),
+    and the store tiles they touch marked (``Tracer.mark_pixels``), done
+    here on a 2 x 2 store.  Never fails: the frame compiles what it needs."""
+    try:
+        from engine import _refract_kernels as RK
+        from engine.store import PointBatch, Store
+
+        n = 3
+        batch = PointBatch(np.array([0, 3, 3], np.int32), np.array([1.0, 2.0, 1.5], precision),
+                           np.zeros((n, 3), precision), np.zeros((n, 3), precision), np.zeros((n, 2), precision),
+                           np.zeros(n, np.uint8), np.zeros(n, np.int32))
+        store = Store(2, 2, capacity=16, precision=precision)
+        store.insert(0, batch)
+        RK.mark_tiles(store.pix[store.surfaces[0]], store.width, 1, np.zeros(1, bool))
+        store.remove(0)
+        store.insert(0, batch)
+    except Exception:
+        pass
+
+
 def compile_trace(precision=np.float32, hit_test: str = "surfel") -> None:
     """Compile (or load from the cache) the trace kernels for these types."""
     from engine import _refract_kernels as RK
@@ -180,10 +203,12 @@ def cached(precision=np.float32, hit_test: str = "surfel") -> bool | None:
         return None
 
 
-def start(precision=np.float32, hit_test: str = "surfel") -> bool:
+def start(precision=np.float32, hit_test: str = "surfel", animated: bool = False) -> bool:
     """Start compiling the trace kernels in a helper process, unless they are
     cached (or that cannot be told) or numba runs one thread; whether a
-    helper was started.  Compiles :func:`leaf_examples` here meanwhile.
+    helper was started.  Compiles :func:`leaf_examples` here meanwhile, and
+    for an ``animated`` render :func:`compile_edits` while the first trace
+    would wait for the helper (:func:`engine._compiling.while_waiting`).
 
     The helper is ``sys.executable`` running this module, with this
     process's environment (so the same ``NUMBA_CACHE_DIR``) and this
@@ -203,6 +228,8 @@ def start(precision=np.float32, hit_test: str = "surfel") -> bool:
                                     stderr=subprocess.DEVNULL))
     except OSError:  # no helper: this process compiles, as without one
         return False
+    if animated:
+        while_waiting(lambda: compile_edits(precision))
     compile_leaves(precision, hit_test)
     return True
 

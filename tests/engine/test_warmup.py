@@ -12,6 +12,7 @@ import pytest
 
 from engine import _compiling
 from engine import _refract_kernels as RK
+from engine import _store_kernels as SK
 from engine import warmup
 from engine.render import Renderer
 from tests.conftest import glass_scene
@@ -74,6 +75,53 @@ def test_a_failed_helper_leaves_the_trace_to_this_process(monkeypatch):
     assert not warmup.pending()
     image = Renderer(glass_scene(16, 12), "surfel").render()
     assert np.array_equal(image, Renderer(glass_scene(16, 12), "surfel").render())
+
+
+def test_edit_examples_have_the_real_call_types(monkeypatch):
+    """compile_edits calls the store's edit kernels with the types an
+    incremental frame does (a surface moved, with shadows), or the
+    compiles it does while waiting would be wasted."""
+    from dataclasses import replace
+
+    seen = {"edits": set(), "frame": set()}
+    kind = ["edits"]
+    for module, name in [(SK, "write_points"), (SK, "group_batch"), (SK, "relocation_need"),
+                         (SK, "relocations"), (SK, "insert_groups"), (SK, "remove_surface"), (RK, "mark_tiles")]:
+        def record(*args, _f=getattr(module, name), _name=name):
+            seen[kind[0]].add((_name, _types(args)))
+            return _f(*args)
+        monkeypatch.setattr(module, name, record)
+    warmup.compile_edits(np.float32)
+    kind[0] = "frame"
+    scene = glass_scene(16, 12, shadows=True)
+    renderer = Renderer(scene, "surfel")
+    renderer.render()
+    ball = scene.surfaces[0]
+    moved = replace(scene, surfaces=(replace(ball, translate=(0.1, 0.0, 0.0)),)
+                    + scene.surfaces[1:])
+    assert not renderer.update(moved, [0]).rebuilt
+    renderer.render()
+    assert {name for name, _ in seen["frame"]} == {name for name, _ in seen["edits"]}
+    assert seen["frame"] <= seen["edits"]
+
+
+def test_jobs_run_while_the_helper_runs_only(monkeypatch):
+    ran = []
+    helper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    monkeypatch.setattr(_compiling, "_helper", helper)
+    _compiling.while_waiting(lambda: ran.append("busy") or helper.kill())
+    _compiling.wait()
+    assert ran == ["busy"] and not warmup.pending()
+    done = subprocess.Popen([sys.executable, "-c", "pass"])
+    done.wait()
+    _compiling.set_helper(done)
+    _compiling.while_waiting(lambda: ran.append("done"))
+    _compiling.wait()
+    _compiling.set_helper(subprocess.Popen([sys.executable, "-c", "pass"]))
+    _compiling.while_waiting(lambda: ran.append("cancelled"))
+    warmup.cancel()
+    _compiling.wait()
+    assert ran == ["busy"]
 
 
 def test_cancel_stops_the_helper(monkeypatch):
