@@ -989,9 +989,10 @@ def _pop_ray(row):
 
 
 @njit_nonrt
-def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, scratch, record, reads_row):
-    """Colour of store pixel (si, sj): its tree of refracted and reflected
-    rays (2.5, and SCENE_FORMAT.md "Reflection, Fresnel and absorption").
+def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, out, depth_out, reads, chain):
+    """Trace the image tiles (IMAGE_TILE x IMAGE_TILE pixels) listed in
+    ``tile_list``: each pixel's tree of refracted and reflected rays (2.5,
+    and SCENE_FORMAT.md "Reflection, Fresnel and absorption").
 
     From the pixel's first point: shade, composite front to back, and follow
     the rays that leave it (marching each, :func:`march`, to the next
@@ -1003,152 +1004,43 @@ def trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, scrat
     found after ``shading.max_depth`` events sends its rays to the
     environment untraced; a ray weighing less than :data:`BRANCH_CUTOFF`
     adds nothing.  Refracted rays are followed first, reflected ones wait on
-    a stack (the first :func:`stack_rows` rows of ``scratch``, float64);
-    with ``record`` the points found go, in that order, to the rows of
-    ``scratch`` after the stack (CHAIN_COLS columns; as many as fit).  The
-    groups the marches read are marked in ``reads_row``, and so are the
-    light-store groups its points' shadow lookups read (``lights``: an
-    :class:`engine._shadow_kernels.LightStoreArrays`).  Returns (r, g, b,
-    number of points found).
-    """
-    pos, nrm, uv, sid = store.pos, store.nrm, store.uv, store.sid
-    materials, light_rows, ambient = shading.materials, shading.lights, shading.ambient
-    dx, dy, dz = pixel_ray(view, si, sj)
-    p = sj * view.W + si
-    if store.seq_len[p] == 0:
-        r, g, b = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
-        return r, g, b, 0
-    base = stack_rows(shading.max_depth)
-    # float64 and int64 from the start: the loop carries the hits' values
-    f64 = np.float64
-    cur = np.int64(store.seq[store.seq_start[p]])
-    px = f64(pos[cur, 0])
-    py = f64(pos[cur, 1])
-    pz = f64(pos[cur, 2])
-    nx = f64(nrm[cur, 0])
-    ny = f64(nrm[cur, 1])
-    nz = f64(nrm[cur, 2])
-    cu = f64(uv[cur, 0])
-    cv = f64(uv[cur, 1])
-    thr = 0.0
-    ci = si
-    cj = sj
-    acc = (0.0, 0.0, 0.0)
-    w = (1.0, 1.0, 1.0)
-    events = 0
-    found = 0
-    top = 0
-    while True:
-        # -- the point found: its own colour, and the rays that leave it
-        m = shading.mat_of[sid[cur]]
-        t = materials[m, M_OPACITY]
-        mirror = materials[m, M_MIRROR]
-        if record and base + found < scratch.shape[0]:
-            _record(scratch, base + found, (px, py, pz), (nx, ny, nz), sid[cur], t, thr, cur, (ci, cj))
-        found += 1
-        if t > 0.0:  # a fully transparent point's own colour adds w 0 C = 0: not shaded (exact)
-            color = shade(materials, light_rows, ambient, m, surface_color(shading, m, cu, cv),
-                          (px, py, pz), (nx, ny, nz), (-dx, -dy, -dz), lights, reads_row)
-            keep = 1.0 - mirror  # exact 1 without a mirror: (w t) C as the paper's chain
-            acc = (acc[0] + w[0] * t * (keep * color[0]), acc[1] + w[1] * t * (keep * color[1]),
-                   acc[2] + w[2] * t * (keep * color[2]))
-        dn = dx * nx + dy * ny + dz * nz
-        fres = 0.0
-        tw = (0.0, 0.0, 0.0)
-        tx, ty, tz, tir = dx, dy, dz, False
-        if t < 1.0:
-            ior = materials[m, M_IOR]
-            tx, ty, tz, tir = refract(dx, dy, dz, nx, ny, nz, ior, shading.ambient_ior)
-            if materials[m, M_FRESNEL] > 0.0:
-                eta = ior / shading.ambient_ior if dn > 0.0 else shading.ambient_ior / ior
-                fres = fresnel_reflectance(abs(dn), eta)
-            tw = (w[0] * (1.0 - t) * (1.0 - fres), w[1] * (1.0 - t) * (1.0 - fres),
-                  w[2] * (1.0 - t) * (1.0 - fres))
-        share = t * mirror + (1.0 - t) * fres
-        absorb = (materials[m, M_ABS_R], materials[m, M_ABS_G], materials[m, M_ABS_B])
-        none = (0.0, 0.0, 0.0)
-        if share > 0.0 and max(w[0], w[1], w[2]) * share >= BRANCH_CUTOFF:
-            # reflected: stays on the side it arrived from (inside if it came from inside)
-            rx, ry, rz = dx - 2.0 * dn * nx, dy - 2.0 * dn * ny, dz - 2.0 * dn * nz
-            rl = math.sqrt(rx * rx + ry * ry + rz * rz)
-            inside = dn > 0.0
-            top = push_ray(scratch, top, (px, py, pz), (rx / rl, ry / rl, rz / rl),
-                        (w[0] * share, w[1] * share, w[2] * share), events + 1, cur, 1.0 if inside else -1.0,
-                        absorb if inside else none)
-        if max(tw[0], tw[1], tw[2]) >= BRANCH_CUTOFF:
-            # refracted: inside after entering, or after reflecting inside
-            inside = (dn < 0.0) != tir
-            ray = Ray(px, py, pz, tx, ty, tz, cur, 1.0 if inside else -1.0)
-            w = tw
-            ab = absorb if inside else none
-            events += 1
-            dx, dy, dz = tx, ty, tz
-        elif top > 0:
-            top -= 1
-            ray, w, ab, events = _pop_ray(scratch[top])
-            dx, dy, dz = ray.tx, ray.ty, ray.tz
-        else:
-            return acc[0], acc[1], acc[2], found
-        # -- follow rays until one finds a point (or none is left)
-        while True:
-            if events <= shading.max_depth:  # the ray is event number ``events``
-                hit = march(store, pyramid, mesh, view, opts, ray, reads_row)
-            else:
-                hit = _no_hit()
-            if hit.h >= 0:
-                w = absorbed(w, ab, hit.lam)
-                if max(w[0], w[1], w[2]) >= BRANCH_CUTOFF:
-                    break
-            else:
-                w = absorbed(w, ab, np.inf)
-                if max(w[0], w[1], w[2]) >= BRANCH_CUTOFF:
-                    env = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
-                    acc = (acc[0] + w[0] * env[0], acc[1] + w[1] * env[1], acc[2] + w[2] * env[2])
-            if top == 0:
-                return acc[0], acc[1], acc[2], found
-            top -= 1
-            ray, w, ab, events = _pop_ray(scratch[top])
-            dx, dy, dz = ray.tx, ray.ty, ray.tz
-        cur = hit.h
-        px, py, pz = hit.x, hit.y, hit.z
-        nx, ny, nz = hit.nx, hit.ny, hit.nz
-        cu, cv = hit.u, hit.v
-        thr, ci, cj = hit.thr, hit.i, hit.j
+    a stack: the first :func:`stack_rows` rows of ``chain`` (SCRATCH_COLS
+    columns, float64), zeroed per tile.  For the store pixel
+    ``opts.record`` (a flat index; -1 for none) the points found go, in
+    that order, to the rows of ``chain`` after the stack (CHAIN_COLS
+    columns; as many as fit): :meth:`engine.refract.Tracer.trace_pixel`.
 
-
-@njit_nonrt
-def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, out, depth_out, reads, chain):
-    """Trace the image tiles (IMAGE_TILE x IMAGE_TILE pixels) listed in ``tile_list``.
-
-    Writes their pixels of ``out`` (h, w, 3) float32 and ``depth_out``
-    (h, w) int32 chain lengths, and each tile's row of ``reads`` (image
-    tiles, words) uint64: the bitset of the groups (GROUP x GROUP store
-    tiles) its pixels' results depend on (those their marches walked, and
-    their own, and the light-store groups of its shadow lookups).  A pixel's result is a function of those groups' content
-    only, so after an edit only the tiles whose reads meet the changed store
-    tiles need tracing again, and the image stays bit-identical to a full
-    trace.  ``chain`` is scratch for :func:`trace_chain` (its ray stack:
-    (:func:`stack_rows` (max_depth), SCRATCH_COLS) float64), zeroed per
-    tile.  Serial: :meth:`engine.refract.Tracer.trace` runs chunks of the
-    list on the numba threads (``engine._jit.split_run``), each with a
-    ``chain`` of its own.
+    Writes the tiles' pixels of ``out`` (h, w, 3) float32 and ``depth_out``
+    (h, w) int32 (the number of points found), and each tile's row of
+    ``reads`` (image tiles, words) uint64: the bitset of the groups (GROUP x
+    GROUP store tiles) its pixels' results depend on (those their marches
+    walked, and their own, and the light-store groups of their points'
+    shadow lookups: ``lights``, an
+    :class:`engine._shadow_kernels.LightStoreArrays`).  A pixel's result is
+    a function of those groups' content only, so after an edit only the
+    tiles whose reads meet the changed store tiles need tracing again, and
+    the image stays bit-identical to a full trace.  Serial:
+    :meth:`engine.refract.Tracer.trace` runs chunks of the list on the numba
+    threads (``engine._jit.split_run``), each with a ``chain`` of its own.
 
     Without the runtime, so that reading the tuples' arrays counts no
-    references per pixel; one kernel (not a tile kernel called per tile):
+    references per pixel.  One kernel level for the tiles and the chain:
     every kernel level re-optimises and re-emits the machine code of all
-    the trace it links, which cost a cold start 1.5-2 s for that level.
+    the trace it links, which cost a cold start 3-4 s for the chain's.
     """
     seq, seq_start, seq_len, pos, nrm, uv, sid = (store.seq, store.seq_start, store.seq_len, store.pos,
                                                   store.nrm, store.uv, store.sid)
-    materials, mat_of, light_rows = shading.materials, shading.mat_of, shading.lights
+    materials, light_rows, ambient = shading.materials, shading.lights, shading.ambient
     h_img, w_img = out.shape[0], out.shape[1]
     twi = (w_img + IMAGE_TILE - 1) // IMAGE_TILE
     rgw = (pyramid.tiles.shape[1] + GROUP - 1) // GROUP
+    base = stack_rows(shading.max_depth)
+    f64 = np.float64  # the chain carries the hits' float64 and int64 values from the start
     for q in range(tile_list.shape[0]):
-        t = tile_list[q]
-        row = reads[t]
-        oi = t % twi
-        oj = t // twi
+        tile = tile_list[q]
+        row = reads[tile]
+        oi = tile % twi
+        oj = tile // twi
         row[:] = 0
         chain[:] = 0.0
         for j in range(oj * IMAGE_TILE, min(oj * IMAGE_TILE + IMAGE_TILE, h_img)):
@@ -1157,32 +1049,114 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, ou
                 sj = j + view.GY
                 _mark(row, (sj // TILE // GROUP) * rgw + si // TILE // GROUP)
                 p = sj * view.W + si
-                # fast path (no call): an empty sequence or an opaque first point that is no mirror
+                dx, dy, dz = pixel_ray(view, si, sj)
+                found = 0
                 if seq_len[p] == 0:
-                    dx, dy, dz = pixel_ray(view, si, sj)
-                    r, g, b = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
-                    n = 0
-                elif (materials[mat_of[sid[seq[seq_start[p]]]], M_OPACITY] >= 1.0
-                      and materials[mat_of[sid[seq[seq_start[p]]]], M_MIRROR] == 0.0):
-                    h = seq[seq_start[p]]
-                    m = mat_of[sid[h]]
-                    dx, dy, dz = pixel_ray(view, si, sj)
-                    # float64 as in trace_chain: one signature of shade (exact, as
-                    # float32 operands are widened before any arithmetic anyway)
-                    f64 = np.float64
-                    r, g, b = shade(materials, light_rows, shading.ambient, m,
-                                    surface_color(shading, m, f64(uv[h, 0]), f64(uv[h, 1])),
-                                    (f64(pos[h, 0]), f64(pos[h, 1]), f64(pos[h, 2])),
-                                    (f64(nrm[h, 0]), f64(nrm[h, 1]), f64(nrm[h, 2])), (-dx, -dy, -dz), lights,
-                                    row)
-                    n = 1
+                    acc = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
                 else:
-                    r, g, b, n = trace_chain(si, sj, store, pyramid, mesh, view, shading, opts, lights, chain,
-                                             False, row)
-                out[j, i, 0] = r
-                out[j, i, 1] = g
-                out[j, i, 2] = b
-                depth_out[j, i] = n
+                    record = p == opts.record
+                    cur = np.int64(seq[seq_start[p]])
+                    px = f64(pos[cur, 0])
+                    py = f64(pos[cur, 1])
+                    pz = f64(pos[cur, 2])
+                    nx = f64(nrm[cur, 0])
+                    ny = f64(nrm[cur, 1])
+                    nz = f64(nrm[cur, 2])
+                    cu = f64(uv[cur, 0])
+                    cv = f64(uv[cur, 1])
+                    thr = 0.0
+                    ci = si
+                    cj = sj
+                    acc = (0.0, 0.0, 0.0)
+                    w = (1.0, 1.0, 1.0)
+                    events = 0
+                    top = 0
+                    while True:
+                        # -- the point found: its own colour, and the rays that leave it
+                        m = shading.mat_of[sid[cur]]
+                        t = materials[m, M_OPACITY]
+                        mirror = materials[m, M_MIRROR]
+                        if record and base + found < chain.shape[0]:
+                            _record(chain, base + found, (px, py, pz), (nx, ny, nz), sid[cur], t, thr, cur,
+                                    (ci, cj))
+                        found += 1
+                        if t > 0.0:  # a fully transparent point's own colour adds w 0 C = 0: not shaded (exact)
+                            color = shade(materials, light_rows, ambient, m, surface_color(shading, m, cu, cv),
+                                          (px, py, pz), (nx, ny, nz), (-dx, -dy, -dz), lights, row)
+                            keep = 1.0 - mirror  # exact 1 without a mirror: (w t) C as the paper's chain
+                            acc = (acc[0] + w[0] * t * (keep * color[0]), acc[1] + w[1] * t * (keep * color[1]),
+                                   acc[2] + w[2] * t * (keep * color[2]))
+                        dn = dx * nx + dy * ny + dz * nz
+                        fres = 0.0
+                        tw = (0.0, 0.0, 0.0)
+                        tx, ty, tz, tir = dx, dy, dz, False
+                        if t < 1.0:
+                            ior = materials[m, M_IOR]
+                            tx, ty, tz, tir = refract(dx, dy, dz, nx, ny, nz, ior, shading.ambient_ior)
+                            if materials[m, M_FRESNEL] > 0.0:
+                                eta = ior / shading.ambient_ior if dn > 0.0 else shading.ambient_ior / ior
+                                fres = fresnel_reflectance(abs(dn), eta)
+                            tw = (w[0] * (1.0 - t) * (1.0 - fres), w[1] * (1.0 - t) * (1.0 - fres),
+                                  w[2] * (1.0 - t) * (1.0 - fres))
+                        share = t * mirror + (1.0 - t) * fres
+                        absorb = (materials[m, M_ABS_R], materials[m, M_ABS_G], materials[m, M_ABS_B])
+                        none = (0.0, 0.0, 0.0)
+                        if share > 0.0 and max(w[0], w[1], w[2]) * share >= BRANCH_CUTOFF:
+                            # reflected: stays on the side it arrived from (inside if it came from inside)
+                            rx, ry, rz = dx - 2.0 * dn * nx, dy - 2.0 * dn * ny, dz - 2.0 * dn * nz
+                            rl = math.sqrt(rx * rx + ry * ry + rz * rz)
+                            inside = dn > 0.0
+                            top = push_ray(chain, top, (px, py, pz), (rx / rl, ry / rl, rz / rl),
+                                           (w[0] * share, w[1] * share, w[2] * share), events + 1, cur,
+                                           1.0 if inside else -1.0, absorb if inside else none)
+                        if max(tw[0], tw[1], tw[2]) >= BRANCH_CUTOFF:
+                            # refracted: inside after entering, or after reflecting inside
+                            inside = (dn < 0.0) != tir
+                            ray = Ray(px, py, pz, tx, ty, tz, cur, 1.0 if inside else -1.0)
+                            w = tw
+                            ab = absorb if inside else none
+                            events += 1
+                            dx, dy, dz = tx, ty, tz
+                        elif top > 0:
+                            top -= 1
+                            ray, w, ab, events = _pop_ray(chain[top])
+                            dx, dy, dz = ray.tx, ray.ty, ray.tz
+                        else:
+                            break
+                        # -- follow rays until one finds a point (or none is left)
+                        done = False
+                        while True:
+                            if events <= shading.max_depth:  # the ray is event number ``events``
+                                hit = march(store, pyramid, mesh, view, opts, ray, row)
+                            else:
+                                hit = _no_hit()
+                            if hit.h >= 0:
+                                w = absorbed(w, ab, hit.lam)
+                                if max(w[0], w[1], w[2]) >= BRANCH_CUTOFF:
+                                    break
+                            else:
+                                w = absorbed(w, ab, np.inf)
+                                if max(w[0], w[1], w[2]) >= BRANCH_CUTOFF:
+                                    env = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
+                                    acc = (acc[0] + w[0] * env[0], acc[1] + w[1] * env[1],
+                                           acc[2] + w[2] * env[2])
+                            if top == 0:
+                                done = True
+                                break
+                            top -= 1
+                            ray, w, ab, events = _pop_ray(chain[top])
+                            dx, dy, dz = ray.tx, ray.ty, ray.tz
+                        if done:
+                            break
+                        cur = hit.h
+                        px, py, pz = hit.x, hit.y, hit.z
+                        nx, ny, nz = hit.nx, hit.ny, hit.nz
+                        cu, cv = hit.u, hit.v
+                        thr, ci, cj = hit.thr, hit.i, hit.j
+                out[j, i, 0] = acc[0]
+                out[j, i, 1] = acc[1]
+                out[j, i, 2] = acc[2]
+                depth_out[j, i] = found
 
 
 @njit

@@ -5,7 +5,7 @@ Where each step of the paper is done (kernels in ``engine/_refract_kernels.py``)
 
 2.1 Dynamic array
     Per pixel, the points its trace finds, in order: the chain, recorded
-    by :func:`~engine._refract_kernels.trace_chain` and read back as
+    by :func:`~engine._refract_kernels.trace_tiles` and read back as
     :class:`ChainPoint` (:meth:`Tracer.trace_pixel`).
 2.2 Refraction direction
     At a transparent point, the refracted direction T by Snell's law, with
@@ -34,7 +34,7 @@ Where each step of the paper is done (kernels in ``engine/_refract_kernels.py``)
 2.5 Chain and compositing
     Refract again at the nearest hit until an opaque point, nothing found
     (the environment) or ``max_depth``:
-    :func:`~engine._refract_kernels.trace_chain`; front to back,
+    :func:`~engine._refract_kernels.trace_tiles`; front to back,
     I = t I_near + (1 - t) I_far: :func:`~engine._refract_kernels.composite`.
 
 :class:`Tracer` traces the image tiles whose reads (the groups of store
@@ -224,11 +224,13 @@ class TraceOptions(NamedTuple):
     """hit_test: ``HIT_TESTS`` code; margin: relative depth margin of a
     candidate (:data:`DEPTH_MARGIN` pixel footprints); kind: the hit test as
     a type (``HIT_KINDS``), so that the kernels compile only the test a
-    scene uses."""
+    scene uses; record: the store pixel (flat index) whose chain the trace
+    records (:meth:`Tracer.trace_pixel`), -1 for none."""
 
     hit_test: int
     margin: float
     kind: tuple
+    record: int = -1
 
 
 @dataclass(frozen=True)
@@ -396,9 +398,16 @@ class Tracer:
         pyramid = self._update_pyramid(store)
         gh, gw, words = self._read_grid
         _compiling.wait()
-        r, g, b, n = RK.trace_chain(x + v.guard_x, y + v.guard_y, store, pyramid, meshes, self._params, shading,
-                                    self._opts, lights._replace(bit0=gh * gw), chain, True,
-                                    np.zeros(words, np.uint64))
+        # the trace of the pixel's image tile, recording the pixel's chain (pixels traced after it use
+        # the stack rows only), into images of its own
+        twi = -(-v.width // RK.IMAGE_TILE)
+        tile = (y // RK.IMAGE_TILE) * twi + x // RK.IMAGE_TILE
+        image = np.zeros((v.height, v.width, 3), np.float32)
+        depth = np.zeros((v.height, v.width), np.int32)
+        opts = self._opts._replace(record=(y + v.guard_y) * v.store_width + x + v.guard_x)
+        RK.trace_tiles(np.array([tile], np.int64), store, pyramid, meshes, self._params, shading, opts,
+                       lights._replace(bit0=gh * gw), image, depth, np.zeros((tile + 1, words), np.uint64), chain)
+        (r, g, b), n = image[y, x].tolist(), int(depth[y, x])
         points = [ChainPoint(tuple(c[RK.C_X:RK.C_Z + 1]), int(c[RK.C_SID]), surface_ids[int(c[RK.C_SID])],
                              float(c[RK.C_OPACITY]), tuple(c[RK.C_NX:RK.C_NZ + 1]),
                              float(c[RK.C_THRESHOLD]), int(c[RK.C_HANDLE]),

@@ -112,9 +112,9 @@ def march_examples(precision=np.float32, hit_test: str = "surfel") -> list:
     and of the hit test it calls, as the trace calls them.
 
     The helper compiles these first, then the trace: the march is the
-    longest compile of the chain (march -> trace_chain -> trace_tiles, each
+    longest compile of the chain (hit test -> march -> trace_tiles, each
     typed after its callees), and ``trace_tiles`` would type the shading of
-    its fast path first, which this process compiles meanwhile
+    the pixels' first points first, which this process compiles meanwhile
     (:func:`leaf_examples`): typed in both, it would compile twice.
     """
     from engine import _refract_kernels as RK
