@@ -30,7 +30,7 @@ Counting.  Inside a span every edge value is >= 0 (a tie is +-0), so
 tot = (ea + eb) + ec >= max(ea, eb, ec) is > 0 unless all three are zero.
 If tot > 0, each lambda = e / tot is in [0, 1], their sum is >= 1 - 3u
 (u = 2^-53) and z >= min(za, zb, zc) (1 - 6u), up to underflow.  So
-:func:`count_points` counts a span without evaluating its pixels when every
+:func:`raster_points` counts a span without evaluating its pixels when every
 vertex has z >= near (1 + 1e-12) and |det| > 1e-13 r^3, r being the largest
 |coordinate| of the vertices (and near >= 1e-100, so that underflow stays
 negligible): three zero edge values would bound each exact (vb x vc).d, ...
@@ -399,34 +399,32 @@ def _triangle(src, ras, t, out, out_start, limit):
 
 
 @njit
-def count_points(src, ras, counts, t0, t1, none):
-    """Points each triangle t0 <= t < t1 of ``src`` (:class:`Triangles`)
-    back-projects to on ``ras`` (:class:`RasterView`): counts (T,) int64.
+def raster_points(src, ras, counts, offsets, out, t0, t1, emit):
+    """The points triangles t0 <= t < t1 of ``src`` (:class:`Triangles`)
+    back-project to on ``ras`` (:class:`RasterView`): counted into
+    ``counts`` (T,) int64, or with ``emit`` written into ``out``
+    (:class:`engine.store.PointBatch`) at their ``offsets`` (T,) int64 (the
+    prefix sum of the counts).
 
-    ``none`` is a :class:`engine.store.PointBatch` that is never written
-    (limit -1): only its types matter, float32 ones (those of the store's
-    usual batches, so :func:`_triangle` compiles once for both passes).
-    Passed in, not made here: four ``np.zeros`` compiled for it cost a
-    cold start about a second.  Serial: :func:`engine.raster.prepare` runs
+    Counting never writes ``out``: only its types matter, float32 ones
+    (those of the store's usual batches, so that :func:`_triangle` compiles
+    once for both passes; passed in, not made here: four ``np.zeros``
+    compiled for it cost a cold start about a second), and ``offsets`` is
+    not read.  Emitting returns the number of those triangles whose points
+    found differ from ``counts`` (0 unless the two passes disagree; none is
+    written past its own slots either way).  One kernel, with one call of
+    :func:`_triangle`, for both passes: each kernel that links it
+    re-optimises and re-emits it, which cost a cold start 1-1.5 s.
+    Serial: :func:`engine.raster.prepare` and :func:`engine.raster.emit` run
     chunks of the triangles on the numba threads (``engine._jit.split_run``).
-    """
-    for t in range(t0, t1):
-        counts[t] = _triangle(src, ras, np.int64(t), none, np.int64(0), np.int64(-1))
-
-
-@njit
-def emit_points(src, ras, offsets, counts, out, t0, t1):
-    """Write the points of triangles t0 <= t < t1 into ``out``
-    (:class:`engine.store.PointBatch`) at their offsets (offsets: the prefix
-    sum of counts, both (T,) int64).
-
-    Returns the number of those triangles whose points found differ from
-    ``counts`` (0 unless the two passes disagree; none is written past its
-    own slots either way).  Serial, like :func:`count_points`.
     """
     bad = 0
     for t in range(t0, t1):
-        n = _triangle(src, ras, np.int64(t), out, offsets[t], counts[t])
-        if n != counts[t]:
+        start = offsets[t] if emit else np.int64(0)
+        limit = counts[t] if emit else np.int64(-1)
+        n = _triangle(src, ras, np.int64(t), out, start, limit)
+        if not emit:
+            counts[t] = n
+        elif n != counts[t]:
             bad += 1
     return bad

@@ -138,7 +138,7 @@ def raster_view(view: View) -> RasterView:
                       view.store_height, NEAR)
 
 
-#: The output batch :func:`engine._raster_kernels.count_points` is given and never writes to.
+#: The output batch :func:`engine._raster_kernels.raster_points` is given to count, and never writes to.
 _COUNT_ONLY = empty_batch(1, np.float32)
 
 
@@ -159,7 +159,8 @@ def prepare_in(coords: np.ndarray, ras: RasterView, mesh: Mesh, eye) -> Prepared
                     np.ascontiguousarray(eye, np.float64))
     counts = np.zeros(tris.shape[0], np.int64)
     if tris.shape[0]:
-        split_run(tris.shape[0], lambda t0, t1: K.count_points(src, ras, counts, t0, t1, _COUNT_ONLY), GRAIN)
+        split_run(tris.shape[0], lambda t0, t1: K.raster_points(src, ras, counts, counts, _COUNT_ONLY, t0, t1,
+                                                                False), GRAIN)
     offsets = np.zeros(tris.shape[0], np.int64)
     np.cumsum(counts[:-1], out=offsets[1:])
     return Prepared(src, ras, counts, offsets, int(counts.sum()))
@@ -169,8 +170,8 @@ def emit(prep: Prepared, out: PointBatch) -> None:
     """Write the prepared surface's points into ``out`` (arrays of length ``prep.n``,
     for example slices of the store's pool)."""
     if prep.n:
-        bad = sum(split_run(prep.counts.shape[0], lambda t0, t1: K.emit_points(
-            prep.triangles, prep.raster, prep.offsets, prep.counts, out, t0, t1), GRAIN))
+        bad = sum(split_run(prep.counts.shape[0], lambda t0, t1: K.raster_points(
+            prep.triangles, prep.raster, prep.counts, prep.offsets, out, t0, t1, True), GRAIN))
         if bad:  # the counting and the emitting pass must agree exactly
             raise RuntimeError(f"back-projection: {bad} triangle(s) emitted other than counted")
 
