@@ -41,7 +41,8 @@ def pending() -> bool:
 def wait(timeout: float = TIMEOUT) -> None:
     """Wait for the helper (if any) to finish writing the cache; after
     ``timeout`` seconds it is stopped.  Whatever it did, the next call of a
-    kernel loads it from the cache or compiles it here."""
+    kernel loads it from the cache or compiles it here.  The jobs queued by
+    :func:`while_waiting` run first, each only if the helper still runs."""
     global _helper
     helper, _helper = _helper, None
     jobs = _jobs[:]

@@ -948,19 +948,6 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
 
 
 @njit_inline
-def composite(acc, w, t, color):
-    """One event of the chain composited front to back (2.5).
-
-    ``acc`` is the colour so far and ``w`` the weight left for what lies
-    behind: a point of opacity t and shaded colour I adds w t I and leaves
-    w (1 - t), which unrolls the paper's back-to-front I = t I_near +
-    (1 - t) I_far.  The environment behind a chain is an opaque last point.
-    """
-    return ((acc[0] + w * t * color[0], acc[1] + w * t * color[1], acc[2] + w * t * color[2]),
-            w * (1.0 - t))
-
-
-@njit_inline
 def _record(chain, depth, p, n, sid, opacity, thr, handle, cell):
     """Row ``depth`` of the chain record (columns C_*)."""
     chain[depth, C_X] = p[0]

@@ -33,9 +33,10 @@ Where each step of the paper is done (kernels in ``engine/_refract_kernels.py``)
     :func:`~engine._refract_kernels.hit_surfel`.
 2.5 Chain and compositing
     Refract again at the nearest hit until an opaque point, nothing found
-    (the environment) or ``max_depth``:
-    :func:`~engine._refract_kernels.trace_tiles`; front to back,
-    I = t I_near + (1 - t) I_far: :func:`~engine._refract_kernels.composite`.
+    (the environment) or ``max_depth``, composited front to back (a point
+    of opacity t adds w t I and leaves w (1 - t) for what lies behind, which
+    unrolls I = t I_near + (1 - t) I_far):
+    :func:`~engine._refract_kernels.trace_tiles`.
 
 :class:`Tracer` traces the image tiles whose reads (the groups of store
 tiles their marches walked) meet what changed, so that an incremental frame
