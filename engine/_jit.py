@@ -10,9 +10,16 @@ iterations write disjoint outputs (bit-identical for any thread count).
 The engine's hot kernels are serial ``njit`` kernels over a range instead,
 run on the numba threads by :func:`split_run`: parfor lowering made a cold
 start (empty cache) cost 1.5-5 s more per kernel.
+
+Kernels that only other kernels call (``njit_sub``, ``njit_nonrt_sub``,
+``njit_force``) compile without the wrappers a call from Python enters
+through (:class:`SubDispatcher`): the code is the same, and a cold start
+builds and emits less.
 """
 
 import os
+import threading
+import types
 
 # OpenMP threads that spin while waiting steal the only other core from the
 # caller on a 2-core machine under load: 50 ms of overhead per parallel call
@@ -20,21 +27,89 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba  # noqa: E402  (after the environment it reads)
+from numba.core.registry import CPUDispatcher  # noqa: E402
 
-njit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+_OPTIONS = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+
+
+class SubDispatcher(CPUDispatcher):
+    """The dispatcher of a kernel that other kernels call: it compiles
+    without the CPython and C wrappers (numba's ``no_cpython_wrapper``,
+    ``no_cfunc_wrapper``), which a kernel's caller never uses.
+
+    Each wrapper unboxes or boxes every argument, and the kernels' arguments
+    are NamedTuples of arrays: on a cold start the wrappers of the kernels
+    below the top ones were 7 % of the compile (still, one process:
+    48.5 s against 52.2 s CPU, three pairs).  The machine code of the kernel
+    itself, and so every image, is the same.
+
+    A call from Python (tests, tools) goes to a twin dispatcher with the
+    wrappers, made on the first such call.  The twin's function is a copy
+    with its own ``__qualname__``, so its cache entries are its own: numba's
+    cache index does not tell compile flags apart, and a wrapper-less entry
+    loaded for a call from Python would crash.
+    """
+
+    _lock = threading.Lock()
+
+    def __call__(self, *args, **kwargs):
+        return self.from_python(*args, **kwargs)
+
+    @property
+    def from_python(self) -> CPUDispatcher:
+        """The twin dispatcher, with wrappers, that calls from Python use."""
+        twin = self.__dict__.get("_twin")
+        if twin is None:
+            with self._lock:
+                twin = self.__dict__.get("_twin")
+                if twin is None:
+                    f = self.py_func
+                    g = types.FunctionType(f.__code__, f.__globals__, f.__name__, f.__defaults__, f.__closure__)
+                    g.__qualname__ = f.__qualname__ + ".from_python"
+                    g.__doc__ = f.__doc__
+                    twin = self._twin = numba.njit(**self._public_options)(g)
+        return twin
+
+
+def _sub(**options):
+    """A decorator for kernels that only other kernels call (:class:`SubDispatcher`)."""
+    public = dict(_OPTIONS, **options)
+    target = {k: v for k, v in public.items() if k != "cache"}
+    target.update(nopython=True, boundscheck=None, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+
+    def decorate(func):
+        disp = SubDispatcher(py_func=func, locals={}, targetoptions=dict(target))
+        disp._public_options = public
+        disp.enable_caching()
+        return disp
+
+    return decorate
+
+
+njit = numba.njit(**_OPTIONS)
+#: ``njit`` for a kernel that only other kernels call.
+njit_sub = _sub()
 #: For small helpers called per visited pixel with array arguments: inlined
 #: at the numba IR level, so no per-call reference counting of the arrays
 #: (which cost ~100 ns a call in the march).
-njit_inline = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
+njit_inline = numba.njit(**_OPTIONS, inline="always")
 #: For a helper that would be inlined at the IR level many times over: it
 #: compiles once on its own and LLVM inlines it (``alwaysinline``), so the
 #: machine code is as inlined but numba types and copies its IR only once.
-njit_force = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", forceinline=True, _nrt=False)
-pjit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", parallel=True)
+#: Only other kernels call these.
+njit_force = _sub(forceinline=True, _nrt=False)
+pjit = numba.njit(**_OPTIONS, parallel=True)
 prange = numba.prange
 #: For hot functions that allocate nothing but take many arrays: without the
 #: runtime's reference counting of array arguments on every call.
-njit_nonrt = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", _nrt=False)
+njit_nonrt = numba.njit(**_OPTIONS, _nrt=False)
+#: ``njit_nonrt`` for a kernel that only other kernels call.
+njit_nonrt_sub = _sub(_nrt=False)
+#: ``jit_options`` of the project's ``overload`` implementations (inlined
+#: into their callers, ``inline="always"``): numba also compiles each on its
+#: own to type it, and that compile needs no C wrapper (nor, as numba's
+#: default for overloads already says, a CPython one).
+OVERLOAD_OPTIONS = {"no_cfunc_wrapper": True}
 
 
 _pool = None  # worker threads of split_run, made on first use

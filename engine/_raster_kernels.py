@@ -45,7 +45,7 @@ from typing import NamedTuple
 import numpy as np
 
 from engine._curved_kernels import V_BEND, CurvedTriangle, curved_crossing
-from engine._jit import njit, njit_force, njit_inline
+from engine._jit import njit, njit_force, njit_inline, njit_sub
 
 FRONT = 1  # flags bit: the eye sees the side the normal points to
 #: Flags bits 1-7 hold a point's *spread class* c (:func:`spread_class`):
@@ -117,7 +117,7 @@ class Triangles(NamedTuple):
     eye: np.ndarray
 
 
-@njit
+@njit_sub
 def _inside(e, wx, wy, wz):
     """Edge value e (already oriented by sign(det)) with the tie rule."""
     if e > 0.0:
@@ -131,7 +131,7 @@ def _inside(e, wx, wy, wz):
     return wz > 0.0
 
 
-@njit
+@njit_sub
 def _bbox(v, tri, ras):
     """Store pixel bounds (i0, i1, j0, j1) inclusive of a triangle clipped to
     z >= near (``ras`` a :class:`RasterView`)."""
@@ -222,7 +222,7 @@ def _edge_span(lo, hi, guess, n, ny_y, sg, w, ras):
     return lo, f - 1
 
 
-@njit
+@njit_sub
 def _crossing(n, ras):
     """(c0, c1): the line of the edge plane normal ``n`` (3 floats),
     n . (x, y, 1) = 0, crosses row j at store pixel c0 + c1 j."""
@@ -254,7 +254,7 @@ def spread_class(h, tot, s):
     return min(int(c), SPREAD_EDGE_ON)
 
 
-@njit
+@njit_sub
 def _triangle(src, ras, t, out, out_start, limit):
     """Count (``limit`` < 0) or emit the points of triangle t; returns the count.
 

@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from engine._jit import njit, njit_inline, njit_nonrt, pjit, prange
+from engine._jit import OVERLOAD_OPTIONS, njit, njit_inline, njit_nonrt, pjit, prange
 from engine.environment import environment_color
 from engine.shade import (BRANCH_CUTOFF, L_KIND, L_X, L_Y, L_Z, M_ABS_B, M_ABS_G, M_ABS_R, M_FRESNEL, M_IOR, M_MIRROR,
                           M_OPACITY, S_AB, S_AG, S_AR, S_DX, S_DY, S_DZ, S_EVENTS, S_PX, S_PY, S_PZ, S_WB, S_WG, S_WR,
@@ -808,7 +808,7 @@ def visibility(occ, k, p, n):
     return transmission(occ, (ox, oy, oz), (lights[k, L_X] - ox, lights[k, L_Y] - oy, lights[k, L_Z] - oz), 1.0)
 
 
-@overload(light_visibility, inline="always")
+@overload(light_visibility, inline="always", jit_options=OVERLOAD_OPTIONS)
 def _exact_shadows(occ, reads, k, p, n):
     if getattr(occ, "instance_class", None) is Occluders:
         return lambda occ, reads, k, p, n: visibility(occ, k, p, n)

@@ -41,7 +41,7 @@ from typing import NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from engine._jit import njit, njit_force, njit_inline, njit_nonrt
+from engine._jit import OVERLOAD_OPTIONS, njit, njit_force, njit_inline, njit_nonrt, njit_nonrt_sub, njit_sub
 from engine._curved_kernels import (EXTEND, V_BEND, CurvedTriangle, barycentrics, curved_crossing, curved_gap,
                                      smooth_normal)
 from engine._curved_kernels import sub_area as _sub_area
@@ -213,7 +213,7 @@ def pixel_ray(view, i, j):
     return dx / n, dy / n, dz / n
 
 
-@njit
+@njit_sub
 def refract(dx, dy, dz, nx, ny, nz, ior, ambient_ior):
     """Direction after the surface with outward normal N, for arriving D (unit).
 
@@ -279,7 +279,7 @@ def threshold(view, qi, qj, px, py, pz, gx, gy):
     return 0.5 * best
 
 
-@njit
+@njit_sub
 def _clip(sx, sy, ex, ey, W, H):
     """Liang-Barsky: parameter range [0, t1] of s + t (e - s) inside [0,W]x[0,H]."""
     t0 = 0.0
@@ -387,7 +387,7 @@ def _near(iv, r, c, ia, ib, c_lo, c_hi):
     return False
 
 
-@njit
+@njit_sub
 def _dda_setup(c, start, d):
     """Grid traversal state along one axis: (step, t of the next boundary, t per cell)."""
     if d > 0.0:
@@ -690,7 +690,6 @@ def _bound(store, seg, g, best):
     return best.lam + tol if a < b else best.lam - tol
 
 
-@njit_force
 def _paper_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
     pos, nrm = store.pos, store.nrm
     qx = pos[g, 0]
@@ -705,7 +704,6 @@ def _paper_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
     return best
 
 
-@njit_force
 def _surfel_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
     pos = store.pos
     r = (pos[g, 0] - ray.px, pos[g, 1] - ray.py, pos[g, 2] - ray.pz)
@@ -717,16 +715,19 @@ def _surfel_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
     return best
 
 
-@overload(test_candidate, inline="always")
+#: How the hit tests compile (:func:`test_candidate`): as ``njit_force`` kernels
+#: would (once each, inlined by LLVM), but as the overload's own implementation,
+#: not behind a one-call lambda that compiled as a level of its own.
+_CANDIDATE_OPTIONS = dict(OVERLOAD_OPTIONS, nogil=True, fastmath=False, error_model="numpy", forceinline=True,
+                          _nrt=False)
+
+
+@overload(test_candidate, jit_options=_CANDIDATE_OPTIONS)
 def _test_candidate_impl(kind, store, mesh, view, ray, seg, g, cell, best):
-    # a one-call lambda: the overload types what it returns several times, and the tests
-    # themselves compile once (njit_force) and are inlined by LLVM
     if getattr(kind, "instance_class", None) is PaperTest:
-        return lambda kind, store, mesh, view, ray, seg, g, cell, best: _paper_candidate(
-            kind, store, mesh, view, ray, seg, g, cell, best)
+        return _paper_candidate
     if getattr(kind, "instance_class", None) is SurfelTest:
-        return lambda kind, store, mesh, view, ray, seg, g, cell, best: _surfel_candidate(
-            kind, store, mesh, view, ray, seg, g, cell, best)
+        return _surfel_candidate
     return None
 
 
@@ -896,7 +897,7 @@ def _segment(view, opts, ray):
                    opts.kind)
 
 
-@njit_nonrt
+@njit_nonrt_sub
 def march(store, pyramid, mesh, view, opts, ray, reads_row):
     """First point along ``ray`` (a :class:`Ray`), found on its checking segment.
 

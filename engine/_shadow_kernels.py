@@ -47,7 +47,7 @@ import numpy as np
 from numba.extending import overload
 
 from engine._curved_kernels import sub_area as _sub_area
-from engine._jit import njit, njit_force, njit_inline
+from engine._jit import OVERLOAD_OPTIONS, njit, njit_force, njit_inline, njit_sub
 from engine.shade import light_visibility
 
 # face table columns (float64)
@@ -181,7 +181,7 @@ def mark_bit(row, bit):
     row[bit >> 6] |= np.uint64(1) << np.uint64(bit & 63)
 
 
-@njit
+@njit_sub
 def _crossing(mesh, T, p, d, tmin, tmax, n, near):
     """The triangle (a row of ``mesh``) that P's light ray P + lam d,
     tmin < lam < tmax, crosses: ``T`` or one up to :data:`WALK` edge
@@ -237,7 +237,7 @@ def _band(ls, faces, face, x, y, w, s, zp, spread_p, eps, e):
     return ze, se, 2.0 * (spread_p + se) + eps, 2.0 * (spread_p + SPREAD_CAP_PIXELS * we) + eps
 
 
-@njit
+@njit_sub
 def _exact_visibility(ls, block, p, n, x, y, w, zp, spread_p, eps, near):
     """Visibility from the crossings of P's light ray with the triangles of
     the points stored in the 2 x 2 light pixels ``block`` (face, i0, j0,
@@ -414,7 +414,7 @@ def light_depths(pos, fx, fy, fz, z):
         z[q] = np.float64(pos[q, 0]) * fx + np.float64(pos[q, 1]) * fy + np.float64(pos[q, 2]) * fz
 
 
-@overload(light_visibility, inline="always")
+@overload(light_visibility, inline="always", jit_options=OVERLOAD_OPTIONS)
 def _light_store_visibility(occ, reads, k, p, n):
     if getattr(occ, "instance_class", None) is LightStoreArrays:
         return lambda occ, reads, k, p, n: store_visibility(occ, reads, k, p, n)

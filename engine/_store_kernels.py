@@ -9,10 +9,10 @@ reclaimed by :func:`compact`).
 
 import numpy as np
 
-from engine._jit import njit
+from engine._jit import njit, njit_sub
 
 
-@njit
+@njit_sub
 def key_less(z, sid, idx, h, g):
     """Store order of pool handles h < g."""
     if z[h] != z[g]:
@@ -22,7 +22,7 @@ def key_less(z, sid, idx, h, g):
     return idx[h] < idx[g]
 
 
-@njit
+@njit_sub
 def _sort_run(seq, lo, hi, z, sid, idx):
     # insertion sort: sequences are short and mostly sorted
     for k in range(lo + 1, hi):

@@ -38,7 +38,7 @@ import os
 
 import numpy as np
 
-from engine._jit import njit, njit_force, njit_inline
+from engine._jit import njit_force, njit_sub
 
 ENV_NONE, ENV_GRADIENT, ENV_IMAGE = 0, 1, 2
 ENV_KIND = 0
@@ -134,7 +134,7 @@ def environment_arrays(scene) -> tuple[np.ndarray, np.ndarray]:
     return params, image
 
 
-@njit
+@njit_sub
 def _texel(env_image, x, y):
     """Texel at integer column x (wrapped) and row y (clamped)."""
     h = env_image.shape[0]
@@ -150,7 +150,7 @@ def _texel(env_image, x, y):
             np.float64(env_image[y, x, 2]))
 
 
-@njit
+@njit_sub
 def sample_equirect(env_image, u, v):
     """Bilinear sample at (u, v) in [0, 1]^2: wrap in u, clamp in v."""
     h = env_image.shape[0]
@@ -176,7 +176,7 @@ def sample_equirect(env_image, u, v):
             w00 * b00 + w10 * b10 + w01 * b01 + w11 * b11)
 
 
-@njit
+@njit_sub
 def direction_to_uv(rotate, dx, dy, dz):
     """Equirectangular (u, v) of a unit direction (module docstring)."""
     c = math.cos(rotate)

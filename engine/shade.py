@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from engine._jit import njit_force, njit_inline
+from engine._jit import OVERLOAD_OPTIONS, njit_force, njit_inline
 from engine.scene import SHADINGS, Light, Material
 from engine.texture import sample_texture, texture_paths
 
@@ -107,7 +107,7 @@ def light_visibility(occ, reads, k, p, n):
     raise NotImplementedError("numba only")
 
 
-@overload(light_visibility, inline="always")
+@overload(light_visibility, inline="always", jit_options=OVERLOAD_OPTIONS)
 def _no_shadows(occ, reads, k, p, n):
     if getattr(occ, "instance_class", None) is NoShadows:
         return lambda occ, reads, k, p, n: 1.0
