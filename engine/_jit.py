@@ -97,7 +97,8 @@ njit_inline = numba.njit(**_OPTIONS, inline="always")
 #: compiles once on its own and LLVM inlines it (``alwaysinline``), so the
 #: machine code is as inlined but numba types and copies its IR only once.
 #: Only other kernels call these.
-njit_force = _sub(forceinline=True, _nrt=False)
+_FORCE = {"forceinline": True, "_nrt": False}
+njit_force = _sub(**_FORCE)
 pjit = numba.njit(**_OPTIONS, parallel=True)
 prange = numba.prange
 #: For hot functions that allocate nothing but take many arrays: without the
@@ -110,6 +111,9 @@ njit_nonrt_sub = _sub(_nrt=False)
 #: own to type it, and that compile needs no C wrapper (nor, as numba's
 #: default for overloads already says, a CPython one).
 OVERLOAD_OPTIONS = {"no_cfunc_wrapper": True}
+#: ``jit_options`` of an ``overload`` implementation that compiles as an
+#: ``njit_force`` kernel does (not inlined at the IR level: once, then by LLVM).
+OVERLOAD_FORCE_OPTIONS = dict({k: v for k, v in _OPTIONS.items() if k != "cache"}, **_FORCE, **OVERLOAD_OPTIONS)
 
 
 _pool = None  # worker threads of split_run, made on first use

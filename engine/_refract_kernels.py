@@ -41,7 +41,7 @@ from typing import NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from engine._jit import OVERLOAD_OPTIONS, njit, njit_force, njit_inline, njit_nonrt, njit_nonrt_sub, njit_sub
+from engine._jit import OVERLOAD_FORCE_OPTIONS, njit, njit_force, njit_inline, njit_nonrt, njit_nonrt_sub, njit_sub
 from engine._curved_kernels import (EXTEND, V_BEND, CurvedTriangle, barycentrics, curved_crossing, curved_gap,
                                      smooth_normal)
 from engine._curved_kernels import sub_area as _sub_area
@@ -715,15 +715,10 @@ def _surfel_candidate(kind, store, mesh, view, ray, seg, g, cell, best):
     return best
 
 
-#: How the hit tests compile (:func:`test_candidate`): as ``njit_force`` kernels
-#: would (once each, inlined by LLVM), but as the overload's own implementation,
-#: not behind a one-call lambda that compiled as a level of its own.
-_CANDIDATE_OPTIONS = dict(OVERLOAD_OPTIONS, nogil=True, fastmath=False, error_model="numpy", forceinline=True,
-                          _nrt=False)
-
-
-@overload(test_candidate, jit_options=_CANDIDATE_OPTIONS)
+@overload(test_candidate, jit_options=OVERLOAD_FORCE_OPTIONS)
 def _test_candidate_impl(kind, store, mesh, view, ray, seg, g, cell, best):
+    # the hit tests are the overload's own implementations, compiled as njit_force kernels are (once
+    # each, inlined by LLVM), not behind a one-call lambda that compiled as a level of its own
     if getattr(kind, "instance_class", None) is PaperTest:
         return _paper_candidate
     if getattr(kind, "instance_class", None) is SurfelTest:
