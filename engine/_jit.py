@@ -67,19 +67,21 @@ class SubDispatcher(CPUDispatcher):
                     g = types.FunctionType(f.__code__, f.__globals__, f.__name__, f.__defaults__, f.__closure__)
                     g.__qualname__ = f.__qualname__ + ".from_python"
                     g.__doc__ = f.__doc__
-                    twin = self._twin = numba.njit(**self._public_options)(g)
+                    options = {k: v for k, v in self.targetoptions.items() if k not in _SUB_ONLY}
+                    twin = self._twin = numba.njit(cache=True, **options)(g)
         return twin
+
+
+#: The target options a :class:`SubDispatcher` adds to its decorator's (its twin has none of them).
+_SUB_ONLY = {"nopython": True, "boundscheck": None, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}
 
 
 def _sub(**options):
     """A decorator for kernels that only other kernels call (:class:`SubDispatcher`)."""
-    public = dict(_OPTIONS, **options)
-    target = {k: v for k, v in public.items() if k != "cache"}
-    target.update(nopython=True, boundscheck=None, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+    target = dict({k: v for k, v in _OPTIONS.items() if k != "cache"}, **options, **_SUB_ONLY)
 
     def decorate(func):
         disp = SubDispatcher(py_func=func, locals={}, targetoptions=dict(target))
-        disp._public_options = public
         disp.enable_caching()
         return disp
 
@@ -93,11 +95,11 @@ njit_sub = _sub()
 #: at the numba IR level, so no per-call reference counting of the arrays
 #: (which cost ~100 ns a call in the march).
 njit_inline = numba.njit(**_OPTIONS, inline="always")
+_FORCE = {"forceinline": True, "_nrt": False}
 #: For a helper that would be inlined at the IR level many times over: it
 #: compiles once on its own and LLVM inlines it (``alwaysinline``), so the
 #: machine code is as inlined but numba types and copies its IR only once.
 #: Only other kernels call these.
-_FORCE = {"forceinline": True, "_nrt": False}
 njit_force = _sub(**_FORCE)
 pjit = numba.njit(**_OPTIONS, parallel=True)
 prange = numba.prange
