@@ -30,6 +30,8 @@ import numba  # noqa: E402  (after the environment it reads)
 from numba.core.registry import CPUDispatcher  # noqa: E402
 
 _OPTIONS = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+#: ``_OPTIONS`` as numba's target options (caching is the dispatcher's, not the target's).
+_TARGET = {k: v for k, v in _OPTIONS.items() if k != "cache"}
 
 
 class SubDispatcher(CPUDispatcher):
@@ -78,7 +80,7 @@ _SUB_ONLY = {"nopython": True, "boundscheck": None, "no_cpython_wrapper": True, 
 
 def _sub(**options):
     """A decorator for kernels that only other kernels call (:class:`SubDispatcher`)."""
-    target = dict({k: v for k, v in _OPTIONS.items() if k != "cache"}, **options, **_SUB_ONLY)
+    target = dict(_TARGET, **options, **_SUB_ONLY)
 
     def decorate(func):
         disp = SubDispatcher(py_func=func, locals={}, targetoptions=dict(target))
@@ -115,7 +117,7 @@ njit_nonrt_sub = _sub(_nrt=False)
 OVERLOAD_OPTIONS = {"no_cfunc_wrapper": True}
 #: ``jit_options`` of an ``overload`` implementation that compiles as an
 #: ``njit_force`` kernel does (not inlined at the IR level: once, then by LLVM).
-OVERLOAD_FORCE_OPTIONS = dict({k: v for k, v in _OPTIONS.items() if k != "cache"}, **_FORCE, **OVERLOAD_OPTIONS)
+OVERLOAD_FORCE_OPTIONS = dict(_TARGET, **_FORCE, **OVERLOAD_OPTIONS)
 
 
 _pool = None  # worker threads of split_run, made on first use
