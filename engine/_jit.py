@@ -14,7 +14,8 @@ start (empty cache) cost 1.5-5 s more per kernel.
 Kernels that only other kernels call (``njit_sub``, ``njit_nonrt_sub``,
 ``njit_force``) compile without the wrappers a call from Python enters
 through (:class:`SubDispatcher`): the code is the same, and a cold start
-builds and emits less.
+builds and emits less.  numba's typing of calls is memoised
+(:mod:`engine._call_types`): a cold start types each distinct call once.
 """
 
 import os
@@ -28,6 +29,10 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba  # noqa: E402  (after the environment it reads)
 from numba.core.registry import CPUDispatcher  # noqa: E402
+
+from engine._call_types import install as _install_call_type_memo  # noqa: E402
+
+_install_call_type_memo()  # before any kernel compiles
 
 _OPTIONS = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 #: ``_OPTIONS`` as numba's target options (caching is the dispatcher's, not the target's).
