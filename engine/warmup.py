@@ -102,7 +102,7 @@ def leaf_examples(precision=np.float32, hit_test: str = "surfel") -> list:
     # chain's refraction, environment and shading (reached once the march is compiled)
     return [(RK._clip, (0.0, 0.0, 1.0, 1.0, view.W, view.H)), (RK._dda_setup, (0, 0.5, 1.0)),
             (RK.refract, (0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.5, 1.0)),
-            (E.sample_equirect, (shading.env_image, 0.5, 0.5)), (E.direction_to_uv, (0.0, 0.0, 1.0, 0.0)),
+            (E.environment_color, (shading.env_params, shading.env_image, 0.0, 0.0, 1.0)),
             (store_visibility, (lights, reads[0], 0, p, p)), (S.surface_color, (shading, m, 0.5, 0.5)),
             (S.shade, (shading.materials, shading.lights, shading.ambient, m, p, p, p, p, lights, reads[0]))]
 
@@ -213,7 +213,8 @@ def start(precision=np.float32, hit_test: str = "surfel", animated: bool = False
     The helper is ``sys.executable`` running this module, with this
     process's environment (so the same ``NUMBA_CACHE_DIR``) and this
     package's folder first on its path (a source tree or site-packages
-    alike); it writes numba's cache and exits.  :func:`wait` waits for it.
+    alike); it writes numba's cache and exits at once (``os._exit``: no
+    teardown to wait for).  :func:`wait` waits for it.
     """
     import numba
 
@@ -221,7 +222,9 @@ def start(precision=np.float32, hit_test: str = "surfel", animated: bool = False
     if pending() or numba.get_num_threads() < 2 or cached(precision, hit_test) is not False:
         return False
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    code = f"import sys; sys.path.insert(0, {root!r}); from engine.warmup import main; sys.exit(main())"
+    # os._exit: the render waits for the helper's exit, and the interpreter's teardown after the
+    # cache is written (freeing numba's and LLVM's state) took 0.4-0.8 s of a cold still
+    code = f"import os, sys; sys.path.insert(0, {root!r}); from engine.warmup import main; os._exit(main())"
     try:
         set_helper(subprocess.Popen([sys.executable, "-c", code, np.dtype(precision).name, hit_test],
                                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
