@@ -727,38 +727,6 @@ def _test_candidate_impl(kind, store, mesh, view, ray, seg, g, cell, best):
 
 
 @njit_inline
-def _cell_candidates(store, mesh, view, ray, seg, cell, inv, window, best):
-    """Test the points of pixel ``cell``'s sequence near the ray's depth there.
-
-    ``inv`` = (lo, hi) is the ray's inverse depth over the pixel's stretch of
-    path, ``window`` = (c_lo, c_hi) the relative depths accepted (1 -+ the
-    margin).  Returns the best hit so far (``best`` or a nearer one).
-    """
-    seq, zs, sid, nrm = store.seq, store.z, store.sid, store.nrm
-    inv_lo, inv_hi = inv
-    c_lo, c_hi = window
-    ci, cj = cell
-    p = cj * view.W + ci
-    s0 = store.seq_start[p]
-    n = store.seq_len[p]
-    k0 = 0
-    # sequences are sorted by z: skip what lies in front, stop behind
-    while k0 < n and zs[seq[s0 + k0]] * inv_hi < c_lo:
-        k0 += 1
-    cur = ray.cur
-    for k in range(k0, n):
-        g = seq[s0 + k]
-        if inv_lo > 0.0 and zs[g] * inv_lo > c_hi:
-            break
-        if g == cur:
-            continue
-        if sid[g] == sid[cur] and ray.side * (ray.tx * nrm[g, 0] + ray.ty * nrm[g, 1] + ray.tz * nrm[g, 2]) < 0.0:
-            continue
-        best = test_candidate(seg.kind, store, mesh, view, ray, seg, g, cell, best)
-    return best
-
-
-@njit_inline
 def _off_cell(view, hit, ci, cj):
     """Whether ``hit`` (a surfel crossing) lies outside pixel (ci, cj): one
     accepted on its own triangle in a neighbouring pixel (:func:`hit_surfel`),
@@ -766,85 +734,6 @@ def _off_cell(view, hit, ci, cj):
     vx, vy, vz = _to_view(view, hit.x, hit.y, hit.z)
     X, Y = _to_screen(view, vx, vy, vz)
     return not (X >= ci and X < ci + 1.0 and Y >= cj and Y < cj + 1.0)
-
-
-@njit_inline
-def _walk_tile(store, mesh, view, ray, seg, tile, span, window, best, t_stop):
-    """Walk the pixels of store tile ``tile`` = (ti, tj) that the segment
-    crosses over its stretch ``span`` = (t_in, t_out), in order, testing
-    their candidates (:func:`_cell_candidates`).
-
-    Returns the best hit and ``t_stop``, where the march may end: once a
-    first hit is found, the surfel test stops after its pixel (crossings
-    further on lie further along the ray: the projection is monotone), or
-    one pixel of path later if the crossing lies in a neighbouring pixel;
-    the paper's test one pixel of path later (its hits are stored points
-    off the ray).
-    """
-    ti, tj = tile
-    tc_in, tc_out = span
-    xs = seg.sx + tc_in * seg.dx
-    ys = seg.sy + tc_in * seg.dy
-    i_lo = ti * TILE
-    j_lo = tj * TILE
-    i_hi = min(i_lo + TILE, view.W) - 1
-    j_hi = min(j_lo + TILE, view.H) - 1
-    ci = min(max(int(math.floor(xs)), i_lo), i_hi)
-    cj = min(max(int(math.floor(ys)), j_lo), j_hi)
-    step_i, tmaxi, tdi = _dda_setup(ci, seg.sx, seg.dx)
-    step_j, tmaxj, tdj = _dda_setup(cj, seg.sy, seg.dy)
-    t_in = tc_in
-    while True:
-        t_out = min(tmaxi, tmaxj, tc_out)
-        ia, ib = _inverse_depths(seg, t_in, t_out)
-        had = best.h
-        best = _cell_candidates(store, mesh, view, ray, seg, (ci, cj), (min(ia, ib), max(ia, ib)), window, best)
-        if had < 0 and best.h >= 0:
-            t_stop = t_out + (seg.pix_t if seg.hit_test == HIT_PAPER or _off_cell(view, best, ci, cj) else 0.0)
-        if t_out >= tc_out or t_out >= t_stop:
-            break
-        ci, cj, t_in, tmaxi, tmaxj = _dda_step(ci, cj, tmaxi, tmaxj, step_i, step_j, tdi, tdj)
-        if ci < i_lo or ci > i_hi or cj < j_lo or cj > j_hi:
-            break
-    return best, t_stop
-
-
-@njit_inline
-def _walk_group(store, pyramid, mesh, view, ray, seg, group, span, best, t_stop):
-    """Walk the tiles of group ``group`` = (gi, gj) that the segment crosses
-    over its stretch ``span`` = (t_in, t_out), in order, and the pixels of
-    those whose depth intervals may hold a point near the ray
-    (:func:`_walk_tile`).  Returns the best hit and ``t_stop``."""
-    tiles, tile_m = pyramid.tiles, pyramid.tile_m
-    gi, gj = group
-    tg_in, tg_out = span
-    dx, dy = seg.dx, seg.dy
-    fx = seg.sx / TILE
-    fy = seg.sy / TILE
-    ti_lo = gi * GROUP
-    tj_lo = gj * GROUP
-    ti_hi = min(ti_lo + GROUP, tiles.shape[1]) - 1
-    tj_hi = min(tj_lo + GROUP, tiles.shape[0]) - 1
-    ti = min(max(int(math.floor(fx + tg_in * dx / TILE)), ti_lo), ti_hi)
-    tj = min(max(int(math.floor(fy + tg_in * dy / TILE)), tj_lo), tj_hi)
-    tstep_i, tmax_i, tdel_i = _dda_setup(ti, fx, dx / TILE)
-    tstep_j, tmax_j, tdel_j = _dda_setup(tj, fy, dy / TILE)
-    tc_in = tg_in
-    while True:
-        tc_out = min(tmax_i, tmax_j, tg_out)
-        m = max(seg.margin, tile_m[tj, ti])
-        c_lo = 1.0 - m
-        c_hi = 1.0 + m
-        ia, ib = _inverse_depths(seg, tc_in, tc_out)
-        if _near(tiles, tj, ti, ia, ib, c_lo, c_hi):
-            best, t_stop = _walk_tile(store, mesh, view, ray, seg, (ti, tj), (tc_in, tc_out), (c_lo, c_hi),
-                                      best, t_stop)
-        if tc_out >= tg_out or tc_out >= t_stop:
-            break
-        ti, tj, tc_in, tmax_i, tmax_j = _dda_step(ti, tj, tmax_i, tmax_j, tstep_i, tstep_j, tdel_i, tdel_j)
-        if ti < ti_lo or ti > ti_hi or tj < tj_lo or tj > tj_hi:
-            break
-    return best, t_stop
 
 
 @njit_inline
@@ -896,21 +785,31 @@ def _segment(view, opts, ray):
 def march(store, pyramid, mesh, view, opts, ray, reads_row):
     """First point along ``ray`` (a :class:`Ray`), found on its checking segment.
 
-    The segment (:func:`_segment`) is walked at three levels: over groups
-    of GROUP x GROUP tiles (here), over the tiles of TILE x TILE pixels
-    inside the groups it may meet (:func:`_walk_group`), and over the
-    pixels of the tiles it may meet (:func:`_walk_tile`); a group or tile
-    is skipped when its per-layer depth intervals (``pyramid``, see
-    :func:`tile_intervals`, :func:`group_intervals`) cannot hold a point
-    near the ray's depth there (Amanatides & Woo at every level: no pixel
-    the segment crosses is missed).  The walk ends with the pixel of the
-    first hit (surfel test) or one pixel of path later (paper's test), and
-    the hit nearest along the ray wins.  Every group walked is marked in
-    ``reads_row`` (a bitset, uint64 words).
+    The segment (:func:`_segment`) is walked at three levels, each a grid
+    traversal (Amanatides & Woo: no cell the segment crosses is missed):
+    over groups of GROUP x GROUP tiles, over the tiles of TILE x TILE pixels
+    inside the groups it may meet, and over the pixels of the tiles it may
+    meet.  A group or tile is skipped when its per-layer depth intervals
+    (``pyramid``, see :func:`tile_intervals`, :func:`group_intervals`)
+    cannot hold a point near the ray's depth there (:func:`_near`); in a
+    pixel, the points of its sequence near the ray's depth are tested
+    (:func:`test_candidate`).  The walk ends with the pixel of the first hit
+    (surfel test; one pixel of path later if the crossing lies in a
+    neighbouring pixel, which the walk may not have reached yet) or one
+    pixel of path later (paper's test: its hits are stored points off the
+    ray), and the hit nearest along the ray wins.  Every group walked is
+    marked in ``reads_row`` (a bitset, uint64 words).
+
+    The three levels are written out here, not as IR-inlined helpers: numba
+    copies an inlined function's IR twice at each level it is inlined
+    through, which was 2.3 s of a cold start's compiling (of about 33 s,
+    one process), all of it on the compile helper's critical path.
 
     Returns a :class:`Hit`.
     """
     groups, group_m = pyramid.groups, pyramid.group_m
+    tiles, tile_m = pyramid.tiles, pyramid.tile_m
+    seq, zs, sid, nrm = store.seq, store.z, store.sid, store.nrm
     seg = _segment(view, opts, ray)
     best = _no_hit()
     t_stop = 2.0
@@ -924,14 +823,82 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
     gstep_j, gmax_j, gdel_j = _dda_setup(gj, gyf, seg.dy / (TILE * GROUP))
     tg_in = 0.0
     guard = 0
-    while True:
+    while True:  # -- groups
         tg_out = min(gmax_i, gmax_j, 1.0)
         _mark(reads_row, gj * GW + gi)
-        m = max(seg.margin, group_m[gj, gi])
-        ia, ib = _inverse_depths(seg, tg_in, tg_out)
-        if _near(groups, gj, gi, ia, ib, 1.0 - m, 1.0 + m):
-            best, t_stop = _walk_group(store, pyramid, mesh, view, ray, seg, (gi, gj), (tg_in, tg_out),
-                                       best, t_stop)
+        mg = max(seg.margin, group_m[gj, gi])
+        gia, gib = _inverse_depths(seg, tg_in, tg_out)
+        if _near(groups, gj, gi, gia, gib, 1.0 - mg, 1.0 + mg):
+            # the tiles of group (gi, gj) that the segment crosses over [tg_in, tg_out]
+            fx = seg.sx / TILE
+            fy = seg.sy / TILE
+            ti_lo = gi * GROUP
+            tj_lo = gj * GROUP
+            ti_hi = min(ti_lo + GROUP, tiles.shape[1]) - 1
+            tj_hi = min(tj_lo + GROUP, tiles.shape[0]) - 1
+            ti = min(max(int(math.floor(fx + tg_in * seg.dx / TILE)), ti_lo), ti_hi)
+            tj = min(max(int(math.floor(fy + tg_in * seg.dy / TILE)), tj_lo), tj_hi)
+            tstep_i, tmax_i, tdel_i = _dda_setup(ti, fx, seg.dx / TILE)
+            tstep_j, tmax_j, tdel_j = _dda_setup(tj, fy, seg.dy / TILE)
+            tc_in = tg_in
+            while True:  # -- tiles
+                tc_out = min(tmax_i, tmax_j, tg_out)
+                mt = max(seg.margin, tile_m[tj, ti])
+                c_lo = 1.0 - mt
+                c_hi = 1.0 + mt
+                tia, tib = _inverse_depths(seg, tc_in, tc_out)
+                if _near(tiles, tj, ti, tia, tib, c_lo, c_hi):
+                    # the pixels of tile (ti, tj) that the segment crosses over [tc_in, tc_out], in order
+                    xs = seg.sx + tc_in * seg.dx
+                    ys = seg.sy + tc_in * seg.dy
+                    i_lo = ti * TILE
+                    j_lo = tj * TILE
+                    i_hi = min(i_lo + TILE, view.W) - 1
+                    j_hi = min(j_lo + TILE, view.H) - 1
+                    ci = min(max(int(math.floor(xs)), i_lo), i_hi)
+                    cj = min(max(int(math.floor(ys)), j_lo), j_hi)
+                    step_i, tmaxi, tdi = _dda_setup(ci, seg.sx, seg.dx)
+                    step_j, tmaxj, tdj = _dda_setup(cj, seg.sy, seg.dy)
+                    t_in = tc_in
+                    while True:  # -- pixels
+                        t_out = min(tmaxi, tmaxj, tc_out)
+                        ia, ib = _inverse_depths(seg, t_in, t_out)
+                        had = best.h
+                        # the points of pixel (ci, cj)'s sequence near the ray's depth over its
+                        # stretch (inverse depths inv_lo..inv_hi, relative depths c_lo..c_hi)
+                        inv_lo = min(ia, ib)
+                        inv_hi = max(ia, ib)
+                        p = cj * view.W + ci
+                        s0 = store.seq_start[p]
+                        n = store.seq_len[p]
+                        k0 = 0
+                        # sequences are sorted by z: skip what lies in front, stop behind
+                        while k0 < n and zs[seq[s0 + k0]] * inv_hi < c_lo:
+                            k0 += 1
+                        cur = ray.cur
+                        for k in range(k0, n):
+                            g = seq[s0 + k]
+                            if inv_lo > 0.0 and zs[g] * inv_lo > c_hi:
+                                break
+                            if g == cur:
+                                continue
+                            if sid[g] == sid[cur] and ray.side * (ray.tx * nrm[g, 0] + ray.ty * nrm[g, 1]
+                                                                  + ray.tz * nrm[g, 2]) < 0.0:
+                                continue
+                            best = test_candidate(seg.kind, store, mesh, view, ray, seg, g, (ci, cj), best)
+                        if had < 0 and best.h >= 0:
+                            t_stop = t_out + (seg.pix_t if seg.hit_test == HIT_PAPER or _off_cell(view, best, ci, cj)
+                                              else 0.0)
+                        if t_out >= tc_out or t_out >= t_stop:
+                            break
+                        ci, cj, t_in, tmaxi, tmaxj = _dda_step(ci, cj, tmaxi, tmaxj, step_i, step_j, tdi, tdj)
+                        if ci < i_lo or ci > i_hi or cj < j_lo or cj > j_hi:
+                            break
+                if tc_out >= tg_out or tc_out >= t_stop:
+                    break
+                ti, tj, tc_in, tmax_i, tmax_j = _dda_step(ti, tj, tmax_i, tmax_j, tstep_i, tstep_j, tdel_i, tdel_j)
+                if ti < ti_lo or ti > ti_hi or tj < tj_lo or tj > tj_hi:
+                    break
         if tg_out >= 1.0 or tg_out >= t_stop:
             break
         guard += 1

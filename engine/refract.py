@@ -20,8 +20,8 @@ Where each step of the paper is done (kernels in ``engine/_refract_kernels.py``)
     The march visits every pixel it crosses, in order (a grid traversal
     that misses none), over a depth pyramid of tiles and groups of tiles
     that lets it skip what cannot lie near the ray:
-    :func:`~engine._refract_kernels.march` (its levels
-    ``_walk_group``, ``_walk_tile``, ``_cell_candidates``), the pyramid
+    :func:`~engine._refract_kernels.march` (groups of tiles, tiles,
+    pixels, each pixel's candidates), the pyramid
     :func:`~engine._refract_kernels.tile_intervals` and
     :func:`~engine._refract_kernels.group_intervals`.
 2.4 Dynamic threshold and hit test
