@@ -34,7 +34,11 @@ from engine._call_types import install as _install_call_type_memo  # noqa: E402
 
 _install_call_type_memo()  # before any kernel compiles
 
-_OPTIONS = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+#: No kernel is a first-class function value (numba's ``FunctionType``, a
+#: ``cfunc``), the only use of the C wrapper numba builds beside the CPython
+#: one: without it a cold start builds and optimises less (one-process
+#: still, side by side: see docs/performance.md).
+_OPTIONS = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy", "no_cfunc_wrapper": True}
 #: ``_OPTIONS`` as numba's target options (caching is the dispatcher's, not the target's).
 _TARGET = {k: v for k, v in _OPTIONS.items() if k != "cache"}
 
