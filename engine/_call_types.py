@@ -25,6 +25,8 @@ signature numba returned for the same call.
 
 Installed by :mod:`engine._jit`, before any kernel compiles, unless the
 environment sets ``DISCRETE_REFRACTION_TYPING_MEMO=0`` (for comparisons).
+It is process-wide: other code's numba functions compiled in the same
+process (a notebook's, say) are typed through it too, to the same result.
 If numba's internals differ from those this was written against, nothing is
 installed and numba types as usual.
 """
