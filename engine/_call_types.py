@@ -15,7 +15,8 @@ distinct.
 :func:`install` wraps ``get_call_type`` in a memo keyed on what its result
 depends on: the function type (its templates), the typing context, the
 argument types, the keywords' types and the compile's flags (numba's own key
-for an overload's implementation, compared by value as numba compares them).
+for an overload's implementation; here a snapshot of the options they set,
+:class:`_Flags`).
 A hit also restores what a resolution leaves for lowering, the function
 type's implementation key for the signature, so the state lowering reads is
 what numba's own resolution would have left.  Only successful resolutions
