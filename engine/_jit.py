@@ -84,7 +84,8 @@ class SubDispatcher(CPUDispatcher):
 
 
 #: The target options a :class:`SubDispatcher` adds to its decorator's (its twin has none of them).
-_SUB_ONLY = {"nopython": True, "boundscheck": None, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+#: (``no_cfunc_wrapper`` is in ``_OPTIONS``: kernel and twin alike have no C wrapper.)
+_SUB_ONLY = {"nopython": True, "boundscheck": None, "no_cpython_wrapper": True}
 
 
 def _sub(**options):

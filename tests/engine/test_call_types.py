@@ -48,7 +48,9 @@ def test_the_machine_code_is_the_same_with_and_without_the_memo(tmp_path):
         stdout, stderr = proc.communicate(timeout=600)
         assert proc.returncode == 0, stderr
         out[memo] = stdout.splitlines()
-    assert len(out["1"]) == 7
+    from engine import warmup
+
+    assert len(out["1"]) == len(warmup.leaf_examples())
     assert out["1"] == out["0"]
 
 
