@@ -8,13 +8,13 @@ of ``#`` the zero-padded frame index); ``out.png`` writes one frame
 output.  ``--bit-depth 16`` makes the PNGs 16-bit; ``--threads N`` sets
 numba's threads.  User mistakes print one line on stderr and exit with
 status 2; nothing is written.  So does a
-render whose estimated memory exceeds ``--max-memory`` (engine/budget.py).
+render whose estimated memory exceeds ``--max-memory`` (engine/store/budget.py).
 A full disk or exhausted memory mid-render prints one line and exits with
 status 1; a finished output is never replaced by a partial one.
 
 The pipeline: :class:`anim.request.RenderRequest` (argv parsed and checked
 once), a source of frames (:func:`local_frames` here, or the Dask chunks of
-:mod:`anim.distributed`), and :class:`anim.sink.FrameSink` (the files, the
+:mod:`anim.distributed`), and :class:`anim.outputs.sink.FrameSink` (the files, the
 statistics, Ctrl-C and the messages).
 """
 
@@ -29,10 +29,10 @@ from anim.distributed import ClusterError, render_cluster
 from anim.driver import Driver
 from anim.request import (RenderRequest, UsageError, check_memory, parse_frames, parse_size)
 from anim.request import build_parser as _build_parser
-from anim.sink import FrameSink, finished_png
-from anim.video import OutputPathError, to_uint8  # noqa: F401  (to_uint8: importable here as before)
-from engine import warmup
-from engine.loader import SceneError
+from anim.outputs.sink import FrameSink, finished_png
+from anim.outputs.video import OutputPathError, to_uint8  # noqa: F401  (to_uint8: importable here as before)
+from engine.jit import warmup
+from engine.scene.loader import SceneError
 
 # names other modules and tests import from here
 __all__ = ["UsageError", "build_parser", "check_memory", "finished_png", "local_frames", "main",
@@ -70,11 +70,11 @@ def main(argv: list[str] | None = None) -> int:
 
 @contextmanager
 def _scene_warnings():
-    """A scene's warnings (engine.meshfile.MeshWarning: a transparent mesh that
+    """A scene's warnings (engine.kinds.meshfile.MeshWarning: a transparent mesh that
     is open) as one ``warning: ...`` line on stderr each, like the errors."""
     import warnings
 
-    from engine.meshfile import MeshWarning
+    from engine.kinds.meshfile import MeshWarning
 
     shown = warnings.showwarning
 
@@ -98,7 +98,7 @@ def render(request: RenderRequest) -> int:
     sink = FrameSink(request)
     with numba_threads(request.threads), CompileNotice(quiet=request.outputs.quiet):
         # with an empty numba cache, the trace kernels compile in a second
-        # process while this one compiles back-projection (engine/warmup.py)
+        # process while this one compiles back-projection (engine/jit/warmup.py)
         # and, for an animation, the incremental frames' kernels while it waits for them
         warmup.start(hit_test=request.hit_test, animated=len(request.frames) > 1)
         try:

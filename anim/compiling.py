@@ -1,6 +1,6 @@
 """Say on stderr while numba compiles the kernels (a first run with an empty cache).
 
-The kernels are cached on disk (``engine/_jit.py``), so compiling happens
+The kernels are cached on disk (``engine/jit/__init__.py``), so compiling happens
 once per machine; but that first run spends most of its time compiling, and
 a silent terminal then looks like a hang.  :class:`CompileNotice` listens
 to numba's ``"numba:compile"`` events and, from the first compile on, prints
@@ -8,8 +8,8 @@ to numba's ``"numba:compile"`` events and, from the first compile on, prints
 on a terminal, a line every :attr:`CompileNotice.LOG_EVERY` seconds in a
 log.  Loading a kernel from the cache raises no such event, so a warm run
 prints nothing.  Waiting for the process that compiles the trace kernels
-meanwhile (:mod:`engine.warmup`) is compiling too: its event
-(``engine._compiling.EVENT``) counts alike.
+meanwhile (:mod:`engine.jit.warmup`) is compiling too: its event
+(``engine.jit._compiling.EVENT``) counts alike.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import time
 
 from numba.core import event
 
-from engine._compiling import EVENT as HELPER_EVENT
+from engine.jit._compiling import EVENT as HELPER_EVENT
 
 __all__ = ["CompileNotice"]
 

@@ -24,7 +24,7 @@ when a cluster is asked for.
 :func:`render_cluster` is the command line's path (``--workers N`` /
 ``--scheduler ADDRESS``): it takes the checked
 :class:`~anim.request.RenderRequest` and feeds the frames, in order, to the
-same :class:`~anim.sink.FrameSink` as the local loop.
+same :class:`~anim.outputs.sink.FrameSink` as the local loop.
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from anim.request import INSTALL_HINT, UsageError
-from anim.sink import FrameSink
-from anim.video import to_uint16, to_uint8
+from anim.outputs.sink import FrameSink
+from anim.outputs.video import to_uint16, to_uint8
 from engine.render import DEFAULT_HIT_TEST
 
 __all__ = ["ChunkJob", "ChunkResult", "ClusterError", "INSTALL_HINT", "render_chunk",
@@ -149,7 +149,7 @@ def job_scene(scene: str, size=None, guard_band=None, samples=None):
 def render_chunk(job: ChunkJob) -> ChunkResult:
     """Render one chunk (runs on a worker)."""
     from anim.driver import Driver
-    from anim.video import PngSequenceWriter
+    from anim.outputs.video import PngSequenceWriter
 
     if job.threads:
         import numba

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from anim.video import to_uint16, to_uint8
+from anim.outputs.video import to_uint16, to_uint8
 
 __all__ = ["Frame", "render_frame"]
 
@@ -74,7 +74,7 @@ class Frame:
 
     def save(self, path, bit_depth: int = 8) -> Path:
         """Write the frame as a PNG, 8- or 16-bit (atomically, like the command line)."""
-        from anim.video import write_png
+        from anim.outputs.video import write_png
 
         if bit_depth not in (8, 16):
             raise ValueError(f"bit_depth must be 8 or 16, got {bit_depth}")
@@ -116,7 +116,7 @@ def render_frame(scene, k: int = 0, *, size: tuple[int, int] | None = None,
     Raises
     ------
     ValueError
-        ``k`` out of range, bad ``samples``; engine.loader.SceneError for a bad scene file.
+        ``k`` out of range, bad ``samples``; engine.scene.loader.SceneError for a bad scene file.
     """
     from anim.driver import Driver
     from engine.render import DEFAULT_HIT_TEST
@@ -130,7 +130,7 @@ def render_frame(scene, k: int = 0, *, size: tuple[int, int] | None = None,
     if guard_band is not None:
         scene = replace(scene, guard_band=guard_band)
     if samples is not None:
-        from engine._checks import MAX_SAMPLES
+        from engine.scene.checks import MAX_SAMPLES
 
         if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= MAX_SAMPLES:
             raise ValueError(f"samples must be an integer in 1..{MAX_SAMPLES}, got {samples!r}")

@@ -5,11 +5,11 @@
 ``--samples`` and ``--guard-band`` applied), the frame range, the outputs, the memory
 estimate checked, the cluster settings.  Every user mistake is found here,
 before any frame is rendered, and raised as :class:`UsageError`,
-:class:`anim.video.OutputPathError` or :class:`engine.loader.SceneError`
+:class:`anim.outputs.video.OutputPathError` or :class:`engine.scene.loader.SceneError`
 (one line each; the command line prints it and exits with status 2).  Both
 render paths take the request: the local frame loop (:mod:`anim.cli`) and
 the Dask chunks (:mod:`anim.distributed`); their outputs go through
-:class:`anim.sink.FrameSink`.
+:class:`anim.outputs.sink.FrameSink`.
 
 The checks run in a fixed order, so that of several mistakes the same one
 is reported as before: the outputs' names (:func:`parse_output`),
@@ -28,8 +28,8 @@ import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from anim.video import CRF, OutputPathError, PngSequenceWriter, check_writable, sequence_pattern
-from engine._checks import MAX_SAMPLES
+from anim.outputs.video import CRF, OutputPathError, PngSequenceWriter, check_writable, sequence_pattern
+from engine.scene.checks import MAX_SAMPLES
 from engine.render import DEFAULT_HIT_TEST, HIT_TESTS
 from engine.scene import Scene
 
@@ -78,10 +78,10 @@ def parse_frames(text: str, count: int) -> tuple[int, int]:
 def check_memory(scene: Scene, a: int, b: int, max_memory: str | None) -> None:
     """Refuse (UsageError) when frames a..b-1 of ``scene`` are estimated to need
     more memory than ``max_memory`` ("2G", "500M", "none"; None: half the
-    physical memory).  See engine/budget.py for the estimate."""
+    physical memory).  See engine/store/budget.py for the estimate."""
     from anim.timeline import Timeline
-    from engine.budget import estimate_memory, format_size, physical_memory
-    from engine.budget import parse_size as parse_bytes
+    from engine.store.budget import estimate_memory, format_size, physical_memory
+    from engine.store.budget import parse_size as parse_bytes
 
     if max_memory is not None and max_memory.strip().lower() in ("none", "off"):
         return
@@ -229,7 +229,7 @@ def parse_output(text: str) -> Output:
 
     Raises
     ------
-    anim.video.OutputPathError
+    anim.outputs.video.OutputPathError
         An extension that is not ``.mp4``, ``.webm``, ``.gif`` or ``.png``
         (any case), or a PNG name with more than one run of ``#``.
     """
@@ -368,7 +368,7 @@ class RenderRequest:
 
         Raises
         ------
-        UsageError, anim.video.OutputPathError, engine.loader.SceneError
+        UsageError, anim.outputs.video.OutputPathError, engine.scene.loader.SceneError
             One line each; nothing is written (the PNG folder is created
             only when every other check has passed).
         """

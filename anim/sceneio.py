@@ -2,7 +2,7 @@
 
 A scene module is a ``.py`` file that defines ``scene() -> engine.scene.Scene``
 (it may take keyword arguments with defaults).  Both kinds go through the
-same validation (``engine.loader.validate_scene``).  The suffix may be in
+same validation (``engine.scene.loader.validate_scene``).  The suffix may be in
 any case (``.TOML``, ``.Py``).
 """
 
@@ -14,8 +14,8 @@ import os
 import sys
 from dataclasses import replace
 
-from engine._checks import one_line
-from engine.loader import SceneError, load_scene, validate_scene
+from engine.scene.checks import one_line
+from engine.scene.loader import SceneError, load_scene, validate_scene
 from engine.scene import Scene
 
 

@@ -7,7 +7,7 @@ columns), and rounds the mean once to the output's dtype.
 
 import numpy as np
 
-from engine._jit import njit
+from engine.jit import njit
 
 
 @njit

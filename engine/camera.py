@@ -1,4 +1,4 @@
-"""The pinhole camera of DESIGN.md "Conventions".
+"""The pinhole camera of docs/how-it-works.md "Conventions".
 
 forward f = normalize(look_at - eye), right r = normalize(f x up),
 up' = r x f.  View coordinates of P: x = (P-eye).r, y = (P-eye).up',
@@ -11,7 +11,7 @@ each side at the same pixel density; the image is the central
 ``width`` x ``height`` part.  Store pixel (I, J) is image pixel
 (I - guard_x, J - guard_y).
 
-Anti-aliasing (``[camera] samples = N``, SCENE_FORMAT.md) is a camera N
+Anti-aliasing (``[camera] samples = N``, docs/scene-format.md) is a camera N
 times wider and higher: :func:`sample_view_of` is the view of its N width x
 N height *sample grid*, which the store and the trace run at (the guard band
 is a fraction of that grid's size, so it scales with N), and
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine._jit import split_run
+from engine.jit import split_run
 from engine._sample_kernels import block_mean_rows
 
 
@@ -117,7 +117,7 @@ class View:
 
 
 def make_view(eye, look_at, up, fov, width, height, guard_band: float = 0.0) -> View:
-    """Build a :class:`View` from camera fields (see SCENE_FORMAT.md ``[camera]``)."""
+    """Build a :class:`View` from camera fields (see docs/scene-format.md ``[camera]``)."""
     eye = np.asarray(eye, dtype=np.float64)
     f = _unit(np.asarray(look_at, dtype=np.float64) - eye)
     r = _unit(np.cross(f, np.asarray(up, dtype=np.float64)))
@@ -139,7 +139,7 @@ def view_of(camera, guard_band: float = 0.0) -> View:
     """The :class:`View` of a camera: its ``eye``, ``look_at``, ``up``,
     ``fov``, ``width`` and ``height`` (an :class:`engine.scene.Camera` or any
     object with those attributes), the store widened by ``guard_band``
-    (a fraction of the image size on each side, SCENE_FORMAT.md)."""
+    (a fraction of the image size on each side, docs/scene-format.md)."""
     return make_view(camera.eye, camera.look_at, camera.up, camera.fov,
                      camera.width, camera.height, guard_band)
 

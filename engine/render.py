@@ -2,15 +2,15 @@
 
 :class:`Renderer` composes the parts of one camera's frame:
 
-- the point store (:class:`engine.store.Store`): every surface's
+- the point store (:class:`engine.store.pointstore.Store`): every surface's
   back-projected points, per pixel sorted by depth (paper 1.3, 1.4);
-- the mesh pool (:class:`engine.meshpool.MeshPool`): every stored surface's
+- the mesh pool (:class:`engine.store.meshpool.MeshPool`): every stored surface's
   triangles, which the trace refines its hits on;
-- the shading tables (:class:`engine.refract.Shading`): materials, lights,
+- the shading tables (:class:`engine.trace.refract.Shading`): materials, lights,
   environment;
-- the tracer (:class:`engine.refract.Tracer`): the march's depth pyramid,
+- the tracer (:class:`engine.trace.refract.Tracer`): the march's depth pyramid,
   the read sets and the image;
-- with ``[scene] shadows``, the light stores (:class:`engine.shadow.ShadowStores`):
+- with ``[scene] shadows``, the light stores (:class:`engine.trace.shadow.ShadowStores`):
   every light's view of the surfaces, which shading looks shadows up in.
 
 A frame is ``update(state, changed)`` then ``render()``.  ``update`` replaces
@@ -38,16 +38,16 @@ from typing import NamedTuple
 import numpy as np
 
 from engine.camera import View, block_mean, sample_view_of, samples_of, view_of
-from engine.environment import environment_arrays
-from engine.meshpool import MeshPool, MeshTable
-from engine.raster import backproject, emit, mesh_arrays, prepare, surface_mesh
-from engine.refract import (DEFAULT_HIT_TEST, DEPTH_MARGIN, HIT_TESTS, ChainPoint, Shading, StoreArrays, Tracer,
+from engine.trace.environment import environment_arrays
+from engine.store.meshpool import MeshPool, MeshTable
+from engine.store.raster import backproject, emit, mesh_arrays, prepare, surface_mesh
+from engine.trace.refract import (DEFAULT_HIT_TEST, DEPTH_MARGIN, HIT_TESTS, ChainPoint, Shading, StoreArrays, Tracer,
                             check_hit_test)
 from engine.scene import Scene, Surface
-from engine.shade import M_OPACITY, light_table, material_table
-from engine.texture import texture_arrays
-from engine.shadow import ShadowStores, empty_arrays
-from engine.store import Store
+from engine.trace.shade import M_OPACITY, light_table, material_table
+from engine.trace.texture import texture_arrays
+from engine.trace.shadow import ShadowStores, empty_arrays
+from engine.store.pointstore import Store
 
 __all__ = ["ChainPoint", "DEFAULT_HIT_TEST", "DEPTH_MARGIN", "HIT_TESTS", "REBUILD_SHARE", "Renderer", "Update",
            "render", "surface_points", "surface_points_and_mesh", "view_of"]
@@ -64,7 +64,7 @@ def surface_points(view: View, surface: Surface, real=np.float32):
 
 
 def surface_points_and_mesh(view: View, surface: Surface, real=np.float32):
-    """(points, mesh) of one surface; the mesh is :func:`engine.raster.surface_mesh`
+    """(points, mesh) of one surface; the mesh is :func:`engine.store.raster.surface_mesh`
     (empty if invisible)."""
     mesh = surface_mesh(surface) if surface.visible else mesh_arrays([])
     return backproject(view, None, mesh, real), mesh
@@ -229,7 +229,7 @@ class Renderer:
 
     def _sync_shadows(self, meshes: dict, receivers: dict | None, changed: list[int] | None) -> None:
         """Bring the light stores to ``self.scene`` (see
-        :meth:`engine.shadow.ShadowStores.sync`) and tell the tracer what they changed.
+        :meth:`engine.trace.shadow.ShadowStores.sync`) and tell the tracer what they changed.
 
         ``receivers`` None: every surface's points changed (a new store).
         """
@@ -278,7 +278,7 @@ class Renderer:
         return removed, inserted
 
     def mesh_tables(self) -> MeshTable:
-        """Every stored surface's triangles (:class:`engine.meshpool.MeshTable`;
+        """Every stored surface's triangles (:class:`engine.store.meshpool.MeshTable`;
         surface k's triangle t is row ``tri_off[k] + t``)."""
         return self.meshes.table()
 

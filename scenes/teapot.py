@@ -3,7 +3,7 @@
 The teapot is Martin Newell's (1975) 32 bicubic Bezier patches over 306
 control points, the public data set (1-based indices, z up), each patch one
 ``bezier`` surface.  The data lists a patch's 16 control points row by row;
-row i is ``control[i]`` (i along u, SCENE_FORMAT.md ``bezier``).  The patches
+row i is ``control[i]`` (i along u, docs/scene-format.md ``bezier``).  The patches
 are two-sided, so their winding does not matter for an opaque teapot.
 
 A glass block stands in front of its handle, a glass ball in front of its

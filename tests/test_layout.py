@@ -1,4 +1,4 @@
-"""The shape of the code (DESIGN.md "Layout and layering", STYLE.md): no
+"""The shape of the code (docs/how-it-works.md, the layout): no
 import cycle (imports inside functions included), engine imports nothing else
 of the project, and no function takes more than 12 parameters (kernels take
 NamedTuples of arrays instead of long positional lists)."""
@@ -87,10 +87,10 @@ def test_import_cycles_are_found():
 
 def test_no_import_cycle_in_the_project():
     graph = import_graph()
-    assert {"anim.cli", "anim.distributed", "anim.request", "anim.sink", "tools._common"} <= set(graph)
+    assert {"anim.cli", "anim.distributed", "anim.request", "anim.outputs.sink", "tools._common"} <= set(graph)
     assert "anim.distributed" in graph["anim.cli"] and "anim.cli" not in graph["anim.distributed"]
     assert import_cycles(graph) == []
-    # layering (DESIGN.md): engine imports nothing else of the project
+    # layering (docs/how-it-works.md): engine imports nothing else of the project
     assert not {t for m, ts in graph.items() if m.startswith("engine") for t in ts
                 if not t.startswith("engine")}
 

@@ -1,6 +1,6 @@
 """Robustness (issue 8): memory budget, degenerate geometry, nothing lost.
 
-- The memory estimate (engine/budget.py) against real builds, and the
+- The memory estimate (engine/store/budget.py) against real builds, and the
   command line's ``--max-memory`` refusal before any rendering.
 - A pixel whose sequence overflows its capacity loses no point.
 - Degenerate geometry (tests/data/degenerate/*.toml) renders finite images,
@@ -24,22 +24,22 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-import anim.sink as sink  # the frame sink writes the PNGs (anim.cli before)
+import anim.outputs.sink as sink  # the frame sink writes the PNGs (anim.cli before)
 from anim.cli import main
 from anim.request import check_memory
 from anim.driver import Driver
 from anim.sceneio import load
 from anim.timeline import Timeline
-from anim.video import to_uint8
-from engine import budget
-from engine.budget import (estimate_memory, estimate_mesh_bytes, estimate_points,
+from anim.outputs.video import to_uint8
+from engine.store import budget
+from engine.store.budget import (estimate_memory, estimate_mesh_bytes, estimate_points,
                            estimate_store_bytes, format_size, parse_size)
-from engine.loader import load_scene, validate_scene
-from engine.raster import mesh_arrays
+from engine.scene.loader import load_scene, validate_scene
+from engine.store.raster import mesh_arrays
 from engine.render import Renderer, surface_points
 from engine.scene import Camera, Light, Material, Scene, Surface
-from engine.store import Store
-from engine.tessellate import tessellate
+from engine.store.pointstore import Store
+from engine.kinds.tessellate import tessellate
 
 from conftest import glass_scene
 

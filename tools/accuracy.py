@@ -4,7 +4,7 @@
 
 Renders each scene with the discrete-point trace (:func:`engine.render.render`)
 and with the exact analytic tracer (:func:`engine.reference.render_reference`),
-and compares their 8-bit images (DESIGN.md "Conventions":
+and compares their 8-bit images (docs/how-it-works.md "Conventions":
 round(clip(c, 0, 1) * 255) per channel).  A pixel *agrees* when the largest
 channel difference is at most :data:`TOLERANCE` (8 of 255).  Per scene and hit
 test a row gives
@@ -48,7 +48,7 @@ scene's own ``guard_band`` replaced by G; the surfel hit test unless
 ``--hit-test`` says otherwise) and a row gives, beside ``within``,
 ``within_on_path`` and ``on_path`` (on path now means inside the *store's*
 wider view), the cost of the band: ``store_size``, ``store_points`` and
-``store_mb`` (:meth:`engine.store.Store.stats`, 10^6 bytes), and
+``store_mb`` (:meth:`engine.store.pointstore.Store.stats`, 10^6 bytes), and
 ``build_seconds`` + ``trace_seconds`` = ``seconds``, each the median of
 ``--repeat`` runs (default 3, taken in rounds over the bands) after a
 warm-up; ``gain`` is ``within`` minus that of the sweep's first guard band
@@ -82,8 +82,8 @@ from pathlib import Path
 
 import numpy as np
 
-from engine._checks import MAX_SAMPLES
-from engine.loader import SceneError
+from engine.scene.checks import MAX_SAMPLES
+from engine.scene.loader import SceneError
 from engine.reference import ReferenceResult, build_tables, render_reference
 from engine.render import HIT_TESTS, Renderer
 from engine.scene import Scene
@@ -280,7 +280,7 @@ def measure_guard_band(scene: Scene, guard_band: float, hit_test: str = "surfel"
     scene : Scene
         Static; its own ``guard_band`` is replaced by ``guard_band``.
     guard_band : float
-        In [0, 1] (SCENE_FORMAT.md ``guard_band``).
+        In [0, 1] (docs/scene-format.md ``guard_band``).
     hit_test : {"paper", "surfel"}
     exact_image : ndarray of shape (h, w, 3), optional
         The reference image (it does not depend on the guard band); traced
@@ -449,7 +449,7 @@ def main(argv: list[str] | None = None) -> int:
 def _report(args) -> int:
     from anim.sceneio import load
     from anim.timeline import evaluate
-    from anim.video import write_png
+    from anim.outputs.video import write_png
 
     size = parse_size(args.size) if args.size else None
     bands = _guard_bands(args.guard_bands) if args.guard_bands is not None else None

@@ -9,7 +9,7 @@ numba kernel the still needs (numba's compile events, in a fresh process
 with an empty ``NUMBA_CACHE_DIR``, every kernel compiled in that process:
 no compile helper), and the wall seconds of the still and of the README's
 demo in fresh processes as users run them (with the helper of
-engine/warmup.py), with an empty and a filled cache.
+engine/jit/warmup.py), with an empty and a filled cache.
 
 Every number is the median of ``--repeat`` runs after a warm-up, and every
 ratio is computed from numbers measured in the same run (these machines are
@@ -22,7 +22,7 @@ and exit with status 2.
 Scenes (built here, so the benchmark does not drift with the demo files):
 
 ``glass``
-    DESIGN.md's glass sphere over a checker floor in front of a wall, plus a
+    docs/how-it-works.md's glass sphere over a checker floor in front of a wall, plus a
     small opaque ball that moves for the incremental frame.
 ``many``
     20 surfaces (spheres, boxes, a torus, floor and wall): the cost of
@@ -64,7 +64,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from engine._checks import MAX_SAMPLES
+from engine.scene.checks import MAX_SAMPLES
 from engine.render import Renderer, surface_points
 from engine.scene import Camera, Checker, Key, Light, Material, Scene, Surface
 from tools._common import ToolError, add_readme_option, check_section, replace_section, scene_folder
@@ -570,13 +570,13 @@ COLD_RUNS = (("still: paper_sphere.toml, 160x120 PNG", ("render", "{scenes}/pape
 
 #: Run in a fresh interpreter by ``compile_rows``: numba's compile events per
 #: dispatcher (exclusive of the compiles they trigger), printed as JSON.  The
-#: compile helper (engine/warmup.py) is not started, so that every kernel
+#: compile helper (engine/jit/warmup.py) is not started, so that every kernel
 #: compiles in this process, where the events are seen.
 _PROFILE_SNIPPET = """
 import json, sys, time
 from numba.core import event
-import engine.warmup
-engine.warmup.start = lambda *args, **kwargs: False
+import engine.jit.warmup
+engine.jit.warmup.start = lambda *args, **kwargs: False
 stack, rows = [], []
 class Listener(event.Listener):
     def on_start(self, e):
@@ -683,7 +683,7 @@ def _write_binary_ply(path, pos, tris, nrm=None, uv=None):
 
 def _displaced_grid(n):
     """A wavy (n+1) x (n+1) height field over [-1, 1]^2: (positions, triangles) with 2 n^2 triangles."""
-    from engine.raster import _grid_triangles  # noqa: PLC0415
+    from engine.store.raster import _grid_triangles  # noqa: PLC0415
 
     x, z = np.meshgrid(np.linspace(-1.0, 1.0, n + 1), np.linspace(-1.0, 1.0, n + 1), indexing="ij")
     y = 0.1 * np.sin(7.0 * x) * np.cos(5.0 * z)
@@ -694,7 +694,7 @@ def mesh_rows(width, height, repeat):
     """The mesh kind's goals (issue 19), each ratio from numbers of this run.
 
     - load: a 100k-triangle binary PLY read, triangulated and checked
-      (:func:`engine.meshfile.read_mesh`, cache cleared each time), then its
+      (:func:`engine.kinds.meshfile.read_mesh`, cache cleared each time), then its
       first placement (smooth normals computed), and the file reads that
       the frames after it cost (meshio's reader counted: none);
     - re-place: one frame of the mesh moved, from the cache;
@@ -707,9 +707,9 @@ def mesh_rows(width, height, repeat):
 
     import meshio.ply  # noqa: PLC0415
 
-    from engine import meshfile  # noqa: PLC0415
-    from engine.raster import backproject, mesh_arrays, surface_mesh  # noqa: PLC0415
-    from engine.tessellate import tessellate  # noqa: PLC0415
+    from engine.kinds import meshfile  # noqa: PLC0415
+    from engine.store.raster import backproject, mesh_arrays, surface_mesh  # noqa: PLC0415
+    from engine.kinds.tessellate import tessellate  # noqa: PLC0415
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:

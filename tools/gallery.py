@@ -69,12 +69,12 @@ def render_still(path: Path, size: tuple[int, int]) -> tuple[np.ndarray, Scene]:
     ------
     ToolError
         The representative frame is not a frame of the scene.
-    engine.loader.SceneError
+    engine.scene.loader.SceneError
         The scene does not load.
     """
     from anim.driver import Driver
     from anim.sceneio import load
-    from anim.video import to_uint8
+    from anim.outputs.video import to_uint8
 
     scene = load(path).with_size(*size)
     frame = FRAMES.get(path.stem, 0)
@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # argparse already printed its message
         return 2 if exc.code else 0
-    from engine.loader import SceneError
+    from engine.scene.loader import SceneError
 
     try:
         return _run(args)
@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(args) -> int:
-    from anim.video import write_png
+    from anim.outputs.video import write_png
 
     size = parse_size(args.size, limit=4096)
     out = Path(args.out)

@@ -1,6 +1,6 @@
 """The point-store inspector: ``python -m tools.inspect SCENE [options]``.
 
-Shows one frame's store (DESIGN.md "The store") as a 3D point cloud with
+Shows one frame's store (docs/how-it-works.md "The store") as a 3D point cloud with
 pyvista: every back-projected point of every sequence, the camera (eye,
 view frustum, and the image plane textured with the rendered frame), and
 the refraction chain of chosen pixels (paper, section 2) drawn through the
@@ -8,7 +8,7 @@ cloud: a polyline from the eye through every point the trace found, the
 view ray and image-plane square of the pixel whose sequence held each hit,
 and the walked part of each checking segment on the image plane.
 With ``--light K`` the cloud is light K's store instead (the shadows'
-view of the scene, :mod:`engine.shadow`), with the light drawn: a
+view of the scene, :mod:`engine.trace.shadow`), with the light drawn: a
 directional light's arrow and window, a point light's position and cube.
 
 Options::
@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.loader import SceneError
+from engine.scene.loader import SceneError
 from engine.render import DEFAULT_HIT_TEST, HIT_TESTS
 from tools._common import ToolError, parse_size
 
@@ -57,7 +57,7 @@ FRONT, BACK = (66, 146, 198), (239, 101, 72)
 TRANSPARENT_ALPHA = 70  # cloud alpha (of 255) of points on transparent surfaces, so chains show through
 CHAIN_COLORS = ("magenta", "yellow", "cyan", "lime", "orange", "white")
 LIGHT_COLOR = "#ffd84a"
-#: A point light's cube faces, in engine.shadow.CUBE's order.
+#: A point light's cube faces, in engine.trace.shadow.CUBE's order.
 CUBE_FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
@@ -131,12 +131,12 @@ def subsample(total: int, max_points: int) -> np.ndarray:
 def point_colors(materials, mat_of, sid, uv, tex_atlas=None, tex_table=None) -> np.ndarray:
     """Each point's own colour (texture, checker or material colour at its uv), uint8 (N, 3).
 
-    A vectorised ``engine.shade.surface_color``: unlit, so the cloud shows
+    A vectorised ``engine.trace.shade.surface_color``: unlit, so the cloud shows
     what the points carry rather than how a light falls on them.  Textures
-    need the atlas and its table (:func:`engine.texture.texture_arrays`).
+    need the atlas and its table (:func:`engine.trace.texture.texture_arrays`).
     """
-    from engine.shade import M_B, M_CHECK_U, M_CHECK_V, M_CK_B, M_CK_R, M_R, M_TEX_REPEAT_U, M_TEX_REPEAT_V, M_TEXTURE
-    from engine.texture import TEX_H, TEX_OFFSET, TEX_W
+    from engine.trace.shade import M_B, M_CHECK_U, M_CHECK_V, M_CK_B, M_CK_R, M_R, M_TEX_REPEAT_U, M_TEX_REPEAT_V, M_TEXTURE
+    from engine.trace.texture import TEX_H, TEX_OFFSET, TEX_W
 
     m = materials[mat_of[sid]]
     cu, cv = m[:, M_CHECK_U], m[:, M_CHECK_V]
@@ -165,7 +165,7 @@ def point_colors(materials, mat_of, sid, uv, tex_atlas=None, tex_table=None) -> 
 
 
 def _opacity(renderer, sid):
-    from engine.shade import M_OPACITY
+    from engine.trace.shade import M_OPACITY
 
     return renderer.materials[renderer.mat_of[sid], M_OPACITY]
 
@@ -175,7 +175,7 @@ def light_cloud(renderer, k: int) -> dict[str, np.ndarray]:
     """Light ``k``'s points in the light stores, in canonical order (pixel, then key).
 
     The light stores stack every light's faces in one store, face f holding
-    store pixels f R^2 .. (f + 1) R^2 - 1 (:mod:`engine._shadow_kernels`);
+    store pixels f R^2 .. (f + 1) R^2 - 1 (:mod:`engine.trace._shadow_kernels`);
     this is ``renderer.shadows.store.canonical()`` restricted to light k's
     faces.  ``z`` is the depth along the point's face's forward axis,
     ``layer`` its position in its light pixel's sequence (0: nearest the
@@ -204,7 +204,7 @@ def light_facing(renderer, k: int, cloud) -> np.ndarray:
     From the normal and the face's geometry (what the store's front-face
     flag says too, worked out here on its own).
     """
-    from engine import _shadow_kernels as SK
+    from engine.trace import _shadow_kernels as SK
 
     sh = renderer.shadows
     rows = sh.faces[int(sh.light_face[k, 0]) + cloud["face"]]
@@ -247,7 +247,7 @@ def summary(renderer, max_points: int) -> str:
 
 def light_summary(renderer, k: int, max_points: int) -> str:
     """Light ``k``'s store: its faces, points per face and surface, sequence lengths."""
-    from engine import _shadow_kernels as SK
+    from engine.trace import _shadow_kernels as SK
 
     sh = renderer.shadows
     first, count = (int(n) for n in sh.light_face[k])
@@ -326,11 +326,11 @@ def _polyline(points):
 def _directions(renderer, chain):
     """Arriving unit direction at each chain point and the one leaving the last.
 
-    Replays the kernel's refraction (``engine._refract_kernels.refract``),
+    Replays the kernel's refraction (``engine.trace._refract_kernels.refract``),
     so the exit ray is the one the trace followed into the environment.
     """
-    from engine import _refract_kernels as RK
-    from engine.shade import M_IOR
+    from engine.trace import _refract_kernels as RK
+    from engine.trace.shade import M_IOR
 
     v, sc = renderer.view, renderer.scene
     p0 = np.asarray(chain[0].position) - v.eye
@@ -375,7 +375,7 @@ def _draw_light(plotter, renderer, k, cloud, geo, actors) -> dict:
     cube's corner rays (the faces' borders) out to its farthest point."""
     import pyvista as pv
 
-    from engine import _shadow_kernels as SK
+    from engine.trace import _shadow_kernels as SK
 
     sh = renderer.shadows
     first = int(sh.light_face[k, 0])
@@ -465,7 +465,7 @@ def build_plotter(renderer, image, *, color: str = "rgb", pixels=(), max_points:
     """
     import pyvista as pv
 
-    from anim.video import to_uint8
+    from anim.outputs.video import to_uint8
 
     if color not in COLORS:
         raise ValueError(f"color must be one of {COLORS}, got {color!r}")

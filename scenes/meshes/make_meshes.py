@@ -9,7 +9,7 @@ writes:
   triangles meeting at the culet.  For ``smooth = false``.
 - ``icosphere.ply``: an icosahedron subdivided 3 times (1280 triangles) on
   the unit sphere, with the exact sphere normals as vertex normals and
-  (u, v) = the sphere kind's (SCENE_FORMAT.md), so ``smooth = true``
+  (u, v) = the sphere kind's (docs/scene-format.md), so ``smooth = true``
   renders it round.
 
 Numbers are written with ``repr``, so the files read back to the same
@@ -97,7 +97,7 @@ def icosphere(levels=3):
 
 
 def sphere_uv(p):
-    """The sphere kind's (u, v) of unit points (SCENE_FORMAT.md): u = atan2(-z, x) / 2 pi, v = theta / pi."""
+    """The sphere kind's (u, v) of unit points (docs/scene-format.md): u = atan2(-z, x) / 2 pi, v = theta / pi."""
     u = np.mod(np.arctan2(-p[:, 2], p[:, 0]) / (2.0 * math.pi), 1.0)
     v = np.arccos(np.clip(p[:, 1], -1.0, 1.0)) / math.pi
     return np.stack([u, v], axis=1)

@@ -12,7 +12,7 @@
 
 Everything is drawn from seeded random numbers by FFT-filtered noise (which
 is periodic by construction), so the images are the same on every run.  Row
-0 of each image is v = 0 (SCENE_FORMAT.md ``texture``).
+0 of each image is v = 0 (docs/scene-format.md ``texture``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""anim.cli: ``python -m anim render``, checked by what a reader decodes (STYLE.md, "Tests").
+"""anim.cli: ``python -m anim render``, checked by what a reader decodes.
 
 Most tests call :func:`anim.cli.main` directly; the exit status of the real
 process and Ctrl-C are checked in a subprocess.
@@ -22,7 +22,7 @@ import pytest
 from anim.cli import main
 from anim.driver import Driver
 from anim.sceneio import load
-from anim.video import to_uint8
+from anim.outputs.video import to_uint8
 from conftest import read_video
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -613,7 +613,7 @@ def test_the_request_is_made_once_and_immutable(tmp_path):
 
 def test_the_sink_takes_any_iterator_of_frames(tmp_path, capsys):
     from anim.request import RenderRequest
-    from anim.sink import FrameSink
+    from anim.outputs.sink import FrameSink
 
     request = RenderRequest.from_argv(["render", str(EDITS), "-o", str(tmp_path / "e.mp4"), "--frames",
                                        "1:4", "--png-dir", str(tmp_path / "frames"),
@@ -632,7 +632,7 @@ def test_the_sink_takes_any_iterator_of_frames(tmp_path, capsys):
 
 def test_the_sink_discards_partial_outputs_when_the_source_fails(tmp_path):
     from anim.request import RenderRequest
-    from anim.sink import FrameSink
+    from anim.outputs.sink import FrameSink
 
     (tmp_path / "s.jsonl").write_text("previous\n")
     request = RenderRequest.from_argv(["render", str(EDITS), "-o", str(tmp_path / "e.mp4"),

@@ -18,8 +18,8 @@ from anim.cli import main
 from anim.distributed import ChunkJob, render_chunk, render_frames, split_frames
 from anim.driver import Driver
 from anim.sceneio import load
-from anim.pngio import decode_png16
-from anim.video import to_uint16, to_uint8
+from anim.outputs.pngio import decode_png16
+from anim.outputs.video import to_uint16, to_uint8
 
 ROOT = Path(__file__).resolve().parents[2]
 EDITS = ROOT / "tests" / "data" / "anim" / "edits.toml"  # 10 frames at 10 fps, 64 x 48, one edit per frame

@@ -1,4 +1,4 @@
-"""anim.driver: incremental frames equal a fresh full build, bit for bit (DESIGN.md, "Incremental frames").
+"""anim.driver: incremental frames equal a fresh full build, bit for bit (docs/how-it-works.md, "Incremental frames").
 
 The reference for every frame is a new :class:`engine.render.Renderer` built
 from the frame's static state: nothing is shared with the driver, so the

@@ -9,7 +9,7 @@ import pytest
 import anim
 from anim.cli import main
 from anim.driver import Driver
-from anim.video import to_uint16, to_uint8
+from anim.outputs.video import to_uint16, to_uint8
 
 ROOT = Path(__file__).resolve().parents[2]
 EDITS = ROOT / "tests" / "data" / "anim" / "edits.toml"  # 10 frames at 10 fps, 64 x 48

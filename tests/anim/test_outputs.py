@@ -21,7 +21,7 @@ import pytest
 from anim.cli import main
 from anim.driver import Driver
 from anim.sceneio import load
-from anim.video import gif_delays, to_uint16, to_uint8
+from anim.outputs.video import gif_delays, to_uint16, to_uint8
 from conftest import read_video
 
 ROOT = Path(__file__).resolve().parents[2]

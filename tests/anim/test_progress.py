@@ -75,7 +75,7 @@ def test_waiting_for_the_compile_helper_counts_as_compiling(monkeypatch):
     import subprocess
     import sys
 
-    from engine import _compiling
+    from engine.jit import _compiling
 
     monkeypatch.setattr(CompileNotice, "DELAY", 0.0)
     monkeypatch.setattr(CompileNotice, "POLL", 0.005)

@@ -1,4 +1,4 @@
-"""anim.timeline: keys, eases, holds, steps and animators (SCENE_FORMAT.md, "Animation")."""
+"""anim.timeline: keys, eases, holds, steps and animators (docs/scene-format.md, "Animation")."""
 
 import pytest
 

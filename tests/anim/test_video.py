@@ -1,4 +1,4 @@
-"""anim.video: MP4 and PNG output, checked by what a reader decodes (STYLE.md, "Tests")."""
+"""anim.outputs.video: MP4 and PNG output, checked by what a reader decodes."""
 
 import os
 
@@ -6,8 +6,8 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from anim.pngio import decode_png16, encode_png16
-from anim.video import (GifWriter, OutputPathError, PngSequenceWriter, VideoWriter, check_writable,
+from anim.outputs.pngio import decode_png16, encode_png16
+from anim.outputs.video import (GifWriter, OutputPathError, PngSequenceWriter, VideoWriter, check_writable,
                         even_size, sequence_pattern, to_uint16, to_uint8, write_png)
 from conftest import read_video
 

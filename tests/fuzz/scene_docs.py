@@ -1,7 +1,7 @@
 """Hypothesis strategies for scene documents (what ``tomllib`` returns for a
 scene file), and a small TOML writer for them.
 
-:func:`valid_docs` draws documents that follow SCENE_FORMAT.md: every kind,
+:func:`valid_docs` draws documents that follow docs/scene-format.md: every kind,
 transforms, materials with checkers, lights, environments, keys.
 :func:`scene_docs` perturbs some of them: a value replaced by junk (wrong
 types, NaN, inf, huge numbers, random strings, nested tables and arrays,
@@ -140,7 +140,7 @@ def surface(draw, index):
 
 @st.composite
 def valid_docs(draw):
-    """A document that follows SCENE_FORMAT.md (it may still break a relation
+    """A document that follows docs/scene-format.md (it may still break a relation
     the format states, such as two parallel edges, now and then)."""
     doc = {"format": 1}
     sc = {}

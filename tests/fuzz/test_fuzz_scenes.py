@@ -1,10 +1,10 @@
-"""Fuzzing the scene boundary (SCENE_FORMAT.md: every mistake is a SceneError,
+"""Fuzzing the scene boundary (docs/scene-format.md: every mistake is a SceneError,
 named, before any rendering starts).
 
 Random documents (tests/fuzz/scene_docs.py: valid ones, and valid ones with
 junk values, missing and unknown keys) go through
-:func:`engine.loader.scene_from_dict`, and through a TOML file and
-:func:`engine.loader.load_scene`.  Properties:
+:func:`engine.scene.loader.scene_from_dict`, and through a TOML file and
+:func:`engine.scene.loader.load_scene`.  Properties:
 
 - the only exception is SceneError, with a one-line message naming the file
   (every character printable);
@@ -25,8 +25,8 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 
 from anim.driver import Driver
-from engine.budget import estimate_memory
-from engine.loader import SceneError, load_scene, scene_from_dict
+from engine.store.budget import estimate_memory
+from engine.scene.loader import SceneError, load_scene, scene_from_dict
 from scene_docs import extreme_docs, scene_docs, to_toml, valid_docs
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 
-from engine.loader import load_scene
+from engine.scene.loader import load_scene
 from tools import accuracy
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes" / "accuracy"

@@ -10,7 +10,7 @@ import pytest
 from conftest import glass_scene
 from engine.render import Renderer
 from engine.scene import Light
-from engine.shade import surface_color
+from engine.trace.shade import surface_color
 from tools import inspect as I
 
 W, H = 64, 48
@@ -271,7 +271,7 @@ def test_light_plotter_cloud_is_the_light_cloud_subsampled(lit, kind):
 
 
 def test_light_depth_is_along_the_lights_faces(lit):
-    from engine import _shadow_kernels as SK
+    from engine.trace import _shadow_kernels as SK
 
     r = lit["point"]
     c = I.light_cloud(r, 0)
@@ -292,7 +292,7 @@ def test_light_facing_follows_the_normals(lit):
 
 
 def test_light_marks_directional_and_point(lit):
-    from engine import _shadow_kernels as SK
+    from engine.trace import _shadow_kernels as SK
 
     r = lit["both"]
     for k, kind in enumerate(("directional", "point")):

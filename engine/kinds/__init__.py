@@ -1,0 +1,1 @@
+"""The surface kinds: their geometry, tessellation and mesh files."""

@@ -1,0 +1,216 @@
+"""What rays that find nothing see (docs/scene-format.md ``environment``).
+
+Kernels read two arrays built by :func:`environment_arrays`:
+
+``env_params`` : ndarray of shape (ENV_COLS,), float64
+    ``[ENV_KIND]`` kind code (:data:`ENV_NONE`, :data:`ENV_GRADIENT`,
+    :data:`ENV_IMAGE`); ``[ENV_BG_R:ENV_BG_B+1]`` the scene's background
+    colour; ``[ENV_ZEN_R:...]``, ``[ENV_HOR_R:...]``, ``[ENV_NAD_R:...]`` the
+    gradient's zenith, horizon and nadir colours; ``[ENV_ROTATE]`` the image's
+    rotation about +y in radians.
+``env_image`` : ndarray of shape (H, W, 3), float32
+    The equirectangular image as linear floats in [0, 1] (8-bit values / 255,
+    no gamma), or a (1, 1, 3) dummy when the kind is not ``image``.
+
+Equirectangular convention (fixed; scene files depend on it)
+------------------------------------------------------------
+For a unit world direction d, first undo the environment's rotation:
+d' = R_y(-rotate) d (so ``rotate`` turns the image about +y, right-handed).
+Then
+
+- longitude lon = atan2(d'x, -d'z), in (-pi, pi]: 0 towards -z (the default
+  camera's forward direction), +pi/2 towards +x;
+- u = 0.5 + lon / (2 pi): the image's centre column looks along -z, its left
+  and right edges along +z, and u grows to the right as seen by a camera that
+  looks along -z with +y up;
+- latitude: v = acos(d'y) / pi, row 0 (the top) is +y, the bottom row -y.
+
+The image is sampled bilinearly at continuous texel coordinates
+(x, y) = (u W - 0.5, v H - 0.5) (texel centres at integers + 0.5 in u W,
+v H), wrapping in x (longitude) and clamping in y (latitude).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+
+import numpy as np
+
+from engine.jit import njit_force, njit_sub
+
+ENV_NONE, ENV_GRADIENT, ENV_IMAGE = 0, 1, 2
+ENV_KIND = 0
+ENV_BG_R, ENV_BG_G, ENV_BG_B = 1, 2, 3
+ENV_ZEN_R, ENV_ZEN_G, ENV_ZEN_B = 4, 5, 6
+ENV_HOR_R, ENV_HOR_G, ENV_HOR_B = 7, 8, 9
+ENV_NAD_R, ENV_NAD_G, ENV_NAD_B = 10, 11, 12
+ENV_ROTATE = 13
+ENV_COLS = 14
+
+_KIND_CODES = {"gradient": ENV_GRADIENT, "image": ENV_IMAGE}
+
+
+def load_image(path: str) -> np.ndarray:
+    """Read an image (an environment's, a texture's) as linear float32 (H, W, 3).
+
+    Integer images are divided by their type's maximum (8-bit: 255, 16-bit:
+    65535); float images are taken as they are.  Grey images are repeated
+    over the three channels and an alpha channel is dropped.  No gamma is
+    applied.  The result is cached per file (path, size and modification
+    time), so frames and validation do not decode it again; it is read-only.
+    """
+    st = os.stat(path)
+    return _load_cached(os.path.abspath(path), st.st_size, st.st_mtime_ns)
+
+
+#: The name environments have always used.
+load_environment_image = load_image
+
+
+@functools.lru_cache(maxsize=8)
+def _load_cached(path: str, size: int, mtime_ns: int) -> np.ndarray:
+    img = _decode(path)
+    img.flags.writeable = False
+    return img
+
+
+def _decode(path: str) -> np.ndarray:
+    import imageio.v3 as iio
+
+    img = np.asarray(iio.imread(path))
+    if img.ndim == 2:
+        img = np.repeat(img[:, :, None], 3, axis=2)
+    if img.ndim != 3 or img.shape[2] not in (1, 2, 3, 4):
+        raise ValueError(f"image {path!r}: expected (H, W, 3) pixels, got shape {img.shape}")
+    if img.shape[2] in (1, 2):
+        img = np.repeat(img[:, :, :1], 3, axis=2)
+    img = img[:, :, :3]
+    if np.issubdtype(img.dtype, np.integer):
+        out = img.astype(np.float64) / float(np.iinfo(img.dtype).max)
+    else:
+        out = img.astype(np.float64)
+    return np.ascontiguousarray(out, dtype=np.float32)
+
+
+def _resolve_path(path: str, source: str) -> str:
+    if os.path.isabs(path) or os.path.exists(path):
+        return path
+    if source and not source.startswith("<"):
+        candidate = os.path.join(os.path.dirname(os.path.abspath(source)), path)
+        if os.path.exists(candidate):
+            return candidate
+    return path
+
+
+def environment_arrays(scene) -> tuple[np.ndarray, np.ndarray]:
+    """The scene's environment as kernel arrays.
+
+    Parameters
+    ----------
+    scene : engine.scene.Scene
+
+    Returns
+    -------
+    env_params : ndarray of shape (ENV_COLS,), float64
+    env_image : ndarray of shape (H, W, 3), float32
+        The equirectangular image, or a (1, 1, 3) zero dummy.
+    """
+    params = np.zeros(ENV_COLS, dtype=np.float64)
+    params[ENV_BG_R:ENV_BG_B + 1] = scene.background
+    image = np.zeros((1, 1, 3), dtype=np.float32)
+    env = scene.environment
+    if env is not None:
+        if env.kind not in _KIND_CODES:
+            raise ValueError(f"environment.kind must be one of {sorted(_KIND_CODES)}, got {env.kind!r}")
+        params[ENV_KIND] = _KIND_CODES[env.kind]
+        params[ENV_ZEN_R:ENV_ZEN_B + 1] = env.zenith
+        params[ENV_HOR_R:ENV_HOR_B + 1] = env.horizon
+        params[ENV_NAD_R:ENV_NAD_B + 1] = env.nadir
+        params[ENV_ROTATE] = math.radians(env.rotate)
+        if env.kind == "image":
+            image = load_environment_image(_resolve_path(env.path, getattr(scene, "source", "")))
+    return params, image
+
+
+@njit_sub
+def _texel(env_image, x, y):
+    """Texel at integer column x (wrapped) and row y (clamped)."""
+    h = env_image.shape[0]
+    w = env_image.shape[1]
+    x = x % w
+    if x < 0:
+        x += w
+    if y < 0:
+        y = 0
+    elif y > h - 1:
+        y = h - 1
+    return (np.float64(env_image[y, x, 0]), np.float64(env_image[y, x, 1]),
+            np.float64(env_image[y, x, 2]))
+
+
+@njit_sub
+def sample_equirect(env_image, u, v):
+    """Bilinear sample at (u, v) in [0, 1]^2: wrap in u, clamp in v."""
+    h = env_image.shape[0]
+    w = env_image.shape[1]
+    x = u * w - 0.5
+    y = v * h - 0.5
+    x0 = math.floor(x)
+    y0 = math.floor(y)
+    fx = x - x0
+    fy = y - y0
+    ix = int(x0)
+    iy = int(y0)
+    r00, g00, b00 = _texel(env_image, ix, iy)
+    r10, g10, b10 = _texel(env_image, ix + 1, iy)
+    r01, g01, b01 = _texel(env_image, ix, iy + 1)
+    r11, g11, b11 = _texel(env_image, ix + 1, iy + 1)
+    w00 = (1.0 - fx) * (1.0 - fy)
+    w10 = fx * (1.0 - fy)
+    w01 = (1.0 - fx) * fy
+    w11 = fx * fy
+    return (w00 * r00 + w10 * r10 + w01 * r01 + w11 * r11,
+            w00 * g00 + w10 * g10 + w01 * g01 + w11 * g11,
+            w00 * b00 + w10 * b10 + w01 * b01 + w11 * b11)
+
+
+@njit_sub
+def direction_to_uv(rotate, dx, dy, dz):
+    """Equirectangular (u, v) of a unit direction (module docstring)."""
+    c = math.cos(rotate)
+    s = math.sin(rotate)
+    # R_y(-rotate) d
+    x = c * dx - s * dz
+    z = s * dx + c * dz
+    lon = math.atan2(x, -z)
+    u = 0.5 + lon / (2.0 * math.pi)
+    yy = min(1.0, max(-1.0, dy))
+    v = math.acos(yy) / math.pi
+    return u, v
+
+
+@njit_force
+def environment_color(env_params, env_image, dx, dy, dz):
+    """Colour seen along the unit world direction (dx, dy, dz).
+
+    none: the background colour; gradient: zenith at +y, horizon at y = 0,
+    nadir at -y, linear in dy between them; image: bilinear equirectangular
+    lookup (module docstring).
+    """
+    kind = int(env_params[ENV_KIND])
+    if kind == ENV_GRADIENT:
+        y = min(1.0, max(-1.0, dy))
+        if y >= 0.0:
+            return ((1.0 - y) * env_params[ENV_HOR_R] + y * env_params[ENV_ZEN_R],
+                    (1.0 - y) * env_params[ENV_HOR_G] + y * env_params[ENV_ZEN_G],
+                    (1.0 - y) * env_params[ENV_HOR_B] + y * env_params[ENV_ZEN_B])
+        y = -y
+        return ((1.0 - y) * env_params[ENV_HOR_R] + y * env_params[ENV_NAD_R],
+                (1.0 - y) * env_params[ENV_HOR_G] + y * env_params[ENV_NAD_G],
+                (1.0 - y) * env_params[ENV_HOR_B] + y * env_params[ENV_NAD_B])
+    if kind == ENV_IMAGE:
+        u, v = direction_to_uv(env_params[ENV_ROTATE], dx, dy, dz)
+        return sample_equirect(env_image, u, v)
+    return env_params[ENV_BG_R], env_params[ENV_BG_G], env_params[ENV_BG_B]

@@ -1,0 +1,424 @@
+"""The paper's transparency-refraction trace over a point store (Wang & Pang
+2003, section 2): its inputs, its incremental state and its chain record.
+
+Where each step of the paper is done (kernels in ``engine/trace/_refract_kernels.py``):
+
+2.1 Dynamic array
+    Per pixel, the points its trace finds, in order: the chain, recorded
+    by :func:`~engine.trace._refract_kernels.trace_tiles` and read back as
+    :class:`ChainPoint` (:meth:`Tracer.trace_pixel`).
+2.2 Refraction direction
+    At a transparent point, the refracted direction T by Snell's law, with
+    the square of eta (the paper prints eta: a typo); a total internal
+    reflection, which the paper leaves out, mirrors:
+    :func:`~engine.trace._refract_kernels.refract`.
+2.3 Checking line segment
+    L1 = P + lam T projects to a segment of the screen from P's pixel to the
+    vanishing point of T, or, when T points towards the eye's plane, through
+    the projection of a point of L1 out to the border; clipped to the
+    screen: :func:`~engine.trace._refract_kernels.checking_segment`.
+    The march visits every pixel it crosses, in order (a grid traversal
+    that misses none), over a depth pyramid of tiles and groups of tiles
+    that lets it skip what cannot lie near the ray:
+    :func:`~engine.trace._refract_kernels.march` (groups of tiles, tiles,
+    pixels, each pixel's candidates), the pyramid
+    :func:`~engine.trace._refract_kernels.tile_intervals` and
+    :func:`~engine.trace._refract_kernels.group_intervals`.
+2.4 Dynamic threshold and hit test
+    The paper's test, a point's distance to L1 below half the distance to
+    its pixel's neighbours' view rays:
+    :func:`~engine.trace._refract_kernels.hit_paper` with
+    :func:`~engine.trace._refract_kernels.threshold`; ours, L1 crossing the
+    point's triangle plane inside its pixel:
+    :func:`~engine.trace._refract_kernels.hit_surfel`.
+2.5 Chain and compositing
+    Refract again at the nearest hit until an opaque point, nothing found
+    (the environment) or ``max_depth``, composited front to back (a point
+    of opacity t adds w t I and leaves w (1 - t) for what lies behind, which
+    unrolls I = t I_near + (1 - t) I_far):
+    :func:`~engine.trace._refract_kernels.trace_tiles`.
+
+:class:`Tracer` traces the image tiles whose reads (the groups of store
+tiles their marches walked) meet what changed, so that an incremental frame
+equals a full trace bit for bit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from engine.jit import _compiling
+from engine.trace import _refract_kernels as RK
+from engine.trace import _shadow_kernels as SK
+from engine.jit import split_run
+from engine.camera import View
+from engine.trace._shadow_kernels import LightStoreArrays
+from engine.store.meshpool import MeshTable
+
+HIT_TESTS = {"paper": RK.HIT_PAPER, "surfel": RK.HIT_SURFEL}
+HIT_KINDS = {"paper": RK.PaperTest(), "surfel": RK.SurfelTest()}
+#: Candidates of a visited cell are read only if their depth lies within the
+#: ray's depth over the cell, widened by this many pixel footprints (the
+#: footprint at depth z is z * s): points a hit test could accept lie closer.
+DEPTH_MARGIN = 3.0
+DEFAULT_HIT_TEST = "surfel"  # the more accurate one on tools/accuracy (README)
+#: Fewest store tiles (or groups) per thread of the depth pyramid's kernels:
+#: below that, waking a thread costs more than it saves.
+INTERVAL_GRAIN = 64
+#: :meth:`Tracer.trace_pixel` records at most this many points per event a
+#: chain can have (a ray tree with mirrors or Fresnel branches has more).
+RECORD_POINTS = 4
+
+__all__ = ["ChainPoint", "DEFAULT_HIT_TEST", "DEPTH_MARGIN", "HIT_TESTS", "LightStoreArrays", "MeshTable", "Pyramid",
+           "Shading", "StoreArrays", "TraceOptions", "Tracer", "ViewParams", "check_hit_test"]
+
+
+def check_hit_test(hit_test: str) -> None:
+    """Raise ValueError unless ``hit_test`` names one of :data:`HIT_TESTS`."""
+    if hit_test not in HIT_TESTS:
+        raise ValueError(f"hit test must be one of {sorted(HIT_TESTS)}, got {hit_test!r}")
+
+
+class StoreArrays(NamedTuple):
+    """The point store as the kernels read it (:class:`engine.store.pointstore.Store`).
+
+    Attributes
+    ----------
+    seq : ndarray of shape (capacity,), int32
+        Handles of every pixel's sequence, sorted by depth.
+    seq_start : ndarray of shape (W * H,), int64
+    seq_len : ndarray of shape (W * H,), int32
+        Pixel p's sequence is ``seq[seq_start[p]:seq_start[p] + seq_len[p]]``.
+    z : ndarray of shape (N,), float32 or float64
+        Per point (handle): view depth.
+    pos, nrm : ndarray of shape (N, 3), float32 or float64
+        World position and unit normal.
+    uv : ndarray of shape (N, 2), float32 or float64
+    sid : ndarray of shape (N,), int32
+        Surface index.
+    tri : ndarray of shape (N,), int32
+        The point's triangle in its surface's mesh.
+    flags : ndarray of shape (N,), uint8
+        Bits 1-7: the depth spread class (:func:`engine.trace._refract_kernels.spread`).
+    """
+
+    seq: np.ndarray
+    seq_start: np.ndarray
+    seq_len: np.ndarray
+    z: np.ndarray
+    pos: np.ndarray
+    nrm: np.ndarray
+    uv: np.ndarray
+    sid: np.ndarray
+    tri: np.ndarray
+    flags: np.ndarray
+
+    @classmethod
+    def of(cls, store) -> StoreArrays:
+        """The arrays of an :class:`engine.store.pointstore.Store` (no copy)."""
+        return cls(store.seq, store.seq_start, store.seq_len, store.z, store.pos, store.nrm, store.uv,
+                   store.sid, store.tri, store.flags)
+
+
+class Pyramid(NamedTuple):
+    """The march's depth pyramid over the store's screen.
+
+    Attributes
+    ----------
+    tiles : ndarray of shape (TH, TW, TILE_LAYERS, 2), float32
+        Per TILE x TILE store tile and layer, the (min, max) depth of its
+        sequences' entries (:func:`engine.trace._refract_kernels.tile_intervals`).
+    groups : ndarray of shape (GH, GW, TILE_LAYERS, 2), float32
+        The same over groups of GROUP x GROUP tiles.
+    tile_m, group_m : ndarray of shape (TH, TW) and (GH, GW), float64
+        Their points' largest relative depth spread.
+    """
+
+    tiles: np.ndarray
+    groups: np.ndarray
+    tile_m: np.ndarray
+    group_m: np.ndarray
+
+
+class ViewParams(NamedTuple):
+    """The camera as the kernels read it (:class:`engine.camera.View`).
+
+    Attributes
+    ----------
+    eye : ndarray of shape (3,), float64
+    basis : ndarray of shape (3, 3), float64
+        Rows: right, up, forward.
+    A, B : float
+        The image's half-width and half-height on the plane z = 1.
+    GX, GY : int
+        The guard band in pixels: store pixel (i, j) is image pixel
+        (i - GX, j - GY).
+    s : float
+        Pixel size on the plane z = 1.
+    W, H : int
+        The store's width and height in pixels.
+    """
+
+    eye: np.ndarray
+    basis: np.ndarray
+    A: float
+    B: float
+    GX: int
+    GY: int
+    s: float
+    W: int
+    H: int
+
+    @classmethod
+    def of(cls, view: View) -> ViewParams:
+        return cls(np.ascontiguousarray(view.eye), np.ascontiguousarray(view.basis), view.a, view.b,
+                   view.guard_x, view.guard_y, view.s, view.store_width, view.store_height)
+
+
+class Shading(NamedTuple):
+    """Everything that colours a point and touches no point.
+
+    Attributes
+    ----------
+    materials : ndarray of shape (M, MAT_COLS), float64
+        :func:`engine.trace.shade.material_table`.
+    mat_of : ndarray of shape (S,), int32
+        Surface index -> row of ``materials``.
+    lights : ndarray of shape (L, LIGHT_COLS), float64
+        :func:`engine.trace.shade.light_table`.
+    ambient : float
+    ambient_ior : float
+    max_depth : int
+        Refractions per chain at most.
+    env_params : ndarray of shape (ENV_COLS,), float64
+    env_image : ndarray of shape (h, w, 3), float32
+        :func:`engine.trace.environment.environment_arrays`.
+    tex_atlas : ndarray of shape (T, 3), float32
+    tex_table : ndarray of shape (K, TEX_COLS), int64
+        Every texture of the scene: :func:`engine.trace.texture.texture_arrays`.
+    """
+
+    materials: np.ndarray
+    mat_of: np.ndarray
+    lights: np.ndarray
+    ambient: float
+    ambient_ior: float
+    max_depth: int
+    env_params: np.ndarray
+    env_image: np.ndarray
+    tex_atlas: np.ndarray
+    tex_table: np.ndarray
+
+    def same_as(self, other: Shading | None) -> bool:
+        """Whether ``other`` colours every point as this does (arrays that
+        are the same object, as cached images are, compare at once)."""
+        return other is not None and all(
+            (a == b) if not isinstance(a, np.ndarray)
+            else (a is b or (a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b)))
+            for a, b in zip(self, other))
+
+
+class TraceOptions(NamedTuple):
+    """hit_test: ``HIT_TESTS`` code; margin: relative depth margin of a
+    candidate (:data:`DEPTH_MARGIN` pixel footprints); kind: the hit test as
+    a type (``HIT_KINDS``), so that the kernels compile only the test a
+    scene uses; record: the store pixel (flat index) whose chain the trace
+    records (:meth:`Tracer.trace_pixel`), -1 for none."""
+
+    hit_test: int
+    margin: float
+    kind: tuple
+    record: int = -1
+
+
+@dataclass(frozen=True)
+class ChainPoint:
+    """One point a pixel's refraction chain found (see :meth:`Tracer.trace_pixel`)."""
+
+    position: tuple[float, float, float]
+    surface: int  # index of the surface in the scene
+    surface_id: str
+    opacity: float
+    normal: tuple[float, float, float]
+    threshold: float  # the hit test's tolerance at this point (0 for the first)
+    handle: int
+    pixel: tuple[int, int]  # store pixel whose sequence held the point
+
+
+class Tracer:
+    """The refraction trace of one view, kept up to date incrementally.
+
+    Holds the march's depth pyramid, the read sets of the image tiles, the
+    store tiles changed since the last trace, and the image.
+
+    Parameters
+    ----------
+    view : engine.camera.View
+    hit_test : {"paper", "surfel"}
+
+    Attributes
+    ----------
+    last_depth : ndarray of shape (height, width), int32
+        Chain length of every pixel in the last trace (0: nothing stored).
+    last_retraced_tiles : int
+        Image tiles (IMAGE_TILE x IMAGE_TILE pixels) the last trace traced.
+    """
+
+    def __init__(self, view: View, hit_test: str = DEFAULT_HIT_TEST):
+        check_hit_test(hit_test)
+        self.view = view
+        self.hit_test = hit_test
+        self._params = ViewParams.of(view)
+        self._opts = TraceOptions(HIT_TESTS[hit_test], DEPTH_MARGIN * view.s, HIT_KINDS[hit_test])
+        th, tw = -(-view.store_height // RK.TILE), -(-view.store_width // RK.TILE)
+        self._tile_grid = th, tw
+        gh, gw = -(-th // RK.GROUP), -(-tw // RK.GROUP)
+        #: rows and columns of the groups reads are recorded in, and the
+        #: 64-bit words of one image tile's read set (after the store's
+        #: groups, the light stores' groups: :meth:`set_light_grid`)
+        self._read_grid = gh, gw, -(-(gh * gw) // 64)
+        self._light_grid = (1, 0)  # light-store face side R, and read groups of the light stores
+        self._light_dirty = np.zeros(0, bool)
+        self._dirty = None  # store tiles changed since the last trace; None: everything
+        self._pyramid = None
+        self._image = None
+        self._reads = None
+
+    def mark_pixels(self, pix: np.ndarray) -> None:
+        """Store pixels (flat indices, int32) whose sequences changed."""
+        if self._dirty is not None and pix.size:
+            RK.mark_tiles(pix, self.view.store_width, self._tile_grid[1], self._dirty)
+
+    def set_light_grid(self, R: int, groups: int) -> None:
+        """The light stores' face side and read groups
+        (:meth:`engine.trace.shadow.ShadowStores.read_bits`); a change makes the
+        next trace trace everything."""
+        if (R, groups) != self._light_grid:
+            gh, gw, _ = self._read_grid
+            self._light_grid = (R, groups)
+            self._read_grid = gh, gw, -(-(gh * gw + groups) // 64)
+            self._light_dirty = np.zeros(groups, bool)
+            self._dirty = None
+
+    def mark_light_pixels(self, pix: np.ndarray) -> None:
+        """Light-store pixels (flat indices) whose sequences changed."""
+        if self._dirty is not None and pix.size:
+            R = self._light_grid[0]
+            g = SK.READ_GROUP
+            pix = pix.astype(np.int64)
+            self._light_dirty[(pix // R // g) * -(-R // g) + (pix % R) // g] = True
+
+    def invalidate(self) -> None:
+        """Everything must be traced again (new shading tables, a new store)."""
+        self._dirty = None
+
+    def _update_pyramid(self, store: StoreArrays) -> Pyramid:
+        """The depth pyramid, brought up to date for the changed store tiles."""
+        th, tw = self._tile_grid
+        gh, gw, _ = self._read_grid
+        if self._pyramid is None or self._dirty is None:
+            self._pyramid = Pyramid(np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32),
+                                    np.empty((gh, gw, RK.TILE_LAYERS, 2), np.float32),
+                                    np.empty((th, tw)), np.empty((gh, gw)))
+            ids = np.arange(th * tw, dtype=np.int64)
+            group_ids = np.arange(gh * gw, dtype=np.int64)
+        else:
+            ids = np.flatnonzero(self._dirty).astype(np.int64)
+            group_ids = np.unique((ids // tw) // RK.GROUP * gw + (ids % tw) // RK.GROUP)
+        if ids.size:
+            pyr, params = self._pyramid, self._params
+            # serial kernels over chunks of the lists, on the numba threads
+            split_run(ids.size, lambda a, b: RK.tile_intervals(ids[a:b], store, params, pyr), INTERVAL_GRAIN)
+            split_run(group_ids.size, lambda a, b: RK.group_intervals(group_ids[a:b], pyr), INTERVAL_GRAIN)
+        return self._pyramid
+
+    def trace(self, store: StoreArrays, meshes: MeshTable, shading: Shading, lights: LightStoreArrays,
+              full: bool = False) -> np.ndarray:
+        """The frame as linear colours, (height, width, 3) float32 (a new array).
+
+        Only the image tiles whose recorded reads meet store tiles changed
+        since the last trace (:meth:`mark_pixels`, :meth:`mark_light_pixels`)
+        are traced again, all of them after :meth:`invalidate` or with
+        ``full``; the result is bit-identical to a full trace.  ``lights``
+        are the light stores the shading looks shadows up in (any ``bit0``:
+        the tracer sets it).
+        """
+        v = self.view
+        th, tw = self._tile_grid
+        gh, gw, words = self._read_grid
+        twi, thi = -(-v.width // RK.IMAGE_TILE), -(-v.height // RK.IMAGE_TILE)
+        g = RK.GROUP
+        if full or self._dirty is None or self._image is None:
+            self._image = np.zeros((v.height, v.width, 3), np.float32)
+            self.last_depth = np.zeros((v.height, v.width), np.int32)
+            self._reads = np.zeros((twi * thi, words), np.uint64)
+            todo = _interleave(twi * thi)
+        else:
+            dirty = np.zeros((gh * g, gw * g), bool)
+            dirty[:th, :tw] = self._dirty.reshape(th, tw)
+            groups = np.concatenate([dirty.reshape(gh, g, gw, g).any(axis=(1, 3)).ravel(), self._light_dirty])
+            # bit k of word k // 64, as the kernels set them (little-endian words)
+            changed = np.packbits(np.pad(groups, (0, words * 64 - groups.size)),
+                                  bitorder="little").view("<u8").astype(np.uint64)
+            todo = np.flatnonzero((self._reads & changed).any(axis=1)).astype(np.int64)
+            todo = todo[_interleave(todo.size)]
+        pyramid = self._update_pyramid(store)
+        lights = lights._replace(bit0=gh * gw)
+        _compiling.wait()  # for a helper compiling the trace kernels (engine/jit/warmup.py); then load them
+        self.last_retraced_tiles = int(todo.size)
+        if todo.size:
+            image, depth, reads, params, opts = self._image, self.last_depth, self._reads, self._params, self._opts
+            rows = RK.stack_rows.py_func(int(shading.max_depth))  # the chain's ray stack, one per chunk
+            split_run(todo.size, lambda a, b: RK.trace_tiles(todo[a:b], store, pyramid, meshes, params, shading,
+                                                             opts, lights, image, depth, reads,
+                                                             np.zeros((rows, RK.SCRATCH_COLS))))
+        self._dirty = np.zeros(th * tw, bool)
+        self._light_dirty[:] = False
+        return self._image.copy()
+
+    def trace_pixel(self, store: StoreArrays, meshes: MeshTable, shading: Shading, lights: LightStoreArrays,
+                    x: int, y: int, surface_ids) -> tuple[tuple[float, float, float], list[ChainPoint]]:
+        """The colour of image pixel (x, y) and the chain of points its trace found
+        (with mirrors or Fresnel interfaces, the tree's points in the order
+        traced: refracted rays first; at most RECORD_POINTS per event).
+
+        ``surface_ids`` names the surfaces (by index) in the chain's points.
+        The pyramid is brought up to date; the image and read sets are not
+        touched.
+        """
+        v = self.view
+        if not (0 <= x < v.width and 0 <= y < v.height):
+            raise ValueError(f"pixel ({x}, {y}) is outside the {v.width}x{v.height} image")
+        # the ray stack, then the points found: a chain of max_depth events and what the last finds,
+        # and as many again for the branches of mirrors and Fresnel interfaces
+        base = RK.stack_rows(int(shading.max_depth))
+        chain = np.zeros((base + RECORD_POINTS * (int(shading.max_depth) + 1), RK.SCRATCH_COLS))
+        pyramid = self._update_pyramid(store)
+        gh, gw, words = self._read_grid
+        _compiling.wait()
+        # the trace of the pixel's image tile, recording the pixel's chain (pixels traced after it use
+        # the stack rows only), into images of its own
+        twi = -(-v.width // RK.IMAGE_TILE)
+        tile = (y // RK.IMAGE_TILE) * twi + x // RK.IMAGE_TILE
+        image = np.zeros((v.height, v.width, 3), np.float32)
+        depth = np.zeros((v.height, v.width), np.int32)
+        opts = self._opts._replace(record=(y + v.guard_y) * v.store_width + x + v.guard_x)
+        RK.trace_tiles(np.array([tile], np.int64), store, pyramid, meshes, self._params, shading, opts,
+                       lights._replace(bit0=gh * gw), image, depth, np.zeros((tile + 1, words), np.uint64), chain)
+        (r, g, b), n = image[y, x].tolist(), int(depth[y, x])
+        points = [ChainPoint(tuple(c[RK.C_X:RK.C_Z + 1]), int(c[RK.C_SID]), surface_ids[int(c[RK.C_SID])],
+                             float(c[RK.C_OPACITY]), tuple(c[RK.C_NX:RK.C_NZ + 1]),
+                             float(c[RK.C_THRESHOLD]), int(c[RK.C_HANDLE]),
+                             (int(c[RK.C_PI]), int(c[RK.C_PJ])))
+                  for c in chain[base:base + n]]
+        return (r, g, b), points
+
+
+def _interleave(n: int) -> np.ndarray:
+    """0..n-1 dealt round-robin into two halves, so that the two contiguous
+    halves two threads get (``split_run``) hold alternate image tiles (balanced)."""
+    k = np.arange(n, dtype=np.int64)
+    return np.concatenate([k[0::2], k[1::2]])

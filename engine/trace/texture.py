@@ -1,0 +1,137 @@
+"""Image textures (docs/scene-format.md material ``texture``).
+
+Every texture of a scene is packed into one atlas, so kernels take two
+arrays, whatever the number of textures (a structure of arrays, not a list
+of images):
+
+``tex_atlas`` : ndarray of shape (T, 3), float32
+    The texels of every texture, one texture after another, each row major
+    (texel (x, y) of texture k is row ``offset_k + y * W_k + x``), as linear
+    floats: 8-bit values / 255 (:func:`engine.trace.environment.load_image`).
+    A (1, 3) zero dummy when the scene has no texture.
+``tex_table`` : ndarray of shape (K, TEX_COLS), int64
+    Per texture: ``[TEX_OFFSET]`` its first row in the atlas, ``[TEX_W]``
+    its width and ``[TEX_H]`` its height in texels.
+
+Texture k is the k-th distinct ``texture.path`` in the order the materials
+list them (:func:`texture_paths`); the materials table holds k in its
+``M_TEXTURE`` column (:func:`engine.trace.shade.material_table`), so the two
+tables agree without being passed to each other.
+
+Sampling (fixed; scene files depend on it): C at (u, v) is the bilinear
+interpolation of the texels at continuous coordinates
+x = fract(u * repeat[0]) W - 0.5, y = fract(v * repeat[1]) H - 0.5
+(texel centres at integers; image row 0 at v = 0), wrapping at every edge.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+
+import numpy as np
+
+from engine.jit import njit_inline
+from engine.trace.environment import load_image
+
+TEX_OFFSET, TEX_W, TEX_H = range(3)
+TEX_COLS = 3
+
+__all__ = ["TEX_COLS", "TEX_H", "TEX_OFFSET", "TEX_W", "sample_texture", "texture_arrays", "texture_paths"]
+
+
+def texture_paths(materials) -> tuple[str, ...]:
+    """The distinct texture paths of ``materials`` (a sequence of
+    :class:`engine.scene.Material`), in first-seen order: texture k is the
+    k-th."""
+    seen: dict[str, None] = {}
+    for m in materials:
+        if m.texture is not None:
+            seen.setdefault(m.texture.path, None)
+    return tuple(seen)
+
+
+def texture_arrays(materials) -> tuple[np.ndarray, np.ndarray]:
+    """The atlas and table of the textures of ``materials`` (module docstring).
+
+    Images are decoded once per file (:func:`engine.trace.environment.load_image`
+    caches them), and the atlas of one set of files is built once: the same
+    arrays come back (read-only) while the files do not change, so frames
+    that only key a ``repeat`` neither copy the atlas nor compare it
+    element by element (:meth:`engine.trace.refract.Shading.same_as`).
+
+    Returns
+    -------
+    tex_atlas : ndarray of shape (T, 3), float32
+    tex_table : ndarray of shape (K, TEX_COLS), int64
+    """
+    paths = texture_paths(materials)
+    stamps = []
+    for p in paths:
+        st = os.stat(p)
+        stamps.append((st.st_size, st.st_mtime_ns))
+    return _atlas(paths, tuple(stamps))
+
+
+@functools.lru_cache(maxsize=4)
+def _atlas(paths: tuple[str, ...], stamps: tuple) -> tuple[np.ndarray, np.ndarray]:
+    images = [load_image(p) for p in paths]
+    table = np.zeros((len(images), TEX_COLS), dtype=np.int64)
+    offset = 0
+    for k, img in enumerate(images):
+        h, w = img.shape[:2]
+        table[k] = (offset, w, h)
+        offset += w * h
+    if images:
+        atlas = np.ascontiguousarray(np.concatenate([img.reshape(-1, 3) for img in images]),
+                                     dtype=np.float32)
+    else:
+        atlas = np.zeros((1, 3), dtype=np.float32)
+    atlas.flags.writeable = False
+    table.flags.writeable = False
+    return atlas, table
+
+
+@njit_inline
+def _wrap(i, n):
+    i = i % n
+    if i < 0:
+        i += n
+    return i
+
+
+@njit_inline
+def sample_texture(tex_atlas, tex_table, k, s, t):
+    """Bilinear sample of texture ``k`` at texture coordinates (s, t) =
+    (u * repeat[0], v * repeat[1]): x = fract(s) W - 0.5,
+    y = fract(t) H - 0.5, wrapping (module docstring).  Returns (r, g, b)
+    as float64."""
+    off = tex_table[k, TEX_OFFSET]
+    w = tex_table[k, TEX_W]
+    h = tex_table[k, TEX_H]
+    x = (s - math.floor(s)) * w - 0.5
+    y = (t - math.floor(t)) * h - 0.5
+    x0 = math.floor(x)
+    y0 = math.floor(y)
+    fx = x - x0
+    fy = y - y0
+    ix0 = _wrap(np.int64(x0), w)
+    ix1 = _wrap(ix0 + 1, w)
+    r0 = off + _wrap(np.int64(y0), h) * w
+    r1 = off + _wrap(np.int64(y0) + 1, h) * w
+    w00 = (1.0 - fx) * (1.0 - fy)
+    w10 = fx * (1.0 - fy)
+    w01 = (1.0 - fx) * fy
+    w11 = fx * fy
+    a = r0 + ix0
+    b = r0 + ix1
+    c = r1 + ix0
+    d = r1 + ix1
+    f64 = np.float64
+    return (w00 * f64(tex_atlas[a, 0]) + w10 * f64(tex_atlas[b, 0]) + w01 * f64(tex_atlas[c, 0])
+            + w11 * f64(tex_atlas[d, 0]),
+            w00 * f64(tex_atlas[a, 1]) + w10 * f64(tex_atlas[b, 1]) + w01 * f64(tex_atlas[c, 1])
+            + w11 * f64(tex_atlas[d, 1]),
+            w00 * f64(tex_atlas[a, 2]) + w10 * f64(tex_atlas[b, 2]) + w01 * f64(tex_atlas[c, 2])
+            + w11 * f64(tex_atlas[d, 2]))

@@ -1,0 +1,169 @@
+"""Anti-aliasing, ``[camera] samples = N`` (docs/scene-format.md): each pixel is
+the mean of the N x N samples of the N-times-larger image, bit for bit, for
+the renderer and the exact tracer; incremental frames equal full ones; any
+thread count gives the same bits; the memory estimate grows about N^2."""
+
+import os
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import edited_states, glass_scene, images_per_thread_count
+from engine.store.budget import estimate_memory
+from engine.camera import block_mean, sample_view_of, view_of
+import tomllib
+
+from engine.scene.loader import SceneError, scene_from_dict, validate_scene
+from engine.reference import render_reference
+from engine.render import HIT_TESTS, Renderer
+from engine.scene import Camera, Light, Material, Surface
+
+W, H = 48, 36
+#: The glass scene with a guard band and shadows, so that both scale with N too.
+SCENE = glass_scene(W, H, guard_band=0.25, shadows=True, shadow_resolution=64)
+
+
+def box_filter(big: np.ndarray, n: int) -> np.ndarray:
+    """The n x n block means of ``big``, independently of engine.camera:
+    float64 sums over each block, divided by n^2, rounded once to float32."""
+    h, w = big.shape[0] // n, big.shape[1] // n
+    return (big.astype(np.float64).reshape(h, n, w, n, 3).sum(axis=(1, 3)) / (n * n)).astype(np.float32)
+
+
+@pytest.mark.parametrize("hit_test", sorted(HIT_TESTS))
+@pytest.mark.parametrize("n", [2, 3])
+def test_supersampled_image_is_the_box_filtered_larger_image(n, hit_test):
+    small = Renderer(SCENE.with_samples(n), hit_test)
+    image = small.render()
+    big = Renderer(SCENE.with_size(n * W, n * H), hit_test).render()
+    assert image.shape == (H, W, 3) and image.dtype == np.float32
+    assert np.array_equal(image, box_filter(big, n))
+    # the trace ran on the sample grid: its view, depths and store are the big one's
+    assert (small.view.width, small.view.height) == (n * W, n * H)
+    assert small.last_depth.shape == (n * H, n * W)
+    assert small.store.width == view_of(SCENE.with_size(n * W, n * H).camera, SCENE.guard_band).store_width
+
+
+def test_one_sample_is_the_plain_image():
+    assert SCENE.camera.samples == 1
+    plain = Renderer(SCENE).render()
+    assert np.array_equal(Renderer(SCENE.with_samples(1)).render(), plain)
+
+
+def test_guard_band_scales_with_the_samples():
+    v1, v3 = sample_view_of(SCENE.camera, 0.25), sample_view_of(SCENE.with_samples(3).camera, 0.25)
+    assert (v3.width, v3.height) == (3 * v1.width, 3 * v1.height)
+    assert v3.guard_x == round(0.25 * 3 * W) and v3.guard_y == round(0.25 * 3 * H)
+    assert v3.s == pytest.approx(v1.s / 3) and v3.a == v1.a and v3.b == pytest.approx(v1.b)
+
+
+def test_reference_averages_its_samples_too():
+    scene = glass_scene(32, 24, guard_band=0.25)
+    n = 2
+    ref = render_reference(scene.with_samples(n))
+    big = render_reference(scene.with_size(n * 32, n * 24))
+    assert ref.image.shape == (24, 32, 3) and ref.image.dtype == np.float64
+    expected = big.image.reshape(24, n, 32, n, 3).sum(axis=(1, 3)) / (n * n)
+    assert np.array_equal(ref.image, expected)
+    blocks = big.on_path.reshape(24, n, 32, n)
+    assert np.array_equal(ref.on_path, blocks.all(axis=(1, 3)))
+    assert np.array_equal(ref.depth, big.depth.reshape(24, n, 32, n).max(axis=(1, 3)))
+    hits = big.hit_surface.reshape(24, n, 32, n)
+    uniform = (hits == hits[:, :1, :, :1]).all(axis=(1, 3))
+    assert np.array_equal(ref.hit_surface, np.where(uniform, hits[:, 0, :, 0], -1))
+    assert (ref.hit_surface == 0).any() and (ref.hit_surface == -1).any()  # the ball, its rim
+
+
+def test_block_mean():
+    x = np.arange(4 * 6 * 3, dtype=np.float32).reshape(4, 6, 3)
+    out = block_mean(x, 2)
+    assert out.shape == (2, 3, 3) and out.dtype == np.float32
+    assert out[0, 0, 0] == (x[0, 0, 0] + x[0, 1, 0] + x[1, 0, 0] + x[1, 1, 0]) / 4
+    assert np.array_equal(block_mean(x, 1), x) and block_mean(x, 1) is not x
+    assert block_mean(x.astype(np.float64), 2, np.float64).dtype == np.float64
+    grey = block_mean(np.ones((6, 9), np.float32), 3)  # no channel axis
+    assert grey.shape == (2, 3) and (grey == 1).all()
+
+
+# -- incremental frames ------------------------------------------------------------
+
+EXTRA = (
+    Surface("blue", "sphere", {"center": (0.9, 0.25, 0.6), "radius": 0.25}, (24, 12),
+            material=Material(color=(0.2, 0.3, 0.9))),
+    Surface("pane", "box", {"center": (-0.9, 0.4, 0.9), "size": (0.5, 0.6, 0.1)}, (2, 2),
+            material=Material(opacity=0.2, ior=1.4)),
+)
+MOVING = replace(glass_scene(40, 30, guard_band=0.25), surfaces=glass_scene().surfaces + EXTRA)
+edit = st.tuples(st.integers(0, len(MOVING.surfaces) - 1), st.floats(-0.4, 0.4), st.floats(-0.2, 0.2),
+                 st.booleans())
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.sampled_from([2, 3]), st.lists(edit, min_size=1, max_size=4))
+def test_incremental_equals_full_with_samples(n, edits):
+    renderer = Renderer(MOVING.with_samples(n))
+    renderer.render()
+    for index, scene in edited_states(MOVING.with_samples(n), edits):
+        renderer.update(scene, [index])
+        image = renderer.render()
+        fresh = Renderer(scene)
+        assert renderer.store.digest() == fresh.store.digest()
+        assert np.array_equal(image, fresh.render())
+        assert np.array_equal(image, renderer.render(full=True))
+
+
+def test_a_change_of_samples_rebuilds():
+    renderer = Renderer(MOVING)
+    renderer.render()
+    update = renderer.update(MOVING.with_samples(2), [])
+    assert update.rebuilt and renderer.samples == 2 and renderer.store.width == 2 * 40 + 2 * 20
+    assert np.array_equal(renderer.render(), Renderer(MOVING.with_samples(2)).render())
+
+
+_SCRIPT = """
+import numpy as np
+from conftest import glass_scene
+from engine.render import Renderer
+np.save(sys.argv[1], Renderer(glass_scene(40, 30, guard_band=0.25).with_samples(3)).render())
+"""
+
+
+def test_images_are_identical_for_one_and_two_threads(tmp_path):
+    images = images_per_thread_count(tmp_path, _SCRIPT, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert images[0].shape == (30, 40, 3)
+    assert np.array_equal(images[0], images[1])
+
+
+# -- the scene model and the memory estimate ------------------------------------------
+
+BALL = 'format = 1\n[camera]\n{camera}\n[[surface]]\nid = "ball"\nkind = "sphere"\ncenter = [0, 0, -5]\nradius = 1\n'
+
+
+def test_samples_field():
+    assert Camera().samples == 1
+    assert scene_from_dict(tomllib.loads(BALL.format(camera="samples = 3"))).camera.samples == 3
+    assert scene_from_dict(tomllib.loads(BALL.format(camera=""))).camera.samples == 1
+    with pytest.raises(SceneError, match=r"^<python>: camera: samples must be <= 8, got 9$"):
+        validate_scene(SCENE.with_samples(9))
+
+
+def test_estimate_grows_with_the_square_of_the_samples():
+    scene = validate_scene(replace(glass_scene(640, 480), lights=(Light(),)))
+    one = estimate_memory(scene)
+    for n in (2, 3):
+        more = estimate_memory(scene.with_samples(n))
+        assert (more.store_width, more.store_height) == (n * one.store_width, n * one.store_height)
+        assert 0.95 * n * n <= more.points / one.points <= 1.05 * n * n
+        assert 0.95 * n * n <= more.store / one.store <= 1.05 * n * n
+        assert more.meshes == one.meshes  # the tessellation does not depend on the samples
+        assert 0.75 * n * n <= more.total / one.total <= n * n
+
+
+def test_estimate_with_samples_is_within_a_factor_of_the_real_store():
+    scene = validate_scene(replace(glass_scene(160, 120), lights=(Light(),))).with_samples(2)
+    estimate, real = estimate_memory(scene), Renderer(scene).store
+    assert (estimate.store_width, estimate.store_height) == (real.width, real.height) == (320, 240)
+    assert 0.5 * real.stats()["bytes"] <= estimate.store <= 3 * real.stats()["bytes"]
