@@ -8,10 +8,11 @@ parameters"; ``docs/surfaces.md`` is the user-facing summary.  Building
 watertight grids from them (seams, poles, shared box edges) is the job of
 :mod:`engine.kinds.tessellate`.
 
-The transform of docs/scene-format.md (scale, then rotate about x, y, z around
-the pivot, then translate) is written as one affine map
-``P' = M P + offset`` with ``M = R S`` and ``offset = pivot - R pivot +
-translate`` (the same as ``pivot + R (S P - pivot) + translate``), applied
+The transform of docs/scene-format.md (scale, then the ``quaternion``, then
+rotate about x, y, z, both around the pivot, then translate) is written as
+one affine map ``P' = M P + offset`` with ``M = R S``, ``R = Rz Ry Rx Q``
+and ``offset = pivot - R pivot + translate`` (the same as
+``pivot + R (S P - pivot) + translate``), applied
 component by component with the same expression for every point, so that
 bit-identical inputs give bit-identical outputs.
 """
@@ -545,6 +546,48 @@ def rotation_matrix(rotate):
     return rz @ ry @ rx
 
 
+#: The quaternion (x, y, z, w) of no rotation: a surface's default.
+IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)
+
+
+def quaternion_matrix(q):
+    """The rotation of quaternion ``q`` = (x, y, z, w), any non-zero length.
+
+    ``R = I + s (w [v]x + [v]x^2)`` with ``s = 2 / |q|^2`` (v = (x, y, z)):
+    the rotation by the angle 2 atan2(|v|, w) about v, the same for q and
+    any multiple of it (glTF's ``rotation``, docs/scene-format.md).
+
+    Parameters
+    ----------
+    q : array_like of shape (4,)
+
+    Returns
+    -------
+    ndarray of shape (3, 3), float64
+    """
+    x, y, z, w = (float(c) for c in q)
+    s = 2.0 / (x * x + y * y + z * z + w * w)
+    return np.array([
+        [1.0 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
+        [s * (x * y + z * w), 1.0 - s * (x * x + z * z), s * (y * z - x * w)],
+        [s * (x * z - y * w), s * (y * z + x * w), 1.0 - s * (x * x + y * y)]])
+
+
+def surface_rotation(surface):
+    """R = Rz Ry Rx Q of a surface: its ``quaternion`` first, then ``rotate``
+    (exactly ``rotation_matrix(rotate)`` when the quaternion is the identity).
+
+    Returns
+    -------
+    ndarray of shape (3, 3), float64
+    """
+    rot = rotation_matrix(surface.rotate)
+    q = tuple(getattr(surface, "quaternion", IDENTITY_QUATERNION))
+    if q == IDENTITY_QUATERNION:
+        return rot
+    return rot @ quaternion_matrix(q)
+
+
 def _scale3(surface):
     s = np.asarray(surface.scale, dtype=np.float64)
     return np.broadcast_to(s, (3,)).astype(np.float64) if s.ndim == 0 else _vec3(s)
@@ -552,7 +595,8 @@ def _scale3(surface):
 
 def _is_identity(surface):
     return (np.all(_scale3(surface) == 1.0) and np.all(_vec3(surface.rotate) == 0.0)
-            and np.all(_vec3(surface.translate) == 0.0))
+            and np.all(_vec3(surface.translate) == 0.0)
+            and tuple(getattr(surface, "quaternion", IDENTITY_QUATERNION)) == IDENTITY_QUATERNION)
 
 
 def affine(surface):
@@ -561,17 +605,17 @@ def affine(surface):
     Parameters
     ----------
     surface : engine.scene.Surface
-        Uses ``scale`` (number or 3 numbers), ``rotate`` (degrees),
-        ``translate`` and ``pivot``.
+        Uses ``scale`` (number or 3 numbers), ``quaternion``, ``rotate``
+        (degrees), ``translate`` and ``pivot``.
 
     Returns
     -------
     M : ndarray of shape (3, 3), float64
-        ``R S``.
+        ``R S`` (R = :func:`surface_rotation`).
     offset : ndarray of shape (3,), float64
         ``pivot - R pivot + translate``.
     """
-    rot = rotation_matrix(surface.rotate)
+    rot = surface_rotation(surface)
     pivot = _vec3(surface.pivot)
     m = rot * _scale3(surface)[None, :]
     offset = (pivot - _apply_linear(rot, pivot)) + _vec3(surface.translate)
@@ -589,8 +633,8 @@ def _apply_linear(m, p):
 def transform_points(surface, points):
     """Object-space points -> world: ``pivot + R (S P - pivot) + translate``.
 
-    S = diag(scale), R = Rz Ry Rx (rotate degrees about x first, then y, then
-    z).  The same elementwise expression is used for every point, so equal
+    S = diag(scale), R = Rz Ry Rx Q (the quaternion first, then rotate
+    degrees about x, then y, then z).  The same elementwise expression is used for every point, so equal
     input points give bit-identical outputs.  An identity transform returns
     an exact copy.
 
@@ -628,7 +672,7 @@ def transform_normals(surface, normals):
     n = np.asarray(normals, dtype=np.float64)
     if _is_identity(surface):
         return n.copy()
-    m = rotation_matrix(surface.rotate) / _scale3(surface)[None, :]
+    m = surface_rotation(surface) / _scale3(surface)[None, :]
     return _normalize(_apply_linear(m, n))
 
 
@@ -669,5 +713,5 @@ def inverse_transform_directions(surface, directions):
     d = np.asarray(directions, dtype=np.float64)
     if _is_identity(surface):
         return d.copy()
-    minv = rotation_matrix(surface.rotate).T / _scale3(surface)[:, None]
+    minv = surface_rotation(surface).T / _scale3(surface)[:, None]
     return _apply_linear(minv, d)

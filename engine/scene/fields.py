@@ -1,7 +1,7 @@
 """The one table of scene fields (docs/scene-format.md, version 1).
 
 ``FIELDS[table][path]`` is the :class:`Field` of one field of one kind of
-object: ``table`` is ``"scene"``, ``"camera"``, ``"light"`` or ``"surface"``
+object: ``table`` is ``"scene"``, ``"camera"``, ``"light"``, ``"surface"`` or ``"import"``
 (the TOML tables ``[scene]``, ``[camera]``, ``[[light]]``, ``[[surface]]``),
 ``path`` the field's name inside it as the format writes it, as messages name
 it and as keys set it (``"fov"``, ``"material.opacity"``,
@@ -36,6 +36,10 @@ from engine.scene.checks import FieldCheck
 EASES = ("linear", "smooth", "step")
 SHADINGS = ("unlit", "lambert", "phong")
 LIGHT_KINDS = ("directional", "point")
+#: A point light's fall-off with distance r (docs/scene-format.md "Point lights").
+FALLOFFS = ("none", "inverse_square")
+#: How an integer image's values become linear colours (docs/scene-format.md "Colour management").
+COLORSPACES = ("linear", "srgb")
 ENVIRONMENT_KINDS = ("gradient", "image")
 #: Surface kinds, in the order messages list them.
 KINDS = ("sphere", "rectangle", "box", "disk", "cylinder", "torus", "bezier", "hair", "mesh")
@@ -45,6 +49,9 @@ KINDS = ("sphere", "rectangle", "box", "disk", "cylinder", "torus", "bezier", "h
 LERP = "lerp"
 #: ``interpolation`` of a field that always steps (counts, flags, names).
 STEP = "step"
+#: ``interpolation`` of a rotation quaternion: spherical linear, along the
+#: shorter arc (:func:`engine.scene.timeline.slerp`).
+SLERP = "slerp"
 
 
 class Field(NamedTuple):
@@ -56,7 +63,7 @@ class Field(NamedTuple):
         ``check(where, name, value) -> normalised value`` (:mod:`engine.scene.checks`),
         raising SceneError; None for a sub-table (``material``,
         ``environment``, ``keys``), which :mod:`engine.scene.schema` checks as a whole.
-    interpolation : {"lerp", "step"} or None
+    interpolation : {"lerp", "step", "slerp"} or None
         How keys of the field blend; None: the field cannot be keyed.
     required : bool or tuple of str
         Whether a TOML table must give it: always, or for these kinds
@@ -115,6 +122,35 @@ def _nonempty(w, n, v):
     return c.string(w, n, v, nonempty=True)
 
 
+def _quaternion(w, n, v):
+    """Four finite numbers (x, y, z, w), not all zero: any length rotates alike."""
+    v = c.plain(v)
+    if not c.is_seq(v) or len(v) != 4 or not all(c.is_number(c.plain(x)) for x in v):
+        raise w.error(f"{n} must be 4 numbers (x, y, z, w), got {c.show(v)}")
+    q = tuple(c.number(w, n, x) for x in v)
+    if sum(x * x for x in q) ** 0.5 < c.MIN_POSITIVE:
+        raise w.error(f"{n} must have a length of at least {c.MIN_TEXT}, got {c.show(v)}")
+    return q
+
+
+def _index_pair(w, n, v):
+    return c.int_pair(w, n, v, ge=0)
+
+
+def _image_index(w, n, v):
+    return None if v is None else c.integer(w, n, v, ge=0)
+
+
+def _animation_choice(w, n, v):
+    """An animation of a glTF file: its name, or its index from 0."""
+    v = c.plain(v)
+    if isinstance(v, str):
+        return v
+    if not c.is_number(v) or isinstance(v, float):
+        raise w.error(f"{n} must be an animation's name or its index, got {c.show(v)}")
+    return c.integer(w, n, v, ge=0)
+
+
 def _geometry(check, *kinds, interpolation=LERP, default=None) -> Field:
     """A geometry field of these surface kinds: required unless it has a default."""
     return Field(check, interpolation, required=default is None, kinds=kinds, default=default)
@@ -161,6 +197,7 @@ FIELDS: dict[str, dict[str, Field]] = {
         "position": Field(c.point, LERP, required=("point",)),
         "color": Field(_light_colour, LERP),
         "intensity": Field(c.non_negative, LERP),
+        "falloff": Field(_enum(FALLOFFS), STEP),
         "keys": _SUB_TABLE,
     },
     "surface": {
@@ -185,6 +222,9 @@ FIELDS: dict[str, dict[str, Field]] = {
         "path": Field(_nonempty, None, required=True, kinds=("mesh",), not_keyable=(
             ": a mesh's file is read once; animate its transform (translate, rotate, scale)")),
         "smooth": _geometry(c.boolean, "mesh", interpolation=STEP, default=True),
+        # glTF files: which of the file's meshes and which of its primitives (from 0)
+        "primitive": Field(_index_pair, None, kinds=("mesh",), default=(0, 0), not_keyable=(
+            ": a mesh's triangles are read once; animate its transform")),
         # every kind
         "resolution": Field(c.int_pair, STEP),
         "visible": Field(c.boolean, STEP),
@@ -192,6 +232,7 @@ FIELDS: dict[str, dict[str, Field]] = {
         "rotate": Field(c.point, LERP),
         "translate": Field(c.point, LERP),
         "pivot": Field(c.point, LERP),
+        "quaternion": Field(_quaternion, SLERP),
         "material": _SUB_TABLE,
         "material.color": Field(c.colour, LERP),
         "material.opacity": Field(c.unit_interval, LERP),
@@ -208,10 +249,28 @@ FIELDS: dict[str, dict[str, Field]] = {
         "material.texture.path": Field(_nonempty, required=True, not_keyable=(
             ": the image is read once, when the scene is loaded")),
         "material.texture.repeat": Field(c.positive_pair, LERP),
+        "material.texture.colorspace": Field(_enum(COLORSPACES), not_keyable=(
+            ": the image is decoded once, when the scene is loaded")),
+        "material.texture.factor": Field(c.colour, not_keyable=(
+            ": the image is decoded once, when the scene is loaded")),
+        "material.texture.image": Field(_image_index, not_keyable=(
+            ": the image is read once, when the scene is loaded")),
         "material.mirror": Field(c.unit_interval, LERP),
         "material.fresnel": Field(c.boolean, STEP),
         "material.absorption": Field(_absorption, LERP),
         "keys": _SUB_TABLE,
+    },
+    # [[import]]: a glTF file's surfaces, camera, lights and animation (engine.scene.gltf_scene)
+    "import": {
+        "path": Field(_nonempty, required=True),
+        "id": Field(_nonempty),
+        "camera": Field(c.boolean),
+        "lights": Field(c.boolean),
+        "animation": Field(_animation_choice),
+        "scale": Field(c.scale3),
+        "rotate": Field(c.point),
+        "translate": Field(c.point),
+        "pivot": Field(c.point),
     },
 }
 

@@ -49,6 +49,15 @@ class Texture:
 
     path: str  # absolute, or relative to the scene file (resolved by validation)
     repeat: tuple[float, float] = (1.0, 1.0)
+    #: how integer texels become linear colours: "linear" (value / max, format 1)
+    #: or "srgb" (then decoded with the sRGB transfer function); glTF base
+    #: colours are "srgb"
+    colorspace: str = "linear"
+    #: multiplies the texel colour (glTF's baseColorFactor); (1, 1, 1) changes nothing
+    factor: Vec3 = (1.0, 1.0, 1.0)
+    #: an image inside a glTF file ``path`` (its index in the file's images);
+    #: None: ``path`` is an image file
+    image: int | None = None
 
 
 @dataclass(frozen=True)
@@ -103,6 +112,9 @@ class Surface:
     material: Material = field(default_factory=Material)
     keys: tuple[Key, ...] = ()
     animators: Mapping[str, Animator] = field(default_factory=dict)
+    #: a rotation (x, y, z, w), any non-zero length, applied after the scale and
+    #: before ``rotate``, around pivot; its keys interpolate spherically
+    quaternion: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
 
     def geometry_state(self):
         """Everything that decides this surface's points (not its material).
@@ -112,7 +124,7 @@ class Surface:
         for thousands of hair strands), and hash once validated (tuples).
         """
         return (self.kind, tuple(sorted(self.geometry.items())), self.resolution, self.visible,
-                self.scale, self.rotate, self.translate, self.pivot)
+                self.scale, self.rotate, self.translate, self.pivot, self.quaternion)
 
 
 @dataclass(frozen=True)
@@ -140,6 +152,9 @@ class Light:
     intensity: float = 1.0
     keys: tuple[Key, ...] = ()
     animators: Mapping[str, Animator] = field(default_factory=dict)
+    #: point lights: "none" (E as given) or "inverse_square" (E / r^2); glTF's
+    #: point lights are "inverse_square"
+    falloff: str = "none"
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,8 @@ Semantics (docs/scene-format.md, "Animation"):
   is that of the latest key with time <= t.  Tuples interpolate
   component-wise (nested ones too, for example bezier control points or hair
   strands) when both keys have the same shape; otherwise the segment steps.
+  A surface's ``quaternion`` interpolates spherically (:func:`slerp`, the
+  shorter arc), after the ease.
 - An animator (Python scene modules: field path -> function of time) overrides
   the keys of its field.
 
@@ -47,11 +49,11 @@ from dataclasses import dataclass, replace
 from numbers import Real
 from typing import Any, Callable
 
-from engine.scene.fields import EASES, FIELDS, STEP, STEP_FIELDS, keyable
+from engine.scene.fields import EASES, FIELDS, SLERP, STEP, STEP_FIELDS, keyable
 from engine.scene.model import Checker, Key, Scene, Surface
 
 __all__ = ["MISSING", "Timeline", "Track", "build_tracks", "evaluate", "frame_label",
-           "interpolable", "lerp", "smoothstep", "states"]
+           "interpolable", "lerp", "slerp", "smoothstep", "states"]
 
 
 # --------------------------------------------------------------------------
@@ -81,6 +83,37 @@ def lerp(a, b, s: float):
     return (1.0 - s) * a + s * b
 
 
+def slerp(a, b, s: float) -> tuple[float, float, float, float]:
+    """Spherical linear interpolation of quaternions (x, y, z, w), along the
+    shorter arc: the unit quaternion at the share ``s`` of the angle from
+    ``a`` to ``b`` (or to ``-b``, which is the same rotation, when
+    ``a . b < 0``).  ``a`` and ``b`` may have any non-zero length; equal
+    keys give ``a`` itself.
+
+    ``sin((1 - s) theta) / sin(theta) a + sin(s theta) / sin(theta) b`` of
+    the unit quaternions, theta their angle; where theta is below 1e-6 rad,
+    their normalised linear blend (the same to float precision).
+    """
+    if a == b:
+        return a
+    na = math.sqrt(sum(x * x for x in a))
+    nb = math.sqrt(sum(x * x for x in b))
+    ua = tuple(x / na for x in a)
+    ub = tuple(x / nb for x in b)
+    d = sum(x * y for x, y in zip(ua, ub))
+    if d < 0.0:
+        ub, d = tuple(-x for x in ub), -d
+    theta = math.acos(min(d, 1.0))
+    if theta < 1e-6:
+        out = tuple((1.0 - s) * x + s * y for x, y in zip(ua, ub))
+    else:
+        sin = math.sin(theta)
+        wa, wb = math.sin((1.0 - s) * theta) / sin, math.sin(s * theta) / sin
+        out = tuple(wa * x + wb * y for x, y in zip(ua, ub))
+    n = math.sqrt(sum(x * x for x in out))
+    return tuple(x / n for x in out)
+
+
 def smoothstep(s: float) -> float:
     """The "smooth" ease."""
     return s * s * (3.0 - 2.0 * s)
@@ -108,6 +141,9 @@ class Track:
     lerp : tuple of bool
         ``lerp[i]``: the segment from key ``i - 1`` to key ``i`` interpolates
         (false for stepping fields and for values of unlike shapes).
+    spherical : bool
+        The values are rotation quaternions: they interpolate with
+        :func:`slerp` instead of component by component.
     """
 
     path: str
@@ -115,14 +151,16 @@ class Track:
     values: tuple[Any, ...]
     eases: tuple[str, ...]
     lerp: tuple[bool, ...]
+    spherical: bool = False
 
     @classmethod
     def build(cls, path: str, base, keys: list[tuple[float, Any, str]], *,
-              step: bool | None = None) -> "Track":
+              step: bool | None = None, spherical: bool = False) -> "Track":
         """Make the track from the base value (or ``MISSING``) and (time, value, ease) keys.
 
         ``step``: the field always steps (default: ``path`` in
-        :data:`engine.scene.fields.STEP_FIELDS`).
+        :data:`engine.scene.fields.STEP_FIELDS`); ``spherical``: its values
+        are quaternions (:func:`slerp`).
         """
         by_time: dict[float, tuple[Any, str]] = {}
         if base is not MISSING:
@@ -136,7 +174,7 @@ class Track:
         lerp = (False,) + tuple(
             not stepping and eases[i] != "step" and interpolable(values[i - 1], values[i])
             for i in range(1, len(times)))
-        return cls(path, times, values, eases, lerp)
+        return cls(path, times, values, eases, lerp, spherical)
 
     def at(self, time: float):
         """The field's value at ``time`` (seconds)."""
@@ -152,6 +190,8 @@ class Track:
         s = (time - t0) / (times[i] - t0)
         if self.eases[i] == "smooth":
             s = smoothstep(s)
+        if self.spherical:
+            return slerp(values[i - 1], values[i], s)
         return lerp(values[i - 1], values[i], s)
 
     def between(self, time: float) -> bool:
@@ -219,7 +259,8 @@ def build_tracks(table: str, keys: Iterable[Key], base: Callable[[str], Any], *,
         if coerce and value is not MISSING:
             value = _coerce(path, value)
         f = fields.get(path)
-        tracks.append(Track.build(path, value, ks, step=f is not None and f.interpolation == STEP))
+        tracks.append(Track.build(path, value, ks, step=f is not None and f.interpolation == STEP,
+                                  spherical=f is not None and f.interpolation == SLERP))
     return tuple(tracks)
 
 
