@@ -1,9 +1,10 @@
-"""Load a scene from a TOML file or a Python scene module.
+"""Load a scene from a TOML file, a glTF 2.0 file or a Python scene module.
 
 A scene module is a ``.py`` file that defines ``scene() -> engine.scene.Scene``
-(it may take keyword arguments with defaults).  Both kinds go through the
-same validation (``engine.scene.loader.validate_scene``).  The suffix may be in
-any case (``.TOML``, ``.Py``).
+(it may take keyword arguments with defaults).  A ``.gltf`` or ``.glb`` file
+is a scene of its own (``engine.scene.gltf_scene.load_gltf_scene``).  All go
+through the same validation (``engine.scene.loader.validate_scene``).  The
+suffix may be in any case (``.TOML``, ``.Py``, ``.GLB``).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from engine.scene import Scene
 
 
 def load(path: str | os.PathLike) -> Scene:
-    """The scene in ``path`` (``.toml`` or ``.py``), validated."""
+    """The scene in ``path`` (``.toml``, ``.gltf``, ``.glb`` or ``.py``), validated."""
     path = os.fspath(path)
     if os.path.isdir(path):
         raise SceneError(f"{path}: is a folder, not a scene file")
@@ -31,7 +32,12 @@ def load(path: str | os.PathLike) -> Scene:
         return load_scene(path)
     if suffix == ".py":
         return validate_scene(_load_module(path))
-    raise SceneError(f"{os.path.basename(path)}: a scene is a .toml file or a .py scene module")
+    if suffix in (".gltf", ".glb"):
+        from engine.scene.gltf_scene import load_gltf_scene
+
+        return load_gltf_scene(path)
+    raise SceneError(f"{os.path.basename(path)}: a scene is a .toml file, a glTF file (.gltf, .glb) "
+                     "or a .py scene module")
 
 
 def _load_module(path: str) -> Scene:

@@ -1,5 +1,9 @@
 """Mesh files of ``kind = "mesh"`` (docs/scene-format.md "Surface kinds"): read once, placed per frame.
 
+A glTF file's primitives are meshes too: :func:`read_mesh` takes them from
+the file's read-once asset (:mod:`engine.scene.gltf`), keyed by the file and
+(mesh, primitive), and everything below treats them as it treats a file's.
+
 A mesh is a surface whose tessellation is given.  :func:`read_mesh` reads a
 ``.ply``, ``.obj`` or ``.stl`` file with meshio (an ``.off`` file with the
 small reader here: meshio's takes triangles only), splits its
@@ -212,11 +216,14 @@ def count_open_edges(positions: np.ndarray, faces: np.ndarray) -> int:
     return int(np.count_nonzero(~((uses == 2) & (n_fwd == 1))))
 
 
-def read_mesh(path: str | os.PathLike) -> MeshFile:
+def read_mesh(path: str | os.PathLike, primitive: tuple[int, int] = (0, 0)) -> MeshFile:
     """The mesh file at ``path``, read, triangulated and checked (cached).
 
     The cache is keyed by the absolute path, the file's size and its
     modification time: an edited file is read again, an unchanged one never.
+    A glTF file (``.gltf``, ``.glb``) holds many meshes: ``primitive`` =
+    (mesh, primitive) says which one's triangles (:meth:`engine.scene.gltf.Asset.primitive`,
+    in the file's read-once cache); every other file is one mesh, (0, 0).
 
     Raises
     ------
@@ -228,9 +235,30 @@ def read_mesh(path: str | os.PathLike) -> MeshFile:
     """
     full = os.path.abspath(os.fspath(path))
     ext = os.path.splitext(full)[1].lower()
+    if ext in GLTF_EXTENSIONS:
+        return _gltf_mesh(full, tuple(primitive))
     if ext not in EXTENSIONS:
-        raise MeshFileError(f"has an unknown extension {ext or '(none)'!r} (use .ply, .obj, .stl or .off)")
+        raise MeshFileError(f"has an unknown extension {ext or '(none)'!r} "
+                            "(use .ply, .obj, .stl, .off, .gltf or .glb)")
+    if tuple(primitive) != (0, 0):
+        raise MeshFileError(f"is one mesh: primitive must be [0, 0] (it picks a glTF file's), "
+                            f"got {list(primitive)}")
     return _read_cached(*_file_key(full))
+
+
+#: glTF files, whose meshes are read by engine.scene.gltf.
+GLTF_EXTENSIONS = (".gltf", ".glb")
+
+
+def _gltf_mesh(full: str, primitive: tuple[int, int]) -> MeshFile:
+    from engine.scene.gltf import GltfError, read_gltf
+
+    if not os.path.isfile(full):
+        raise FileNotFoundError(full)
+    try:
+        return read_gltf(full).primitive(*primitive)
+    except GltfError as exc:
+        raise MeshFileError(exc.cause) from None
 
 
 def _file_key(full: str) -> tuple[str, int, int]:
@@ -334,9 +362,10 @@ def _vertex_normals(pos: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return sf._normalize(acc)
 
 
-@functools.lru_cache(maxsize=16)
-def _object_cached(path: str, size: int, mtime_ns: int, smooth: bool):
-    mesh = _read_cached(path, size, mtime_ns)
+@functools.lru_cache(maxsize=256)  # a glTF scene has a mesh per primitive
+def _object_cached(path: str, size: int, mtime_ns: int, smooth: bool, primitive=(0, 0)):
+    ext = os.path.splitext(path)[1].lower()
+    mesh = _gltf_mesh(path, primitive) if ext in GLTF_EXTENSIONS else _read_cached(path, size, mtime_ns)
     pos, faces, uv = mesh.positions, mesh.faces, mesh.uv
     if smooth:
         nrm = mesh.normals if mesh.normals is not None else _vertex_normals(pos, faces)
@@ -351,14 +380,16 @@ def _object_cached(path: str, size: int, mtime_ns: int, smooth: bool):
     return out
 
 
-def object_arrays(path: str, smooth: bool = True):
+def object_arrays(path: str, smooth: bool = True, primitive: tuple[int, int] = (0, 0)):
     """The mesh's vertex arrays in object space, (pos, nrm, uv, tris) (cached, read-only).
 
     ``smooth``: shared vertices with vertex normals; else three vertices per
-    triangle with its face normal (see the module notes).
+    triangle with its face normal (see the module notes).  ``primitive``:
+    a glTF file's (mesh, primitive), as :func:`read_mesh`.
     """
-    read_mesh(path)  # checks the extension; reads the file unless cached
-    return _object_cached(*_file_key(os.path.abspath(os.fspath(path))), bool(smooth))
+    primitive = tuple(int(k) for k in primitive)
+    read_mesh(path, primitive)  # checks the extension; reads the file unless cached
+    return _object_cached(*_file_key(os.path.abspath(os.fspath(path))), bool(smooth), primitive)
 
 
 def placed_mesh(surface):
@@ -370,7 +401,8 @@ def placed_mesh(surface):
     surface : engine.scene.Surface
         ``kind = "mesh"``, ``geometry["path"]`` resolved (the loader makes it absolute).
     """
-    pos, nrm, uv, tris = object_arrays(surface.geometry["path"], surface.geometry.get("smooth", True))
+    g = surface.geometry
+    pos, nrm, uv, tris = object_arrays(g["path"], g.get("smooth", True), g.get("primitive", (0, 0)))
     # a mesh's triangles are its surface: no vertex bends (engine.kinds.tessellate.Mesh)
     return Mesh(np.ascontiguousarray(sf.transform_points(surface, pos)),
                 np.ascontiguousarray(sf.transform_normals(surface, nrm)), uv, tris, np.zeros(pos.shape[0]),

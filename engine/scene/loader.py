@@ -102,10 +102,18 @@ def scene_from_dict(doc: Mapping[str, Any], source: str = "name.toml",
     camera = _camera(top.at("camera"), doc.get("camera", {}))
     lights = tuple(_light(top.at(f"light {i + 1}"), t)
                    for i, t in enumerate(_tables(top, doc, "light", "[[light]]")))
-    if "surface" not in doc:
+    imports = _tables(top, doc, "import", "[[import]]")
+    if "surface" not in doc and not imports:
         raise top.error("a scene needs at least one surface ([[surface]]), got none")
     surfaces = tuple(_surface(top, t, i)
                      for i, t in enumerate(_tables(top, doc, "surface", "[[surface]]")))
+    if imports:  # glTF files' surfaces, camera, lights and animation (engine.scene.gltf_scene)
+        from engine.scene.gltf_scene import apply_imports
+
+        folder = base_dir if base_dir is not None else os.path.dirname(os.path.abspath(str(source)))
+        camera, lights, surfaces, settings = apply_imports(
+            top, imports, folder, camera=camera, camera_given="camera" in doc, lights=lights,
+            surfaces=surfaces, settings=settings)
     # a guard band left out is resolved by Scene itself, as for Python scenes
     scene = Scene(camera=camera, lights=lights, surfaces=surfaces, source=str(source), **settings)
     base = os.path.abspath(base_dir) if base_dir is not None else None

@@ -27,7 +27,8 @@ from engine.scene.fields import not_keyable as unkeyable
 from engine.scene.model import Camera, Checker, Environment, Key, Light, Material, Scene, Surface, Texture
 from engine.scene.timeline import frame_label, states
 
-__all__ = ["check_animated", "check_animators", "check_camera", "check_environment", "check_image_path", "check_keys",
+__all__ = ["check_animated", "check_animators", "check_camera", "check_environment", "check_gltf_image",
+           "check_image_path", "check_keys",
            "check_light", "check_material", "check_scene", "check_surface", "flatten_values",
            "surface_label"]
 
@@ -186,8 +187,11 @@ def check_material(where: Where, m: Any, base_dir: str | None = None) -> Materia
             raise where.error("material.texture and material.checker cannot both be given: "
                               "the texture is the colour")
         tex = {k: c(where, f"material.texture.{k}", getattr(texture, k)) for k, c in _TEXTURE.items()}
-        tex["path"] = check_image_path(where, "material.texture.path", tex["path"],
-                                       base_dir if base_dir is not None else os.getcwd())
+        folder = base_dir if base_dir is not None else os.getcwd()
+        if tex.get("image") is None:
+            tex["path"] = check_image_path(where, "material.texture.path", tex["path"], folder)
+        else:
+            tex["path"] = check_gltf_image(where, tex["path"], tex["image"], folder)
         texture = Texture(**tex)
     return Material(**fields, checker=checker, texture=texture)
 
@@ -251,7 +255,7 @@ def _check_mesh(where: Where, geometry: dict[str, Any], base_dir: str | None,
     if not os.path.isfile(full):
         raise where.error(f"path must name an existing mesh file, got {show(path)} (looked for {full})")
     try:
-        mesh = read_mesh(full)
+        mesh = read_mesh(full, geometry.get("primitive", (0, 0)))
     except MeshFileError as exc:
         raise where.error(f"path {show(path)} {exc}") from None
     except OSError as exc:
@@ -367,6 +371,25 @@ def check_image_path(where: Where, name: str, path: str, base_dir: str) -> str:
     except Exception:  # any decoder failure: the file is not an image we can read
         raise where.error(f"{name} must name an image file (PNG, JPEG, ...), got "
                           f"{show(path)}, which cannot be decoded as one") from None
+    return full
+
+
+def check_gltf_image(where: Where, path: str, image: int, base_dir: str) -> str:
+    """The absolute path of a glTF file whose image ``image`` decodes (decoded
+    once here and cached in the file's asset, :mod:`engine.scene.gltf`)."""
+    from engine.scene.gltf import GltfError, is_gltf, read_gltf
+
+    full = os.path.normpath(os.path.join(base_dir, path))
+    if not is_gltf(full):
+        raise where.error(f"material.texture.image is an image of a glTF file (.gltf, .glb), "
+                          f"but material.texture.path is {show(path)}")
+    if not os.path.isfile(full):
+        raise where.error(f"material.texture.path must name an existing file, got {show(path)} "
+                          f"(looked for {full})")
+    try:
+        read_gltf(full).image(image)
+    except GltfError as exc:
+        raise where.error(f"material.texture.image {image} of {show(path)}: {exc.cause}") from None
     return full
 
 

@@ -149,7 +149,7 @@ def _local_boxes(kind: str, g) -> np.ndarray:
     if kind == "rectangle":
         return np.stack([v(g["corner"]), v(g["edge_u"]), v(g["edge_v"]), zero], axis=1)
     if kind == "mesh":  # the file's bounding box (read once at load, cached)
-        lo, hi = read_mesh(g["path"]).bounds
+        lo, hi = read_mesh(g["path"], g.get("primitive", (0, 0))).bounds
         return np.concatenate([lo[None, None], (hi - lo)[None, :, None] * eye3], axis=1)
     if kind == "hair":
         r = float(g["radius"])
@@ -349,7 +349,7 @@ def _mesh_bytes(scene: Scene) -> dict[str, int]:
     for s in scene.surfaces:
         if s.visible and s.kind == "mesh":
             # a flat mesh has three vertices per triangle; a triangle is half a quad
-            m = read_mesh(s.geometry["path"])
+            m = read_mesh(s.geometry["path"], s.geometry.get("primitive", (0, 0)))
             tris = m.faces.shape[0]
             verts = m.positions.shape[0] if s.geometry.get("smooth", True) else 3 * tris
             out[s.id] = verts * MESH_BYTES_PER_VERTEX + (tris * MESH_BYTES_PER_QUAD + 1) // 2

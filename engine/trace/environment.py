@@ -71,19 +71,22 @@ load_environment_image = load_image
 
 @functools.lru_cache(maxsize=8)
 def _load_cached(path: str, size: int, mtime_ns: int) -> np.ndarray:
-    img = _decode(path)
+    img = decode_image(path)
     img.flags.writeable = False
     return img
 
 
-def _decode(path: str) -> np.ndarray:
+def decode_image(source: str | bytes) -> np.ndarray:
+    """An image file's path, or its bytes (a glTF file's embedded images), decoded
+    as :func:`load_image` decodes it (not cached)."""
     import imageio.v3 as iio
 
-    img = np.asarray(iio.imread(path))
+    img = np.asarray(iio.imread(source))
     if img.ndim == 2:
         img = np.repeat(img[:, :, None], 3, axis=2)
     if img.ndim != 3 or img.shape[2] not in (1, 2, 3, 4):
-        raise ValueError(f"image {path!r}: expected (H, W, 3) pixels, got shape {img.shape}")
+        what = repr(source) if isinstance(source, str) else "image"
+        raise ValueError(f"{what}: expected (H, W, 3) pixels, got shape {img.shape}")
     if img.shape[2] in (1, 2):
         img = np.repeat(img[:, :, :1], 3, axis=2)
     img = img[:, :, :3]

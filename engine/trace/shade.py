@@ -22,7 +22,7 @@ from numba.extending import overload
 
 from engine.jit import OVERLOAD_OPTIONS, njit_force, njit_inline
 from engine.scene import SHADINGS, Light, Material
-from engine.trace.texture import sample_texture, texture_paths
+from engine.trace.texture import sample_texture, texture_key, texture_keys
 
 # materials table columns
 M_R, M_G, M_B, M_OPACITY, M_IOR, M_SHADING, M_SPECULAR, M_SHININESS = range(8)
@@ -61,8 +61,8 @@ def material_row(m: Material, texture: int = -1) -> np.ndarray:
 def material_table(materials) -> np.ndarray:
     """Rows of ``materials`` (a sequence of Material), their texture indices
     those of :func:`engine.trace.texture.texture_arrays` of the same sequence."""
-    index = {p: k for k, p in enumerate(texture_paths(materials))}
-    rows = [material_row(m, -1 if m.texture is None else index[m.texture.path]) for m in materials]
+    index = {key: k for k, key in enumerate(texture_keys(materials))}
+    rows = [material_row(m, -1 if m.texture is None else index[texture_key(m.texture)]) for m in materials]
     return np.ascontiguousarray(np.array(rows, dtype=np.float64).reshape(-1, MAT_COLS))
 
 

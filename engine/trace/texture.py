@@ -13,10 +13,13 @@ of images):
     Per texture: ``[TEX_OFFSET]`` its first row in the atlas, ``[TEX_W]``
     its width and ``[TEX_H]`` its height in texels.
 
-Texture k is the k-th distinct ``texture.path`` in the order the materials
-list them (:func:`texture_paths`); the materials table holds k in its
+Texture k is the k-th distinct texture (:func:`texture_key`: its file, or
+glTF file and image, its colorspace and factor) in the order the materials
+list them (:func:`texture_keys`); the materials table holds k in its
 ``M_TEXTURE`` column (:func:`engine.trace.shade.material_table`), so the two
-tables agree without being passed to each other.
+tables agree without being passed to each other.  A texture's ``factor``
+multiplies its texels when the atlas is built (glTF's baseColorFactor); the
+default (1, 1, 1) leaves them as they are.
 
 Sampling (fixed; scene files depend on it): C at (u, v) is the bilinear
 interpolation of the texels at continuous coordinates
@@ -38,7 +41,42 @@ from engine.trace.environment import load_image
 TEX_OFFSET, TEX_W, TEX_H = range(3)
 TEX_COLS = 3
 
-__all__ = ["TEX_COLS", "TEX_H", "TEX_OFFSET", "TEX_W", "sample_texture", "texture_arrays", "texture_paths"]
+__all__ = ["TEX_COLS", "TEX_H", "TEX_OFFSET", "TEX_W", "sample_texture", "texture_arrays", "texture_image",
+           "texture_key", "texture_keys", "texture_paths"]
+
+_WHITE = (1.0, 1.0, 1.0)
+
+
+def texture_key(texture) -> tuple:
+    """What decides a texture's texels: (path, glTF image or None, colorspace, factor)."""
+    return (texture.path, getattr(texture, "image", None), getattr(texture, "colorspace", "linear"),
+            tuple(getattr(texture, "factor", _WHITE)))
+
+
+def texture_keys(materials) -> tuple[tuple, ...]:
+    """The distinct :func:`texture_key` of ``materials``, in first-seen order:
+    texture k is the k-th."""
+    seen: dict[tuple, None] = {}
+    for m in materials:
+        if m.texture is not None:
+            seen.setdefault(texture_key(m.texture), None)
+    return tuple(seen)
+
+
+def texture_image(key: tuple) -> np.ndarray:
+    """The texels of one :func:`texture_key`, (H, W, 3) float32: the image file
+    (:func:`engine.trace.environment.load_image`) or the glTF file's image
+    (:meth:`engine.scene.gltf.Asset.image`), times ``factor``."""
+    path, image, _colorspace, factor = key
+    if image is None:
+        img = load_image(path)
+    else:
+        from engine.scene.gltf import read_gltf
+
+        img = read_gltf(path).image(image)
+    if tuple(factor) != _WHITE:
+        img = (img.astype(np.float64) * np.asarray(factor, np.float64)).astype(np.float32)
+    return img
 
 
 def texture_paths(materials) -> tuple[str, ...]:
@@ -66,17 +104,17 @@ def texture_arrays(materials) -> tuple[np.ndarray, np.ndarray]:
     tex_atlas : ndarray of shape (T, 3), float32
     tex_table : ndarray of shape (K, TEX_COLS), int64
     """
-    paths = texture_paths(materials)
+    keys = texture_keys(materials)
     stamps = []
-    for p in paths:
-        st = os.stat(p)
+    for key in keys:
+        st = os.stat(key[0])
         stamps.append((st.st_size, st.st_mtime_ns))
-    return _atlas(paths, tuple(stamps))
+    return _atlas(keys, tuple(stamps))
 
 
 @functools.lru_cache(maxsize=4)
-def _atlas(paths: tuple[str, ...], stamps: tuple) -> tuple[np.ndarray, np.ndarray]:
-    images = [load_image(p) for p in paths]
+def _atlas(keys: tuple[tuple, ...], stamps: tuple) -> tuple[np.ndarray, np.ndarray]:
+    images = [texture_image(k) for k in keys]
     table = np.zeros((len(images), TEX_COLS), dtype=np.int64)
     offset = 0
     for k, img in enumerate(images):

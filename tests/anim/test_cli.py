@@ -384,7 +384,7 @@ def test_a_folder_is_no_scene_file(capsys, tmp_path, out_dir):
 def test_scene_of_another_kind(capsys, tmp_path, out_dir):
     (tmp_path / "scene.json").write_text("{}")
     rc, err = render(capsys, tmp_path / "scene.json", "-o", out_dir / "x.mp4")
-    assert_user_error(rc, err, out_dir, "a scene is a .toml file or a .py scene module")
+    assert_user_error(rc, err, out_dir, "a scene is a .toml file, a glTF file (.gltf, .glb) or a .py scene module")
 
 
 @pytest.mark.parametrize("body, fragment", [
