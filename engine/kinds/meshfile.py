@@ -53,7 +53,7 @@ from engine.kinds import surfaces as sf
 from engine.kinds.tessellate import Mesh
 
 __all__ = ["EXTENSIONS", "MeshFile", "MeshFileError", "MeshWarning", "count_open_edges", "object_arrays",
-           "placed_mesh", "read_mesh", "wrap_uv"]
+           "placed_mesh", "read_mesh", "unit_normals", "wrap_uv"]
 
 #: The file types the mesh kind reads (lower case; the check ignores case).
 EXTENSIONS = (".ply", ".obj", ".stl", ".off")
@@ -165,7 +165,17 @@ def _file_normals(point_data, n):
         nrm = np.asarray(point_data["obj:vn"], np.float64)
     else:
         return None
-    if nrm.shape != (n, 3) or not np.isfinite(nrm).all():
+    if nrm.shape != (n, 3):
+        return None
+    return unit_normals(nrm)
+
+
+def unit_normals(nrm: np.ndarray) -> np.ndarray | None:
+    """A file's vertex normals (V, 3) as the mesh kind uses them: as given when
+    unit to :data:`UNIT_TOLERANCE`, else normalised; None when one is
+    non-finite or zero (then the faces' normals are averaged instead)."""
+    nrm = np.asarray(nrm, np.float64)
+    if not np.isfinite(nrm).all():
         return None
     length = np.sqrt(sf._dot(nrm, nrm))
     if not (length > 0.0).all():

@@ -47,7 +47,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from engine.kinds.meshfile import MeshFile, MeshWarning, count_open_edges, wrap_uv
+from engine.kinds.meshfile import MeshFile, MeshWarning, count_open_edges, unit_normals, wrap_uv
 from engine.scene.timeline import slerp
 
 __all__ = ["Asset", "Channel", "EXTENSIONS", "GltfError", "GltfWarning", "IDENTITY", "compose",
@@ -290,8 +290,9 @@ def quat_mul(a, b) -> tuple[float, float, float, float]:
 
 
 def quat_rotate(q, v) -> tuple[float, float, float]:
-    """``v`` rotated by the unit quaternion ``q``."""
-    x, y, z, w = q
+    """``v`` rotated by the quaternion ``q`` (any non-zero length: a file's
+    float32 keys are unit only to about 1e-7)."""
+    x, y, z, w = _unit(q)
     vx, vy, vz = v
     # t = 2 (q.xyz x v); v' = v + w t + q.xyz x t
     tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
@@ -614,16 +615,8 @@ class Asset:
     def _normals(self, nrm: np.ndarray, n: int, what: str) -> np.ndarray | None:
         if nrm.shape != (n, 3):
             raise self.error(f"{what}: NORMAL must be VEC3 with one per vertex ({n})")
-        if not np.isfinite(nrm).all():
-            return None
-        length = np.sqrt((nrm * nrm).sum(axis=1))
-        if not (length > 0.0).all():
-            return None  # a zero normal cannot be interpolated: the faces' are averaged instead
-        from engine.kinds.meshfile import UNIT_TOLERANCE
-
-        if np.all(np.abs(length - 1.0) <= UNIT_TOLERANCE):
-            return np.ascontiguousarray(nrm)
-        return np.ascontiguousarray(nrm / length[:, None])
+        out = unit_normals(nrm)
+        return None if out is None else np.ascontiguousarray(out)
 
     # -- images -------------------------------------------------------------
     def image(self, index: int) -> np.ndarray:

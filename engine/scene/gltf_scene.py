@@ -210,7 +210,7 @@ def gltf_material(asset: Asset, index: int | None, notes: _Notes | None = None) 
     if metallic > 0.0:
         if roughness <= MIRROR_ROUGHNESS:
             fields["mirror"] = min(metallic, 1.0)
-        else:
+        elif r < 1.0:  # fully rough (glTF's default material): diffuse, nothing to blur
             notes.add("roughness blur: not supported, metallic surfaces rougher than 0.1 reflect nothing")
     _note_unmapped(mat, pbr, ext, notes)
     return Material(opacity=opacity, ior=ior, fresnel=fresnel, texture=texture, **fields)
