@@ -1,7 +1,8 @@
 """The scene gallery: ``python -m tools.gallery [--out DIR] [--size WxH] [--check] [--scene NAME ...] [--readme [PATH]]``.
 
 Renders one still of every packaged scene in ``scenes/`` (``.toml`` files and
-``.py`` scene modules; :data:`SCENES`) to ``DIR/<name>.png`` at a small size,
+``.py`` scene modules; :data:`SCENES`) and of the glTF scenes in
+``scenes/gltf/`` to ``DIR/<name>.png`` at a small size,
 and prints a markdown table for the README.  ``DIR`` defaults to
 ``out/gallery`` in the current folder; the repository's committed gallery is
 ``docs/gallery`` (``python -m tools.gallery --out docs/gallery``, from the
@@ -42,6 +43,7 @@ FRAMES: dict[str, int] = {
     "orbit": 20,
     "hair_sway": 12,  # the swing at its widest
     "planet": 48,  # turned by 45 degrees
+    "turntable": 48,  # glTF: turned by 180 degrees, the camera on its way
 }
 
 
@@ -51,9 +53,12 @@ GalleryError = ToolError  # this module's name for it before tools._common
 
 
 def scene_paths(folder: Path = SCENES) -> list[Path]:
-    """The scene files in ``folder``, sorted by name (``__init__.py`` is not a scene)."""
+    """The scene files in ``folder`` and the glTF files in its ``gltf`` folder, sorted by
+    name (``__init__.py`` is not a scene)."""
     paths = [p for p in folder.iterdir()
              if p.suffix in (".toml", ".py") and not p.name.startswith("_")]
+    if (folder / "gltf").is_dir():
+        paths += [p for p in (folder / "gltf").iterdir() if p.suffix in (".glb", ".gltf")]
     return sorted(paths, key=lambda p: (p.stem, p.suffix))
 
 

@@ -43,12 +43,12 @@ class Builder:
     the scene's roots unless made children (``children=``) of another node.
     """
 
-    def __init__(self, generator: str = "discrete-refraction scenes/gltf/make_gltf.py"):
+    def __init__(self, name: str | None = None, generator: str = "discrete-refraction scenes/gltf/make_gltf.py"):
         import pygltflib as g
 
         self.g = g
         self.doc = g.GLTF2(asset=g.Asset(version="2.0", generator=generator), scene=0,
-                           scenes=[g.Scene(nodes=[])])
+                           scenes=[g.Scene(name=name, nodes=[])])
         self.blob = bytearray()
         self._children: set[int] = set()
 
@@ -324,7 +324,7 @@ def tiles(size=64, cells=4):
 
 def gem_scene() -> Builder:
     """The glass gem on a textured floor under a sun (module docstring)."""
-    b = Builder()
+    b = Builder("glass gem (glTF)")
     floor_mat = b.add_material("tiles", roughness=1.0, texture=b.add_texture(b.add_image(png_bytes(tiles()))))
     wall_mat = b.add_material("wall", color=(0.55, 0.62, 0.75, 1.0), roughness=1.0)
     glass = b.add_material("glass", color=(1.0, 1.0, 1.0, 1.0), roughness=0.15, extensions={
@@ -350,20 +350,20 @@ def gem_scene() -> Builder:
 
 def turntable_scene() -> Builder:
     """The animated scene (module docstring): 4 seconds."""
-    b = Builder()
-    floor_mat = b.add_material("floor", color=(0.9, 0.9, 0.86, 1.0), roughness=1.0)
-    stand_mat = b.add_material("stand", color=(0.8, 0.3, 0.2, 1.0), roughness=0.4)
+    b = Builder("glTF turntable")
+    floor_mat = b.add_material("floor", roughness=1.0, texture=b.add_texture(b.add_image(png_bytes(tiles()))))
+    stand_mat = b.add_material("wall", color=(0.55, 0.62, 0.75, 1.0), roughness=1.0)
     glass = b.add_material("glass", roughness=0.1, extensions={
         "KHR_materials_transmission": {"transmissionFactor": 1.0}, "KHR_materials_ior": {"ior": 1.5}})
-    ball_mat = b.add_material("ball", color=(0.25, 0.45, 0.85, 1.0), roughness=0.3)
-    pos, nrm, uv, tris = quad((-6.0, 0.0, 5.0), (12.0, 0.0, 0.0), (0.0, 0.0, -11.0))
+    ball_mat = b.add_material("bead", color=(0.85, 0.25, 0.2, 1.0), roughness=0.3)
+    pos, nrm, uv, tris = quad((-8.0, 0.0, 6.0), (16.0, 0.0, 0.0), (0.0, 0.0, -13.0), cells=(6, 5))
     b.add_node("floor", mesh=b.add_mesh([b.primitive(pos, tris, normals=nrm, uv=uv, material=floor_mat)]))
-    pos, nrm, uv, tris = quad((-6.0, 0.0, -6.0), (12.0, 0.0, 0.0), (0.0, 6.0, 0.0))
+    pos, nrm, uv, tris = quad((-8.0, 0.0, -7.0), (16.0, 0.0, 0.0), (0.0, 7.0, 0.0))
     b.add_node("wall", mesh=b.add_mesh([b.primitive(pos, tris, normals=nrm, uv=uv, material=stand_mat)]))
     pos, nrm, uv, tris = box((0.3, 0.3, 0.3))
     ball = b.add_node("bead", mesh=b.add_mesh([b.primitive(pos, tris, normals=nrm, uv=uv, material=ball_mat)]),
                       translation=(0.0, 0.8, 0.0))
-    pos, nrm, uv, tris = box((0.8, 0.8, 0.8))
+    pos, nrm, uv, tris = box((0.9, 0.9, 0.9))
     spinner = b.add_node("spinner", mesh=b.add_mesh([b.primitive(pos, tris, normals=nrm, uv=uv, material=glass)]),
                          translation=(0.0, 0.5, 0.0), children=[ball])
     eye0, eye1, target = np.array([0.0, 1.8, 4.8]), np.array([1.6, 1.5, 4.4]), np.array([0.0, 0.6, 0.0])

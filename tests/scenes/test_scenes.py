@@ -11,8 +11,8 @@ from anim.driver import Driver
 from anim.sceneio import load
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
-PATHS = sorted(p for p in SCENES.iterdir()
-               if p.suffix in (".toml", ".py") and not p.name.startswith("_"))
+PATHS = sorted([p for p in SCENES.iterdir() if p.suffix in (".toml", ".py") and not p.name.startswith("_")]
+               + sorted((SCENES / "gltf").glob("*.glb")))
 SIZE = (64, 48)
 
 #: Frames compared incrementally against a full rebuild, as a few short
