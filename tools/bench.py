@@ -4,6 +4,11 @@
 100k-triangle binary PLY, re-placing it in a frame (no file reads), and the
 back-projection of a sphere against the same triangles from a mesh file.
 
+``--gltf`` instead measures the glTF import's goals (issue 30): loading a
+100k-triangle ``.glb`` (warm: the caches cleared, the interpreter and its
+imports warm), a frame in which one animated node moves against the same
+move of a TOML surface, and the files read after the first frame (none).
+
 ``--compile`` instead measures the cold start: the compile seconds of each
 numba kernel the still needs (numba's compile events, in a fresh process
 with an empty ``NUMBA_CACHE_DIR``, every kernel compiled in that process:
@@ -785,6 +790,148 @@ def mesh_markdown(rows) -> str:
         f"{bp['mesh_geometry_backproject_ms']:.2f} = {bp['mesh_over_param_with_geometry']:.2f}x |"])
 
 
+def _gltf_files(tmp: str) -> tuple[str, str, str]:
+    """(a 100k-triangle .glb, a .glb with one animated node, the TOML + PLY scene of the same move)."""
+    from engine.kinds import meshfile  # noqa: PLC0415
+    from scenes.gltf.make_gltf import Builder, quad, quat  # noqa: PLC0415
+
+    pos, tris = _displaced_grid(MESH_GRID)
+    big = Builder("100k triangles")
+    big.add_node("grid", mesh=big.add_mesh([big.primitive(pos, tris)]))
+    big_path = big.save(os.path.join(tmp, "grid.glb"))
+    # the moving node: an icosphere (1280 triangles) over a floor, beside a glass one
+    from scenes.meshes.make_meshes import icosphere  # noqa: PLC0415
+
+    bp, bt = icosphere(3)
+    bp, bn, bt = 0.3 * bp, bp, np.asarray(bt)
+    b = Builder("one moving node")
+    floor = b.add_material("floor", roughness=1.0)
+    fp, fn, fuv, ft = quad((-4.0, 0.0, 4.0), (8.0, 0.0, 0.0), (0.0, 0.0, -8.0))
+    b.add_node("floor", mesh=b.add_mesh([b.primitive(fp, ft, normals=fn, uv=fuv, material=floor)]))
+    glass = b.add_material("glass", extensions={"KHR_materials_transmission": {"transmissionFactor": 1.0}})
+    b.add_node("glass", mesh=b.add_mesh([b.primitive(bp * 2.5, bt, normals=bn, material=glass)]),
+               translation=(0.0, 0.8, 0.0))
+    mover = b.add_node("mover", mesh=b.add_mesh([b.primitive(bp, bt, normals=bn, material=floor)]),
+                       translation=(-1.0, 0.3, 1.0))
+    times = [0.0, 1.0, 2.0]
+    b.add_animation([(mover, "translation", times, [(-1.0, 0.3, 1.0), (0.0, 0.3, 1.4), (1.0, 0.3, 1.0)], "LINEAR"),
+                     (mover, "rotation", times, [quat((0, 1, 0), 0.0), quat((0, 1, 0), 90.0),
+                                                 quat((0, 1, 0), 180.0)], "LINEAR")])
+    b.add_node("cam", camera=b.add_camera(0.8, 4.0 / 3.0), translation=(0.0, 1.5, 5.0))
+    b.add_node("sun", light=b.add_light("directional", intensity=683.0), rotation=quat((1, 0, 0), -50.0))
+    moving = str(b.save(os.path.join(tmp, "moving.glb")))
+    # the same scene as TOML + PLY, the mover keyed at every frame time with the values the glTF gives
+    from anim.sceneio import load  # noqa: PLC0415
+    from anim.timeline import Timeline  # noqa: PLC0415
+
+    scene = load(moving)
+    timeline = Timeline(scene)
+    lines = ["format = 1", "[scene]", f"duration = {scene.duration!r}", "[camera]"]
+    lines += [f"{k} = {list(getattr(scene.camera, k))!r}" for k in ("eye", "look_at", "up")]
+    lines += [f"fov = {scene.camera.fov!r}", "[[light]]", 'kind = "directional"',
+              f"direction = {list(scene.lights[0].direction)!r}", f"intensity = {scene.lights[0].intensity!r}"]
+    for k, s in enumerate(scene.surfaces):
+        ply = os.path.join(tmp, f"part{k}.ply")
+        m = meshfile.read_mesh(s.geometry["path"], s.geometry["primitive"])
+        _write_binary_ply(ply, m.positions, m.faces, m.normals)
+        lines += ["[[surface]]", f'id = "{s.id}"', 'kind = "mesh"', f'path = "{os.path.basename(ply)}"',
+                  f"translate = {list(s.translate)!r}", f"quaternion = {list(s.quaternion)!r}",
+                  "[surface.material]", f"opacity = {s.material.opacity!r}", f"fresnel = {str(s.material.fresnel).lower()}",
+                  f'shading = "{s.material.shading}"']
+        if s.animators:
+            for f in range(1, scene.frame_count):
+                state = timeline.at(scene.frame_time(f)).surfaces[k]
+                lines += ["[[surface.keys]]", f"time = {scene.frame_time(f)!r}",
+                          f"translate = {list(state.translate)!r}", f"quaternion = {list(state.quaternion)!r}"]
+    toml = os.path.join(tmp, "moving.toml")
+    with open(toml, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    return str(big_path), moving, toml
+
+
+def gltf_rows(width, height, repeat):
+    """The glTF import's goals (issue 30), each ratio from numbers of this run.
+
+    - load: ``anim.load`` of a 100k-triangle ``.glb`` (parse, decode, check,
+      open edges) with the asset and mesh caches cleared each time, after a
+      warm-up (goal <= 500 ms), and its first placement;
+    - moving node: frames 1.. of a scene in which one animated glTF node moves
+      (translation and rotation keys) against the same scene as TOML + PLY
+      whose surface is keyed to the same values at every frame, alternating
+      frame by frame (goal: glTF <= 1.2x TOML);
+    - file reads: the files opened (``open`` audit events) while the glTF
+      scene's frames after the first render (goal: 0).
+    """
+    import tempfile  # noqa: PLC0415
+
+    from anim.driver import Driver  # noqa: PLC0415
+    from anim.sceneio import load  # noqa: PLC0415
+    from engine.kinds import meshfile  # noqa: PLC0415
+    from engine.scene import gltf  # noqa: PLC0415
+
+    with tempfile.TemporaryDirectory() as tmp:
+        big, moving, toml = _gltf_files(tmp)
+
+        def cold():
+            gltf._read_cached.cache_clear()
+            meshfile._object_cached.cache_clear()
+            return load(big)
+
+        load_ms = _median_ms(cold, repeat)
+        load_place_ms = _median_ms(lambda: meshfile.placed_mesh(cold().surfaces[0]), repeat)
+        opened = []
+        counting = [False]
+
+        def audit(event, args):
+            if counting[0] and event == "open":
+                opened.append(args[0])
+
+        sys.addaudithook(audit)  # cannot be removed: counting[0] switches it
+        counting[0] = True
+        cold()  # the counter's own check: loading opens the file
+        counting[0] = False
+        opened_by_load = len(opened)
+        opened.clear()
+        scenes = {"gltf": load(moving).with_size(width, height), "toml": load(toml).with_size(width, height)}
+        count = scenes["gltf"].frame_count
+        for scene in scenes.values():  # warm-up: every kernel an incremental frame uses
+            warm = Driver(scene)
+            for k in range(3):
+                warm.render(k)
+        drivers = {name: Driver(scene) for name, scene in scenes.items()}
+        times = {name: [] for name in drivers}
+        same = True
+        for name, d in drivers.items():
+            d.render(0)
+        frames = list(range(1, count))[: max(repeat, 1) * 4]
+        for k in frames:
+            images = {}
+            for name, d in drivers.items():
+                counting[0] = name == "gltf"
+                t = time.perf_counter()
+                images[name], _ = d.render(k)
+                times[name].append(time.perf_counter() - t)
+                counting[0] = False
+            same = same and np.array_equal(images["gltf"], images["toml"])
+        gl, tm = (1e3 * statistics.median(times[n]) for n in ("gltf", "toml"))
+    return {"triangles": 2 * MESH_GRID * MESH_GRID, "load_ms": load_ms, "load_and_place_ms": load_place_ms,
+            "size": f"{width}x{height}", "frames": len(frames), "gltf_frame_ms": gl, "toml_frame_ms": tm,
+            "gltf_over_toml": gl / tm, "same_images": bool(same), "files_opened_after_first_frame": len(opened),
+            "files_opened_by_a_load": opened_by_load}
+
+
+def gltf_markdown(row) -> str:
+    return "\n".join([
+        "| glTF benchmark | measured |", "|---|---|",
+        f"| load a {row['triangles']:,}-triangle .glb, warm (goal <= 500 ms) | {row['load_ms']:.0f} ms |",
+        f"| ... and its first placement (smooth normals) | {row['load_and_place_ms']:.0f} ms |",
+        f"| a frame in which one animated node moves, glTF / TOML + PLY at {row['size']} "
+        f"(goal <= 1.2x; images equal: {row['same_images']}) | {row['gltf_frame_ms']:.1f} / "
+        f"{row['toml_frame_ms']:.1f} ms = {row['gltf_over_toml']:.2f}x over {row['frames']} frames |",
+        f"| files opened after the first frame (goal 0; a load opens {row['files_opened_by_a_load']}) | "
+        f"{row['files_opened_after_first_frame']} |"])
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         return _main(argv)
@@ -822,6 +969,10 @@ def _main(argv: list[str] | None) -> int:
                    help="instead: the mesh kind's goals: loading a 100k-triangle binary PLY, re-placing it in "
                         "a frame, and back-projection of a sphere against its mesh file (at the first --sizes "
                         "entry given or 640x480)")
+    p.add_argument("--gltf", action="store_true",
+                   help="instead: the glTF import's goals: loading a 100k-triangle .glb, a frame in which one "
+                        "animated node moves against the same move of a TOML surface, and the files read after "
+                        "the first frame (at the first --sizes entry given or 640x480)")
     p.add_argument("--samples", metavar="N1,N2,...",
                    help="instead: the glass scene at each [camera] samples value, alternating (full frame, "
                         "trace, incremental frame; ratios to the first), at the first --sizes entry given "
@@ -859,6 +1010,14 @@ def _main(argv: list[str] | None) -> int:
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(rows, f, indent=1)
+        return 0
+    if args.gltf:
+        size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
+        row = gltf_rows(*size, args.repeat)
+        print(gltf_markdown(row))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(row, f, indent=1)
         return 0
     if args.shadows:
         size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)

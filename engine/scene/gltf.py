@@ -122,7 +122,7 @@ def read_gltf(path: str | os.PathLike) -> "Asset":
     return _read_cached(full, st.st_size, st.st_mtime_ns)
 
 
-@functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=32)  # a scene's imports stay cached together (frames read no file)
 def _read_cached(full: str, size: int, mtime_ns: int) -> "Asset":
     name = os.path.basename(full)
     try:
