@@ -154,6 +154,16 @@ def test_scene_module_with_a_lambda_loads_on_the_workers(client):
         assert np.array_equal(frame, expected[k]), f"frame {k}"
 
 
+def test_gltf_scene_loads_on_the_workers(client):
+    """Each worker reads the glTF file itself (its animators are functions, never pickled)."""
+    path = ROOT / "scenes" / "gltf" / "turntable.glb"
+    expected = memory_frames(load(path).with_size(64, 48), 0, 6)
+    got = list(render_frames(client, ChunkJob(str(path), 0, 6, size=(64, 48)), bounds=[(0, 3), (3, 6)]))
+    assert len(got) == 6
+    for k, frame, _ in got:
+        assert np.array_equal(frame, expected[k]), f"frame {k}"
+
+
 def test_png_dir_written_by_the_workers(client, tmp_path):
     folder = tmp_path / "frames"
     expected = memory_frames(load(EDITS), 2, 9)

@@ -367,3 +367,14 @@ def test_bad_light_exits_2_with_one_line(scene_file, shadow_files, capsys, scene
     assert I.main([str(path), "--light", light]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("error:") and message in err
+
+
+def test_inspects_a_gltf_scene(tmp_path, capsys):
+    """The inspector on an imported, animated scene: its frame's store, like any scene's."""
+    path = Path(__file__).resolve().parents[2] / "scenes" / "gltf" / "turntable.glb"
+    out = tmp_path / "gltf.png"
+    assert I.main([str(path), "--frame", "24", "--size", "64x48", "--pixel", "32", "30",
+                   "--screenshot", str(out), "--window", "80x60"]) == 0
+    assert iio.imread(out).shape[:2] == (60, 80)
+    text = capsys.readouterr().out
+    assert "surface 2 'turntable/spinner/0':" in text and "pixel (32, 30)" in text

@@ -619,3 +619,20 @@ def test_no_warning_for_a_plain_file(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         load(path)
+
+
+def test_frames_outputs_and_render_frame_on_a_gltf_scene(tmp_path, capsys):
+    import anim
+    from conftest import read_video
+
+    path = _animated(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    assert main(["render", str(path), "-o", str(out / "a.mp4"), "-o", str(out / "f_####.png"),
+                 "--frames", "40:44", "--size", "64x48", "--quiet"]) == 0
+    meta, frames = read_video(out / "a.mp4")
+    assert len(frames) == 4 and frames[0].shape == (48, 64, 3)
+    assert sorted(p.name for p in out.glob("f_*.png")) == [f"f_{k:04d}.png" for k in range(40, 44)]
+    frame = anim.render_frame(str(path), 42, size=SIZE)
+    inc = [image for _, image, _ in Driver(load(path).with_size(*SIZE)).frames(40, 43)]
+    assert np.array_equal(frame.image, inc[2])  # a full build of frame 42 equals the incremental one
