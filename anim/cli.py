@@ -71,15 +71,17 @@ def main(argv: list[str] | None = None) -> int:
 @contextmanager
 def _scene_warnings():
     """A scene's warnings (engine.kinds.meshfile.MeshWarning: a transparent mesh that
-    is open) as one ``warning: ...`` line on stderr each, like the errors."""
+    is open; engine.scene.gltf.GltfWarning: a glTF feature ignored) as one
+    ``warning: ...`` line on stderr each, like the errors."""
     import warnings
 
     from engine.kinds.meshfile import MeshWarning
+    from engine.scene.gltf import GltfWarning
 
     shown = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):
-        if issubclass(category, MeshWarning):
+        if issubclass(category, (MeshWarning, GltfWarning)):
             print(f"warning: {message}", file=sys.stderr)
         else:
             shown(message, category, filename, lineno, file, line)

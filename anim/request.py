@@ -145,7 +145,7 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"discrete-refraction {package_version()}")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("render", help="render a scene to MP4, WebM, GIF or PNG")
-    r.add_argument("scene", help="a .toml scene file or a .py scene module")
+    r.add_argument("scene", help="a .toml scene file, a glTF 2.0 file (.gltf, .glb) or a .py scene module")
     r.add_argument("-o", "--output", required=True, action="append", metavar="OUT",
                    help="out.mp4 (H.264), out.webm (VP9), out.gif, out.png (one frame) or "
                         "frames/f_####.png (every frame, numbered: f_0000.png, ...); "

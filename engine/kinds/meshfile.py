@@ -261,14 +261,29 @@ GLTF_EXTENSIONS = (".gltf", ".glb")
 
 
 def _gltf_mesh(full: str, primitive: tuple[int, int]) -> MeshFile:
-    from engine.scene.gltf import GltfError, read_gltf
-
     if not os.path.isfile(full):
         raise FileNotFoundError(full)
+    return _gltf_cached(*_file_key(full), primitive)
+
+
+@functools.lru_cache(maxsize=256)  # a glTF scene has a mesh per primitive
+def _gltf_cached(path: str, size: int, mtime_ns: int, primitive: tuple[int, int]) -> MeshFile:
+    """A glTF primitive (:meth:`engine.scene.gltf.Asset.primitive`) as a mesh file: its
+    normals and (u, v) taken as a file's (:func:`unit_normals`, :func:`wrap_uv`)."""
+    from engine.scene.gltf import GltfError, read_gltf
+
     try:
-        return read_gltf(full).primitive(*primitive)
+        prim = read_gltf(path).primitive(*primitive)
     except GltfError as exc:
         raise MeshFileError(exc.cause) from None
+    pos, faces = prim.positions, prim.faces
+    nrm = None if prim.normals is None else unit_normals(prim.normals)
+    uv = np.zeros((pos.shape[0], 2)) if prim.uv is None else np.ascontiguousarray(wrap_uv(prim.uv))
+    if nrm is not None:
+        nrm = np.ascontiguousarray(nrm)
+    out = MeshFile(pos, nrm, uv, faces, count_open_edges(pos, faces), prim.uv is not None)
+    _read_only(nrm, uv)
+    return out
 
 
 def _file_key(full: str) -> tuple[str, int, int]:

@@ -13,9 +13,9 @@ dicts); everything binary is decoded here with numpy:
 - accessors: byte offsets and strides, every component type, normalised
   integers (glTF 2.0 section 3.11: ``max(c / 127, -1)``, ``c / 255``,
   ``max(c / 32767, -1)``, ``c / 65535``), sparse substitution, bounds;
-- primitives: triangles, strips and fans (converted), indexed or not, as a
-  :class:`engine.kinds.meshfile.MeshFile` (so the mesh kind places them as it
-  places a file's);
+- primitives: triangles, strips and fans (converted), indexed or not, as
+  the arrays a mesh file gives (:class:`Primitive`; the mesh kind,
+  :func:`engine.kinds.meshfile.read_mesh`, takes them as it takes a file's);
 - images: PNG or JPEG bytes from a buffer view, a ``data:`` URI or a file,
   decoded as a texture file is (:func:`engine.trace.environment.decode_image`);
 - node transforms (``matrix``, or translation, rotation and scale) and
@@ -47,10 +47,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from engine.kinds.meshfile import MeshFile, MeshWarning, count_open_edges, unit_normals, wrap_uv
 from engine.scene.timeline import slerp
 
-__all__ = ["Asset", "Channel", "EXTENSIONS", "GltfError", "GltfWarning", "IDENTITY", "compose",
+__all__ = ["Asset", "Channel", "EXTENSIONS", "GltfError", "GltfWarning", "IDENTITY", "Primitive", "compose",
            "decompose", "hermite", "is_gltf", "quat_mul", "quat_rotate", "read_gltf"]
 
 #: The file types of glTF 2.0 (lower case; the checks ignore case).
@@ -90,8 +89,28 @@ class GltfError(ValueError):
         self.cause = cause
 
 
-class GltfWarning(MeshWarning):
+class GltfWarning(UserWarning):
     """A feature of a glTF file that has no counterpart here: ignored (docs/scene-format.md)."""
+
+
+class Primitive(NamedTuple):
+    """One triangle primitive in its mesh's object space, as a mesh file gives it
+    (read-only arrays).
+
+    Attributes
+    ----------
+    positions : ndarray of shape (V, 3), float64
+    normals : ndarray of shape (V, 3), float64, or None
+        NORMAL as the file has it (the mesh kind normalises it).
+    uv : ndarray of shape (V, 2), float64, or None
+        TEXCOORD_0 as the format's (u, v): ``(u, 1 - v)`` (glTF's v runs downwards).
+    faces : ndarray of shape (T, 3), int32
+    """
+
+    positions: np.ndarray
+    normals: np.ndarray | None
+    uv: np.ndarray | None
+    faces: np.ndarray
 
 
 def is_gltf(path: str | os.PathLike) -> bool:
@@ -409,7 +428,7 @@ class Asset:
         self.doc = doc
         self.buffers = [self._buffer(i, b, blob) for i, b in enumerate(doc.buffers)]
         self._accessors: dict[int, np.ndarray] = {}
-        self._primitives: dict[tuple[int, int], MeshFile] = {}
+        self._primitives: dict[tuple[int, int], Primitive] = {}
         self._images: dict[int, np.ndarray] = {}
 
     def error(self, cause: str) -> GltfError:
@@ -542,13 +561,13 @@ class Asset:
         out[idx] = values
 
     # -- primitives ---------------------------------------------------------
-    def primitive(self, mesh: int, prim: int) -> MeshFile:
+    def primitive(self, mesh: int, prim: int) -> Primitive:
         """Mesh ``mesh``'s primitive ``prim`` as triangles in object space (cached).
 
-        Positions from POSITION; normals from NORMAL (normalised; None if
-        absent or zero somewhere, so the mesh kind averages the faces');
-        (u, v) = (u, 1 - v) of TEXCOORD_0, taken as the mesh kind takes a
-        file's.  Strips and fans become triangles (glTF 2.0 section 3.7.2.1).
+        Positions from POSITION, normals from NORMAL, (u, v) = (u, 1 - v)
+        of TEXCOORD_0.  Strips and fans become triangles (glTF 2.0 section
+        3.7.2.1).  Positions that triangles use and texture coordinates
+        must be finite.
         """
         key = (mesh, prim)
         if key in self._primitives:
@@ -593,30 +612,23 @@ class Asset:
             raise self.error(f"{what} has a non-finite position: vertex {k} is {pos[k].tolist()}")
         nrm = None
         if getattr(attrs, "NORMAL", None) is not None:
-            nrm = self._normals(self.accessor(attrs.NORMAL, f"{what} NORMAL"), n, what)
-        uv = np.zeros((n, 2))
-        has_uv = getattr(attrs, "TEXCOORD_0", None) is not None
-        if has_uv:
+            nrm = self.accessor(attrs.NORMAL, f"{what} NORMAL")
+            if nrm.shape != (n, 3):
+                raise self.error(f"{what}: NORMAL must be VEC3 with one per vertex ({n})")
+        uv = None
+        if getattr(attrs, "TEXCOORD_0", None) is not None:
             tc = self.accessor(attrs.TEXCOORD_0, f"{what} TEXCOORD_0")
             if tc.shape != (n, 2):
                 raise self.error(f"{what}: TEXCOORD_0 must be VEC2 with one per vertex ({n})")
             if not np.isfinite(tc[used]).all():
                 raise self.error(f"{what} has a non-finite TEXCOORD_0")
-            uv = wrap_uv(np.column_stack([tc[:, 0], 1.0 - tc[:, 1]]))
-        pos = np.ascontiguousarray(pos)
+            uv = np.ascontiguousarray(np.column_stack([tc[:, 0], 1.0 - tc[:, 1]]))
+            uv.flags.writeable = False
         faces = np.ascontiguousarray(faces, dtype=np.int32)
-        uv = np.ascontiguousarray(uv)
-        out = MeshFile(pos, nrm, uv, faces, count_open_edges(pos, faces), has_uv)
-        for arr in (pos, uv, faces) + ((nrm,) if nrm is not None else ()):
-            arr.flags.writeable = False
+        faces.flags.writeable = False
+        out = Primitive(pos, nrm, uv, faces)
         self._primitives[key] = out
         return out
-
-    def _normals(self, nrm: np.ndarray, n: int, what: str) -> np.ndarray | None:
-        if nrm.shape != (n, 3):
-            raise self.error(f"{what}: NORMAL must be VEC3 with one per vertex ({n})")
-        out = unit_normals(nrm)
-        return None if out is None else np.ascontiguousarray(out)
 
     # -- images -------------------------------------------------------------
     def image(self, index: int) -> np.ndarray:

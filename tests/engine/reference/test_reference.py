@@ -433,3 +433,32 @@ def test_view_of_any_camera_is_make_view_of_its_fields(guard_band):
         assert (view.a, view.b, view.s, view.width, view.height, view.guard_x, view.guard_y) == (
             expect.a, expect.b, expect.s, expect.width, expect.height, expect.guard_x, expect.guard_y)
         assert np.array_equal(view.eye, expect.eye) and np.array_equal(view.basis, expect.basis)
+
+
+@pytest.mark.parametrize("axis, degrees", [((0, 1, 0), 90.0), ((1, 2, -0.5), 37.0)])
+def test_quaternion_turns_a_surface_as_the_same_rotation(axis, degrees):
+    """A box turned by its ``quaternion`` (x, y, z, w) against the same turn as a
+    rotation matrix (Rodrigues' formula here), in the transform and in the exact tracer."""
+    a = np.asarray(axis, np.float64) / np.linalg.norm(axis)
+    h = math.radians(degrees) / 2.0
+    q = (*(a * math.sin(h)), math.cos(h))
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    r = np.eye(3) + math.sin(2 * h) * k + (1 - math.cos(2 * h)) * k @ k
+    box = Surface("b", "box", {"center": (0.0, 0.0, 0.0), "size": (1.0, 0.6, 0.4)}, (2, 2),
+                  scale=(1.2, 1.0, 0.8), translate=(0.1, 0.2, -0.3), pivot=(0.0, 0.1, 0.0), quaternion=q,
+                  material=Material(checker=Checker((4, 4), (0.1, 0.2, 0.3))))
+    m, offset = sf.affine(box)
+    pivot = np.array([0.0, 0.1, 0.0])
+    np.testing.assert_allclose(m, r * np.array([1.2, 1.0, 0.8])[None, :], atol=1e-15)
+    np.testing.assert_allclose(offset, pivot - r @ pivot + np.array([0.1, 0.2, -0.3]), atol=1e-15)
+    scene = Scene(camera=Camera(eye=(0.3, 1.2, 3.0), look_at=(0.0, 0.0, 0.0), width=48, height=36),
+                  surfaces=(box,), lights=(Light(direction=(-1.0, -2.0, -1.0)),))
+    # the same turn as rotate = (0, degrees, 0) where the axis is y: the two images agree
+    if axis == (0, 1, 0):
+        euler = Scene(camera=scene.camera, lights=scene.lights,
+                      surfaces=(Surface("b", "box", box.geometry, (2, 2), scale=box.scale, rotate=(0.0, 90.0, 0.0),
+                                        translate=box.translate, pivot=box.pivot, material=box.material),))
+        a8 = np.rint(np.clip(render_reference(scene).image, 0, 1) * 255)
+        b8 = np.rint(np.clip(render_reference(euler).image, 0, 1) * 255)
+        assert np.mean(np.abs(a8 - b8).max(axis=2) <= 1) > 0.995
+        assert a8.std() > 5

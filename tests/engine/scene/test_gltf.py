@@ -636,3 +636,15 @@ def test_frames_outputs_and_render_frame_on_a_gltf_scene(tmp_path, capsys):
     frame = anim.render_frame(str(path), 42, size=SIZE)
     inc = [image for _, image, _ in Driver(load(path).with_size(*SIZE)).frames(40, 43)]
     assert np.array_equal(frame.image, inc[2])  # a full build of frame 42 equals the incremental one
+
+
+def test_command_line_prints_each_warning_as_one_line(tmp_path, capsys):
+    b = Builder()
+    b.add_node("box", mesh=b.add_mesh([_box_prim(b, b.add_material("m", alpha_mode="MASK"))]))
+    b.add_node("s", light=b.add_light("spot"), translation=(0, 2, 2))
+    b.add_node("cam", camera=b.add_camera(0.8), translation=(0, 0, 3))
+    path = b.save(tmp_path / "w.glb")
+    assert main(["render", str(path), "-o", str(tmp_path / "w.png"), "--size", "32x24", "--quiet"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert "warning: w.glb: alphaMode MASK: not supported, treated as opaque" in err
+    assert "warning: w.glb: spot lights: not supported, lit as point lights" in err
