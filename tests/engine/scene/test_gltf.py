@@ -638,6 +638,8 @@ def test_frames_outputs_and_render_frame_on_a_gltf_scene(tmp_path, capsys):
     assert np.array_equal(frame.image, inc[2])  # a full build of frame 42 equals the incremental one
 
 
+# shown, not raised: the command line prints warnings itself (pytest's default turns them into errors)
+@pytest.mark.filterwarnings("always::engine.scene.gltf.GltfWarning")
 def test_command_line_prints_each_warning_as_one_line(tmp_path, capsys):
     b = Builder()
     b.add_node("box", mesh=b.add_mesh([_box_prim(b, b.add_material("m", alpha_mode="MASK"))]))
