@@ -2,7 +2,7 @@
 
 ``FIELDS[table][path]`` is the :class:`Field` of one field of one kind of
 object: ``table`` is ``"scene"``, ``"camera"``, ``"light"``, ``"surface"`` or ``"import"``
-(the TOML tables ``[scene]``, ``[camera]``, ``[[light]]``, ``[[surface]]``),
+(the TOML tables ``[scene]``, ``[camera]``, ``[[light]]``, ``[[surface]]``, ``[[import]]``),
 ``path`` the field's name inside it as the format writes it, as messages name
 it and as keys set it (``"fov"``, ``"material.opacity"``,
 ``"environment.kind"``).

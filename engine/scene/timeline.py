@@ -32,7 +32,7 @@ between (so the driver, which diffs states with ``==``, sees no change).
 Sequences come out as (nested) tuples.
 
 Field paths are those of :data:`engine.scene.fields.FIELDS` whose interpolation is
-not None: for surfaces, the kind's geometry fields, ``scale``, ``rotate``,
+not None: for surfaces, the kind's geometry fields, ``scale``, ``rotate``, ``quaternion``,
 ``translate``, ``pivot``, ``visible``, ``resolution``, ``material.<field>``
 ``material.checker.<field>`` and ``material.texture.repeat``; for the camera ``eye``, ``look_at``, ``up``,
 ``fov`` (the image size is not keyable); for lights ``direction``,
