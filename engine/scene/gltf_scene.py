@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import os
 import warnings
+from collections import Counter
 from dataclasses import replace
 from typing import Any, Mapping, NamedTuple
 
@@ -414,7 +415,7 @@ def import_gltf(path: str | os.PathLike, *, prefix: str | None = None, camera: b
         for t in sorted({t for chs in channels.values() for ch in chs for t in ch.times}):
             poses.world(n, t)
     nodes = asset.doc.nodes
-    names = [nodes[n].name for n, _ in order if nodes[n].mesh is not None]
+    names = Counter(nodes[n].name for n, _ in order if nodes[n].mesh is not None)
     surfaces, materials = [], {}
     for n, _ in order:
         node = nodes[n]
@@ -422,7 +423,7 @@ def import_gltf(path: str | os.PathLike, *, prefix: str | None = None, camera: b
             continue
         if node.skin is not None:
             notes.add("skins: not supported, meshes are placed by their node, unskinned")
-        label = node.name if node.name and names.count(node.name) == 1 else str(n)
+        label = node.name if node.name and names[node.name] == 1 else str(n)
         surfaces += _node_surfaces(asset, n, f"{prefix}/{label}", poses, placement, materials, notes)
     aspect = size[0] / size[1] if size is not None else None
     cam = _camera(asset, order, poses, placement, aspect) if camera else None
