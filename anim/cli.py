@@ -27,17 +27,16 @@ from contextlib import contextmanager
 from anim.compiling import CompileNotice
 from anim.distributed import ClusterError, render_cluster
 from anim.driver import Driver
-from anim.request import (RenderRequest, UsageError, check_memory, parse_frames, parse_size)
+from anim.request import (RenderRequest, UsageError, check_memory, parse_size)
 from anim.request import build_parser as _build_parser
 from anim.outputs.sink import FrameSink, finished_png
-from anim.outputs.video import OutputPathError, to_uint8  # noqa: F401  (to_uint8: importable here as before)
+from anim.outputs.video import OutputPathError
 from engine.jit import warmup
 from engine.scene.loader import SceneError
 
 # names other modules and tests import from here
 __all__ = ["UsageError", "build_parser", "check_memory", "finished_png", "local_frames", "main",
            "numba_threads", "parse_size", "render"]
-_frames = parse_frames
 
 
 def build_parser() -> argparse.ArgumentParser:

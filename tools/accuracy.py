@@ -143,7 +143,6 @@ _SEP = 2  # grey pixels between the panels of a difference image
 
 #: The section of the README that ``--readme`` rewrites.
 README_SECTION = "accuracy table"
-UsageError = ToolError  # this module's name for it before tools._common
 
 
 def to8(image) -> np.ndarray:

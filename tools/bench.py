@@ -69,7 +69,6 @@ from engine.render import Renderer, surface_points
 from engine.scene import Camera, Checker, Key, Light, Material, Scene, Surface
 from tools._common import ToolError, add_readme_option, check_section, replace_section, scene_folder
 
-SIZES = ((320, 240), (640, 480), (1280, 720), (1920, 1080))
 #: The section of the README that ``--readme`` rewrites.
 README_SECTION = "performance table"
 

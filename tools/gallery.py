@@ -47,7 +47,6 @@ FRAMES: dict[str, int] = {
 
 #: The section of the README that ``--readme`` rewrites.
 README_SECTION = "gallery table"
-GalleryError = ToolError  # this module's name for it before tools._common
 
 
 def scene_paths(folder: Path = SCENES) -> list[Path]:

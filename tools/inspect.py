@@ -61,7 +61,6 @@ LIGHT_COLOR = "#ffd84a"
 CUBE_FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
-UsageError = ToolError  # this module's name for it before tools._common
 #: What the command prints when pyvista cannot be imported.
 INSTALL_HINT = ("the inspector needs pyvista, which is not installed: "
                 "pip install 'discrete-refraction[inspect]'")

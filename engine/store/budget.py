@@ -95,8 +95,6 @@ def _pool_bytes_per_point() -> int:
 
 #: Bytes of one pool slot (every ``POOL_FIELDS`` attribute).
 POOL_BYTES_PER_POINT = _pool_bytes_per_point()
-#: A point's pool slot and its handle in ``seq``.
-BYTES_PER_POINT = POOL_BYTES_PER_POINT + np.dtype(np.int32).itemsize
 #: ``seq_start`` (int64), ``seq_len`` and ``seq_cap`` (int32) per store pixel.
 BYTES_PER_PIXEL = 8 + 4 + 4
 

@@ -95,7 +95,7 @@ def test_replace_section_of_a_missing_file(tmp_path):
 
 def test_the_tools_share_one_error_type():
     assert issubclass(ToolError, ValueError)
-    assert accuracy.UsageError is inspect.UsageError is gallery.GalleryError is ToolError
+    assert accuracy.ToolError is inspect.ToolError is gallery.ToolError is ToolError
     with pytest.raises(ToolError, match=r"--window sides must be in 1\.\.4096, got '0x3'"):
         parse_size("0x3", "--window", limit=4096)
     assert parse_size("640x480") == (640, 480)
