@@ -400,11 +400,21 @@ def scene_markdown(rows) -> str:
 SCALING_COUNTS = (20, 80, 320)
 
 
+def _ball(sid: str, x: float, z: float, size: float, material: Material) -> Surface:
+    """A sphere of radius ``size`` resting on the floor at (x, z)."""
+    return Surface(sid, "sphere", {"center": (x, size, z), "radius": size}, (24, 12), material=material)
+
+
+def _cube(sid: str, x: float, z: float, size: float, material: Material) -> Surface:
+    """A cube of half side ``size`` resting on the floor at (x, z)."""
+    return Surface(sid, "box", {"center": (x, size, z), "size": (2 * size,) * 3}, (2, 2), material=material)
+
+
 #: The mover's neighbours in the scaling scene, the same for every ``n``:
-#: (kind, centre x, z, size, opacity); size is a radius or half a side.
-SCALING_NEIGHBOURS = (("sphere", -0.8, 1.0, 0.25, 0.2), ("sphere", 0.9, 1.3, 0.2, 1.0),
-                      ("box", 0.3, 0.6, 0.15, 1.0), ("sphere", 0.25, 1.9, 0.2, 0.2),
-                      ("sphere", -0.45, 1.75, 0.15, 1.0), ("box", -0.35, 0.45, 0.17, 1.0))
+#: (shape, centre x, z, size, opacity); size is a radius or half a side.
+SCALING_NEIGHBOURS = ((_ball, -0.8, 1.0, 0.25, 0.2), (_ball, 0.9, 1.3, 0.2, 1.0),
+                      (_cube, 0.3, 0.6, 0.15, 1.0), (_ball, 0.25, 1.9, 0.2, 0.2),
+                      (_ball, -0.45, 1.75, 0.15, 1.0), (_cube, -0.35, 0.45, 0.17, 1.0))
 
 
 def scaling_scene(n: int, width: int = 640, height: int = 480, frames: int = 24) -> Scene:
@@ -422,11 +432,8 @@ def scaling_scene(n: int, width: int = 640, height: int = 480, frames: int = 24)
     """
     rng = np.random.default_rng(11)
     surfaces = [_floor_and_wall()[0]]
-    for k, (kind, x, z, size, opacity) in enumerate(SCALING_NEIGHBOURS):
-        geometry = ({"center": (x, size, z), "radius": size} if kind == "sphere"
-                    else {"center": (x, size, z), "size": (2 * size,) * 3})
-        surfaces.append(Surface(f"near{k}", kind, geometry, (24, 12) if kind == "sphere" else (2, 2),
-                                material=Material(color=(0.3, 0.8, 0.4), opacity=opacity, ior=1.4)))
+    for k, (shape, x, z, size, opacity) in enumerate(SCALING_NEIGHBOURS):
+        surfaces.append(shape(f"near{k}", x, z, size, Material(color=(0.3, 0.8, 0.4), opacity=opacity, ior=1.4)))
     far = n - 1 - len(SCALING_NEIGHBOURS)
     cols = math.ceil(math.sqrt(far * 1.6))
     rows = math.ceil(far / cols)
@@ -701,12 +708,14 @@ def mesh_rows(width, height, repeat):
     - back-projection: the parametric sphere against the same sphere's
       tessellation exported as a mesh file (the same triangles, so the same
       points): ms of back-projection alone, and of geometry plus
-      back-projection (tessellate + ``mesh_arrays`` against ``placed_mesh``).
+      back-projection (tessellate + ``mesh_arrays`` against the mesh kind's
+      ``triangles``).
     """
     import tempfile  # noqa: PLC0415
 
     import meshio.ply  # noqa: PLC0415
 
+    from engine.kinds import mesh as mesh_kind  # noqa: PLC0415
     from engine.kinds import meshfile  # noqa: PLC0415
     from engine.store.raster import backproject, mesh_arrays, surface_mesh  # noqa: PLC0415
     from engine.kinds.tessellate import tessellate  # noqa: PLC0415
@@ -726,7 +735,7 @@ def mesh_rows(width, height, repeat):
         read_ms = _median_ms(cold, repeat)
         def cold_and_placed():
             cold()
-            meshfile.placed_mesh(surface)
+            mesh_kind.triangles(surface)
         load_ms = _median_ms(cold_and_placed, repeat)
         reads = []
         real = meshio.ply.read
@@ -735,7 +744,7 @@ def mesh_rows(width, height, repeat):
             moved = [replace(surface, translate=(0.01 * k, 0.0, 0.0), rotate=(0.0, float(k), 0.0))
                      for k in range(repeat + 1)]
             frames = iter(moved * 2)
-            place_ms = _median_ms(lambda: meshfile.placed_mesh(next(frames)), repeat)
+            place_ms = _median_ms(lambda: mesh_kind.triangles(next(frames)), repeat)
         finally:
             meshio.ply.read = real
         rows.append({"what": f"load a {tris.shape[0]:,}-triangle binary PLY", "size": "",

@@ -1,4 +1,4 @@
-"""Mesh files of ``kind = "mesh"`` (docs/scene-format.md "Surface kinds"): read once, placed per frame.
+"""Mesh files of ``kind = "mesh"`` (docs/scene-format.md "Surface kinds"): read once, cached.
 
 A mesh is a surface whose tessellation is given.  :func:`read_mesh` reads a
 ``.ply``, ``.obj`` or ``.stl`` file with meshio (an ``.off`` file with the
@@ -6,9 +6,10 @@ small reader here: meshio's takes triangles only), splits its
 polygons into triangles and checks it; the result is cached by resolved
 path, size and modification time, so that validation, budget, every frame
 of an animation and the reference tracer read the file once.
-:func:`placed_mesh` then gives the surface's mesh arrays in world space,
-``(pos, nrm, uv, tris)`` as :func:`engine.store.raster.mesh_arrays` does for the
-parametric kinds: only the transform is computed per frame.
+:func:`object_arrays` gives its vertex arrays in object space, and the mesh
+kind (:func:`engine.kinds.mesh.triangles`) places them in world space per
+frame, as :func:`engine.store.raster.mesh_arrays` does for the parametric
+kinds: only the transform is computed per frame.
 
 Conventions
 -----------
@@ -34,7 +35,7 @@ Conventions
 
 The face normals of ``smooth = false`` and the averaged normals are
 computed in object space and transformed like any kind's normals
-(:func:`engine.kinds.surfaces.transform_normals`).
+(:func:`engine.kinds.surfaces.transform_normals`, in :mod:`engine.kinds.mesh`).
 """
 
 from __future__ import annotations
@@ -45,11 +46,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine.kinds import surfaces as sf
-from engine.kinds.tessellate import Mesh
+from engine.kinds.surfaces import cross, dot, normalize
 
 __all__ = ["EXTENSIONS", "MeshFile", "MeshFileError", "MeshWarning", "count_open_edges", "object_arrays",
-           "placed_mesh", "read_mesh", "wrap_uv"]
+           "read_mesh", "wrap_uv"]
 
 #: The file types the mesh kind reads (lower case; the check ignores case).
 EXTENSIONS = (".ply", ".obj", ".stl", ".off")
@@ -163,7 +163,7 @@ def _file_normals(point_data, n):
         return None
     if nrm.shape != (n, 3) or not np.isfinite(nrm).all():
         return None
-    length = np.sqrt(sf._dot(nrm, nrm))
+    length = np.sqrt(dot(nrm, nrm))
     if not (length > 0.0).all():
         return None  # a zero normal cannot be interpolated: compute them instead
     if np.all(np.abs(length - 1.0) <= UNIT_TOLERANCE):
@@ -321,7 +321,7 @@ def _read_cached(path: str, size: int, mtime_ns: int) -> MeshFile:
 def _face_cross(pos: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(p1 - p0) x (p2 - p0) of each triangle: twice its area along its normal."""
     p0, p1, p2 = pos[faces[:, 0]], pos[faces[:, 1]], pos[faces[:, 2]]
-    return sf._cross(p1 - p0, p2 - p0)
+    return cross(p1 - p0, p2 - p0)
 
 
 def _vertex_normals(pos: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -331,7 +331,7 @@ def _vertex_normals(pos: np.ndarray, faces: np.ndarray) -> np.ndarray:
     for k in range(3):
         for c in range(3):
             acc[:, c] += np.bincount(faces[:, k], weights=cross[:, c], minlength=pos.shape[0])
-    return sf._normalize(acc)
+    return normalize(acc)
 
 
 @functools.lru_cache(maxsize=16)
@@ -343,7 +343,7 @@ def _object_cached(path: str, size: int, mtime_ns: int, smooth: bool):
         out = (pos, np.ascontiguousarray(nrm), uv, faces)
     else:
         corners = faces.reshape(-1)
-        fn = np.repeat(sf._normalize(_face_cross(pos, faces)), 3, axis=0)
+        fn = np.repeat(normalize(_face_cross(pos, faces)), 3, axis=0)
         tris = np.arange(corners.size, dtype=np.int32).reshape(-1, 3)
         out = (np.ascontiguousarray(pos[corners]), np.ascontiguousarray(fn),
                np.ascontiguousarray(uv[corners]), tris)
@@ -359,19 +359,3 @@ def object_arrays(path: str, smooth: bool = True):
     """
     read_mesh(path)  # checks the extension; reads the file unless cached
     return _object_cached(*_file_key(os.path.abspath(os.fspath(path))), bool(smooth))
-
-
-def placed_mesh(surface):
-    """A mesh surface's :class:`engine.kinds.tessellate.Mesh` in world space: the cached file through the
-    surface's transform.  ``uv`` and ``tris`` are the cache's read-only arrays.
-
-    Parameters
-    ----------
-    surface : engine.scene.Surface
-        ``kind = "mesh"``, ``geometry["path"]`` resolved (the loader makes it absolute).
-    """
-    pos, nrm, uv, tris = object_arrays(surface.geometry["path"], surface.geometry.get("smooth", True))
-    # a mesh's triangles are its surface: no vertex bends (engine.kinds.tessellate.Mesh)
-    return Mesh(np.ascontiguousarray(sf.transform_points(surface, pos)),
-                np.ascontiguousarray(sf.transform_normals(surface, nrm)), uv, tris, np.zeros(pos.shape[0]),
-                np.zeros((tris.shape[0], 9)))

@@ -1,12 +1,19 @@
-"""Parametric surface kinds: evaluation at (u, v) and the rigid transform.
+"""What every surface kind shares: the record a kind's module fills in, the
+vector helpers, the axis frame, the seams of a (u, v) grid and the transform.
 
-Every function here is vectorised numpy in float64.  The ``*_eval``
-functions take arrays ``u`` and ``v`` that broadcast against each other
-(any shape ``S``) and return object-space positions and unit normals of shape
-``S + (3,)``.  They follow docs/scene-format.md "Surface kinds and their (u, v)
-parameters"; ``docs/surfaces.md`` is the user-facing summary.  Building
-watertight grids from them (seams, poles, shared box edges) is the job of
-:mod:`engine.kinds.tessellate`.
+A kind is one module of :mod:`engine.kinds` (``sphere.py``, ``box.py``, ...)
+that defines a :class:`Kind`; the registry :data:`engine.kinds.KINDS` lists
+them, and everything that depends on the kind asks its record (its fields
+for :mod:`engine.scene.fields`, its grids for
+:func:`engine.kinds.tessellate.tessellate`, its bounds for
+:mod:`engine.store.budget`, its exact primitives for
+:mod:`engine.reference.tracer`), never its name.
+
+Every function here is vectorised numpy in float64.  A kind's evaluation
+at (u, v) takes arrays ``u`` and ``v`` that broadcast against each other (any
+shape ``S``) and returns object-space positions and unit normals of shape
+``S + (3,)``, following docs/scene-format.md "Surface kinds and their (u, v)
+parameters" (``docs/surfaces.md`` is the user-facing summary).
 
 The transform of docs/scene-format.md (scale, then rotate about x, y, z around
 the pivot, then translate) is written as one affine map
@@ -14,28 +21,188 @@ the pivot, then translate) is written as one affine map
 translate`` (the same as ``pivot + R (S P - pivot) + translate``), applied
 component by component with the same expression for every point, so that
 bit-identical inputs give bit-identical outputs.
+
+This module imports nothing of the project: the kinds' modules import it,
+and :mod:`engine.scene.fields` gathers their fields.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any, Callable, Mapping, NamedTuple
 
 import numpy as np
 
 TAU = 2.0 * math.pi
 
+# -- the record of a kind ------------------------------------------------------------
+
+
+class KindField(NamedTuple):
+    """One geometry field of a kind, as its module declares it for the field
+    table (:data:`engine.scene.fields.FIELDS`, which turns it into a ``Field``).
+
+    Attributes
+    ----------
+    check : str
+        The name of the field's value check in :mod:`engine.scene.checks`
+        (``"point"``, ``"positive"``, ...).  By name: the kinds import nothing
+        of :mod:`engine.scene`, whose field table gathers them.
+    bounds : mapping
+        Keyword arguments of that check (``{"gt": 0}``).
+    interpolation : {"lerp", "step"} or None
+        How keys of the field blend; None: it cannot be keyed.
+    default : object
+        The value when a surface leaves the field out; None: required.
+    not_keyable : str
+        For a field that cannot be keyed: what the message says after
+        "cannot be keyed".
+    """
+
+    check: str
+    bounds: Mapping[str, Any] = {}
+    interpolation: str | None = "lerp"
+    default: Any = None
+    not_keyable: str = ""
+
+
+#: (positions, normals) of one object-space (u, v) grid, each (nu+1, nv+1, 3).
+Grid = tuple[np.ndarray, np.ndarray]
+
+
+class Kind(NamedTuple):
+    """A surface kind: everything the engine knows about it, in one record.
+
+    ``geometry`` below is a surface's ``Surface.geometry`` mapping (checked:
+    every field of the kind is there) and ``surface`` an
+    :class:`engine.scene.Surface`.
+
+    Attributes
+    ----------
+    name : str
+        The ``kind`` of docs/scene-format.md.
+    fields : mapping of str to KindField
+        Its geometry fields, in the order messages list them.
+    closed : bool
+        A ray that crosses it meets it twice (a front and a back point per
+        covered pixel, :mod:`engine.store.budget`): sphere, box, cylinder
+        (caps or not), torus, hair tubes, meshes.  Open: rectangle, disk,
+        bezier.
+    bounds : callable
+        ``bounds(geometry)``: object-space parallelepipeds that hold it,
+        (B, 4, 3) float64, an origin and three edges each (the memory
+        estimate).
+    mesh_size : callable
+        ``mesh_size(geometry, resolution)``: (vertices, triangles) of its
+        tessellation or its given triangles (the memory estimate).
+    grids : callable or None
+        ``grids(geometry, u, v)``: its tessellation, a list of object-space
+        :data:`Grid` with seams copied (:mod:`engine.kinds.tessellate`), at
+        the grid parameters ``u`` (nu+1,) and ``v`` (nv+1,).  None: its
+        triangles are given (``triangles``).
+    triangles : callable or None
+        ``triangles(surface)``: the kind's own triangles in world space, a
+        :class:`Mesh` (a mesh: its file's, read once and cached).  None: they
+        come from ``grids``.
+    primitives : callable or None
+        ``primitives(geometry)``: the exact primitives the reference tracer
+        intersects (:mod:`engine.reference.tracer`), a list of ``(code,
+        params, points)``: the primitive code of
+        :mod:`engine.reference._kernels` (the ``PRIMITIVE`` its module
+        names), its parameters (arrays, flattened in order into the row) and
+        object-space points whose hull holds it.  None: the reference traces
+        its triangles.
+    reference_resolution : tuple of 2 int
+        Traced as triangles from ``grids``: the fewest (u, v) quads per grid
+        of the reference's fine tessellation.
+    relations : callable or None
+        ``relations(where, label, geometry)``: what no single field shows
+        (``major > minor``), checked at every state; raises SceneError.
+    check_keys : callable or None
+        ``check_keys(where, geometry, keys)``: the keys' values against the
+        base (``keys``: each key's values, flattened); raises SceneError.
+    load : callable or None
+        ``load(where, geometry, base_dir, transparent)``: what the geometry
+        names outside the scene (a mesh's file), resolved from ``base_dir``,
+        read (cached) and checked; it may rewrite ``geometry`` (the absolute
+        path).  ``transparent``: some state of the surface has opacity < 1.
+    """
+
+    name: str
+    fields: Mapping[str, KindField]
+    closed: bool
+    bounds: Callable[[Mapping[str, Any]], np.ndarray]
+    mesh_size: Callable[[Mapping[str, Any], tuple[int, int]], tuple[int, int]]
+    grids: Callable[[Mapping[str, Any], np.ndarray, np.ndarray], list[Grid]] | None = None
+    triangles: Callable[[Any], "Mesh"] | None = None
+    primitives: Callable[[Mapping[str, Any]], list] | None = None
+    reference_resolution: tuple[int, int] = (1, 1)
+    relations: Callable[..., None] | None = None
+    check_keys: Callable[..., None] | None = None
+    load: Callable[..., None] | None = None
+
+
+class Mesh(NamedTuple):
+    """One surface's triangles in world space, as back-projection and the
+    trace read them.
+
+    Attributes
+    ----------
+    pos, nrm : ndarray of shape (V, 3), float64
+        Vertex positions and unit normals.
+    uv : ndarray of shape (V, 2), float64
+    tris : ndarray of shape (T, 3), int32
+        Vertex rows of each triangle.
+    bend : ndarray of shape (V,), float64
+        Per vertex, how far a triangle's points follow the curved surface
+        its vertex normals describe (:data:`engine.kinds.tessellate.CURVED`),
+        or 0 where the triangles themselves are the surface (flat patches,
+        mesh files).
+    mids : ndarray of shape (T, 9), float64
+        Per triangle, the curved surface's normals at its edge midpoints
+        (:func:`engine.store._curved_kernels.mid_normals`; zeros where it is flat),
+        computed once with the mesh.
+    """
+
+    pos: np.ndarray
+    nrm: np.ndarray
+    uv: np.ndarray
+    tris: np.ndarray
+    bend: np.ndarray
+    mids: np.ndarray
+
+
+def grid_mesh_size(patches: Callable[[Mapping[str, Any]], int]):
+    """The ``mesh_size`` of a kind tessellated as ``patches(geometry)`` grids
+    of ``resolution = (nu, nv)`` quads: (nu+1)(nv+1) vertices and 2 nu nv
+    triangles each."""
+    def mesh_size(geometry, resolution):
+        nu, nv = (int(x) for x in resolution)
+        n = patches(geometry)
+        return n * (nu + 1) * (nv + 1), 2 * n * nu * nv
+    return mesh_size
+
+
+def one_grid(geometry) -> int:
+    """``patches`` of a kind with one grid (:func:`grid_mesh_size`)."""
+    return 1
+
+
 # -- small vector helpers (elementwise, so results never depend on layout) ----
 
 
-def _vec3(x) -> np.ndarray:
+def vec3(x) -> np.ndarray:
+    """``x`` as a float64 array of shape (3,)."""
     return np.asarray(x, dtype=np.float64).reshape(3)
 
 
-def _dot(a, b):
+def dot(a, b):
+    """Dot products along the last axis."""
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
-def _cross(a, b):
+def cross(a, b):
+    """Cross products along the last axis (broadcasting)."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     a, b = np.broadcast_arrays(a, b)
@@ -46,8 +213,9 @@ def _cross(a, b):
     return out
 
 
-def _norm(a):
-    return np.sqrt(_dot(a, a))
+def norm(a):
+    """Lengths along the last axis."""
+    return np.sqrt(dot(a, a))
 
 
 #: Lengths outside [TINY, HUGE] are measured on the vector scaled to its
@@ -55,21 +223,22 @@ def _norm(a):
 TINY, HUGE = 1e-100, 1e100
 
 
-def _normalize(a):
+def normalize(a):
     """Unit vectors along ``a`` (..., 3), at any finite scale; zero vectors stay zero."""
     a = np.asarray(a, dtype=np.float64)
-    n = _norm(a)
+    n = norm(a)
     extreme = ~((n >= TINY) & (n <= HUGE))
     if extreme.any():
         big = np.max(np.abs(a), axis=-1, keepdims=True)
         a = np.where(extreme[..., None], a / np.where(big > 0.0, big, 1.0), a)
-        n = _norm(a)
+        n = norm(a)
     safe = np.where(n > 0.0, n, 1.0)
     return a / safe[..., None]
 
 
-def _full(shape, vec):
-    return np.broadcast_to(_vec3(vec), tuple(shape) + (3,)).copy()
+def full(shape, vec):
+    """``vec`` (3,) repeated to ``shape + (3,)`` (a copy)."""
+    return np.broadcast_to(vec3(vec), tuple(shape) + (3,)).copy()
 
 
 # -- the axis frame -------------------------------------------------------------
@@ -95,14 +264,14 @@ def axis_frame(a):
     e0, e1, ahat : ndarray of shape (3,), float64
         A right-handed orthonormal frame (``e0 x e1 = ahat``).
     """
-    a = _vec3(a)
+    a = vec3(a)
     if not (np.all(np.isfinite(a)) and np.any(a != 0.0)):
         raise ValueError(f"axis must be a finite non-zero vector, got {a.tolist()}")
-    ahat = _normalize(a)
+    ahat = normalize(a)
     h = np.array([1.0, 0.0, 0.0]) if abs(ahat[0]) <= 0.9 else np.array([0.0, 0.0, -1.0])
-    e0 = h - float(_dot(h, ahat)) * ahat
-    e0 = e0 / float(_norm(e0))
-    e1 = _cross(ahat, e0)
+    e0 = h - float(dot(h, ahat)) * ahat
+    e0 = e0 / float(norm(e0))
+    e1 = cross(ahat, e0)
     return e0, e1, ahat
 
 
@@ -121,397 +290,50 @@ def around(e0, e1, u):
     u = np.asarray(u, dtype=np.float64)
     c = np.cos(TAU * u)[..., None]
     s = np.sin(TAU * u)[..., None]
-    return c * _vec3(e0) + s * _vec3(e1)
+    return c * vec3(e0) + s * vec3(e1)
 
 
-# -- kinds ----------------------------------------------------------------------
+def perpendiculars(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors perpendicular to each (non-zero) row of ``t`` (N, 3),
+    with :func:`axis_frame`'s choice of ``h`` (numpy's norm and cross: the
+    memory estimate's boxes, not a kind's grid)."""
+    a = t / np.linalg.norm(t, axis=1, keepdims=True)
+    h = np.where(np.abs(a[:, :1]) <= 0.9, [[1.0, 0.0, 0.0]], [[0.0, 0.0, -1.0]])
+    e0 = h - np.sum(h * a, axis=1, keepdims=True) * a
+    e0 /= np.linalg.norm(e0, axis=1, keepdims=True)
+    return e0, np.cross(a, e0)
 
 
-def sphere_eval(center, radius, u, v):
-    """Sphere: phi = 2 pi u, theta = pi v,
-    P = center + radius (sin(theta) cos(phi), cos(theta), -sin(theta) sin(phi)).
+def row(x) -> np.ndarray:
+    """``x`` as a float64 array of shape (1, 3) (one box's vectors, :attr:`Kind.bounds`)."""
+    return np.asarray(x, dtype=np.float64).reshape(1, 3)
 
-    v = 0 is the north pole (+y).  Normal (P - center) / radius.
 
-    Parameters
-    ----------
-    center : array_like of shape (3,)
-    radius : float
-    u, v : array_like, broadcasting to shape S
+def aligned_box(lo, hi) -> np.ndarray:
+    """The axis-aligned box from ``lo`` to ``hi`` (each (1, 3)) as one
+    parallelepiped of :attr:`Kind.bounds`, (1, 4, 3)."""
+    return np.concatenate([lo[:, None], (hi - lo)[:, :, None] * np.eye(3)[None]], axis=1)
 
-    Returns
-    -------
-    positions, normals : ndarray of shape S + (3,), float64
-    """
-    u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
-    phi = TAU * u
-    theta = math.pi * v
-    st = np.sin(theta)
-    d = np.stack([st * np.cos(phi), np.cos(theta), -(st * np.sin(phi))], axis=-1)
-    return _vec3(center) + float(radius) * d, _normalize(d)
 
+# -- the seams of a grid (engine.kinds.tessellate) --------------------------------
 
-def rectangle_eval(corner, edge_u, edge_v, u, v):
-    """Rectangle: P = corner + u edge_u + v edge_v; N = normalize(edge_u x edge_v).
 
-    Parameters
-    ----------
-    corner, edge_u, edge_v : array_like of shape (3,)
-    u, v : array_like, broadcasting to shape S
+def close_u(p, n):
+    """The last row of a grid is a copy of its first (u closes: 1 is 0)."""
+    p[-1] = p[0]
+    n[-1] = n[0]
 
-    Returns
-    -------
-    positions, normals : ndarray of shape S + (3,), float64
-    """
-    u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
-    eu, ev = _vec3(edge_u), _vec3(edge_v)
-    p = _vec3(corner) + u[..., None] * eu + v[..., None] * ev
-    return p, _full(u.shape, _normalize(_cross(eu, ev)))
 
+def close_v(p, n):
+    """The last column of a grid is a copy of its first (v closes)."""
+    p[:, -1] = p[:, 0]
+    n[:, -1] = n[:, 0]
 
-#: Box faces in patch order: (name, corner sign, edge_u axis and sign,
-#: edge_v axis and sign); edge_u x edge_v is the outward normal.
-BOX_FACES = (
-    ("+x", (+1, -1, +1), (2, -1), (1, +1)),
-    ("-x", (-1, -1, -1), (2, +1), (1, +1)),
-    ("+y", (-1, +1, +1), (0, +1), (2, -1)),
-    ("-y", (-1, -1, -1), (0, +1), (2, +1)),
-    ("+z", (-1, -1, +1), (0, +1), (1, +1)),
-    ("-z", (+1, -1, -1), (0, -1), (1, +1)),
-)
 
-
-def box_faces(center, size):
-    """The six faces of a box as rectangles, in patch order +x, -x, +y, -y, +z, -z.
-
-    Parameters
-    ----------
-    center : array_like of shape (3,)
-    size : array_like of shape (3,)
-        Side lengths (sx, sy, sz), each > 0.
-
-    Returns
-    -------
-    list of 6 tuples (corner, edge_u, edge_v), each ndarray of shape (3,), float64
-        u runs along edge_u, v along edge_v; edge_u x edge_v points outwards.
-    """
-    c, s = _vec3(center), _vec3(size)
-    h = s / 2.0
-    faces = []
-    for _name, sign, (au, su), (av, sv) in BOX_FACES:
-        corner = c + np.asarray(sign, np.float64) * h
-        eu = np.zeros(3)
-        ev = np.zeros(3)
-        eu[au] = su * s[au]
-        ev[av] = sv * s[av]
-        faces.append((corner, eu, ev))
-    return faces
-
-
-def disk_eval(center, normal, radius, u, v):
-    """Disk: P = center + v radius rho(u) with the frame of ``normal``; N = normal.
-
-    Parameters
-    ----------
-    center, normal : array_like of shape (3,)
-    radius : float
-    u, v : array_like, broadcasting to shape S
-
-    Returns
-    -------
-    positions, normals : ndarray of shape S + (3,), float64
-    """
-    u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
-    e0, e1, ahat = axis_frame(normal)
-    p = _vec3(center) + (v * float(radius))[..., None] * around(e0, e1, u)
-    return p, _full(u.shape, ahat)
-
-
-def cylinder_side_eval(base, axis, radius, u, v):
-    """Cylinder side: P = base + v axis + radius rho(u); outward N = rho(u).
-
-    Parameters
-    ----------
-    base, axis : array_like of shape (3,)
-    radius : float
-    u, v : array_like, broadcasting to shape S
-
-    Returns
-    -------
-    positions, normals : ndarray of shape S + (3,), float64
-    """
-    u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
-    e0, e1, _ = axis_frame(axis)
-    rho = around(e0, e1, u)
-    p = _vec3(base) + v[..., None] * _vec3(axis) + float(radius) * rho
-    return p, _normalize(rho)
-
-
-def cylinder_cap_eval(base, axis, radius, top, u, v):
-    """Cylinder cap: a disk with the side's rho(u) (so the rims meet), v centre -> rim.
-
-    The bottom cap is centred on ``base`` with normal -ahat, the top cap on
-    ``base + axis`` with normal +ahat.
-
-    Parameters
-    ----------
-    base, axis : array_like of shape (3,)
-    radius : float
-    top : bool
-    u, v : array_like, broadcasting to shape S
-
-    Returns
-    -------
-    positions, normals : ndarray of shape S + (3,), float64
-    """
-    u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
-    e0, e1, ahat = axis_frame(axis)
-    center = _vec3(base) + _vec3(axis) if top else _vec3(base)
-    p = center + (v * float(radius))[..., None] * around(e0, e1, u)
-    return p, _full(u.shape, ahat if top else -ahat)
-
-
-def torus_eval(center, axis, major, minor, u, v):
-    """Torus: P = center + (major + minor cos(2 pi v)) rho(u) + minor sin(2 pi v) ahat.
-
-    v = 0 is the outer equator; v = 1/4 the side towards +ahat.  Outward
-    normal cos(2 pi v) rho(u) + sin(2 pi v) ahat.
-
-    Parameters
-    ----------
-    center, axis : array_like of shape (3,)
-    major, minor : float
-        major > minor > 0.
-    u, v : array_like, broadcasting to shape S
-
-    Returns
-    -------
-    positions, normals : ndarray of shape S + (3,), float64
-    """
-    u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
-    e0, e1, ahat = axis_frame(axis)
-    rho = around(e0, e1, u)
-    cv = np.cos(TAU * v)[..., None]
-    sv = np.sin(TAU * v)[..., None]
-    p = _vec3(center) + (float(major) + float(minor) * cv) * rho + (float(minor) * sv) * ahat
-    return p, _normalize(cv * rho + sv * ahat)
-
-
-def _bernstein(t):
-    """Cubic Bernstein basis and its derivative at t: two arrays of shape t.shape + (4,)."""
-    s = 1.0 - t
-    b = np.stack([s * s * s, 3.0 * t * s * s, 3.0 * t * t * s, t * t * t], axis=-1)
-    db = np.stack([-3.0 * s * s, 3.0 * s * s - 6.0 * t * s, 6.0 * t * s - 3.0 * t * t,
-                   3.0 * t * t], axis=-1)
-    return b, db
-
-
-def _bezier_point_and_derivatives(ctrl, u, v):
-    bu, dbu = _bernstein(u)
-    bv, dbv = _bernstein(v)
-    p = np.einsum("...i,...j,ijk->...k", bu, bv, ctrl)
-    pu = np.einsum("...i,...j,ijk->...k", dbu, bv, ctrl)
-    pv = np.einsum("...i,...j,ijk->...k", bu, dbv, ctrl)
-    return p, pu, pv
-
-
-def bezier_eval(control, u, v):
-    """Bicubic Bezier patch: P = sum_ij B_i(u) B_j(v) control[i][j].
-
-    Normal normalize(dP/du x dP/dv).  Where that cross product vanishes (a
-    collapsed edge or corner) the normal is taken from the nearest of a few
-    evaluations moved towards the patch centre (0.5, 0.5) by 1e-6, 1e-4,
-    1e-2, 0.1, then from the control polygon's diagonals, then +z.
-
-    Parameters
-    ----------
-    control : array_like of shape (4, 4, 3)
-        ``control[i][j]``, i along u, j along v.
-    u, v : array_like, broadcasting to shape S
-
-    Returns
-    -------
-    positions, normals : ndarray of shape S + (3,), float64
-    """
-    ctrl = np.asarray(control, dtype=np.float64).reshape(4, 4, 3)
-    u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
-    p, pu, pv = _bezier_point_and_derivatives(ctrl, u, v)
-    n = _cross(pu, pv)
-    extent = float(np.max(np.ptp(ctrl.reshape(16, 3), axis=0)))
-    tol = 1e-14 * extent * extent
-    bad = ~(_norm(n) > tol)
-    for delta in (1e-6, 1e-4, 1e-2, 0.1):
-        if not bad.any():
-            break
-        ub = u[bad] + delta * np.sign(0.5 - u[bad])
-        vb = v[bad] + delta * np.sign(0.5 - v[bad])
-        _, pub, pvb = _bezier_point_and_derivatives(ctrl, ub, vb)
-        nb = _cross(pub, pvb)
-        ok = _norm(nb) > tol
-        idx = tuple(ix[ok] for ix in np.nonzero(bad))
-        n[idx] = nb[ok]
-        bad[idx] = False
-    if bad.any():
-        fallback = _cross(ctrl[3, 3] - ctrl[0, 0], ctrl[0, 3] - ctrl[3, 0])
-        if not float(_norm(fallback)) > tol:
-            fallback = np.array([0.0, 0.0, 1.0])
-        n[bad] = fallback
-    return p, _normalize(n)
-
-
-# -- hair -------------------------------------------------------------------------
-
-
-def _dedupe(points):
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    keep = np.ones(len(pts), dtype=bool)
-    keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
-    pts = pts[keep]
-    if len(pts) < 2:
-        raise ValueError("a hair strand needs at least 2 distinct consecutive points")
-    return pts
-
-
-def catmull_rom(points, v):
-    """Centripetal Catmull-Rom curve through ``points`` and its derivative in v.
-
-    Centripetal knots (t_{k+1} - t_k = |P_{k+1} - P_k|^0.5, Yuksel et al.
-    2011), so the curve has no cusps or self-intersections within a segment.
-    The end tangents come from extrapolated ghost points
-    ``P_-1 = 2 P_0 - P_1`` and ``P_n = 2 P_{n-1} - P_{n-2}``.  Point k is at
-    v = k / (n - 1); inside a segment v is linear in the knot parameter.
-    Each segment is evaluated in its cubic Hermite form (equal to the
-    Barry-Goldman pyramid).  Consecutive duplicate points are dropped.
-
-    Parameters
-    ----------
-    points : array_like of shape (n, 3), n >= 2
-    v : array_like of shape S, values in [0, 1]
-
-    Returns
-    -------
-    positions, derivatives : ndarray of shape S + (3,), float64
-        C(v) and dC/dv.
-    """
-    pos, dpos = _catmull_rom_many(_dedupe(points)[None], v)
-    return pos[0], dpos[0]
-
-
-def _catmull_rom_many(pts, v):
-    """:func:`catmull_rom` of S strands of n points each at once: ``pts`` (S, n, 3),
-    ``v`` of shape V; returns (S,) + V + (3,) arrays.  The arithmetic per
-    strand is the same as for one strand alone (elementwise, the knot sums
-    along each strand), so the results are the same numbers."""
-    n = pts.shape[1]
-    ext = np.concatenate([2.0 * pts[:, :1] - pts[:, 1:2], pts, 2.0 * pts[:, -1:] - pts[:, -2:-1]], axis=1)
-    seg = np.sqrt(_norm(np.diff(ext, axis=1)))
-    knots = np.concatenate([np.zeros((pts.shape[0], 1)), np.cumsum(seg, axis=1)], axis=1)
-    # Tangents dC/dt at the n real points (ext index k + 1).
-    t0, t1, t2 = knots[:, :-2], knots[:, 1:-1], knots[:, 2:]
-    p0, p1, p2 = ext[:, :-2], ext[:, 1:-1], ext[:, 2:]
-    m = ((p1 - p0) / (t1 - t0)[..., None] - (p2 - p0) / (t2 - t0)[..., None]
-         + (p2 - p1) / (t2 - t1)[..., None])
-    v = np.asarray(v, dtype=np.float64)
-    x = np.clip(v, 0.0, 1.0) * (n - 1)
-    k = np.minimum(np.floor(x).astype(np.intp), n - 2)
-    s = (x - k)[..., None]
-    dt = (knots[:, k + 2] - knots[:, k + 1])[..., None]
-    a, b = pts[:, k], pts[:, k + 1]
-    ma, mb = dt * m[:, k], dt * m[:, k + 1]
-    s2, s3 = s * s, s * s * s
-    pos = ((2 * s3 - 3 * s2 + 1) * a + (s3 - 2 * s2 + s) * ma
-           + (-2 * s3 + 3 * s2) * b + (s3 - s2) * mb)
-    dpos = ((6 * s2 - 6 * s) * a + (3 * s2 - 4 * s + 1) * ma
-            + (-6 * s2 + 6 * s) * b + (3 * s2 - 2 * s) * mb) * (n - 1)
-    return pos, dpos
-
-
-def transport_frames(centres, tangents):
-    """Rotation-minimising frames along sampled curves (double reflection).
-
-    Wang, Juttler, Zheng and Liu, "Computation of rotation minimizing frames",
-    ACM TOG 27(1), 2008.  The first frame vector is ``axis_frame(T_0)[0]``.
-
-    Parameters
-    ----------
-    centres : ndarray of shape (S, n, 3), float64
-        Curve samples, S curves of n samples each.
-    tangents : ndarray of shape (S, n, 3), float64
-        Tangent directions at the samples (need not be unit; a zero tangent
-        takes its predecessor's, or its successor's for the first).
-
-    Returns
-    -------
-    r, b, t : ndarray of shape (S, n, 3), float64
-        Unit frame vectors with ``r x b = t`` (t the unit tangent).
-    """
-    x = np.asarray(centres, dtype=np.float64)
-    t = _normalize(tangents)
-    S, n, _ = x.shape
-    # Fill zero tangents from neighbours (forward, then backward for the start).
-    for j in range(1, n):
-        z = _norm(t[:, j]) == 0.0
-        t[z, j] = t[z, j - 1]
-    for j in range(n - 2, -1, -1):
-        z = _norm(t[:, j]) == 0.0
-        t[z, j] = t[z, j + 1]
-    r = np.empty_like(x)
-    for c in range(S):
-        r[c, 0] = axis_frame(t[c, 0])[0]
-    for j in range(n - 1):
-        ri, ti = r[:, j], t[:, j]
-        # reflections in the planes normal to the unit chord, then to the
-        # unit difference of tangents (unit: the squared chord of a strand
-        # at 1e-154 scene units underflows); a zero one reflects nothing
-        u1 = _normalize(x[:, j + 1] - x[:, j])
-        rl = ri - 2.0 * _dot(u1, ri)[:, None] * u1
-        tl = ti - 2.0 * _dot(u1, ti)[:, None] * u1
-        u2 = _normalize(t[:, j + 1] - tl)
-        rn = rl - 2.0 * _dot(u2, rl)[:, None] * u2
-        # Re-orthogonalise against the tangent so rounding does not drift.
-        tn = t[:, j + 1]
-        r[:, j + 1] = _normalize(rn - _dot(rn, tn)[:, None] * tn)
-    return r, _cross(t, r), t
-
-
-def hair_tubes(strands, radius, u, v):
-    """Tubes of ``radius`` around each strand's Catmull-Rom curve, on a (u, v) grid.
-
-    P = C(v) + radius (cos(2 pi u) r(v) + sin(2 pi u) b(v)), with (r, b) the
-    rotation-minimising frame transported along the samples ``v`` (so it
-    depends on the sampling, at the level of the curve's discretisation) and
-    ``b = T x r``, the same handedness as :func:`axis_frame`.  Outward
-    normal cos(2 pi u) r + sin(2 pi u) b.  The tube is open at both ends.
-
-    Parameters
-    ----------
-    strands : sequence of array_like of shape (n_k, 3), n_k >= 2
-    radius : float
-    u : array_like of shape (A,)
-        Around the tube.
-    v : array_like of shape (B,)
-        Along the strand (root 0, tip 1), increasing.
-
-    Returns
-    -------
-    positions, normals : ndarray of shape (len(strands), A, B, 3), float64
-    """
-    u = np.asarray(u, dtype=np.float64)
-    v = np.asarray(v, dtype=np.float64)
-    pts = [_dedupe(s) for s in strands]
-    centres = np.empty((len(pts), v.size, 3))
-    tangents = np.empty((len(pts), v.size, 3))
-    by_length: dict[int, list[int]] = {}
-    for k, p in enumerate(pts):
-        by_length.setdefault(len(p), []).append(k)
-    for idx in by_length.values():  # strands of equal length in one vectorised pass
-        centres[idx], tangents[idx] = _catmull_rom_many(np.stack([pts[k] for k in idx]), v)
-    r, b, _ = transport_frames(centres, tangents)
-    cu = np.cos(TAU * u)[None, :, None, None]
-    su = np.sin(TAU * u)[None, :, None, None]
-    normals = cu * r[:, None] + su * b[:, None]
-    positions = centres[:, None] + float(radius) * normals
-    return positions, _normalize(normals)
+def centre_row(p, n, centre):
+    """A disk's grid: v = 0 is the one exact centre point, and u closes."""
+    p[:, 0] = centre
+    close_u(p, n)
 
 
 # -- transform -------------------------------------------------------------------
@@ -538,7 +360,7 @@ def rotation_matrix(rotate):
     -------
     ndarray of shape (3, 3), float64
     """
-    (cx, sx), (cy, sy), (cz, sz) = (_cos_sin_degrees(a) for a in _vec3(rotate))
+    (cx, sx), (cy, sy), (cz, sz) = (_cos_sin_degrees(a) for a in vec3(rotate))
     rx = np.array([[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]])
     ry = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
     rz = np.array([[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]])
@@ -547,12 +369,12 @@ def rotation_matrix(rotate):
 
 def _scale3(surface):
     s = np.asarray(surface.scale, dtype=np.float64)
-    return np.broadcast_to(s, (3,)).astype(np.float64) if s.ndim == 0 else _vec3(s)
+    return np.broadcast_to(s, (3,)).astype(np.float64) if s.ndim == 0 else vec3(s)
 
 
 def _is_identity(surface):
-    return (np.all(_scale3(surface) == 1.0) and np.all(_vec3(surface.rotate) == 0.0)
-            and np.all(_vec3(surface.translate) == 0.0))
+    return (np.all(_scale3(surface) == 1.0) and np.all(vec3(surface.rotate) == 0.0)
+            and np.all(vec3(surface.translate) == 0.0))
 
 
 def affine(surface):
@@ -572,9 +394,9 @@ def affine(surface):
         ``pivot - R pivot + translate``.
     """
     rot = rotation_matrix(surface.rotate)
-    pivot = _vec3(surface.pivot)
+    pivot = vec3(surface.pivot)
     m = rot * _scale3(surface)[None, :]
-    offset = (pivot - _apply_linear(rot, pivot)) + _vec3(surface.translate)
+    offset = (pivot - _apply_linear(rot, pivot)) + vec3(surface.translate)
     return m, offset
 
 
@@ -629,7 +451,7 @@ def transform_normals(surface, normals):
     if _is_identity(surface):
         return n.copy()
     m = rotation_matrix(surface.rotate) / _scale3(surface)[None, :]
-    return _normalize(_apply_linear(m, n))
+    return normalize(_apply_linear(m, n))
 
 
 def inverse_transform_points(surface, points):

@@ -30,14 +30,18 @@ import numpy as np
 from numba.extending import overload
 
 from engine.jit import OVERLOAD_OPTIONS, njit, njit_inline, njit_nonrt, pjit, prange
+# the exact primitives (analytic, object space), by the codes their kinds' modules name:
+# a box's faces are rectangles, a cylinder's side is K_CYLINDER and its caps disks
+from engine.kinds.cylinder import PRIMITIVE as K_CYLINDER
+from engine.kinds.disk import PRIMITIVE as K_DISK
+from engine.kinds.rectangle import PRIMITIVE as K_RECT
+from engine.kinds.sphere import PRIMITIVE as K_SPHERE
 from engine.trace.environment import environment_color
 from engine.trace.shade import (BRANCH_CUTOFF, L_KIND, L_X, L_Y, L_Z, M_ABS_B, M_ABS_G, M_ABS_R, M_FRESNEL, M_IOR, M_MIRROR,
                           M_OPACITY, S_AB, S_AG, S_AR, S_DX, S_DY, S_DZ, S_EVENTS, S_PX, S_PY, S_PZ, S_WB, S_WG, S_WR,
                           STACK_COLS, absorbed, fresnel_reflectance, light_visibility, push_ray, shade, stack_rows,
                           surface_color)
 
-# primitive kinds (analytic, object space)
-K_SPHERE, K_RECT, K_DISK, K_CYLINDER = 0, 1, 2, 3
 # prim_i columns
 PI_KIND, PI_SURFACE, PI_MAT = 0, 1, 2
 PI_COLS = 3

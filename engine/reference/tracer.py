@@ -28,19 +28,23 @@ geometry instead of the point store:
   ``max_depth`` refractions (the chain's point max_depth + 1), take
   :func:`engine.trace.environment.environment_color`.
 
-Geometry.  sphere, rectangle (two-sided), box (six rectangles with outward
-normals), disk and cylinder (side, and caps if ``caps``) are intersected
-exactly in the surface's object space: the world ray is mapped with the
-inverse of the affine transform P' = pivot + R (S P - pivot) + translate
-(R = Rz Ry Rx, degrees), which keeps the ray parameter, and the object
-normal goes back to the world as normalize(R (N / scale)) -- so non-uniform
-scale is exact.  (u, v) are solved from each kind's parameterisation
-(docs/scene-format.md).  torus, bezier and hair are traced as fine triangle
+Geometry.  Each surface kind's record (:data:`engine.kinds.KINDS`) says how
+it is traced.  Kinds with exact primitives
+(:attr:`engine.kinds.surfaces.Kind.primitives`: sphere, rectangle (two-sided),
+box (six rectangles with outward normals), disk and cylinder (side, and caps
+if ``caps``)) are intersected exactly in the surface's object space: the
+world ray is mapped with the inverse of the affine transform
+P' = pivot + R (S P - pivot) + translate (R = Rz Ry Rx, degrees), which
+keeps the ray parameter, and the object normal goes back to the world as
+normalize(R (N / scale)) -- so non-uniform scale is exact.  (u, v) are
+solved from each kind's parameterisation (docs/scene-format.md).  The other
+kinds with (u, v) grids (torus, bezier, hair) are traced as fine triangle
 meshes from :func:`engine.kinds.tessellate.tessellate` at a higher resolution
-(:data:`MESH_REFINE` times the surface's, at least :data:`MESH_MIN_RES`),
+(:data:`MESH_REFINE` times the surface's, at least the kind's
+:attr:`engine.kinds.surfaces.Kind.reference_resolution`),
 with normal and (u, v) interpolated barycentrically (Moller-Trumbore), and
-a bounding box per block of :data:`BLOCK` x :data:`BLOCK` quads.  A mesh
-file's triangles (``kind = "mesh"``) are traced as they are, with the
+a bounding box per block of :data:`BLOCK` x :data:`BLOCK` quads.  A kind
+whose triangles are given (``kind = "mesh"``) is traced as they are, with the
 vertices, normals and (u, v) the engine back-projects
 (:func:`engine.store.raster.surface_mesh`), in blocks of :data:`MESH_LEAF`
 triangles that a BVH over them groups (:func:`engine.reference._kernels.build_bvh`).
@@ -62,7 +66,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 import engine.reference._kernels as K
-from engine.kinds import surfaces as sf
+from engine.kinds import kind_of
+from engine.kinds.surfaces import affine
 from engine.reference._kernels import (  # noqa: F401  (the table layout, public here as before)
     BI_COUNT, BI_MAT, BI_START, BI_SURFACE, K_CYLINDER, K_DISK, K_RECT, K_SPHERE, PF_COLS, PF_INV,
     PF_NRM, PF_PAR, PI_COLS, PI_KIND, PI_MAT, PI_SURFACE, R_CB, R_CG, R_CR, R_DX, R_DY, R_DZ,
@@ -74,12 +79,11 @@ from engine.trace.environment import environment_arrays
 from engine.trace.shade import M_OPACITY, NoShadows, light_table, material_table
 from engine.trace.texture import texture_arrays
 
-#: Triangles of a mesh kind are grouped in blocks of BLOCK x BLOCK quads, one bounding box each.
+#: Triangles of a kind traced as a mesh are grouped in blocks of BLOCK x BLOCK quads, one bounding box each.
 BLOCK = 8
-#: Mesh kinds are traced at this multiple of their own resolution ...
+#: Kinds traced as meshes are tessellated at this multiple of their own
+#: resolution, and at least at their kind's ``reference_resolution``.
 MESH_REFINE = 4
-#: ... and at least at these (u, v) resolutions.
-MESH_MIN_RES = {"torus": (256, 128), "bezier": (64, 64), "hair": (16, 64)}
 #: Triangles of a mesh file per block (a leaf of the BVH over its triangles).
 MESH_LEAF = 4
 #: Hits closer than EPS_REL * scene size along the ray are ignored (self hits).
@@ -145,7 +149,7 @@ class ReferenceTables:
     tex_table: np.ndarray
 
 
-def _prim_row(kind, a, b, params):
+def _prim_row(code, a, b, params):
     a_inv = np.linalg.inv(a)
     row = np.zeros(PF_COLS)
     inv = np.hstack([a_inv, (-a_inv @ b)[:, None]])
@@ -156,42 +160,11 @@ def _prim_row(kind, a, b, params):
     return row
 
 
-def _analytic_prims(surface):
-    """[(kind, params, object-space corner points for the scene bounds)]."""
-    g = surface.geometry
-    out = []
-    if surface.kind == "sphere":
-        c, r = np.asarray(g["center"], dtype=np.float64), float(g["radius"])
-        out.append((K_SPHERE, [c, [r]], [c + s * r for s in np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T]))
-    elif surface.kind == "rectangle":
-        corner, eu, ev = (np.asarray(g[k], dtype=np.float64) for k in ("corner", "edge_u", "edge_v"))
-        out.append((K_RECT, [corner, eu, ev, _unit(np.cross(eu, ev))], [corner, corner + eu, corner + ev, corner + eu + ev]))
-    elif surface.kind == "box":
-        for corner, eu, ev in sf.box_faces(g["center"], g["size"]):
-            corner, eu, ev = (np.asarray(x, dtype=np.float64) for x in (corner, eu, ev))
-            out.append((K_RECT, [corner, eu, ev, _unit(np.cross(eu, ev))], [corner, corner + eu, corner + ev, corner + eu + ev]))
-    elif surface.kind == "disk":
-        c, r = np.asarray(g["center"], dtype=np.float64), float(g["radius"])
-        e0, e1, n = sf.axis_frame(g["normal"])
-        out.append((K_DISK, [c, e0, e1, n, [r]], [c + r * e0, c - r * e0, c + r * e1, c - r * e1]))
-    elif surface.kind == "cylinder":
-        base, axis, r = np.asarray(g["base"], dtype=np.float64), np.asarray(g["axis"], dtype=np.float64), float(g["radius"])
-        e0, e1, ahat = sf.axis_frame(axis)
-        height = float(np.linalg.norm(axis))
-        top = base + axis
-        rim = [p + s * r * e for p in (base, top) for e in (e0, e1) for s in (-1, 1)]
-        out.append((K_CYLINDER, [base, e0, e1, ahat, [r, height]], rim))
-        if g.get("caps", True):
-            out.append((K_DISK, [base, e0, e1, -ahat, [r]], rim[:4]))
-            out.append((K_DISK, [top, e0, e1, ahat, [r]], rim[4:]))
-    return out
-
-
-def _mesh_patches(surface):
+def _mesh_patches(surface, kind):
     from engine.kinds import tessellate as tess
 
     nu, nv = surface.resolution
-    mu, mv = MESH_MIN_RES.get(surface.kind, (1, 1))
+    mu, mv = kind.reference_resolution
     fine = replace(surface, resolution=(max(MESH_REFINE * int(nu), mu), max(MESH_REFINE * int(nv), mv)))
     return tess.tessellate(fine)
 
@@ -268,9 +241,10 @@ def build_tables(scene) -> ReferenceTables:
     for k, surface in enumerate(scene.surfaces):
         if not surface.visible:
             continue
-        if surface.kind in ("torus", "bezier", "hair", "mesh"):
-            tri, blocks = (_file_mesh_triangles(surface) if surface.kind == "mesh"
-                           else _mesh_triangles(_mesh_patches(surface)))
+        kind = kind_of(surface)
+        if kind.primitives is None:  # traced as triangles: given, or a fine tessellation
+            tri, blocks = (_file_mesh_triangles(surface) if kind.grids is None
+                           else _mesh_triangles(_mesh_patches(surface, kind)))
             for start, count in blocks:
                 pts = tri[start:start + count, 0:9].reshape(-1, 3)
                 blk_i.append((ntri + start, count, k, k))
@@ -280,10 +254,10 @@ def build_tables(scene) -> ReferenceTables:
             tri_parts.append(tri)
             ntri += tri.shape[0]
             continue
-        a, b = sf.affine(surface)
-        for kind, params, pts in _analytic_prims(surface):
-            prim_i.append((kind, k, k))
-            prim_f.append(_prim_row(kind, a, b, params))
+        a, b = affine(surface)
+        for code, params, pts in kind.primitives(surface.geometry):
+            prim_i.append((code, k, k))
+            prim_f.append(_prim_row(code, a, b, params))
             corners.append(np.asarray(pts, dtype=np.float64) @ a.T + b)
     allpts = np.vstack([np.atleast_2d(c) for c in corners])
     size = float(np.max(np.ptp(allpts, axis=0))) if allpts.shape[0] > 1 else 1.0

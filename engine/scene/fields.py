@@ -21,14 +21,21 @@ model's (the dataclasses' defaults); the table holds those the model cannot:
 geometry defaults (``caps``).  The guard band's default is a rule,
 :func:`engine.scene.default_guard_band`.
 
-This module imports nothing of the project but :mod:`engine.scene.checks`.
+A surface kind's geometry fields are declared by its module
+(:attr:`engine.kinds.surfaces.Kind.fields`) and gathered here from the
+registry :data:`engine.kinds.KINDS`: the table stays the one table.
+
+This module imports nothing of the project but :mod:`engine.scene.checks`
+and the kinds' registry (:mod:`engine.kinds`).
 """
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import engine.scene.checks as c
+from engine.kinds import KINDS as _KIND_RECORDS
 from engine.scene.checks import FieldCheck
 
 #: How a keyed field gets from one key to the next (docs/scene-format.md
@@ -37,8 +44,8 @@ EASES = ("linear", "smooth", "step")
 SHADINGS = ("unlit", "lambert", "phong")
 LIGHT_KINDS = ("directional", "point")
 ENVIRONMENT_KINDS = ("gradient", "image")
-#: Surface kinds, in the order messages list them.
-KINDS = ("sphere", "rectangle", "box", "disk", "cylinder", "torus", "bezier", "hair", "mesh")
+#: Surface kinds, in the order messages list them (the registry's, engine.kinds.KINDS).
+KINDS = tuple(_KIND_RECORDS)
 
 #: ``interpolation`` of a field that blends between keys (when both values
 #: are numbers, or tuples of one shape of them; else it steps).
@@ -81,10 +88,6 @@ class Field(NamedTuple):
     not_keyable: str = ""
 
 
-def _size(w, n, v):
-    return c.vec3(w, n, v, gt=0)
-
-
 def _fov(w, n, v):
     return c.number(w, n, v, gt=0, lt=180)
 
@@ -115,9 +118,37 @@ def _nonempty(w, n, v):
     return c.string(w, n, v, nonempty=True)
 
 
-def _geometry(check, *kinds, interpolation=LERP, default=None) -> Field:
-    """A geometry field of these surface kinds: required unless it has a default."""
-    return Field(check, interpolation, required=default is None, kinds=kinds, default=default)
+def _kind_fields() -> dict[str, Field]:
+    """The surface kinds' geometry fields (engine.kinds), one entry per name
+    with the kinds that have it.  A name two kinds share is one field: the
+    same check, keys and default.  The entries are in an order that keeps
+    every kind's own (so a kind's keys and messages come in its order)."""
+    out: dict[str, Field] = {}
+    before: dict[str, set[str]] = {}  # the names each name comes after, in some kind
+    for kind in _KIND_RECORDS.values():
+        for i, (name, spec) in enumerate(kind.fields.items()):
+            before.setdefault(name, set()).update(list(kind.fields)[:i])
+            check = getattr(c, spec.check)
+            if spec.interpolation not in (LERP, STEP, None):
+                raise ValueError(f"kind {kind.name!r}: field {name!r} has interpolation {spec.interpolation!r}")
+            if name in out:
+                f = out[name]
+                if ((f.check, f.interpolation, f.default, f.not_keyable) != (check, spec.interpolation, spec.default,
+                                                                               spec.not_keyable) or spec.bounds):
+                    raise ValueError(f"kind {kind.name!r}: field {name!r} differs from that of {f.kinds[0]!r}")
+                out[name] = f._replace(kinds=f.kinds + (kind.name,))
+                continue
+            if spec.bounds:
+                check = functools.partial(check, **spec.bounds)
+            out[name] = Field(check, spec.interpolation, required=spec.default is None, kinds=(kind.name,),
+                              default=spec.default, not_keyable=spec.not_keyable)
+    ordered: list[str] = []
+    while len(ordered) < len(out):  # each time the first name whose predecessors are all placed
+        name = next((n for n in out if n not in ordered and before[n] <= set(ordered)), None)
+        if name is None:
+            raise ValueError(f"the kinds list their shared fields in orders that contradict: {sorted(out)}")
+        ordered.append(name)
+    return {name: out[name] for name in ordered}
 
 
 _SUB_TABLE = Field(None)
@@ -166,25 +197,8 @@ FIELDS: dict[str, dict[str, Field]] = {
     "surface": {
         "id": Field(_nonempty, required=True),
         "kind": Field(_enum(KINDS), required=True),
-        # geometry, in the order each kind lists its fields
-        "center": _geometry(c.point, "sphere", "box", "disk", "torus"),
-        "corner": _geometry(c.point, "rectangle"),
-        "base": _geometry(c.point, "cylinder"),
-        "edge_u": _geometry(c.direction, "rectangle"),
-        "edge_v": _geometry(c.direction, "rectangle"),
-        "normal": _geometry(c.direction, "disk"),
-        "axis": _geometry(c.direction, "cylinder", "torus"),
-        "control": _geometry(c.control_points, "bezier"),
-        "strands": _geometry(c.strands, "hair"),
-        "radius": _geometry(c.positive, "sphere", "disk", "cylinder", "hair"),
-        "size": _geometry(_size, "box"),
-        "caps": _geometry(c.boolean, "cylinder", interpolation=STEP, default=True),
-        "major": _geometry(c.positive, "torus"),
-        "minor": _geometry(c.positive, "torus"),
-        # a mesh file (engine.kinds.meshfile), relative to the scene file; the loader resolves it
-        "path": Field(_nonempty, None, required=True, kinds=("mesh",), not_keyable=(
-            ": a mesh's file is read once; animate its transform (translate, rotate, scale)")),
-        "smooth": _geometry(c.boolean, "mesh", interpolation=STEP, default=True),
+        # geometry: the kinds' own fields (engine.kinds)
+        **_kind_fields(),
         # every kind
         "resolution": Field(c.int_pair, STEP),
         "visible": Field(c.boolean, STEP),
@@ -281,9 +295,8 @@ def not_keyable(table: str) -> dict[str, str]:
     return {p: f.not_keyable for p, f in FIELDS[table].items() if f.interpolation is None}
 
 
-#: Each kind's geometry fields (all required unless KIND_DEFAULTS gives one).
-KIND_FIELDS: dict[str, tuple[str, ...]] = {
-    kind: tuple(p for p, f in FIELDS["surface"].items() if kind in f.kinds) for kind in KINDS}
+#: Each kind's geometry fields, in the kind's order (all required unless KIND_DEFAULTS gives one).
+KIND_FIELDS: dict[str, tuple[str, ...]] = {name: tuple(k.fields) for name, k in _KIND_RECORDS.items()}
 #: Geometry fields that have a default.
 KIND_DEFAULTS: dict[str, dict[str, Any]] = {
     kind: {p: FIELDS["surface"][p].default for p in fields if FIELDS["surface"][p].default is not None}

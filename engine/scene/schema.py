@@ -7,8 +7,9 @@ copy.  Which check each field gets and which fields can be keyed is the table
 :mod:`engine.scene.checks`; keyed values are checked at every state the timeline
 gives them (:func:`engine.scene.timeline.states`, the timeline's own evaluation).
 What is left here is what no single value shows: relations between fields
-(``major > minor``, ``eye != look_at``), unique ids, keys that clash, and
-values between keys (a direction that passes through zero).
+(``eye != look_at``; a surface kind's own, ``major > minor``, are its
+record's, :attr:`engine.kinds.surfaces.Kind.relations`), unique ids, keys
+that clash, and values between keys (a direction that passes through zero).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import os
 from dataclasses import replace
 from typing import Any, Iterable, Mapping
 
+from engine.kinds import KINDS
 from engine.scene.checks import (MIN_POSITIVE, MIN_TEXT, FieldCheck, SceneError, Where, direction, enum,
                             is_seq, no_unknown_keys, number, parallel, plain, required, show, strands,
                             suggestion, table)
@@ -197,19 +199,6 @@ def surface_label(s: Any, index: int) -> str:
     return f'surface "{sid}"' if isinstance(sid, str) and sid else f"surface {index + 1}"
 
 
-def _surface_relations(where: Where, kind: str, g: Mapping[str, Any], label: str) -> None:
-    if kind == "rectangle" and parallel(g["edge_u"], g["edge_v"]):
-        raise where.error(f"{label}edge_u and edge_v must not be parallel, got "
-                          f"edge_u = {show(g['edge_u'])}, edge_v = {show(g['edge_v'])}")
-    if kind == "torus" and not g["major"] > g["minor"]:
-        raise where.error(f"{label}major must be > minor, got "
-                          f"major = {show(g['major'])}, minor = {show(g['minor'])}")
-
-
-def _strand_shape(strands) -> list[int]:
-    return [len(s) for s in strands]
-
-
 def _geometry(where: Where, kind: str, given: Any) -> dict[str, Any]:
     """The kind's geometry fields checked, its defaults filled in."""
     table(where, "geometry", given)
@@ -237,34 +226,6 @@ def _surface_keys(where: Where, s: Surface, kind: str, material: Material, check
     return check_keys(where, s.keys, keyed, not_keyable=reasons)
 
 
-def _check_mesh(where: Where, geometry: dict[str, Any], base_dir: str | None,
-                opacities: list[float]) -> None:
-    """A mesh's file: resolved from ``base_dir`` (made absolute in ``geometry``),
-    read once (cached for the frames) and checked; a transparent mesh that is
-    open or inconsistently wound gets a :class:`engine.kinds.meshfile.MeshWarning`."""
-    import warnings
-
-    from engine.kinds.meshfile import MeshFileError, MeshWarning, read_mesh
-
-    path = geometry["path"]
-    full = os.path.normpath(os.path.join(base_dir if base_dir is not None else os.getcwd(), path))
-    if not os.path.isfile(full):
-        raise where.error(f"path must name an existing mesh file, got {show(path)} (looked for {full})")
-    try:
-        mesh = read_mesh(full)
-    except MeshFileError as exc:
-        raise where.error(f"path {show(path)} {exc}") from None
-    except OSError as exc:
-        raise where.error(f"path {show(path)} cannot be read: {exc.strerror or exc}") from None
-    geometry["path"] = full
-    if mesh.open_edges and min(opacities) < 1.0:
-        warnings.warn(MeshWarning(str(where.error(
-            f"path {show(path)} is transparent but not closed and consistently wound: "
-            f"{mesh.open_edges} open edge{'s' if mesh.open_edges != 1 else ''} (refraction takes the "
-            "normal's side as inside or outside, so rays through it may bend the wrong way)"))),
-            stacklevel=2)
-
-
 def check_surface(where: Where, s: Any, index: int, *, fps: float = 24.0,
                   count: int = 1, base_dir: str | None = None) -> Surface:
     """The surface checked and normalised; its keyed states are checked at
@@ -276,29 +237,26 @@ def check_surface(where: Where, s: Any, index: int, *, fps: float = 24.0,
         raise where.error(f"must be a Surface, got {show(s)}")
     sid = FIELDS["surface"]["id"].check(where, "id", s.id)
     kind = FIELDS["surface"]["kind"].check(where, "kind", s.kind)
+    record = KINDS[kind]
     geometry = _geometry(where, kind, s.geometry)
     common = {f: c(where, f, getattr(s, f)) for f, c in _SURFACE.items()}
     material = check_material(where, s.material, base_dir)
 
     checks = keyable("surface", kind)
     keys = _surface_keys(where, s, kind, material, checks)
-    if kind == "hair":
-        shape = _strand_shape(geometry["strands"])
-        for i, key in enumerate(s.keys):
-            flat = flatten_values(where, f"keys[{i}]", key.values)
-            if "strands" in flat and _strand_shape(flat["strands"]) != shape:
-                raise where.error(
-                    f"keys[{i}].strands must have as many strands and points as strands "
-                    f"(points per strand {shape}), got {_strand_shape(flat['strands'])}")
+    if record.check_keys is not None:
+        record.check_keys(where, geometry, [flatten_values(where, f"keys[{i}]", key.values)
+                                            for i, key in enumerate(s.keys)])
     animators = check_animators(where, s.animators, checks)
     check_animated(where, animators, checks, fps=fps, count=count)
     frames = dict(fps=fps, count=count)
     for label, g in _check_states(where, geometry, keys, animators, checks, frames, "surface"):
-        _surface_relations(where, kind, g, label)
-    if kind == "mesh":
+        if record.relations is not None:
+            record.relations(where, label, g)
+    if record.load is not None:
         opacities = [material.opacity] + [k.values["material.opacity"] for k in keys
                                           if "material.opacity" in k.values]
-        _check_mesh(where, geometry, base_dir, opacities)
+        record.load(where, geometry, base_dir, min(opacities) < 1.0)
     return Surface(id=sid, kind=kind, geometry=geometry, material=material, keys=keys,
                    animators=animators, **common)
 

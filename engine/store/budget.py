@@ -7,9 +7,11 @@ resolution fails with one line instead of the machine's out-of-memory killer.
 Model (docs/how-it-works.md "The store")
 -----------------------------
 Every visible surface is bounded by a parallelepiped (its kind's local
-bounding box, through the surface's transform); hair by one box per strand
-segment, the strand's polyline widened by the tube's radius; a mesh by its
-file's bounding box (and its bytes by its vertex and triangle counts).  Each face of
+bounding box, :attr:`engine.kinds.surfaces.Kind.bounds`, through the
+surface's transform); hair by one box per strand segment, the strand's
+polyline widened by the tube's radius; a mesh by its file's bounding box.
+Its mesh's bytes follow its vertex and triangle counts
+(:attr:`engine.kinds.surfaces.Kind.mesh_size`).  Each face of
 the box is clipped to the near plane (``engine.store.raster.NEAR``), projected
 onto the image plane and clipped to the store's view (guard band included),
 and its area is counted in store pixels.  A convex box's faces cover its
@@ -17,9 +19,9 @@ silhouette twice, so
 
     points ~= layers * (sum of the projected face areas) / 2
 
-with ``layers`` = 2 for closed kinds (sphere, box, cylinder, torus, hair,
-mesh: a front and a back point per covered pixel) and 1 for open ones
-(rectangle, disk, bezier).  A flat surface's box is flat: its two big faces
+with ``layers`` = 2 for closed kinds (:attr:`engine.kinds.surfaces.Kind.closed`:
+sphere, box, cylinder, torus, hair, mesh; a front and a back point per
+covered pixel) and 1 for open ones (rectangle, disk, bezier).  A flat surface's box is flat: its two big faces
 coincide and the estimate is the surface's own projected area.  The box's
 silhouette is larger than a curved surface's (4/pi for a sphere seen
 face-on, up to about 1.6 from a corner), so the estimate is an upper-ish
@@ -63,9 +65,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine.kinds import surfaces as sf
 from engine.camera import sample_view_of
-from engine.kinds.meshfile import read_mesh
+from engine.kinds import kind_of
+from engine.kinds.surfaces import affine
 from engine.store.raster import NEAR
 from engine.scene import Scene, Surface
 from engine.store.pointstore import POOL_FIELDS, SLACK, Store
@@ -73,8 +75,6 @@ from engine.store.pointstore import POOL_FIELDS, SLACK, Store
 __all__ = ["MemoryEstimate", "estimate_points", "estimate_store_bytes", "estimate_mesh_bytes",
            "estimate_light_bytes", "estimate_memory", "light_faces", "parse_size", "format_size", "physical_memory"]
 
-#: Kinds whose surface is closed: a pixel they cover holds two of their points.
-CLOSED_KINDS = ("sphere", "box", "cylinder", "torus", "hair", "mesh")
 #: Bytes per tessellated vertex alive at once: the patch (position, normal,
 #: uv, float64), ``mesh_arrays``' copy and the renderer's concatenated mesh
 #: table (both with the bend too) and the view coordinates of the back-projection.
@@ -121,62 +121,10 @@ class MemoryEstimate(NamedTuple):
 
 # ---------------------------------------------------------------- geometry
 
-def _frames(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit vectors perpendicular to each (non-zero) row of ``t`` (N, 3)."""
-    a = t / np.linalg.norm(t, axis=1, keepdims=True)
-    h = np.where(np.abs(a[:, :1]) <= 0.9, [[1.0, 0.0, 0.0]], [[0.0, 0.0, -1.0]])
-    e0 = h - np.sum(h * a, axis=1, keepdims=True) * a
-    e0 /= np.linalg.norm(e0, axis=1, keepdims=True)
-    return e0, np.cross(a, e0)
-
-
-def _local_boxes(kind: str, g) -> np.ndarray:
+def _local_boxes(surface: Surface) -> np.ndarray:
     """Object-space parallelepipeds that hold the surface, (B, 4, 3) float64:
-    an origin and three edges each."""
-    v = lambda x: np.asarray(x, dtype=np.float64).reshape(1, 3)  # noqa: E731
-    eye3 = np.eye(3)[None]
-    zero = np.zeros((1, 3))
-    if kind == "sphere":
-        c, r = v(g["center"]), float(g["radius"])
-        return np.concatenate([(c - r)[:, None], 2 * r * eye3], axis=1)
-    if kind == "box":
-        c, s = v(g["center"]), v(g["size"])
-        return np.concatenate([(c - s / 2)[:, None], s[:, :, None] * eye3], axis=1)
-    if kind == "bezier":
-        p = np.asarray(g["control"], dtype=np.float64).reshape(-1, 3)
-        lo, hi = p.min(axis=0, keepdims=True), p.max(axis=0, keepdims=True)
-        return np.concatenate([lo[:, None], (hi - lo)[:, :, None] * eye3], axis=1)
-    if kind == "rectangle":
-        return np.stack([v(g["corner"]), v(g["edge_u"]), v(g["edge_v"]), zero], axis=1)
-    if kind == "mesh":  # the file's bounding box (read once at load, cached)
-        lo, hi = read_mesh(g["path"]).bounds
-        return np.concatenate([lo[None, None], (hi - lo)[None, :, None] * eye3], axis=1)
-    if kind == "hair":
-        r = float(g["radius"])
-        seg = [np.asarray(s, dtype=np.float64).reshape(-1, 3) for s in g["strands"]]
-        a = np.concatenate([p[:-1] for p in seg])
-        t = np.concatenate([p[1:] for p in seg]) - a
-        keep = np.any(t != 0.0, axis=1)
-        a, t = a[keep], t[keep]
-        if not len(a):
-            return np.zeros((0, 4, 3))
-        e0, e1 = _frames(t)
-        return np.stack([a - r * (e0 + e1), 2 * r * e0, 2 * r * e1, t], axis=1)
-    # kinds around an axis
-    axis = v(g["normal"] if kind == "disk" else g["axis"])
-    e0, e1 = _frames(axis)
-    ahat = axis / np.linalg.norm(axis)
-    if kind == "disk":
-        c, r = v(g["center"]), float(g["radius"])
-        return np.stack([c - r * (e0 + e1), 2 * r * e0, 2 * r * e1, zero], axis=1)
-    if kind == "cylinder":
-        b, r = v(g["base"]), float(g["radius"])
-        return np.stack([b - r * (e0 + e1), 2 * r * e0, 2 * r * e1, axis], axis=1)
-    if kind == "torus":
-        c, big, m = v(g["center"]), float(g["major"]), float(g["minor"])
-        w = big + m
-        return np.stack([c - w * (e0 + e1) - m * ahat, 2 * w * e0, 2 * w * e1, 2 * m * ahat], axis=1)
-    raise ValueError(f"unknown surface kind {kind!r}")
+    an origin and three edges each (its kind's bounds)."""
+    return kind_of(surface).bounds(surface.geometry)
 
 
 def _box_faces(boxes: np.ndarray) -> np.ndarray:
@@ -267,8 +215,8 @@ def _coverage(view, surfaces) -> tuple[np.ndarray, np.ndarray]:
     """Per surface: expected points and covered store pixels (float arrays)."""
     boxes, owner = [], []
     for k, s in enumerate(surfaces):
-        m, offset = sf.affine(s)
-        local = _local_boxes(s.kind, s.geometry)
+        m, offset = affine(s)
+        local = _local_boxes(s)
         world = local @ m.T
         world[:, 0] += offset
         boxes.append(world)
@@ -281,17 +229,9 @@ def _coverage(view, surfaces) -> tuple[np.ndarray, np.ndarray]:
     faces = _box_faces(boxes).reshape(-1, 4, 3)
     areas = _projected_areas(faces, view) / (view.s * view.s)
     faces_sum = np.bincount(np.repeat(owner, 6), weights=areas, minlength=n)
-    layers = np.array([2.0 if s.kind in CLOSED_KINDS else 1.0 for s in surfaces])
+    layers = np.array([2.0 if kind_of(s).closed else 1.0 for s in surfaces])
     npix = view.store_width * view.store_height
     return layers * faces_sum / 2.0, np.minimum(faces_sum / 2.0, npix)
-
-
-def _patch_grid(surface: Surface) -> tuple[int, int]:
-    """(patches, quads per patch) of the surface's tessellation."""
-    nu, nv = (int(x) for x in surface.resolution)
-    patches = {"box": 6, "hair": len(surface.geometry.get("strands", ())),
-               "cylinder": 3 if surface.geometry.get("caps", True) else 1}.get(surface.kind, 1)
-    return patches, nu * nv
 
 
 # ---------------------------------------------------------------- estimates
@@ -347,16 +287,10 @@ def _mesh_bytes(scene: Scene) -> dict[str, int]:
     """Each visible surface's tessellation and mesh tables, in bytes, by id."""
     out = {}
     for s in scene.surfaces:
-        if s.visible and s.kind == "mesh":
-            # a flat mesh has three vertices per triangle; a triangle is half a quad
-            m = read_mesh(s.geometry["path"])
-            tris = m.faces.shape[0]
-            verts = m.positions.shape[0] if s.geometry.get("smooth", True) else 3 * tris
+        if s.visible:
+            verts, tris = kind_of(s).mesh_size(s.geometry, s.resolution)
+            # a triangle is half a quad
             out[s.id] = verts * MESH_BYTES_PER_VERTEX + (tris * MESH_BYTES_PER_QUAD + 1) // 2
-        elif s.visible:
-            patches, quads = _patch_grid(s)
-            nu, nv = (int(x) for x in s.resolution)
-            out[s.id] = patches * ((nu + 1) * (nv + 1) * MESH_BYTES_PER_VERTEX + quads * MESH_BYTES_PER_QUAD)
     return out
 
 

@@ -18,7 +18,7 @@ from engine.jit import split_run
 from engine.store._curved_kernels import V_COLS, mid_normals
 from engine.store._raster_kernels import RasterView, Triangles
 from engine.camera import View
-from engine.kinds.meshfile import placed_mesh
+from engine.kinds import kind_of
 from engine.store.pointstore import PointBatch, empty_batch
 from engine.kinds.tessellate import CURVED, Mesh, tessellate
 
@@ -89,13 +89,14 @@ def surface_mesh(surface):
     """One surface's :class:`engine.kinds.tessellate.Mesh` in world space.
 
     A parametric kind's are :func:`mesh_arrays` of its tessellation
-    (:func:`engine.kinds.tessellate.tessellate`); a mesh's triangles are given,
-    so its arrays come from the cached file through its transform
-    (:func:`engine.kinds.meshfile.placed_mesh`).  Either goes through
+    (:func:`engine.kinds.tessellate.tessellate`); a kind whose triangles are
+    given (a mesh) places its own (:attr:`engine.kinds.surfaces.Kind.triangles`:
+    the cached file through its transform).  Either goes through
     back-projection alike.
     """
-    if surface.kind == "mesh":
-        return placed_mesh(surface)
+    given = kind_of(surface).triangles
+    if given is not None:
+        return given(surface)
     return mesh_arrays(tessellate(surface))
 
 

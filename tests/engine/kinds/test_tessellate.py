@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from engine.kinds import surfaces as sf
+from engine.kinds import bezier, box, hair
 from engine.scene import Surface
 from engine.kinds.tessellate import Patch, tessellate
 
@@ -156,7 +157,7 @@ def test_box_faces_formula_and_normals(transform):
         ((-hx, -hy, hz), (sx, 0, 0), (0, sy, 0)),
         ((hx, -hy, -hz), (-sx, 0, 0), (0, sy, 0)),
     ]
-    faces = sf.box_faces(c, size)
+    faces = box.faces(c, size)
     cw = sf.transform_points(s, c)
     for patch, (corner, eu, ev), (fc, feu, fev), axis in zip(patches, spec, faces, range(6)):
         corner, eu, ev = c + np.array(corner), np.array(eu, float), np.array(ev, float)
@@ -325,7 +326,7 @@ def test_bezier_matches_de_casteljau():
     du = (de_casteljau(ctrl, u0 + h, v0) - de_casteljau(ctrl, u0 - h, v0)) / (2 * h)
     dv = (de_casteljau(ctrl, u0, v0 + h) - de_casteljau(ctrl, u0, v0 - h)) / (2 * h)
     n = np.cross(du, dv)
-    _, nn = sf.bezier_eval(ctrl, u0, v0)
+    _, nn = bezier.evaluate(ctrl, u0, v0)
     np.testing.assert_allclose(nn, n / np.linalg.norm(n), atol=1e-7)
 
 
@@ -371,15 +372,15 @@ STRAND = [(0, 0, 0), (1.0, 0.1, 0), (2.5, 1.0, 0), (2.7, 3.0, 0)]
 
 def test_catmull_rom_centripetal():
     v = np.linspace(0, 1, 31)
-    pos, der = sf.catmull_rom(STRAND, v)
+    pos, der = hair.catmull_rom(STRAND, v)
     for vi, p in zip(v, pos):
         np.testing.assert_allclose(p, barry_goldman(STRAND, vi), atol=1e-12)
     # Through the points, at v = k / (n - 1).
-    np.testing.assert_allclose(sf.catmull_rom(STRAND, np.arange(4) / 3)[0], STRAND, atol=1e-14)
+    np.testing.assert_allclose(hair.catmull_rom(STRAND, np.arange(4) / 3)[0], STRAND, atol=1e-14)
     h = 1e-6
     vv = np.array([0.2, 0.5, 0.9])
-    fd = (sf.catmull_rom(STRAND, vv + h)[0] - sf.catmull_rom(STRAND, vv - h)[0]) / (2 * h)
-    np.testing.assert_allclose(sf.catmull_rom(STRAND, vv)[1], fd, atol=1e-6)
+    fd = (hair.catmull_rom(STRAND, vv + h)[0] - hair.catmull_rom(STRAND, vv - h)[0]) / (2 * h)
+    np.testing.assert_allclose(hair.catmull_rom(STRAND, vv)[1], fd, atol=1e-6)
 
 
 @pytest.mark.parametrize("transform", [False, True])
@@ -394,7 +395,7 @@ def test_hair_tubes(transform):
     for patch, strand in zip(patches, strands):
         assert bits_equal(patch.positions[-1], patch.positions[0])
         assert bits_equal(patch.normals[-1], patch.normals[0])
-        c, d = sf.catmull_rom(strand, v)
+        c, d = hair.catmull_rom(strand, v)
         if not transform:
             off = patch.positions - c[None]
             np.testing.assert_allclose(np.linalg.norm(off, axis=-1), radius, rtol=1e-12)
@@ -418,8 +419,8 @@ def test_hair_frame_is_rotation_minimising_on_a_helix():
     helix = np.stack([np.cos(th), np.sin(th), 0.3 * th], axis=-1)
     nv = 400
     v = np.arange(nv + 1) / nv
-    c, d = sf.catmull_rom(helix, v)
-    r, b, t = sf.transport_frames(c[None], d[None])
+    c, d = hair.catmull_rom(helix, v)
+    r, b, t = hair.transport_frames(c[None], d[None])
     dr = np.diff(r[0], axis=0)
     bm = 0.5 * (b[0, 1:] + b[0, :-1])
     # No rotation about the tangent: dr has (almost) no component along b.
@@ -437,9 +438,9 @@ def test_hair_frames_do_not_depend_on_the_strand_scale(scale):
     th = np.linspace(0, 4 * math.pi, 30)
     helix = np.stack([np.cos(th), np.sin(th), 0.3 * th], axis=-1)
     v = np.arange(41) / 40
-    c, d = sf.catmull_rom(helix, v)
-    r1, b1, t1 = sf.transport_frames(c[None], d[None])
-    rs, bs, ts = sf.transport_frames(scale * c[None], scale * d[None])
+    c, d = hair.catmull_rom(helix, v)
+    r1, b1, t1 = hair.transport_frames(c[None], d[None])
+    rs, bs, ts = hair.transport_frames(scale * c[None], scale * d[None])
     assert np.all(np.isfinite(rs)) and np.all(np.isfinite(bs))
     np.testing.assert_allclose(rs, r1, atol=1e-12)
     np.testing.assert_allclose(bs, b1, atol=1e-12)

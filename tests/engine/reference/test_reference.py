@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from engine.kinds import surfaces as sf
+from engine.kinds import box, cylinder, disk, rectangle, sphere, torus
 from engine.camera import make_view, view_of
 from engine.trace.environment import environment_arrays, environment_color
 from engine.reference import build_tables, ray_color, render_reference, trace_ray
@@ -230,7 +231,7 @@ def test_checker_uv_on_sphere():
     us = np.array([h.u for _, h in hits])
     assert us.min() < 0.05 and us.max() > 0.95  # both sides of the seam
     for _, h in hits:
-        p, _ = sf.sphere_eval(c, r, h.u, h.v)
+        p, _ = sphere.evaluate(c, r, h.u, h.v)
         np.testing.assert_allclose(p, h.point, atol=1e-12)
         assert 0.0 <= h.u < 1.0 and 0.0 <= h.v <= 1.0
         np.testing.assert_allclose(h.color, _checker_color(mat, h.u, h.v))
@@ -247,7 +248,7 @@ def test_checker_uv_on_rectangle_both_sides():
         hits = _hit_grid(_scene(rect))
         assert len(hits) > 30
         for _, h in hits:
-            p, n = sf.rectangle_eval(geo["corner"], geo["edge_u"], geo["edge_v"], h.u, h.v)
+            p, n = rectangle.evaluate(geo["corner"], geo["edge_u"], geo["edge_v"], h.u, h.v)
             np.testing.assert_allclose(p, h.point, atol=1e-12)
             np.testing.assert_allclose(h.normal, n, atol=1e-14)
             np.testing.assert_allclose(h.color, _checker_color(mat, h.u, h.v))
@@ -256,13 +257,13 @@ def test_checker_uv_on_rectangle_both_sides():
 def test_checker_uv_on_box_faces():
     mat = Material(shading="unlit", checker=Checker(checks=(4, 4)))
     center, size = (0.0, 0.0, 0.0), (1.0, 0.8, 1.4)
-    box = Surface(id="b", kind="box", geometry=dict(center=center, size=size), material=mat,
-                  rotate=(25.0, 40.0, 10.0), translate=(0.0, 0.0, -4.0))
-    faces = sf.box_faces(center, size)
+    cube = Surface(id="b", kind="box", geometry=dict(center=center, size=size), material=mat,
+                   rotate=(25.0, 40.0, 10.0), translate=(0.0, 0.0, -4.0))
+    faces = box.faces(center, size)
     normals = [_unit(np.cross(eu, ev)) for _, eu, ev in faces]
-    rot = sf.affine(box)[0]
+    rot = sf.affine(cube)[0]
     seen = set()
-    scene = _scene(box)
+    scene = _scene(cube)
     tables = build_tables(scene)
     rng = np.random.default_rng(2)
     for _ in range(300):
@@ -277,28 +278,28 @@ def test_checker_uv_on_box_faces():
             k = int(np.argmax([np.dot(obj_n, n) for n in normals]))
             seen.add(k)
             corner, eu, ev = faces[k]
-            p = sf.transform_points(box, corner + h.u * eu + h.v * ev)
+            p = sf.transform_points(cube, corner + h.u * eu + h.v * ev)
             np.testing.assert_allclose(p, h.point, atol=1e-12)
-            np.testing.assert_allclose(h.normal, sf.transform_normals(box, normals[k]), atol=1e-12)
+            np.testing.assert_allclose(h.normal, sf.transform_normals(cube, normals[k]), atol=1e-12)
             np.testing.assert_allclose(h.color, _checker_color(mat, h.u, h.v))
     assert len(seen) >= 5
 
 
 def test_uv_on_disk_and_cylinder():
     mat = Material(shading="unlit", checker=Checker(checks=(6, 4)))
-    disk = Surface(id="d", kind="disk", geometry=dict(center=(0.0, 0.0, -4.0), normal=(0.2, 0.3, 1.0), radius=1.2),
-                   material=mat)
-    for _, h in _hit_grid(_scene(disk)):
-        p, n = sf.disk_eval((0.0, 0.0, -4.0), (0.2, 0.3, 1.0), 1.2, h.u, h.v)
+    plate = Surface(id="d", kind="disk", geometry=dict(center=(0.0, 0.0, -4.0), normal=(0.2, 0.3, 1.0), radius=1.2),
+                    material=mat)
+    for _, h in _hit_grid(_scene(plate)):
+        p, n = disk.evaluate((0.0, 0.0, -4.0), (0.2, 0.3, 1.0), 1.2, h.u, h.v)
         np.testing.assert_allclose(p, h.point, atol=1e-12)
         np.testing.assert_allclose(h.normal, n, atol=1e-14)
     g = dict(base=(0.0, -0.8, -4.0), axis=(0.3, 1.5, 0.4), radius=0.7, caps=True)
     cyl = Surface(id="c", kind="cylinder", geometry=g, material=mat)
     parts = set()
     for _, h in _hit_grid(_scene(cyl), n=13, spread=0.3):
-        candidates = [sf.cylinder_side_eval(g["base"], g["axis"], g["radius"], h.u, h.v),
-                      sf.cylinder_cap_eval(g["base"], g["axis"], g["radius"], False, h.u, h.v),
-                      sf.cylinder_cap_eval(g["base"], g["axis"], g["radius"], True, h.u, h.v)]
+        candidates = [cylinder.side(g["base"], g["axis"], g["radius"], h.u, h.v),
+                      cylinder.cap(g["base"], g["axis"], g["radius"], False, h.u, h.v),
+                      cylinder.cap(g["base"], g["axis"], g["radius"], True, h.u, h.v)]
         errs = [np.linalg.norm(p - h.point) + np.linalg.norm(n - h.normal) for p, n in candidates]
         k = int(np.argmin(errs))
         assert errs[k] < 1e-12
@@ -314,16 +315,16 @@ def test_invisible_surfaces_are_skipped():
 
 def test_mesh_kinds_hit_near_the_true_surface():
     g = dict(center=(0.0, 0.0, -5.0), axis=(0.0, 1.0, 1.0), major=1.0, minor=0.35)
-    torus = Surface(id="t", kind="torus", geometry=g, resolution=(16, 8), material=Material())
+    donut = Surface(id="t", kind="torus", geometry=g, resolution=(16, 8), material=Material())
     e0, e1, ahat = sf.axis_frame(g["axis"])
-    hits = _hit_grid(_scene(torus), n=15, spread=0.3)
+    hits = _hit_grid(_scene(donut), n=15, spread=0.3)
     assert len(hits) > 40
     for _, h in hits:
         q = h.point - np.asarray(g["center"])
         radial = q - np.dot(q, ahat) * ahat
         ring = g["major"] * _unit(radial)
         assert abs(np.linalg.norm(q - ring) - g["minor"]) < 2e-3
-        p, _ = sf.torus_eval(g["center"], g["axis"], g["major"], g["minor"], h.u, h.v)
+        p, _ = torus.evaluate(g["center"], g["axis"], g["major"], g["minor"], h.u, h.v)
         assert np.linalg.norm(p - h.point) < 2e-2
         assert h.mesh
 
