@@ -70,6 +70,36 @@ class KindField(NamedTuple):
 Grid = tuple[np.ndarray, np.ndarray]
 
 
+class Mesh(NamedTuple):
+    """One surface's triangles in world space, as back-projection and the
+    trace read them.
+
+    Attributes
+    ----------
+    pos, nrm : ndarray of shape (V, 3), float64
+        Vertex positions and unit normals.
+    uv : ndarray of shape (V, 2), float64
+    tris : ndarray of shape (T, 3), int32
+        Vertex rows of each triangle.
+    bend : ndarray of shape (V,), float64
+        Per vertex, how far a triangle's points follow the curved surface
+        its vertex normals describe (:data:`engine.kinds.tessellate.CURVED`),
+        or 0 where the triangles themselves are the surface (flat patches,
+        mesh files).
+    mids : ndarray of shape (T, 9), float64
+        Per triangle, the curved surface's normals at its edge midpoints
+        (:func:`engine.store._curved_kernels.mid_normals`; zeros where it is flat),
+        computed once with the mesh.
+    """
+
+    pos: np.ndarray
+    nrm: np.ndarray
+    uv: np.ndarray
+    tris: np.ndarray
+    bend: np.ndarray
+    mids: np.ndarray
+
+
 class Kind(NamedTuple):
     """A surface kind: everything the engine knows about it, in one record.
 
@@ -134,42 +164,12 @@ class Kind(NamedTuple):
     bounds: Callable[[Mapping[str, Any]], np.ndarray]
     mesh_size: Callable[[Mapping[str, Any], tuple[int, int]], tuple[int, int]]
     grids: Callable[[Mapping[str, Any], np.ndarray, np.ndarray], list[Grid]] | None = None
-    triangles: Callable[[Any], "Mesh"] | None = None
+    triangles: Callable[[Any], Mesh] | None = None
     primitives: Callable[[Mapping[str, Any]], list] | None = None
     reference_resolution: tuple[int, int] = (1, 1)
     relations: Callable[..., None] | None = None
     check_keys: Callable[..., None] | None = None
     load: Callable[..., None] | None = None
-
-
-class Mesh(NamedTuple):
-    """One surface's triangles in world space, as back-projection and the
-    trace read them.
-
-    Attributes
-    ----------
-    pos, nrm : ndarray of shape (V, 3), float64
-        Vertex positions and unit normals.
-    uv : ndarray of shape (V, 2), float64
-    tris : ndarray of shape (T, 3), int32
-        Vertex rows of each triangle.
-    bend : ndarray of shape (V,), float64
-        Per vertex, how far a triangle's points follow the curved surface
-        its vertex normals describe (:data:`engine.kinds.tessellate.CURVED`),
-        or 0 where the triangles themselves are the surface (flat patches,
-        mesh files).
-    mids : ndarray of shape (T, 9), float64
-        Per triangle, the curved surface's normals at its edge midpoints
-        (:func:`engine.store._curved_kernels.mid_normals`; zeros where it is flat),
-        computed once with the mesh.
-    """
-
-    pos: np.ndarray
-    nrm: np.ndarray
-    uv: np.ndarray
-    tris: np.ndarray
-    bend: np.ndarray
-    mids: np.ndarray
 
 
 def grid_mesh_size(patches: Callable[[Mapping[str, Any]], int]):

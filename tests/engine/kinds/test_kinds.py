@@ -107,10 +107,13 @@ def test_the_registry_the_field_table_and_the_docs_list_the_same_kinds():
         documented.setdefault(kind, []).extend(re.findall(r"`(\w+)`", cells[1]))
     assert documented == {k: list(r.fields) for k, r in KINDS.items()}
 
-    # docs/surfaces.md: the table of kinds
-    rows = [line for line in (ROOT / "docs" / "surfaces.md").read_text(encoding="utf-8").splitlines()
+    # docs/surfaces.md: the table of kinds, with whether each is closed and exact
+    rows = [[c.strip() for c in line.strip().strip("|").split("|")]
+            for line in (ROOT / "docs" / "surfaces.md").read_text(encoding="utf-8").splitlines()
             if re.match(r"\| `\w+` \|", line)]
-    assert [re.match(r"\| `(\w+)` \|", line).group(1) for line in rows] == names
+    assert [r[0].strip("`") for r in rows] == names
+    assert {r[0].strip("`"): (r[-2], r[-1]) for r in rows} == {
+        k: ("yes" if r.closed else "no", "triangles" if r.primitives is None else "exact") for k, r in KINDS.items()}
 
 
 def test_exact_primitives_have_distinct_codes():
