@@ -96,13 +96,14 @@ def test_the_registry_the_field_table_and_the_docs_list_the_same_kinds():
     surface = text.split("## `[[surface]]`", 1)[1]
     row = next(line for line in surface.splitlines() if line.startswith("| `kind` |"))
     assert re.findall(r"`(\w+)`", row.split("|")[3]) == names
-    section = surface.split("### Kind fields", 1)[1].split("\n#", 1)[0]
+    lines = surface.splitlines()
+    start = lines.index("| kind | field | accepted values |") + 2
     documented: dict[str, list[str]] = {}
     kind = None
-    for line in section.splitlines():
+    for line in lines[start:]:
+        if not line.startswith("|"):
+            break
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) < 3 or not cells[1].startswith("`"):
-            continue
         kind = cells[0].strip("`") or kind
         documented.setdefault(kind, []).extend(re.findall(r"`(\w+)`", cells[1]))
     assert documented == {k: list(r.fields) for k, r in KINDS.items()}
