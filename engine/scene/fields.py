@@ -44,8 +44,8 @@ EASES = ("linear", "smooth", "step")
 SHADINGS = ("unlit", "lambert", "phong")
 LIGHT_KINDS = ("directional", "point")
 ENVIRONMENT_KINDS = ("gradient", "image")
-#: Surface kinds, in the order messages list them (the registry's, engine.kinds.KINDS).
-KINDS = tuple(_KIND_RECORDS)
+#: Surface kinds, in the order messages list them.
+KINDS = tuple(_KIND_RECORDS)  # the registry's order (engine.kinds.KINDS)
 
 #: ``interpolation`` of a field that blends between keys (when both values
 #: are numbers, or tuples of one shape of them; else it steps).
