@@ -24,11 +24,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from engine.jit import split_run
 from engine._sample_kernels import block_mean_rows
+
+
+#: Near plane, view-space z: the store holds no point closer than this.
+NEAR = 1e-3
 
 
 def _unit(v):
@@ -114,6 +119,52 @@ class View:
         """Unit world-space directions of the pixel-centre rays, (h, w, 3)."""
         d = self.pixel_directions(store) @ self.basis
         return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+class ViewArrays(NamedTuple):
+    """The camera as every kernel reads it (store, trace, exact tracer,
+    light stores): a :class:`View`'s numbers, under the same names, built
+    by :meth:`of`.
+
+    Attributes
+    ----------
+    eye : ndarray of shape (3,), float64
+    basis : ndarray of shape (3, 3), float64
+        Rows r, up', f.
+    a, b : float
+        The image's half-width and half-height on the plane z = 1.
+    s : float
+        Pixel size on the plane z = 1.
+    guard_x, guard_y : int
+        Guard band: store pixel (i, j) is image pixel (i - guard_x, j - guard_y).
+    store_width, store_height : int
+        The store's size in pixels, guard band included.
+    store_a, store_b : float
+        The store's half-width and half-height on the plane z = 1.
+    near : float
+        Near plane, view-space z: points closer are not stored.
+    """
+
+    eye: np.ndarray
+    basis: np.ndarray
+    a: float
+    b: float
+    s: float
+    guard_x: int
+    guard_y: int
+    store_width: int
+    store_height: int
+    store_a: float
+    store_b: float
+    near: float
+
+    @classmethod
+    def of(cls, view: View) -> ViewArrays:
+        """The numbers of ``view``, with the near plane :data:`NEAR`."""
+        return cls(np.ascontiguousarray(view.eye, dtype=np.float64),
+                   np.ascontiguousarray(view.basis, dtype=np.float64), float(view.a), float(view.b),
+                   float(view.s), int(view.guard_x), int(view.guard_y), int(view.store_width),
+                   int(view.store_height), float(view.store_a), float(view.store_b), NEAR)
 
 
 def make_view(eye, look_at, up, fov, width, height, guard_band: float = 0.0) -> View:

@@ -6,7 +6,7 @@
   back-projected points, per pixel sorted by depth (paper 1.3, 1.4);
 - the mesh pool (:class:`engine.store.meshpool.MeshPool`): every stored surface's
   triangles, which the trace refines its hits on;
-- the shading tables (:class:`engine.trace.refract.Shading`): materials, lights,
+- the shading tables (:class:`engine.trace.shade.Shading`): materials, lights,
   environment;
 - the tracer (:class:`engine.trace.refract.Tracer`): the march's depth pyramid,
   the read sets and the image;

@@ -100,7 +100,7 @@ def leaf_examples(precision=np.float32, hit_test: str = "surfel") -> list:
     p = (0.0, 0.0, 0.0)
     # first what the march calls (in the helper it types them soon after it starts), then the
     # chain's refraction, environment and shading (reached once the march is compiled)
-    return [(RK._clip, (0.0, 0.0, 1.0, 1.0, view.W, view.H)), (RK._dda_setup, (0, 0.5, 1.0)),
+    return [(RK._clip, (0.0, 0.0, 1.0, 1.0, view.store_width, view.store_height)), (RK._dda_setup, (0, 0.5, 1.0)),
             (RK.refract, (0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.5, 1.0)),
             (E.environment_color, (shading.env_params, shading.env_image, 0.0, 0.0, 1.0)),
             (store_visibility, (lights, reads[0], 0, p, p)), (S.surface_color, (shading, m, 0.5, 0.5)),

@@ -7,9 +7,11 @@ NamedTuples (pynndescent's ``FlatTree`` is the model):
 
 - :class:`Geometry`: the analytic primitives, the blocks of mesh triangles and
   a bounding volume hierarchy over the blocks (:func:`build_bvh`);
-- :class:`Shading`: materials, lights, ambient and the environment;
-- :class:`TraceParams`: ``max_depth``, the self-hit ``eps`` and the ambient ior;
-- :class:`ViewParams`: the eye rays and the store's view, for :func:`render_kernel`;
+- :class:`engine.trace.shade.Shading`: materials, lights, ambient, the
+  environment, ``max_depth`` and the ambient ior (the trace's own);
+- :class:`TraceParams`: the self-hit ``eps``;
+- the camera, for :func:`render_kernel`: :class:`engine.camera.ViewArrays`, and
+  the unit directions of its pixel-centre rays;
 - the occluders handed to :func:`engine.trace.shade.shade`: :class:`engine.trace.shade.NoShadows`
   or :class:`Occluders`, the exact shadow rays of docs/scene-format.md "Shadows"
   (:func:`visibility`, registered as :func:`engine.trace.shade.light_visibility`
@@ -124,78 +126,17 @@ class Geometry(NamedTuple):
     node_f: np.ndarray
 
 
-class Shading(NamedTuple):
-    """What colours a hit, and a ray that leaves the scene.
-
-    Attributes
-    ----------
-    materials : ndarray of shape (M, MAT_COLS), float64
-        :func:`engine.trace.shade.material_table`; row k is surface k's material.
-    lights : ndarray of shape (L, LIGHT_COLS), float64
-        :func:`engine.trace.shade.light_table`.
-    ambient : float
-        The scene's ambient term.
-    env_params : ndarray of shape (ENV_COLS,), float64
-    env_image : ndarray of shape (H, W, 3), float32
-        :func:`engine.trace.environment.environment_arrays`.
-    tex_atlas : ndarray of shape (T, 3), float32
-    tex_table : ndarray of shape (K, TEX_COLS), int64
-        :func:`engine.trace.texture.texture_arrays`.
-    """
-
-    materials: np.ndarray
-    lights: np.ndarray
-    ambient: float
-    env_params: np.ndarray
-    env_image: np.ndarray
-    tex_atlas: np.ndarray
-    tex_table: np.ndarray
-
-
 class TraceParams(NamedTuple):
-    """The scalars of a chain.
+    """What the exact tracer's chain needs besides the scene's shading and
+    geometry (``max_depth`` and the ambient ior are the shading's).
 
     Attributes
     ----------
-    max_depth : int
-        Refractions followed; a chain holds at most ``max_depth + 1`` points.
     eps : float
         Hits nearer than this along the ray are ignored (self hits).
-    ambient_ior : float
-        Index of refraction outside every surface.
     """
 
-    max_depth: int
     eps: float
-    ambient_ior: float
-
-
-class ViewParams(NamedTuple):
-    """The eye rays and the store's view, for :func:`render_kernel`.
-
-    Attributes
-    ----------
-    eye : ndarray of shape (3,), float64
-    dirs : ndarray of shape (h, w, 3), float64
-        Unit world directions of the pixel-centre rays
-        (:meth:`engine.camera.View.world_directions`).
-    basis : ndarray of shape (3, 3), float64
-        Rows r, up', f (:attr:`engine.camera.View.basis`).
-    store_a, store_b, s : float
-        The store's half-width and half-height on the plane z = 1, and the
-        pixel size.
-    store_width, store_height : float
-        The store's size in pixels, guard band included.
-    """
-
-    eye: np.ndarray
-    dirs: np.ndarray
-    basis: np.ndarray
-    store_a: float
-    store_b: float
-    s: float
-    store_width: float
-    store_height: float
 
 
 class Occluders(NamedTuple):
@@ -917,7 +858,7 @@ def _refract(view_dir, normal, dn, eta):
 @njit
 def trace_chain(origin, direction, params, shading, geometry, occ, rec, stack):
     """Follow one ray and the rays it branches into (at most
-    ``params.max_depth`` events on any path).
+    ``shading.max_depth`` events on any path).
 
     At each hit: C and I_near, composited front to back (the paper's
     I = t I_near + (1 - t) I_far, unrolled); then the rays that leave it: the
@@ -936,7 +877,7 @@ def trace_chain(origin, direction, params, shading, geometry, occ, rec, stack):
     origin, direction : tuple of 3 floats
         The ray; ``direction`` is a unit vector.
     params : TraceParams
-    shading : Shading
+    shading : engine.trace.shade.Shading
     geometry : Geometry
     occ : NoShadows or Occluders
         What casts shadows on the points (:func:`_shade_hit`).
@@ -962,7 +903,7 @@ def trace_chain(origin, direction, params, shading, geometry, occ, rec, stack):
     top = 0
     cur = -1
     while True:
-        if events <= params.max_depth:
+        if events <= shading.max_depth:
             t, surf, mat, mesh, index, u, v, nx, ny, nz = nearest(geometry, (ox, oy, oz), (dx, dy, dz), params.eps)
         else:  # sent on from a point after max_depth events: untraced
             t, surf, mat, mesh, index, u, v, nx, ny, nz = np.inf, -1, -1, -1, -1, 0.0, 0.0, 0.0, 0.0, 0.0
@@ -991,7 +932,7 @@ def trace_chain(origin, direction, params, shading, geometry, occ, rec, stack):
             tx, ty, tz, tir = dx, dy, dz, False
             if opacity < 1.0:
                 ior = shading.materials[mat, M_IOR]
-                eta = params.ambient_ior / ior if entering else ior / params.ambient_ior
+                eta = shading.ambient_ior / ior if entering else ior / shading.ambient_ior
                 tx, ty, tz, tir = _refract((vx, vy, vz), (nx, ny, nz), dn, eta)
                 if n <= rec.shape[0]:
                     rec[n - 1, R_TIR] = 1.0 if tir else 0.0
@@ -1057,14 +998,18 @@ def _inside_store(view, rec, n):
 
 
 @pjit
-def render_kernel(view, params, shading, geometry, occ, image, on_path, depth, hit_surface):
+def render_kernel(view, dirs, params, shading, geometry, occ, image, on_path, depth, hit_surface):
     """Trace every pixel's chain from the eye.
 
     Parameters
     ----------
-    view : ViewParams
+    view : engine.camera.ViewArrays
+        The camera: the eye, and the store's view :func:`_inside_store` checks.
+    dirs : ndarray of shape (h, w, 3), float64
+        Unit world directions of the pixel-centre rays
+        (:meth:`engine.camera.View.world_directions`).
     params : TraceParams
-    shading : Shading
+    shading : engine.trace.shade.Shading
     geometry : Geometry
     occ : NoShadows or Occluders
         What casts shadows (:func:`trace_chain`).
@@ -1078,12 +1023,11 @@ def render_kernel(view, params, shading, geometry, occ, image, on_path, depth, h
         The first surface hit, -1 for none (output).
     """
     eye = view.eye
-    dirs = view.dirs
     h = dirs.shape[0]
     w = dirs.shape[1]
     for j in prange(h):  # one row per iteration: disjoint outputs
-        rec = np.zeros((RECORD_POINTS * (params.max_depth + 1), REC_COLS))
-        stack = np.zeros((stack_rows(params.max_depth), STACK_COLS))
+        rec = np.zeros((RECORD_POINTS * (shading.max_depth + 1), REC_COLS))
+        stack = np.zeros((stack_rows(shading.max_depth), STACK_COLS))
         for i in range(w):
             n, r, g, b = trace_chain((eye[0], eye[1], eye[2]), (dirs[j, i, 0], dirs[j, i, 1], dirs[j, i, 2]),
                                      params, shading, geometry, occ, rec, stack)

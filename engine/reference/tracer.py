@@ -67,11 +67,11 @@ from engine.reference._kernels import (  # noqa: F401  (the table layout, public
     BI_COUNT, BI_MAT, BI_START, BI_SURFACE, K_CYLINDER, K_DISK, K_RECT, K_SPHERE, PF_COLS, PF_INV,
     PF_NRM, PF_PAR, PI_COLS, PI_KIND, PI_MAT, PI_SURFACE, R_CB, R_CG, R_CR, R_DX, R_DY, R_DZ,
     R_ENTERING, R_IB, R_IG, R_INDEX, R_IR, R_MESH, R_NX, R_NY, R_NZ, R_OPACITY, R_PX, R_PY, R_PZ,
-    R_SURFACE, R_T, R_TIR, R_TX, R_TY, R_TZ, R_U, R_V, REC_COLS, TRI_COLS, Geometry, Occluders, Shading,
-    TraceParams, ViewParams)
-from engine.camera import block_mean, sample_view_of, samples_of
+    R_SURFACE, R_T, R_TIR, R_TX, R_TY, R_TZ, R_U, R_V, REC_COLS, TRI_COLS, Geometry, Occluders,
+    TraceParams)
+from engine.camera import ViewArrays, block_mean, sample_view_of, samples_of
 from engine.trace.environment import environment_arrays
-from engine.trace.shade import M_OPACITY, NoShadows, light_table, material_table
+from engine.trace.shade import M_OPACITY, NoShadows, Shading, light_table, material_table
 from engine.trace.texture import texture_arrays
 
 #: Triangles of a mesh kind are grouped in blocks of BLOCK x BLOCK quads, one bounding box each.
@@ -120,7 +120,7 @@ class ReferenceTables:
     node_f : ndarray of shape (N, 6), float64
         The BVH over the blocks (:func:`engine.reference._kernels.build_bvh`).
     materials, lights, env_params, env_image, tex_atlas, tex_table : ndarray
-        The shading tables (:class:`engine.reference._kernels.Shading`).
+        The shading tables (:class:`engine.trace.shade.Shading`).
     eps : float
         Self-hit epsilon along a ray, ``EPS_REL * scale``.
     scale : float
@@ -374,9 +374,11 @@ def _kernel_tables(scene, tables: ReferenceTables) -> tuple[TraceParams, Shading
     """The kernels' NamedTuples of one scene and its tables: the trace's
     parameters, shading and geometry, and what casts shadows
     (:func:`_occluders`)."""
-    params = TraceParams(int(scene.max_depth), float(tables.eps), float(scene.ambient_ior))
-    shading = Shading(tables.materials, tables.lights, float(scene.ambient), tables.env_params, tables.env_image,
-                      tables.tex_atlas, tables.tex_table)
+    params = TraceParams(float(tables.eps))
+    # material row k is surface k's (build_tables), as in the trace
+    mat_of = np.arange(tables.materials.shape[0], dtype=np.int32)
+    shading = Shading(tables.materials, mat_of, tables.lights, float(scene.ambient), float(scene.ambient_ior),
+                      int(scene.max_depth), tables.env_params, tables.env_image, tables.tex_atlas, tables.tex_table)
     geometry = Geometry(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f, tables.node_i,
                         tables.node_f)
     occ = _occluders(tables) if scene.shadows else NoShadows(0)
@@ -403,17 +405,13 @@ def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceR
     """
     tables = build_tables(scene) if tables is None else tables
     view = sample_view_of(scene.camera, scene.guard_band)
-    rays = ViewParams(eye=np.ascontiguousarray(view.eye, dtype=np.float64),
-                      dirs=np.ascontiguousarray(view.world_directions()),
-                      basis=np.ascontiguousarray(view.basis, dtype=np.float64),
-                      store_a=float(view.store_a), store_b=float(view.store_b), s=float(view.s),
-                      store_width=float(view.store_width), store_height=float(view.store_height))
     h, w = view.height, view.width
     image = np.zeros((h, w, 3))
     on_path = np.zeros((h, w), dtype=np.bool_)
     depth = np.zeros((h, w), dtype=np.int32)
     hit = np.zeros((h, w), dtype=np.int32)
-    K.render_kernel(rays, *_kernel_tables(scene, tables), image, on_path, depth, hit)
+    K.render_kernel(ViewArrays.of(view), np.ascontiguousarray(view.world_directions()),
+                    *_kernel_tables(scene, tables), image, on_path, depth, hit)
     n = samples_of(scene.camera)
     if n == 1:
         return ReferenceResult(image=image, on_path=on_path, depth=depth, hit_surface=hit)

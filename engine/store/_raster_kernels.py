@@ -56,33 +56,6 @@ FRONT = 1  # flags bit: the eye sees the side the normal points to
 SPREAD_FREE = 2.0
 SPREAD_EDGE_ON = 127
 
-class RasterView(NamedTuple):
-    """The store's pixel grid as back-projection sees it (``engine.camera.View``).
-
-    Attributes
-    ----------
-    a, b : float
-        The image's half-width and half-height on the plane z = 1.
-    gx, gy : int
-        Guard band: store pixel i is image pixel i - gx (j - gy).
-    s : float
-        Pixel size on the plane z = 1.
-    width, height : int
-        Store size in pixels.
-    near : float
-        Near plane, view-space z: points closer are clipped.
-    """
-
-    a: float
-    b: float
-    gx: int
-    gy: int
-    s: float
-    width: int
-    height: int
-    near: float
-
-
 class Triangles(NamedTuple):
     """One surface's triangles and what its points interpolate.
 
@@ -132,11 +105,11 @@ def _inside(e, wx, wy, wz):
 
 
 @njit_sub
-def _bbox(v, tri, ras):
+def _bbox(v, tri, view):
     """Store pixel bounds (i0, i1, j0, j1) inclusive of a triangle clipped to
-    z >= near (``ras`` a :class:`RasterView`)."""
-    a, b, gx, gy, s, near = ras.a, ras.b, ras.gx, ras.gy, ras.s, ras.near
-    width, height = ras.width, ras.height
+    z >= near (``view`` an :class:`engine.camera.ViewArrays`)."""
+    a, b, gx, gy, s, near = view.a, view.b, view.guard_x, view.guard_y, view.s, view.near
+    width, height = view.store_width, view.store_height
     xmin = 1e300
     xmax = -1e300
     ymin = 1e300
@@ -177,16 +150,16 @@ def _bbox(v, tri, ras):
 
 
 @njit_inline
-def _edge_inside(i, n, ny_y, sg, w, ras):
+def _edge_inside(i, n, ny_y, sg, w, view):
     """The edge test of _triangle at store pixel i of a row: edge plane
     normal ``n`` (3 floats), ny_y = n_y * y of the row, ``w`` = sg * n (the
-    tie rule's), ``ras`` a :class:`RasterView`."""
-    x = -ras.a + (i - ras.gx + 0.5) * ras.s
+    tie rule's), ``view`` an :class:`engine.camera.ViewArrays`."""
+    x = -view.a + (i - view.guard_x + 0.5) * view.s
     return _inside(sg * (n[0] * x + ny_y + n[2]), w[0], w[1], w[2])
 
 
 @njit_force
-def _edge_span(lo, hi, guess, n, ny_y, sg, w, ras):
+def _edge_span(lo, hi, guess, n, ny_y, sg, w, view):
     """The pixels of lo..hi of a row that one edge accepts: (lo', hi'), empty if lo' > hi'.
 
     The test (:func:`_edge_inside`) is monotone in i (module docstring);
@@ -201,7 +174,7 @@ def _edge_span(lo, hi, guess, n, ny_y, sg, w, ras):
         return lo, hi
     wx = w[0]
     if wx == 0.0:  # the same outcome all along the row
-        if _edge_inside(lo, n, ny_y, sg, w, ras):
+        if _edge_inside(lo, n, ny_y, sg, w, view):
             return lo, hi
         return lo, lo - 1
     # the test gives `want` from the first such pixel f of lo..hi + 1 on
@@ -210,12 +183,12 @@ def _edge_span(lo, hi, guess, n, ny_y, sg, w, ras):
         f = hi + 1 if guess >= hi + 1 else int(math.ceil(guess))
     else:
         f = lo
-    if f > hi or _edge_inside(f, n, ny_y, sg, w, ras) == want:
-        while f > lo and _edge_inside(f - 1, n, ny_y, sg, w, ras) == want:
+    if f > hi or _edge_inside(f, n, ny_y, sg, w, view) == want:
+        while f > lo and _edge_inside(f - 1, n, ny_y, sg, w, view) == want:
             f -= 1
     else:
         f += 1
-        while f <= hi and _edge_inside(f, n, ny_y, sg, w, ras) != want:
+        while f <= hi and _edge_inside(f, n, ny_y, sg, w, view) != want:
             f += 1
     if want:
         return f, hi
@@ -223,14 +196,14 @@ def _edge_span(lo, hi, guess, n, ny_y, sg, w, ras):
 
 
 @njit_sub
-def _crossing(n, ras):
+def _crossing(n, view):
     """(c0, c1): the line of the edge plane normal ``n`` (3 floats),
     n . (x, y, 1) = 0, crosses row j at store pixel c0 + c1 j."""
     nx, ny, nz = n
     if nx == 0.0:
         return 0.0, 0.0
     c1 = ny / nx
-    return (ras.a - (ny * ras.b + nz) / nx) / ras.s + ras.gx - 0.5 + c1 * (0.5 - ras.gy), c1
+    return (view.a - (ny * view.b + nz) / nx) / view.s + view.guard_x - 0.5 + c1 * (0.5 - view.guard_y), c1
 
 
 @njit_inline
@@ -255,7 +228,7 @@ def spread_class(h, tot, s):
 
 
 @njit_sub
-def _triangle(src, ras, t, out, out_start, limit):
+def _triangle(src, view, t, out, out_start, limit):
     """Count (``limit`` < 0) or emit the points of triangle t; returns the count.
 
     One signature serves both passes (int64 arguments, no literal flag), so
@@ -265,7 +238,7 @@ def _triangle(src, ras, t, out, out_start, limit):
     Parameters
     ----------
     src : Triangles
-    ras : RasterView
+    view : engine.camera.ViewArrays
     t : int64
         The triangle (row of ``src.tris``).
     out : PointBatch
@@ -275,8 +248,8 @@ def _triangle(src, ras, t, out, out_start, limit):
     """
     write = limit >= 0
     v, tris, wpos, nrm, uv, vtx, eye = src.v, src.tris, src.pos, src.nrm, src.uv, src.vtx, src.eye
-    a, b, gx, gy, s, near = ras.a, ras.b, ras.gx, ras.gy, ras.s, ras.near
-    width = ras.width
+    a, b, gx, gy, s, near = view.a, view.b, view.guard_x, view.guard_y, view.s, view.near
+    width = view.store_width
     o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri = (out.pix, out.z, out.pos, out.nrm, out.uv,
                                                       out.flags, out.tri)
     tri = tris[t]
@@ -308,7 +281,7 @@ def _triangle(src, ras, t, out, out_start, limit):
     wax, way, waz = sg * nax, sg * nay, sg * naz  # oriented normals: the tie rule's
     wbx, wby, wbz = sg * nbx, sg * nby, sg * nbz
     wcx, wcy, wcz = sg * ncx, sg * ncy, sg * ncz
-    i0, i1, j0, j1 = _bbox(v, tri, ras)
+    i0, i1, j0, j1 = _bbox(v, tri, view)
     # spans need monotone edge values: |n_x x| + |n_y y| + |n_z| over the box
     # far from overflow (false for inf and NaN)
     xm = max(abs(-a + (i0 - gx + 0.5) * s), abs(-a + (i1 - gx + 0.5) * s))
@@ -318,9 +291,9 @@ def _triangle(src, ras, t, out, out_start, limit):
              and abs(ncx) * xm + abs(ncy) * ym + abs(ncz) < 1e300)
     na, nb, nc = (nax, nay, naz), (nbx, nby, nbz), (ncx, ncy, ncz)
     wa, wb, wc = (wax, way, waz), (wbx, wby, wbz), (wcx, wcy, wcz)
-    ga0, ga1 = _crossing(na, ras)
-    gb0, gb1 = _crossing(nb, ras)
-    gc0, gc1 = _crossing(nc, ras)
+    ga0, ga1 = _crossing(na, view)
+    gb0, gb1 = _crossing(nb, view)
+    gc0, gc1 = _crossing(nc, view)
     # whether the counting pass may take every pixel of a span as a point
     # (module docstring, "Counting")
     r = max(abs(ax), abs(ay), abs(az), abs(bx), abs(by), abs(bz), abs(cx), abs(cy), abs(cz))
@@ -332,9 +305,9 @@ def _triangle(src, ras, t, out, out_start, limit):
         pa, pb, pc = nay * y, nby * y, ncy * y
         lo, hi = i0, i1
         if spans:
-            lo, hi = _edge_span(lo, hi, ga0 + ga1 * j, na, pa, sg, wa, ras)
-            lo, hi = _edge_span(lo, hi, gb0 + gb1 * j, nb, pb, sg, wb, ras)
-            lo, hi = _edge_span(lo, hi, gc0 + gc1 * j, nc, pc, sg, wc, ras)
+            lo, hi = _edge_span(lo, hi, ga0 + ga1 * j, na, pa, sg, wa, view)
+            lo, hi = _edge_span(lo, hi, gb0 + gb1 * j, nb, pb, sg, wb, view)
+            lo, hi = _edge_span(lo, hi, gc0 + gc1 * j, nc, pc, sg, wc, view)
         if whole:
             n += max(0, hi - lo + 1)
             continue
@@ -399,9 +372,9 @@ def _triangle(src, ras, t, out, out_start, limit):
 
 
 @njit
-def raster_points(src, ras, counts, offsets, out, t0, t1, emit):
+def raster_points(src, view, counts, offsets, out, t0, t1, emit):
     """The points triangles t0 <= t < t1 of ``src`` (:class:`Triangles`)
-    back-project to on ``ras`` (:class:`RasterView`): counted into
+    back-project to on ``view`` (:class:`engine.camera.ViewArrays`): counted into
     ``counts`` (T,) int64, or with ``emit`` written into ``out``
     (:class:`engine.store.pointstore.PointBatch`) at their ``offsets`` (T,) int64 (the
     prefix sum of the counts).
@@ -422,7 +395,7 @@ def raster_points(src, ras, counts, offsets, out, t0, t1, emit):
     for t in range(t0, t1):
         start = offsets[t] if emit else np.int64(0)
         limit = counts[t] if emit else np.int64(-1)
-        n = _triangle(src, ras, np.int64(t), out, start, limit)
+        n = _triangle(src, view, np.int64(t), out, start, limit)
         if not emit:
             counts[t] = n
         elif n != counts[t]:

@@ -16,13 +16,12 @@ import numpy as np
 from engine.store import _raster_kernels as K
 from engine.jit import split_run
 from engine.store._curved_kernels import V_COLS, mid_normals
-from engine.store._raster_kernels import RasterView, Triangles
-from engine.camera import View
+from engine.store._raster_kernels import Triangles
+from engine.camera import NEAR, View, ViewArrays
 from engine.kinds.meshfile import placed_mesh
 from engine.store.pointstore import PointBatch, empty_batch
 from engine.kinds.tessellate import CURVED, Mesh, tessellate
 
-NEAR = 1e-3  # near plane, view-space z: points closer than this are clipped
 #: Fewest triangles per thread of the back-projection kernels (``split_run``):
 #: one, as one triangle of a floor may cover half the image (8 ms to emit).
 GRAIN = 1
@@ -116,7 +115,7 @@ class Prepared(NamedTuple):
     ----------
     triangles : Triangles
         The surface's triangles in view and world coordinates.
-    raster : RasterView
+    view : engine.camera.ViewArrays
         The store's pixel grid.
     counts, offsets : ndarray of shape (T,), int64
         Points of each triangle, and the first row of its points (the
@@ -126,16 +125,10 @@ class Prepared(NamedTuple):
     """
 
     triangles: Triangles
-    raster: RasterView
+    view: ViewArrays
     counts: np.ndarray
     offsets: np.ndarray
     n: int
-
-
-def raster_view(view: View) -> RasterView:
-    """The numbers of ``view`` that back-projection uses."""
-    return RasterView(view.a, view.b, view.guard_x, view.guard_y, view.s, view.store_width,
-                      view.store_height, NEAR)
 
 
 #: The output batch :func:`engine.store._raster_kernels.raster_points` is given to count, and never writes to.
@@ -144,11 +137,11 @@ _COUNT_ONLY = empty_batch(1, np.float32)
 
 def prepare(view: View, mesh: Mesh) -> Prepared:
     """Count the points of a surface's mesh (:func:`mesh_arrays`) as seen by ``view``."""
-    return prepare_in(to_view_elementwise(view, mesh.pos), raster_view(view), mesh, view.eye)
+    return prepare_in(to_view_elementwise(view, mesh.pos), ViewArrays.of(view), mesh, view.eye)
 
 
-def prepare_in(coords: np.ndarray, ras: RasterView, mesh: Mesh, eye) -> Prepared:
-    """:func:`prepare` with the mesh's vertices already in the raster's view
+def prepare_in(coords: np.ndarray, view: ViewArrays, mesh: Mesh, eye) -> Prepared:
+    """:func:`prepare` with the mesh's vertices already in ``view``'s
     coordinates (V, 3) (a light's orthographic face maps them to z = 1:
     :mod:`engine.trace.shadow`); ``eye`` decides front and back faces, and points
     of curved triangles (``mesh.bend``) move along the line from ``eye``
@@ -159,11 +152,11 @@ def prepare_in(coords: np.ndarray, ras: RasterView, mesh: Mesh, eye) -> Prepared
                     np.ascontiguousarray(eye, np.float64))
     counts = np.zeros(tris.shape[0], np.int64)
     if tris.shape[0]:
-        split_run(tris.shape[0], lambda t0, t1: K.raster_points(src, ras, counts, counts, _COUNT_ONLY, t0, t1,
+        split_run(tris.shape[0], lambda t0, t1: K.raster_points(src, view, counts, counts, _COUNT_ONLY, t0, t1,
                                                                 False), GRAIN)
     offsets = np.zeros(tris.shape[0], np.int64)
     np.cumsum(counts[:-1], out=offsets[1:])
-    return Prepared(src, ras, counts, offsets, int(counts.sum()))
+    return Prepared(src, view, counts, offsets, int(counts.sum()))
 
 
 def emit(prep: Prepared, out: PointBatch) -> None:
@@ -171,7 +164,7 @@ def emit(prep: Prepared, out: PointBatch) -> None:
     for example slices of the store's pool)."""
     if prep.n:
         bad = sum(split_run(prep.counts.shape[0], lambda t0, t1: K.raster_points(
-            prep.triangles, prep.raster, prep.counts, prep.offsets, out, t0, t1, True), GRAIN))
+            prep.triangles, prep.view, prep.counts, prep.offsets, out, t0, t1, True), GRAIN))
         if bad:  # the counting and the emitting pass must agree exactly
             raise RuntimeError(f"back-projection: {bad} triangle(s) emitted other than counted")
 

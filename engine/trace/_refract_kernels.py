@@ -191,21 +191,21 @@ def _dir_to_view(view, dx, dy, dz):
 @njit_inline
 def _to_screen(view, x, y, z):
     """Continuous store-pixel coordinates of view point (x, y, z), z > 0."""
-    return (x / z + view.A) / view.s + view.GX, (view.B - y / z) / view.s + view.GY
+    return (x / z + view.a) / view.s + view.guard_x, (view.b - y / z) / view.s + view.guard_y
 
 
 @njit_inline
 def pixel_ray(view, i, j):
     """Unit world direction of store pixel (i, j)'s centre ray.
 
-    ``view.A``, ``view.B`` are the *image's* half-width and half-height and
+    ``view.a``, ``view.b`` are the *image's* half-width and half-height and
     (GX, GY) the guard band in pixels: store pixel i is image pixel i - GX,
     and its centre is computed from that integer, so a guard band leaves the
     image's own rays bit-identical.
     """
     basis = view.basis
-    x = -view.A + (i - view.GX + 0.5) * view.s
-    y = view.B - (j - view.GY + 0.5) * view.s
+    x = -view.a + (i - view.guard_x + 0.5) * view.s
+    y = view.b - (j - view.guard_y + 0.5) * view.s
     dx = basis[0, 0] * x + basis[1, 0] * y + basis[2, 0]
     dy = basis[0, 1] * x + basis[1, 1] * y + basis[2, 1]
     dz = basis[0, 2] * x + basis[1, 2] * y + basis[2, 2]
@@ -422,7 +422,7 @@ def checking_segment(view, vx, vy, vz, wx, wy, wz):
     (sx, sy, ex, ey) : floats
         Start and end, continuous store pixels.
     """
-    W, H = view.W, view.H
+    W, H = view.store_width, view.store_height
     sx, sy = _to_screen(view, vx, vy, vz)
     if wz > 1e-12:
         ex, ey = _to_screen(view, wx, wy, wz)  # the vanishing point
@@ -853,8 +853,8 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
                     ys = seg.sy + tc_in * seg.dy
                     i_lo = ti * TILE
                     j_lo = tj * TILE
-                    i_hi = min(i_lo + TILE, view.W) - 1
-                    j_hi = min(j_lo + TILE, view.H) - 1
+                    i_hi = min(i_lo + TILE, view.store_width) - 1
+                    j_hi = min(j_lo + TILE, view.store_height) - 1
                     ci = min(max(int(math.floor(xs)), i_lo), i_hi)
                     cj = min(max(int(math.floor(ys)), j_lo), j_hi)
                     step_i, tmaxi, tdi = _dda_setup(ci, seg.sx, seg.dx)
@@ -868,7 +868,7 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
                         # stretch (inverse depths inv_lo..inv_hi, relative depths c_lo..c_hi)
                         inv_lo = min(ia, ib)
                         inv_hi = max(ia, ib)
-                        p = cj * view.W + ci
+                        p = cj * view.store_width + ci
                         s0 = store.seq_start[p]
                         n = store.seq_len[p]
                         k0 = 0
@@ -995,10 +995,10 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, ou
         chain[:] = 0.0
         for j in range(oj * IMAGE_TILE, min(oj * IMAGE_TILE + IMAGE_TILE, h_img)):
             for i in range(oi * IMAGE_TILE, min(oi * IMAGE_TILE + IMAGE_TILE, w_img)):
-                si = i + view.GX
-                sj = j + view.GY
+                si = i + view.guard_x
+                sj = j + view.guard_y
                 _mark(row, (sj // TILE // GROUP) * rgw + si // TILE // GROUP)
-                p = sj * view.W + si
+                p = sj * view.store_width + si
                 dx, dy, dz = pixel_ray(view, si, sj)
                 found = 0
                 if seq_len[p] == 0:
@@ -1129,7 +1129,7 @@ def tile_intervals(tile_ids, store, view, pyramid):
     """
     seq, seq_start, seq_len, zs, flags = store.seq, store.seq_start, store.seq_len, store.z, store.flags
     tiles, tile_m = pyramid.tiles, pyramid.tile_m
-    s, W, H = view.s, view.W, view.H
+    s, W, H = view.s, view.store_width, view.store_height
     TW, KL = tiles.shape[1], tiles.shape[2]
     for q in range(tile_ids.shape[0]):
         tj = tile_ids[q] // TW

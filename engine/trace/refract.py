@@ -54,8 +54,9 @@ from engine.jit import _compiling
 from engine.trace import _refract_kernels as RK
 from engine.trace import _shadow_kernels as SK
 from engine.jit import split_run
-from engine.camera import View
+from engine.camera import View, ViewArrays
 from engine.trace._shadow_kernels import LightStoreArrays
+from engine.trace.shade import Shading
 from engine.store.meshpool import MeshTable
 
 HIT_TESTS = {"paper": RK.HIT_PAPER, "surfel": RK.HIT_SURFEL}
@@ -73,7 +74,7 @@ INTERVAL_GRAIN = 64
 RECORD_POINTS = 4
 
 __all__ = ["ChainPoint", "DEFAULT_HIT_TEST", "DEPTH_MARGIN", "HIT_TESTS", "LightStoreArrays", "MeshTable", "Pyramid",
-           "Shading", "StoreArrays", "TraceOptions", "Tracer", "ViewParams", "check_hit_test"]
+           "Shading", "StoreArrays", "TraceOptions", "Tracer", "check_hit_test"]
 
 
 def check_hit_test(hit_test: str) -> None:
@@ -143,84 +144,6 @@ class Pyramid(NamedTuple):
     group_m: np.ndarray
 
 
-class ViewParams(NamedTuple):
-    """The camera as the kernels read it (:class:`engine.camera.View`).
-
-    Attributes
-    ----------
-    eye : ndarray of shape (3,), float64
-    basis : ndarray of shape (3, 3), float64
-        Rows: right, up, forward.
-    A, B : float
-        The image's half-width and half-height on the plane z = 1.
-    GX, GY : int
-        The guard band in pixels: store pixel (i, j) is image pixel
-        (i - GX, j - GY).
-    s : float
-        Pixel size on the plane z = 1.
-    W, H : int
-        The store's width and height in pixels.
-    """
-
-    eye: np.ndarray
-    basis: np.ndarray
-    A: float
-    B: float
-    GX: int
-    GY: int
-    s: float
-    W: int
-    H: int
-
-    @classmethod
-    def of(cls, view: View) -> ViewParams:
-        return cls(np.ascontiguousarray(view.eye), np.ascontiguousarray(view.basis), view.a, view.b,
-                   view.guard_x, view.guard_y, view.s, view.store_width, view.store_height)
-
-
-class Shading(NamedTuple):
-    """Everything that colours a point and touches no point.
-
-    Attributes
-    ----------
-    materials : ndarray of shape (M, MAT_COLS), float64
-        :func:`engine.trace.shade.material_table`.
-    mat_of : ndarray of shape (S,), int32
-        Surface index -> row of ``materials``.
-    lights : ndarray of shape (L, LIGHT_COLS), float64
-        :func:`engine.trace.shade.light_table`.
-    ambient : float
-    ambient_ior : float
-    max_depth : int
-        Refractions per chain at most.
-    env_params : ndarray of shape (ENV_COLS,), float64
-    env_image : ndarray of shape (h, w, 3), float32
-        :func:`engine.trace.environment.environment_arrays`.
-    tex_atlas : ndarray of shape (T, 3), float32
-    tex_table : ndarray of shape (K, TEX_COLS), int64
-        Every texture of the scene: :func:`engine.trace.texture.texture_arrays`.
-    """
-
-    materials: np.ndarray
-    mat_of: np.ndarray
-    lights: np.ndarray
-    ambient: float
-    ambient_ior: float
-    max_depth: int
-    env_params: np.ndarray
-    env_image: np.ndarray
-    tex_atlas: np.ndarray
-    tex_table: np.ndarray
-
-    def same_as(self, other: Shading | None) -> bool:
-        """Whether ``other`` colours every point as this does (arrays that
-        are the same object, as cached images are, compare at once)."""
-        return other is not None and all(
-            (a == b) if not isinstance(a, np.ndarray)
-            else (a is b or (a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b)))
-            for a, b in zip(self, other))
-
-
 class TraceOptions(NamedTuple):
     """hit_test: ``HIT_TESTS`` code; margin: relative depth margin of a
     candidate (:data:`DEPTH_MARGIN` pixel footprints); kind: the hit test as
@@ -271,7 +194,7 @@ class Tracer:
         check_hit_test(hit_test)
         self.view = view
         self.hit_test = hit_test
-        self._params = ViewParams.of(view)
+        self._params = ViewArrays.of(view)
         self._opts = TraceOptions(HIT_TESTS[hit_test], DEPTH_MARGIN * view.s, HIT_KINDS[hit_test])
         th, tw = -(-view.store_height // RK.TILE), -(-view.store_width // RK.TILE)
         self._tile_grid = th, tw

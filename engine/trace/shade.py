@@ -80,6 +80,51 @@ def light_table(lights: tuple[Light, ...]) -> np.ndarray:
     return table
 
 
+class Shading(NamedTuple):
+    """Everything that colours a point and touches no point: the shading
+    tables of the trace (:mod:`engine.trace.refract`) and of the exact
+    tracer (:mod:`engine.reference`) alike.
+
+    Attributes
+    ----------
+    materials : ndarray of shape (M, MAT_COLS), float64
+        :func:`material_table`.
+    mat_of : ndarray of shape (S,), int32
+        Surface index -> row of ``materials``.
+    lights : ndarray of shape (L, LIGHT_COLS), float64
+        :func:`light_table`.
+    ambient : float
+    ambient_ior : float
+    max_depth : int
+        Refractions per chain at most.
+    env_params : ndarray of shape (ENV_COLS,), float64
+    env_image : ndarray of shape (h, w, 3), float32
+        :func:`engine.trace.environment.environment_arrays`.
+    tex_atlas : ndarray of shape (T, 3), float32
+    tex_table : ndarray of shape (K, TEX_COLS), int64
+        Every texture of the scene: :func:`engine.trace.texture.texture_arrays`.
+    """
+
+    materials: np.ndarray
+    mat_of: np.ndarray
+    lights: np.ndarray
+    ambient: float
+    ambient_ior: float
+    max_depth: int
+    env_params: np.ndarray
+    env_image: np.ndarray
+    tex_atlas: np.ndarray
+    tex_table: np.ndarray
+
+    def same_as(self, other: Shading | None) -> bool:
+        """Whether ``other`` colours every point as this does (arrays that
+        are the same object, as cached images are, compare at once)."""
+        return other is not None and all(
+            (a == b) if not isinstance(a, np.ndarray)
+            else (a is b or (a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b)))
+            for a, b in zip(self, other))
+
+
 class NoShadows(NamedTuple):
     """The occluders of a scene without shadows: every light is fully
     visible from every point (:func:`light_visibility` is 1)."""
@@ -180,11 +225,9 @@ def surface_color(shading, mat, u, v):
     bilinear sample, or the checker's colour (u = 1 is the last cell), or
     the material colour.
 
-    ``shading`` is any tuple with ``materials`` (:func:`material_table`),
-    ``tex_atlas`` and ``tex_table`` (:func:`engine.trace.texture.texture_arrays`):
-    the engine's :class:`engine.trace.refract.Shading` and the reference tracer's
-    :class:`engine.reference._kernels.Shading` alike, so both evaluate one
-    function.
+    ``shading`` is a :class:`Shading` (it reads ``materials``, ``tex_atlas``
+    and ``tex_table``), the trace's and the exact tracer's alike, so both
+    evaluate one function.
     """
     materials = shading.materials
     tex = materials[mat, M_TEXTURE]

@@ -30,11 +30,10 @@ import math
 import numpy as np
 
 from engine.trace import _shadow_kernels as SK
-from engine.store._raster_kernels import RasterView
 from engine.trace._shadow_kernels import FACE_COLS, LightStoreArrays
-from engine.camera import make_view
+from engine.camera import View, ViewArrays, make_view
 from engine.store.meshpool import MeshPool, MeshTable
-from engine.store.raster import NEAR, emit, prepare, prepare_in
+from engine.store.raster import emit, prepare, prepare_in
 from engine.scene import Scene
 from engine.store.pointstore import PointBatch, Store, empty_batch
 
@@ -194,6 +193,8 @@ class ShadowStores:
         """(face, :class:`engine.store.raster.Prepared`) of one surface's mesh in
         every face it has points in."""
         R = self.R
+        # the orthographic face's grid: its coordinates map the window to [-1, 1]^2 on z = 1
+        ortho = ViewArrays.of(View(np.zeros(3), np.eye(3), 1.0, 1.0, 2.0 / R, R, R))
         preps = []
         if mesh.tris.shape[0]:
             for f in range(self.faces.shape[0]):
@@ -204,8 +205,7 @@ class ShadowStores:
                     # "front" means facing the light
                     centre = face[SK.F_CX] * face[SK.F_RX:SK.F_RZ + 1] + face[SK.F_CY] * face[SK.F_UX:SK.F_UZ + 1]
                     eye = centre - 1e6 * max(face[SK.F_HALF], 1.0) * face[SK.F_FX:SK.F_FZ + 1]
-                    prep = prepare_in(self._ortho_coords(face, mesh.pos),
-                                      RasterView(1.0, 1.0, 0, 0, 2.0 / R, R, R, NEAR), mesh, eye)
+                    prep = prepare_in(self._ortho_coords(face, mesh.pos), ortho, mesh, eye)
                 else:
                     prep = prepare(self._views[f], mesh)
                 if prep.n:

@@ -59,7 +59,7 @@ def texture_arrays(materials) -> tuple[np.ndarray, np.ndarray]:
     caches them), and the atlas of one set of files is built once: the same
     arrays come back (read-only) while the files do not change, so frames
     that only key a ``repeat`` neither copy the atlas nor compare it
-    element by element (:meth:`engine.trace.refract.Shading.same_as`).
+    element by element (:meth:`engine.trace.shade.Shading.same_as`).
 
     Returns
     -------

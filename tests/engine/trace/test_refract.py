@@ -18,9 +18,9 @@ import pytest
 from conftest import glass_scene, to8
 from engine.trace import _refract_kernels as RK
 from engine.scene.loader import load_scene
-from engine.camera import make_view
+from engine.camera import ViewArrays, make_view
 from engine.reference import build_tables, render_reference, trace_ray
-from engine.trace.refract import StoreArrays, ViewParams
+from engine.trace.refract import StoreArrays
 from engine.render import HIT_TESTS, Renderer
 from engine.scene import Camera, Checker, Light, Material, Scene, Surface
 
@@ -305,7 +305,7 @@ def test_checking_segment_ends_at_the_vanishing_point_or_the_border():
     away from the eye's plane, else through a nearer point's projection out to
     the screen's border (docs/how-it-works.md's projection, independent of the kernel)."""
     view = make_view((0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0), 60.0, 64, 48)
-    vp = ViewParams.of(view)
+    vp = ViewArrays.of(view)
 
     def project(x, y, z):
         return np.array([(x / z + view.a) / view.s, (view.b - y / z) / view.s])

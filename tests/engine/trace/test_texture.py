@@ -7,7 +7,6 @@ y = fract(v * repeat[1]) H - 0.5, image row 0 at v = 0, wrapping.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import NamedTuple
 
 import imageio.v3 as iio
 import numpy as np
@@ -19,16 +18,9 @@ from engine.scene.loader import validate_scene
 from engine.reference import render_reference
 from engine.render import Renderer
 from engine.scene import Camera, Checker, Key, Material, Scene, Surface, Texture
-from engine.trace.shade import material_table, surface_color
+from engine.trace.environment import environment_arrays
+from engine.trace.shade import Shading, light_table, material_table, surface_color
 from engine.trace.texture import texture_arrays
-
-
-class _Shading(NamedTuple):
-    """What surface_color reads of the engine's and the reference's shading tuples."""
-
-    materials: np.ndarray
-    tex_atlas: np.ndarray
-    tex_table: np.ndarray
 
 
 @njit
@@ -38,8 +30,11 @@ def _colors(shading, mats, uv, out):
 
 
 def _evaluate(materials, mats, uv):
-    atlas, table = texture_arrays(materials)
-    shading = _Shading(material_table(materials), atlas, table)
+    # the engine's own tuple, so that no cache entry of engine's kernels names a type of this module
+    scene = Scene()
+    shading = Shading(material_table(materials), np.arange(len(materials), dtype=np.int32), light_table(()),
+                      float(scene.ambient), float(scene.ambient_ior), int(scene.max_depth),
+                      *environment_arrays(scene), *texture_arrays(materials))
     out = np.zeros((len(uv), 3))
     _colors(shading, np.asarray(mats, np.int64), np.ascontiguousarray(uv, np.float64), out)
     return out
