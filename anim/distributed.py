@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from anim.request import INSTALL_HINT, UsageError
+from anim.request import INSTALL_HINT, Overrides, UsageError, apply_overrides
 from anim.outputs.sink import FrameSink
 from anim.outputs.video import to_uint16, to_uint8
 from engine.render import DEFAULT_HIT_TEST
@@ -103,6 +103,11 @@ class ChunkJob:
     samples: int | None = None
 
     @property
+    def overrides(self) -> Overrides:
+        """``size``, ``samples`` and ``guard_band``, as :func:`anim.request.apply_overrides` takes them."""
+        return Overrides(self.size, self.samples, self.guard_band)
+
+    @property
     def sequences(self) -> tuple[str, ...]:
         """Every numbered PNG output as a path pattern, ``png_dir``'s first."""
         alias = (str(Path(self.png_dir) / "frame_{:04d}.png"),) if self.png_dir else ()
@@ -132,20 +137,6 @@ class ChunkResult:
     stats: list[dict]
 
 
-def job_scene(scene: str, size=None, guard_band=None, samples=None):
-    """The scene at path ``scene`` with the command line's overrides applied."""
-    from anim.sceneio import load
-
-    s = load(scene)
-    if size:
-        s = s.with_size(*size)
-    if samples is not None:
-        s = s.with_samples(samples)
-    if guard_band is not None:
-        s = replace(s, guard_band=guard_band)
-    return s
-
-
 def render_chunk(job: ChunkJob) -> ChunkResult:
     """Render one chunk (runs on a worker)."""
     from anim.driver import Driver
@@ -155,7 +146,7 @@ def render_chunk(job: ChunkJob) -> ChunkResult:
         import numba
 
         numba.set_num_threads(min(job.threads, numba.config.NUMBA_NUM_THREADS))
-    scene = job_scene(job.scene, job.size, job.guard_band, job.samples)
+    scene = apply_overrides(job.scene, job.overrides)
     driver = Driver(scene, full=job.full, hit_test=job.hit_test)
     pngs = [PngSequenceWriter(Path(seq).parent, Path(seq).name, start=job.start)
             for seq in job.sequences]

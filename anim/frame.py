@@ -12,8 +12,7 @@ IPython and Jupyter display.
 
 from __future__ import annotations
 
-import os
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -107,6 +106,9 @@ def render_frame(scene, k: int = 0, *, size: tuple[int, int] | None = None,
         N x N samples per pixel, overriding the camera's (``--samples``),
         an integer in 1..8.
 
+    The overrides are checked and applied as the command line's are
+    (:func:`anim.request.apply_overrides`).
+
     Returns
     -------
     Frame
@@ -116,25 +118,14 @@ def render_frame(scene, k: int = 0, *, size: tuple[int, int] | None = None,
     Raises
     ------
     ValueError
-        ``k`` out of range, bad ``samples``; engine.scene.loader.SceneError for a bad scene file.
+        ``k`` out of range, a bad ``size``, ``guard_band`` or ``samples``;
+        engine.scene.loader.SceneError for a bad scene file.
     """
     from anim.driver import Driver
+    from anim.request import Overrides, apply_overrides
     from engine.render import DEFAULT_HIT_TEST
 
-    if isinstance(scene, (str, os.PathLike)):
-        from anim.sceneio import load
-
-        scene = load(scene)
-    if size is not None:
-        scene = scene.with_size(*size)
-    if guard_band is not None:
-        scene = replace(scene, guard_band=guard_band)
-    if samples is not None:
-        from engine.scene.checks import MAX_SAMPLES
-
-        if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= MAX_SAMPLES:
-            raise ValueError(f"samples must be an integer in 1..{MAX_SAMPLES}, got {samples!r}")
-        scene = scene.with_samples(samples)
+    scene = apply_overrides(scene, Overrides(size, samples, guard_band))
     count = scene.frame_count
     if not 0 <= k < count:
         raise ValueError(f"frame {k}: the scene has frames 0..{count - 1}")

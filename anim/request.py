@@ -15,7 +15,8 @@ The checks run in a fixed order, so that of several mistakes the same one
 is reported as before: the outputs' names (:func:`parse_output`),
 ``--frame`` with a video, a still mixed with an animation, the cluster
 flags, the output paths, ``--crf``, ``--bit-depth``, ``--threads``,
-``--guard-band``, ``--size``, ``--samples``, the scene, the frame range, ``--resume``, the
+``--size``'s text, the overrides (``--guard-band``, ``--size``, ``--samples``:
+:func:`apply_overrides`), the scene, the frame range, ``--resume``, the
 memory, ``--stats``, and last the PNG folders, which are created (creating
 one is the only sure test that it can be written).
 """
@@ -23,19 +24,21 @@ one is the only sure test that it can be written).
 from __future__ import annotations
 
 import argparse
+import numbers
 import os
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import NamedTuple
 
 from anim.outputs.video import CRF, OutputPathError, PngSequenceWriter, check_writable, sequence_pattern
-from engine.scene.checks import MAX_SAMPLES
+from engine.scene.checks import MAX_SAMPLES, MAX_SIDE, is_number
 from engine.render import DEFAULT_HIT_TEST, HIT_TESTS
 from engine.scene import Scene
 
-__all__ = ["Cluster", "INSTALL_HINT", "Output", "Outputs", "RenderRequest", "UsageError",
-           "build_parser", "check_memory", "package_version", "parse_frames", "parse_output",
-           "parse_size"]
+__all__ = ["Cluster", "INSTALL_HINT", "Output", "Outputs", "Overrides", "RenderRequest", "UsageError",
+           "apply_overrides", "build_parser", "check_memory", "package_version", "parse_frames",
+           "parse_output", "parse_size"]
 
 INSTALL_HINT = ("needs dask.distributed, which is not installed: "
                 "pip install '.[distributed]' (or pip install 'dask[distributed]')")
@@ -60,6 +63,77 @@ def parse_size(text: str, option: str = "--size", error: type[Exception] = None,
     if not (1 <= w <= limit and 1 <= h <= limit):
         raise error(f"{option} sides must be in 1..{limit}, got {text!r}")
     return w, h
+
+
+class Overrides(NamedTuple):
+    """The command line's changes to a scene (None: the scene's own value):
+    ``--size`` (width, height), ``--samples`` and ``--guard-band``, which
+    :func:`anim.render_frame` takes as ``size``, ``samples`` and ``guard_band``."""
+
+    size: tuple[int, int] | None = None
+    samples: int | None = None
+    guard_band: float | None = None
+
+
+def _is_integer(v) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+
+def _check_overrides(overrides: Overrides, options: bool) -> None:
+    """Raise on the first override outside the scene format's bounds
+    (docs/scene-format.md: ``[camera] width``, ``height`` and ``samples``,
+    ``[scene] guard_band``); see :func:`apply_overrides` for ``options``."""
+    size, samples, guard_band = overrides
+
+    def bad(option, keyword, kind, bounds, value):
+        # argparse has typed the command line's values: its messages give the bounds only
+        text = f"{option} must be {bounds}" if options else f"{keyword} must be {kind} {bounds}"
+        return (UsageError if options else ValueError)(f"{text}, got {value!r}")
+
+    if guard_band is not None and not (is_number(guard_band) and 0.0 <= guard_band <= 1.0):
+        raise bad("--guard-band", "guard_band", "a number", "in [0, 1]", guard_band)
+    if size is not None and not (isinstance(size, (tuple, list)) and len(size) == 2
+                                 and all(_is_integer(v) and 1 <= v <= MAX_SIDE for v in size)):
+        raise bad("--size", "size", "two integers", f"in 1..{MAX_SIDE}", size)
+    if samples is not None and not (_is_integer(samples) and 1 <= samples <= MAX_SAMPLES):
+        raise bad("--samples", "samples", "an integer", f"in 1..{MAX_SAMPLES}", samples)
+
+
+def apply_overrides(scene, overrides: Overrides, *, options: bool = False) -> Scene:
+    """The request's scene: ``scene`` with the command line's overrides applied.
+
+    The one place they are checked and applied, for the local frames
+    (:meth:`RenderRequest.from_args`), the Dask chunks
+    (:func:`anim.distributed.render_chunk`) and :func:`anim.render_frame`
+    alike.  They are checked before the scene is loaded.
+
+    Parameters
+    ----------
+    scene : engine.scene.Scene or str or PathLike
+        A scene, or the path of a scene file (loaded with :func:`anim.sceneio.load`).
+    overrides : Overrides
+    options : bool
+        Whether a mistake is the command line's: a :class:`UsageError`
+        naming the option (``--samples``); else a ValueError naming the
+        keyword argument (``samples``).
+
+    Returns
+    -------
+    engine.scene.Scene
+    """
+    _check_overrides(overrides, options)
+    if isinstance(scene, (str, os.PathLike)):
+        from anim.sceneio import load
+
+        scene = load(scene)
+    size, samples, guard_band = overrides
+    if size is not None:
+        scene = scene.with_size(*size)
+    if samples is not None:
+        scene = scene.with_samples(samples)
+    if guard_band is not None:
+        scene = replace(scene, guard_band=guard_band)
+    return scene
 
 
 def parse_frames(text: str, count: int) -> tuple[int, int]:
@@ -372,8 +446,6 @@ class RenderRequest:
             One line each; nothing is written (the PNG folder is created
             only when every other check has passed).
         """
-        from anim.sceneio import load
-
         targets = tuple(parse_output(text) for text in args.output)
         _check_frame_option(args, targets)
         cluster = _cluster(args, targets) if args.workers is not None or args.scheduler else None
@@ -383,18 +455,8 @@ class RenderRequest:
                                                             for t in targets)):
             raise UsageError(f"--bit-depth {args.bit_depth} is for PNG output; video and GIF are 8-bit")
         _check_threads(args.threads)
-        if args.guard_band is not None and not (0.0 <= args.guard_band <= 1.0):
-            raise UsageError(f"--guard-band must be in [0, 1], got {args.guard_band}")
         size = parse_size(args.size) if args.size is not None else None
-        if args.samples is not None and not 1 <= args.samples <= MAX_SAMPLES:
-            raise UsageError(f"--samples must be in 1..{MAX_SAMPLES}, got {args.samples}")
-        scene = load(args.scene)
-        if size:
-            scene = scene.with_size(*size)
-        if args.samples is not None:
-            scene = scene.with_samples(args.samples)
-        if args.guard_band is not None:
-            scene = replace(scene, guard_band=args.guard_band)
+        scene = apply_overrides(args.scene, Overrides(size, args.samples, args.guard_band), options=True)
         a, b = _frame_range(args, targets, scene.frame_count)
         outputs = Outputs(targets, args.png_dir, Path(args.stats) if args.stats else None,
                           args.resume, args.quiet, args.crf, args.bit_depth)
@@ -413,6 +475,11 @@ class RenderRequest:
     def from_argv(cls, argv: list[str]) -> "RenderRequest":
         """``from_args(build_parser().parse_args(argv))``; argparse's mistakes exit (SystemExit)."""
         return cls.from_args(build_parser().parse_args(argv))
+
+    @property
+    def overrides(self) -> Overrides:
+        """``--size``, ``--samples`` and ``--guard-band``, as :func:`apply_overrides` takes them."""
+        return Overrides(self.size, self.samples, self.guard_band)
 
     @property
     def start(self) -> int:

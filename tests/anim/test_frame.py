@@ -66,3 +66,21 @@ def test_render_frame_mistakes():
     for bad in (0, 9, 2.0, True):
         with pytest.raises(ValueError, match=r"samples must be an integer in 1\.\.8, got "):
             anim.render_frame(EDITS, 0, samples=bad)
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"guard_band": 1.5}, r"^guard_band must be a number in \[0, 1\], got 1\.5$"),
+    ({"guard_band": True}, r"^guard_band must be a number in \[0, 1\], got True$"),
+    ({"size": (0, 30)}, r"^size must be two integers in 1\.\.16384, got \(0, 30\)$"),
+    ({"size": (40, 16385)}, r"^size must be two integers in 1\.\.16384, got \(40, 16385\)$"),
+    ({"size": (40.0, 30)}, r"^size must be two integers in 1\.\.16384"),
+    ({"size": 40}, r"^size must be two integers in 1\.\.16384, got 40$"),
+])
+def test_render_frame_checks_every_override_as_the_scene_format_bounds_them(tmp_path, overrides, message):
+    """The bounds of docs/scene-format.md ([camera] width and height, [scene]
+    guard_band), checked before the scene is even read: a missing file is not
+    what the message names."""
+    with pytest.raises(ValueError, match=message):
+        anim.render_frame(EDITS, 0, **overrides)
+    with pytest.raises(ValueError, match=message):
+        anim.render_frame(tmp_path / "missing.toml", 0, **overrides)
