@@ -122,9 +122,10 @@ class View:
 
 
 class ViewArrays(NamedTuple):
-    """The camera as every kernel reads it (store, trace, exact tracer,
-    light stores): a :class:`View`'s numbers, under the same names, built
-    by :meth:`of`.
+    """The camera as every kernel reads it (back-projection, the trace, the
+    exact tracer): a :class:`View`'s numbers under its names, built by
+    :meth:`of`.  (The near plane is :data:`NEAR` for every view; the store's
+    half-width ``store_a`` is ``a + guard_x * s``, and ``store_b`` alike.)
 
     Attributes
     ----------
@@ -133,38 +134,32 @@ class ViewArrays(NamedTuple):
         Rows r, up', f.
     a, b : float
         The image's half-width and half-height on the plane z = 1.
-    s : float
-        Pixel size on the plane z = 1.
     guard_x, guard_y : int
         Guard band: store pixel (i, j) is image pixel (i - guard_x, j - guard_y).
+    s : float
+        Pixel size on the plane z = 1.
     store_width, store_height : int
         The store's size in pixels, guard band included.
-    store_a, store_b : float
-        The store's half-width and half-height on the plane z = 1.
-    near : float
-        Near plane, view-space z: points closer are not stored.
     """
 
+    # Only what the kernels read: three more scalars made the trace 25 % slower (warm, one thread).
     eye: np.ndarray
     basis: np.ndarray
     a: float
     b: float
-    s: float
     guard_x: int
     guard_y: int
+    s: float
     store_width: int
     store_height: int
-    store_a: float
-    store_b: float
-    near: float
 
     @classmethod
     def of(cls, view: View) -> ViewArrays:
-        """The numbers of ``view``, with the near plane :data:`NEAR`."""
+        """The numbers of ``view``."""
         return cls(np.ascontiguousarray(view.eye, dtype=np.float64),
                    np.ascontiguousarray(view.basis, dtype=np.float64), float(view.a), float(view.b),
-                   float(view.s), int(view.guard_x), int(view.guard_y), int(view.store_width),
-                   int(view.store_height), float(view.store_a), float(view.store_b), NEAR)
+                   int(view.guard_x), int(view.guard_y), float(view.s), int(view.store_width),
+                   int(view.store_height))
 
 
 def make_view(eye, look_at, up, fov, width, height, guard_band: float = 0.0) -> View:

@@ -981,6 +981,9 @@ def _inside_store(view, rec, n):
     (view z > 0) and project inside the store's view, guard band included?"""
     eye = view.eye
     basis = view.basis
+    # the store's half-width and half-height, as engine.camera.View.store_a and store_b are
+    store_a = view.a + view.guard_x * view.s
+    store_b = view.b + view.guard_y * view.s
     for k in range(n):
         qx = rec[k, R_PX] - eye[0]
         qy = rec[k, R_PY] - eye[1]
@@ -990,8 +993,8 @@ def _inside_store(view, rec, n):
             return False
         vx = basis[0, 0] * qx + basis[0, 1] * qy + basis[0, 2] * qz
         vy = basis[1, 0] * qx + basis[1, 1] * qy + basis[1, 2] * qz
-        X = (vx / vz + view.store_a) / view.s
-        Y = (view.store_b - vy / vz) / view.s
+        X = (vx / vz + store_a) / view.s
+        Y = (store_b - vy / vz) / view.s
         if not (X >= 0.0 and X < view.store_width and Y >= 0.0 and Y < view.store_height):
             return False
     return True

@@ -44,6 +44,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from engine.camera import NEAR
 from engine.store._curved_kernels import V_BEND, CurvedTriangle, curved_crossing
 from engine.jit import njit, njit_force, njit_inline, njit_sub
 
@@ -108,7 +109,7 @@ def _inside(e, wx, wy, wz):
 def _bbox(v, tri, view):
     """Store pixel bounds (i0, i1, j0, j1) inclusive of a triangle clipped to
     z >= near (``view`` an :class:`engine.camera.ViewArrays`)."""
-    a, b, gx, gy, s, near = view.a, view.b, view.guard_x, view.guard_y, view.s, view.near
+    a, b, gx, gy, s, near = view.a, view.b, view.guard_x, view.guard_y, view.s, NEAR
     width, height = view.store_width, view.store_height
     xmin = 1e300
     xmax = -1e300
@@ -248,7 +249,7 @@ def _triangle(src, view, t, out, out_start, limit):
     """
     write = limit >= 0
     v, tris, wpos, nrm, uv, vtx, eye = src.v, src.tris, src.pos, src.nrm, src.uv, src.vtx, src.eye
-    a, b, gx, gy, s, near = view.a, view.b, view.guard_x, view.guard_y, view.s, view.near
+    a, b, gx, gy, s, near = view.a, view.b, view.guard_x, view.guard_y, view.s, NEAR
     width = view.store_width
     o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri = (out.pix, out.z, out.pos, out.nrm, out.uv,
                                                       out.flags, out.tri)
