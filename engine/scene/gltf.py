@@ -1,6 +1,6 @@
 """glTF 2.0 assets (``.gltf`` with its files, ``.glb``): read once, decoded with numpy.
 
-docs/scene-format.md "Importing glTF 2.0" says what a file becomes; this
+docs/scene-format.md "glTF 2.0 files" says what a file becomes; this
 module reads it, and :mod:`engine.scene.gltf_scene` maps it onto the scene
 model.  pygltflib parses the JSON document into its typed model of the
 format (every property, with the format's defaults, extensions as plain
@@ -47,7 +47,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from engine.scene.timeline import slerp
+from engine.kinds.surfaces import slerp
 
 __all__ = ["Asset", "Channel", "EXTENSIONS", "GltfError", "GltfWarning", "IDENTITY", "Primitive", "compose",
            "decompose", "hermite", "is_gltf", "quat_mul", "quat_rotate", "read_gltf"]

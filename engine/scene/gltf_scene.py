@@ -1,4 +1,4 @@
-"""glTF 2.0 files as scenes, or as parts of a TOML scene (docs/scene-format.md "Importing glTF 2.0").
+"""glTF 2.0 files as scenes, or as parts of a TOML scene (docs/scene-format.md "glTF 2.0 files").
 
 :func:`import_gltf` maps one file (read by :mod:`engine.scene.gltf`) onto the
 scene model: every triangle primitive of the chosen scene's nodes, in node
@@ -155,7 +155,7 @@ def _number(asset: Asset, table: Mapping, key: str, default: float, what: str) -
 
 def gltf_material(asset: Asset, index: int | None, notes: _Notes | None = None) -> Material:
     """The format's material of glTF material ``index`` (None: glTF's default
-    material), docs/scene-format.md "Importing glTF 2.0", Materials."""
+    material), docs/scene-format.md "glTF 2.0 files", Materials."""
     import pygltflib
 
     notes = notes if notes is not None else _Notes(asset.name)

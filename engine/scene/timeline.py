@@ -21,7 +21,7 @@ Semantics (docs/scene-format.md, "Animation"):
   is that of the latest key with time <= t.  Tuples interpolate
   component-wise (nested ones too, for example bezier control points or hair
   strands) when both keys have the same shape; otherwise the segment steps.
-  A surface's ``quaternion`` interpolates spherically (:func:`slerp`, the
+  A surface's ``quaternion`` interpolates spherically (:func:`engine.kinds.surfaces.slerp`, the
   shorter arc), after the ease.
 - An animator (Python scene modules: field path -> function of time) overrides
   the keys of its field.
@@ -49,6 +49,7 @@ from dataclasses import dataclass, replace
 from numbers import Real
 from typing import Any, Callable
 
+from engine.kinds.surfaces import slerp
 from engine.scene.fields import EASES, FIELDS, SLERP, STEP, STEP_FIELDS, keyable
 from engine.scene.model import Checker, Key, Scene, Surface
 
@@ -81,37 +82,6 @@ def lerp(a, b, s: float):
     if a == b:
         return a
     return (1.0 - s) * a + s * b
-
-
-def slerp(a, b, s: float) -> tuple[float, float, float, float]:
-    """Spherical linear interpolation of quaternions (x, y, z, w), along the
-    shorter arc: the unit quaternion at the share ``s`` of the angle from
-    ``a`` to ``b`` (or to ``-b``, which is the same rotation, when
-    ``a . b < 0``).  ``a`` and ``b`` may have any non-zero length; equal
-    keys give ``a`` itself.
-
-    ``sin((1 - s) theta) / sin(theta) a + sin(s theta) / sin(theta) b`` of
-    the unit quaternions, theta their angle; where theta is below 1e-6 rad,
-    their normalised linear blend (the same to float precision).
-    """
-    if a == b:
-        return a
-    na = math.sqrt(sum(x * x for x in a))
-    nb = math.sqrt(sum(x * x for x in b))
-    ua = tuple(x / na for x in a)
-    ub = tuple(x / nb for x in b)
-    d = sum(x * y for x, y in zip(ua, ub))
-    if d < 0.0:
-        ub, d = tuple(-x for x in ub), -d
-    theta = math.acos(min(d, 1.0))
-    if theta < 1e-6:
-        out = tuple((1.0 - s) * x + s * y for x, y in zip(ua, ub))
-    else:
-        sin = math.sin(theta)
-        wa, wb = math.sin((1.0 - s) * theta) / sin, math.sin(s * theta) / sin
-        out = tuple(wa * x + wb * y for x, y in zip(ua, ub))
-    n = math.sqrt(sum(x * x for x in out))
-    return tuple(x / n for x in out)
 
 
 def smoothstep(s: float) -> float:

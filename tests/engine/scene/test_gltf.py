@@ -1,5 +1,5 @@
 """glTF 2.0 import (engine/scene/gltf.py, engine/scene/gltf_scene.py; docs/scene-format.md
-"Importing glTF 2.0").
+"glTF 2.0 files").
 
 What each test compares with:
 
@@ -30,7 +30,8 @@ from anim.cli import main
 from anim.driver import Driver
 from anim.sceneio import load
 from anim.timeline import Timeline
-from engine.kinds.meshfile import placed_mesh, read_mesh
+from engine.kinds.mesh import triangles as placed_mesh
+from engine.kinds.meshfile import read_mesh
 from engine.render import Renderer
 from engine.scene.checks import SceneError
 from engine.scene.gltf import GltfError, GltfWarning, read_gltf
