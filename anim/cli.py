@@ -1,5 +1,8 @@
 """Command line: ``python -m anim render SCENE -o OUT [-o OUT ...] [options]``.
 
+``python -m anim preview SCENE`` serves a live preview in the browser instead
+(:mod:`anim.preview`, docs/preview.md).
+
 OUT is named as people expect: ``.mp4`` (H.264) and ``.webm`` (VP9) write
 the animation (``--frames A:B``, half-open frame indices; ``--crf``
 quality), so do ``.gif`` and ``frames/f_####.png`` (numbered PNGs, the run
@@ -27,6 +30,7 @@ from contextlib import contextmanager
 from anim.compiling import CompileNotice
 from anim.distributed import ClusterError, render_cluster
 from anim.driver import Driver
+from anim.preview import command as preview_command
 from anim.request import (RenderRequest, UsageError, check_memory, parse_frames, parse_size)
 from anim.request import build_parser as _build_parser
 from anim.outputs.sink import FrameSink, finished_png
@@ -41,7 +45,11 @@ _frames = parse_frames
 
 
 def build_parser() -> argparse.ArgumentParser:
-    return _build_parser(description=__doc__.splitlines()[0])
+    p = _build_parser(description=__doc__.splitlines()[0])
+    # the sub-commands' action (argparse keeps it with the parser's actions)
+    commands = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
+    preview_command.add_parser(commands)  # discrete-refraction preview SCENE (docs/preview.md)
+    return p
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -52,6 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2 if exc.code else 0
     try:
         with _scene_warnings():
+            if args.command == "preview":
+                return preview_command.run(args)
             return render(RenderRequest.from_args(args))
     except (SceneError, UsageError, OutputPathError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from anim.preview.chain import pixel_report, surface_opacity as _opacity, vec_text as _vec
 from engine.scene.loader import SceneError
 from engine.render import DEFAULT_HIT_TEST, HIT_TESTS
 from tools._common import ToolError, parse_size
@@ -164,12 +165,6 @@ def point_colors(materials, mat_of, sid, uv, tex_atlas=None, tex_table=None) -> 
     return np.rint(np.clip(rgb, 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
-def _opacity(renderer, sid):
-    from engine.trace.shade import M_OPACITY
-
-    return renderer.materials[renderer.mat_of[sid], M_OPACITY]
-
-
 # -- a light's store as a cloud -------------------------------------------------
 def light_cloud(renderer, k: int) -> dict[str, np.ndarray]:
     """Light ``k``'s points in the light stores, in canonical order (pixel, then key).
@@ -277,32 +272,6 @@ def light_summary(renderer, k: int, max_points: int) -> str:
     lit = seq_len[seq_len > 0]
     lines.append(f"mean sequence {lit.mean() if lit.size else 0.0:.2f}, max {int(seq_len.max(initial=0))}")
     lines.append(f"showing {min(n, max_points)} of {n} points")
-    return "\n".join(lines)
-
-
-def _vec(v):
-    return "(" + ", ".join(f"{c:+.4f}" for c in v) + ")"
-
-
-def pixel_report(renderer, x: int, y: int, colour, chain) -> str:
-    """The store sequence of image pixel (x, y) and the chain its trace found."""
-    v, st = renderer.view, renderer.store
-    ids = [s.id for s in renderer.scene.surfaces]
-    si, sj = x + v.guard_x, y + v.guard_y
-    seq = st.sequence(si, sj)
-    lines = [f"pixel ({x}, {y}) [store ({si}, {sj})]: colour ({colour[0]:.4f}, {colour[1]:.4f}, "
-             f"{colour[2]:.4f}), sequence of {seq.size} point(s)"]
-    lines.append("  #  z          surface         opacity  face   normal")
-    for k, h in enumerate(seq):
-        face = "front" if st.flags[h] & 1 else "back"
-        lines.append(f"  {k:<2} {st.z[h]:<10.5f} {st.sid[h]:>2} {ids[st.sid[h]]:<12} "
-                     f"{_opacity(renderer, st.sid[h]):<8.3f} {face:<6} {_vec(st.nrm[h])}")
-    lines.append(f"  chain of {len(chain)} point(s):")
-    lines.append("  #  surface         opacity  threshold   found in pixel  position")
-    for k, c in enumerate(chain):
-        found = f"({c.pixel[0] - v.guard_x}, {c.pixel[1] - v.guard_y})"
-        lines.append(f"  {k:<2} {c.surface:>2} {c.surface_id:<12} {c.opacity:<8.3f} {c.threshold:<11.6f} "
-                     f"{found:<15} {_vec(c.position)}")
     return "\n".join(lines)
 
 

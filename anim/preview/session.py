@@ -1,0 +1,325 @@
+"""The preview's one renderer: frames, hot reload and pixel chains.
+
+A :class:`Session` keeps one :class:`anim.driver.Driver` alive for the life
+of the preview, so every frame after the first is incremental: scrubbing
+to frame k is the timeline frame k after the frame on screen, a camera
+orbit is a camera change (:mod:`anim.preview.orbit`), and a reload of the
+edited scene file is a timeline frame too.  The reloaded scene's timeline
+replaces the driver's, and the driver compares the new state with the one
+on screen (:meth:`engine.scene.Surface.geometry_state`), so only the
+surfaces whose definition changed are re-tessellated
+(:meth:`engine.render.Renderer.update`).
+
+Files the scene names are watched too (:mod:`anim.preview.watch`).  A mesh
+file that changed under a surface whose definition did not is
+re-tessellated from the new file (:meth:`engine.render.Renderer.update_surface`);
+an environment image that changed is read again by the next frame's tables
+(the engine's image cache is keyed by the file's size and time); a texture
+that changed rebuilds the renderer, because the material tables compare
+textures by path.
+
+Everything that touches the renderer runs on one thread of the session's
+own (numba's kernels and the store are not for concurrent use); the
+server's request threads and the watcher hand it jobs and wait.  A bad
+request value raises :class:`BadRequest`; an invalid edit keeps the last
+good scene and frame and is reported as the loader's one-line message.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable, Mapping
+
+from anim.compiling import CompileNotice
+from anim.driver import Driver
+from anim.frame import Frame
+from anim.preview.chain import pixel_report
+from anim.preview.orbit import Orbit, OrbitTimeline
+from anim.preview.png import encode_png
+from anim.preview.watch import Watcher, file_stamp
+from anim.request import UsageError, check_memory
+from anim.sceneio import load
+from engine.render import DEFAULT_HIT_TEST
+from engine.scene import Scene
+from engine.scene.loader import SceneError
+
+__all__ = ["BadRequest", "Session", "named_files"]
+
+#: Seconds between the page's compile notices while numba compiles.
+NOTICE_EVERY = 0.5
+
+
+class BadRequest(ValueError):
+    """A request value that cannot be served (a frame out of range, a pixel outside the image)."""
+
+
+def named_files(scene: Scene) -> list[str]:
+    """The absolute paths of the files ``scene`` names: meshes, textures, the environment image."""
+    paths = []
+    for s in scene.surfaces:
+        path = s.geometry.get("path") if isinstance(s.geometry, Mapping) else None
+        if isinstance(path, str):
+            paths.append(path)
+        texture = getattr(s.material, "texture", None)
+        if texture is not None:
+            paths.append(texture.path)
+    env = scene.environment
+    if env is not None and env.kind == "image" and env.path:
+        path = env.path
+        if not os.path.isabs(path) and not os.path.exists(path) and scene.source:
+            path = os.path.join(os.path.dirname(os.path.abspath(scene.source)), path)
+        paths.append(path)
+    return list(dict.fromkeys(os.path.abspath(p) for p in paths))
+
+
+def _texture_paths(scene: Scene) -> set[str]:
+    return {os.path.abspath(s.material.texture.path) for s in scene.surfaces
+            if getattr(s.material, "texture", None) is not None}
+
+
+class Session:
+    """One scene file, its renderer and the frame on screen.
+
+    Parameters
+    ----------
+    scene_path : str
+        A ``.toml`` scene file or a ``.py`` scene module.
+    size : (int, int), optional
+        (width, height) overriding the camera's, at every load.
+    hit_test : {"paper", "surfel"}
+    publish : callable, optional
+        ``publish(event, data)`` tells the pages: ``"state"`` (the scene, the
+        error), ``"frame"`` (a new frame of the view on screen is ready),
+        ``"compiling"``.
+    stream : text file, optional
+        Where the compile notice is printed (default ``sys.stderr``).
+
+    Raises
+    ------
+    engine.scene.loader.SceneError, anim.request.UsageError
+        The scene cannot be loaded, or needs more memory than half the
+        machine's (before anything starts).
+    """
+
+    def __init__(self, scene_path: str, size: tuple[int, int] | None = None,
+                 hit_test: str = DEFAULT_HIT_TEST, publish: Callable[[str, dict], None] | None = None,
+                 stream=None):
+        self.scene_path = os.path.abspath(scene_path)
+        self.size = size
+        self.hit_test = hit_test
+        self.publish = publish or (lambda event, data: None)
+        self.stream = sys.stderr if stream is None else stream
+        self._lock = threading.Lock()  # the snapshot the request threads read
+        self.scene = self._load()
+        self._stamps = {p: file_stamp(p) for p in named_files(self.scene)}
+        self.version = 1
+        self.error: str | None = None
+        self.k = 0
+        self.orbit = Orbit()
+        self.driver = Driver(self.scene, hit_test=hit_test)
+        self.driver.timeline = OrbitTimeline(self.scene)
+        self._shown = None  # (version, k, orbit) of the cached frame
+        self._png = b""
+        self._info: dict = {}
+        self._executor = ThreadPoolExecutor(1, thread_name_prefix="preview-render")
+        self._reload_queued = False
+        self._notice: CompileNotice | None = None
+        self._compile = {"compiled": False, "active": False, "seconds": 0.0}
+        self._closed = threading.Event()
+        self._first = None
+        self.watcher = Watcher(self.scene_path, lambda paths: self.request_reload())
+        self.watcher.watch(self._stamps, self._stamps)
+
+    # -- life ---------------------------------------------------------------
+    def start(self) -> Session:
+        """Start rendering the first frame (and compiling, on a cold cache) and watching the files."""
+        from engine.jit import warmup
+
+        self._notice = CompileNotice(stream=self.stream).__enter__()
+        # on an empty cache the trace kernels compile in a second process meanwhile (engine/jit/warmup.py)
+        warmup.start(hit_test=self.hit_test, animated=True)
+        threading.Thread(target=self._tick, name="preview-compile", daemon=True).start()
+        self._first = self._executor.submit(self._show, 0, Orbit())
+        self.watcher.start()
+        return self
+
+    def close(self) -> None:
+        from engine.jit import warmup
+
+        self._closed.set()
+        self.watcher.close()
+        self._executor.shutdown(wait=True, cancel_futures=True)
+        warmup.cancel()
+        if self._notice is not None:
+            self._notice.close()
+
+    def _tick(self) -> None:
+        """Tell the pages while numba compiles (the first start on a cold cache)."""
+        last = 0.0
+        while not self._closed.wait(NOTICE_EVERY):
+            notice = self._notice
+            if notice is None or not notice.compiled:
+                continue
+            seconds = notice.seconds
+            active = seconds > last
+            if active or self._compile["active"]:
+                with self._lock:
+                    self._compile = {"compiled": True, "active": active, "seconds": round(seconds, 1)}
+                self.publish("compiling", dict(self._compile))
+            last = seconds
+
+    def _run(self, fn, *args):
+        """Run ``fn(*args)`` on the render thread and return its result (or raise its error)."""
+        return self._executor.submit(fn, *args).result()
+
+    # -- what the pages ask for ---------------------------------------------
+    def state(self) -> dict:
+        """The scene as the page shows it, and the last reload's error (None if it loaded)."""
+        with self._lock:
+            scene, n = self.scene, self.scene.camera.samples
+            return {
+                "version": self.version, "name": scene.name, "source": os.path.basename(self.scene_path),
+                "frame_count": scene.frame_count, "fps": scene.fps,
+                "width": scene.camera.width, "height": scene.camera.height, "samples": n,
+                "error": self.error, "frame": self.k, "orbit": self.orbit._asdict(),
+                "compiling": dict(self._compile),
+            }
+
+    def frame(self, k: int, orbit: Orbit = Orbit()) -> tuple[bytes, dict]:
+        """Frame ``k`` of the current scene seen through ``orbit``: (PNG bytes, its statistics).
+
+        Raises
+        ------
+        BadRequest
+            ``k`` is not a frame of the scene.
+        """
+        return self._run(self._show, k, orbit)
+
+    def chain(self, k: int, orbit: Orbit, x: int, y: int) -> str:
+        """The refraction chain of image pixel (x, y) in frame ``k`` (:func:`anim.preview.chain.pixel_report`).
+
+        With N x N samples per pixel, the chain is that of the sample nearest
+        the pixel's centre, (N x + N // 2, N y + N // 2) of the sample grid.
+        """
+        return self._run(self._chain, k, orbit, x, y)
+
+    def request_reload(self) -> None:
+        """Load the scene file again, on the render thread (one reload queued at a time)."""
+        with self._lock:
+            if self._reload_queued or self._closed.is_set():
+                return
+            self._reload_queued = True
+        try:
+            self._executor.submit(self._reload)
+        except RuntimeError:  # closing: the executor takes no more jobs
+            pass
+
+    # -- on the render thread -----------------------------------------------
+    def _load(self) -> Scene:
+        scene = load(self.scene_path)
+        if self.size is not None:
+            scene = scene.with_size(*self.size)
+        check_memory(scene, 0, scene.frame_count, None)
+        return scene
+
+    def _show(self, k: int, orbit: Orbit, retessellated: tuple[str, ...] = ()) -> tuple[bytes, dict]:
+        count = self.scene.frame_count
+        if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < count:
+            raise BadRequest(f"frame {k!r}: the scene has frames 0..{count - 1}")
+        key = (self.version, k, orbit)
+        if key == self._shown:
+            return self._png, self._info
+        driver = self.driver
+        driver.timeline.orbit = orbit
+        t0 = time.perf_counter()
+        try:
+            image, stats = driver.render(k)
+        except Exception:
+            driver.renderer = None  # a renderer that failed half-way is not trusted again
+            self._shown = None
+            raise
+        t1 = time.perf_counter()
+        png = encode_png(Frame(image).to_uint8())
+        t2 = time.perf_counter()
+        info = stats.as_dict()
+        info["retessellated"] = list(retessellated) + [s for s in info["retessellated"]
+                                                       if s not in retessellated]
+        info["surfaces_retessellated"] = len(info["retessellated"])
+        info.update(version=self.version, frame_count=count, ms=round(1e3 * (t1 - t0), 3),
+                    ms_encode=round(1e3 * (t2 - t1), 3),
+                    tiles_retraced=int(driver.renderer.last_retraced_tiles), orbit=orbit._asdict())
+        with self._lock:
+            self.k, self.orbit = k, orbit
+        self._shown, self._png, self._info = key, png, info
+        return png, info
+
+    def _chain(self, k: int, orbit: Orbit, x: int, y: int) -> str:
+        self._show(k, orbit)
+        camera = self.scene.camera
+        w, h, n = camera.width, camera.height, camera.samples
+        for name, value, most in (("x", x, w), ("y", y, h)):
+            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < most:
+                raise BadRequest(f"pixel {name} = {value!r} is outside the {w}x{h} image "
+                                 f"({name} in 0..{most - 1})")
+        sx, sy = n * x + n // 2, n * y + n // 2
+        renderer = self.driver.renderer
+        colour, chain = renderer.trace_pixel(sx, sy)
+        return pixel_report(renderer, sx, sy, colour, chain)
+
+    def _reload(self) -> None:
+        with self._lock:
+            self._reload_queued = False
+        before = {p: file_stamp(p) for p in self._stamps}  # stamped before reading: a later write is seen again
+        try:
+            scene = self._load()
+        except (SceneError, UsageError) as exc:
+            with self._lock:
+                self.error = str(exc)
+            self.publish("state", self.state())
+            return
+        named = named_files(scene)
+        stamps = {p: before[p] if p in before else file_stamp(p) for p in named}
+        self.watcher.watch(named, stamps)
+        touched = {p for p in named if p in self._stamps and stamps[p] != self._stamps[p]}
+        self._stamps = stamps
+        timeline = OrbitTimeline(scene, self.orbit)
+        k = min(self.k, scene.frame_count - 1)
+        forced = self._touch_meshes(timeline, k, touched)
+        if touched & _texture_paths(scene):
+            self.driver.renderer = None
+        self.driver.timeline = timeline
+        with self._lock:
+            self.scene, self.error = scene, None
+            self.version += 1
+        self.publish("state", self.state())
+        try:
+            _, info = self._show(k, self.orbit, forced)
+        except Exception as exc:  # noqa: BLE001  (shown in the page; the preview stays up)
+            with self._lock:
+                self.error = f"{os.path.basename(self.scene_path)}: the frame failed: {type(exc).__name__}: {exc}"
+            self.publish("state", self.state())
+            return
+        self.publish("frame", info)
+
+    def _touch_meshes(self, timeline: OrbitTimeline, k: int, touched: set[str]) -> tuple[str, ...]:
+        """Re-tessellate the mesh surfaces whose file changed on disk but whose definition did not
+        (those whose definition changed are the driver's); their ids."""
+        renderer = self.driver.renderer
+        if not touched or renderer is None:
+            return ()
+        old = renderer.scene
+        new = timeline.at(timeline.frame_time(k))
+        if len(old.surfaces) != len(new.surfaces):  # the driver rebuilds everything
+            return ()
+        forced = []
+        for index, (a, b) in enumerate(zip(old.surfaces, new.surfaces)):
+            path = a.geometry.get("path") if a.kind == "mesh" else None
+            if path is not None and os.path.abspath(path) in touched \
+                    and a.geometry_state() == b.geometry_state():
+                renderer.update_surface(index, a)
+                forced.append(b.id)
+        return tuple(forced)
