@@ -222,7 +222,7 @@
       // the chain of the frame on screen (not of one still on its way)
       const shown = preview.shown ? {k: preview.shown.k, ...preview.shown.info.orbit} : view();
       const r = await fetch(url("/chain", {...shown, x, y}), {cache: "no-store"});
-      preview.chain = await r.text();
+      preview.chain = (await r.text()).replace(/\n$/, "");  // the server ends its text with a newline
     } catch (err) {
       preview.chain = "no answer from the preview (stopped?)";
     }
