@@ -56,6 +56,16 @@ def test_every_scene_file_is_package_data():
     assert [f for f in files if not any(fnmatch(f, g) and f.count("/") == g.count("/") for g in globs)] == []
 
 
+def test_the_preview_page_is_package_data_and_its_browser_tests_are_in_the_test_extra():
+    globs = PYPROJECT["tool"]["setuptools"]["package-data"]["anim"]
+    folder = ROOT / "anim"
+    files = [p.relative_to(folder).as_posix() for p in folder.rglob("*")
+             if p.is_file() and p.suffix not in (".py", ".pyc")]
+    assert {"preview/page.html", "preview/page.js"} <= set(files)
+    assert [f for f in files if not any(fnmatch(f, g) and f.count("/") == g.count("/") for g in globs)] == []
+    assert "playwright" in _requirement_names(PYPROJECT["project"]["optional-dependencies"]["test"])
+
+
 def test_tools_find_the_scenes_through_the_package():
     assert scene_folder() == ROOT / "scenes"  # run from the checkout: the repository's copy
     assert accuracy.SCENE_DIR == scene_folder("accuracy") and any(accuracy.SCENE_DIR.glob("*.toml"))
@@ -129,8 +139,10 @@ def test_the_wheel_works_in_a_fresh_venv_from_another_folder(tmp_path):
     here.mkdir()
     probe = ("import engine, sys; from tools._common import scene_folder; "
              "print(engine.__file__); print(scene_folder()); print(engine.__version__); "
-             "import anim.cli, anim.driver, engine.render; print('pyvista' in sys.modules or 'vtk' in sys.modules)")
-    engine_file, scenes, version, visual = _run([python, "-c", probe], here, env).stdout.split()
+             "import anim.cli, anim.driver, engine.render; print('pyvista' in sys.modules or 'vtk' in sys.modules); "
+             "from importlib import resources; print(resources.files('anim.preview').joinpath('page.js').is_file())")
+    engine_file, scenes, version, visual, page = _run([python, "-c", probe], here, env).stdout.split()
+    assert page == "True"  # the preview's page is in the wheel
     assert Path(engine_file).is_relative_to(venv) and Path(scenes).is_relative_to(venv)
     assert version == PYPROJECT["project"]["version"]
     assert visual == "False"

@@ -42,6 +42,12 @@ and without them, alternating in one run (full frame, trace, and the
 incremental frame in which the small opaque ball moves), for each
 ``--shadow-resolutions`` entry.
 
+``--preview`` instead measures the live preview in a real browser (issue 31,
+:mod:`tools.preview_bench`): the median of 20 edits moving one small surface
+at 640 x 480, from the scene file written to the new frame decoded in the
+page, against the renderer's incremental frame time; and scrubbing the demo,
+frames per second in the page against the renderer alone.
+
 ``--samples 1,2,3`` instead measures what anti-aliasing costs: the ``glass``
 scene at each ``[camera] samples`` value, alternating in one run (full
 frame, trace, and the incremental frame in which the small opaque ball
@@ -785,6 +791,18 @@ def mesh_markdown(rows) -> str:
         f"{bp['mesh_geometry_backproject_ms']:.2f} = {bp['mesh_over_param_with_geometry']:.2f}x |"])
 
 
+def preview_bench(json_path: str | None) -> int:
+    """``--preview``: the live preview's goals (:mod:`tools.preview_bench`), printed as markdown."""
+    from tools.preview_bench import preview_markdown, preview_rows
+
+    res = preview_rows()
+    print(preview_markdown(res))
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump(res, f, indent=1)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         return _main(argv)
@@ -830,6 +848,9 @@ def _main(argv: list[str] | None) -> int:
                    help="instead: compile seconds per kernel with an empty numba cache (the still), and "
                         "the wall seconds of the still and the README demo in fresh processes, with an "
                         "empty cache and cached (medians of --repeat, default 1 here)")
+    p.add_argument("--preview", action="store_true",
+                   help="instead: the live preview in headless Chromium: edit-to-frame latency (median of "
+                        "20 edits at 640x480) and scrubbing the demo, against the renderer alone")
     args = p.parse_args(argv)
     try:
         sizes = [tuple(int(x) for x in s.lower().split("x")) for s in args.sizes.split(",")]
@@ -841,6 +862,8 @@ def _main(argv: list[str] | None) -> int:
         if args.scene_files or args.scaling is not None:
             raise ToolError("--readme writes the performance table, not the --scene-files or --scaling one")
         check_section(args.readme, README_SECTION)
+    if args.preview:
+        return preview_bench(args.json)
     if args.compile:
         res = compile_rows(args.repeat if "--repeat" in (sys.argv if argv is None else argv) else 1)
         print(compile_markdown(res))

@@ -5,7 +5,8 @@
 (() => {
   const token = new URLSearchParams(location.search).get("token") || "";
   const $ = (id) => document.getElementById(id);
-  const img = $("frame"), slider = $("slider"), playButton = $("play");
+  const canvas = $("frame"), slider = $("slider"), playButton = $("play");
+  const context = canvas.getContext("2d");
   const DRAG_DEGREES = 0.4;     // orbit degrees per pixel dragged
   const DRAG_THRESHOLD = 3;     // pixels a press may move and still be a click
   const WHEEL_RATE = 0.001;     // dolly factor exp(rate * wheel delta)
@@ -39,29 +40,31 @@
     if (inflight) { again = true; return; }
     inflight = true;
     again = false;
-    const frameUrl = url("/frame", view());
+    const asked = view();
     try {
-      const r = await fetch(frameUrl, {cache: "no-store"});
+      // the bare pixels: nothing to decode (a PNG of the same frame is at the frame's url)
+      const r = await fetch(url("/frame", {...asked, as: "rgba"}), {cache: "no-store"});
       if (!r.ok) {
         showError(await r.text());
         playing && togglePlay();
       } else {
         const info = JSON.parse(r.headers.get("X-Preview-Frame"));
-        const blob = await r.blob();
-        const objectUrl = URL.createObjectURL(blob);
-        const old = img.dataset.url;
-        img.src = objectUrl;
-        await img.decode();
-        if (old) URL.revokeObjectURL(old);
-        img.dataset.url = objectUrl;
-        img.hidden = false;
+        const pixels = new Uint8ClampedArray(await r.arrayBuffer());
+        if (canvas.width !== info.width || canvas.height !== info.height) {
+          canvas.width = info.width;
+          canvas.height = info.height;
+          fitImage();
+        }
+        context.putImageData(new ImageData(pixels, info.width, info.height), 0, 0);
+        canvas.hidden = false;
         $("placeholder").hidden = true;
-        fitImage();
+        const frameUrl = url("/frame", {k: info.frame, ...info.orbit});
         preview.shown = {k: info.frame, version: info.version, url: frameUrl, info};
         preview.history.push({k: info.frame, version: info.version,
                               t: performance.timeOrigin + performance.now(), ms: info.ms});
         if (preview.history.length > HISTORY) preview.history.splice(0, HISTORY / 2);
         showStats(info);
+        document.dispatchEvent(new CustomEvent("preview:shown", {detail: preview.shown}));  // for tools
         if (preview.compiling && !preview.compiling.active) hideNoticeSoon();
       }
     } catch (e) {
@@ -74,8 +77,8 @@
 
   function fitImage() {
     // small frames are shown at an integer zoom, pixels square
-    const w = img.naturalWidth, zoom = Math.max(1, Math.floor(480 / Math.max(1, w)));
-    img.style.width = (w * zoom) + "px";
+    const w = canvas.width, zoom = Math.max(1, Math.floor(480 / Math.max(1, w)));
+    canvas.style.width = (w * zoom) + "px";
   }
 
   function setFrame(k) {
@@ -181,12 +184,12 @@
 
   // -- camera: drag orbits, wheel dollies, reset -----------------------------------------
   let press = null;
-  img.addEventListener("pointerdown", (e) => {
+  canvas.addEventListener("pointerdown", (e) => {
     if (e.button !== 0) return;
     press = {x: e.clientX, y: e.clientY, yaw: want.yaw, pitch: want.pitch, moved: false};
-    img.setPointerCapture(e.pointerId);
+    canvas.setPointerCapture(e.pointerId);
   });
-  img.addEventListener("pointermove", (e) => {
+  canvas.addEventListener("pointermove", (e) => {
     if (!press) return;
     const dx = e.clientX - press.x, dy = e.clientY - press.y;
     if (!press.moved && Math.abs(dx) + Math.abs(dy) <= DRAG_THRESHOLD) return;
@@ -195,14 +198,14 @@
     want.pitch = Math.max(-180, Math.min(180, press.pitch + dy * DRAG_DEGREES));
     request();
   });
-  img.addEventListener("pointerup", (e) => {
+  canvas.addEventListener("pointerup", (e) => {
     if (!press) return;
     const click = !press.moved;
     press = null;
     if (click) showChain(e);
   });
-  img.addEventListener("pointercancel", () => { press = null; });
-  img.addEventListener("wheel", (e) => {
+  canvas.addEventListener("pointercancel", () => { press = null; });
+  canvas.addEventListener("wheel", (e) => {
     e.preventDefault();
     want.dolly = Math.max(DOLLY[0], Math.min(DOLLY[1], want.dolly * Math.exp(e.deltaY * WHEEL_RATE)));
     request();
@@ -214,9 +217,9 @@
 
   // -- a pixel's refraction chain --------------------------------------------------------
   async function showChain(e) {
-    const rect = img.getBoundingClientRect();
-    const x = Math.floor((e.clientX - rect.left) * img.naturalWidth / rect.width);
-    const y = Math.floor((e.clientY - rect.top) * img.naturalHeight / rect.height);
+    const rect = canvas.getBoundingClientRect();
+    const x = Math.floor((e.clientX - rect.left) * canvas.width / rect.width);
+    const y = Math.floor((e.clientY - rect.top) * canvas.height / rect.height);
     const box = $("chain");
     try {
       // the chain of the frame on screen (not of one still on its way)

@@ -49,7 +49,7 @@ ASSETS = {"/": ("page.html", "text/html; charset=utf-8"),
 ROUTES = (*ASSETS, "/events", "/state", "/frame", "/chain")
 #: Seconds between keep-alive comments on the event stream (a closed page is noticed then).
 KEEPALIVE = 10.0
-_CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob:; "
+_CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
         "connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'")
 _COMMON_HEADERS = (("Cache-Control", "no-store"), ("X-Content-Type-Options", "nosniff"),
                    ("Referrer-Policy", "no-referrer"), ("X-Frame-Options", "DENY"))
@@ -205,8 +205,10 @@ class Handler(BaseHTTPRequestHandler):
             elif path == "/state":
                 self._send_json(self.server.session.state())
             elif path == "/frame":
-                png, info = self.server.session.frame(_integer(query, "k"), _orbit(query))
-                self._send(HTTPStatus.OK, png, "image/png", (("X-Preview-Frame", json.dumps(info)),))
+                kind = query.get("as", "png")
+                data, info = self.server.session.frame(_integer(query, "k"), _orbit(query), kind)
+                self._send(HTTPStatus.OK, data, "image/png" if kind == "png" else "application/octet-stream",
+                           (("X-Preview-Frame", json.dumps(info)),))
             elif path == "/chain":
                 text = self.server.session.chain(_integer(query, "k"), _orbit(query),
                                                  _integer(query, "x"), _integer(query, "y"))

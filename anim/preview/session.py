@@ -34,6 +34,8 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Mapping
 
+import numpy as np
+
 from anim.compiling import CompileNotice
 from anim.driver import Driver
 from anim.frame import Frame
@@ -47,8 +49,10 @@ from engine.render import DEFAULT_HIT_TEST
 from engine.scene import Scene
 from engine.scene.loader import SceneError
 
-__all__ = ["BadRequest", "Session", "named_files"]
+__all__ = ["BadRequest", "ENCODINGS", "Session", "named_files"]
 
+#: What :meth:`Session.frame` serves: a PNG file, or the bare RGBA pixels for the page's canvas.
+ENCODINGS = ("png", "rgba")
 #: Seconds between the page's compile notices while numba compiles.
 NOTICE_EVERY = 0.5
 
@@ -123,7 +127,8 @@ class Session:
         self.driver = Driver(self.scene, hit_test=hit_test)
         self.driver.timeline = OrbitTimeline(self.scene)
         self._shown = None  # (version, k, orbit) of the cached frame
-        self._png = b""
+        self._rgb = None  # its 8-bit pixels
+        self._bytes: dict[str, bytes] = {}  # and its encodings, by kind
         self._info: dict = {}
         self._executor = ThreadPoolExecutor(1, thread_name_prefix="preview-render")
         self._reload_queued = False
@@ -189,15 +194,30 @@ class Session:
                 "compiling": dict(self._compile),
             }
 
-    def frame(self, k: int, orbit: Orbit = Orbit()) -> tuple[bytes, dict]:
-        """Frame ``k`` of the current scene seen through ``orbit``: (PNG bytes, its statistics).
+    def frame(self, k: int, orbit: Orbit = Orbit(), kind: str = "png") -> tuple[bytes, dict]:
+        """Frame ``k`` of the current scene seen through ``orbit``: (its bytes, its statistics).
+
+        ``kind`` "png" is a PNG file (:func:`anim.preview.png.encode_png`);
+        "rgba" the bare pixels, row by row from the top, 4 bytes each (alpha
+        255), which the page puts on its canvas with no decoding.  The frame
+        on screen is served from the cache without waiting for the render
+        thread.
 
         Raises
         ------
         BadRequest
-            ``k`` is not a frame of the scene.
+            ``k`` is not a frame of the scene, or ``kind`` is neither.
         """
-        return self._run(self._show, k, orbit)
+        if kind not in ENCODINGS:
+            raise BadRequest(f"as must be one of {', '.join(ENCODINGS)}, got {kind!r}")
+        with self._lock:
+            if self._shown == (self.version, k, orbit) and kind in self._bytes:
+                return self._bytes[kind], self._snapshot()
+        return self._run(self._frame, k, orbit, kind)
+
+    def _snapshot(self) -> dict:
+        """A copy of the cached frame's statistics (the render thread adds to them); under the lock."""
+        return {**self._info, "ms_encode": dict(self._info.get("ms_encode", {}))}
 
     def chain(self, k: int, orbit: Orbit, x: int, y: int) -> str:
         """The refraction chain of image pixel (x, y) in frame ``k`` (:func:`anim.preview.chain.pixel_report`).
@@ -219,20 +239,50 @@ class Session:
             pass
 
     # -- on the render thread -----------------------------------------------
-    def _load(self) -> Scene:
+    def _load(self, frame: int | None = None) -> Scene:
+        """The scene file, loaded and checked; its memory estimate is checked at every
+        frame, or at ``frame`` only (a reload: the frame about to be shown, 3-7 ms where
+        the demo's 72 frames take 90 ms of the reload's latency; scrubbing does not check)."""
         scene = load(self.scene_path)
         if self.size is not None:
             scene = scene.with_size(*self.size)
-        check_memory(scene, 0, scene.frame_count, None)
+        if frame is None:
+            check_memory(scene, 0, scene.frame_count, None)
+        else:
+            k = min(frame, scene.frame_count - 1)
+            check_memory(scene, k, k + 1, None)
         return scene
 
-    def _show(self, k: int, orbit: Orbit, retessellated: tuple[str, ...] = ()) -> tuple[bytes, dict]:
+    def _frame(self, k: int, orbit: Orbit, kind: str) -> tuple[bytes, dict]:
+        self._show(k, orbit)
+        data = self._encoded(kind)
+        with self._lock:
+            return data, self._snapshot()
+
+    def _encoded(self, kind: str) -> bytes:
+        """The cached frame as ``kind`` (encoded once)."""
+        if kind not in self._bytes:
+            t0 = time.perf_counter()
+            rgb = self._rgb
+            if kind == "png":
+                data = encode_png(rgb)
+            else:
+                rgba = np.full(rgb.shape[:2] + (4,), 255, np.uint8)
+                rgba[..., :3] = rgb
+                data = rgba.tobytes()
+            with self._lock:
+                self._bytes[kind] = data
+                self._info.setdefault("ms_encode", {})[kind] = round(1e3 * (time.perf_counter() - t0), 3)
+        return self._bytes[kind]
+
+    def _show(self, k: int, orbit: Orbit, retessellated: tuple[str, ...] = ()) -> dict:
+        """Bring the renderer to frame ``k`` through ``orbit`` (if it is not there); the frame's statistics."""
         count = self.scene.frame_count
         if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < count:
             raise BadRequest(f"frame {k!r}: the scene has frames 0..{count - 1}")
         key = (self.version, k, orbit)
         if key == self._shown:
-            return self._png, self._info
+            return self._info
         driver = self.driver
         driver.timeline.orbit = orbit
         t0 = time.perf_counter()
@@ -240,22 +290,23 @@ class Session:
             image, stats = driver.render(k)
         except Exception:
             driver.renderer = None  # a renderer that failed half-way is not trusted again
-            self._shown = None
+            with self._lock:
+                self._shown = None
             raise
         t1 = time.perf_counter()
-        png = encode_png(Frame(image).to_uint8())
+        rgb = Frame(image).to_uint8()  # what render_frame's Frame gives an 8-bit PNG
         t2 = time.perf_counter()
         info = stats.as_dict()
         info["retessellated"] = list(retessellated) + [s for s in info["retessellated"]
                                                        if s not in retessellated]
         info["surfaces_retessellated"] = len(info["retessellated"])
-        info.update(version=self.version, frame_count=count, ms=round(1e3 * (t1 - t0), 3),
-                    ms_encode=round(1e3 * (t2 - t1), 3),
+        info.update(version=self.version, frame_count=count, width=rgb.shape[1], height=rgb.shape[0],
+                    ms=round(1e3 * (t1 - t0), 3), ms_quantise=round(1e3 * (t2 - t1), 3),
                     tiles_retraced=int(driver.renderer.last_retraced_tiles), orbit=orbit._asdict())
         with self._lock:
             self.k, self.orbit = k, orbit
-        self._shown, self._png, self._info = key, png, info
-        return png, info
+            self._shown, self._rgb, self._bytes, self._info = key, rgb, {}, info
+        return info
 
     def _chain(self, k: int, orbit: Orbit, x: int, y: int) -> str:
         self._show(k, orbit)
@@ -274,13 +325,15 @@ class Session:
         with self._lock:
             self._reload_queued = False
         before = {p: file_stamp(p) for p in self._stamps}  # stamped before reading: a later write is seen again
+        t0 = time.perf_counter()
         try:
-            scene = self._load()
+            scene = self._load(self.k)
         except (SceneError, UsageError) as exc:
             with self._lock:
                 self.error = str(exc)
             self.publish("state", self.state())
             return
+        ms_load = round(1e3 * (time.perf_counter() - t0), 3)
         named = named_files(scene)
         stamps = {p: before[p] if p in before else file_stamp(p) for p in named}
         self.watcher.watch(named, stamps)
@@ -297,12 +350,16 @@ class Session:
             self.version += 1
         self.publish("state", self.state())
         try:
-            _, info = self._show(k, self.orbit, forced)
+            info = self._show(k, self.orbit, forced)
+            info["ms_load"] = ms_load  # reading and checking the scene file (and the files it names)
+            self._encoded("rgba")  # what the page asks for next
         except Exception as exc:  # noqa: BLE001  (shown in the page; the preview stays up)
             with self._lock:
                 self.error = f"{os.path.basename(self.scene_path)}: the frame failed: {type(exc).__name__}: {exc}"
             self.publish("state", self.state())
             return
+        with self._lock:
+            info = self._snapshot()
         self.publish("frame", info)
 
     def _touch_meshes(self, timeline: OrbitTimeline, k: int, touched: set[str]) -> tuple[str, ...]:

@@ -1,7 +1,7 @@
 """The preview in a real browser: headless Chromium (the system's) driven by Playwright.
 
-What the page shows is read back from the page itself: the ``<img>`` on
-screen drawn into a canvas, and the frame's URL fetched from the page's own
+What the page shows is read back from the page itself: the pixels of the
+canvas on screen, and the frame's PNG fetched by its URL from the page's own
 context.  Each is compared with :func:`anim.render_frame` of the file as it
 is on disk, a render that shares nothing with the preview's renderer.
 
@@ -38,14 +38,10 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-f
         "--no-proxy-server", f"--host-resolver-rules=MAP {REBOUND} 127.0.0.1"]
 TIMEOUT = 120_000  # ms: a first frame may still compile a kernel on a loaded machine
 
-#: The <img> on screen, drawn into a canvas: its RGBA bytes.
+#: The canvas on screen: its RGBA bytes.
 SHOWN_JS = """() => {
-  const img = document.getElementById("frame");
-  const c = document.createElement("canvas");
-  c.width = img.naturalWidth; c.height = img.naturalHeight;
-  const g = c.getContext("2d");
-  g.drawImage(img, 0, 0);
-  return Array.from(g.getImageData(0, 0, c.width, c.height).data);
+  const c = document.getElementById("frame");
+  return Array.from(c.getContext("2d").getImageData(0, 0, c.width, c.height).data);
 }"""
 #: The frame on screen fetched again by its URL, from the page: the PNG's bytes.
 FETCH_JS = """async () => {

@@ -61,6 +61,16 @@ def test_the_first_frames_equal_render_frame(session):
     assert np.array_equal(decode(png), fresh(session.path, K))
 
 
+def test_the_page_gets_the_same_pixels_bare(session):
+    png, info = session.frame(2)
+    rgba, again = session.frame(2, kind="rgba")
+    pixels = np.frombuffer(rgba, np.uint8).reshape(info["height"], info["width"], 4)
+    assert (pixels[..., 3] == 255).all() and np.array_equal(pixels[..., :3], decode(png))
+    assert set(again["ms_encode"]) == {"png", "rgba"}
+    with pytest.raises(BadRequest, match="as must be one of"):
+        session.frame(2, kind="jpeg")
+
+
 def test_an_edit_re_tessellates_only_the_surface_that_changed(session):
     session.frame(K)
     write_scene(session.path, x=1.5)
@@ -69,7 +79,7 @@ def test_an_edit_re_tessellates_only_the_surface_that_changed(session):
     assert info["retessellated"] == ["marker"] and not info["rebuilt"]
     assert info["points_removed"] > 0 and info["points_inserted"] > 0
     png, again = session.frame(K)
-    assert again == info
+    assert again["version"] == 2 and again["retessellated"] == ["marker"]  # the frame on screen, not rendered again
     assert np.array_equal(decode(png), fresh(session.path, K))
     # the next timeline frame after the reload is incremental too, on the edited scene
     png, info = session.frame(K + 1)
