@@ -7,7 +7,7 @@ Two measurements, each against the renderer alone in the same run:
   :class:`anim.preview.app.Preview` and shown in headless Chromium.  Each
   of ``edits`` edits moves the box and writes the scene file; the latency
   is from the moment the write returned to the moment the page had decoded
-  the new frame (its pixels put on the page's canvas: the page's own
+  the new frame (decoded and drawn on the page's canvas: the page's own
   timestamp, both clocks the machine's wall clock).  Against it: the renderer's incremental
   frame time for the same edit, as the preview measured it around
   :meth:`anim.driver.Driver.render`, and the same edits rendered by a
@@ -187,7 +187,7 @@ def edit_rows(page_factory, edits: int, size: tuple[int, int]) -> dict:
                 if i >= WARM_EDITS:
                     rows.append({"latency_ms": decoded - 1e3 * written, "frame_ms": info["ms"],
                                  "load_ms": info.get("ms_load", 0.0), "quantise_ms": info["ms_quantise"],
-                                 "encode_ms": info["ms_encode"].get("rgba", 0.0),
+                                 "encode_ms": info.get("ms_encode", 0.0),
                                  "retessellated": info["retessellated"], "rebuilt": info["rebuilt"]})
             page.close()
         scenes = []
@@ -263,7 +263,7 @@ def preview_markdown(res: dict) -> str:
         f"| overhead (latency - frame) | {e['overhead_ms']:.1f} |",
         f"| of it: reading and checking the file | {e['load_ms']:.1f} |",
         f"| of it: the frame to 8 bits (anim.Frame.to_uint8) | {e['quantise_ms']:.1f} |",
-        f"| of it: packing the pixels for the page's canvas | {e['encode_ms']:.1f} |",
+        f"| of it: PNG encoding | {e['encode_ms']:.1f} |",
         "",
         f"Goal: at most frame + 40 ms = {goal:.1f} ms: {'met' if e['latency_ms'] <= goal else 'NOT met'}.",
         "",

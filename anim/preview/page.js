@@ -42,24 +42,31 @@
     again = false;
     const asked = view();
     try {
-      // the bare pixels: nothing to decode (a PNG of the same frame is at the frame's url)
-      const r = await fetch(url("/frame", {...asked, as: "rgba"}), {cache: "no-store"});
+      // against the frame on the canvas: the answer is the rectangle that differs from it
+      const base = preview.shown ? {base: preview.shown.info.id} : {};
+      const r = await fetch(url("/frame", {...asked, ...base}), {cache: "no-store"});
       if (!r.ok) {
         showError(await r.text());
         playing && togglePlay();
       } else {
         const info = JSON.parse(r.headers.get("X-Preview-Frame"));
-        const pixels = new Uint8ClampedArray(await r.arrayBuffer());
-        if (canvas.width !== info.width || canvas.height !== info.height) {
-          canvas.width = info.width;
-          canvas.height = info.height;
-          fitImage();
+        // decoded off the main thread, then drawn: quicker than an <img> for a new frame each time
+        const bitmap = await createImageBitmap(await r.blob());
+        if (info.patch) {
+          context.drawImage(bitmap, info.patch[0], info.patch[1]);
+        } else {
+          if (canvas.width !== bitmap.width || canvas.height !== bitmap.height) {
+            canvas.width = bitmap.width;
+            canvas.height = bitmap.height;
+            fitImage();
+          }
+          context.drawImage(bitmap, 0, 0);
         }
-        context.putImageData(new ImageData(pixels, info.width, info.height), 0, 0);
+        bitmap.close();
         canvas.hidden = false;
         $("placeholder").hidden = true;
-        const frameUrl = url("/frame", {k: info.frame, ...info.orbit});
-        preview.shown = {k: info.frame, version: info.version, url: frameUrl, info};
+        // the whole frame's PNG is at url (without base)
+        preview.shown = {k: info.frame, version: info.version, url: url("/frame", asked), info};
         preview.history.push({k: info.frame, version: info.version,
                               t: performance.timeOrigin + performance.now(), ms: info.ms});
         if (preview.history.length > HISTORY) preview.history.splice(0, HISTORY / 2);

@@ -158,6 +158,8 @@ class Handler(BaseHTTPRequestHandler):
     server: PreviewServer
     server_version = "discrete-refraction-preview"
     sys_version = ""
+    protocol_version = "HTTP/1.1"  # keep-alive: a frame's request does not open a connection
+    timeout = 120  # seconds an idle kept-alive connection stays open
 
     def log_message(self, format, *args):  # noqa: A002  (the base class's name)
         pass  # a frame per step of a drag: no line each on the terminal
@@ -205,10 +207,9 @@ class Handler(BaseHTTPRequestHandler):
             elif path == "/state":
                 self._send_json(self.server.session.state())
             elif path == "/frame":
-                kind = query.get("as", "png")
-                data, info = self.server.session.frame(_integer(query, "k"), _orbit(query), kind)
-                self._send(HTTPStatus.OK, data, "image/png" if kind == "png" else "application/octet-stream",
-                           (("X-Preview-Frame", json.dumps(info)),))
+                base = _integer(query, "base") if "base" in query else None
+                png, info = self.server.session.frame(_integer(query, "k"), _orbit(query), base)
+                self._send(HTTPStatus.OK, png, "image/png", (("X-Preview-Frame", json.dumps(info)),))
             elif path == "/chain":
                 text = self.server.session.chain(_integer(query, "k"), _orbit(query),
                                                  _integer(query, "x"), _integer(query, "y"))
@@ -259,6 +260,7 @@ class Handler(BaseHTTPRequestHandler):
         try:
             self.send_response(HTTPStatus.OK)
             self.send_header("Content-Type", "text/event-stream")
+            self.send_header("Connection", "close")  # the stream ends when the connection does
             for name, value in _COMMON_HEADERS:
                 self.send_header(name, value)
             self.end_headers()

@@ -31,6 +31,7 @@ import os
 import sys
 import threading
 import time
+from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Mapping
 
@@ -49,10 +50,10 @@ from engine.render import DEFAULT_HIT_TEST
 from engine.scene import Scene
 from engine.scene.loader import SceneError
 
-__all__ = ["BadRequest", "ENCODINGS", "Session", "named_files"]
+__all__ = ["BadRequest", "Session", "named_files"]
 
-#: What :meth:`Session.frame` serves: a PNG file, or the bare RGBA pixels for the page's canvas.
-ENCODINGS = ("png", "rgba")
+#: Frames kept to encode the next ones against (:meth:`Session.frame`'s ``base``).
+RECENT = 4
 #: Seconds between the page's compile notices while numba compiles.
 NOTICE_EVERY = 0.5
 
@@ -128,7 +129,9 @@ class Session:
         self.driver.timeline = OrbitTimeline(self.scene)
         self._shown = None  # (version, k, orbit) of the cached frame
         self._rgb = None  # its 8-bit pixels
-        self._bytes: dict[str, bytes] = {}  # and its encodings, by kind
+        self._encodings: dict = {}  # and their PNGs: base frame id (or None) -> (png, patch, ms)
+        self._serial = 0  # frame ids
+        self._recent: OrderedDict = OrderedDict()  # id -> pixels of the last RECENT frames
         self._info: dict = {}
         self._executor = ThreadPoolExecutor(1, thread_name_prefix="preview-render")
         self._reload_queued = False
@@ -194,30 +197,39 @@ class Session:
                 "compiling": dict(self._compile),
             }
 
-    def frame(self, k: int, orbit: Orbit = Orbit(), kind: str = "png") -> tuple[bytes, dict]:
-        """Frame ``k`` of the current scene seen through ``orbit``: (its bytes, its statistics).
+    def frame(self, k: int, orbit: Orbit = Orbit(), base: int | None = None) -> tuple[bytes, dict]:
+        """Frame ``k`` of the current scene seen through ``orbit``: (a PNG file, its statistics).
 
-        ``kind`` "png" is a PNG file (:func:`anim.preview.png.encode_png`);
-        "rgba" the bare pixels, row by row from the top, 4 bytes each (alpha
-        255), which the page puts on its canvas with no decoding.  The frame
-        on screen is served from the cache without waiting for the render
-        thread.
+        Parameters
+        ----------
+        k : int
+        orbit : Orbit
+        base : int, optional
+            The ``id`` (in the statistics) of a frame the caller holds.  If it
+            is one of the last :data:`RECENT` frames rendered, the PNG holds
+            only the smallest rectangle of pixels that differ from it, at
+            ``info["patch"] = [x, y, width, height]`` (an edit that moves a
+            small surface changes a small part of the image: less to encode,
+            send and decode); else the whole frame, and ``info["patch"]`` is
+            None.
+
+        The frame on screen is served from the cache without waiting for the
+        render thread.
 
         Raises
         ------
         BadRequest
-            ``k`` is not a frame of the scene, or ``kind`` is neither.
+            ``k`` is not a frame of the scene.
         """
-        if kind not in ENCODINGS:
-            raise BadRequest(f"as must be one of {', '.join(ENCODINGS)}, got {kind!r}")
         with self._lock:
-            if self._shown == (self.version, k, orbit) and kind in self._bytes:
-                return self._bytes[kind], self._snapshot()
-        return self._run(self._frame, k, orbit, kind)
+            if self._shown == (self.version, k, orbit) and base in self._encodings:
+                return self._answer(base)
+        return self._run(self._frame, k, orbit, base)
 
-    def _snapshot(self) -> dict:
-        """A copy of the cached frame's statistics (the render thread adds to them); under the lock."""
-        return {**self._info, "ms_encode": dict(self._info.get("ms_encode", {}))}
+    def _answer(self, base: int | None) -> tuple[bytes, dict]:
+        """The cached frame's PNG against ``base`` and a copy of its statistics; under the lock."""
+        png, patch, ms = self._encodings[base]
+        return png, {**self._info, "patch": patch, "ms_encode": ms}
 
     def chain(self, k: int, orbit: Orbit, x: int, y: int) -> str:
         """The refraction chain of image pixel (x, y) in frame ``k`` (:func:`anim.preview.chain.pixel_report`).
@@ -253,27 +265,29 @@ class Session:
             check_memory(scene, k, k + 1, None)
         return scene
 
-    def _frame(self, k: int, orbit: Orbit, kind: str) -> tuple[bytes, dict]:
+    def _frame(self, k: int, orbit: Orbit, base: int | None) -> tuple[bytes, dict]:
         self._show(k, orbit)
-        data = self._encoded(kind)
+        self._encode(base)
         with self._lock:
-            return data, self._snapshot()
+            return self._answer(base)
 
-    def _encoded(self, kind: str) -> bytes:
-        """The cached frame as ``kind`` (encoded once)."""
-        if kind not in self._bytes:
-            t0 = time.perf_counter()
-            rgb = self._rgb
-            if kind == "png":
-                data = encode_png(rgb)
-            else:
-                rgba = np.full(rgb.shape[:2] + (4,), 255, np.uint8)
-                rgba[..., :3] = rgb
-                data = rgba.tobytes()
-            with self._lock:
-                self._bytes[kind] = data
-                self._info.setdefault("ms_encode", {})[kind] = round(1e3 * (time.perf_counter() - t0), 3)
-        return self._bytes[kind]
+    def _encode(self, base: int | None) -> None:
+        """Encode the cached frame against ``base`` (once): the whole frame, or the
+        rectangle of pixels that differ from recent frame ``base``."""
+        if base in self._encodings:
+            return
+        t0 = time.perf_counter()
+        rgb, old = self._rgb, self._recent.get(base)
+        patch = None
+        if old is not None and old.shape == rgb.shape:
+            differ = np.any(rgb != old, axis=2)
+            rows, cols = np.flatnonzero(differ.any(axis=1)), np.flatnonzero(differ.any(axis=0))
+            y0, y1, x0, x1 = (rows[0], rows[-1] + 1, cols[0], cols[-1] + 1) if rows.size else (0, 1, 0, 1)
+            patch = [int(x0), int(y0), int(x1 - x0), int(y1 - y0)]
+            rgb = rgb[y0:y1, x0:x1]
+        png = encode_png(rgb)
+        with self._lock:
+            self._encodings[base] = (png, patch, round(1e3 * (time.perf_counter() - t0), 3))
 
     def _show(self, k: int, orbit: Orbit, retessellated: tuple[str, ...] = ()) -> dict:
         """Bring the renderer to frame ``k`` through ``orbit`` (if it is not there); the frame's statistics."""
@@ -300,12 +314,16 @@ class Session:
         info["retessellated"] = list(retessellated) + [s for s in info["retessellated"]
                                                        if s not in retessellated]
         info["surfaces_retessellated"] = len(info["retessellated"])
-        info.update(version=self.version, frame_count=count, width=rgb.shape[1], height=rgb.shape[0],
-                    ms=round(1e3 * (t1 - t0), 3), ms_quantise=round(1e3 * (t2 - t1), 3),
+        self._serial += 1
+        info.update(id=self._serial, version=self.version, frame_count=count, width=rgb.shape[1],
+                    height=rgb.shape[0], ms=round(1e3 * (t1 - t0), 3), ms_quantise=round(1e3 * (t2 - t1), 3),
                     tiles_retraced=int(driver.renderer.last_retraced_tiles), orbit=orbit._asdict())
+        self._recent[self._serial] = rgb
+        while len(self._recent) > RECENT:
+            self._recent.popitem(last=False)
         with self._lock:
             self.k, self.orbit = k, orbit
-            self._shown, self._rgb, self._bytes, self._info = key, rgb, {}, info
+            self._shown, self._rgb, self._encodings, self._info = key, rgb, {}, info
         return info
 
     def _chain(self, k: int, orbit: Orbit, x: int, y: int) -> str:
@@ -324,6 +342,15 @@ class Session:
     def _reload(self) -> None:
         with self._lock:
             self._reload_queued = False
+        try:
+            self._reload_now()
+        except Exception as exc:  # noqa: BLE001  (a bug, not the user's file: say so, keep serving)
+            print(f"preview: the reload failed: {type(exc).__name__}: {exc}", file=self.stream)
+            with self._lock:
+                self.error = f"the preview failed to reload: {type(exc).__name__}: {exc}"
+            self.publish("state", self.state())
+
+    def _reload_now(self) -> None:
         before = {p: file_stamp(p) for p in self._stamps}  # stamped before reading: a later write is seen again
         t0 = time.perf_counter()
         try:
@@ -342,6 +369,7 @@ class Session:
         timeline = OrbitTimeline(scene, self.orbit)
         k = min(self.k, scene.frame_count - 1)
         forced = self._touch_meshes(timeline, k, touched)
+        base = self._serial  # the frame the pages show
         if touched & _texture_paths(scene):
             self.driver.renderer = None
         self.driver.timeline = timeline
@@ -352,14 +380,14 @@ class Session:
         try:
             info = self._show(k, self.orbit, forced)
             info["ms_load"] = ms_load  # reading and checking the scene file (and the files it names)
-            self._encoded("rgba")  # what the page asks for next
+            self._encode(base)  # what the page asks for next
         except Exception as exc:  # noqa: BLE001  (shown in the page; the preview stays up)
             with self._lock:
                 self.error = f"{os.path.basename(self.scene_path)}: the frame failed: {type(exc).__name__}: {exc}"
             self.publish("state", self.state())
             return
         with self._lock:
-            info = self._snapshot()
+            _, info = self._answer(base)
         self.publish("frame", info)
 
     def _touch_meshes(self, timeline: OrbitTimeline, k: int, touched: set[str]) -> tuple[str, ...]:

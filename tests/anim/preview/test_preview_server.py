@@ -101,7 +101,7 @@ def test_no_path_reaches_the_file_system(preview, path):
     dict(path="/frame", k=FRAMES), dict(path="/frame", k=-1), dict(path="/frame", k="x"), dict(path="/frame"),
     dict(path="/frame", k=0, yaw="nan"), dict(path="/frame", k=0, dolly=0), dict(path="/frame", k=0, pitch=500),
     dict(path="/chain", k=0, x=W, y=0), dict(path="/chain", k=0, x=0, y=-1), dict(path="/chain", k=0, x=1),
-    dict(path="/chain", k=1, x="1.5", y=0), dict(path="/frame", k="0&k=1"), {"path": "/frame", "k": 0, "as": "jpeg"}])
+    dict(path="/chain", k=1, x="1.5", y=0), dict(path="/frame", k="0&k=1")])
 def test_bad_values_are_400_and_the_server_stays_up(preview, target):
     path = target.pop("path")
     status, _, body = get(preview, with_token(preview, path, **target))

@@ -61,14 +61,20 @@ def test_the_first_frames_equal_render_frame(session):
     assert np.array_equal(decode(png), fresh(session.path, K))
 
 
-def test_the_page_gets_the_same_pixels_bare(session):
-    png, info = session.frame(2)
-    rgba, again = session.frame(2, kind="rgba")
-    pixels = np.frombuffer(rgba, np.uint8).reshape(info["height"], info["width"], 4)
-    assert (pixels[..., 3] == 255).all() and np.array_equal(pixels[..., :3], decode(png))
-    assert set(again["ms_encode"]) == {"png", "rgba"}
-    with pytest.raises(BadRequest, match="as must be one of"):
-        session.frame(2, kind="jpeg")
+def test_a_frame_against_a_recent_one_is_the_rectangle_that_differs(session):
+    png0, first = session.frame(0)
+    assert first["patch"] is None
+    whole = decode(png0)
+    for k in (1, 2):
+        png, info = session.frame(k, base=first["id"] if k == 1 else info["id"])
+        x, y, w, h = info["patch"]
+        assert 0 < w * h < W * H  # the ball moved: part of the image
+        whole[y:y + h, x:x + w] = decode(png)
+        assert np.array_equal(whole, fresh(session.path, k))
+    png, info = session.frame(3, base=10_000)  # not a frame of this session: all of it
+    assert info["patch"] is None and np.array_equal(decode(png), fresh(session.path, 3))
+    _, same = session.frame(3, base=info["id"])
+    assert same["patch"] == [0, 0, 1, 1]  # nothing differs: one pixel
 
 
 def test_an_edit_re_tessellates_only_the_surface_that_changed(session):
