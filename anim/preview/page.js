@@ -49,30 +49,7 @@
         showError(await r.text());
         playing && togglePlay();
       } else {
-        const info = JSON.parse(r.headers.get("X-Preview-Frame"));
-        // decoded off the main thread, then drawn: quicker than an <img> for a new frame each time
-        const bitmap = await createImageBitmap(await r.blob());
-        if (info.patch) {
-          context.drawImage(bitmap, info.patch[0], info.patch[1]);
-        } else {
-          if (canvas.width !== bitmap.width || canvas.height !== bitmap.height) {
-            canvas.width = bitmap.width;
-            canvas.height = bitmap.height;
-            fitImage();
-          }
-          context.drawImage(bitmap, 0, 0);
-        }
-        bitmap.close();
-        canvas.hidden = false;
-        $("placeholder").hidden = true;
-        // the whole frame's PNG is at url (without base)
-        preview.shown = {k: info.frame, version: info.version, url: url("/frame", asked), info};
-        preview.history.push({k: info.frame, version: info.version,
-                              t: performance.timeOrigin + performance.now(), ms: info.ms});
-        if (preview.history.length > HISTORY) preview.history.splice(0, HISTORY / 2);
-        showStats(info);
-        document.dispatchEvent(new CustomEvent("preview:shown", {detail: preview.shown}));  // for tools
-        if (preview.compiling && !preview.compiling.active) hideNoticeSoon();
+        await show(JSON.parse(r.headers.get("X-Preview-Frame")), await r.blob(), asked);
       }
     } catch (e) {
       $("connection").textContent = "no answer from the preview (stopped?)";
@@ -80,6 +57,51 @@
     inflight = false;
     if (again) request();
     else if (playing) schedulePlay();
+  }
+
+  // a reload's frame comes with its event, as the rectangle that differs from the frame on
+  // the canvas: shown at once when nothing else is asked meanwhile, else asked for again
+  async function pushed(info) {
+    const asked = view();
+    const same = preview.shown && info.base === preview.shown.info.id && info.frame === asked.k
+      && info.orbit.yaw === asked.yaw && info.orbit.pitch === asked.pitch && info.orbit.dolly === asked.dolly;
+    if (inflight || !same || !info.png) { request(); return; }
+    inflight = true;
+    try {
+      const bytes = Uint8Array.from(atob(info.png), (c) => c.charCodeAt(0));
+      await show(info, new Blob([bytes], {type: "image/png"}), asked);
+    } catch (e) {
+      again = true;
+    }
+    inflight = false;
+    if (again) request();
+  }
+
+  async function show(info, blob, asked) {
+    // decoded off the main thread, then drawn: quicker than an <img> for a new frame each time
+    const bitmap = await createImageBitmap(blob);
+    if (info.patch) {
+      context.drawImage(bitmap, info.patch[0], info.patch[1]);
+    } else {
+      if (canvas.width !== bitmap.width || canvas.height !== bitmap.height) {
+        canvas.width = bitmap.width;
+        canvas.height = bitmap.height;
+        fitImage();
+      }
+      context.drawImage(bitmap, 0, 0);
+    }
+    bitmap.close();
+    canvas.hidden = false;
+    $("placeholder").hidden = true;
+    delete info.png;
+    // the whole frame's PNG is at url (without base)
+    preview.shown = {k: info.frame, version: info.version, url: url("/frame", asked), info};
+    preview.history.push({k: info.frame, version: info.version,
+                          t: performance.timeOrigin + performance.now(), ms: info.ms});
+    if (preview.history.length > HISTORY) preview.history.splice(0, HISTORY / 2);
+    showStats(info);
+    document.dispatchEvent(new CustomEvent("preview:shown", {detail: preview.shown}));  // for tools
+    if (preview.compiling && !preview.compiling.active) hideNoticeSoon();
   }
 
   function fitImage() {
@@ -150,7 +172,7 @@
 
   const events = new EventSource(url("/events", {}));
   events.addEventListener("state", (e) => onState(JSON.parse(e.data)));
-  events.addEventListener("frame", () => request());  // a reload: the frame on screen, rendered again
+  events.addEventListener("frame", (e) => pushed(JSON.parse(e.data)));  // a reload's frame
   events.addEventListener("compiling", (e) => onCompiling(JSON.parse(e.data)));
   events.onopen = () => { $("connection").textContent = ""; };
   events.onerror = () => { $("connection").textContent = "reconnecting to the preview\u2026"; };

@@ -27,6 +27,7 @@ good scene and frame and is reported as the loader's one-line message.
 
 from __future__ import annotations
 
+import base64
 import os
 import sys
 import threading
@@ -54,6 +55,8 @@ __all__ = ["BadRequest", "Session", "named_files"]
 
 #: Frames kept to encode the next ones against (:meth:`Session.frame`'s ``base``).
 RECENT = 4
+#: A reload's frame (PNG) up to this size goes to the pages with its event.
+PUSH_BYTES = 256 * 1024
 #: Seconds between the page's compile notices while numba compiles.
 NOTICE_EVERY = 0.5
 
@@ -387,8 +390,10 @@ class Session:
             self.publish("state", self.state())
             return
         with self._lock:
-            _, info = self._answer(base)
-        self.publish("frame", info)
+            png, info = self._answer(base)
+        # the frame rides with its event when it is small (a reload's patch mostly is): no request to wait for
+        extra = {"base": base, "png": base64.b64encode(png).decode()} if len(png) <= PUSH_BYTES else {}
+        self.publish("frame", {**info, **extra})
 
     def _touch_meshes(self, timeline: OrbitTimeline, k: int, touched: set[str]) -> tuple[str, ...]:
         """Re-tessellate the mesh surfaces whose file changed on disk but whose definition did not

@@ -145,6 +145,7 @@ def test_an_edit_of_the_scene_file_updates_the_image(page, preview):
     now = shown(page)
     assert np.array_equal(now, expected(preview.path, 4)) and not np.array_equal(now, before)
     assert page.evaluate("window.preview.shown.info.retessellated") == ["marker"]
+    assert page.evaluate("window.preview.shown.info.patch")[2] < W  # drawn from the event: a part of the frame
     assert "1 surface re-tessellated (marker)" in page.inner_text("#stats")
     assert page.evaluate("location.href") == preview.url  # no reload of the page
 

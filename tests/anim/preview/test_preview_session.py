@@ -9,6 +9,7 @@ the session reloads and publishes.
 
 from __future__ import annotations
 
+import base64
 import io
 import queue
 from dataclasses import replace
@@ -78,12 +79,19 @@ def test_a_frame_against_a_recent_one_is_the_rectangle_that_differs(session):
 
 
 def test_an_edit_re_tessellates_only_the_surface_that_changed(session):
-    session.frame(K)
+    png, before = session.frame(K)
     write_scene(session.path, x=1.5)
     info = wait_event(session.events, "frame")
     assert (info["version"], info["frame"]) == (2, K)
     assert info["retessellated"] == ["marker"] and not info["rebuilt"]
     assert info["points_removed"] > 0 and info["points_inserted"] > 0
+    # the event carries the rectangle that differs from the frame the pages held
+    assert info["base"] == before["id"]
+    x, y, w, h = info["patch"]
+    assert w * h < W * H / 4  # the marker is small
+    whole = decode(png)
+    whole[y:y + h, x:x + w] = decode(base64.b64decode(info["png"]))
+    assert np.array_equal(whole, fresh(session.path, K))
     png, again = session.frame(K)
     assert again["version"] == 2 and again["retessellated"] == ["marker"]  # the frame on screen, not rendered again
     assert np.array_equal(decode(png), fresh(session.path, K))
