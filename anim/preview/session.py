@@ -134,6 +134,7 @@ class Session:
         self._rgb = None  # its 8-bit pixels
         self._encodings: dict = {}  # and their PNGs: base frame id (or None) -> (png, patch, ms)
         self._serial = 0  # frame ids
+        self._last_image = None  # the linear image of the cached frame
         self._recent: OrderedDict = OrderedDict()  # id -> pixels of the last RECENT frames
         self._info: dict = {}
         self._executor = ThreadPoolExecutor(1, thread_name_prefix="preview-render")
@@ -283,8 +284,10 @@ class Session:
         rgb, old = self._rgb, self._recent.get(base)
         patch = None
         if old is not None and old.shape == rgb.shape:
-            differ = np.any(rgb != old, axis=2)
-            rows, cols = np.flatnonzero(differ.any(axis=1)), np.flatnonzero(differ.any(axis=0))
+            h = rgb.shape[0]
+            # compared as rows of bytes: a reduction over the last axis of 3 is 70x slower
+            differ = rgb.reshape(h, -1) != old.reshape(h, -1)
+            rows, cols = np.flatnonzero(differ.any(axis=1)), np.flatnonzero(differ.any(axis=0)) // 3
             y0, y1, x0, x1 = (rows[0], rows[-1] + 1, cols[0], cols[-1] + 1) if rows.size else (0, 1, 0, 1)
             patch = [int(x0), int(y0), int(x1 - x0), int(y1 - y0)]
             rgb = rgb[y0:y1, x0:x1]
@@ -309,9 +312,10 @@ class Session:
             driver.renderer = None  # a renderer that failed half-way is not trusted again
             with self._lock:
                 self._shown = None
+            self._last_image = None
             raise
         t1 = time.perf_counter()
-        rgb = Frame(image).to_uint8()  # what render_frame's Frame gives an 8-bit PNG
+        rgb = self._quantise(image)
         t2 = time.perf_counter()
         info = stats.as_dict()
         info["retessellated"] = list(retessellated) + [s for s in info["retessellated"]
@@ -328,6 +332,27 @@ class Session:
             self.k, self.orbit = k, orbit
             self._shown, self._rgb, self._encodings, self._info = key, rgb, {}, info
         return info
+
+    def _quantise(self, image: np.ndarray) -> np.ndarray:
+        """The frame's 8-bit pixels, as render_frame's :meth:`anim.Frame.to_uint8` gives them.
+
+        The conversion is per pixel, so only the rectangle of pixels whose
+        colours differ from the last frame's (bit for bit) is converted again;
+        an incremental frame changes a small part of the image, and the whole
+        conversion costs 5 ms at 640 x 480.
+        """
+        last, self._last_image = self._last_image, image
+        if last is None or last.shape != image.shape or self._rgb is None:
+            return Frame(image).to_uint8()
+        h = image.shape[0]
+        differ = image.reshape(h, -1) != last.reshape(h, -1)
+        rows = np.flatnonzero(differ.any(axis=1))
+        rgb = self._rgb.copy()  # the last frame's pixels are kept (Session.frame's base): not changed in place
+        if rows.size:
+            cols = np.flatnonzero(differ.any(axis=0)) // image.shape[2]
+            y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+            rgb[y0:y1, x0:x1] = Frame(np.ascontiguousarray(image[y0:y1, x0:x1])).to_uint8()
+        return rgb
 
     def _chain(self, k: int, orbit: Orbit, x: int, y: int) -> str:
         self._show(k, orbit)
