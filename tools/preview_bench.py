@@ -244,14 +244,18 @@ def preview_rows(edits: int = 20, size: tuple[int, int] = (640, 480)) -> dict:
             scrub = scrub_rows(browser.new_page, scene_folder() / "rolling_ball.toml")
         finally:
             browser.close()
-    return {"edit": edit, "scrub": scrub}
+    return {"edit": edit, "scrub": scrub, "load_average": os.getloadavg(), "cores": os.cpu_count()}
 
 
 def preview_markdown(res: dict) -> str:
     e, s = res["edit"], res["scrub"]
     w, h = e["size"]
     goal = e["frame_ms"] + 40.0
+    load = ", ".join(f"{x:.1f}" for x in res["load_average"])
     return "\n".join([
+        f"On {res['cores']} cores, load average after the run {load} (the machine is shared: compare the "
+        "rows of one run).",
+        "",
         f"Edit of the scene file to the new frame decoded in the page ({w}x{h}, median of {e['edits']} edits "
         f"moving one small box; {'only the box re-tessellated' if e['incremental'] else 'NOT incremental'}):",
         "",

@@ -71,14 +71,15 @@ class Preview:
         while self._thread is not None and self._thread.is_alive():
             self._thread.join(0.5)
 
-    def close(self) -> None:
-        """Stop serving, end the event streams, stop the watcher and the renderer."""
+    def close(self, wait: bool = True) -> None:
+        """Stop serving, end the event streams, stop the watcher and the renderer
+        (``wait``: for the frame in hand)."""
         self.hub.close()
         if self._thread is not None:
             self.server.shutdown()
             self._thread.join()
         self.server.server_close()
-        self.session.close()
+        self.session.close(wait)
 
     def __enter__(self) -> Preview:
         return self.start()

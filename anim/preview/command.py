@@ -49,5 +49,5 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        preview.close()
+        preview.close(wait=False)  # a frame (or a first compile) in hand ends with the process
     return 0

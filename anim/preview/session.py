@@ -33,7 +33,8 @@ import sys
 import threading
 import time
 from collections import OrderedDict
-from concurrent.futures import ThreadPoolExecutor
+import queue
+from concurrent.futures import Future
 from typing import Callable, Mapping
 
 import numpy as np
@@ -89,6 +90,55 @@ def _texture_paths(scene: Scene) -> set[str]:
             if getattr(s.material, "texture", None) is not None}
 
 
+class RenderThread:
+    """One daemon thread that runs the jobs it is given in turn (the renderer's thread).
+
+    A daemon, unlike :class:`concurrent.futures.ThreadPoolExecutor`'s threads
+    (which the interpreter waits for at exit), so that Ctrl-C during a long
+    first compile ends the preview at once.
+    """
+
+    def __init__(self):
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self._closed = False
+        self._thread = threading.Thread(target=self._serve, name="preview-render", daemon=True)
+        self._thread.start()
+
+    def submit(self, fn, *args) -> Future:
+        if self._closed:
+            raise RuntimeError("the render thread is closed")
+        future = Future()
+        self._jobs.put((future, fn, args))
+        return future
+
+    def close(self, wait: bool = True) -> None:
+        """Run no more jobs (those queued are cancelled); ``wait`` for the one running."""
+        self._closed = True
+        self._jobs.put(None)
+        if wait:
+            self._thread.join()
+
+    def _serve(self) -> None:
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                break
+            future, fn, args = job
+            if not future.set_running_or_notify_cancel():
+                continue
+            try:
+                future.set_result(fn(*args))
+            except BaseException as exc:  # noqa: BLE001  (handed to the waiting request)
+                future.set_exception(exc)
+        while True:  # closed: cancel what is left, so that no request waits for ever
+            try:
+                job = self._jobs.get_nowait()
+            except queue.Empty:
+                return
+            if job is not None:
+                job[0].cancel()
+
+
 class Session:
     """One scene file, its renderer and the frame on screen.
 
@@ -137,7 +187,7 @@ class Session:
         self._last_image = None  # the linear image of the cached frame
         self._recent: OrderedDict = OrderedDict()  # id -> pixels of the last RECENT frames
         self._info: dict = {}
-        self._executor = ThreadPoolExecutor(1, thread_name_prefix="preview-render")
+        self._executor = RenderThread()
         self._reload_queued = False
         self._notice: CompileNotice | None = None
         self._compile = {"compiled": False, "active": False, "seconds": 0.0}
@@ -159,12 +209,14 @@ class Session:
         self.watcher.start()
         return self
 
-    def close(self) -> None:
+    def close(self, wait: bool = True) -> None:
+        """Stop watching and rendering; ``wait``: for the frame in hand to finish
+        (not after Ctrl-C: a first compile can take minutes)."""
         from engine.jit import warmup
 
         self._closed.set()
         self.watcher.close()
-        self._executor.shutdown(wait=True, cancel_futures=True)
+        self._executor.close(wait)
         warmup.cancel()
         if self._notice is not None:
             self._notice.close()
