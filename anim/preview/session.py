@@ -29,11 +29,11 @@ from __future__ import annotations
 
 import base64
 import os
+import queue
 import sys
 import threading
 import time
 from collections import OrderedDict
-import queue
 from concurrent.futures import Future
 from typing import Callable, Mapping
 
@@ -383,6 +383,7 @@ class Session:
         with self._lock:
             self.k, self.orbit = k, orbit
             self._shown, self._rgb, self._encodings, self._info = key, rgb, {}, info
+        self._last_image = image
         return info
 
     def _quantise(self, image: np.ndarray) -> np.ndarray:
@@ -393,7 +394,7 @@ class Session:
         an incremental frame changes a small part of the image, and the whole
         conversion costs 5 ms at 640 x 480.
         """
-        last, self._last_image = self._last_image, image
+        last = self._last_image
         if last is None or last.shape != image.shape or self._rgb is None:
             return Frame(image).to_uint8()
         h = image.shape[0]
@@ -407,13 +408,13 @@ class Session:
         return rgb
 
     def _chain(self, k: int, orbit: Orbit, x: int, y: int) -> str:
-        self._show(k, orbit)
         camera = self.scene.camera
         w, h, n = camera.width, camera.height, camera.samples
         for name, value, most in (("x", x, w), ("y", y, h)):
             if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < most:
                 raise BadRequest(f"pixel {name} = {value!r} is outside the {w}x{h} image "
                                  f"({name} in 0..{most - 1})")
+        self._show(k, orbit)
         sx, sy = n * x + n // 2, n * y + n // 2
         renderer = self.driver.renderer
         colour, chain = renderer.trace_pixel(sx, sy)
