@@ -67,7 +67,8 @@ class BadRequest(ValueError):
 
 
 def named_files(scene: Scene) -> list[str]:
-    """The absolute paths of the files ``scene`` names: meshes, textures, the environment image."""
+    """The absolute paths of the files ``scene`` names: meshes, textures, the environment image
+    (a glTF file its surfaces or textures come from is named as their ``path``)."""
     paths = []
     for s in scene.surfaces:
         path = s.geometry.get("path") if isinstance(s.geometry, Mapping) else None

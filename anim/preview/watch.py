@@ -9,11 +9,13 @@ that save by writing a new file and renaming it over the old one; and it
 adds no dependency.  Its latency, half of :data:`POLL` on average, is small
 against a frame's.
 
-The scene file itself is compared by content: it is small, and two saves
-within one tick of the file system's clock (a few milliseconds on Linux)
-can leave the same size and modification time.  The files it names are
-compared by ``stat`` (size, modification time, inode), as the engine's
-caches of meshes and images are keyed (:mod:`engine.kinds.meshfile`).
+The scene file itself is compared by content when it is small (a TOML
+file or a scene module, up to :data:`CONTENT_BYTES`): two saves within one
+tick of the file system's clock (a few milliseconds on Linux) can leave the
+same size and modification time.  A larger one (a ``.glb`` given as the
+scene) and the files the scene names are compared by ``stat`` (size,
+modification time, inode), as the engine's caches of meshes and images are
+keyed (:mod:`engine.kinds.meshfile`).
 """
 
 from __future__ import annotations
@@ -21,10 +23,12 @@ from __future__ import annotations
 import os
 import threading
 
-__all__ = ["POLL", "Watcher", "file_stamp"]
+__all__ = ["CONTENT_BYTES", "POLL", "Watcher", "file_stamp"]
 
 #: Seconds between two looks at the files.
 POLL = 0.01
+#: A scene file up to this size is compared by content (read at every look), a larger one by its stamp.
+CONTENT_BYTES = 256 * 1024
 
 
 def file_stamp(path: str):
@@ -36,10 +40,14 @@ def file_stamp(path: str):
     return (st.st_size, st.st_mtime_ns, st.st_ino)
 
 
-def _read(path: str) -> bytes | None:
+def _content(path: str):
+    """What tells a change of the scene file: its bytes if it is small, else its stamp."""
+    stamp = file_stamp(path)
+    if stamp is None or stamp[0] > CONTENT_BYTES:
+        return stamp
     try:
         with open(path, "rb") as f:
-            return f.read()
+            return f.read(CONTENT_BYTES + 1)
     except OSError:
         return None
 
@@ -50,7 +58,7 @@ class Watcher:
     Parameters
     ----------
     scene_path : str
-        The scene file, compared by content.
+        The scene file, compared by content (if small).
     on_change : callable
         Called with the set of the paths that changed (the scene file's
         included when it did); it runs on the watcher's thread, and the next
@@ -65,7 +73,7 @@ class Watcher:
         self.poll = poll
         self._lock = threading.Lock()
         self._named: dict[str, object] = {}
-        self._content = _read(self.scene_path)
+        self._content = _content(self.scene_path)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="preview-watch", daemon=True)
 
@@ -91,7 +99,7 @@ class Watcher:
     def changes(self) -> set[str]:
         """The watched paths that changed since the last call (and remember them as seen)."""
         changed = set()
-        content = _read(self.scene_path)
+        content = _content(self.scene_path)
         if content != self._content:
             self._content = content
             changed.add(self.scene_path)

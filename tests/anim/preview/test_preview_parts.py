@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from anim.preview.orbit import MAX_ELEVATION, Orbit, OrbitTimeline
 from anim.preview.png import encode_png
-from anim.preview.watch import Watcher
+from anim.preview.watch import CONTENT_BYTES, Watcher
 from engine.scene import Camera, Scene
 
 CAMERA = Camera(eye=(0.5, 1.6, 5.0), look_at=(0.0, 0.5, 0.0), up=(0.0, 1.0, 0.0))
@@ -98,6 +98,12 @@ def test_the_watcher_sees_content_changes_of_the_scene_and_stamps_of_named_files
         w.close()
     time.sleep(0.02)
     count = len(seen)
+    big = tmp_path / "big.glb"  # a large scene file is compared by its stamp, not read at every look
+    big.write_bytes(b"x" * (CONTENT_BYTES + 10))
+    w = Watcher(str(big), lambda paths: None)
+    assert w.changes() == set()
+    big.write_bytes(b"y" * (CONTENT_BYTES + 20))
+    assert w.changes() == {str(big)}
     scene.write_text("d")
     time.sleep(0.05)
     assert len(seen) == count  # closed: no more calls
