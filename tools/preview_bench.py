@@ -94,7 +94,7 @@ opacity = 0.0
 ior = 1.5
 
 [[surface]]
-id = "box"
+id = "mover"
 kind = "box"
 center = [{x!r}, 0.15, 1.0]
 size = [0.3, 0.3, 0.3]
@@ -202,7 +202,7 @@ def edit_rows(page_factory, edits: int, size: tuple[int, int]) -> dict:
             "load_ms": statistics.median(r["load_ms"] for r in rows),
             "quantise_ms": statistics.median(r["quantise_ms"] for r in rows),
             "encode_ms": statistics.median(r["encode_ms"] for r in rows),
-            "incremental": all(r["retessellated"] == ["box"] and not r["rebuilt"] for r in rows),
+            "incremental": all(r["retessellated"] == ["mover"] and not r["rebuilt"] for r in rows),
             "rows": rows}
 
 

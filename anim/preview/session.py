@@ -48,6 +48,7 @@ from anim.preview.png import encode_png
 from anim.preview.watch import Watcher, file_stamp
 from anim.request import UsageError, check_memory
 from anim.sceneio import load
+from engine.kinds import kind_of
 from engine.render import DEFAULT_HIT_TEST
 from engine.scene import Scene
 from engine.scene.loader import SceneError
@@ -486,7 +487,7 @@ class Session:
             return ()
         forced = []
         for index, (a, b) in enumerate(zip(old.surfaces, new.surfaces)):
-            path = a.geometry.get("path") if a.kind == "mesh" else None
+            path = a.geometry.get("path") if kind_of(a).load is not None else None  # a kind that reads a file
             if path is not None and os.path.abspath(path) in touched \
                     and a.geometry_state() == b.geometry_state():
                 renderer.update_surface(index, a)
