@@ -1,4 +1,5 @@
-"""Command line: ``python -m anim render SCENE -o OUT [-o OUT ...] [options]``.
+"""Command line: ``python -m anim render SCENE -o OUT [-o OUT ...] [options]``,
+and ``python -m anim warm [SCENE ...]``.
 
 OUT is named as people expect: ``.mp4`` (H.264) and ``.webm`` (VP9) write
 the animation (``--frames A:B``, half-open frame indices; ``--crf``
@@ -16,13 +17,18 @@ The pipeline: :class:`anim.request.RenderRequest` (argv parsed and checked
 once), a source of frames (:func:`local_frames` here, or the Dask chunks of
 :mod:`anim.distributed`), and :class:`anim.outputs.sink.FrameSink` (the files, the
 statistics, Ctrl-C and the messages).
+
+``warm`` (:func:`warm`) compiles the kernels into numba's cache ahead of any
+render, for container images and CI.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from contextlib import contextmanager
+from pathlib import Path
 
 from anim.compiling import CompileNotice
 from anim.distributed import ClusterError, render_cluster
@@ -36,7 +42,7 @@ from engine.scene.loader import SceneError
 
 # names other modules and tests import from here
 __all__ = ["UsageError", "build_parser", "check_memory", "finished_png", "local_frames", "main",
-           "numba_threads", "parse_size", "render"]
+           "numba_threads", "parse_size", "render", "warm"]
 _frames = parse_frames
 
 
@@ -52,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2 if exc.code else 0
     try:
         with _scene_warnings():
+            if args.command == "warm":
+                return warm(args.scene)
             return render(RenderRequest.from_args(args))
     except (SceneError, UsageError, OutputPathError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -151,3 +159,56 @@ def local_frames(request: RenderRequest, kept=None):
             continue
         image, stats = driver.render(k)
         yield k, image, stats.as_dict()
+
+
+#: (width, height) of the renders :func:`warm` compiles the kernels on: the
+#: kernels' types do not depend on the size, and small renders are quick.
+WARM_SIZE = (48, 36)
+
+
+def shipped_scenes() -> list[Path]:
+    """The scene files the package ships: its gallery's (``.toml`` and
+    ``.py`` modules), the accuracy scenes and the mesh scenes."""
+    from importlib import resources
+
+    root = Path(resources.files("scenes"))
+    modules = [p for p in sorted(root.glob("*.py")) if p.name != "__init__.py"]
+    return sorted(root.rglob("*.toml")) + modules
+
+
+def warm(scenes: list[str] | None = None, stream=None) -> int:
+    """Compile every kernel a render uses into numba's cache, so that no
+    later run compiles (a container image, a CI cache); the exit status.
+
+    Renders each scene (default :func:`shipped_scenes`, which use every
+    surface kind, shadows, textures, environments, mirrors and Fresnel
+    interfaces, and several samples per pixel) at :data:`WARM_SIZE`: frame 0
+    and, if animated, frame 1 (an incremental frame), with each hit test;
+    and once with the exact reference tracer (``tools.accuracy``,
+    ``tools.gallery --check``).  Every scene is loaded and checked before
+    anything compiles (a bad one: SceneError).  Progress, one line per
+    scene, goes to ``stream`` (default stderr).  With a warm cache it takes
+    seconds; from an empty one, minutes.
+    """
+    from anim.sceneio import load
+    from engine.reference import render_reference
+    from engine.trace.refract import HIT_TESTS
+
+    stream = sys.stderr if stream is None else stream
+    paths = [Path(p) for p in scenes] if scenes else shipped_scenes()
+    loaded = [(path, load(path).with_size(*WARM_SIZE)) for path in paths]
+    root = Path(__file__).resolve().parent.parent
+    print(f"warm: compiling the kernels into numba's cache on {len(loaded)} scene(s) (from an empty cache: "
+          f"minutes)", file=stream, flush=True)
+    t0 = time.perf_counter()
+    for n, (path, scene) in enumerate(loaded, 1):
+        t = time.perf_counter()
+        for hit_test in sorted(HIT_TESTS):
+            driver = Driver(scene, hit_test=hit_test)
+            for k in range(min(2, driver.frame_count)):
+                driver.render(k)
+        render_reference(driver.state(0))
+        name = path.resolve().relative_to(root) if path.resolve().is_relative_to(root) else path
+        print(f"warm: {n}/{len(loaded)} {name} {time.perf_counter() - t:.1f} s", file=stream, flush=True)
+    print(f"warm: done in {time.perf_counter() - t0:.0f} s", file=stream, flush=True)
+    return 0

@@ -9,7 +9,7 @@ on a terminal, a line every :attr:`CompileNotice.LOG_EVERY` seconds in a
 log.  Loading a kernel from the cache raises no such event, so a warm run
 prints nothing.  Waiting for the process that compiles the trace kernels
 meanwhile (:mod:`engine.jit.warmup`) is compiling too: its event
-(``engine.jit._compiling.EVENT``) counts alike.
+(``engine.jit.events.HELPER``) counts alike.
 """
 
 from __future__ import annotations
@@ -18,9 +18,7 @@ import sys
 import threading
 import time
 
-from numba.core import event
-
-from engine.jit._compiling import EVENT as HELPER_EVENT
+from engine.jit import events as event
 
 __all__ = ["CompileNotice"]
 
@@ -139,8 +137,8 @@ class CompileNotice:
 
     # -- context ------------------------------------------------------------
     def __enter__(self) -> CompileNotice:
-        event.register("numba:compile", self._listener)
-        event.register(HELPER_EVENT, self._listener)  # waiting for a helper process that compiles
+        event.register(event.COMPILE, self._listener)
+        event.register(event.HELPER, self._listener)  # waiting for a helper process that compiles
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -148,8 +146,8 @@ class CompileNotice:
 
     def close(self) -> None:
         """Stop listening (and close the message if one is showing)."""
-        event.unregister("numba:compile", self._listener)
-        event.unregister(HELPER_EVENT, self._listener)
+        event.unregister(event.COMPILE, self._listener)
+        event.unregister(event.HELPER, self._listener)
         self._stop.set()
         if self._thread is not None:
             self._thread.join()

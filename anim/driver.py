@@ -8,6 +8,10 @@ the tables the kernels shade with, and a camera, size or guard-band change,
 or a change of surfaces that hold most of the store's points, rebuilds the
 store.  ``full=True`` rebuilds everything every frame: the reference path
 that incremental frames must equal bit for bit.
+
+Every frame's trace starts here, so here is where a frame waits for the
+compile helper (:func:`engine.jit.warmup.wait`), if one was started: after
+the store is built, before the trace whose kernels the helper compiles.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from anim.timeline import Timeline
+from engine.jit import warmup
 from engine.render import DEFAULT_HIT_TEST, REBUILD_SHARE, Renderer
 from engine.scene import Scene
 
@@ -98,6 +103,7 @@ class Driver:
         stats.points_removed = update.removed
         stats.points_inserted = update.inserted
         t2 = time.perf_counter()
+        warmup.wait()  # for a helper compiling the trace kernels: then the trace loads them
         image = self.renderer.render()
         t3 = time.perf_counter()
         self._prev = state

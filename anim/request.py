@@ -140,7 +140,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser(description: str | None = None) -> argparse.ArgumentParser:
-    """The parser of ``python -m anim``: one sub-command, ``render``."""
+    """The parser of ``python -m anim``: the sub-commands ``render`` and ``warm``."""
     p = _Parser(prog="python -m anim", description=description)
     p.add_argument("--version", action="version", version=f"discrete-refraction {package_version()}")
     sub = p.add_subparsers(dest="command", required=True)
@@ -183,6 +183,8 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
                          help="render on a local Dask cluster of N worker processes")
     cluster.add_argument("--scheduler", metavar="ADDRESS",
                          help="render on the Dask cluster at this address (host:port)")
+    w = sub.add_parser("warm", help="compile every kernel into numba's cache (container images, CI)")
+    w.add_argument("scene", nargs="*", help="scenes to render on (default: every scene the package ships)")
     return p
 
 

@@ -574,7 +574,7 @@ COLD_RUNS = (("still: paper_sphere.toml, 160x120 PNG", ("render", "{scenes}/pape
 #: compiles in this process, where the events are seen.
 _PROFILE_SNIPPET = """
 import json, sys, time
-from numba.core import event
+from engine.jit import events as event
 import engine.jit.warmup
 engine.jit.warmup.start = lambda *args, **kwargs: False
 stack, rows = [], []
@@ -588,7 +588,7 @@ class Listener(event.Listener):
         rows.append((name, dt - sum(kids), dt))
         if stack:
             stack[-1][2].append(dt)
-event.register("numba:compile", Listener())
+event.register(event.COMPILE, Listener())
 from anim.cli import main
 t = time.perf_counter()
 rc = main(sys.argv[1:])

@@ -13,14 +13,15 @@ start (empty cache) cost 1.5-5 s more per kernel.
 
 Kernels that only other kernels call (``njit_sub``, ``njit_nonrt_sub``,
 ``njit_force``) compile without the wrappers a call from Python enters
-through (:class:`SubDispatcher`): the code is the same, and a cold start
-builds and emits less.  numba's typing of calls is memoised
-(:mod:`engine.jit._call_types`): a cold start types each distinct call once.
+through, and numba's typing of calls is memoised, so a cold start builds,
+types and emits less.  Both reach into numba's internals, as do a few
+undocumented options: all of that is in :mod:`engine.jit.patches`, applied
+only on the numba versions it was tested on; on any other, every decorator
+here is a plain ``numba.njit`` with the same documented options (a slower
+first run, the same images).
 """
 
 import os
-import threading
-import types
 
 # OpenMP threads that spin while waiting steal the only other core from the
 # caller on a 2-core machine under load: 50 ms of overhead per parallel call
@@ -28,106 +29,44 @@ import types
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba  # noqa: E402  (after the environment it reads)
-from numba.core.registry import CPUDispatcher  # noqa: E402
 
-from engine.jit._call_types import install as _install_call_type_memo  # noqa: E402
+from engine.jit import patches  # noqa: E402
+from engine.jit.patches import FORCE as _FORCE, NO_NRT as _NO_NRT, SubDispatcher  # noqa: E402
 
-_install_call_type_memo()  # before any kernel compiles
+patches.install_typing_memo()  # before any kernel compiles
 
-#: No kernel is a first-class function value (numba's ``FunctionType``, a
-#: ``cfunc``), the only use of the C wrapper numba builds beside the CPython
-#: one: without it a cold start builds and optimises less (one-process
-#: still, side by side: see docs/performance.md).
-_OPTIONS = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy", "no_cfunc_wrapper": True}
+__all__ = ["OVERLOAD_FORCE_OPTIONS", "OVERLOAD_OPTIONS", "SubDispatcher", "njit", "njit_force", "njit_inline",
+           "njit_nonrt", "njit_nonrt_sub", "njit_sub", "pjit", "prange", "split_run"]
+
+#: numba's documented options of every kernel.
+_OPTIONS = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 #: ``_OPTIONS`` as numba's target options (caching is the dispatcher's, not the target's).
 _TARGET = {k: v for k, v in _OPTIONS.items() if k != "cache"}
 
-
-class SubDispatcher(CPUDispatcher):
-    """The dispatcher of a kernel that other kernels call: it compiles
-    without the CPython and C wrappers (numba's ``no_cpython_wrapper``,
-    ``no_cfunc_wrapper``), which a kernel's caller never uses.
-
-    Each wrapper unboxes or boxes every argument, and the kernels' arguments
-    are NamedTuples of arrays: on a cold start the wrappers of the kernels
-    below the top ones were 7 % of the compile (still, one process:
-    48.5 s against 52.2 s CPU, three pairs).  The machine code of the kernel
-    itself, and so every image, is the same.
-
-    A call from Python (tests, tools) goes to a twin dispatcher with the
-    wrappers, made on the first such call.  The twin's function is a copy
-    with its own ``__qualname__``, so its cache entries are its own: numba's
-    cache index does not tell compile flags apart, and a wrapper-less entry
-    loaded for a call from Python would crash.
-    """
-
-    _lock = threading.Lock()
-
-    def __call__(self, *args, **kwargs):
-        return self.from_python(*args, **kwargs)
-
-    @property
-    def from_python(self) -> CPUDispatcher:
-        """The twin dispatcher, with wrappers, that calls from Python use."""
-        twin = self.__dict__.get("_twin")
-        if twin is None:
-            with self._lock:
-                twin = self.__dict__.get("_twin")
-                if twin is None:
-                    f = self.py_func
-                    g = types.FunctionType(f.__code__, f.__globals__, f.__name__, f.__defaults__, f.__closure__)
-                    g.__qualname__ = f.__qualname__ + ".from_python"
-                    g.__doc__ = f.__doc__
-                    options = {k: v for k, v in self.targetoptions.items() if k not in _SUB_ONLY}
-                    twin = self._twin = numba.njit(cache=True, **options)(g)
-        return twin
-
-
-#: The target options a :class:`SubDispatcher` adds to its decorator's (its twin has none of them).
-#: (``no_cfunc_wrapper`` is in ``_OPTIONS``: kernel and twin alike have no C wrapper.)
-_SUB_ONLY = {"nopython": True, "boundscheck": None, "no_cpython_wrapper": True}
-
-
-def _sub(**options):
-    """A decorator for kernels that only other kernels call (:class:`SubDispatcher`)."""
-    target = dict(_TARGET, **options, **_SUB_ONLY)
-
-    def decorate(func):
-        disp = SubDispatcher(py_func=func, locals={}, targetoptions=dict(target))
-        disp.enable_caching()
-        return disp
-
-    return decorate
-
-
-njit = numba.njit(**_OPTIONS)
+njit = patches.decorator(_OPTIONS)
 #: ``njit`` for a kernel that only other kernels call.
-njit_sub = _sub()
+njit_sub = patches.decorator(_OPTIONS, sub=True)
 #: For small helpers called per visited pixel with array arguments: inlined
 #: at the numba IR level, so no per-call reference counting of the arrays
 #: (which cost ~100 ns a call in the march).
-njit_inline = numba.njit(**_OPTIONS, inline="always")
-_FORCE = {"forceinline": True, "_nrt": False}
-#: For a helper that would be inlined at the IR level many times over: it
-#: compiles once on its own and LLVM inlines it (``alwaysinline``), so the
-#: machine code is as inlined but numba types and copies its IR only once.
-#: Only other kernels call these.
-njit_force = _sub(**_FORCE)
-pjit = numba.njit(**_OPTIONS, parallel=True)
+njit_inline = patches.decorator(dict(_OPTIONS, inline="always"))
+#: For a helper that would be inlined at the IR level many times over
+#: (:data:`engine.jit.patches.FORCE`).  Only other kernels call these.
+njit_force = patches.decorator(_OPTIONS, _FORCE, sub=True)
+pjit = patches.decorator(dict(_OPTIONS, parallel=True))
 prange = numba.prange
-#: For hot functions that allocate nothing but take many arrays: without the
-#: runtime's reference counting of array arguments on every call.
-njit_nonrt = numba.njit(**_OPTIONS, _nrt=False)
+#: For hot functions that allocate nothing but take many arrays
+#: (:data:`engine.jit.patches.NO_NRT`).
+njit_nonrt = patches.decorator(_OPTIONS, _NO_NRT)
 #: ``njit_nonrt`` for a kernel that only other kernels call.
-njit_nonrt_sub = _sub(_nrt=False)
+njit_nonrt_sub = patches.decorator(_OPTIONS, _NO_NRT, sub=True)
 #: ``jit_options`` of the project's ``overload`` implementations (inlined
-#: into their callers, ``inline="always"``): numba also compiles each on its
-#: own to type it, and that compile needs no C wrapper (nor, as numba's
-#: default for overloads already says, a CPython one).
-OVERLOAD_OPTIONS = {"no_cfunc_wrapper": True}
+#: into their callers, ``inline="always"``; numba's default for overloads
+#: already leaves out the CPython wrapper).
+OVERLOAD_OPTIONS = patches.overload_options({})
 #: ``jit_options`` of an ``overload`` implementation that compiles as an
 #: ``njit_force`` kernel does (not inlined at the IR level: once, then by LLVM).
-OVERLOAD_FORCE_OPTIONS = dict(_TARGET, **_FORCE, **OVERLOAD_OPTIONS)
+OVERLOAD_FORCE_OPTIONS = patches.overload_options(_TARGET, _FORCE)
 
 
 _pool = None  # worker threads of split_run, made on first use

@@ -1,19 +1,21 @@
 """The handle of a helper process that compiles kernels into numba's cache
 for this one (started by :func:`engine.jit.warmup.start`), and the wait for it
-(:func:`wait`, which the tracer calls before tracing).  Apart from
-:mod:`engine.jit.warmup` so that the tracer can wait without importing it."""
+(:func:`wait`, which the frame driver, :meth:`anim.driver.Driver.render`,
+calls before a frame's trace).  Apart from :mod:`engine.jit.warmup` so that
+waiting imports nothing of the warm-up."""
 
 from __future__ import annotations
 
 import subprocess
 
+from engine.jit import events
+
 __all__ = ["EVENT", "TIMEOUT", "cancel", "pending", "set_helper", "wait", "while_waiting"]
 
 #: Seconds :func:`wait` waits for the helper before compiling in this process.
 TIMEOUT = 600.0
-#: The numba event (``numba.core.event``) around :func:`wait`'s waiting: it
-#: is compiling too, in the helper (``anim.compiling`` counts it).
-EVENT = "engine:compile-helper"
+#: The event around :func:`wait`'s waiting (``anim.compiling`` counts it as compiling).
+EVENT = events.HELPER
 
 _helper = None  # the running helper's subprocess.Popen, or None
 _jobs = []  # what this process compiles when it would otherwise wait for the helper
@@ -52,9 +54,7 @@ def wait(timeout: float = TIMEOUT) -> None:
     for job in jobs:
         if helper.poll() is None:
             job()
-    from numba.core import event
-
-    with event.trigger_event(EVENT):
+    with events.trigger_event(EVENT):
         try:
             helper.wait(timeout)
         except subprocess.TimeoutExpired:

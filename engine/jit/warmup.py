@@ -9,18 +9,25 @@ helper process (``python -m engine.jit.warmup``) on tiny arguments of exactly
 the types the real trace passes (:func:`march_examples` first, then
 :func:`trace_example`), so numba writes the kernels' cache entries while
 this process compiles back-projection and builds the store; :func:`wait`
-(:mod:`engine.jit._compiling`, called by the tracer before it traces) waits for
-the helper, and the trace then loads the kernels from the cache.  Before
-back-projection, this process compiles the trace's other leaf kernels
-(:func:`leaf_examples`: the shading, the environment, refraction), which
-the helper reaches only once the march is compiled, and then loads.
+(:mod:`engine.jit._compiling`), called where a frame's trace starts
+(:meth:`anim.driver.Driver.render`), waits for the helper, and the trace
+then loads the kernels from the cache.  Before back-projection, this
+process compiles the trace's other leaf kernels (:func:`leaf_examples`: the
+shading, the environment, refraction), which the helper reaches only once
+the march is compiled, and then loads; at the wait, while the helper still
+runs, the depth pyramid's kernels (:func:`pyramid_examples`).
 
 Nothing depends on the helper for correctness: if it fails, is slow to
 start, or writes nothing (a read-only cache, other argument types), the
 trace finds no cache entry and compiles in this process as it would have
 without the helper; the compiled code is the same either way.  The helper
 is started only when the cache holds no entry for the trace's types
-(:func:`cached`), so a warm run starts nothing.
+(:func:`cached`), so a warm run starts nothing, and only with numba's
+internals patched (:mod:`engine.jit.patches`: otherwise the cache cannot be
+told, and this process compiles everything).
+
+``discrete-refraction warm`` (:mod:`anim.cli`) fills the cache ahead of
+any render instead, for container images and CI.
 """
 
 from __future__ import annotations
@@ -29,53 +36,68 @@ import os
 import subprocess
 import sys
 
+import numba
 import numpy as np
 
+from engine.jit import patches
 from engine.jit._compiling import EVENT, TIMEOUT, cancel, pending, set_helper, wait, while_waiting
 
-__all__ = ["EVENT", "TIMEOUT", "cached", "cancel", "compile_edits", "compile_leaves", "compile_trace", "leaf_examples",
-           "march_examples", "pending", "start", "trace_example", "wait"]
+__all__ = ["EVENT", "TIMEOUT", "cached", "cancel", "compile_edits", "compile_leaves", "compile_pyramid", "compile_trace",
+           "leaf_examples", "march_examples", "pending", "pyramid_examples", "start", "trace_example", "wait"]
 
 _PRECISIONS = {"float32": np.float32, "float64": np.float64}
 
 
 def trace_example(precision=np.float32, hit_test: str = "surfel") -> tuple:
-    """Arguments of :func:`engine.trace._refract_kernels.trace_tiles` of the types
-    :meth:`engine.trace.refract.Tracer.trace` passes, for a store of ``precision``
-    and hit test ``hit_test``, on a 1 x 1 image (and no tile to trace).
+    """Arguments of :func:`engine.trace._refract_kernels.trace_tiles` as
+    :meth:`engine.trace.refract.Tracer.trace` passes them
+    (:meth:`~engine.trace.refract.Tracer.kernel_arguments`), for a store of
+    ``precision`` and hit test ``hit_test``, on a 1 x 1 image (and no tile
+    to trace).
 
-    KEEP IN STEP with ``Tracer.trace``'s call of ``RK.trace_tiles``: the
-    helper's cache entry is used only if every argument's numba type (dtype,
-    ndim, layout, writability, the NamedTuple classes) is the real one.
-    ``tests/engine/test_warmup.py`` compares them with a real render's.
+    The helper's cache entry is used only if every argument's numba type
+    (dtype, ndim, layout, writability, the NamedTuple classes) is the real
+    one: the tracer puts the call together as for a real trace, from an
+    empty store, mesh pool and light stores and the shading tables of one
+    default material, made as :class:`engine.render.Renderer` makes them.
+    ``tests/engine/jit/test_warmup.py`` compares the types with a real render's.
     """
-    from engine.trace import _refract_kernels as RK
     from engine.camera import view_of
-    from engine.trace.environment import environment_arrays
-    from engine.store.meshpool import MeshPool
-    from engine.trace.refract import Pyramid, Shading, StoreArrays, Tracer
     from engine.scene import Camera, Material, Scene
+    from engine.store.meshpool import MeshPool
+    from engine.store.pointstore import Store
+    from engine.trace.environment import environment_arrays
+    from engine.trace.refract import Shading, StoreArrays, Tracer
     from engine.trace.shade import light_table, material_table
     from engine.trace.shadow import empty_arrays
-    from engine.store.pointstore import Store
     from engine.trace.texture import texture_arrays
 
     scene = Scene(camera=Camera(width=1, height=1), guard_band=0.0)
     view = view_of(scene.camera, scene.guard_band)
-    tracer = Tracer(view, hit_test)
     store = StoreArrays.of(Store(view.store_width, view.store_height, capacity=1, precision=precision))
-    layers = np.zeros((1, 1, RK.TILE_LAYERS, 2), np.float32)
-    pyramid = Pyramid(layers, layers.copy(), np.zeros((1, 1)), np.zeros((1, 1)))
     materials = [Material()]
     shading = Shading(material_table(materials), np.zeros(1, np.int32), light_table(scene.lights),
                       float(scene.ambient), float(scene.ambient_ior), int(scene.max_depth),
                       *environment_arrays(scene), *texture_arrays(materials))
-    image = np.zeros((view.height, view.width, 3), np.float32)
-    depth = np.zeros((view.height, view.width), np.int32)
-    reads = np.zeros((1, 1), np.uint64)
-    chain = np.zeros((RK.stack_rows.py_func(int(scene.max_depth)), RK.SCRATCH_COLS))
-    return (np.zeros(0, np.int64), store, pyramid, MeshPool().table(), tracer._params, shading, tracer._opts,
-            empty_arrays(len(scene.lights), len(materials), precision), image, depth, reads, chain)
+    lights = empty_arrays(len(scene.lights), len(materials), precision)
+    return Tracer(view, hit_test).kernel_arguments(np.zeros(0, np.int64), store, MeshPool().table(), shading, lights)
+
+
+def pyramid_examples(precision=np.float32, hit_test: str = "surfel") -> list:
+    """``(dispatcher, arguments)`` of the depth pyramid's kernels
+    (:func:`engine.trace._refract_kernels.tile_intervals` and
+    ``group_intervals``) as the trace's update of the pyramid calls them,
+    on no tile.
+
+    Compiled by this process while it waits for the helper
+    (:func:`start`): the first trace brings the pyramid up to date after the
+    wait, and the helper does not compile these.
+    """
+    from engine.trace import _refract_kernels as RK
+
+    _, store, pyramid, _, view, *_ = trace_example(precision, hit_test)
+    none = np.zeros(0, np.int64)
+    return [(RK.tile_intervals, (none, store, view, pyramid)), (RK.group_intervals, (none, pyramid))]
 
 
 def leaf_examples(precision=np.float32, hit_test: str = "surfel") -> list:
@@ -88,7 +110,7 @@ def leaf_examples(precision=np.float32, hit_test: str = "surfel") -> list:
     cache): the compile of the trace proper is a chain, each kernel typed
     after its callees, and this shortens the helper's part.  Arguments of
     other types would only make these compiles useless, not wrong;
-    ``tests/engine/test_warmup.py`` checks them against a real trace.
+    ``tests/engine/jit/test_warmup.py`` checks them against a real trace.
     """
     from engine.trace import _refract_kernels as RK
     from engine.trace import environment as E
@@ -142,7 +164,7 @@ def _compile_examples(examples) -> None:
         return
     for disp, args in pairs:
         try:
-            disp.compile(tuple(disp.typeof_pyval(a) for a in args))
+            disp.compile(tuple(numba.typeof(a) for a in args))
         except Exception:
             pass
 
@@ -150,6 +172,11 @@ def _compile_examples(examples) -> None:
 def compile_leaves(precision=np.float32, hit_test: str = "surfel") -> None:
     """Compile (or load from the cache) :func:`leaf_examples`, without running them."""
     _compile_examples(lambda: leaf_examples(precision, hit_test))
+
+
+def compile_pyramid(precision=np.float32, hit_test: str = "surfel") -> None:
+    """Compile (or load from the cache) :func:`pyramid_examples`, without running them."""
+    _compile_examples(lambda: pyramid_examples(precision, hit_test))
 
 
 def compile_edits(precision=np.float32) -> None:
@@ -185,30 +212,24 @@ def compile_trace(precision=np.float32, hit_test: str = "surfel") -> None:
 def cached(precision=np.float32, hit_test: str = "surfel") -> bool | None:
     """Whether numba's disk cache holds :func:`~engine.trace._refract_kernels.trace_tiles`
     for these types (then nothing of the trace compiles); None if that
-    cannot be told (caching off, or a numba whose cache is laid out
-    otherwise: then :func:`start` starts nothing).
-
-    Reads the cache's index only (a few ms), through numba's cache object
-    of the dispatcher; loading the entry is left to the first call.
-    """
+    cannot be told (:func:`engine.jit.patches.cache_holds`: then
+    :func:`start` starts nothing)."""
     from engine.trace import _refract_kernels as RK
 
     try:
-        disp = RK.trace_tiles
-        sig = tuple(disp.typeof_pyval(a) for a in trace_example(precision, hit_test))
-        cache = disp._cache
-        key = cache._index_key(sig, disp.targetctx.codegen())
-        return key in cache._cache_file._load_index()
-    except Exception:  # numba internals differ, or the cache is a NullCache: unknown
+        args = trace_example(precision, hit_test)
+    except Exception:  # a warm-up never fails a render
         return None
+    return patches.cache_holds(RK.trace_tiles, args)
 
 
 def start(precision=np.float32, hit_test: str = "surfel", animated: bool = False) -> bool:
     """Start compiling the trace kernels in a helper process, unless they are
     cached (or that cannot be told) or numba runs one thread; whether a
-    helper was started.  Compiles :func:`leaf_examples` here meanwhile, and
-    for an ``animated`` render :func:`compile_edits` while the first trace
-    would wait for the helper (:func:`engine.jit._compiling.while_waiting`).
+    helper was started.  Compiles :func:`leaf_examples` here meanwhile, and,
+    while the first frame waits for the helper
+    (:func:`engine.jit._compiling.while_waiting`), :func:`compile_pyramid`
+    and for an ``animated`` render :func:`compile_edits`.
 
     The helper is ``sys.executable`` running this module, with this
     process's environment (so the same ``NUMBA_CACHE_DIR``) and this
@@ -216,8 +237,6 @@ def start(precision=np.float32, hit_test: str = "surfel", animated: bool = False
     alike); it writes numba's cache and exits at once (``os._exit``: no
     teardown to wait for).  :func:`wait` waits for it.
     """
-    import numba
-
     # one thread for the render (--threads 1, one core): no core for a helper
     if pending() or numba.get_num_threads() < 2 or cached(precision, hit_test) is not False:
         return False
@@ -231,6 +250,7 @@ def start(precision=np.float32, hit_test: str = "surfel", animated: bool = False
                                     stderr=subprocess.DEVNULL))
     except OSError:  # no helper: this process compiles, as without one
         return False
+    while_waiting(lambda: compile_pyramid(precision, hit_test))
     if animated:
         while_waiting(lambda: compile_edits(precision))
     compile_leaves(precision, hit_test)

@@ -50,7 +50,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine.jit import _compiling
 from engine.trace import _refract_kernels as RK
 from engine.trace import _shadow_kernels as SK
 from engine.jit import split_run
@@ -283,9 +282,10 @@ class Tracer:
         self._light_grid = (1, 0)  # light-store face side R, and read groups of the light stores
         self._light_dirty = np.zeros(0, bool)
         self._dirty = None  # store tiles changed since the last trace; None: everything
-        self._pyramid = None
-        self._image = None
-        self._reads = None
+        # the trace's outputs and the pyramid, so that the kernel's arguments exist before a trace
+        # (engine.jit.warmup compiles it for their types); the first trace makes them anew
+        self._new_frame()
+        self._pyramid = self._new_pyramid()
 
     def mark_pixels(self, pix: np.ndarray) -> None:
         """Store pixels (flat indices, int32) whose sequences changed."""
@@ -315,14 +315,27 @@ class Tracer:
         """Everything must be traced again (new shading tables, a new store)."""
         self._dirty = None
 
+    def _new_frame(self) -> None:
+        """Zeroed outputs of a full trace: the image, the chain lengths and the read sets."""
+        v = self.view
+        twi, thi = -(-v.width // RK.IMAGE_TILE), -(-v.height // RK.IMAGE_TILE)
+        self._image = np.zeros((v.height, v.width, 3), np.float32)
+        self.last_depth = np.zeros((v.height, v.width), np.int32)
+        self._reads = np.zeros((twi * thi, self._read_grid[2]), np.uint64)
+
+    def _new_pyramid(self) -> Pyramid:
+        """A depth pyramid of the store's tiles, not yet computed."""
+        th, tw = self._tile_grid
+        gh, gw, _ = self._read_grid
+        return Pyramid(np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32),
+                       np.empty((gh, gw, RK.TILE_LAYERS, 2), np.float32), np.empty((th, tw)), np.empty((gh, gw)))
+
     def _update_pyramid(self, store: StoreArrays) -> Pyramid:
         """The depth pyramid, brought up to date for the changed store tiles."""
         th, tw = self._tile_grid
         gh, gw, _ = self._read_grid
-        if self._pyramid is None or self._dirty is None:
-            self._pyramid = Pyramid(np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32),
-                                    np.empty((gh, gw, RK.TILE_LAYERS, 2), np.float32),
-                                    np.empty((th, tw)), np.empty((gh, gw)))
+        if self._dirty is None:
+            self._pyramid = self._new_pyramid()
             ids = np.arange(th * tw, dtype=np.int64)
             group_ids = np.arange(gh * gw, dtype=np.int64)
         else:
@@ -351,10 +364,8 @@ class Tracer:
         gh, gw, words = self._read_grid
         twi, thi = -(-v.width // RK.IMAGE_TILE), -(-v.height // RK.IMAGE_TILE)
         g = RK.GROUP
-        if full or self._dirty is None or self._image is None:
-            self._image = np.zeros((v.height, v.width, 3), np.float32)
-            self.last_depth = np.zeros((v.height, v.width), np.int32)
-            self._reads = np.zeros((twi * thi, words), np.uint64)
+        if full or self._dirty is None:
+            self._new_frame()
             todo = _interleave(twi * thi)
         else:
             dirty = np.zeros((gh * g, gw * g), bool)
@@ -365,19 +376,30 @@ class Tracer:
                                   bitorder="little").view("<u8").astype(np.uint64)
             todo = np.flatnonzero((self._reads & changed).any(axis=1)).astype(np.int64)
             todo = todo[_interleave(todo.size)]
-        pyramid = self._update_pyramid(store)
-        lights = lights._replace(bit0=gh * gw)
-        _compiling.wait()  # for a helper compiling the trace kernels (engine/jit/warmup.py); then load them
+        self._update_pyramid(store)
         self.last_retraced_tiles = int(todo.size)
         if todo.size:
-            image, depth, reads, params, opts = self._image, self.last_depth, self._reads, self._params, self._opts
-            rows = RK.stack_rows.py_func(int(shading.max_depth))  # the chain's ray stack, one per chunk
-            split_run(todo.size, lambda a, b: RK.trace_tiles(todo[a:b], store, pyramid, meshes, params, shading,
-                                                             opts, lights, image, depth, reads,
-                                                             np.zeros((rows, RK.SCRATCH_COLS))))
+            split_run(todo.size, lambda a, b: RK.trace_tiles(*self.kernel_arguments(todo[a:b], store, meshes, shading,
+                                                                                    lights)))
         self._dirty = np.zeros(th * tw, bool)
         self._light_dirty[:] = False
         return self._image.copy()
+
+    def kernel_arguments(self, tiles: np.ndarray, store: StoreArrays, meshes: MeshTable, shading: Shading,
+                         lights: LightStoreArrays) -> tuple:
+        """The arguments of :func:`~engine.trace._refract_kernels.trace_tiles`
+        that trace the image tiles ``tiles`` (int64) of the current frame
+        into this tracer's image, chain lengths and read sets, over its depth
+        pyramid as it stands, with a ray stack of their own.
+
+        The one place they are put together: :meth:`trace` calls the kernel
+        with them, and the compile helper compiles it for their types
+        (:func:`engine.jit.warmup.trace_example`, on a fresh tracer).
+        """
+        gh, gw, _ = self._read_grid
+        rows = RK.stack_rows.py_func(int(shading.max_depth))  # the chain's ray stack
+        return (tiles, store, self._pyramid, meshes, self._params, shading, self._opts, lights._replace(bit0=gh * gw),
+                self._image, self.last_depth, self._reads, np.zeros((rows, RK.SCRATCH_COLS)))
 
     def trace_pixel(self, store: StoreArrays, meshes: MeshTable, shading: Shading, lights: LightStoreArrays,
                     x: int, y: int, surface_ids) -> tuple[tuple[float, float, float], list[ChainPoint]]:
@@ -398,7 +420,6 @@ class Tracer:
         chain = np.zeros((base + RECORD_POINTS * (int(shading.max_depth) + 1), RK.SCRATCH_COLS))
         pyramid = self._update_pyramid(store)
         gh, gw, words = self._read_grid
-        _compiling.wait()
         # the trace of the pixel's image tile, recording the pixel's chain (pixels traced after it use
         # the stack rows only), into images of its own
         twi = -(-v.width // RK.IMAGE_TILE)

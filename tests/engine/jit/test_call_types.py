@@ -1,6 +1,6 @@
-"""engine/jit/_call_types.py: numba's typing of calls, memoised, resolves each
-distinct call once, and the code compiled with the memo is the code
-compiled without it."""
+"""engine/jit/patches.py's typing memo: numba's typing of calls, memoised,
+resolves each distinct call once, and the code compiled with the memo is
+the code compiled without it."""
 
 import os
 import subprocess
@@ -11,7 +11,7 @@ import numba
 import numpy as np
 from numba.core import compiler
 
-from engine.jit import _call_types
+from engine.jit import patches
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -32,7 +32,7 @@ for disp, args in warmup.leaf_examples():
 def test_the_memo_is_installed_when_the_engine_compiles():
     from numba.core.types.functions import BaseFunction
 
-    assert _call_types._installed
+    assert patches.typing_memo_installed()
     assert BaseFunction.get_call_type.__wrapped__ is not None
 
 
@@ -40,7 +40,7 @@ def test_the_machine_code_is_the_same_with_and_without_the_memo(tmp_path):
     runs = {}
     for memo in ("1", "0"):
         env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / f"cache{memo}"), PYTHONPATH=str(ROOT))
-        env[_call_types.SWITCH] = memo
+        env[patches.MEMO_SWITCH] = memo
         runs[memo] = subprocess.Popen([sys.executable, "-c", _DIGESTS], cwd=ROOT, env=env, stdout=subprocess.PIPE,
                                       stderr=subprocess.PIPE, text=True)
     out = {}
@@ -105,12 +105,12 @@ def test_flags_are_told_apart_by_their_values():
     a, b, c = compiler.Flags(), compiler.Flags(), compiler.Flags()
     a.nrt = b.nrt = True
     c.nrt = False
-    assert _call_types._Flags(a) == _call_types._Flags(b)
-    assert hash(_call_types._Flags(a)) == hash(_call_types._Flags(b))
-    assert _call_types._Flags(a) != _call_types._Flags(c)
-    assert _call_types._Flags(None) == _call_types._Flags(None)
-    assert _call_types._Flags(a) != _call_types._Flags(None)
+    assert patches._Flags(a) == patches._Flags(b)
+    assert hash(patches._Flags(a)) == hash(patches._Flags(b))
+    assert patches._Flags(a) != patches._Flags(c)
+    assert patches._Flags(None) == patches._Flags(None)
+    assert patches._Flags(a) != patches._Flags(None)
     # a snapshot: changing the flags afterwards does not change the key
-    key = _call_types._Flags(a)
+    key = patches._Flags(a)
     a.nrt = False
-    assert key == _call_types._Flags(b)
+    assert key == patches._Flags(b)
