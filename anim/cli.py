@@ -188,7 +188,9 @@ def warm(scenes: list[str] | None = None, stream=None) -> int:
     ``tools.gallery --check``).  Every scene is loaded and checked before
     anything compiles (a bad one: SceneError).  Progress, one line per
     scene, goes to ``stream`` (default stderr).  With a warm cache it takes
-    seconds; from an empty one, minutes.
+    seconds; from an empty one, minutes.  (The command line's stores are
+    float32; a float64 store's kernels, ``tools.accuracy --precision
+    float64``, compile on their first use.)
     """
     from anim.sceneio import load
     from engine.reference import render_reference

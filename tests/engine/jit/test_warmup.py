@@ -1,5 +1,6 @@
 """The compile helper (engine/jit/warmup.py): its example arguments have the real
-trace's types, and nothing depends on the helper succeeding."""
+trace's types, frames wait for it where they start, and nothing depends on
+the helper succeeding."""
 
 import os
 import subprocess
@@ -12,17 +13,22 @@ import pytest
 
 from engine.jit import _compiling
 from engine.trace import _refract_kernels as RK
+from anim.driver import Driver
 from engine.store import _store_kernels as SK
 from engine.jit import warmup
 from engine.render import Renderer
 from tests.conftest import glass_scene
 
 
+def _this_tree():
+    """The environment of a subprocess run from this tree (with this process's numba cache)."""
+    root = str(Path(__file__).resolve().parents[3])
+    return dict(os.environ, PYTHONPATH=os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+
+
 def _empty_cache(tmp_path):
     """The environment of a subprocess with its own, empty numba cache, run from this tree."""
-    root = str(Path(__file__).resolve().parents[3])
-    return dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"),
-                PYTHONPATH=os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+    return dict(_this_tree(), NUMBA_CACHE_DIR=str(tmp_path / "numba"))
 
 
 def _types(args):
@@ -36,6 +42,18 @@ def test_trace_example_has_the_real_call_types(monkeypatch, precision, hit_test)
     monkeypatch.setattr(RK, "trace_tiles", lambda *args: seen.append(_types(args)))
     Renderer(glass_scene(16, 12, opacity=0.2), hit_test, precision=precision).render()
     assert seen and set(seen) == {_types(warmup.trace_example(precision, hit_test))}
+
+
+def test_pyramid_examples_have_the_real_call_types(monkeypatch):
+    examples = {disp.py_func.__name__: _types(args) for disp, args in warmup.pyramid_examples(np.float32, "surfel")}
+    seen = {"tile_intervals": set(), "group_intervals": set()}
+    for name in seen:
+        def record(*args, _f=getattr(RK, name), _name=name):
+            seen[_name].add(_types(args))
+            return _f(*args)
+        monkeypatch.setattr(RK, name, record)
+    Renderer(glass_scene(16, 12), "surfel").render()
+    assert {name: {types} for name, types in examples.items()} == seen
 
 
 _LEAVES_CHECK = """
@@ -68,13 +86,49 @@ def test_cached_after_compiling():
     assert not warmup.pending()
 
 
-def test_a_failed_helper_leaves_the_trace_to_this_process(monkeypatch):
+_PLAIN_FRAME = """
+import sys
+import numpy as np
+from anim.driver import Driver
+from tests.conftest import glass_scene
+np.save(sys.argv[1], Driver(glass_scene(16, 12)).render(0)[0])
+"""
+
+
+def test_a_failed_helper_leaves_the_trace_to_this_process(monkeypatch, tmp_path):
+    """The frame after a helper that failed is the frame of a process that never had one."""
     monkeypatch.setattr(_compiling, "_helper", subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"]))
     assert warmup.pending()
-    warmup.wait()
+    image, _ = Driver(glass_scene(16, 12)).render(0)
     assert not warmup.pending()
-    image = Renderer(glass_scene(16, 12), "surfel").render()
-    assert np.array_equal(image, Renderer(glass_scene(16, 12), "surfel").render())
+    done = subprocess.run([sys.executable, "-c", _PLAIN_FRAME, str(tmp_path / "frame.npy")], env=_this_tree(),
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert np.array_equal(image, np.load(tmp_path / "frame.npy"))
+
+
+def test_frames_wait_for_the_helper_where_they_start(monkeypatch):
+    """The driver waits before the trace; the tracer itself does not wait."""
+    at_trace = []
+    trace_tiles = RK.trace_tiles
+
+    def record(*args):
+        at_trace.append(_compiling._helper)
+        return trace_tiles(*args)
+
+    monkeypatch.setattr(RK, "trace_tiles", record)
+    helper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    monkeypatch.setattr(_compiling, "_helper", helper)
+    try:
+        Renderer(glass_scene(16, 12)).render()
+        assert at_trace and set(at_trace) == {helper} and helper.poll() is None  # not waited for
+        at_trace.clear()
+        helper.kill()  # the driver's wait then returns at once
+        Driver(glass_scene(16, 12)).render(0)
+        assert at_trace and set(at_trace) == {None} and not warmup.pending()
+    finally:
+        helper.kill()
+        helper.wait()
 
 
 def test_edit_examples_have_the_real_call_types(monkeypatch):
