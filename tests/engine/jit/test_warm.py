@@ -95,8 +95,9 @@ from anim.sceneio import load
 from engine.reference import render_reference
 out, scenes = sys.argv[1], sys.argv[2:]
 for k, scene in enumerate(scenes):
+    frames = f"0:{min(2, load(scene).frame_count)}"  # an incremental frame if animated
     for hit in ("surfel", "paper"):
-        assert main(["render", scene, "-o", f"{out}/f_{k}_{hit}_##.png", "--frames", "0:2", "--size", "80x60",
+        assert main(["render", scene, "-o", f"{out}/f_{k}_{hit}_##.png", "--frames", frames, "--size", "80x60",
                      "--hit-test", hit, "--quiet"]) == 0
     render_reference(load(scene).with_size(30, 20))
 print(json.dumps(compiled))
@@ -118,4 +119,4 @@ def test_after_warm_a_render_compiles_nothing(tmp_path):
                           text=True, timeout=900, cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-2000:]
     assert json.loads(done.stdout.strip().splitlines()[-1]) == []
-    assert len(list(tmp_path.glob("f_*.png"))) == 2 * 2 * 2  # the renders did render
+    assert len(list(tmp_path.glob("f_*.png"))) == 2 * (1 + 2)  # the renders did render (the ball is static)
