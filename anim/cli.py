@@ -166,12 +166,16 @@ def local_frames(request: RenderRequest, kept=None):
 WARM_SIZE = (48, 36)
 
 
+def _scene_package() -> Path:
+    from importlib import resources
+
+    return Path(resources.files("scenes"))
+
+
 def shipped_scenes() -> list[Path]:
     """The scene files the package ships: its gallery's (``.toml`` and
     ``.py`` modules), the accuracy scenes and the mesh scenes."""
-    from importlib import resources
-
-    root = Path(resources.files("scenes"))
+    root = _scene_package()
     modules = [p for p in sorted(root.glob("*.py")) if p.name != "__init__.py"]
     return sorted(root.rglob("*.toml")) + modules
 
@@ -197,20 +201,22 @@ def warm(scenes: list[str] | None = None, stream=None) -> int:
     from engine.trace.refract import HIT_TESTS
 
     stream = sys.stderr if stream is None else stream
-    paths = [Path(p) for p in scenes] if scenes else shipped_scenes()
-    loaded = [(path, load(path).with_size(*WARM_SIZE)) for path in paths]
-    root = Path(__file__).resolve().parent.parent
+    if scenes:
+        paths = names = [Path(p) for p in scenes]
+    else:
+        paths = shipped_scenes()
+        names = [p.relative_to(_scene_package().parent) for p in paths]  # scenes/...
+    loaded = [(name, load(path).with_size(*WARM_SIZE)) for name, path in zip(names, paths)]
     print(f"warm: compiling the kernels into numba's cache on {len(loaded)} scene(s) (from an empty cache: "
           f"minutes)", file=stream, flush=True)
     t0 = time.perf_counter()
-    for n, (path, scene) in enumerate(loaded, 1):
+    for n, (name, scene) in enumerate(loaded, 1):
         t = time.perf_counter()
         for hit_test in sorted(HIT_TESTS):
             driver = Driver(scene, hit_test=hit_test)
             for k in range(min(2, driver.frame_count)):
                 driver.render(k)
         render_reference(driver.state(0))
-        name = path.resolve().relative_to(root) if path.resolve().is_relative_to(root) else path
         print(f"warm: {n}/{len(loaded)} {name} {time.perf_counter() - t:.1f} s", file=stream, flush=True)
     print(f"warm: done in {time.perf_counter() - t0:.0f} s", file=stream, flush=True)
     return 0

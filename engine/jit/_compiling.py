@@ -1,8 +1,8 @@
 """The handle of a helper process that compiles kernels into numba's cache
 for this one (started by :func:`engine.jit.warmup.start`), and the wait for it
 (:func:`wait`, which the frame driver, :meth:`anim.driver.Driver.render`,
-calls before a frame's trace).  Apart from :mod:`engine.jit.warmup` so that
-waiting imports nothing of the warm-up."""
+calls before a frame's trace, through :func:`engine.jit.warmup.wait`): the
+state of the one helper, which the warm-up sets and frames wait on."""
 
 from __future__ import annotations
 
