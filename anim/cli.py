@@ -188,10 +188,12 @@ def warm(scenes: list[str] | None = None, stream=None) -> int:
     surface kind, shadows, textures, environments, mirrors and Fresnel
     interfaces, and several samples per pixel) at :data:`WARM_SIZE`: frame 0
     and, if animated, frame 1 (an incremental frame), with each hit test;
-    and once with the exact reference tracer (``tools.accuracy``,
-    ``tools.gallery --check``).  Every scene is loaded and checked before
-    anything compiles (a bad one: SceneError).  Progress, one line per
-    scene, goes to ``stream`` (default stderr).  With a warm cache it takes
+    and with the exact reference tracer (``tools.accuracy``) each scene
+    given, or by default the accuracy scenes (``scenes/accuracy``: the
+    reference's tables of the hair scenes take half a minute to build, and
+    its kernels are the same for every scene).  Every scene is loaded and
+    checked before anything compiles (a bad one: SceneError).  Progress,
+    one line per scene, goes to ``stream`` (default stderr).  With a warm cache it takes
     seconds; from an empty one, minutes.  (The command line's stores are
     float32; a float64 store's kernels, ``tools.accuracy --precision
     float64``, compile on their first use.)
@@ -203,20 +205,23 @@ def warm(scenes: list[str] | None = None, stream=None) -> int:
     stream = sys.stderr if stream is None else stream
     if scenes:
         paths = names = [Path(p) for p in scenes]
+        reference = [True] * len(paths)
     else:
         paths = shipped_scenes()
         names = [p.relative_to(_scene_package().parent) for p in paths]  # scenes/...
-    loaded = [(name, load(path).with_size(*WARM_SIZE)) for name, path in zip(names, paths)]
+        reference = [p.parent == _scene_package() / "accuracy" for p in paths]
+    loaded = [(name, load(path).with_size(*WARM_SIZE), ref) for name, path, ref in zip(names, paths, reference)]
     print(f"warm: compiling the kernels into numba's cache on {len(loaded)} scene(s) (from an empty cache: "
           f"minutes)", file=stream, flush=True)
     t0 = time.perf_counter()
-    for n, (name, scene) in enumerate(loaded, 1):
+    for n, (name, scene, ref) in enumerate(loaded, 1):
         t = time.perf_counter()
         for hit_test in sorted(HIT_TESTS):
             driver = Driver(scene, hit_test=hit_test)
             for k in range(min(2, driver.frame_count)):
                 driver.render(k)
-        render_reference(driver.state(0))
+        if ref:
+            render_reference(driver.state(0))
         print(f"warm: {n}/{len(loaded)} {name} {time.perf_counter() - t:.1f} s", file=stream, flush=True)
     print(f"warm: done in {time.perf_counter() - t0:.0f} s", file=stream, flush=True)
     return 0
