@@ -155,3 +155,11 @@ def test_plain_numba_renders_the_same_images(tmp_path):
     assert plain.pop("active") is False and patched.pop("active") is True
     assert len(plain) >= 2 * (len(_SCENES) + 1) and plain == patched
     assert np.unique(list(plain.values())).size > len(_SCENES)  # the frames differ from each other
+
+
+def test_nothing_outside_engine_jit_reaches_into_numba_core():
+    """numba's internals (and its event API) are named in engine/jit/ only."""
+    outside = [p for folder in ("engine", "anim", "tools") for p in sorted((ROOT / folder).rglob("*.py"))
+               if (ROOT / "engine" / "jit") not in p.parents]
+    assert len(outside) > 30
+    assert [str(p.relative_to(ROOT)) for p in outside if "numba.core" in p.read_text()] == []
