@@ -185,7 +185,7 @@ class Renderer:
         if materials != self._materials:  # identical objects compare at once
             self._materials = materials
             self.materials = material_table(list(materials))
-            self.tex_atlas, self.tex_table = texture_arrays(materials)
+            self.tex_atlas, self.tex_table = texture_arrays(materials, scene.format)
             self.mat_of = np.arange(max(len(materials), 1), dtype=np.int32)
             self._opacity = np.ascontiguousarray(self.materials[self.mat_of, M_OPACITY]) if materials else np.ones(1)
         self.lights = light_table(scene.lights)

@@ -261,7 +261,7 @@ def build_tables(scene) -> ReferenceTables:
     materials = material_table([s.material for s in scene.surfaces])
     lights = light_table(tuple(scene.lights))
     env_params, env_image = environment_arrays(scene)
-    tex_atlas, tex_table = texture_arrays([s.material for s in scene.surfaces])
+    tex_atlas, tex_table = texture_arrays([s.material for s in scene.surfaces], getattr(scene, "format", 1))
     prim_i, prim_f, corners = [], [], [np.asarray(scene.camera.eye, dtype=np.float64)]
     tri_parts, blk_i, blk_f = [], [], []
     ntri = 0

@@ -44,6 +44,9 @@ MAX_SIDE = 16384
 MAX_DEPTH = 1000
 #: ``[camera] samples``: N x N samples per pixel, N at most this (docs/scene-format.md).
 MAX_SAMPLES = 8
+#: ``[scene] exposure`` (EV) at most this in magnitude: 2^64 times a colour
+#: of at most MAX_MAGNITUDE stays finite in float32.
+MAX_EXPOSURE = 64
 #: ``[scene] shadow_resolution``: pixels per side of a light's store face
 #: (a point light has six faces, so 8192 is already 1.6 G pixels of sequences).
 MIN_SHADOW_RESOLUTION = 16

@@ -1,4 +1,4 @@
-"""The one table of scene fields (docs/scene-format.md, version 1).
+"""The one table of scene fields (docs/scene-format.md, formats 1 and 2).
 
 ``FIELDS[table][path]`` is the :class:`Field` of one field of one kind of
 object: ``table`` is ``"scene"``, ``"camera"``, ``"light"`` or ``"surface"``
@@ -37,6 +37,11 @@ EASES = ("linear", "smooth", "step")
 SHADINGS = ("unlit", "lambert", "phong")
 LIGHT_KINDS = ("directional", "point")
 ENVIRONMENT_KINDS = ("gradient", "image")
+#: docs/scene-format.md "Colour management" and "Adaptive anti-aliasing" (format 2).
+VIEWS = ("raw", "srgb")
+COLORSPACES = ("srgb", "linear")
+AA_MODES = ("full", "adaptive")
+FALLOFFS = ("none", "inverse_square")
 #: Surface kinds, in the order messages list them.
 KINDS = ("sphere", "rectangle", "box", "disk", "cylinder", "torus", "bezier", "hair", "mesh")
 
@@ -97,6 +102,11 @@ def _samples(w, n, v):
     return c.integer(w, n, v, ge=1, le=c.MAX_SAMPLES)
 
 
+def _exposure(w, n, v):
+    # 2^exposure stays finite in float32 for any image colour within the scene's bounds
+    return c.number(w, n, v, ge=-c.MAX_EXPOSURE, le=c.MAX_EXPOSURE)
+
+
 def _light_colour(w, n, v):
     return c.colour(w, n, v, hdr=True)
 
@@ -139,9 +149,13 @@ FIELDS: dict[str, dict[str, Field]] = {
         "environment.nadir": Field(c.colour, kinds=("gradient",)),
         "environment.rotate": Field(c.number, kinds=("image",)),
         "environment.path": Field(c.string, required=True, kinds=("image",)),
+        "environment.colorspace": Field(_enum(COLORSPACES), kinds=("image",)),
         "shadows": Field(c.boolean),
         "shadow_resolution": Field(lambda w, n, v: c.integer(w, n, v, ge=c.MIN_SHADOW_RESOLUTION,
                                                              le=c.MAX_SHADOW_RESOLUTION)),
+        # format 2: what an image file stores of the linear colours (engine.color)
+        "view": Field(_enum(VIEWS)),
+        "exposure": Field(_exposure),
     },
     "camera": {
         "eye": Field(c.point, LERP),
@@ -153,6 +167,9 @@ FIELDS: dict[str, dict[str, Field]] = {
         # N x N samples per pixel: the store and the trace run at N width x N
         # height, so like the size it cannot be keyed (a change rebuilds the store)
         "samples": Field(_samples),
+        # format 2: which pixels take the N x N mean (engine.render); like samples, not keyable
+        "aa": Field(_enum(AA_MODES)),
+        "aa_threshold": Field(c.non_negative),
         "keys": _SUB_TABLE,
     },
     "light": {
@@ -161,6 +178,7 @@ FIELDS: dict[str, dict[str, Field]] = {
         "position": Field(c.point, LERP, required=("point",)),
         "color": Field(_light_colour, LERP),
         "intensity": Field(c.non_negative, LERP),
+        "falloff": Field(_enum(FALLOFFS), STEP),
         "keys": _SUB_TABLE,
     },
     "surface": {
@@ -208,6 +226,8 @@ FIELDS: dict[str, dict[str, Field]] = {
         "material.texture.path": Field(_nonempty, required=True, not_keyable=(
             ": the image is read once, when the scene is loaded")),
         "material.texture.repeat": Field(c.positive_pair, LERP),
+        "material.texture.colorspace": Field(_enum(COLORSPACES), not_keyable=(
+            ": the image is read once, when the scene is loaded")),
         "material.mirror": Field(c.unit_interval, LERP),
         "material.fresnel": Field(c.boolean, STEP),
         "material.absorption": Field(_absorption, LERP),

@@ -1,4 +1,4 @@
-"""Scene files (TOML, docs/scene-format.md version 1) -> :class:`engine.scene.Scene`.
+"""Scene files (TOML, docs/scene-format.md formats 1 and 2) -> :class:`engine.scene.Scene`.
 
 :func:`load_scene` reads and parses a file; :func:`scene_from_dict` turns a
 parsed document into model objects, checking what only the document can show
@@ -26,9 +26,11 @@ from engine.scene.fields import FIELDS, attributes, children, required_keys
 from engine.scene.schema import check_scene
 from engine.scene.model import Camera, Checker, Environment, Key, Light, Material, Scene, Surface, Texture
 
-__all__ = ["SceneError", "load_scene", "scene_from_dict", "validate_scene", "FORMAT_VERSION"]
+__all__ = ["SceneError", "load_scene", "scene_from_dict", "validate_scene", "FORMAT_VERSION", "FORMAT_VERSIONS"]
 
-FORMAT_VERSION = 1
+#: The newest format version; every one in FORMAT_VERSIONS is read.
+FORMAT_VERSION = 2
+FORMAT_VERSIONS = (1, 2)
 
 # The keys each table may and must have are the table's (engine.scene.fields).
 TOP_KEYS = ("format", *FIELDS)
@@ -94,8 +96,8 @@ def scene_from_dict(doc: Mapping[str, Any], source: str = "name.toml",
     # the version first: a later version may have keys this one does not know
     v.required(top, doc, ("format",))
     fmt = doc["format"]
-    if not (isinstance(fmt, int) and not isinstance(fmt, bool) and fmt == FORMAT_VERSION):
-        raise top.error(f"format must be {FORMAT_VERSION}, got {v.show(fmt)}")
+    if not (isinstance(fmt, int) and not isinstance(fmt, bool) and fmt in FORMAT_VERSIONS):
+        raise top.error(f"format must be {' or '.join(map(str, FORMAT_VERSIONS))}, got {v.show(fmt)}")
     v.no_unknown_keys(top, doc, TOP_KEYS)
 
     settings = _settings(top.at("scene"), doc.get("scene", {}), base_dir)
@@ -107,7 +109,8 @@ def scene_from_dict(doc: Mapping[str, Any], source: str = "name.toml",
     surfaces = tuple(_surface(top, t, i)
                      for i, t in enumerate(_tables(top, doc, "surface", "[[surface]]")))
     # a guard band left out is resolved by Scene itself, as for Python scenes
-    scene = Scene(camera=camera, lights=lights, surfaces=surfaces, source=str(source), **settings)
+    scene = Scene(camera=camera, lights=lights, surfaces=surfaces, source=str(source), format=fmt,
+                  **settings)
     base = os.path.abspath(base_dir) if base_dir is not None else None
     return check_scene(scene, base)
 

@@ -1,4 +1,4 @@
-"""The scene model: plain, immutable dataclasses (docs/scene-format.md, version 1).
+"""The scene model: plain, immutable dataclasses (docs/scene-format.md, formats 1 and 2).
 
 A :class:`Scene` holds the base values of every field plus animation
 ``keys``; evaluating a scene at a time is the timeline's job
@@ -23,7 +23,7 @@ from engine.scene.fields import EASES, KIND_DEFAULTS, KIND_FIELDS, SHADINGS, STE
 Vec3 = tuple[float, float, float]
 
 # The table of the fields (engine.scene.fields) owns these; the model re-exports them.
-__all__ = ["AUTO_GUARD_BAND", "DEFAULT_RESOLUTION", "EASES", "KIND_DEFAULTS", "KIND_FIELDS",
+__all__ = ["AUTO_GUARD_BAND", "DEFAULT_RESOLUTION", "FORMAT_DEFAULTS", "default_colorspace", "EASES", "KIND_DEFAULTS", "KIND_FIELDS",
            "SHADINGS", "STEP_FIELDS", "Animator", "Camera", "Checker", "Environment", "Key",
            "Light", "Material", "Scene", "Surface", "Texture", "Vec3", "default_guard_band"]
 
@@ -49,6 +49,10 @@ class Texture:
 
     path: str  # absolute, or relative to the scene file (resolved by validation)
     repeat: tuple[float, float] = (1.0, 1.0)
+    #: "srgb" | "linear" (docs/scene-format.md "Colour management"); None: the
+    #: format's default for the image, resolved by validation
+    #: (:func:`engine.scene.schema.check_scene`)
+    colorspace: str | None = None
 
 
 @dataclass(frozen=True)
@@ -127,6 +131,12 @@ class Camera:
     #: and the trace run at N width x N height (:func:`engine.camera.sample_view_of`);
     #: not keyable, like the size
     samples: int = 1
+    #: "full" | "adaptive" (docs/scene-format.md "Adaptive anti-aliasing");
+    #: None: the scene's format's default, resolved by :class:`Scene`
+    aa: str | None = None
+    #: adaptive: neighbouring base samples differing by more than this in a
+    #: channel of the displayed value e refine a pixel
+    aa_threshold: float = 2.0 / 255.0
     keys: tuple[Key, ...] = ()
     animators: Mapping[str, Animator] = field(default_factory=dict)
 
@@ -138,6 +148,8 @@ class Light:
     position: Vec3 = (0.0, 5.0, 0.0)
     color: Vec3 = (1.0, 1.0, 1.0)
     intensity: float = 1.0
+    #: point lights: "none" (E as given) | "inverse_square" (E / r^2)
+    falloff: str = "none"
     keys: tuple[Key, ...] = ()
     animators: Mapping[str, Animator] = field(default_factory=dict)
 
@@ -152,6 +164,8 @@ class Environment:
     nadir: Vec3 = (0.2, 0.2, 0.2)
     path: str = ""  # image: absolute, or relative to the scene file (resolved by the loader)
     rotate: float = 0.0  # degrees about +y
+    #: image: "srgb" | "linear"; None: the format's default for the image (as a texture's)
+    colorspace: str | None = None
 
 
 #: ``[scene] shadow_resolution`` when a scene does not set it: pixels per
@@ -181,12 +195,25 @@ class Scene:
     shadows: bool = False
     #: Pixels per side of each light's store face (docs/scene-format.md "Shadows").
     shadow_resolution: int = DEFAULT_SHADOW_RESOLUTION
+    #: The format version the scene follows (docs/scene-format.md "Format 2"):
+    #: it decides the defaults of ``view``, ``[camera] aa`` and images' ``colorspace``.
+    format: int = 1
+    #: "raw" | "srgb": the view transform from linear colour to the stored
+    #: value e (:func:`engine.color.display`); None: the format's default.
+    view: str | None = None
+    #: EV: the linear image is scaled by 2^exposure before the view transform
+    exposure: float = 0.0
     source: str = "<python>"  # file the scene came from, for messages
 
     def __post_init__(self):
+        # frozen: the one place these defaults are resolved
         if self.guard_band is None:
-            # frozen: the one place the default is resolved
             object.__setattr__(self, "guard_band", default_guard_band(self))
+        if self.view is None:
+            object.__setattr__(self, "view", FORMAT_DEFAULTS[_known(self.format)]["view"])
+        if isinstance(self.camera, Camera) and self.camera.aa is None:
+            object.__setattr__(self, "camera", replace(
+                self.camera, aa=FORMAT_DEFAULTS[_known(self.format)]["aa"]))
 
     @property
     def frame_count(self) -> int:
@@ -207,6 +234,25 @@ class Scene:
     def with_samples(self, samples: int) -> "Scene":
         """The scene with ``[camera] samples`` replaced (``--samples``)."""
         return replace(self, camera=replace(self.camera, samples=int(samples)))
+
+
+#: The defaults that differ between the format versions (docs/scene-format.md
+#: "Format 2"); an integer image's ``colorspace`` is the third.
+FORMAT_DEFAULTS = {
+    1: {"view": "raw", "aa": "full", "colorspace": "linear"},
+    2: {"view": "srgb", "aa": "adaptive", "colorspace": "srgb"},
+}
+
+
+def _known(fmt: Any) -> int:
+    """``fmt`` if it is a format version, else 1 (validation reports it)."""
+    return fmt if fmt in FORMAT_DEFAULTS and not isinstance(fmt, bool) else 1
+
+
+def default_colorspace(fmt: Any, float_image: bool) -> str:
+    """An image's ``colorspace`` when its table leaves it out: "linear" for a
+    float image (``.exr``), else the format's default."""
+    return "linear" if float_image else FORMAT_DEFAULTS[_known(fmt)]["colorspace"]
 
 
 #: The guard band a scene gets when it does not set one and any surface

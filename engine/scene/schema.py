@@ -24,11 +24,12 @@ from engine.scene.checks import (MIN_POSITIVE, MIN_TEXT, FieldCheck, SceneError,
 from engine.scene.fields import (EASES, FIELDS, GEOMETRY_CHECKS, KIND_DEFAULTS, KIND_FIELDS, attributes,
                            children, keyable)
 from engine.scene.fields import not_keyable as unkeyable
-from engine.scene.model import Camera, Checker, Environment, Key, Light, Material, Scene, Surface, Texture
+from engine.scene.model import (FORMAT_DEFAULTS, Camera, Checker, Environment, Key, Light, Material, Scene, Surface,
+                                Texture, default_colorspace)
 from engine.scene.timeline import frame_label, states
 
 __all__ = ["check_animated", "check_animators", "check_camera", "check_environment", "check_image_path", "check_keys",
-           "check_light", "check_material", "check_scene", "check_surface", "flatten_values",
+           "check_colorspace", "check_light", "check_material", "check_scene", "check_surface", "flatten_values",
            "surface_label"]
 
 
@@ -165,10 +166,11 @@ def _check_states(where: Where, base: Mapping[str, Any], keys, animators, checks
 
 # ---------------------------------------------------------------- objects
 
-def check_material(where: Where, m: Any, base_dir: str | None = None) -> Material:
+def check_material(where: Where, m: Any, base_dir: str | None = None, fmt: int = 1) -> Material:
     """The material checked and normalised; a texture's image is resolved
     from ``base_dir`` (default: the working folder), decoded and cached
-    (:func:`check_image_path`)."""
+    (:func:`check_image_path`), its colorspace resolved for format ``fmt``
+    (:func:`check_colorspace`)."""
     if not isinstance(m, Material):
         raise where.error(f"material must be a Material, got {show(m)}")
     fields = {k: c(where, f"material.{k}", getattr(m, k)) for k, c in _MATERIAL.items()}
@@ -185,9 +187,11 @@ def check_material(where: Where, m: Any, base_dir: str | None = None) -> Materia
         if checker is not None:
             raise where.error("material.texture and material.checker cannot both be given: "
                               "the texture is the colour")
-        tex = {k: c(where, f"material.texture.{k}", getattr(texture, k)) for k, c in _TEXTURE.items()}
+        tex = {k: c(where, f"material.texture.{k}", getattr(texture, k)) for k, c in _TEXTURE.items()
+               if k != "colorspace"}
         tex["path"] = check_image_path(where, "material.texture.path", tex["path"],
                                        base_dir if base_dir is not None else os.getcwd())
+        tex["colorspace"] = check_colorspace(where, "material.texture", texture.colorspace, tex["path"], fmt)
         texture = Texture(**tex)
     return Material(**fields, checker=checker, texture=texture)
 
@@ -266,7 +270,7 @@ def _check_mesh(where: Where, geometry: dict[str, Any], base_dir: str | None,
 
 
 def check_surface(where: Where, s: Any, index: int, *, fps: float = 24.0,
-                  count: int = 1, base_dir: str | None = None) -> Surface:
+                  count: int = 1, base_dir: str | None = None, fmt: int = 1) -> Surface:
     """The surface checked and normalised; its keyed states are checked at
     time 0, at its key times and at the frame times ``k / fps`` (``k < count``)
     in between (see :func:`engine.scene.timeline.states`).  A mesh's ``path`` is
@@ -278,7 +282,7 @@ def check_surface(where: Where, s: Any, index: int, *, fps: float = 24.0,
     kind = FIELDS["surface"]["kind"].check(where, "kind", s.kind)
     geometry = _geometry(where, kind, s.geometry)
     common = {f: c(where, f, getattr(s, f)) for f, c in _SURFACE.items()}
-    material = check_material(where, s.material, base_dir)
+    material = check_material(where, s.material, base_dir, fmt)
 
     checks = keyable("surface", kind)
     keys = _surface_keys(where, s, kind, material, checks)
@@ -370,14 +374,36 @@ def check_image_path(where: Where, name: str, path: str, base_dir: str) -> str:
     return full
 
 
-def check_environment(where: Where, env: Any, base_dir: str) -> Environment | None:
+def check_colorspace(where: Where, table_name: str, colorspace: Any, path: str, fmt: int) -> str:
+    """The ``colorspace`` of the image at ``path`` (checked, decodable): as
+    given, or the format's default for it (:func:`engine.scene.default_colorspace`);
+    ``"srgb"`` on a float image (``.exr``) is an error (it is linear)."""
+    from engine.trace.environment import is_float_image
+
+    float_image = is_float_image(path)
+    if colorspace is None:
+        return default_colorspace(fmt, float_image)
+    colorspace = FIELDS["surface"]["material.texture.colorspace"].check(
+        where, f"{table_name}.colorspace", colorspace)
+    if colorspace == "srgb" and float_image:
+        raise where.error(f'{table_name}.colorspace must be "linear" for a float image '
+                          f'({os.path.basename(path)} holds linear values), got "srgb"')
+    return colorspace
+
+
+def check_environment(where: Where, env: Any, base_dir: str, fmt: int = 1) -> Environment | None:
     if env is None:
         return None
     if not isinstance(env, Environment):
         raise where.error(f"environment must be an Environment, got {show(env)}")
-    fields = {f: c(where, f"environment.{f}", getattr(env, f)) for f, c in _ENVIRONMENT.items()}
+    fields = {f: c(where, f"environment.{f}", getattr(env, f)) for f, c in _ENVIRONMENT.items()
+              if f != "colorspace"}
     if fields["kind"] == "image":
         fields["path"] = check_image_path(where, "environment.path", fields["path"], base_dir)
+        fields["colorspace"] = check_colorspace(where, "environment", env.colorspace, fields["path"], fmt)
+    elif env.colorspace is not None:
+        fields["colorspace"] = FIELDS["scene"]["environment.colorspace"].check(
+            where, "environment.colorspace", env.colorspace)
     return Environment(**fields)
 
 
@@ -391,12 +417,15 @@ def check_scene(scene: Any, base_dir: str | None = None) -> Scene:
         raise SceneError(f"<python>: must be a Scene, got {show(scene)}")
     source = scene.source if isinstance(scene.source, str) else str(scene.source)
     top = Where(source)
+    fmt = plain(scene.format)
+    if fmt not in FORMAT_DEFAULTS or isinstance(fmt, bool):
+        raise top.error(f"format must be {' or '.join(map(str, FORMAT_DEFAULTS))}, got {show(fmt)}")
     where = top.at("scene")
     settings = {}
     base_dir = base_dir if base_dir is not None else _base_dir(source)
     for f, field in children("scene").items():  # in the table's order, as messages come
         if f == "environment":
-            settings[f] = check_environment(where, scene.environment, base_dir)
+            settings[f] = check_environment(where, scene.environment, base_dir, fmt)
         else:
             settings[f] = field.check(where, f, getattr(scene, f))
     # keyed states are checked at every frame time (frame k at k / fps), as rendered
@@ -413,7 +442,8 @@ def check_scene(scene: Any, base_dir: str | None = None) -> Scene:
     if not surfaces:
         raise top.error("a scene needs at least one surface ([[surface]]), got none")
     folder = base_dir if base_dir is not None else _base_dir(source)
-    surfaces = tuple(check_surface(top, s, i, **frames, base_dir=folder) for i, s in enumerate(surfaces))
+    surfaces = tuple(check_surface(top, s, i, **frames, base_dir=folder, fmt=fmt)
+                     for i, s in enumerate(surfaces))
     ids: set[str] = set()
     for s in surfaces:
         if s.id in ids:

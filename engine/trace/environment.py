@@ -9,8 +9,10 @@ Kernels read two arrays built by :func:`environment_arrays`:
     gradient's zenith, horizon and nadir colours; ``[ENV_ROTATE]`` the image's
     rotation about +y in radians.
 ``env_image`` : ndarray of shape (H, W, 3), float32
-    The equirectangular image as linear floats in [0, 1] (8-bit values / 255,
-    no gamma), or a (1, 1, 3) dummy when the kind is not ``image``.
+    The equirectangular image as linear floats (:func:`load_image`: integer
+    values / their type's maximum, sRGB-decoded for ``colorspace = "srgb"``;
+    an OpenEXR image as it is), or a (1, 1, 3) dummy when the kind is not
+    ``image``.
 
 Equirectangular convention (fixed; scene files depend on it)
 ------------------------------------------------------------
@@ -52,34 +54,64 @@ ENV_COLS = 14
 _KIND_CODES = {"gradient": ENV_GRADIENT, "image": ENV_IMAGE}
 
 
-def load_image(path: str) -> np.ndarray:
+def load_image(path: str, colorspace: str = "linear") -> np.ndarray:
     """Read an image (an environment's, a texture's) as linear float32 (H, W, 3).
 
     Integer images are divided by their type's maximum (8-bit: 255, 16-bit:
-    65535); float images are taken as they are.  Grey images are repeated
-    over the three channels and an alpha channel is dropped.  No gamma is
-    applied.  The result is cached per file (path, size and modification
-    time), so frames and validation do not decode it again; it is read-only.
+    65535) and then, for ``colorspace = "srgb"``, decoded with the sRGB
+    transfer function (:func:`engine.color.decode`); float images (OpenEXR
+    ``.exr``) are linear and taken as they are.  Grey images are repeated
+    over the three channels and an alpha channel is dropped.  The result is
+    cached per file (path, size, modification time) and colorspace, so frames
+    and validation do not decode it again; it is read-only.
     """
     st = os.stat(path)
-    return _load_cached(os.path.abspath(path), st.st_size, st.st_mtime_ns)
+    return _load_cached(os.path.abspath(path), st.st_size, st.st_mtime_ns, colorspace)
+
+
+def is_float_image(path: str) -> bool:
+    """Whether the image file holds float values (linear by definition:
+    OpenEXR), not integers."""
+    st = os.stat(path)
+    return _read_cached(os.path.abspath(path), st.st_size, st.st_mtime_ns)[1]
 
 
 #: The name environments have always used.
 load_environment_image = load_image
 
+#: Suffixes of the float image files, read with OpenEXR (not imageio).
+FLOAT_SUFFIXES = (".exr",)
+
 
 @functools.lru_cache(maxsize=8)
-def _load_cached(path: str, size: int, mtime_ns: int) -> np.ndarray:
-    img = _decode(path)
+def _load_cached(path: str, size: int, mtime_ns: int, colorspace: str) -> np.ndarray:
+    values, is_float = _read_cached(path, size, mtime_ns)
+    if colorspace == "srgb" and not is_float:
+        from engine.color import decode
+
+        img = np.ascontiguousarray(decode(values), dtype=np.float32)
+    else:
+        img = np.ascontiguousarray(values, dtype=np.float32)
     img.flags.writeable = False
     return img
 
 
-def _decode(path: str) -> np.ndarray:
-    import imageio.v3 as iio
+@functools.lru_cache(maxsize=8)
+def _read_cached(path: str, size: int, mtime_ns: int) -> tuple[np.ndarray, bool]:
+    values, is_float = _decode(path)
+    values.flags.writeable = False
+    return values, is_float
 
-    img = np.asarray(iio.imread(path))
+
+def _decode(path: str) -> tuple[np.ndarray, bool]:
+    """The file's pixels as (H, W, 3) float64 (integers divided by their
+    type's maximum) and whether they were floats."""
+    if path.lower().endswith(FLOAT_SUFFIXES):
+        img = _read_exr(path)
+    else:
+        import imageio.v3 as iio
+
+        img = np.asarray(iio.imread(path))
     if img.ndim == 2:
         img = np.repeat(img[:, :, None], 3, axis=2)
     if img.ndim != 3 or img.shape[2] not in (1, 2, 3, 4):
@@ -88,10 +120,30 @@ def _decode(path: str) -> np.ndarray:
         img = np.repeat(img[:, :, :1], 3, axis=2)
     img = img[:, :, :3]
     if np.issubdtype(img.dtype, np.integer):
-        out = img.astype(np.float64) / float(np.iinfo(img.dtype).max)
+        return img.astype(np.float64) / float(np.iinfo(img.dtype).max), False
+    return img.astype(np.float64), True
+
+
+def _read_exr(path: str) -> np.ndarray:
+    """An OpenEXR file's colour (its R, G, B channels, else Y as grey, else
+    its only channel), float; the OpenEXR library reads it."""
+    import OpenEXR
+
+    with OpenEXR.File(path, separate_channels=True) as f:
+        channels = {name: np.asarray(ch.pixels) for name, ch in f.channels().items()}
+    if all(k in channels for k in "RGB"):
+        img = np.stack([channels[k] for k in "RGB"], axis=-1)
+    elif "Y" in channels:
+        img = channels["Y"]
+    elif len(channels) == 1:
+        img = next(iter(channels.values()))
     else:
-        out = img.astype(np.float64)
-    return np.ascontiguousarray(out, dtype=np.float32)
+        raise ValueError(f"image {path!r}: no R, G, B (or Y) channels, got {sorted(channels)}")
+    if not np.issubdtype(img.dtype, np.floating):
+        raise ValueError(f"image {path!r}: colour channels must be half or float, got {img.dtype}")
+    if not np.isfinite(img).all():
+        raise ValueError(f"image {path!r}: holds values that are not finite")
+    return img
 
 
 def _resolve_path(path: str, source: str) -> str:
@@ -130,7 +182,13 @@ def environment_arrays(scene) -> tuple[np.ndarray, np.ndarray]:
         params[ENV_NAD_R:ENV_NAD_B + 1] = env.nadir
         params[ENV_ROTATE] = math.radians(env.rotate)
         if env.kind == "image":
-            image = load_environment_image(_resolve_path(env.path, getattr(scene, "source", "")))
+            path = _resolve_path(env.path, getattr(scene, "source", ""))
+            colorspace = env.colorspace
+            if colorspace is None:  # not validated: the format's default for this image
+                from engine.scene.model import default_colorspace
+
+                colorspace = default_colorspace(getattr(scene, "format", 1), is_float_image(path))
+            image = load_environment_image(path, colorspace)
     return params, image
 
 

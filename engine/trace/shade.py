@@ -8,8 +8,9 @@ Kernels read two flat tables built here:
     absorption, and the texture's index in the scene's texture atlas
     (:mod:`engine.trace.texture`; -1: none) and its repeat.
 ``lights`` : ndarray of shape (L, LIGHT_COLS), float64
-    kind (0 directional, 1 point), direction or position, and
-    E = intensity * colour.
+    kind (0 directional, 1 point), direction or position,
+    E = intensity * colour, and whether E falls off as 1 / r^2 (point lights
+    with ``falloff = "inverse_square"``).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from numba.extending import overload
 
 from engine.jit import OVERLOAD_OPTIONS, njit_force, njit_inline
 from engine.scene import SHADINGS, Light, Material
-from engine.trace.texture import sample_texture, texture_paths
+from engine.trace.texture import sample_texture, texture_key, texture_keys
 
 # materials table columns
 M_R, M_G, M_B, M_OPACITY, M_IOR, M_SHADING, M_SPECULAR, M_SHININESS = range(8)
@@ -30,9 +31,9 @@ M_CHECK_U, M_CHECK_V, M_CK_R, M_CK_G, M_CK_B = range(8, 13)
 M_MIRROR, M_FRESNEL, M_ABS_R, M_ABS_G, M_ABS_B = range(13, 18)  # mirror m, fresnel (0 or 1), absorption
 M_TEXTURE, M_TEX_REPEAT_U, M_TEX_REPEAT_V = range(18, 21)  # texture index (-1: none) and its repeat
 MAT_COLS = 21
-# lights table columns
-L_KIND, L_X, L_Y, L_Z, L_R, L_G, L_B = range(7)
-LIGHT_COLS = 7
+# lights table columns; L_FALLOFF: 1 for a point light's inverse-square fall-off, else 0
+L_KIND, L_X, L_Y, L_Z, L_R, L_G, L_B, L_FALLOFF = range(8)
+LIGHT_COLS = 8
 UNLIT, LAMBERT, PHONG = 0, 1, 2
 
 
@@ -61,8 +62,8 @@ def material_row(m: Material, texture: int = -1) -> np.ndarray:
 def material_table(materials) -> np.ndarray:
     """Rows of ``materials`` (a sequence of Material), their texture indices
     those of :func:`engine.trace.texture.texture_arrays` of the same sequence."""
-    index = {p: k for k, p in enumerate(texture_paths(materials))}
-    rows = [material_row(m, -1 if m.texture is None else index[m.texture.path]) for m in materials]
+    index = {key: k for k, key in enumerate(texture_keys(materials))}
+    rows = [material_row(m, -1 if m.texture is None else index[texture_key(m.texture)]) for m in materials]
     return np.ascontiguousarray(np.array(rows, dtype=np.float64).reshape(-1, MAT_COLS))
 
 
@@ -77,6 +78,7 @@ def light_table(lights: tuple[Light, ...]) -> np.ndarray:
             table[k, L_KIND] = 1.0
             table[k, L_X:L_Z + 1] = light.position
         table[k, L_R:L_B + 1] = light.intensity * np.asarray(light.color, dtype=np.float64)
+        table[k, L_FALLOFF] = float(light.kind == "point" and getattr(light, "falloff", "none") == "inverse_square")
     return table
 
 
@@ -249,6 +251,7 @@ def shade(materials, lights, ambient, mat, color, p, n, v, occ, reads):
     spec = materials[mat, M_SPECULAR]
     shin = materials[mat, M_SHININESS]
     for k in range(lights.shape[0]):
+        falloff = 1.0
         if lights[k, L_KIND] == 0.0:
             lx, ly, lz = lights[k, L_X], lights[k, L_Y], lights[k, L_Z]
         else:
@@ -258,6 +261,8 @@ def shade(materials, lights, ambient, mat, color, p, n, v, occ, reads):
             ln = math.sqrt(lx * lx + ly * ly + lz * lz)
             if ln == 0.0:
                 continue
+            if lights[k, L_FALLOFF] > 0.0:
+                falloff = 1.0 / (ln * ln)
             lx /= ln
             ly /= ln
             lz /= ln
@@ -267,8 +272,10 @@ def shade(materials, lights, ambient, mat, color, p, n, v, occ, reads):
         vis = light_visibility(occ, reads, k, (px, py, pz), (nx, ny, nz))
         if vis <= 0.0:
             continue
-        # exact when vis is 1: no shadow changes no bit
+        # exact when vis is 1: no shadow changes no bit (nor does falloff 1, no fall-off)
         er, eg, eb = lights[k, L_R] * vis, lights[k, L_G] * vis, lights[k, L_B] * vis
+        if falloff != 1.0:
+            er, eg, eb = er * falloff, eg * falloff, eb * falloff
         if ndl > 0.0:
             dr += er * ndl
             dg += eg * ndl

@@ -7,14 +7,15 @@ of images):
 ``tex_atlas`` : ndarray of shape (T, 3), float32
     The texels of every texture, one texture after another, each row major
     (texel (x, y) of texture k is row ``offset_k + y * W_k + x``), as linear
-    floats: 8-bit values / 255 (:func:`engine.trace.environment.load_image`).
+    floats: integer values / their type's maximum, sRGB-decoded where the
+    texture's ``colorspace`` is ``"srgb"`` (:func:`engine.trace.environment.load_image`).
     A (1, 3) zero dummy when the scene has no texture.
 ``tex_table`` : ndarray of shape (K, TEX_COLS), int64
     Per texture: ``[TEX_OFFSET]`` its first row in the atlas, ``[TEX_W]``
     its width and ``[TEX_H]`` its height in texels.
 
-Texture k is the k-th distinct ``texture.path`` in the order the materials
-list them (:func:`texture_paths`); the materials table holds k in its
+Texture k is the k-th distinct (``texture.path``, ``texture.colorspace``) in
+the order the materials list them (:func:`texture_keys`); the materials table holds k in its
 ``M_TEXTURE`` column (:func:`engine.trace.shade.material_table`), so the two
 tables agree without being passed to each other.
 
@@ -33,26 +34,37 @@ import os
 import numpy as np
 
 from engine.jit import njit_inline
-from engine.trace.environment import load_image
+from engine.trace.environment import is_float_image, load_image
 
 TEX_OFFSET, TEX_W, TEX_H = range(3)
 TEX_COLS = 3
 
-__all__ = ["TEX_COLS", "TEX_H", "TEX_OFFSET", "TEX_W", "sample_texture", "texture_arrays", "texture_paths"]
+__all__ = ["TEX_COLS", "TEX_H", "TEX_OFFSET", "TEX_W", "sample_texture", "texture_arrays", "texture_keys",
+           "texture_paths"]
 
 
-def texture_paths(materials) -> tuple[str, ...]:
-    """The distinct texture paths of ``materials`` (a sequence of
-    :class:`engine.scene.Material`), in first-seen order: texture k is the
-    k-th."""
-    seen: dict[str, None] = {}
+def texture_key(texture) -> tuple[str, str | None]:
+    """What tells one atlas texture from another: the image and how it is decoded."""
+    return texture.path, getattr(texture, "colorspace", None)
+
+
+def texture_keys(materials) -> tuple[tuple[str, str | None], ...]:
+    """The distinct (path, colorspace) of the textures of ``materials`` (a
+    sequence of :class:`engine.scene.Material`), in first-seen order:
+    texture k is the k-th."""
+    seen: dict[tuple, None] = {}
     for m in materials:
         if m.texture is not None:
-            seen.setdefault(m.texture.path, None)
+            seen.setdefault(texture_key(m.texture), None)
     return tuple(seen)
 
 
-def texture_arrays(materials) -> tuple[np.ndarray, np.ndarray]:
+def texture_paths(materials) -> tuple[str, ...]:
+    """The image path of each texture of :func:`texture_keys`."""
+    return tuple(p for p, _ in texture_keys(materials))
+
+
+def texture_arrays(materials, fmt: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """The atlas and table of the textures of ``materials`` (module docstring).
 
     Images are decoded once per file (:func:`engine.trace.environment.load_image`
@@ -61,22 +73,32 @@ def texture_arrays(materials) -> tuple[np.ndarray, np.ndarray]:
     that only key a ``repeat`` neither copy the atlas nor compare it
     element by element (:meth:`engine.trace.refract.Shading.same_as`).
 
+    A texture whose ``colorspace`` is None (a scene not validated) gets the
+    default of format ``fmt`` for its image
+    (:func:`engine.scene.model.default_colorspace`).
+
     Returns
     -------
     tex_atlas : ndarray of shape (T, 3), float32
     tex_table : ndarray of shape (K, TEX_COLS), int64
     """
-    paths = texture_paths(materials)
+    keys = texture_keys(materials)
     stamps = []
-    for p in paths:
+    resolved = []
+    for p, colorspace in keys:
         st = os.stat(p)
         stamps.append((st.st_size, st.st_mtime_ns))
-    return _atlas(paths, tuple(stamps))
+        if colorspace is None:
+            from engine.scene.model import default_colorspace
+
+            colorspace = default_colorspace(fmt, is_float_image(p))
+        resolved.append((p, colorspace))
+    return _atlas(tuple(resolved), tuple(stamps))
 
 
 @functools.lru_cache(maxsize=4)
-def _atlas(paths: tuple[str, ...], stamps: tuple) -> tuple[np.ndarray, np.ndarray]:
-    images = [load_image(p) for p in paths]
+def _atlas(keys: tuple[tuple[str, str], ...], stamps: tuple) -> tuple[np.ndarray, np.ndarray]:
+    images = [load_image(p, colorspace) for p, colorspace in keys]
     table = np.zeros((len(images), TEX_COLS), dtype=np.int64)
     offset = 0
     for k, img in enumerate(images):

@@ -94,7 +94,9 @@ def test_minimal_defaults():
     assert scene.background == (0.0, 0.0, 0.0)
     assert (scene.ambient_ior, scene.ambient, scene.max_depth, scene.guard_band) == (1.0, 0.1, 8, 0.0)
     assert scene.environment is None and scene.shadows is False
-    assert scene.camera == Camera()
+    # a format 1 camera: Camera()'s fields, with format 1's aa (Scene resolves it)
+    assert scene.camera == replace(Camera(), aa="full") and Camera().aa is None
+    assert (scene.format, scene.view, scene.exposure) == (1, "raw", 0.0)
     assert scene.lights == ()
     (ball,) = scene.surfaces
     assert ball == Surface(id="ball", kind="sphere",
@@ -135,7 +137,7 @@ def test_full_scene_settings(full):
 
 def test_full_scene_camera_and_lights(full):
     assert full.camera == Camera(eye=(0.0, 1.0, 5.0), look_at=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0),
-                                 fov=60.0, width=96, height=72,
+                                 fov=60.0, width=96, height=72, aa="full",
                                  keys=(Key(2.0, {"eye": (1.0, 1.0, 5.0), "fov": 50.0}, "smooth"),))
     sun, lamp = full.lights
     assert sun == Light(kind="directional", direction=(-1.0, -1.0, -1.0), intensity=0.8)
@@ -469,7 +471,8 @@ def test_the_table_of_fields_covers_the_model():
     def names(cls, *structure):
         return {f.name for f in fields(cls)} - set(structure)
 
-    assert names(Scene, "camera", "surfaces", "lights", "source") == set(children("scene"))
+    # the format version is the file's top-level key, not a field of [scene]
+    assert names(Scene, "camera", "surfaces", "lights", "source", "format") == set(children("scene"))
     assert names(Environment) == set(children("scene", "environment."))
     assert names(Camera, "animators") == set(children("camera"))
     assert names(Light, "animators") == set(children("light"))

@@ -1,0 +1,87 @@
+"""Colour management (docs/scene-format.md "Colour management"): the sRGB
+transfer function and the view transform, in one place.
+
+Every colour the engine shades with is linear RGB (Rec. 709 primaries).
+Images read as colour are decoded to linear on load (:func:`decode`, by
+their ``colorspace``); what an image file stores is the displayed value e of
+the linear image c (:func:`display`): c scaled by 2^exposure, then the view
+transform, ``"raw"`` (e = c) or ``"srgb"`` (:func:`encode`).  OpenEXR
+outputs hold c itself.
+
+The transfer function is IEC 61966-2-1's, with its breakpoints:
+
+- decode (encoded v to linear): v / 12.92 for v <= 0.04045, else
+  ((v + 0.055) / 1.055)^2.4;
+- encode (linear c to v): 12.92 c for c <= 0.0031308, else
+  1.055 c^(1/2.4) - 0.055, on clip(c, 0, 1).
+
+All of it is numpy in float64 (the kernels never see encoded values: images
+are decoded before they reach them, and the view transform runs on the
+finished frame).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["DECODE_BREAK", "ENCODE_BREAK", "VIEWS", "decode", "display", "encode", "exposure_scale"]
+
+#: The breakpoints of IEC 61966-2-1: encoded values at or below DECODE_BREAK
+#: and linear ones at or below ENCODE_BREAK lie on the straight segment.
+DECODE_BREAK = 0.04045
+ENCODE_BREAK = 0.0031308
+_SLOPE = 12.92
+_GAMMA = 2.4
+_OFFSET = 0.055
+#: The view transforms (``[scene] view``).
+VIEWS = ("raw", "srgb")
+
+
+def decode(v) -> np.ndarray:
+    """sRGB-encoded values in [0, 1] -> linear, float64 (any shape)."""
+    v = np.asarray(v, dtype=np.float64)
+    curve = ((np.maximum(v, DECODE_BREAK) + _OFFSET) / (1.0 + _OFFSET)) ** _GAMMA
+    return np.where(v <= DECODE_BREAK, v / _SLOPE, curve)
+
+
+def encode(c) -> np.ndarray:
+    """Linear values -> sRGB-encoded values in [0, 1], float64 (any shape);
+    c is clipped to [0, 1] first and NaN stays NaN."""
+    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
+    curve = (1.0 + _OFFSET) * np.maximum(c, ENCODE_BREAK) ** (1.0 / _GAMMA) - _OFFSET
+    return np.where(c <= ENCODE_BREAK, _SLOPE * c, curve)
+
+
+def exposure_scale(exposure: float) -> float:
+    """2^exposure, exactly (a power of two for whole EVs)."""
+    return 2.0 ** float(exposure)
+
+
+def display(image, view: str = "raw", exposure: float = 0.0) -> np.ndarray:
+    """The displayed value e of a linear image c (docs/scene-format.md
+    "Colour management").
+
+    Parameters
+    ----------
+    image : ndarray of float (any shape)
+        Linear colours c.
+    view : {"raw", "srgb"}
+    exposure : float
+        EV: c is scaled by 2^exposure first.
+
+    Returns
+    -------
+    ndarray of float
+        ``"raw"``: 2^exposure c, not clipped; with exposure 0 the input
+        itself (no copy, not converted), so a format 1 frame goes to the
+        8-bit quantisation exactly as it always did.  ``"srgb"``: the sRGB
+        encoding of clip(2^exposure c, 0, 1), float64.
+    """
+    if view not in VIEWS:
+        raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
+    c = image
+    if exposure != 0.0:
+        c = np.asarray(c, dtype=np.float64) * exposure_scale(exposure)
+    if view == "raw":
+        return c
+    return encode(c)
