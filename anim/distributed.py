@@ -86,6 +86,10 @@ class ChunkJob:
         False: return only the PNG names.
     samples : int or None
         ``--samples``, overriding the camera's.
+    view : {"raw", "srgb"} or None
+        ``--view``, overriding the scene's.
+    exposure : float or None
+        ``--exposure``, overriding the scene's.
     """
 
     scene: str
@@ -101,6 +105,8 @@ class ChunkJob:
     bit_depth: int = 8
     send: bool = True
     samples: int | None = None
+    view: str | None = None
+    exposure: float | None = None
 
     @property
     def sequences(self) -> tuple[str, ...]:
@@ -132,11 +138,15 @@ class ChunkResult:
     stats: list[dict]
 
 
-def job_scene(scene: str, size=None, guard_band=None, samples=None):
+def job_scene(scene: str, size=None, guard_band=None, samples=None, view=None, exposure=None):
     """The scene at path ``scene`` with the command line's overrides applied."""
     from anim.sceneio import load
 
     s = load(scene)
+    if view is not None:
+        s = replace(s, view=view)
+    if exposure is not None:
+        s = replace(s, exposure=float(exposure))
     if size:
         s = s.with_size(*size)
     if samples is not None:
@@ -155,16 +165,16 @@ def render_chunk(job: ChunkJob) -> ChunkResult:
         import numba
 
         numba.set_num_threads(min(job.threads, numba.config.NUMBA_NUM_THREADS))
-    scene = job_scene(job.scene, job.size, job.guard_band, job.samples)
+    scene = job_scene(job.scene, job.size, job.guard_band, job.samples, job.view, job.exposure)
     driver = Driver(scene, full=job.full, hit_test=job.hit_test)
-    pngs = [PngSequenceWriter(Path(seq).parent, Path(seq).name, start=job.start)
+    pngs = [PngSequenceWriter(Path(seq).parent, Path(seq).name, start=job.start, srgb=scene.view == "srgb")
             for seq in job.sequences]
     # 8-bit PNGs hold the frames exactly: the client reads them back instead
     send = job.send and not (pngs and job.bit_depth == 8)
     frames, names, stats = [], [], []
     for _, image, st in driver.frames(job.start, job.stop):
-        frame = to_uint8(image)
-        deep = to_uint16(image) if pngs and job.bit_depth == 16 else frame
+        frame = to_uint8(image, scene.view, scene.exposure)
+        deep = to_uint16(image, scene.view, scene.exposure) if pngs and job.bit_depth == 16 else frame
         for i, seq in enumerate(pngs):
             written = seq.write(deep)
             if i == 0:
@@ -305,7 +315,7 @@ def render_cluster(request) -> int:
     job = ChunkJob(request.scene_path, request.start, request.stop, request.size,
                    request.guard_band, request.full, request.hit_test, png_dir,
                    request.threads or request.cluster.threads, pngs, out.bit_depth, send,
-                   request.samples)
+                   request.samples, request.view, request.exposure)
     client, local, workers = _connect(request.cluster)
     try:
         if workers is None:

@@ -6,8 +6,8 @@
 
 A :class:`Frame` holds the linear float image the renderer made;
 ``np.asarray(frame)`` is that image, :meth:`Frame.to_uint8` what the command
-line writes to an 8-bit PNG, and ``_repr_png_`` the PNG bytes of it, which
-IPython and Jupyter display.
+line writes to an 8-bit PNG (the scene's ``view`` and ``exposure`` applied),
+and ``_repr_png_`` the PNG bytes of it, which IPython and Jupyter display.
 """
 
 from __future__ import annotations
@@ -36,11 +36,18 @@ class Frame:
         The frame index in its scene.
     time : float or None
         The scene time of the frame, in seconds.
+    view : {"raw", "srgb"}
+    exposure : float
+        The scene's ``view`` and ``exposure``: what :meth:`to_uint8`,
+        :meth:`to_uint16` and :meth:`save` store of the linear image
+        (:func:`engine.color.display`).
     """
 
     image: np.ndarray
     index: int | None = None
     time: float | None = None
+    view: str = "raw"
+    exposure: float = 0.0
 
     @property
     def width(self) -> int:
@@ -54,13 +61,19 @@ class Frame:
     def shape(self) -> tuple[int, int, int]:
         return self.image.shape
 
+    def display(self) -> np.ndarray:
+        """The displayed values e of the image (after exposure and view), not quantised."""
+        from engine.color import display
+
+        return display(self.image, self.view, self.exposure)
+
     def to_uint8(self) -> np.ndarray:
-        """round(clip(c, 0, 1) * 255): ndarray of shape (H, W, 3), uint8, as the PNGs and videos get it."""
-        return to_uint8(self.image)
+        """round(clip(e, 0, 1) * 255): ndarray of shape (H, W, 3), uint8, as the PNGs and videos get it."""
+        return to_uint8(self.image, self.view, self.exposure)
 
     def to_uint16(self) -> np.ndarray:
-        """round(clip(c, 0, 1) * 65535): ndarray of shape (H, W, 3), uint16, as ``--bit-depth 16`` PNGs get it."""
-        return to_uint16(self.image)
+        """round(clip(e, 0, 1) * 65535): ndarray of shape (H, W, 3), uint16, as ``--bit-depth 16`` PNGs get it."""
+        return to_uint16(self.image, self.view, self.exposure)
 
     def __array__(self, dtype=None, copy=None):
         image = self.image if dtype is None else self.image.astype(dtype, copy=False)
@@ -70,7 +83,10 @@ class Frame:
         """The 8-bit PNG of the frame (IPython's display hook)."""
         import imageio.v3 as iio
 
-        return iio.imwrite("<bytes>", self.to_uint8(), extension=".png")
+        from anim.outputs.pngio import with_srgb_chunks
+
+        data = iio.imwrite("<bytes>", self.to_uint8(), extension=".png")
+        return with_srgb_chunks(data) if self.view == "srgb" else data
 
     def save(self, path, bit_depth: int = 8) -> Path:
         """Write the frame as a PNG, 8- or 16-bit (atomically, like the command line)."""
@@ -78,7 +94,7 @@ class Frame:
 
         if bit_depth not in (8, 16):
             raise ValueError(f"bit_depth must be 8 or 16, got {bit_depth}")
-        return write_png(path, self.to_uint8() if bit_depth == 8 else self.to_uint16())
+        return write_png(path, self.to_uint8() if bit_depth == 8 else self.to_uint16(), self.view == "srgb")
 
     def __repr__(self) -> str:
         at = "" if self.index is None else f" {self.index}"
@@ -139,4 +155,4 @@ def render_frame(scene, k: int = 0, *, size: tuple[int, int] | None = None,
     if not 0 <= k < count:
         raise ValueError(f"frame {k}: the scene has frames 0..{count - 1}")
     image, stats = Driver(scene, hit_test=hit_test or DEFAULT_HIT_TEST).render(k)
-    return Frame(image, k, stats.time)
+    return Frame(image, k, stats.time, scene.view, float(scene.exposure))

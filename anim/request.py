@@ -23,13 +23,15 @@ one is the only sure test that it can be written).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 from anim.outputs.video import CRF, OutputPathError, PngSequenceWriter, check_writable, sequence_pattern
-from engine.scene.checks import MAX_SAMPLES
+from engine.color import VIEWS
+from engine.scene.checks import MAX_EXPOSURE, MAX_SAMPLES
 from engine.render import DEFAULT_HIT_TEST, HIT_TESTS
 from engine.scene import Scene
 
@@ -156,6 +158,12 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     r.add_argument("--samples", type=int, metavar="N",
                    help=f"N x N samples per pixel (anti-aliasing), 1..{MAX_SAMPLES}; "
                         "overrides the camera's samples")
+    r.add_argument("--view", choices=VIEWS,
+                   help="what PNGs, videos and GIFs store of the linear colours: raw (the values "
+                        "themselves) or srgb (sRGB-encoded); overrides the scene's view")
+    r.add_argument("--exposure", type=float, metavar="EV",
+                   help=f"scale the linear image by 2^EV before the view (in [-{MAX_EXPOSURE}, "
+                        f"{MAX_EXPOSURE}]); overrides the scene's exposure")
     r.add_argument("--full", action="store_true", help="rebuild the store every frame (reference path)")
     r.add_argument("--hit-test", choices=sorted(HIT_TESTS), default=DEFAULT_HIT_TEST)
     r.add_argument("--guard-band", type=float, help="fraction of the image beyond each side, in [0, 1]")
@@ -338,6 +346,10 @@ class RenderRequest:
         ``--guard-band``.
     samples : int or None
         ``--samples``.
+    view : {"raw", "srgb"} or None
+        ``--view``.
+    exposure : float or None
+        ``--exposure`` (EV).
     full : bool
         Rebuild the store every frame.
     hit_test : {"paper", "surfel"}
@@ -361,6 +373,8 @@ class RenderRequest:
     cluster: Cluster | None = None
     threads: int | None = None
     samples: int | None = None
+    view: str | None = None
+    exposure: float | None = None
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> "RenderRequest":
@@ -388,7 +402,15 @@ class RenderRequest:
         size = parse_size(args.size) if args.size is not None else None
         if args.samples is not None and not 1 <= args.samples <= MAX_SAMPLES:
             raise UsageError(f"--samples must be in 1..{MAX_SAMPLES}, got {args.samples}")
+        exposure = getattr(args, "exposure", None)
+        if exposure is not None and not (math.isfinite(exposure) and abs(exposure) <= MAX_EXPOSURE):
+            raise UsageError(f"--exposure must be in [-{MAX_EXPOSURE}, {MAX_EXPOSURE}], got {exposure}")
+        view = getattr(args, "view", None)
         scene = load(args.scene)
+        if view is not None:
+            scene = replace(scene, view=view)
+        if exposure is not None:
+            scene = replace(scene, exposure=float(exposure))
         if size:
             scene = scene.with_size(*size)
         if args.samples is not None:
@@ -407,7 +429,8 @@ class RenderRequest:
         for seq in outputs.sequences:  # creates each folder, checks it takes files
             PngSequenceWriter(seq.path.parent, seq.pattern, start=a)
         return cls(os.path.abspath(args.scene), scene, range(a, b), outputs, size, args.guard_band,
-                   args.full, args.hit_test, args.max_memory, cluster, args.threads, args.samples)
+                   args.full, args.hit_test, args.max_memory, cluster, args.threads, args.samples,
+                   view, exposure)
 
     @classmethod
     def from_argv(cls, argv: list[str]) -> "RenderRequest":

@@ -18,7 +18,7 @@ import zlib
 
 import numpy as np
 
-__all__ = ["decode_png16", "encode_png16"]
+__all__ = ["decode_png16", "encode_png16", "has_srgb_chunk", "with_srgb_chunks"]
 
 SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _BYTES_PER_PIXEL = 6  # three big-endian 16-bit samples
@@ -27,6 +27,45 @@ _BYTES_PER_PIXEL = 6  # three big-endian 16-bit samples
 def _chunk(kind: bytes, data: bytes) -> bytes:
     return (struct.pack(">I", len(data)) + kind + data
             + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+
+#: The sRGB chunk's rendering intent: 0, perceptual (what photographs and renders take).
+SRGB_INTENT = 0
+#: The gAMA chunk PNG asks for beside sRGB (1 / 2.2 in units of 1e-5), for
+#: readers that know gAMA only.
+SRGB_GAMMA = 45455
+
+
+def with_srgb_chunks(png: bytes) -> bytes:
+    """A PNG file with the sRGB and gAMA chunks put right after its IHDR
+    (PNG places both before the image data), any it had replaced."""
+    if not png.startswith(SIGNATURE):
+        raise ValueError("not a PNG file")
+    head = len(SIGNATURE) + 12 + 13  # IHDR: length, type, 13 bytes, CRC
+    pos, rest = head, []
+    while pos + 12 <= len(png):
+        (length,) = struct.unpack(">I", png[pos:pos + 4])
+        kind = png[pos + 4:pos + 8]
+        end = pos + 12 + length
+        if kind not in (b"sRGB", b"gAMA"):
+            rest.append(png[pos:end])
+        pos = end
+    return (png[:head] + _chunk(b"sRGB", bytes([SRGB_INTENT])) + _chunk(b"gAMA", struct.pack(">I", SRGB_GAMMA))
+            + b"".join(rest))
+
+
+def has_srgb_chunk(png: bytes) -> bool:
+    """Whether a PNG file carries the sRGB chunk (before its image data)."""
+    pos = len(SIGNATURE)
+    while pos + 12 <= len(png):
+        (length,) = struct.unpack(">I", png[pos:pos + 4])
+        kind = png[pos + 4:pos + 8]
+        if kind == b"sRGB":
+            return True
+        if kind == b"IDAT":
+            return False
+        pos += 12 + length
+    return False
 
 
 def encode_png16(frame: np.ndarray, level: int = 6) -> bytes:

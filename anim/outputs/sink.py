@@ -75,16 +75,20 @@ class Pixels:
     Parameters
     ----------
     frame : ndarray of shape (H, W, 3) or None
-        float: the linear image (``to_uint8`` / ``to_uint16``); uint8 or
+        float: the linear image (``to_uint8`` / ``to_uint16`` of its displayed
+        values, ``view`` and ``exposure``); uint8 or
         uint16: a frame already quantised (kept by ``--resume``, or from a
         source that sends 8 bits), converted to the other depth by scaling
         (``* 257``; ``/ 257`` rounded, which can differ by one level from
         quantising the float image); None: a source that sent no pixels
         because no output needs them.
+    view, exposure
+        ``[scene] view`` and ``exposure`` (:func:`engine.color.display`).
     """
 
-    def __init__(self, frame):
+    def __init__(self, frame, view: str = "raw", exposure: float = 0.0):
         self.frame = None if frame is None else np.asarray(frame)
+        self.view, self.exposure = view, exposure
         self._at = {}
 
     def at(self, bit_depth: int) -> np.ndarray:
@@ -104,7 +108,7 @@ class Pixels:
             return f.astype(np.uint16) * np.uint16(257)
         if f.dtype == np.uint16:
             return np.rint(f / 257.0).astype(np.uint8)
-        return to_uint8(f) if bit_depth == 8 else to_uint16(f)
+        return (to_uint8 if bit_depth == 8 else to_uint16)(f, self.view, self.exposure)
 
 
 class FrameSink:
@@ -135,6 +139,9 @@ class FrameSink:
         self.frames = request.frames
         camera = request.scene.camera
         self.width, self.height, self.fps = camera.width, camera.height, request.scene.fps
+        # what the 8- and 16-bit outputs store of the linear frames (docs/scene-format.md "Colour management")
+        self.view, self.exposure = request.scene.view, float(request.scene.exposure)
+        self.srgb = self.view == "srgb"
         self.sequences = self.outputs.sequences
         if self.sequences and (self.outputs.resume or not source_writes_pngs):
             for seq in self.sequences:  # makes sure each folder is there
@@ -162,7 +169,7 @@ class FrameSink:
             for t in out.targets:
                 if t.is_video:
                     writers.append(VideoWriter(t.path, self.fps, self.width, self.height,
-                                               crf=out.crf, quiet=out.quiet))
+                                               crf=out.crf, quiet=out.quiet, srgb=self.srgb))
                 elif t.kind == "gif":
                     writers.append(GifWriter(t.path, self.fps, self.width, self.height,
                                              quiet=out.quiet))
@@ -175,16 +182,16 @@ class FrameSink:
     def _write(self, k: int, frame, stats, writers: list, stats_file) -> None:
         """Every output of one frame."""
         out = self.outputs
-        pixels = Pixels(frame)
+        pixels = Pixels(frame, self.view, self.exposure)
         if stats is not None:
             if self._write_pngs:
                 for seq in self.sequences:
-                    write_png(seq.path_of(k), pixels.at(out.bit_depth))
+                    write_png(seq.path_of(k), pixels.at(out.bit_depth), self.srgb)
             if stats_file:
                 stats_file.write(json.dumps(stats) + "\n")
         for t in out.targets:
             if t.kind == "png":
-                write_png(t.path, pixels.at(out.bit_depth))
+                write_png(t.path, pixels.at(out.bit_depth), self.srgb)
         for w in writers:
             w.write(pixels.at(8))
 

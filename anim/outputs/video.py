@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from engine.color import display
+
 __all__ = [
     "CRF",
     "GifWriter",
@@ -44,6 +46,17 @@ CRF = {
     ".mp4": ("libx264", "H.264", (0, 51), 18),  # 18 looks lossless
     ".webm": ("libvpx-vp9", "VP9", (0, 63), 24),
 }
+
+
+#: ffmpeg options of an sRGB video (docs/scene-format.md "Colour management"):
+#: RGB to YUV with BT.709's matrix (ffmpeg's default is BT.601's), limited
+#: range, and the stream's colour tags: BT.709 primaries, the sRGB transfer.
+#: The frames' own properties are set too (``setparams``): ffmpeg 9's encoders
+#: take the tags from the frames, and the scale filter leaves them unknown.
+SRGB_VIDEO_PARAMS = ["-vf", "scale=out_color_matrix=bt709:out_range=tv,setparams=color_primaries=bt709:"
+                     "color_trc=iec61966-2-1:colorspace=bt709:range=tv",
+                     "-color_primaries", "bt709", "-color_trc", "iec61966-2-1", "-colorspace", "bt709",
+                     "-color_range", "tv"]
 
 
 class OutputPathError(ValueError):
@@ -93,12 +106,18 @@ def check_writable(path, suffixes: tuple[str, ...] = (".mp4",)) -> Path:
     return p
 
 
-def to_uint8(image) -> np.ndarray:
-    """round(clip(c, 0, 1) * 255) per channel as uint8 (docs/how-it-works.md, "Conventions").
+def to_uint8(image, view: str = "raw", exposure: float = 0.0) -> np.ndarray:
+    """round(clip(e, 0, 1) * 255) per channel as uint8 (docs/how-it-works.md,
+    "Conventions"), e the displayed value of the linear image c
+    (:func:`engine.color.display`; with the defaults e = c).
 
     Parameters
     ----------
     image : ndarray of float (any shape, typically (H, W, 3))
+        The linear colours c.
+    view : {"raw", "srgb"}
+    exposure : float
+        EV (``[scene] view`` and ``exposure``).
 
     Returns
     -------
@@ -107,15 +126,17 @@ def to_uint8(image) -> np.ndarray:
         product is taken in float64, so for float32 input it is exact and
         the result does not depend on the input's precision.  NaN becomes 0.
     """
-    return _quantise(image, 255, np.uint8)
+    return _quantise(display(image, view, exposure), 255, np.uint8)
 
 
-def to_uint16(image) -> np.ndarray:
-    """round(clip(c, 0, 1) * 65535) per channel as uint16: :func:`to_uint8` at 16 bits.
+def to_uint16(image, view: str = "raw", exposure: float = 0.0) -> np.ndarray:
+    """round(clip(e, 0, 1) * 65535) per channel as uint16: :func:`to_uint8` at 16 bits.
 
     Parameters
     ----------
     image : ndarray of float (any shape, typically (H, W, 3))
+    view, exposure
+        As for :func:`to_uint8`.
 
     Returns
     -------
@@ -123,7 +144,7 @@ def to_uint16(image) -> np.ndarray:
         Rounded half to even; the product is exact in float64 for float32
         input.  NaN becomes 0.
     """
-    return _quantise(image, 65535, np.uint16)
+    return _quantise(display(image, view, exposure), 65535, np.uint16)
 
 
 def _quantise(image, top: int, dtype) -> np.ndarray:
@@ -264,6 +285,10 @@ class VideoWriter(_PartialFileWriter):
         lossless), VP9 0-63 (default 24; constant quality, ``-b:v 0``).
     quiet : bool
         Print nothing.
+    srgb : bool
+        The frames are sRGB-encoded (``view = "srgb"``): the stream is tagged
+        BT.709 primaries with the sRGB transfer (IEC 61966-2-1) and BT.709's
+        YUV matrix, and converted to YUV with that matrix.
 
     Notes
     -----
@@ -279,8 +304,9 @@ class VideoWriter(_PartialFileWriter):
     """
 
     def __init__(self, path, fps: float, width: int, height: int, *, crf: int | None = None,
-                 quiet: bool = False):
+                 quiet: bool = False, srgb: bool = False):
         self.path = check_writable(path, suffixes=tuple(CRF))
+        self.srgb = bool(srgb)
         self.codec, name, (low, high), default = CRF[self.path.suffix.lower()]
         crf = default if crf is None else int(crf)
         if not low <= crf <= high:
@@ -313,6 +339,8 @@ class VideoWriter(_PartialFileWriter):
             # mean error (1.68 levels); cpu-used 4 takes 2.7 s but makes 373 KiB.
             params = ["-crf", str(self.crf), "-b:v", "0", "-row-mt", "1", "-deadline", "good",
                       "-cpu-used", "2"]
+        if self.srgb:
+            params += SRGB_VIDEO_PARAMS
         self._gen = imageio_ffmpeg.write_frames(
             str(self._tmp), (self.encoded_width, self.encoded_height),
             fps=self.fps, codec=self.codec, pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
@@ -339,7 +367,7 @@ class VideoWriter(_PartialFileWriter):
             gen.close()  # ffmpeg finishes encoding and exits
 
 
-def write_png(path, frame) -> Path:
+def write_png(path, frame, srgb: bool = False) -> Path:
     """Write one frame as PNG atomically (temporary file beside it, then rename).
 
     Parameters
@@ -348,10 +376,14 @@ def write_png(path, frame) -> Path:
         Target ``.png``.
     frame : ndarray of shape (H, W, 3), uint8 or uint16
         uint8 gives an 8-bit PNG (imageio), uint16 a 16-bit one (:mod:`anim.outputs.pngio`).
+    srgb : bool
+        The values are sRGB-encoded (``view = "srgb"``): the PNG carries the
+        sRGB chunk (and the gAMA chunk PNG asks to go with it,
+        :func:`anim.outputs.pngio.with_srgb_chunks`).
     """
     import imageio.v3 as iio
 
-    from anim.outputs.pngio import encode_png16
+    from anim.outputs.pngio import encode_png16, with_srgb_chunks
 
     path = Path(path)
     frame = np.asarray(frame)
@@ -360,10 +392,8 @@ def write_png(path, frame) -> Path:
                          f"{frame.dtype} of shape {frame.shape}")
     tmp = _partial(path, ".png")
     try:
-        if frame.dtype == np.uint16:
-            tmp.write_bytes(encode_png16(frame))
-        else:
-            iio.imwrite(tmp, frame, extension=".png")
+        data = encode_png16(frame) if frame.dtype == np.uint16 else iio.imwrite("<bytes>", frame, extension=".png")
+        tmp.write_bytes(with_srgb_chunks(data) if srgb else data)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -419,9 +449,12 @@ class PngSequenceWriter:
         (:func:`sequence_pattern` makes one from ``f_####.png``).
     start : int
         Index of the first frame ``write`` writes.
+    srgb : bool
+        The frames are sRGB-encoded: each PNG carries the sRGB chunk (:func:`write_png`).
     """
 
-    def __init__(self, folder, pattern: str = "frame_{:04d}.png", start: int = 0):
+    def __init__(self, folder, pattern: str = "frame_{:04d}.png", start: int = 0, srgb: bool = False):
+        self.srgb = bool(srgb)
         self.folder = Path(folder)
         if self.folder.exists() and not self.folder.is_dir():
             raise OutputPathError(f"{self.folder}: exists and is not a folder")
@@ -441,7 +474,7 @@ class PngSequenceWriter:
     def write(self, frame) -> Path:
         if self.closed:
             raise ValueError(f"{self.folder}: write to a closed PngSequenceWriter")
-        out = write_png(self.path_of(self.index), frame)
+        out = write_png(self.path_of(self.index), frame, self.srgb)
         self.index += 1
         self.frames_written += 1
         return out

@@ -108,6 +108,8 @@ def _decode(path: str) -> tuple[np.ndarray, bool]:
     type's maximum) and whether they were floats."""
     if path.lower().endswith(FLOAT_SUFFIXES):
         img = _read_exr(path)
+    elif (size := _png16_size(path)) is not None:
+        img = _read_png16(path, *size)
     else:
         import imageio.v3 as iio
 
@@ -122,6 +124,32 @@ def _decode(path: str) -> tuple[np.ndarray, bool]:
     if np.issubdtype(img.dtype, np.integer):
         return img.astype(np.float64) / float(np.iinfo(img.dtype).max), False
     return img.astype(np.float64), True
+
+
+def _png16_size(path: str) -> tuple[int, int] | None:
+    """(width, height) of a 16-bit RGB or RGBA PNG, else None (Pillow, imageio's
+    PNG reader, drops such images to 8 bits)."""
+    with open(path, "rb") as f:
+        head = f.read(26)
+    if len(head) < 26 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
+        return None
+    width, height = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    depth, colour = head[24], head[25]
+    return (width, height) if depth == 16 and colour in (2, 6) else None
+
+
+def _read_png16(path: str, width: int, height: int) -> np.ndarray:
+    """A 16-bit RGB(A) PNG's colour as uint16 (H, W, 3), decoded by ffmpeg
+    (imageio-ffmpeg's), which keeps the 16 bits."""
+    import subprocess
+
+    import imageio_ffmpeg
+
+    run = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-i", path, "-frames:v", "1",
+                          "-f", "rawvideo", "-pix_fmt", "rgb48le", "-"], capture_output=True, check=False)
+    if run.returncode != 0 or len(run.stdout) != width * height * 6:
+        raise ValueError(f"image {path!r}: cannot decode the 16-bit PNG")
+    return np.frombuffer(run.stdout, "<u2").reshape(height, width, 3).astype(np.uint16)
 
 
 def _read_exr(path: str) -> np.ndarray:
