@@ -150,4 +150,10 @@ def local_frames(request: RenderRequest, kept=None):
             yield k, frame, None
             continue
         image, stats = driver.render(k)
+        if request.outputs.exrs:  # the EXRs take the render outputs too
+            from anim.frame import Frame
+
+            scene = request.scene
+            image = Frame(image, k, stats.time, scene.view, float(scene.exposure),
+                          driver.aovs() if request.outputs.aovs else None)
         yield k, image, stats.as_dict()

@@ -107,6 +107,10 @@ class Driver:
         stats.ms_trace = 1e3 * (t3 - t2)
         return image, stats
 
+    def aovs(self) -> dict:
+        """The render outputs of the last frame rendered (:meth:`engine.render.Renderer.aovs`)."""
+        return self.renderer.aovs()
+
     def frames(self, start: int = 0, stop: int | None = None):
         """Yield (k, image, stats) for frames start..stop-1."""
         stop = self.frame_count if stop is None else stop

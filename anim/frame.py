@@ -41,6 +41,11 @@ class Frame:
         The scene's ``view`` and ``exposure``: what :meth:`to_uint8`,
         :meth:`to_uint16` and :meth:`save` store of the linear image
         (:func:`engine.color.display`).
+    aovs : dict of str to ndarray, or None
+        The render outputs (docs/scene-format.md "Render outputs"), by name:
+        ``depth`` (H, W) float32, ``normal`` (H, W, 3) float32, ``surface``
+        (H, W) int32 (-1: none), ``alpha`` (H, W) float32; :meth:`aov` and
+        the properties of the same names read them.
     """
 
     image: np.ndarray
@@ -48,6 +53,44 @@ class Frame:
     time: float | None = None
     view: str = "raw"
     exposure: float = 0.0
+    aovs: dict | None = None
+
+    def aov(self, name: str) -> np.ndarray:
+        """The render output ``name``: "depth", "normal", "surface" or "alpha"."""
+        from engine.samples import AOVS
+
+        if name not in AOVS:
+            raise KeyError(f"no render output {name!r} (there are {', '.join(AOVS)})")
+        if self.aovs is None or name not in self.aovs:
+            raise KeyError(f"this frame holds no render output {name!r}")
+        return self.aovs[name]
+
+    @property
+    def depth(self) -> np.ndarray:
+        """View-space z of each pixel's first point (+inf: none), (H, W) float32."""
+        return self.aov("depth")
+
+    @property
+    def normal(self) -> np.ndarray:
+        """The first point's outward world-space unit normal (0: none), (H, W, 3) float32."""
+        return self.aov("normal")
+
+    @property
+    def surface(self) -> np.ndarray:
+        """The first point's surface, its index in the scene's list (-1: none), (H, W) int32."""
+        return self.aov("surface")
+
+    @property
+    def alpha(self) -> np.ndarray:
+        """The share of each pixel's samples that meet a surface, (H, W) float32."""
+        return self.aov("alpha")
+
+    def save_exr(self, path) -> Path:
+        """Write the frame as an OpenEXR file: linear R, G, B and every render
+        output it holds (:func:`anim.outputs.exr.write_exr`)."""
+        from anim.outputs.exr import write_exr
+
+        return write_exr(path, self.image, self.aovs)
 
     @property
     def width(self) -> int:
@@ -154,5 +197,6 @@ def render_frame(scene, k: int = 0, *, size: tuple[int, int] | None = None,
     count = scene.frame_count
     if not 0 <= k < count:
         raise ValueError(f"frame {k}: the scene has frames 0..{count - 1}")
-    image, stats = Driver(scene, hit_test=hit_test or DEFAULT_HIT_TEST).render(k)
-    return Frame(image, k, stats.time, scene.view, float(scene.exposure))
+    driver = Driver(scene, hit_test=hit_test or DEFAULT_HIT_TEST)
+    image, stats = driver.render(k)
+    return Frame(image, k, stats.time, scene.view, float(scene.exposure), driver.renderer.aovs())

@@ -31,6 +31,7 @@ from pathlib import Path
 
 from anim.outputs.video import CRF, OutputPathError, PngSequenceWriter, check_writable, sequence_pattern
 from engine.color import VIEWS
+from engine.samples import AOVS
 from engine.scene.checks import MAX_EXPOSURE, MAX_SAMPLES
 from engine.render import DEFAULT_HIT_TEST, HIT_TESTS
 from engine.scene import Scene
@@ -164,6 +165,9 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     r.add_argument("--exposure", type=float, metavar="EV",
                    help=f"scale the linear image by 2^EV before the view (in [-{MAX_EXPOSURE}, "
                         f"{MAX_EXPOSURE}]); overrides the scene's exposure")
+    r.add_argument("--aov", metavar="NAME,...",
+                   help=f"render outputs the OpenEXR files carry besides the colour: a comma-separated "
+                        f"list of {', '.join(AOVS)} (channels Z; N.X, N.Y, N.Z; surface; A)")
     r.add_argument("--full", action="store_true", help="rebuild the store every frame (reference path)")
     r.add_argument("--hit-test", choices=sorted(HIT_TESTS), default=DEFAULT_HIT_TEST)
     r.add_argument("--guard-band", type=float, help="fraction of the image beyond each side, in [0, 1]")
@@ -195,9 +199,11 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
 
 
 #: Output kinds by suffix; ``.png`` is a still or, with ``#`` in its name, a sequence.
-KINDS = {".mp4": "mp4", ".webm": "webm", ".gif": "gif", ".png": "png"}
+KINDS = {".mp4": "mp4", ".webm": "webm", ".gif": "gif", ".png": "png", ".exr": "exr"}
 #: What messages call the animations.
-_NOUNS = {"mp4": "an MP4", "webm": "a WebM", "gif": "a GIF", "pngs": "a PNG sequence"}
+_NOUNS = {"mp4": "an MP4", "webm": "a WebM", "gif": "a GIF", "pngs": "a PNG sequence", "exrs": "an EXR sequence"}
+#: The kinds that are one frame, and their numbered sequences.
+STILLS = {"png": "pngs", "exr": "exrs"}
 
 
 @dataclass(frozen=True)
@@ -208,10 +214,11 @@ class Output:
     ----------
     path : Path
         As given (``-o``), or ``DIR/frame_####.png`` for ``--png-dir DIR``.
-    kind : {"mp4", "webm", "gif", "png", "pngs"}
-        Video, GIF, a still PNG, or numbered PNGs (``pngs``).
+    kind : {"mp4", "webm", "gif", "png", "pngs", "exr", "exrs"}
+        Video, GIF, a still PNG, numbered PNGs (``pngs``), a still OpenEXR
+        file or numbered ones (``exrs``).
     pattern : str or None
-        ``pngs``: the file name as a ``str.format`` pattern of the frame
+        ``pngs``, ``exrs``: the file name as a ``str.format`` pattern of the frame
         index (``f_{:04d}.png``).
     label : str
         How messages name it: the path as given (``--png-dir``: the folder).
@@ -226,6 +233,11 @@ class Output:
     def is_video(self) -> bool:
         """An MP4 or a WebM (``--crf`` applies)."""
         return self.kind in ("mp4", "webm")
+
+    @property
+    def is_still(self) -> bool:
+        """One frame: a PNG or an OpenEXR file (``--frame``)."""
+        return self.kind in STILLS
 
     def path_of(self, k: int) -> Path:
         """``pngs``: the file of frame ``k``."""
@@ -244,11 +256,11 @@ def parse_output(text: str) -> Output:
     path = Path(text)
     kind = KINDS.get(path.suffix.lower())
     if kind is None:
-        raise OutputPathError(f"{path}: output must be a .mp4, .webm, .gif or .png file "
+        raise OutputPathError(f"{path}: output must be a .mp4, .webm, .gif, .png or .exr file "
                               f"(numbered PNG frames: name_####.png), got extension "
                               f"{path.suffix or '(none)'!r}")
-    pattern = sequence_pattern(path.name) if kind == "png" else None
-    return Output(path, "pngs" if pattern else kind, pattern, str(path))
+    pattern = sequence_pattern(path.name) if kind in STILLS else None
+    return Output(path, STILLS[kind] if pattern else kind, pattern, str(path))
 
 
 @dataclass(frozen=True)
@@ -273,6 +285,8 @@ class Outputs:
         ``--crf`` for the videos (None: each codec's default).
     bit_depth : {8, 16}
         Of the PNGs; video and GIF are 8-bit.
+    aovs : tuple of str
+        ``--aov``: the render outputs the OpenEXR files carry besides the colour.
     """
 
     targets: tuple[Output, ...]
@@ -282,6 +296,7 @@ class Outputs:
     quiet: bool = False
     crf: int | None = None
     bit_depth: int = 8
+    aovs: tuple[str, ...] = ()
 
     @property
     def path(self) -> Path:
@@ -297,6 +312,11 @@ class Outputs:
     def is_png(self) -> bool:
         """The render is one still PNG frame (``--frame``)."""
         return any(t.kind == "png" for t in self.targets)
+
+    @property
+    def exrs(self) -> tuple[Output, ...]:
+        """The OpenEXR outputs, stills and numbered."""
+        return tuple(t for t in self.targets if t.kind in ("exr", "exrs"))
 
     @property
     def sequences(self) -> tuple[Output, ...]:
@@ -419,7 +439,8 @@ class RenderRequest:
             scene = replace(scene, guard_band=args.guard_band)
         a, b = _frame_range(args, targets, scene.frame_count)
         outputs = Outputs(targets, args.png_dir, Path(args.stats) if args.stats else None,
-                          args.resume, args.quiet, args.crf, args.bit_depth)
+                          args.resume, args.quiet, args.crf, args.bit_depth,
+                          _aovs(getattr(args, "aov", None), targets))
         if args.resume and not outputs.sequences:
             raise UsageError("--resume needs --png-dir or numbered PNG output (-o frames/f_####.png): "
                              "the frames to keep")
@@ -428,6 +449,9 @@ class RenderRequest:
             check_writable(args.stats, suffixes=STATS_SUFFIXES)
         for seq in outputs.sequences:  # creates each folder, checks it takes files
             PngSequenceWriter(seq.path.parent, seq.pattern, start=a)
+        for t in outputs.exrs:
+            if t.kind == "exrs":
+                _exr_folder(t, a)
         return cls(os.path.abspath(args.scene), scene, range(a, b), outputs, size, args.guard_band,
                    args.full, args.hit_test, args.max_memory, cluster, args.threads, args.samples,
                    view, exposure)
@@ -448,7 +472,7 @@ class RenderRequest:
 
 def _check_frame_option(args, targets: tuple[Output, ...]) -> None:
     """``--frame`` takes a still; a still does not go with a video or a GIF."""
-    still = next((t for t in targets if t.kind == "png"), None)
+    still = next((t for t in targets if t.is_still), None)
     moving = next((t for t in targets if t.kind in ("mp4", "webm", "gif")), None)
     if args.frame is not None and still is None and moving is not None:
         noun = _NOUNS[moving.kind]
@@ -463,7 +487,7 @@ def _check_targets(targets: tuple[Output, ...], png_dir: str | None) -> None:
     """Each file's folder exists and takes files; no output is named twice."""
     seen = {}
     for t in targets:
-        if t.kind != "pngs":
+        if t.kind not in ("pngs", "exrs"):
             check_writable(t.path, suffixes=(t.path.suffix.lower(),))
         key = os.path.abspath(t.path)
         if key in seen:
@@ -472,6 +496,34 @@ def _check_targets(targets: tuple[Output, ...], png_dir: str | None) -> None:
     if png_dir and os.path.abspath(Path(png_dir) / "frame_####.png") in seen:
         raise UsageError(f"--png-dir {png_dir}: the same files as -o "
                          f"{seen[os.path.abspath(Path(png_dir) / 'frame_####.png')]}")
+
+
+def _aovs(text: str | None, targets: tuple[Output, ...]) -> tuple[str, ...]:
+    """``--aov a,b`` -> ("a", "b"): known render outputs, each once, for OpenEXR output."""
+    if text is None:
+        return ()
+    names = tuple(x.strip() for x in text.split(","))
+    bad = [x for x in names if x not in AOVS]
+    if bad or not names:
+        raise UsageError(f"--aov must be a comma-separated list of {', '.join(AOVS)}, got {text!r}")
+    if len(set(names)) != len(names):
+        raise UsageError(f"--aov names a render output twice: {text!r}")
+    if not any(t.kind in ("exr", "exrs") for t in targets):
+        raise UsageError(f"--aov adds channels to OpenEXR output (-o out.exr), got -o "
+                         f"{', '.join(t.label for t in targets)}")
+    return names
+
+
+def _exr_folder(t: Output, start: int) -> None:
+    """The folder of numbered EXRs exists (created) and takes files."""
+    folder = t.path.parent
+    if folder.exists() and not folder.is_dir():
+        raise OutputPathError(f"{folder}: exists and is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputPathError(f"{folder}: cannot create folder ({err.strerror})") from None
+    check_writable(folder / t.pattern.format(start), suffixes=(".exr",))
 
 
 def _check_crf(crf: int | None, targets: tuple[Output, ...]) -> None:
@@ -510,13 +562,16 @@ def _cluster(args, targets: tuple[Output, ...]) -> Cluster:
         if t.kind == "png":
             raise OutputPathError(f"{t.path}: output must be a .mp4, .webm, .gif or numbered PNGs "
                                   f"(name_####.png) with {flag}; one frame is not worth a cluster")
+        if t.kind in ("exr", "exrs"):
+            raise OutputPathError(f"{t.path}: OpenEXR output is written by the render's own process; "
+                                  f"render it without {flag}")
     if args.resume:
         raise UsageError(f"--resume is not supported with {flag}")
     return cluster
 
 
 def _frame_range(args, targets: tuple[Output, ...], count: int) -> tuple[int, int]:
-    still = any(t.kind == "png" for t in targets)
+    still = any(t.is_still for t in targets)
     if not still and args.frame is None:
         return parse_frames(args.frames, count) if args.frames else (0, count)
     if args.frames and still:

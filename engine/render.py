@@ -38,11 +38,15 @@ from typing import NamedTuple
 import numpy as np
 
 from engine.camera import View, block_mean, sample_view_of, samples_of, view_of
+from engine.color import display
+from engine.samples import (adaptive_image, aovs_of, base_offset, base_samples, empty_first_points, refined,
+                            update_first_points)
 from engine.trace.environment import environment_arrays
 from engine.store.meshpool import MeshPool, MeshTable
 from engine.store.raster import backproject, emit, mesh_arrays, prepare, surface_mesh
 from engine.trace.refract import (DEFAULT_HIT_TEST, DEPTH_MARGIN, HIT_TESTS, ChainPoint, Shading, StoreArrays, Tracer,
                             check_hit_test)
+from engine.trace._refract_kernels import IMAGE_TILE
 from engine.scene import Scene, Surface
 from engine.trace.shade import M_OPACITY, light_table, material_table
 from engine.trace.texture import texture_arrays
@@ -222,6 +226,10 @@ class Renderer:
         self.store.build_direct({k: p.n for k, p in prepared.items()},
                                 lambda k, views: emit(prepared[k], views))
         self.tracer = Tracer(self.view, self.hit_test)
+        self.first = empty_first_points(scene.camera.width, scene.camera.height)
+        self._traced = None  # adaptive: the samples traced since their tile's reads were last reset
+        self._base_mask = None
+        self.last_refined = None
         self.set_tables(scene)
         self._sync_shadows(meshes if changed is None else {k: meshes[k] for k in changed if k in meshes},
                            None, changed)
@@ -305,11 +313,68 @@ class Renderer:
         bit-identical to a full trace.  With N x N samples the trace makes
         the (N height, N width) samples and each pixel is the mean of its
         N x N block, taken in float64 and rounded once to float32
-        (:func:`engine.camera.block_mean`).
+        (:func:`engine.camera.block_mean`); with ``aa = "adaptive"`` only
+        where it is refined, else its base sample (:meth:`_render_adaptive`;
+        ``last_refined`` is the mask).  The render outputs (:meth:`aovs`)
+        are brought up to date with the image.
         """
-        samples = self.tracer.trace(StoreArrays.of(self.store), self.mesh_tables(), self._shading,
-                                    self.light_arrays(), full)
-        return samples if self.samples == 1 else block_mean(samples, self.samples)
+        store, meshes, lights = StoreArrays.of(self.store), self.mesh_tables(), self.light_arrays()
+        n = self.samples
+        if n == 1 or self.scene.camera.aa != "adaptive":
+            samples = self.tracer.trace(store, meshes, self._shading, lights, full)
+            self._update_first(store)
+            return samples if n == 1 else block_mean(samples, n)
+        return self._render_adaptive(store, meshes, lights, full)
+
+    def _update_first(self, store: StoreArrays) -> None:
+        """The render outputs of the pixels whose sample tiles the last trace traced."""
+        update_first_points(self.first, self.tracer.last_traced, IMAGE_TILE, self.samples, store,
+                            self.view.guard_x, self.view.guard_y)
+
+    def _tile_mask(self, tiles: np.ndarray) -> np.ndarray:
+        """The samples (sample grid, bool) of these image tiles of the trace."""
+        v, t = self.view, IMAGE_TILE
+        twi, thi = -(-v.width // t), -(-v.height // t)
+        flat = np.zeros(twi * thi, bool)
+        flat[tiles] = True
+        return np.repeat(np.repeat(flat.reshape(thi, twi), t, axis=0), t, axis=1)[:v.height, :v.width]
+
+    def _render_adaptive(self, store: StoreArrays, meshes, lights, full: bool) -> np.ndarray:
+        """``aa = "adaptive"`` (docs/scene-format.md): trace the base samples
+        of the tiles that changed, decide which pixels are refined, then
+        trace the refined pixels' other samples that are not traced yet.
+
+        A sample's colour depends only on the store groups its tile's read
+        set records, so a sample traced in an earlier frame whose tile has
+        not been traced again since is still right: ``_traced`` says which
+        these are (a tile traced again starts over from its base samples).
+        The refinement is a function of the base samples alone, so the frame
+        equals a full one bit for bit.
+        """
+        n, v, scene = self.samples, self.view, self.scene
+        if self._base_mask is None:
+            self._base_mask = np.zeros((v.height, v.width), np.uint8)
+            b = base_offset(n)
+            self._base_mask[b::n, b::n] = 1
+            self._traced = np.zeros((v.height, v.width), bool)
+        samples = self.tracer.trace(store, meshes, self._shading, lights, full, select=self._base_mask, copy=False)
+        self._update_first(store)
+        touched = self._tile_mask(self.tracer.last_traced)
+        self._traced[touched] = self._base_mask[touched] > 0
+        e = display(base_samples(samples, n), scene.view, float(scene.exposure))
+        refine = refined(e, self.first.surface, float(scene.camera.aa_threshold))
+        need = np.repeat(np.repeat(refine, n, axis=0), n, axis=1) & ~self._traced
+        if need.any():
+            self.tracer.trace_more(store, meshes, self._shading, lights, need.view(np.uint8))
+            self._traced |= need
+        self.last_refined = refine
+        return adaptive_image(self.tracer.image, n, refine)
+
+    def aovs(self) -> dict[str, np.ndarray]:
+        """The render outputs of the last frame by name (docs/scene-format.md
+        "Render outputs"; :func:`engine.samples.aovs_of`): ``depth``,
+        ``normal``, ``surface``, ``alpha``, new arrays of the image's size."""
+        return aovs_of(self.first, self.samples)
 
     def light_arrays(self):
         """The light stores as the kernels read them (no face per light

@@ -34,6 +34,14 @@ Scenes (built here, so the benchmark does not drift with the demo files):
     ``glass`` with ``[scene] shadows = true`` (one directional light, the
     default ``shadow_resolution``).
 
+``--adaptive 2,3`` measures adaptive anti-aliasing (issue 29): the
+``glass`` scene and the demo with ``view = "srgb"``, at each ``samples``
+value with ``aa = "full"`` and ``"adaptive"``, alternating in one run; each
+row gives the share of refined pixels and the adaptive / full ratios of the
+full frame, the trace and the incremental frame (goals: at most 0.5 at 2,
+0.35 at 3, full frame at 640 x 480).  ``--exr`` measures writing a
+1920 x 1080 OpenEXR frame with every render output (goal: 100 ms).
+
 ``--fresnel`` measures the glass scene with Fresnel reflection on its ball
 against without, alternating in one run.
 
@@ -231,6 +239,66 @@ def sample_markdown(rows) -> str:
         f"{r['incremental_ms']:.1f} | {r['incremental_ratio']:.2f} |"
         for r in rows]
     return "\n".join(lines)
+
+
+def adaptive_rows(width: int, height: int, samples, repeat: int) -> list[dict]:
+    """Adaptive anti-aliasing against the full N x N mean (issue 29's goals):
+    the ``glass`` scene and the demo (``scenes/rolling_ball.toml`` at its
+    gallery frame), each with ``view = "srgb"``, at each N of ``samples``
+    with ``aa = "full"`` and ``aa = "adaptive"``, alternating in one run (full
+    frame, trace, incremental frame); per N the ratio adaptive / full and
+    the share of refined pixels."""
+    from anim.sceneio import load
+    from anim.timeline import evaluate
+
+    demo = evaluate(load(scene_folder() / "rolling_ball.toml"), 36 / 24).with_size(width, height)
+    rows = []
+    for name, base, moving in (("glass", glass_scene(width, height), "mover"), ("demo", demo, "ball")):
+        base = replace(base, view="srgb")
+        scenes = {(aa, n): replace(base, camera=replace(base.camera, samples=n, aa=aa))
+                  for n in samples for aa in ("full", "adaptive")}
+        ms = _alternating(scenes, repeat, moving)
+        renderers = ms.pop("renderers")
+        for n in samples:
+            refined = renderers["adaptive", n].last_refined
+            rows.append({"scene": name, "size": f"{width}x{height}", "samples": n,
+                         "refined": float(refined.mean()) if refined is not None else 1.0,
+                         **{f"{aa}_{m}_ms": ms[(aa, n), m] for aa in ("full", "adaptive")
+                            for m in ("full", "trace", "incremental")},
+                         **{f"{m}_ratio": ms[("adaptive", n), m] / ms[("full", n), m]
+                            for m in ("full", "trace", "incremental")}})
+    return rows
+
+
+def adaptive_markdown(rows) -> str:
+    head = ("| scene | size | samples | refined | full frame ms full / adaptive | adaptive/full | trace ms full / "
+            "adaptive | adaptive/full | incr. ms full / adaptive | adaptive/full |\n"
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    lines = [head] + [
+        f"| {r['scene']} | {r['size']} | {r['samples']} | {r['refined']:.1%} | {r['full_full_ms']:.1f} / "
+        f"{r['adaptive_full_ms']:.1f} | {r['full_ratio']:.2f} | {r['full_trace_ms']:.1f} / {r['adaptive_trace_ms']:.1f} "
+        f"| {r['trace_ratio']:.2f} | {r['full_incremental_ms']:.1f} / {r['adaptive_incremental_ms']:.1f} "
+        f"| {r['incremental_ratio']:.2f} |"
+        for r in rows]
+    return "\n".join(lines)
+
+
+def exr_ms(width: int, height: int, repeat: int) -> dict:
+    """Median ms to write a width x height OpenEXR frame with every render
+    output (:func:`anim.outputs.exr.write_exr`), from a render of the glass
+    scene, to a temporary folder."""
+    import tempfile
+
+    from anim.outputs.exr import write_exr
+
+    r = Renderer(glass_scene(width, height))
+    image = r.render()
+    aovs = r.aovs()
+    with tempfile.TemporaryDirectory() as folder:
+        path = os.path.join(folder, "frame.exr")
+        ms = _median_ms(lambda: write_exr(path, image, aovs), repeat)
+        size = os.path.getsize(path)
+    return {"size": f"{width}x{height}", "exr_ms": ms, "bytes": size}
 
 
 def _median_ms(fn, repeat):
@@ -826,6 +894,12 @@ def _main(argv: list[str] | None) -> int:
                    help="instead: the glass scene at each [camera] samples value, alternating (full frame, "
                         "trace, incremental frame; ratios to the first), at the first --sizes entry given "
                         "or 640x480")
+    p.add_argument("--adaptive", metavar="N1,N2,...", nargs="?", const="2,3",
+                   help="instead: adaptive anti-aliasing against aa = \"full\" at each samples value (default 2,3) "
+                        "on the glass scene and the demo, alternating; ratios and refined share, at the first "
+                        "--sizes entry given or 640x480")
+    p.add_argument("--exr", action="store_true",
+                   help="instead: ms to write an OpenEXR frame with every render output (default 1920x1080)")
     p.add_argument("--compile", action="store_true",
                    help="instead: compile seconds per kernel with an empty numba cache (the still), and "
                         "the wall seconds of the still and the README demo in fresh processes, with an "
@@ -847,6 +921,26 @@ def _main(argv: list[str] | None) -> int:
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(res, f, indent=1)
+        return 0
+    if args.adaptive is not None:
+        size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
+        try:
+            counts = [int(x) for x in args.adaptive.split(",")]
+        except ValueError:
+            raise ToolError(f"--adaptive must be comma-separated integers, got {args.adaptive!r}") from None
+        if not counts or any(not 2 <= n <= MAX_SAMPLES for n in counts):
+            raise ToolError(f"--adaptive must be integers in 2..{MAX_SAMPLES}, got {args.adaptive!r}")
+        rows = adaptive_rows(*size, counts, args.repeat)
+        print(adaptive_markdown(rows))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=1)
+        return 0
+    if args.exr:
+        size = sizes[0] if args.sizes != p.get_default("sizes") else (1920, 1080)
+        row = exr_ms(*size, args.repeat)
+        print(f"| size | EXR write ms (RGB + Z, N, surface, A) | file MB |\n|---|---:|---:|\n"
+              f"| {row['size']} | {row['exr_ms']:.1f} | {row['bytes'] / 1e6:.1f} |")
         return 0
     if args.fresnel:
         size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)

@@ -5,7 +5,9 @@ driver loop, the Dask chunks) and writes what the
 :class:`~anim.request.RenderRequest` asks for:
 
 - every ``-o``: MP4 or WebM (:class:`anim.outputs.video.VideoWriter`), GIF
-  (:class:`anim.outputs.video.GifWriter`), a PNG still, numbered PNGs;
+  (:class:`anim.outputs.video.GifWriter`), a PNG still, numbered PNGs,
+  OpenEXR stills and numbered ones (:func:`anim.outputs.exr.write_exr`:
+  linear colour and the ``--aov`` render outputs);
 - the ``--png-dir`` frames, unless the source wrote the numbered PNGs
   itself; with ``--resume`` :meth:`FrameSink.kept` reads the frames
   already there;
@@ -34,6 +36,7 @@ from typing import Iterable, Iterator
 import numpy as np
 
 from anim.progress import Progress
+from anim.outputs.exr import write_exr
 from anim.outputs.video import GifWriter, PngSequenceWriter, VideoWriter, to_uint16, to_uint8, write_png
 
 __all__ = ["FrameSink", "Pixels", "finished_png"]
@@ -182,7 +185,13 @@ class FrameSink:
     def _write(self, k: int, frame, stats, writers: list, stats_file) -> None:
         """Every output of one frame."""
         out = self.outputs
-        pixels = Pixels(frame, self.view, self.exposure)
+        # a source may send the frame with its render outputs (anim.frame.Frame): EXRs take both
+        linear, aovs = getattr(frame, "image", frame), getattr(frame, "aovs", None)
+        pixels = Pixels(linear, self.view, self.exposure)
+        if stats is not None:  # a rendered frame (not one kept by --resume): its linear colours
+            for t in out.exrs:
+                asked = {name: aovs[name] for name in out.aovs} if out.aovs else None
+                write_exr(t.path if t.kind == "exr" else t.path_of(k), linear, asked)
         if stats is not None:
             if self._write_pngs:
                 for seq in self.sequences:

@@ -1057,7 +1057,7 @@ def _inside_store(view, rec, n):
 
 
 @pjit
-def render_kernel(view, params, shading, geometry, occ, image, on_path, depth, hit_surface):
+def render_kernel(view, params, shading, geometry, occ, image, on_path, depth, hit_surface, first):
     """Trace every pixel's chain from the eye.
 
     Parameters
@@ -1076,6 +1076,9 @@ def render_kernel(view, params, shading, geometry, occ, image, on_path, depth, h
         Chain points (output).
     hit_surface : ndarray of shape (h, w), int32
         The first surface hit, -1 for none (output).
+    first : ndarray of shape (h, w, 4), float64
+        The first hit's view-space z and its surface's own unit normal
+        (output; z +inf and normal 0 where there is none).
     """
     eye = view.eye
     dirs = view.dirs
@@ -1092,5 +1095,16 @@ def render_kernel(view, params, shading, geometry, occ, image, on_path, depth, h
             image[j, i, 2] = b
             depth[j, i] = n
             hit_surface[j, i] = int(rec[0, R_SURFACE]) if n > 0 else -1
+            if n > 0:
+                first[j, i, 0] = (view.basis[2, 0] * (rec[0, R_PX] - eye[0]) + view.basis[2, 1] * (rec[0, R_PY] - eye[1])
+                                  + view.basis[2, 2] * (rec[0, R_PZ] - eye[2]))
+                first[j, i, 1] = rec[0, R_NX]
+                first[j, i, 2] = rec[0, R_NY]
+                first[j, i, 3] = rec[0, R_NZ]
+            else:
+                first[j, i, 0] = np.inf
+                first[j, i, 1] = 0.0
+                first[j, i, 2] = 0.0
+                first[j, i, 3] = 0.0
             # a tree larger than its record is not known to stay in the store's view
             on_path[j, i] = n <= rec.shape[0] and _inside_store(view, rec, n)

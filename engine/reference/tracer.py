@@ -70,6 +70,8 @@ from engine.reference._kernels import (  # noqa: F401  (the table layout, public
     R_SURFACE, R_T, R_TIR, R_TX, R_TY, R_TZ, R_U, R_V, REC_COLS, TRI_COLS, Geometry, Occluders, Shading,
     TraceParams, ViewParams)
 from engine.camera import block_mean, sample_view_of, samples_of
+from engine.color import display
+from engine.samples import base_samples, refined
 from engine.trace.environment import environment_arrays
 from engine.trace.shade import M_OPACITY, NoShadows, light_table, material_table
 from engine.trace.texture import texture_arrays
@@ -340,12 +342,23 @@ class ReferenceResult:
     hit_surface : ndarray of shape (h, w), int32
         Index into ``scene.surfaces`` of the first surface hit, -1 for none;
         with samples, the surface every sample hits first, -1 if they differ.
+    aovs : dict of str to ndarray
+        The render outputs of the exact first hits, as the renderer gives
+        them (:func:`engine.samples.aovs_of`): ``depth``, ``normal`` and
+        ``surface`` of each pixel's base sample, ``alpha`` the share of its
+        samples that hit a surface.
+    refined : ndarray of shape (h, w), bool, or None
+        With ``aa = "adaptive"`` and samples: the pixels that took the mean
+        of their samples (the rule of :func:`engine.samples.refined` on the
+        exact base samples); the others took their base sample.  None otherwise.
     """
 
     image: np.ndarray
     on_path: np.ndarray
     depth: np.ndarray
     hit_surface: np.ndarray
+    aovs: dict | None = None
+    refined: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -413,10 +426,12 @@ def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceR
     on_path = np.zeros((h, w), dtype=np.bool_)
     depth = np.zeros((h, w), dtype=np.int32)
     hit = np.zeros((h, w), dtype=np.int32)
-    K.render_kernel(rays, *_kernel_tables(scene, tables), image, on_path, depth, hit)
+    first_hit = np.zeros((h, w, 4))
+    K.render_kernel(rays, *_kernel_tables(scene, tables), image, on_path, depth, hit, first_hit)
     n = samples_of(scene.camera)
+    aovs = _aovs(first_hit, hit, n)
     if n == 1:
-        return ReferenceResult(image=image, on_path=on_path, depth=depth, hit_surface=hit)
+        return ReferenceResult(image=image, on_path=on_path, depth=depth, hit_surface=hit, aovs=aovs)
     h, w = h // n, w // n
 
     def blocks(a):
@@ -424,8 +439,26 @@ def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceR
 
     first = hit[::n, ::n]
     same = (blocks(hit) == first[:, None, :, None]).all(axis=(1, 3))
-    return ReferenceResult(image=block_mean(image, n, np.float64), on_path=blocks(on_path).all(axis=(1, 3)),
-                           depth=blocks(depth).max(axis=(1, 3)), hit_surface=np.where(same, first, -1).astype(np.int32))
+    mean, refine = block_mean(image, n, np.float64), None
+    if getattr(scene.camera, "aa", "full") == "adaptive":
+        base = base_samples(image, n)
+        refine = refined(display(base, scene.view, float(scene.exposure)), aovs["surface"],
+                         float(scene.camera.aa_threshold))
+        mean = np.where(refine[..., None], mean, base)
+    return ReferenceResult(image=mean, on_path=blocks(on_path).all(axis=(1, 3)),
+                           depth=blocks(depth).max(axis=(1, 3)), hit_surface=np.where(same, first, -1).astype(np.int32),
+                           aovs=aovs, refined=refine)
+
+
+def _aovs(first_hit: np.ndarray, hit: np.ndarray, n: int) -> dict:
+    """The render outputs (:func:`engine.samples.aovs_of`) of the exact first
+    hits of every sample: the base samples' depth, normal and surface, and
+    each pixel's share of samples that hit something."""
+    base = base_samples(first_hit, n)
+    h, w = base.shape[:2]
+    alpha = (hit >= 0).reshape(h, n, w, n).mean(axis=(1, 3))
+    return {"depth": base[..., 0].copy(), "normal": base[..., 1:].copy(),
+            "surface": base_samples(hit, n).astype(np.int32), "alpha": alpha}
 
 
 def _chain(scene, tables, origin, direction):

@@ -960,6 +960,12 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, ou
     that order, to the rows of ``chain`` after the stack (CHAIN_COLS
     columns; as many as fit): :meth:`engine.trace.refract.Tracer.trace_pixel`.
 
+    ``opts.select`` (h, w) uint8, if not empty, names the pixels to trace
+    (non-zero); the others keep what ``out`` and ``depth_out`` hold.  With
+    ``opts.accumulate`` 0 each listed tile's read set starts empty, else the
+    reads are added to it (the tile's other pixels, traced before, still
+    depend on what it holds).
+
     Writes the tiles' pixels of ``out`` (h, w, 3) float32 and ``depth_out``
     (h, w) int32 (the number of points found), and each tile's row of
     ``reads`` (image tiles, words) uint64: the bitset of the groups (GROUP x
@@ -986,15 +992,20 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, ou
     rgw = (pyramid.tiles.shape[1] + GROUP - 1) // GROUP
     base = stack_rows(shading.max_depth)
     f64 = np.float64  # the chain carries the hits' float64 and int64 values from the start
+    select = opts.select
+    some = select.shape[0] > 0
     for q in range(tile_list.shape[0]):
         tile = tile_list[q]
         row = reads[tile]
         oi = tile % twi
         oj = tile // twi
-        row[:] = 0
+        if opts.accumulate == 0:
+            row[:] = 0
         chain[:] = 0.0
         for j in range(oj * IMAGE_TILE, min(oj * IMAGE_TILE + IMAGE_TILE, h_img)):
             for i in range(oi * IMAGE_TILE, min(oi * IMAGE_TILE + IMAGE_TILE, w_img)):
+                if some and select[j, i] == 0:
+                    continue  # not asked for (adaptive anti-aliasing): its pixel and reads stay as they are
                 si = i + view.GX
                 sj = j + view.GY
                 _mark(row, (sj // TILE // GROUP) * rgw + si // TILE // GROUP)

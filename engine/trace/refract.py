@@ -221,17 +221,26 @@ class Shading(NamedTuple):
             for a, b in zip(self, other))
 
 
+#: ``TraceOptions.select`` that selects every pixel of the listed tiles.
+EVERY_PIXEL = np.zeros((0, 0), np.uint8)
+
+
 class TraceOptions(NamedTuple):
     """hit_test: ``HIT_TESTS`` code; margin: relative depth margin of a
     candidate (:data:`DEPTH_MARGIN` pixel footprints); kind: the hit test as
     a type (``HIT_KINDS``), so that the kernels compile only the test a
     scene uses; record: the store pixel (flat index) whose chain the trace
-    records (:meth:`Tracer.trace_pixel`), -1 for none."""
+    records (:meth:`Tracer.trace_pixel`), -1 for none; select: the pixels of
+    the listed tiles to trace, (h, w) uint8 non-zero (empty: all of them;
+    adaptive anti-aliasing traces a subset); accumulate: 1 to add the reads
+    to the tiles' read sets instead of starting them anew."""
 
     hit_test: int
     margin: float
     kind: tuple
     record: int = -1
+    select: np.ndarray = EVERY_PIXEL
+    accumulate: int = 0
 
 
 @dataclass(frozen=True)
@@ -336,7 +345,7 @@ class Tracer:
         return self._pyramid
 
     def trace(self, store: StoreArrays, meshes: MeshTable, shading: Shading, lights: LightStoreArrays,
-              full: bool = False) -> np.ndarray:
+              full: bool = False, select: np.ndarray | None = None, copy: bool = True) -> np.ndarray:
         """The frame as linear colours, (height, width, 3) float32 (a new array).
 
         Only the image tiles whose recorded reads meet store tiles changed
@@ -345,6 +354,14 @@ class Tracer:
         ``full``; the result is bit-identical to a full trace.  ``lights``
         are the light stores the shading looks shadows up in (any ``bit0``:
         the tracer sets it).
+
+        ``select`` ((height, width) uint8, non-zero where a pixel is traced):
+        only those pixels of the tiles to trace are traced (adaptive
+        anti-aliasing's base samples); the tiles' read sets start anew all
+        the same, so their other pixels are no longer kept up to date (trace
+        them with :meth:`trace_more`).  The tiles traced are
+        :attr:`last_traced`.  ``copy`` False returns the tracer's own image
+        (read it before the next trace; do not write it).
         """
         v = self.view
         th, tw = self._tile_grid
@@ -369,15 +386,46 @@ class Tracer:
         lights = lights._replace(bit0=gh * gw)
         _compiling.wait()  # for a helper compiling the trace kernels (engine/jit/warmup.py); then load them
         self.last_retraced_tiles = int(todo.size)
+        self.last_traced = todo
+        opts = self._opts if select is None else self._opts._replace(select=np.ascontiguousarray(select, np.uint8))
+        self._run(todo, store, pyramid, meshes, shading, lights, opts)
+        self._dirty = np.zeros(th * tw, bool)
+        self._light_dirty[:] = False
+        return self._image.copy() if copy else self._image
+
+    def _run(self, todo, store, pyramid, meshes, shading, lights, opts) -> None:
         if todo.size:
-            image, depth, reads, params, opts = self._image, self.last_depth, self._reads, self._params, self._opts
+            image, depth, reads, params = self._image, self.last_depth, self._reads, self._params
             rows = RK.stack_rows.py_func(int(shading.max_depth))  # the chain's ray stack, one per chunk
             split_run(todo.size, lambda a, b: RK.trace_tiles(todo[a:b], store, pyramid, meshes, params, shading,
                                                              opts, lights, image, depth, reads,
                                                              np.zeros((rows, RK.SCRATCH_COLS))))
-        self._dirty = np.zeros(th * tw, bool)
-        self._light_dirty[:] = False
-        return self._image.copy()
+
+    def trace_more(self, store: StoreArrays, meshes: MeshTable, shading: Shading, lights: LightStoreArrays,
+                   select: np.ndarray) -> None:
+        """Trace the pixels ``select`` names ((height, width), non-zero) as well,
+        after :meth:`trace` of the same frame: the image tiles that hold any,
+        their reads added to the tiles' read sets (so a later change that
+        meets what these pixels read traces their tiles again).
+
+        The image is :attr:`image`; the tiles traced are :attr:`last_traced`.
+        """
+        v = self.view
+        twi, thi = -(-v.width // RK.IMAGE_TILE), -(-v.height // RK.IMAGE_TILE)
+        t = RK.IMAGE_TILE
+        mask = np.zeros((thi * t, twi * t), bool)
+        mask[:v.height, :v.width] = select
+        todo = np.flatnonzero(mask.reshape(thi, t, twi, t).any(axis=(1, 3))).astype(np.int64)
+        todo = todo[_interleave(todo.size)]
+        self.last_traced = todo
+        gh, gw, _ = self._read_grid
+        opts = self._opts._replace(select=np.ascontiguousarray(select, np.uint8), accumulate=1)
+        self._run(todo, store, self._pyramid, meshes, shading, lights._replace(bit0=gh * gw), opts)
+
+    @property
+    def image(self) -> np.ndarray:
+        """The tracer's image as the last trace left it (its own array: do not write it)."""
+        return self._image
 
     def trace_pixel(self, store: StoreArrays, meshes: MeshTable, shading: Shading, lights: LightStoreArrays,
                     x: int, y: int, surface_ids) -> tuple[tuple[float, float, float], list[ChainPoint]]:

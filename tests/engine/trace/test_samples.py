@@ -167,3 +167,164 @@ def test_estimate_with_samples_is_within_a_factor_of_the_real_store():
     estimate, real = estimate_memory(scene), Renderer(scene).store
     assert (estimate.store_width, estimate.store_height) == (real.width, real.height) == (320, 240)
     assert 0.5 * real.stats()["bytes"] <= estimate.store <= 3 * real.stats()["bytes"]
+
+
+# -- adaptive anti-aliasing (docs/scene-format.md "Adaptive anti-aliasing") ---------------
+
+def adaptive(scene, n, threshold=2 / 255, view="raw"):
+    return replace(scene, view=view, camera=replace(scene.camera, samples=n, aa="adaptive", aa_threshold=threshold))
+
+
+def naive_refined(e, surface, threshold):
+    """The rule written out pixel by pixel: any of the 8 neighbours inside the
+    image differs by more than threshold in a channel, or in its surface."""
+    h, w = surface.shape
+    out = np.zeros((h, w), bool)
+    for j in range(h):
+        for i in range(w):
+            for dj in (-1, 0, 1):
+                for di in (-1, 0, 1):
+                    y, x = j + dj, i + di
+                    if (dj or di) and 0 <= y < h and 0 <= x < w:
+                        if np.any(np.abs(e[j, i] - e[y, x]) > threshold) or surface[j, i] != surface[y, x]:
+                            out[j, i] = True
+    return out
+
+
+@pytest.mark.parametrize("view", ["raw", "srgb"])
+@pytest.mark.parametrize("n", [2, 3])
+def test_adaptive_is_the_mean_where_refined_and_the_base_sample_elsewhere(n, view):
+    from engine.color import display
+
+    scene = adaptive(SCENE, n, view=view)
+    r = Renderer(scene)
+    image = r.render()
+    big = Renderer(SCENE.with_size(n * W, n * H)).render()  # every sample, traced as one plain image
+    b = n // 2
+    base = big[b::n, b::n]
+    surface = r.aovs()["surface"]
+    refine = naive_refined(display(base, view), surface, 2 / 255)
+    assert np.array_equal(r.last_refined, refine)
+    assert 0.05 < refine.mean() < 0.95
+    assert np.array_equal(image[refine], box_filter(big, n)[refine])
+    assert np.array_equal(image[~refine], base[~refine])
+    # surface ids of the base samples are the big image's first points
+    plain = Renderer(SCENE.with_size(n * W, n * H))
+    plain.render()
+    assert np.array_equal(surface, plain.aovs()["surface"][b::n, b::n])
+
+
+def test_adaptive_pays_only_for_the_refined_samples():
+    """The trace runs on the base samples and on the refined pixels' samples only."""
+    scene = adaptive(SCENE, 3)
+    r = Renderer(scene)
+    r.render()
+    traced = r.last_depth > 0
+    refine_big = np.repeat(np.repeat(r.last_refined, 3, axis=0), 3, axis=1)
+    base = np.zeros_like(traced)
+    base[1::3, 1::3] = True
+    # a sample that found a point was asked for; samples not asked for were never traced
+    assert not (traced & ~(refine_big | base)).any()
+    full = Renderer(replace(scene, camera=replace(scene.camera, aa="full")))
+    full.render()
+    assert (full.last_depth > 0).sum() > traced.sum()
+
+
+def test_with_one_sample_aa_has_no_effect():
+    plain = Renderer(SCENE).render()
+    assert np.array_equal(Renderer(adaptive(SCENE, 1)).render(), plain)
+
+
+def test_threshold_and_view_change_no_sample_but_the_choice():
+    r = Renderer(adaptive(SCENE, 2))
+    r.render()
+    loose = adaptive(SCENE, 2, threshold=1.0)
+    r.update(loose, [])
+    image = r.render()
+    assert np.array_equal(image, Renderer(loose).render())
+
+
+@settings(max_examples=8, deadline=None)
+@given(st.sampled_from([2, 3]), st.lists(edit, min_size=1, max_size=4))
+def test_incremental_equals_full_with_adaptive_samples(n, edits):
+    scene = adaptive(MOVING, n, view="srgb")
+    renderer = Renderer(scene)
+    renderer.render()
+    for index, state in edited_states(scene, edits):
+        renderer.update(state, [index])
+        image = renderer.render()
+        fresh = Renderer(state)
+        assert np.array_equal(image, fresh.render())
+        assert np.array_equal(renderer.last_refined, fresh.last_refined)
+        for name, value in renderer.aovs().items():
+            assert np.array_equal(value, fresh.aovs()[name]), name
+        assert np.array_equal(image, renderer.render(full=True))
+
+
+_ADAPTIVE_SCRIPT = """
+import numpy as np
+from dataclasses import replace
+from conftest import glass_scene
+from engine.render import Renderer
+s = glass_scene(40, 30, guard_band=0.25)
+s = replace(s, view="srgb", camera=replace(s.camera, samples=3, aa="adaptive"))
+r = Renderer(s)
+np.save(sys.argv[1], np.concatenate([r.render().ravel(), r.aovs()["depth"].ravel()]))
+"""
+
+
+def test_adaptive_images_are_identical_for_one_and_two_threads(tmp_path):
+    images = images_per_thread_count(tmp_path, _ADAPTIVE_SCRIPT,
+                                     os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert np.array_equal(images[0], images[1])
+
+
+def test_adaptive_agrees_with_the_reference_s_rule():
+    """The reference applies the same rule to its exact base samples; the
+    images agree within 8/255 on at least 99.5 % of the pixels that are on
+    path (the guard band keeps the glass's rays in the store)."""
+    from engine.color import display
+
+    scene = adaptive(glass_scene(96, 72, guard_band=0.25), 2, view="srgb")
+    ours = Renderer(scene).render()
+    ref = render_reference(scene)
+    assert ref.refined is not None and 0.02 < ref.refined.mean() < 0.9
+    e8 = lambda c: np.rint(display(c, "srgb") * 255)  # noqa: E731
+    ok = np.abs(e8(ours) - e8(ref.image)).max(axis=-1) <= 8
+    assert ok[ref.on_path].mean() >= 0.995
+
+
+# -- render outputs (docs/scene-format.md "Render outputs") ---------------------------------
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_aovs_against_the_reference_s_first_hits(n):
+    scene = adaptive(glass_scene(96, 72, guard_band=0.25), n)
+    ours = Renderer(scene)
+    ours.render()
+    a, b = ours.aovs(), render_reference(scene).aovs
+    assert a["depth"].dtype == a["normal"].dtype == a["alpha"].dtype == np.float32 and a["surface"].dtype == np.int32
+    both = np.isfinite(a["depth"]) & np.isfinite(b["depth"])
+    assert both.mean() > 0.9
+    rel = np.abs(a["depth"][both] - b["depth"][both]) / b["depth"][both]
+    assert (rel <= 1e-3).mean() >= 0.99
+    cos = np.clip((a["normal"][both] * b["normal"][both]).sum(axis=-1), -1.0, 1.0)
+    assert (np.degrees(np.arccos(cos)) <= 2.0).mean() >= 0.99
+    assert (a["surface"] == b["surface"]).mean() >= 0.995
+    assert (a["alpha"] == b["alpha"]).mean() >= 0.995
+    none = a["surface"] == -1
+    assert np.isinf(a["depth"][none]).all() and (a["normal"][none] == 0).all()
+    assert np.allclose(np.linalg.norm(a["normal"][~none], axis=-1), 1.0, atol=1e-5)
+
+
+def test_alpha_is_the_share_of_samples_that_meet_a_surface():
+    ball = Surface("ball", "sphere", {"center": (0.0, 0.0, -5.0), "radius": 1.0}, (32, 16))
+    from engine.scene import Scene
+    scene = Scene(camera=Camera(width=24, height=18, samples=3), surfaces=(ball,))
+    r = Renderer(scene)
+    r.render()
+    alpha = r.aovs()["alpha"]
+    big = Renderer(scene.with_samples(1).with_size(72, 54))
+    big.render()
+    hits = (big.aovs()["surface"] >= 0).reshape(18, 3, 24, 3).sum(axis=(1, 3))
+    assert np.array_equal(alpha, (hits / 9).astype(np.float32))
+    assert {0.0, 1.0} < set(np.unique(alpha).tolist())  # empty, full and edge pixels

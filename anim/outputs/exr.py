@@ -1,0 +1,85 @@
+"""OpenEXR frames (``-o x.exr``, numbered ``-o f_####.exr``), written with the
+OpenEXR library (the Academy Software Foundation's Python binding).
+
+An EXR holds the linear colour c itself (docs/scene-format.md "Colour
+management": before exposure and view, not clipped) as the channels R, G, B
+in **float** (32-bit: the renderer's values exactly), and, as ``--aov``
+asks, the render outputs (docs/scene-format.md "Render outputs"), also
+float: Z (depth), N.X, N.Y, N.Z (normal), A (alpha), and surface (UINT: the
+surface index + 1, 0 where none).
+
+The file is not compressed: at 1920 x 1080 with every render output a
+compressed write took 0.25-1.2 s (ZIP, PIZ, ZSTD, RLE) where an
+uncompressed one takes well under the 100 ms a frame may spend on it
+(docs/performance.md); compress afterwards if size matters.  Like every
+output, the file is written beside the target and renamed when complete.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["AOV_CHANNELS", "exr_channels", "write_exr"]
+
+#: The EXR channels of each render output.
+AOV_CHANNELS = {"depth": ("Z",), "normal": ("N.X", "N.Y", "N.Z"), "surface": ("surface",), "alpha": ("A",)}
+
+
+def exr_channels(image: np.ndarray, aovs: dict | None = None) -> dict[str, np.ndarray]:
+    """The channels of a frame's EXR: "RGB" (H, W, 3) float32 (the binding
+    writes it as R, G, B) and those of ``aovs`` (:data:`AOV_CHANNELS`), each
+    (H, W) C-contiguous (the binding writes any other layout wrongly)."""
+    channels = {"RGB": np.ascontiguousarray(image, dtype=np.float32)}
+    for name, value in (aovs or {}).items():
+        value = np.asarray(value)
+        if name == "depth":
+            channels["Z"] = np.ascontiguousarray(value, dtype=np.float32)
+        elif name == "normal":
+            # the renderer's normals are planar underneath (a (3, H, W) array seen as (H, W, 3)): no copy then
+            planes = np.ascontiguousarray(np.moveaxis(value, -1, 0), dtype=np.float32)
+            for k, plane in zip(AOV_CHANNELS["normal"], planes):
+                channels[k] = plane
+        elif name == "surface":
+            channels["surface"] = np.ascontiguousarray(value.astype(np.int64) + 1, dtype=np.uint32)
+        elif name == "alpha":
+            channels["A"] = np.ascontiguousarray(value, dtype=np.float32)
+        else:
+            raise ValueError(f"unknown render output {name!r} (known: {', '.join(AOV_CHANNELS)})")
+    return channels
+
+
+def write_exr(path, image: np.ndarray, aovs: dict | None = None) -> Path:
+    """Write one frame as an OpenEXR file, atomically.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        Target ``.exr``.
+    image : ndarray of shape (H, W, 3), float
+        The linear colours.
+    aovs : dict, optional
+        Render outputs by name (:func:`engine.samples.aovs_of`) to add.
+
+    Returns
+    -------
+    Path
+    """
+    import OpenEXR
+
+    from anim.outputs.video import _partial
+
+    path = Path(path)
+    channels = exr_channels(image, aovs)
+    header = {"compression": OpenEXR.NO_COMPRESSION, "type": OpenEXR.scanlineimage}
+    tmp = _partial(path, ".exr")
+    try:
+        with OpenEXR.File(header, channels) as f:
+            f.write(str(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
