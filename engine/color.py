@@ -85,3 +85,25 @@ def display(image, view: str = "raw", exposure: float = 0.0) -> np.ndarray:
     if view == "raw":
         return c
     return encode(c)
+
+
+# -- for kernels (numba), the same functions on one value --------------------------------
+
+from engine.jit import njit_inline  # noqa: E402  (after the numpy API, which needs no numba)
+
+
+@njit_inline
+def encode1(c):
+    """:func:`encode` of one value (numba; the same formula, clipped first)."""
+    c = min(max(c, 0.0), 1.0)
+    if c <= ENCODE_BREAK:
+        return _SLOPE * c
+    return (1.0 + _OFFSET) * c ** (1.0 / _GAMMA) - _OFFSET
+
+
+@njit_inline
+def display1(c, srgb, scale):
+    """The displayed value of one linear value (numba): ``scale`` is
+    2^exposure (:func:`exposure_scale`), ``srgb`` the view ("srgb": 1, "raw": 0)."""
+    c = c * scale
+    return encode1(c) if srgb else c

@@ -38,9 +38,7 @@ from typing import NamedTuple
 import numpy as np
 
 from engine.camera import View, block_mean, sample_view_of, samples_of, view_of
-from engine.color import display
-from engine.samples import (adaptive_image, aovs_of, base_offset, base_samples, empty_first_points, refined,
-                            update_first_points)
+from engine.samples import adaptive_image, aovs_of, base_offset, empty_first_points, refine_samples, update_first_points
 from engine.trace.environment import environment_arrays
 from engine.store.meshpool import MeshPool, MeshTable
 from engine.store.raster import backproject, emit, mesh_arrays, prepare, surface_mesh
@@ -227,6 +225,7 @@ class Renderer:
                                 lambda k, views: emit(prepared[k], views))
         self.tracer = Tracer(self.view, self.hit_test)
         self.first = empty_first_points(scene.camera.width, scene.camera.height)
+        self._pending = None  # the trace's tiles whose render outputs are stale (None: all)
         self._traced = None  # adaptive: the samples traced since their tile's reads were last reset
         self._base_mask = None
         self.last_refined = None
@@ -322,14 +321,31 @@ class Renderer:
         n = self.samples
         if n == 1 or self.scene.camera.aa != "adaptive":
             samples = self.tracer.trace(store, meshes, self._shading, lights, full)
-            self._update_first(store)
+            self._mark_first()
             return samples if n == 1 else block_mean(samples, n)
         return self._render_adaptive(store, meshes, lights, full)
 
-    def _update_first(self, store: StoreArrays) -> None:
-        """The render outputs of the pixels whose sample tiles the last trace traced."""
-        update_first_points(self.first, self.tracer.last_traced, IMAGE_TILE, self.samples, store,
-                            self.view.guard_x, self.view.guard_y)
+    def _mark_first(self) -> None:
+        """The render outputs of the last trace's tiles are to be read off the store again."""
+        traced = self.tracer.last_traced
+        if self._pending is not None:
+            if traced.size == self._pending.size:
+                self._pending = None  # every tile: a full update
+            else:
+                self._pending[traced] = True
+
+    def _update_first(self) -> None:
+        """Bring the render outputs up to date: the pixels whose sample tiles
+        a trace traced since the last update (all of them after a rebuild)."""
+        v, t, n = self.view, IMAGE_TILE, self.samples
+        if self._pending is not None and not self._pending.any():
+            return
+        pixels = None
+        if self._pending is not None:
+            touched = self._tile_mask(np.flatnonzero(self._pending))
+            pixels = touched.reshape(v.height // n, n, v.width // n, n).any(axis=(1, 3))
+        update_first_points(self.first, pixels, n, StoreArrays.of(self.store), v.guard_x, v.guard_y)
+        self._pending = np.zeros(-(-v.width // t) * -(-v.height // t), bool)
 
     def _tile_mask(self, tiles: np.ndarray) -> np.ndarray:
         """The samples (sample grid, bool) of these image tiles of the trace."""
@@ -358,11 +374,12 @@ class Renderer:
             self._base_mask[b::n, b::n] = 1
             self._traced = np.zeros((v.height, v.width), bool)
         samples = self.tracer.trace(store, meshes, self._shading, lights, full, select=self._base_mask, copy=False)
-        self._update_first(store)
+        self._mark_first()
+        self._update_first()  # the base samples' surfaces decide the refinement
         touched = self._tile_mask(self.tracer.last_traced)
         self._traced[touched] = self._base_mask[touched] > 0
-        e = display(base_samples(samples, n), scene.view, float(scene.exposure))
-        refine = refined(e, self.first.surface, float(scene.camera.aa_threshold))
+        refine = refine_samples(samples, n, scene.view, float(scene.exposure), self.first.surface,
+                                float(scene.camera.aa_threshold))
         need = np.repeat(np.repeat(refine, n, axis=0), n, axis=1) & ~self._traced
         if need.any():
             self.tracer.trace_more(store, meshes, self._shading, lights, need.view(np.uint8))
@@ -373,7 +390,11 @@ class Renderer:
     def aovs(self) -> dict[str, np.ndarray]:
         """The render outputs of the last frame by name (docs/scene-format.md
         "Render outputs"; :func:`engine.samples.aovs_of`): ``depth``,
-        ``normal``, ``surface``, ``alpha``, new arrays of the image's size."""
+        ``normal``, ``surface``, ``alpha``, new arrays of the image's size.
+
+        They are read off the store for the pixels the traces since the last
+        call traced again (every pixel after a rebuild), not before."""
+        self._update_first()
         return aovs_of(self.first, self.samples)
 
     def light_arrays(self):

@@ -4,8 +4,12 @@
 With ``[camera] samples = N`` a pixel's *base sample* is its sub-pixel
 (N // 2, N // 2) (column, row) of the sample grid (:func:`base_offset`; the
 pixel itself with one sample).  ``aa = "adaptive"`` gives a pixel the mean
-of its N x N samples only where it is *refined* (:func:`refined`), its base
-sample elsewhere (:func:`adaptive_image`).
+of its N x N samples only where it is **refined* (:func:`refine_samples`), its base
+sample elsewhere (:func:`adaptive_image`).  A pixel is refined when, for
+any of its 8 neighbours inside the image, the two base samples differ by
+more than ``aa_threshold`` in a channel of the displayed value e (after
+exposure and view), or their first points' surfaces differ (one meeting
+none counts as different).
 
 The render outputs come from the base sample's eye ray, whose first point is
 the first of its store sequence (the nearest): its view depth, its normal
@@ -22,10 +26,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine._sample_kernels import first_points
+from engine._sample_kernels import adaptive_rows, display_rows, first_points, refine_rows
+from engine.color import VIEWS, exposure_scale
+from engine.jit import split_run
 
 __all__ = ["AOVS", "FirstPoints", "adaptive_image", "aovs_of", "base_offset", "base_samples", "empty_first_points",
-           "refined", "update_first_points"]
+           "refine_samples", "update_first_points"]
+
+#: Rows per thread of the adaptive kernels (below that a thread costs more than it saves).
+_ROWS = 16
 
 #: The render outputs, in the order the command line lists them (``--aov``).
 AOVS = ("depth", "normal", "surface", "alpha")
@@ -42,53 +51,54 @@ def base_samples(samples: np.ndarray, n: int) -> np.ndarray:
     return samples[b::n, b::n]
 
 
-def refined(e: np.ndarray, surface: np.ndarray, threshold: float) -> np.ndarray:
-    """Which pixels adaptive anti-aliasing refines.
+def refine_samples(samples: np.ndarray, n: int, view: str, exposure: float, surface: np.ndarray,
+                   threshold: float) -> np.ndarray:
+    """:func:`refined` of a sample-grid image's base samples, by the kernels
+    (:func:`engine._sample_kernels.display_rows` and ``refine_rows``, on the
+    numba threads): the displayed values e of the base samples
+    (:func:`engine.color.display1`), then the rule.
 
     Parameters
     ----------
-    e : ndarray of shape (h, w, 3), float
-        The base samples' displayed values (after exposure and view,
-        :func:`engine.color.display`).
-    surface : ndarray of shape (h, w), int
-        The surface index of each base sample's eye ray's first point, -1
-        where it meets none.
+    samples : ndarray of shape (n h, n w, 3), float32 or float64
+        Only the base samples are read.
+    n : int
+    view : {"raw", "srgb"}
+    exposure : float
+    surface : ndarray of shape (h, w), int32
+        The base samples' first points' surfaces (-1: none).
     threshold : float
-        ``[camera] aa_threshold``.
 
     Returns
     -------
     ndarray of shape (h, w), bool
-        True where, for any of the 8 neighbours inside the image, the two
-        base samples differ by more than ``threshold`` in a channel of e, or
-        their first points' surfaces differ (one meeting none counts as
-        different).
     """
+    if view not in VIEWS:
+        raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
+    samples = np.ascontiguousarray(samples)
+    surface = np.ascontiguousarray(surface, np.int32)
     h, w = surface.shape
-    out = np.zeros((h, w), bool)
-    # each pair of neighbours once (right, down, down-right, down-left), marked on both sides
-    for dj, di in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a = (slice(0, h - dj), slice(max(0, -di), w - max(0, di)))
-        b = (slice(dj, h), slice(max(0, di), w - max(0, -di) if di < 0 else w))
-        differ = (np.abs(e[a] - e[b]) > threshold).any(axis=-1) | (surface[a] != surface[b])
-        out[a] |= differ
-        out[b] |= differ
+    e = np.empty((h, w, 3))
+    srgb, scale = view == "srgb", exposure_scale(exposure)
+    split_run(h, lambda lo, hi: display_rows(samples, int(n), srgb, scale, lo, hi, e), _ROWS)
+    out = np.empty((h, w), np.bool_)
+    split_run(h, lambda lo, hi: refine_rows(e, surface, float(threshold), lo, hi, out), _ROWS)
     return out
 
 
 def adaptive_image(samples: np.ndarray, n: int, refine: np.ndarray, dtype=np.float32) -> np.ndarray:
-    """The adaptive frame: the N x N mean (:func:`engine.camera.block_mean`)
-    where ``refine``, the base sample elsewhere.
+    """The adaptive frame: the N x N mean where ``refine``, summed and
+    rounded as :func:`engine.camera.block_mean` does (the same bits), the base
+    sample elsewhere.
 
     ``samples`` (N h, N w, 3) need only hold the refined pixels' samples and
     every base sample.
     """
-    from engine.camera import block_mean
-
-    out = np.array(base_samples(samples, n), dtype=dtype)
-    if refine.any():
-        means = block_mean(samples, n, dtype)
-        out[refine] = means[refine]
+    samples = np.ascontiguousarray(samples)
+    refine = np.ascontiguousarray(refine, np.bool_)
+    h, w = refine.shape
+    out = np.empty((h, w, samples.shape[2]), dtype)
+    split_run(h, lambda lo, hi: adaptive_rows(samples, int(n), refine, lo, hi, out), _ROWS)
     return out
 
 
@@ -120,15 +130,14 @@ def empty_first_points(width: int, height: int) -> FirstPoints:
                        np.full((height, width), -1, np.int32), np.zeros((height, width), np.int32))
 
 
-def update_first_points(out: FirstPoints, tiles: np.ndarray, tile: int, n: int, store, guard_x: int,
+def update_first_points(out: FirstPoints, pixels: np.ndarray | None, n: int, store, guard_x: int,
                         guard_y: int) -> None:
-    """Rewrite ``out`` for every pixel whose samples meet the sample tiles
-    ``tiles`` (int64, row-major tiles of ``tile`` x ``tile`` samples), from
-    ``store`` (:class:`engine.trace.refract.StoreArrays` of a sample grid
-    with this guard band)."""
-    if tiles.size:
-        first_points(np.ascontiguousarray(tiles, np.int64), int(tile), int(n), store, int(guard_x), int(guard_y),
-                     out)
+    """Rewrite ``out`` for the pixels ``pixels`` names ((h, w) bool; None:
+    every pixel) from ``store`` (:class:`engine.trace.refract.StoreArrays` of
+    the sample grid, with this guard band), on the numba threads."""
+    mask = np.zeros((0, 0), np.bool_) if pixels is None else np.ascontiguousarray(pixels, np.bool_)
+    h = out.depth.shape[0]
+    split_run(h, lambda lo, hi: first_points(mask, int(n), store, int(guard_x), int(guard_y), lo, hi, out), _ROWS)
 
 
 def aovs_of(points: FirstPoints, n: int) -> dict[str, np.ndarray]:

@@ -70,8 +70,7 @@ from engine.reference._kernels import (  # noqa: F401  (the table layout, public
     R_SURFACE, R_T, R_TIR, R_TX, R_TY, R_TZ, R_U, R_V, REC_COLS, TRI_COLS, Geometry, Occluders, Shading,
     TraceParams, ViewParams)
 from engine.camera import block_mean, sample_view_of, samples_of
-from engine.color import display
-from engine.samples import base_samples, refined
+from engine.samples import base_samples, refine_samples
 from engine.trace.environment import environment_arrays
 from engine.trace.shade import M_OPACITY, NoShadows, light_table, material_table
 from engine.trace.texture import texture_arrays
@@ -441,10 +440,9 @@ def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceR
     same = (blocks(hit) == first[:, None, :, None]).all(axis=(1, 3))
     mean, refine = block_mean(image, n, np.float64), None
     if getattr(scene.camera, "aa", "full") == "adaptive":
-        base = base_samples(image, n)
-        refine = refined(display(base, scene.view, float(scene.exposure)), aovs["surface"],
-                         float(scene.camera.aa_threshold))
-        mean = np.where(refine[..., None], mean, base)
+        refine = refine_samples(image, n, scene.view, float(scene.exposure), aovs["surface"],
+                                float(scene.camera.aa_threshold))
+        mean = np.where(refine[..., None], mean, base_samples(image, n))
     return ReferenceResult(image=mean, on_path=blocks(on_path).all(axis=(1, 3)),
                            depth=blocks(depth).max(axis=(1, 3)), hit_surface=np.where(same, first, -1).astype(np.int32),
                            aovs=aovs, refined=refine)
