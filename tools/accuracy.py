@@ -4,8 +4,10 @@
 
 Renders each scene with the discrete-point trace (:func:`engine.render.render`)
 and with the exact analytic tracer (:func:`engine.reference.render_reference`),
-and compares their 8-bit images (docs/how-it-works.md "Conventions":
-round(clip(c, 0, 1) * 255) per channel).  A pixel *agrees* when the largest
+and compares their 8-bit images of the displayed values e
+(docs/scene-format.md "Colour management": round(clip(e, 0, 1) * 255) per
+channel, e = c for a format 1 scene, the sRGB encoding of 2^exposure c for
+a format 2 one, as its ``view`` and ``exposure`` say).  A pixel *agrees* when the largest
 channel difference is at most :data:`TOLERANCE` (8 of 255).  Per scene and hit
 test a row gives
 
@@ -35,7 +37,10 @@ Without SCENES it reports every packaged ``scenes/accuracy/*.toml``
 set ``[scene] shadows = true`` (issue 17: the reference casts exact shadow
 rays, :mod:`engine.reference`); their goal is ``within`` >= 99 % at the
 default ``shadow_resolution``, and each row's ``shadows`` (in ``--json``)
-says whether its scene has shadows.  Each scene and hit test
+says whether its scene has shadows.  The ``f2_*`` scenes are format 2
+(issue 29): the sRGB view, sRGB textures, exposure with a point light's
+fall-off, shadows and adaptive anti-aliasing (the reference applies the same
+rule to its exact base samples); their goal is ``within_on_path`` >= 99.5 %.  Each scene and hit test
 writes ``OUT/<scene>_<hit>.png`` (``--out``, default ``out/accuracy`` in the
 current folder): ours | reference | mismatch mask.
 In the mask, white is a pixel on path that disagrees, grey an off-path pixel
@@ -82,6 +87,7 @@ from pathlib import Path
 
 import numpy as np
 
+from engine.color import display
 from engine.scene.checks import MAX_SAMPLES
 from engine.scene.loader import SceneError
 from engine.reference import ReferenceResult, build_tables, render_reference
@@ -246,7 +252,9 @@ def compare(scene: Scene, hit_test: str, image, exact_image, on_path) -> dict:
     ``within``, ``within_on_path``, ``on_path``, ``mae``, ``clusters``,
     ``max_diff``, ``nonfinite``, ``shadows`` and ``images`` (as in :func:`measure`).
     """
-    ours8, ref8 = to8(image), to8(exact_image)
+    # in displayed values e (docs/scene-format.md "Colour management"): format 1's raw view is c itself
+    view, exposure = getattr(scene, "view", "raw"), float(getattr(scene, "exposure", 0.0))
+    ours8, ref8 = to8(display(image, view, exposure)), to8(display(exact_image, view, exposure))
     diff = np.abs(ours8 - ref8).max(axis=-1)
     ok = diff <= TOLERANCE
     on = np.asarray(on_path, dtype=bool)
