@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["DECODE_BREAK", "ENCODE_BREAK", "VIEWS", "decode", "display", "encode", "exposure_scale"]
+__all__ = ["DECODE_BREAK", "ENCODE_BREAK", "VIEWS", "decode", "display", "display1", "encode", "encode1", "exposure_scale",
+           "from_srgb"]
 
 #: The breakpoints of IEC 61966-2-1: encoded values at or below DECODE_BREAK
 #: and linear ones at or below ENCODE_BREAK lie on the straight segment.
@@ -107,3 +108,9 @@ def display1(c, srgb, scale):
     2^exposure (:func:`exposure_scale`), ``srgb`` the view ("srgb": 1, "raw": 0)."""
     c = c * scale
     return encode1(c) if srgb else c
+
+
+def from_srgb(r: float, g: float, b: float) -> tuple[float, float, float]:
+    """The linear colour of an sRGB-encoded one (a colour picker's values in
+    [0, 1]), as a scene's colours are written: ``Material(color=from_srgb(0.8, 0.3, 0.2))``."""
+    return tuple(float(x) for x in decode((r, g, b)))

@@ -18,6 +18,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from engine.color import from_srgb
 from engine.scene import Scene
 
 
@@ -73,12 +74,13 @@ def scene() -> Scene:
     surface = hair.hair_surface(base, radius=0.008)
     surface = replace(surface, animators={"strands": sway(base, hair.HEAD_CENTER)})
     return Scene(
+        format=2,  # linear colours (picked in sRGB: from_srgb), shown through the sRGB view
         camera=hair.camera(),
         surfaces=hair.base_surfaces() + (surface,),
         lights=hair.lights(),
         name="hair swaying",
         fps=24.0,
         duration=DURATION,
-        background=(0.2, 0.25, 0.3),
-        ambient=0.2,
+        background=from_srgb(0.2, 0.25, 0.3),
+        ambient=0.05,
     )

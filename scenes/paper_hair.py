@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from engine.color import from_srgb
 from engine.scene import Camera, Checker, Light, Material, Scene, Surface
 
 HEAD_CENTER = np.array([0.0, 1.0, 0.0])
@@ -93,7 +94,7 @@ def hair_surface(strands, resolution=(3, 8), radius=0.006) -> Surface:
         {"strands": tuple(tuple(tuple(float(c) for c in pt) for pt in s) for s in strands),
          "radius": radius},
         resolution,
-        material=Material(color=(0.42, 0.25, 0.12), specular=0.35, shininess=24.0),
+        material=Material(color=from_srgb(0.42, 0.25, 0.12), specular=0.35, shininess=24.0),
     )
 
 
@@ -102,11 +103,11 @@ def base_surfaces() -> tuple[Surface, ...]:
     c = tuple(float(x) for x in HEAD_CENTER)
     return (
         Surface("head", "sphere", {"center": c, "radius": HEAD_RADIUS}, (48, 24),
-                material=Material(color=(0.93, 0.75, 0.62), specular=0.2, shininess=16.0)),
+                material=Material(color=from_srgb(0.93, 0.75, 0.62), specular=0.2, shininess=16.0)),
         Surface("backdrop", "rectangle", {"corner": (-4.0, -2.0, -2.5), "edge_u": (8.0, 0.0, 0.0),
                                           "edge_v": (0.0, 6.0, 0.0)}, (2, 2),
-                material=Material(color=(0.30, 0.42, 0.55), shading="lambert",
-                                  checker=Checker((16, 12), (0.24, 0.34, 0.46)))),
+                material=Material(color=from_srgb(0.30, 0.42, 0.55), shading="lambert",
+                                  checker=Checker((16, 12), from_srgb(0.24, 0.34, 0.46)))),
     )
 
 
@@ -122,10 +123,11 @@ def lights() -> tuple[Light, ...]:
 def scene(strands: int = 3000) -> Scene:
     """The still of fig. 13 with ``strands`` strands of 7 control points."""
     return Scene(
+        format=2,  # linear colours (picked in sRGB: from_srgb), shown through the sRGB view
         camera=camera(),
         surfaces=base_surfaces() + (hair_surface(make_strands(strands)),),
         lights=lights(),
         name="hair (paper fig. 13)",
-        background=(0.2, 0.25, 0.3),
-        ambient=0.2,
+        background=from_srgb(0.2, 0.25, 0.3),
+        ambient=0.05,
     )

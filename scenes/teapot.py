@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from engine.color import from_srgb
 from engine.scene import Camera, Checker, Environment, Light, Material, Scene, Surface, Texture
 
 TEXTURES = Path(__file__).resolve().parent / "textures"
@@ -199,29 +200,30 @@ def teapot_surfaces(scale: float = SCALE, position=POSITION, resolution=RESOLUTI
 
 
 def scene() -> Scene:
-    porcelain = Material(color=(0.82, 0.16, 0.12), shading="phong", specular=0.7, shininess=60.0)
-    glass = Material(color=(0.95, 0.98, 1.0), opacity=0.04, ior=1.5, specular=0.9, shininess=120.0)
+    porcelain = Material(color=from_srgb(0.82, 0.16, 0.12), shading="phong", specular=0.7, shininess=60.0)
+    glass = Material(color=from_srgb(0.95, 0.98, 1.0), opacity=0.04, ior=1.5, specular=0.9, shininess=120.0)
     wall = Surface("wall", "rectangle", {"corner": (-6.0, 6.0, -2.5), "edge_u": (12.0, 0.0, 0.0),
                                          "edge_v": (0.0, -6.0, 0.0)}, (2, 2),
                    material=Material(shading="lambert",
                                      texture=Texture(str(TEXTURES / "tiles.png"), (6.0, 3.0))))
     floor = Surface("floor", "rectangle", {"corner": (-6.0, 0.0, 5.0), "edge_u": (12.0, 0.0, 0.0),
                                            "edge_v": (0.0, 0.0, -7.5)}, (2, 2),
-                    material=Material(color=(0.9, 0.88, 0.82), shading="lambert",
-                                      checker=Checker((24, 15), (0.55, 0.5, 0.45))))
+                    material=Material(color=from_srgb(0.9, 0.88, 0.82), shading="lambert",
+                                      checker=Checker((24, 15), from_srgb(0.55, 0.5, 0.45))))
     slab = Surface("slab", "box", {"center": (0.0, 0.0, 0.0), "size": (0.75, 0.8, 0.3)}, (4, 4),
                    rotate=(0.0, 25.0, 0.0), translate=(-0.95, 0.405, 1.2), material=glass)  # just above the floor: no shared plane
     ball = Surface("ball", "sphere", {"center": (0.75, 0.45, 1.35), "radius": 0.45}, (64, 32),
                    material=glass)
     return Scene(
+        format=2,  # linear colours (picked in sRGB: from_srgb), shown through the sRGB view
         camera=Camera(eye=(0.3, 1.6, 4.8), look_at=(0.05, 0.55, 0.0), fov=42.0, width=640, height=480),
         surfaces=(wall, floor, *teapot_surfaces(material=porcelain), slab, ball),
         lights=(Light(direction=(-0.5, -1.0, -0.7), intensity=0.85),
                 Light(direction=(0.7, -0.4, -0.3), intensity=0.3)),
         name="Utah teapot behind glass",
-        background=(0.6, 0.7, 0.85),
-        environment=Environment("gradient", zenith=(0.35, 0.55, 0.9), horizon=(0.85, 0.9, 0.97),
-                                nadir=(0.3, 0.3, 0.3)),
-        ambient=0.2,
+        background=from_srgb(0.6, 0.7, 0.85),
+        environment=Environment("gradient", zenith=from_srgb(0.35, 0.55, 0.9), horizon=from_srgb(0.85, 0.9, 0.97),
+                                nadir=from_srgb(0.3, 0.3, 0.3)),
+        ambient=0.05,
         shadows=True,
     )

@@ -1,8 +1,10 @@
 """The scene gallery: ``python -m tools.gallery [--out DIR] [--size WxH] [--check] [--scene NAME ...] [--readme [PATH]]``.
 
 Renders one still of every packaged scene in ``scenes/`` (``.toml`` files and
-``.py`` scene modules; :data:`SCENES`) to ``DIR/<name>.png`` at a small size,
-and prints a markdown table for the README.  ``DIR`` defaults to
+``.py`` scene modules; :data:`SCENES`) to ``DIR/<name>.png`` (640 x 480 by default),
+and prints a markdown table for the README.  Every still has 2 x 2 samples
+with adaptive anti-aliasing and the scene's own view (sRGB for the format 2
+scenes, with the PNG's sRGB chunk).  ``DIR`` defaults to
 ``out/gallery`` in the current folder; the repository's committed gallery is
 ``docs/gallery`` (``python -m tools.gallery --out docs/gallery``, from the
 repository's root).  The still of an animated
@@ -31,7 +33,12 @@ from tools._common import (ToolError, add_readme_option, check_section, parse_si
 SCENES = scene_folder()
 #: Relative: in the current folder, never beside the code (which may be in site-packages).
 DEFAULT_OUT = Path("out") / "gallery"
-DEFAULT_SIZE = (320, 240)
+DEFAULT_SIZE = (640, 480)
+#: Every still is rendered with 2 x 2 samples and adaptive anti-aliasing
+#: (docs/scene-format.md "Adaptive anti-aliasing"), whatever its scene says.
+SAMPLES = 2
+#: The width the README shows each still at (pixels): readable, two stills side by side on none.
+SHOWN_WIDTH = 480
 
 #: Representative frame of each animated scene (scene name -> frame index);
 #: scenes not listed show frame 0.
@@ -60,6 +67,10 @@ def scene_paths(folder: Path = SCENES) -> list[Path]:
 def render_still(path: Path, size: tuple[int, int]) -> tuple[np.ndarray, Scene]:
     """The gallery frame of the scene in ``path`` at ``size``, and the scene.
 
+    The still has :data:`SAMPLES` x :data:`SAMPLES` samples with adaptive
+    anti-aliasing, and stores the scene's displayed values (its ``view`` and
+    ``exposure``).
+
     Returns
     -------
     image : ndarray of shape (H, W, 3), uint8
@@ -76,12 +87,15 @@ def render_still(path: Path, size: tuple[int, int]) -> tuple[np.ndarray, Scene]:
     from anim.sceneio import load
     from anim.outputs.video import to_uint8
 
-    scene = load(path).with_size(*size)
+    from dataclasses import replace
+
+    scene = load(path).with_size(*size).with_samples(SAMPLES)
+    scene = replace(scene, camera=replace(scene.camera, aa="adaptive"))
     frame = FRAMES.get(path.stem, 0)
     if not 0 <= frame < scene.frame_count:
         raise ToolError(f"{path.name}: gallery frame {frame} is not in 0..{scene.frame_count - 1}")
     image, _ = Driver(scene).render(frame)
-    return to_uint8(image), scene
+    return to_uint8(image, scene.view, scene.exposure), scene
 
 
 def animation_command(path: Path, animated: bool) -> str:
@@ -92,16 +106,16 @@ def animation_command(path: Path, animated: bool) -> str:
 
 
 def markdown_table(rows: list[tuple[Path, Scene]], out: Path) -> str:
-    """The README snippet: one row per scene (its file and name) with its still
-    and how to render it."""
+    """The README snippet: one row per scene, its file, name and how to render
+    it beside its still, shown :data:`SHOWN_WIDTH` pixels wide."""
     # links relative to the current folder, where the README that --readme rewrites usually is
     here = Path.cwd()
     link_dir = (out.relative_to(here) if out.is_absolute() and out.is_relative_to(here) else out).as_posix()
-    lines = ["| scene | still | render |", "|---|---|---|"]
+    lines = ["| scene | still |", "|---|---|"]
     for path, scene in rows:
         title = f"`{path.name}`: {scene.name}" if scene.name else f"`{path.name}`"
-        lines.append(f"| {title} | ![{path.stem}]({link_dir}/{path.stem}.png) "
-                     f"| `{animation_command(path, scene.frame_count > 1)}` |")
+        lines.append(f"| {title}<br><br>`{animation_command(path, scene.frame_count > 1)}` "
+                     f'| <img src="{link_dir}/{path.stem}.png" alt="{path.stem}" width="{SHOWN_WIDTH}"> |')
     return "\n".join(lines)
 
 
@@ -109,7 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m tools.gallery", description=__doc__.splitlines()[0])
     p.add_argument("--out", default=str(DEFAULT_OUT),
                    help="folder of the PNGs (default out/gallery in the current folder)")
-    p.add_argument("--size", default="x".join(map(str, DEFAULT_SIZE)), help="WIDTHxHEIGHT (default 320x240)")
+    p.add_argument("--size", default="x".join(map(str, DEFAULT_SIZE)), help="WIDTHxHEIGHT (default 640x480)")
     p.add_argument("--check", action="store_true",
                    help="re-render and compare with the PNGs in --out exactly; exit 1 if any differs")
     p.add_argument("--scene", action="append", metavar="NAME",
@@ -163,7 +177,7 @@ def _run(args) -> int:
             if problem:
                 bad.append(f"{path.stem}: {problem}")
         else:
-            write_png(target, image)
+            write_png(target, image, scene.view == "srgb")
         rows.append((path, scene))
     if args.check:
         if bad:

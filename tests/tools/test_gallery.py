@@ -52,7 +52,8 @@ def test_writes_images_and_prints_the_table(tmp_path, capsys):
     image = iio.imread(tmp_path / "rolling_ball.png")
     assert image.shape == (24, 32, 3) and image.dtype == np.uint8
     out = capsys.readouterr().out
-    assert "| `rolling_ball.toml`: rolling glass ball |" in out  # the file and its [scene] name
+    assert "| `rolling_ball.toml`: rolling glass ball<br>" in out  # the file and its [scene] name
+    assert '<img src="' in out and 'width="480"' in out
     assert "python -m anim render scenes/rolling_ball.toml -o rolling_ball.mp4" in out
 
 
