@@ -4,7 +4,9 @@ OUT is named as people expect: ``.mp4`` (H.264) and ``.webm`` (VP9) write
 the animation (``--frames A:B``, half-open frame indices; ``--crf``
 quality), so do ``.gif`` and ``frames/f_####.png`` (numbered PNGs, the run
 of ``#`` the zero-padded frame index); ``out.png`` writes one frame
-(``--frame N``).  ``-o`` may be given more than once: one render, every
+(``--frame N``); ``.exr`` and ``f_####.exr`` write OpenEXR (linear float,
+with ``--aov`` the render outputs).  ``--view`` and ``--exposure`` set what
+the 8- and 16-bit outputs store of the linear image.  ``-o`` may be given more than once: one render, every
 output.  ``--bit-depth 16`` makes the PNGs 16-bit; ``--threads N`` sets
 numba's threads.  User mistakes print one line on stderr and exit with
 status 2; nothing is written.  So does a

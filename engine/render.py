@@ -38,7 +38,8 @@ from typing import NamedTuple
 import numpy as np
 
 from engine.camera import View, block_mean, sample_view_of, samples_of, view_of
-from engine.samples import adaptive_image, aovs_of, base_offset, empty_first_points, refine_samples, update_first_points
+from engine.samples import (adaptive_into, aovs_of, base_offset, display_base, empty_first_points, refine_into,
+                            update_first_points)
 from engine.trace.environment import environment_arrays
 from engine.store.meshpool import MeshPool, MeshTable
 from engine.store.raster import backproject, emit, mesh_arrays, prepare, surface_mesh
@@ -340,20 +341,38 @@ class Renderer:
         v, t, n = self.view, IMAGE_TILE, self.samples
         if self._pending is not None and not self._pending.any():
             return
-        pixels = None
-        if self._pending is not None:
-            touched = self._tile_mask(np.flatnonzero(self._pending))
-            pixels = touched.reshape(v.height // n, n, v.width // n, n).any(axis=(1, 3))
-        update_first_points(self.first, pixels, n, StoreArrays.of(self.store), v.guard_x, v.guard_y)
+        h = v.height // n
+        if self._pending is None:
+            update_first_points(self.first, None, n, StoreArrays.of(self.store), v.guard_x, v.guard_y)
+        else:
+            lo, hi, _, pixels = self._touched(np.flatnonzero(self._pending), 0, h)
+            update_first_points(self.first, pixels, n, StoreArrays.of(self.store), v.guard_x, v.guard_y, (lo, hi))
         self._pending = np.zeros(-(-v.width // t) * -(-v.height // t), bool)
 
-    def _tile_mask(self, tiles: np.ndarray) -> np.ndarray:
-        """The samples (sample grid, bool) of these image tiles of the trace."""
-        v, t = self.view, IMAGE_TILE
+    def _touched(self, tiles: np.ndarray, lo: int | None = None, hi: int | None = None):
+        """The pixel rows that the trace's image tiles ``tiles`` meet, and their samples.
+
+        Returns ``(lo, hi, samples, pixels)``: pixel rows lo..hi-1 (those
+        given, or the tiles' own span; (0, 0) for none), ``samples`` the
+        sample rows n lo .. n hi - 1 of the sample grid that lie in the
+        tiles ((n (hi - lo), N width) bool), ``pixels`` (height, width) bool:
+        the pixels with a sample in them.
+        """
+        v, t, n = self.view, IMAGE_TILE, self.samples
         twi, thi = -(-v.width // t), -(-v.height // t)
-        flat = np.zeros(twi * thi, bool)
-        flat[tiles] = True
-        return np.repeat(np.repeat(flat.reshape(thi, twi), t, axis=0), t, axis=1)[:v.height, :v.width]
+        h, w = v.height // n, v.width // n
+        grid = np.zeros(twi * thi, bool)
+        grid[tiles] = True
+        grid = grid.reshape(thi, twi)
+        if lo is None:
+            rows = np.flatnonzero(grid.any(axis=1))
+            if not rows.size:
+                return 0, 0, np.zeros((0, v.width), bool), np.zeros((h, w), bool)
+            lo, hi = rows[0] * t // n, min(h, -(-((rows[-1] + 1) * t) // n))
+        samples = grid[np.arange(lo * n, hi * n) // t][:, np.arange(v.width) // t]
+        pixels = np.zeros((h, w), bool)
+        pixels[lo:hi] = samples.reshape(hi - lo, n, w, n).any(axis=(1, 3))
+        return int(lo), int(hi), samples, pixels
 
     def _render_adaptive(self, store: StoreArrays, meshes, lights, full: bool) -> np.ndarray:
         """``aa = "adaptive"`` (docs/scene-format.md): trace the base samples
@@ -365,27 +384,50 @@ class Renderer:
         not been traced again since is still right: ``_traced`` says which
         these are (a tile traced again starts over from its base samples).
         The refinement is a function of the base samples alone, so the frame
-        equals a full one bit for bit.
+        equals a full one bit for bit.  Everything after the trace is done
+        on the pixel rows the traced tiles meet (and one more on each side,
+        the neighbours the rule reads), so an incremental frame costs in
+        proportion to what changed; a change of the rule (view, exposure,
+        threshold) redoes every row.
         """
         n, v, scene = self.samples, self.view, self.scene
+        h, w = v.height // n, v.width // n
+        rule = (scene.view, float(scene.exposure), float(scene.camera.aa_threshold))
         if self._base_mask is None:
             self._base_mask = np.zeros((v.height, v.width), np.uint8)
             b = base_offset(n)
             self._base_mask[b::n, b::n] = 1
             self._traced = np.zeros((v.height, v.width), bool)
+            self._e = np.zeros((h, w, 3))
+            self._refine = np.zeros((h, w), bool)
+            self._out = np.zeros((h, w, 3), np.float32)
+            self._rule = None
         samples = self.tracer.trace(store, meshes, self._shading, lights, full, select=self._base_mask, copy=False)
-        self._mark_first()
-        self._update_first()  # the base samples' surfaces decide the refinement
-        touched = self._tile_mask(self.tracer.last_traced)
-        self._traced[touched] = self._base_mask[touched] > 0
-        refine = refine_samples(samples, n, scene.view, float(scene.exposure), self.first.surface,
-                                float(scene.camera.aa_threshold))
-        need = np.repeat(np.repeat(refine, n, axis=0), n, axis=1) & ~self._traced
-        if need.any():
-            self.tracer.trace_more(store, meshes, self._shading, lights, need.view(np.uint8))
-            self._traced |= need
-        self.last_refined = refine
-        return adaptive_image(self.tracer.image, n, refine)
+        tiles = self.tracer.last_traced
+        if rule != self._rule:
+            lo, hi, touched, pixels = self._touched(tiles, 0, h)
+        else:
+            lo, hi, touched, pixels = self._touched(tiles)
+        self._rule = rule
+        if hi > lo:
+            gx, gy = v.guard_x, v.guard_y
+            update_first_points(self.first, pixels, n, store, gx, gy, (lo, hi))
+            slab = slice(lo * n, hi * n)
+            traced = self._traced[slab]
+            traced[touched] = self._base_mask[slab][touched] > 0
+            display_base(samples, n, scene.view, float(scene.exposure), self._e, (lo, hi))
+            lo, hi = max(0, lo - 1), min(h, hi + 1)  # the neighbours read the rows just outside
+            refine_into(self._e, self.first.surface, rule[2], self._refine, (lo, hi))
+            slab = slice(lo * n, hi * n)
+            need = np.repeat(np.repeat(self._refine[lo:hi], n, axis=0), n, axis=1) & ~self._traced[slab]
+            if need.any():
+                select = np.zeros((v.height, v.width), np.uint8)
+                select[slab] = need
+                self.tracer.trace_more(store, meshes, self._shading, lights, select)
+                self._traced[slab] |= need
+            adaptive_into(self.tracer.image, n, self._refine, self._out, (lo, hi))
+        self.last_refined = self._refine.copy()
+        return self._out.copy()
 
     def aovs(self) -> dict[str, np.ndarray]:
         """The render outputs of the last frame by name (docs/scene-format.md

@@ -4,8 +4,8 @@
 With ``[camera] samples = N`` a pixel's *base sample* is its sub-pixel
 (N // 2, N // 2) (column, row) of the sample grid (:func:`base_offset`; the
 pixel itself with one sample).  ``aa = "adaptive"`` gives a pixel the mean
-of its N x N samples only where it is **refined* (:func:`refine_samples`), its base
-sample elsewhere (:func:`adaptive_image`).  A pixel is refined when, for
+of its N x N samples only where it is *refined* (:func:`refine_samples`), its base
+sample elsewhere (:func:`adaptive_into`).  A pixel is refined when, for
 any of its 8 neighbours inside the image, the two base samples differ by
 more than ``aa_threshold`` in a channel of the displayed value e (after
 exposure and view), or their first points' surfaces differ (one meeting
@@ -30,8 +30,8 @@ from engine._sample_kernels import adaptive_rows, display_rows, first_points, re
 from engine.color import VIEWS, exposure_scale
 from engine.jit import split_run
 
-__all__ = ["AOVS", "FirstPoints", "adaptive_image", "aovs_of", "base_offset", "base_samples", "empty_first_points",
-           "refine_samples", "update_first_points"]
+__all__ = ["AOVS", "FirstPoints", "adaptive_into", "aovs_of", "base_offset", "base_samples", "display_base",
+           "empty_first_points", "refine_into", "refine_samples", "update_first_points"]
 
 #: Rows per thread of the adaptive kernels (below that a thread costs more than it saves).
 _ROWS = 16
@@ -51,55 +51,55 @@ def base_samples(samples: np.ndarray, n: int) -> np.ndarray:
     return samples[b::n, b::n]
 
 
+def display_base(samples: np.ndarray, n: int, view: str, exposure: float, e: np.ndarray,
+                 rows: tuple[int, int] | None = None) -> None:
+    """The displayed values (:func:`engine.color.display1`) of a sample-grid
+    image's base samples, into rows ``rows`` (lo, hi; default all) of ``e``
+    (h, w, 3) float64, on the numba threads."""
+    if view not in VIEWS:
+        raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
+    lo, hi = (0, e.shape[0]) if rows is None else rows
+    srgb, scale = view == "srgb", exposure_scale(exposure)
+    split_run(hi - lo, lambda a, b: display_rows(samples, int(n), srgb, scale, lo + a, lo + b, e), _ROWS)
+
+
+def refine_into(e: np.ndarray, surface: np.ndarray, threshold: float, out: np.ndarray,
+                rows: tuple[int, int] | None = None) -> None:
+    """The rule (module docstring) for rows ``rows`` (default all) of ``out``
+    (h, w) bool, from the base samples' displayed values ``e`` (h, w, 3) and
+    first points' ``surface`` (h, w) int32 (-1: none)."""
+    lo, hi = (0, out.shape[0]) if rows is None else rows
+    split_run(hi - lo, lambda a, b: refine_rows(e, surface, float(threshold), lo + a, lo + b, out), _ROWS)
+
+
 def refine_samples(samples: np.ndarray, n: int, view: str, exposure: float, surface: np.ndarray,
                    threshold: float) -> np.ndarray:
-    """:func:`refined` of a sample-grid image's base samples, by the kernels
-    (:func:`engine._sample_kernels.display_rows` and ``refine_rows``, on the
-    numba threads): the displayed values e of the base samples
-    (:func:`engine.color.display1`), then the rule.
-
-    Parameters
-    ----------
-    samples : ndarray of shape (n h, n w, 3), float32 or float64
-        Only the base samples are read.
-    n : int
-    view : {"raw", "srgb"}
-    exposure : float
-    surface : ndarray of shape (h, w), int32
-        The base samples' first points' surfaces (-1: none).
-    threshold : float
+    """Which pixels adaptive anti-aliasing refines, from a sample-grid image
+    (n h, n w, 3) whose base samples are traced: :func:`display_base`, then
+    :func:`refine_into` over every row.
 
     Returns
     -------
     ndarray of shape (h, w), bool
     """
-    if view not in VIEWS:
-        raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
-    samples = np.ascontiguousarray(samples)
     surface = np.ascontiguousarray(surface, np.int32)
     h, w = surface.shape
     e = np.empty((h, w, 3))
-    srgb, scale = view == "srgb", exposure_scale(exposure)
-    split_run(h, lambda lo, hi: display_rows(samples, int(n), srgb, scale, lo, hi, e), _ROWS)
+    display_base(np.ascontiguousarray(samples), n, view, exposure, e)
     out = np.empty((h, w), np.bool_)
-    split_run(h, lambda lo, hi: refine_rows(e, surface, float(threshold), lo, hi, out), _ROWS)
+    refine_into(e, surface, threshold, out)
     return out
 
 
-def adaptive_image(samples: np.ndarray, n: int, refine: np.ndarray, dtype=np.float32) -> np.ndarray:
-    """The adaptive frame: the N x N mean where ``refine``, summed and
-    rounded as :func:`engine.camera.block_mean` does (the same bits), the base
-    sample elsewhere.
-
-    ``samples`` (N h, N w, 3) need only hold the refined pixels' samples and
-    every base sample.
-    """
-    samples = np.ascontiguousarray(samples)
-    refine = np.ascontiguousarray(refine, np.bool_)
-    h, w = refine.shape
-    out = np.empty((h, w, samples.shape[2]), dtype)
-    split_run(h, lambda lo, hi: adaptive_rows(samples, int(n), refine, lo, hi, out), _ROWS)
-    return out
+def adaptive_into(samples: np.ndarray, n: int, refine: np.ndarray, out: np.ndarray,
+                  rows: tuple[int, int] | None = None) -> None:
+    """Rows ``rows`` (default all) of the adaptive frame ``out`` (h, w, 3):
+    the N x N mean where ``refine``, summed and rounded as
+    :func:`engine.camera.block_mean` does (the same bits), the base sample
+    elsewhere.  ``samples`` (N h, N w, 3) need only hold the refined pixels'
+    samples and every base sample."""
+    lo, hi = (0, out.shape[0]) if rows is None else rows
+    split_run(hi - lo, lambda a, b: adaptive_rows(samples, int(n), refine, lo + a, lo + b, out), _ROWS)
 
 
 class FirstPoints(NamedTuple):
@@ -131,13 +131,15 @@ def empty_first_points(width: int, height: int) -> FirstPoints:
 
 
 def update_first_points(out: FirstPoints, pixels: np.ndarray | None, n: int, store, guard_x: int,
-                        guard_y: int) -> None:
+                        guard_y: int, rows: tuple[int, int] | None = None) -> None:
     """Rewrite ``out`` for the pixels ``pixels`` names ((h, w) bool; None:
-    every pixel) from ``store`` (:class:`engine.trace.refract.StoreArrays` of
-    the sample grid, with this guard band), on the numba threads."""
+    every pixel) in rows ``rows`` (lo, hi; default all) from ``store``
+    (:class:`engine.trace.refract.StoreArrays` of the sample grid, with this
+    guard band), on the numba threads."""
     mask = np.zeros((0, 0), np.bool_) if pixels is None else np.ascontiguousarray(pixels, np.bool_)
-    h = out.depth.shape[0]
-    split_run(h, lambda lo, hi: first_points(mask, int(n), store, int(guard_x), int(guard_y), lo, hi, out), _ROWS)
+    lo, hi = (0, out.depth.shape[0]) if rows is None else rows
+    split_run(hi - lo, lambda a, b: first_points(mask, int(n), store, int(guard_x), int(guard_y), lo + a, lo + b,
+                                                 out), _ROWS)
 
 
 def aovs_of(points: FirstPoints, n: int) -> dict[str, np.ndarray]:

@@ -434,11 +434,11 @@ def test_disk_full_mid_render(capsys, out_dir, finished, monkeypatch):
     real = sink.write_png
     calls = {"n": 0}
 
-    def write_png(path, frame):
+    def write_png(path, frame, srgb=False):
         calls["n"] += 1
         if calls["n"] == 3:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
-        return real(path, frame)
+        return real(path, frame, srgb)
 
     monkeypatch.setattr(sink, "write_png", write_png)
     rc, err = rerun(capsys, out_dir)

@@ -555,7 +555,8 @@ def build_plotter(renderer, image, *, color: str = "rgb", pixels=(), max_points:
     # pyvista's Texture puts image row 0 at t = 1
     plane = pv.PolyData(near[[3, 2, 1, 0]], faces=[4, 0, 1, 2, 3])
     plane.active_texture_coordinates = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float32)
-    texture = pv.Texture(np.ascontiguousarray(to_uint8(image)))
+    scene = renderer.scene  # the frame as the scene displays it (its view and exposure)
+    texture = pv.Texture(np.ascontiguousarray(to_uint8(image, scene.view, float(scene.exposure))))
     texture.interpolate = False
     actors["image_plane"] = plotter.add_mesh(plane, texture=texture, lighting=False, pickable=True)
 

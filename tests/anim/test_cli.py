@@ -448,9 +448,9 @@ def test_keyed_value_invalid_between_keys_renders_nothing(capsys, tmp_path, out_
 
 @pytest.mark.parametrize("name", [".avi", ".jpg", ""])
 def test_unsupported_output_extension(capsys, out_dir, name):
-    # .gif was refused here until GIF output came (issue 16); the message lists the kinds
+    # .gif was refused here until GIF output came (issue 16), .exr until OpenEXR (issue 29); the message lists the kinds
     rc, err = render(capsys, EDITS, "-o", out_dir / f"x{name}")
-    assert_user_error(rc, err, out_dir, "output must be a .mp4, .webm, .gif or .png file")
+    assert_user_error(rc, err, out_dir, "output must be a .mp4, .webm, .gif, .png or .exr file")
 
 
 def test_missing_output_folder(capsys, out_dir):

@@ -245,9 +245,9 @@ def test_every_kind_at_once(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("names, fragment", [
-    (["x.avi"], "x.avi: output must be a .mp4, .webm, .gif or .png file (numbered PNG frames: "
+    (["x.avi"], "x.avi: output must be a .mp4, .webm, .gif, .png or .exr file (numbered PNG frames: "
                 "name_####.png), got extension '.avi'"),
-    (["good.mp4", "frames/f_####.png", "bad.tiff"], "bad.tiff: output must be a .mp4, .webm, .gif or .png"),
+    (["good.mp4", "frames/f_####.png", "bad.tiff"], "bad.tiff: output must be a .mp4, .webm, .gif, .png or .exr"),
     (["x"], "got extension '(none)'"),
     (["f_##_##.png"], "f_##_##.png: a numbered PNG name holds one run of # (the frame number), got 2"),
     (["a.mp4", "a.mp4"], "a.mp4: named twice"),

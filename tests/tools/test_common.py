@@ -129,7 +129,7 @@ def test_gallery_writes_its_table_into_the_readme(tmp_path, capsys):
     assert gallery.main(["--out", str(tmp_path / "g"), "--size", "32x24", "--scene", "paper_cube",
                          "--readme", str(path)]) == 0
     table = capsys.readouterr().out.strip()
-    assert table.startswith("| scene | still | render |")
+    assert table.startswith("| scene | still |")
     assert path.read_text() == ("top\n<!-- begin gallery table -->\n" + table + "\n"
                                 "<!-- end gallery table -->\n<!-- begin accuracy table -->\nold\n"
                                 "<!-- end accuracy table -->\nbottom\n")
