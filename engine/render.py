@@ -227,7 +227,11 @@ class Renderer:
         self.tracer = Tracer(self.view, self.hit_test)
         self.first = empty_first_points(scene.camera.width, scene.camera.height)
         self._pending = None  # the trace's tiles whose render outputs are stale (None: all)
-        self._traced = None  # adaptive: the samples traced since their tile's reads were last reset
+        # adaptive: the samples traced since their tile's reads were last reset; the pixels
+        # refined in the last frame survive a rebuild of the same size as the first trace's guess
+        self._traced = None
+        guess = getattr(self, "_first_select", None)
+        self._guess = guess if guess is not None and guess.shape == (self.view.height, self.view.width) else None
         self._base_mask = None
         self.last_refined = None
         self.set_tables(scene)
@@ -384,7 +388,11 @@ class Renderer:
         not been traced again since is still right: ``_traced`` says which
         these are (a tile traced again starts over from its base samples).
         The refinement is a function of the base samples alone, so the frame
-        equals a full one bit for bit.  Everything after the trace is done
+        equals a full one bit for bit.  The first trace also traces the
+        samples of the pixels refined in the last frame (where its tiles are
+        traced at all): a guess, which only decides when a sample is traced,
+        never what it holds (it survives a rebuild at the same size: a moving
+        camera's frames refine much the same pixels).  Everything after the trace is done
         on the pixel rows the traced tiles meet (and one more on each side,
         the neighbours the rule reads), so an incremental frame costs in
         proportion to what changed; a change of the rule (view, exposure,
@@ -400,9 +408,14 @@ class Renderer:
             self._traced = np.zeros((v.height, v.width), bool)
             self._e = np.zeros((h, w, 3))
             self._refine = np.zeros((h, w), bool)
+            # what the first trace of a frame traces in the tiles it traces: the base samples and
+            # every sample of the pixels refined last frame, most of which stay refined (one
+            # pass over a tile's samples, as aa = "full" makes, instead of two)
+            self._first_select = self._base_mask.copy() if self._guess is None else self._guess
+            self._guess = None
             self._out = np.zeros((h, w, 3), np.float32)
             self._rule = None
-        samples = self.tracer.trace(store, meshes, self._shading, lights, full, select=self._base_mask, copy=False)
+        samples = self.tracer.trace(store, meshes, self._shading, lights, full, select=self._first_select, copy=False)
         tiles = self.tracer.last_traced
         if rule != self._rule:
             lo, hi, touched, pixels = self._touched(tiles, 0, h)
@@ -414,18 +427,20 @@ class Renderer:
             update_first_points(self.first, pixels, n, store, gx, gy, (lo, hi))
             slab = slice(lo * n, hi * n)
             traced = self._traced[slab]
-            traced[touched] = self._base_mask[slab][touched] > 0
+            traced[touched] = self._first_select[slab][touched] > 0
             display_base(samples, n, scene.view, float(scene.exposure), self._e, (lo, hi))
             lo, hi = max(0, lo - 1), min(h, hi + 1)  # the neighbours read the rows just outside
             refine_into(self._e, self.first.surface, rule[2], self._refine, (lo, hi))
             slab = slice(lo * n, hi * n)
-            need = np.repeat(np.repeat(self._refine[lo:hi], n, axis=0), n, axis=1) & ~self._traced[slab]
+            expanded = np.repeat(np.repeat(self._refine[lo:hi], n, axis=0), n, axis=1)
+            need = expanded & ~self._traced[slab]
             if need.any():
                 select = np.zeros((v.height, v.width), np.uint8)
                 select[slab] = need
                 self.tracer.trace_more(store, meshes, self._shading, lights, select)
                 self._traced[slab] |= need
             adaptive_into(self.tracer.image, n, self._refine, self._out, (lo, hi))
+            self._first_select[slab] = self._base_mask[slab] | expanded
         self.last_refined = self._refine.copy()
         return self._out.copy()
 

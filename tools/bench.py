@@ -38,8 +38,10 @@ Scenes (built here, so the benchmark does not drift with the demo files):
 ``glass`` scene and the demo with ``view = "srgb"``, at each ``samples``
 value with ``aa = "full"`` and ``"adaptive"``, alternating in one run; each
 row gives the share of refined pixels and the adaptive / full ratios of the
-full frame, the trace and the incremental frame (goals: at most 0.5 at 2,
-0.35 at 3, full frame at 640 x 480).  ``--exr`` measures writing a
+full frame (a rebuild of a scene rendered before: the pixels refined last frame
+are traced with the base samples), the trace and the incremental frame, and
+of a new renderer's first frame (nothing to guess from) (goals: at most 0.5
+at 2, 0.35 at 3, full frame at 640 x 480).  ``--exr`` measures writing a
 1920 x 1080 OpenEXR frame with every render output (goal: 100 ms).
 
 ``--fresnel`` measures the glass scene with Fresnel reflection on its ball
@@ -259,6 +261,7 @@ def adaptive_rows(width: int, height: int, samples, repeat: int) -> list[dict]:
                   for n in samples for aa in ("full", "adaptive")}
         ms = _alternating(scenes, repeat, moving)
         renderers = ms.pop("renderers")
+        first = _first_frames(scenes, repeat)  # no earlier frame to guess the refined pixels from
         for n in samples:
             refined = renderers["adaptive", n].last_refined
             rows.append({"scene": name, "size": f"{width}x{height}", "samples": n,
@@ -266,16 +269,32 @@ def adaptive_rows(width: int, height: int, samples, repeat: int) -> list[dict]:
                          **{f"{aa}_{m}_ms": ms[(aa, n), m] for aa in ("full", "adaptive")
                             for m in ("full", "trace", "incremental")},
                          **{f"{m}_ratio": ms[("adaptive", n), m] / ms[("full", n), m]
-                            for m in ("full", "trace", "incremental")}})
+                            for m in ("full", "trace", "incremental")},
+                         "full_first_ms": first["full", n], "adaptive_first_ms": first["adaptive", n],
+                         "first_ratio": first["adaptive", n] / first["full", n]})
     return rows
 
 
+def _first_frames(scenes: dict, repeat: int) -> dict:
+    """Median ms of a new renderer's first frame (build and render) of each
+    scene, alternating: what a still costs, with nothing rendered before."""
+    times = {k: [] for k in scenes}
+    for _ in range(repeat):
+        for k, scene in scenes.items():
+            t = time.perf_counter()
+            Renderer(scene).render()
+            times[k].append(time.perf_counter() - t)
+    return {k: 1e3 * statistics.median(v) for k, v in times.items()}
+
+
 def adaptive_markdown(rows) -> str:
-    head = ("| scene | size | samples | refined | full frame ms full / adaptive | adaptive/full | trace ms full / "
+    head = ("| scene | size | samples | refined | first frame ms full / adaptive | adaptive/full "
+            "| full frame ms full / adaptive | adaptive/full | trace ms full / "
             "adaptive | adaptive/full | incr. ms full / adaptive | adaptive/full |\n"
-            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     lines = [head] + [
-        f"| {r['scene']} | {r['size']} | {r['samples']} | {r['refined']:.1%} | {r['full_full_ms']:.1f} / "
+        f"| {r['scene']} | {r['size']} | {r['samples']} | {r['refined']:.1%} | {r['full_first_ms']:.1f} / "
+        f"{r['adaptive_first_ms']:.1f} | {r['first_ratio']:.2f} | {r['full_full_ms']:.1f} / "
         f"{r['adaptive_full_ms']:.1f} | {r['full_ratio']:.2f} | {r['full_trace_ms']:.1f} / {r['adaptive_trace_ms']:.1f} "
         f"| {r['trace_ratio']:.2f} | {r['full_incremental_ms']:.1f} / {r['adaptive_incremental_ms']:.1f} "
         f"| {r['incremental_ratio']:.2f} |"
