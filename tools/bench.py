@@ -305,7 +305,7 @@ def adaptive_markdown(rows) -> str:
 def exr_ms(width: int, height: int, repeat: int) -> dict:
     """Median ms to write a width x height OpenEXR frame with every render
     output (:func:`anim.outputs.exr.write_exr`), from a render of the glass
-    scene, to a temporary folder."""
+    scene, to new files in a temporary folder (as ``-o f_####.exr`` writes them)."""
     import tempfile
 
     from anim.outputs.exr import write_exr
@@ -314,9 +314,10 @@ def exr_ms(width: int, height: int, repeat: int) -> dict:
     image = r.render()
     aovs = r.aovs()
     with tempfile.TemporaryDirectory() as folder:
-        path = os.path.join(folder, "frame.exr")
-        ms = _median_ms(lambda: write_exr(path, image, aovs), repeat)
-        size = os.path.getsize(path)
+        # new files, as a numbered sequence writes them (replacing a file also frees the old one's pages)
+        names = (os.path.join(folder, f"frame_{k:04d}.exr") for k in range(10 ** 6))
+        ms = _median_ms(lambda: write_exr(next(names), image, aovs), repeat)
+        size = os.path.getsize(os.path.join(folder, "frame_0000.exr"))
     return {"size": f"{width}x{height}", "exr_ms": ms, "bytes": size}
 
 

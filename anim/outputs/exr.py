@@ -43,7 +43,8 @@ def exr_channels(image: np.ndarray, aovs: dict | None = None) -> dict[str, np.nd
             for k, plane in zip(AOV_CHANNELS["normal"], planes):
                 channels[k] = plane
         elif name == "surface":
-            channels["surface"] = np.ascontiguousarray(value.astype(np.int64) + 1, dtype=np.uint32)
+            # index + 1 in one pass: -1 (none) seen as uint32 is 2^32 - 1, and + 1 wraps it to 0
+            channels["surface"] = np.ascontiguousarray(value, dtype=np.int32).view(np.uint32) + np.uint32(1)
         elif name == "alpha":
             channels["A"] = np.ascontiguousarray(value, dtype=np.float32)
         else:
