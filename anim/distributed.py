@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from anim.request import INSTALL_HINT, UsageError
+from anim.request import INSTALL_HINT, Overrides, UsageError, apply_overrides
 from anim.outputs.sink import FrameSink
 from anim.outputs.video import to_uint16, to_uint8
 from engine.render import DEFAULT_HIT_TEST
@@ -109,6 +109,12 @@ class ChunkJob:
     exposure: float | None = None
 
     @property
+    def overrides(self) -> Overrides:
+        """``size``, ``samples``, ``guard_band``, ``view`` and ``exposure``, as
+        :func:`anim.request.apply_overrides` takes them."""
+        return Overrides(self.size, self.samples, self.guard_band, self.view, self.exposure)
+
+    @property
     def sequences(self) -> tuple[str, ...]:
         """Every numbered PNG output as a path pattern, ``png_dir``'s first."""
         alias = (str(Path(self.png_dir) / "frame_{:04d}.png"),) if self.png_dir else ()
@@ -138,24 +144,6 @@ class ChunkResult:
     stats: list[dict]
 
 
-def job_scene(scene: str, size=None, guard_band=None, samples=None, view=None, exposure=None):
-    """The scene at path ``scene`` with the command line's overrides applied."""
-    from anim.sceneio import load
-
-    s = load(scene)
-    if view is not None:
-        s = replace(s, view=view)
-    if exposure is not None:
-        s = replace(s, exposure=float(exposure))
-    if size:
-        s = s.with_size(*size)
-    if samples is not None:
-        s = s.with_samples(samples)
-    if guard_band is not None:
-        s = replace(s, guard_band=guard_band)
-    return s
-
-
 def render_chunk(job: ChunkJob) -> ChunkResult:
     """Render one chunk (runs on a worker)."""
     from anim.driver import Driver
@@ -165,7 +153,7 @@ def render_chunk(job: ChunkJob) -> ChunkResult:
         import numba
 
         numba.set_num_threads(min(job.threads, numba.config.NUMBA_NUM_THREADS))
-    scene = job_scene(job.scene, job.size, job.guard_band, job.samples, job.view, job.exposure)
+    scene = apply_overrides(job.scene, job.overrides)
     driver = Driver(scene, full=job.full, hit_test=job.hit_test)
     pngs = [PngSequenceWriter(Path(seq).parent, Path(seq).name, start=job.start, srgb=scene.view == "srgb")
             for seq in job.sequences]

@@ -4,6 +4,11 @@
 100k-triangle binary PLY, re-placing it in a frame (no file reads), and the
 back-projection of a sphere against the same triangles from a mesh file.
 
+``--gltf`` instead measures the glTF import's goals (issue 30): loading a
+100k-triangle ``.glb`` (warm: the caches cleared, the interpreter and its
+imports warm), a frame in which one animated node moves against the same
+move of a TOML surface, and the files read after the first frame (none).
+
 ``--compile`` instead measures the cold start: the compile seconds of each
 numba kernel the still needs (numba's compile events, in a fresh process
 with an empty ``NUMBA_CACHE_DIR``, every kernel compiled in that process:
@@ -52,6 +57,12 @@ and without them, alternating in one run (full frame, trace, and the
 incremental frame in which the small opaque ball moves), for each
 ``--shadow-resolutions`` entry.
 
+``--preview`` instead measures the live preview in a real browser (issue 31,
+:mod:`tools.preview_bench`): the median of 20 edits moving one small surface
+at 640 x 480, from the scene file written to the new frame decoded in the
+page, against the renderer's incremental frame time; and scrubbing the demo,
+frames per second in the page against the renderer alone.
+
 ``--samples 1,2,3`` instead measures what anti-aliasing costs: the ``glass``
 scene at each ``[camera] samples`` value, alternating in one run (full
 frame, trace, and the incremental frame in which the small opaque ball
@@ -79,7 +90,6 @@ from engine.render import Renderer, surface_points
 from engine.scene import Camera, Checker, Key, Light, Material, Scene, Surface
 from tools._common import ToolError, add_readme_option, check_section, replace_section, scene_folder
 
-SIZES = ((320, 240), (640, 480), (1280, 720), (1920, 1080))
 #: The section of the README that ``--readme`` rewrites.
 README_SECTION = "performance table"
 
@@ -488,11 +498,21 @@ def scene_markdown(rows) -> str:
 SCALING_COUNTS = (20, 80, 320)
 
 
+def _ball(sid: str, x: float, z: float, size: float, material: Material) -> Surface:
+    """A sphere of radius ``size`` resting on the floor at (x, z)."""
+    return Surface(sid, "sphere", {"center": (x, size, z), "radius": size}, (24, 12), material=material)
+
+
+def _cube(sid: str, x: float, z: float, size: float, material: Material) -> Surface:
+    """A cube of half side ``size`` resting on the floor at (x, z)."""
+    return Surface(sid, "box", {"center": (x, size, z), "size": (2 * size,) * 3}, (2, 2), material=material)
+
+
 #: The mover's neighbours in the scaling scene, the same for every ``n``:
-#: (kind, centre x, z, size, opacity); size is a radius or half a side.
-SCALING_NEIGHBOURS = (("sphere", -0.8, 1.0, 0.25, 0.2), ("sphere", 0.9, 1.3, 0.2, 1.0),
-                      ("box", 0.3, 0.6, 0.15, 1.0), ("sphere", 0.25, 1.9, 0.2, 0.2),
-                      ("sphere", -0.45, 1.75, 0.15, 1.0), ("box", -0.35, 0.45, 0.17, 1.0))
+#: (shape, centre x, z, size, opacity); size is a radius or half a side.
+SCALING_NEIGHBOURS = ((_ball, -0.8, 1.0, 0.25, 0.2), (_ball, 0.9, 1.3, 0.2, 1.0),
+                      (_cube, 0.3, 0.6, 0.15, 1.0), (_ball, 0.25, 1.9, 0.2, 0.2),
+                      (_ball, -0.45, 1.75, 0.15, 1.0), (_cube, -0.35, 0.45, 0.17, 1.0))
 
 
 def scaling_scene(n: int, width: int = 640, height: int = 480, frames: int = 24) -> Scene:
@@ -510,11 +530,8 @@ def scaling_scene(n: int, width: int = 640, height: int = 480, frames: int = 24)
     """
     rng = np.random.default_rng(11)
     surfaces = [_floor_and_wall()[0]]
-    for k, (kind, x, z, size, opacity) in enumerate(SCALING_NEIGHBOURS):
-        geometry = ({"center": (x, size, z), "radius": size} if kind == "sphere"
-                    else {"center": (x, size, z), "size": (2 * size,) * 3})
-        surfaces.append(Surface(f"near{k}", kind, geometry, (24, 12) if kind == "sphere" else (2, 2),
-                                material=Material(color=(0.3, 0.8, 0.4), opacity=opacity, ior=1.4)))
+    for k, (shape, x, z, size, opacity) in enumerate(SCALING_NEIGHBOURS):
+        surfaces.append(shape(f"near{k}", x, z, size, Material(color=(0.3, 0.8, 0.4), opacity=opacity, ior=1.4)))
     far = n - 1 - len(SCALING_NEIGHBOURS)
     cols = math.ceil(math.sqrt(far * 1.6))
     rows = math.ceil(far / cols)
@@ -789,12 +806,14 @@ def mesh_rows(width, height, repeat):
     - back-projection: the parametric sphere against the same sphere's
       tessellation exported as a mesh file (the same triangles, so the same
       points): ms of back-projection alone, and of geometry plus
-      back-projection (tessellate + ``mesh_arrays`` against ``placed_mesh``).
+      back-projection (tessellate + ``mesh_arrays`` against the mesh kind's
+      ``triangles``).
     """
     import tempfile  # noqa: PLC0415
 
     import meshio.ply  # noqa: PLC0415
 
+    from engine.kinds import mesh as mesh_kind  # noqa: PLC0415
     from engine.kinds import meshfile  # noqa: PLC0415
     from engine.store.raster import backproject, mesh_arrays, surface_mesh  # noqa: PLC0415
     from engine.kinds.tessellate import tessellate  # noqa: PLC0415
@@ -814,7 +833,7 @@ def mesh_rows(width, height, repeat):
         read_ms = _median_ms(cold, repeat)
         def cold_and_placed():
             cold()
-            meshfile.placed_mesh(surface)
+            mesh_kind.triangles(surface)
         load_ms = _median_ms(cold_and_placed, repeat)
         reads = []
         real = meshio.ply.read
@@ -823,7 +842,7 @@ def mesh_rows(width, height, repeat):
             moved = [replace(surface, translate=(0.01 * k, 0.0, 0.0), rotate=(0.0, float(k), 0.0))
                      for k in range(repeat + 1)]
             frames = iter(moved * 2)
-            place_ms = _median_ms(lambda: meshfile.placed_mesh(next(frames)), repeat)
+            place_ms = _median_ms(lambda: mesh_kind.triangles(next(frames)), repeat)
         finally:
             meshio.ply.read = real
         rows.append({"what": f"load a {tris.shape[0]:,}-triangle binary PLY", "size": "",
@@ -873,6 +892,162 @@ def mesh_markdown(rows) -> str:
         f"{bp['mesh_geometry_backproject_ms']:.2f} = {bp['mesh_over_param_with_geometry']:.2f}x |"])
 
 
+def _gltf_files(tmp: str) -> tuple[str, str, str]:
+    """(a 100k-triangle .glb, a .glb with one animated node, the TOML + PLY scene of the same move)."""
+    from engine.kinds import meshfile  # noqa: PLC0415
+    from scenes.gltf.make_gltf import Builder, quad, quat  # noqa: PLC0415
+
+    pos, tris = _displaced_grid(MESH_GRID)
+    big = Builder("100k triangles")
+    big.add_node("grid", mesh=big.add_mesh([big.primitive(pos, tris)]))
+    big_path = big.save(os.path.join(tmp, "grid.glb"))
+    # the moving node: an icosphere (1280 triangles) over a floor, beside a glass one
+    from scenes.meshes.make_meshes import icosphere  # noqa: PLC0415
+
+    bp, bt = icosphere(3)
+    bp, bn, bt = 0.3 * bp, bp, np.asarray(bt)
+    b = Builder("one moving node")
+    floor = b.add_material("floor", roughness=1.0)
+    fp, fn, fuv, ft = quad((-4.0, 0.0, 4.0), (8.0, 0.0, 0.0), (0.0, 0.0, -8.0))
+    b.add_node("floor", mesh=b.add_mesh([b.primitive(fp, ft, normals=fn, uv=fuv, material=floor)]))
+    glass = b.add_material("glass", extensions={"KHR_materials_transmission": {"transmissionFactor": 1.0}})
+    b.add_node("glass", mesh=b.add_mesh([b.primitive(bp * 2.5, bt, normals=bn, material=glass)]),
+               translation=(0.0, 0.8, 0.0))
+    mover = b.add_node("mover", mesh=b.add_mesh([b.primitive(bp, bt, normals=bn, material=floor)]),
+                       translation=(-1.0, 0.3, 1.0))
+    times = [0.0, 1.0, 2.0]
+    b.add_animation([(mover, "translation", times, [(-1.0, 0.3, 1.0), (0.0, 0.3, 1.4), (1.0, 0.3, 1.0)], "LINEAR"),
+                     (mover, "rotation", times, [quat((0, 1, 0), 0.0), quat((0, 1, 0), 90.0),
+                                                 quat((0, 1, 0), 180.0)], "LINEAR")])
+    b.add_node("cam", camera=b.add_camera(0.8, 4.0 / 3.0), translation=(0.0, 1.5, 5.0))
+    b.add_node("sun", light=b.add_light("directional", intensity=683.0), rotation=quat((1, 0, 0), -50.0))
+    moving = str(b.save(os.path.join(tmp, "moving.glb")))
+    # the same scene as TOML + PLY, the mover keyed at every frame time with the values the glTF gives
+    from anim.sceneio import load  # noqa: PLC0415
+    from anim.timeline import Timeline  # noqa: PLC0415
+
+    scene = load(moving)
+    timeline = Timeline(scene)
+    lines = ["format = 1", "[scene]", f"duration = {scene.duration!r}", "[camera]"]
+    lines += [f"{k} = {list(getattr(scene.camera, k))!r}" for k in ("eye", "look_at", "up")]
+    lines += [f"fov = {scene.camera.fov!r}", "[[light]]", 'kind = "directional"',
+              f"direction = {list(scene.lights[0].direction)!r}", f"intensity = {scene.lights[0].intensity!r}"]
+    for k, s in enumerate(scene.surfaces):
+        ply = os.path.join(tmp, f"part{k}.ply")
+        m = meshfile.read_mesh(s.geometry["path"], s.geometry["primitive"])
+        _write_binary_ply(ply, m.positions, m.faces, m.normals)
+        lines += ["[[surface]]", f'id = "{s.id}"', 'kind = "mesh"', f'path = "{os.path.basename(ply)}"',
+                  f"translate = {list(s.translate)!r}", f"quaternion = {list(s.quaternion)!r}",
+                  "[surface.material]", f"opacity = {s.material.opacity!r}", f"fresnel = {str(s.material.fresnel).lower()}",
+                  f'shading = "{s.material.shading}"']
+        if s.animators:
+            for f in range(1, scene.frame_count):
+                state = timeline.at(scene.frame_time(f)).surfaces[k]
+                lines += ["[[surface.keys]]", f"time = {scene.frame_time(f)!r}",
+                          f"translate = {list(state.translate)!r}", f"quaternion = {list(state.quaternion)!r}"]
+    toml = os.path.join(tmp, "moving.toml")
+    with open(toml, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    return str(big_path), moving, toml
+
+
+def gltf_rows(width, height, repeat):
+    """The glTF import's goals (issue 30), each ratio from numbers of this run.
+
+    - load: ``anim.load`` of a 100k-triangle ``.glb`` (parse, decode, check,
+      open edges) with the asset and mesh caches cleared each time, after a
+      warm-up (goal <= 500 ms), and its first placement;
+    - moving node: frames 1.. of a scene in which one animated glTF node moves
+      (translation and rotation keys) against the same scene as TOML + PLY
+      whose surface is keyed to the same values at every frame, alternating
+      frame by frame (goal: glTF <= 1.2x TOML);
+    - file reads: the files opened (``open`` audit events) while the glTF
+      scene's frames after the first render (goal: 0).
+    """
+    import tempfile  # noqa: PLC0415
+
+    from anim.driver import Driver  # noqa: PLC0415
+    from anim.sceneio import load  # noqa: PLC0415
+    from engine.kinds import mesh as mesh_kind  # noqa: PLC0415
+    from engine.kinds import meshfile  # noqa: PLC0415
+    from engine.scene import gltf  # noqa: PLC0415
+
+    with tempfile.TemporaryDirectory() as tmp:
+        big, moving, toml = _gltf_files(tmp)
+
+        def cold():
+            gltf._read_cached.cache_clear()
+            meshfile._gltf_cached.cache_clear()
+            meshfile._object_cached.cache_clear()
+            return load(big)
+
+        load_ms = _median_ms(cold, repeat)
+        load_place_ms = _median_ms(lambda: mesh_kind.triangles(cold().surfaces[0]), repeat)
+        opened = []
+        counting = [False]
+
+        def audit(event, args):
+            if counting[0] and event == "open":
+                opened.append(args[0])
+
+        sys.addaudithook(audit)  # cannot be removed: counting[0] switches it
+        counting[0] = True
+        cold()  # the counter's own check: loading opens the file
+        counting[0] = False
+        opened_by_load = len(opened)
+        opened.clear()
+        scenes = {"gltf": load(moving).with_size(width, height), "toml": load(toml).with_size(width, height)}
+        count = scenes["gltf"].frame_count
+        for scene in scenes.values():  # warm-up: every kernel an incremental frame uses
+            warm = Driver(scene)
+            for k in range(3):
+                warm.render(k)
+        drivers = {name: Driver(scene) for name, scene in scenes.items()}
+        times = {name: [] for name in drivers}
+        same = True
+        for name, d in drivers.items():
+            d.render(0)
+        frames = list(range(1, count))[: max(repeat, 1) * 4]
+        for k in frames:
+            images = {}
+            for name, d in drivers.items():
+                counting[0] = name == "gltf"
+                t = time.perf_counter()
+                images[name], _ = d.render(k)
+                times[name].append(time.perf_counter() - t)
+                counting[0] = False
+            same = same and np.array_equal(images["gltf"], images["toml"])
+        gl, tm = (1e3 * statistics.median(times[n]) for n in ("gltf", "toml"))
+    return {"triangles": 2 * MESH_GRID * MESH_GRID, "load_ms": load_ms, "load_and_place_ms": load_place_ms,
+            "size": f"{width}x{height}", "frames": len(frames), "gltf_frame_ms": gl, "toml_frame_ms": tm,
+            "gltf_over_toml": gl / tm, "same_images": bool(same), "files_opened_after_first_frame": len(opened),
+            "files_opened_by_a_load": opened_by_load}
+
+
+def gltf_markdown(row) -> str:
+    return "\n".join([
+        "| glTF benchmark | measured |", "|---|---|",
+        f"| load a {row['triangles']:,}-triangle .glb, warm (goal <= 500 ms) | {row['load_ms']:.0f} ms |",
+        f"| ... and its first placement (smooth normals) | {row['load_and_place_ms']:.0f} ms |",
+        f"| a frame in which one animated node moves, glTF / TOML + PLY at {row['size']} "
+        f"(goal <= 1.2x; images equal: {row['same_images']}) | {row['gltf_frame_ms']:.1f} / "
+        f"{row['toml_frame_ms']:.1f} ms = {row['gltf_over_toml']:.2f}x over {row['frames']} frames |",
+        f"| files opened after the first frame (goal 0; a load opens {row['files_opened_by_a_load']}) | "
+        f"{row['files_opened_after_first_frame']} |"])
+
+
+def preview_bench(json_path: str | None) -> int:
+    """``--preview``: the live preview's goals (:mod:`tools.preview_bench`), printed as markdown."""
+    from tools.preview_bench import preview_markdown, preview_rows
+
+    res = preview_rows()
+    print(preview_markdown(res))
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump(res, f, indent=1)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         return _main(argv)
@@ -910,6 +1085,10 @@ def _main(argv: list[str] | None) -> int:
                    help="instead: the mesh kind's goals: loading a 100k-triangle binary PLY, re-placing it in "
                         "a frame, and back-projection of a sphere against its mesh file (at the first --sizes "
                         "entry given or 640x480)")
+    p.add_argument("--gltf", action="store_true",
+                   help="instead: the glTF import's goals: loading a 100k-triangle .glb, a frame in which one "
+                        "animated node moves against the same move of a TOML surface, and the files read after "
+                        "the first frame (at the first --sizes entry given or 640x480)")
     p.add_argument("--samples", metavar="N1,N2,...",
                    help="instead: the glass scene at each [camera] samples value, alternating (full frame, "
                         "trace, incremental frame; ratios to the first), at the first --sizes entry given "
@@ -924,6 +1103,9 @@ def _main(argv: list[str] | None) -> int:
                    help="instead: compile seconds per kernel with an empty numba cache (the still), and "
                         "the wall seconds of the still and the README demo in fresh processes, with an "
                         "empty cache and cached (medians of --repeat, default 1 here)")
+    p.add_argument("--preview", action="store_true",
+                   help="instead: the live preview in headless Chromium: edit-to-frame latency (median of "
+                        "20 edits at 640x480) and scrubbing the demo, against the renderer alone")
     args = p.parse_args(argv)
     try:
         sizes = [tuple(int(x) for x in s.lower().split("x")) for s in args.sizes.split(",")]
@@ -935,6 +1117,8 @@ def _main(argv: list[str] | None) -> int:
         if args.scene_files or args.scaling is not None:
             raise ToolError("--readme writes the performance table, not the --scene-files or --scaling one")
         check_section(args.readme, README_SECTION)
+    if args.preview:
+        return preview_bench(args.json)
     if args.compile:
         res = compile_rows(args.repeat if "--repeat" in (sys.argv if argv is None else argv) else 1)
         print(compile_markdown(res))
@@ -973,6 +1157,14 @@ def _main(argv: list[str] | None) -> int:
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(rows, f, indent=1)
+        return 0
+    if args.gltf:
+        size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
+        row = gltf_rows(*size, args.repeat)
+        print(gltf_markdown(row))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(row, f, indent=1)
         return 0
     if args.shadows:
         size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)

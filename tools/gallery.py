@@ -1,10 +1,11 @@
 """The scene gallery: ``python -m tools.gallery [--out DIR] [--size WxH] [--check] [--scene NAME ...] [--readme [PATH]]``.
 
 Renders one still of every packaged scene in ``scenes/`` (``.toml`` files and
-``.py`` scene modules; :data:`SCENES`) to ``DIR/<name>.png`` (640 x 480 by default),
-and prints a markdown table for the README.  Every still has 2 x 2 samples
-with adaptive anti-aliasing and the scene's own view (sRGB for the format 2
-scenes, with the PNG's sRGB chunk).  ``DIR`` defaults to
+``.py`` scene modules; :data:`SCENES`) and of the glTF scenes in
+``scenes/gltf/`` to ``DIR/<name>.png`` (640 x 480 by default), and prints a
+markdown table for the README.  Every still has 2 x 2 samples with adaptive
+anti-aliasing and the scene's own view (sRGB for the format 2 scenes and
+the glTF files, with the PNG's sRGB chunk).  ``DIR`` defaults to
 ``out/gallery`` in the current folder; the repository's committed gallery is
 ``docs/gallery`` (``python -m tools.gallery --out docs/gallery``, from the
 repository's root).  The still of an animated
@@ -49,18 +50,21 @@ FRAMES: dict[str, int] = {
     "orbit": 20,
     "hair_sway": 12,  # the swing at its widest
     "planet": 48,  # turned by 45 degrees
+    "turntable": 48,  # glTF: turned by 180 degrees, the camera on its way
 }
 
 
 #: The section of the README that ``--readme`` rewrites.
 README_SECTION = "gallery table"
-GalleryError = ToolError  # this module's name for it before tools._common
 
 
 def scene_paths(folder: Path = SCENES) -> list[Path]:
-    """The scene files in ``folder``, sorted by name (``__init__.py`` is not a scene)."""
+    """The scene files in ``folder`` and the glTF files in its ``gltf`` folder, sorted by
+    name (``__init__.py`` is not a scene)."""
     paths = [p for p in folder.iterdir()
              if p.suffix in (".toml", ".py") and not p.name.startswith("_")]
+    if (folder / "gltf").is_dir():
+        paths += [p for p in (folder / "gltf").iterdir() if p.suffix in (".glb", ".gltf")]
     return sorted(paths, key=lambda p: (p.stem, p.suffix))
 
 

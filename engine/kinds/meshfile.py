@@ -1,4 +1,8 @@
-"""Mesh files of ``kind = "mesh"`` (docs/scene-format.md "Surface kinds"): read once, placed per frame.
+"""Mesh files of ``kind = "mesh"`` (docs/scene-format.md "Surface kinds"): read once, cached.
+
+A glTF file's primitives are meshes too: :func:`read_mesh` takes them from
+the file's read-once asset (:mod:`engine.scene.gltf`), keyed by the file and
+(mesh, primitive), and everything below treats them as it treats a file's.
 
 A mesh is a surface whose tessellation is given.  :func:`read_mesh` reads a
 ``.ply``, ``.obj`` or ``.stl`` file with meshio (an ``.off`` file with the
@@ -6,9 +10,10 @@ small reader here: meshio's takes triangles only), splits its
 polygons into triangles and checks it; the result is cached by resolved
 path, size and modification time, so that validation, budget, every frame
 of an animation and the reference tracer read the file once.
-:func:`placed_mesh` then gives the surface's mesh arrays in world space,
-``(pos, nrm, uv, tris)`` as :func:`engine.store.raster.mesh_arrays` does for the
-parametric kinds: only the transform is computed per frame.
+:func:`object_arrays` gives its vertex arrays in object space, and the mesh
+kind (:func:`engine.kinds.mesh.triangles`) places them in world space per
+frame, as :func:`engine.store.raster.mesh_arrays` does for the parametric
+kinds: only the transform is computed per frame.
 
 Conventions
 -----------
@@ -34,7 +39,7 @@ Conventions
 
 The face normals of ``smooth = false`` and the averaged normals are
 computed in object space and transformed like any kind's normals
-(:func:`engine.kinds.surfaces.transform_normals`).
+(:func:`engine.kinds.surfaces.transform_normals`, in :mod:`engine.kinds.mesh`).
 """
 
 from __future__ import annotations
@@ -45,11 +50,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine.kinds import surfaces as sf
-from engine.kinds.tessellate import Mesh
+from engine.kinds.surfaces import cross, dot, normalize
 
 __all__ = ["EXTENSIONS", "MeshFile", "MeshFileError", "MeshWarning", "count_open_edges", "object_arrays",
-           "placed_mesh", "read_mesh", "wrap_uv"]
+           "read_mesh", "unit_normals", "wrap_uv"]
 
 #: The file types the mesh kind reads (lower case; the check ignores case).
 EXTENSIONS = (".ply", ".obj", ".stl", ".off")
@@ -161,9 +165,19 @@ def _file_normals(point_data, n):
         nrm = np.asarray(point_data["obj:vn"], np.float64)
     else:
         return None
-    if nrm.shape != (n, 3) or not np.isfinite(nrm).all():
+    if nrm.shape != (n, 3):
         return None
-    length = np.sqrt(sf._dot(nrm, nrm))
+    return unit_normals(nrm)
+
+
+def unit_normals(nrm: np.ndarray) -> np.ndarray | None:
+    """A file's vertex normals (V, 3) as the mesh kind uses them: as given when
+    unit to :data:`UNIT_TOLERANCE`, else normalised; None when one is
+    non-finite or zero (then the faces' normals are averaged instead)."""
+    nrm = np.asarray(nrm, np.float64)
+    if not np.isfinite(nrm).all():
+        return None
+    length = np.sqrt(dot(nrm, nrm))
     if not (length > 0.0).all():
         return None  # a zero normal cannot be interpolated: compute them instead
     if np.all(np.abs(length - 1.0) <= UNIT_TOLERANCE):
@@ -212,11 +226,14 @@ def count_open_edges(positions: np.ndarray, faces: np.ndarray) -> int:
     return int(np.count_nonzero(~((uses == 2) & (n_fwd == 1))))
 
 
-def read_mesh(path: str | os.PathLike) -> MeshFile:
+def read_mesh(path: str | os.PathLike, primitive: tuple[int, int] = (0, 0)) -> MeshFile:
     """The mesh file at ``path``, read, triangulated and checked (cached).
 
     The cache is keyed by the absolute path, the file's size and its
     modification time: an edited file is read again, an unchanged one never.
+    A glTF file (``.gltf``, ``.glb``) holds many meshes: ``primitive`` =
+    (mesh, primitive) says which one's triangles (:meth:`engine.scene.gltf.Asset.primitive`,
+    in the file's read-once cache); every other file is one mesh, (0, 0).
 
     Raises
     ------
@@ -228,9 +245,45 @@ def read_mesh(path: str | os.PathLike) -> MeshFile:
     """
     full = os.path.abspath(os.fspath(path))
     ext = os.path.splitext(full)[1].lower()
+    if ext in GLTF_EXTENSIONS:
+        return _gltf_mesh(full, tuple(primitive))
     if ext not in EXTENSIONS:
-        raise MeshFileError(f"has an unknown extension {ext or '(none)'!r} (use .ply, .obj, .stl or .off)")
+        raise MeshFileError(f"has an unknown extension {ext or '(none)'!r} "
+                            "(use .ply, .obj, .stl, .off, .gltf or .glb)")
+    if tuple(primitive) != (0, 0):
+        raise MeshFileError(f"is one mesh: primitive must be [0, 0] (it picks a glTF file's), "
+                            f"got {list(primitive)}")
     return _read_cached(*_file_key(full))
+
+
+#: glTF files, whose meshes are read by engine.scene.gltf.
+GLTF_EXTENSIONS = (".gltf", ".glb")
+
+
+def _gltf_mesh(full: str, primitive: tuple[int, int]) -> MeshFile:
+    if not os.path.isfile(full):
+        raise FileNotFoundError(full)
+    return _gltf_cached(*_file_key(full), primitive)
+
+
+@functools.lru_cache(maxsize=256)  # a glTF scene has a mesh per primitive
+def _gltf_cached(path: str, size: int, mtime_ns: int, primitive: tuple[int, int]) -> MeshFile:
+    """A glTF primitive (:meth:`engine.scene.gltf.Asset.primitive`) as a mesh file: its
+    normals and (u, v) taken as a file's (:func:`unit_normals`, :func:`wrap_uv`)."""
+    from engine.scene.gltf import GltfError, read_gltf
+
+    try:
+        prim = read_gltf(path).primitive(*primitive)
+    except GltfError as exc:
+        raise MeshFileError(exc.cause) from None
+    pos, faces = prim.positions, prim.faces
+    nrm = None if prim.normals is None else unit_normals(prim.normals)
+    uv = np.zeros((pos.shape[0], 2)) if prim.uv is None else np.ascontiguousarray(wrap_uv(prim.uv))
+    if nrm is not None:
+        nrm = np.ascontiguousarray(nrm)
+    out = MeshFile(pos, nrm, uv, faces, count_open_edges(pos, faces), prim.uv is not None)
+    _read_only(nrm, uv)
+    return out
 
 
 def _file_key(full: str) -> tuple[str, int, int]:
@@ -321,7 +374,7 @@ def _read_cached(path: str, size: int, mtime_ns: int) -> MeshFile:
 def _face_cross(pos: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(p1 - p0) x (p2 - p0) of each triangle: twice its area along its normal."""
     p0, p1, p2 = pos[faces[:, 0]], pos[faces[:, 1]], pos[faces[:, 2]]
-    return sf._cross(p1 - p0, p2 - p0)
+    return cross(p1 - p0, p2 - p0)
 
 
 def _vertex_normals(pos: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -331,19 +384,20 @@ def _vertex_normals(pos: np.ndarray, faces: np.ndarray) -> np.ndarray:
     for k in range(3):
         for c in range(3):
             acc[:, c] += np.bincount(faces[:, k], weights=cross[:, c], minlength=pos.shape[0])
-    return sf._normalize(acc)
+    return normalize(acc)
 
 
-@functools.lru_cache(maxsize=16)
-def _object_cached(path: str, size: int, mtime_ns: int, smooth: bool):
-    mesh = _read_cached(path, size, mtime_ns)
+@functools.lru_cache(maxsize=256)  # a glTF scene has a mesh per primitive
+def _object_cached(path: str, size: int, mtime_ns: int, smooth: bool, primitive=(0, 0)):
+    ext = os.path.splitext(path)[1].lower()
+    mesh = _gltf_mesh(path, primitive) if ext in GLTF_EXTENSIONS else _read_cached(path, size, mtime_ns)
     pos, faces, uv = mesh.positions, mesh.faces, mesh.uv
     if smooth:
         nrm = mesh.normals if mesh.normals is not None else _vertex_normals(pos, faces)
         out = (pos, np.ascontiguousarray(nrm), uv, faces)
     else:
         corners = faces.reshape(-1)
-        fn = np.repeat(sf._normalize(_face_cross(pos, faces)), 3, axis=0)
+        fn = np.repeat(normalize(_face_cross(pos, faces)), 3, axis=0)
         tris = np.arange(corners.size, dtype=np.int32).reshape(-1, 3)
         out = (np.ascontiguousarray(pos[corners]), np.ascontiguousarray(fn),
                np.ascontiguousarray(uv[corners]), tris)
@@ -351,27 +405,13 @@ def _object_cached(path: str, size: int, mtime_ns: int, smooth: bool):
     return out
 
 
-def object_arrays(path: str, smooth: bool = True):
+def object_arrays(path: str, smooth: bool = True, primitive: tuple[int, int] = (0, 0)):
     """The mesh's vertex arrays in object space, (pos, nrm, uv, tris) (cached, read-only).
 
     ``smooth``: shared vertices with vertex normals; else three vertices per
-    triangle with its face normal (see the module notes).
+    triangle with its face normal (see the module notes).  ``primitive``:
+    a glTF file's (mesh, primitive), as :func:`read_mesh`.
     """
-    read_mesh(path)  # checks the extension; reads the file unless cached
-    return _object_cached(*_file_key(os.path.abspath(os.fspath(path))), bool(smooth))
-
-
-def placed_mesh(surface):
-    """A mesh surface's :class:`engine.kinds.tessellate.Mesh` in world space: the cached file through the
-    surface's transform.  ``uv`` and ``tris`` are the cache's read-only arrays.
-
-    Parameters
-    ----------
-    surface : engine.scene.Surface
-        ``kind = "mesh"``, ``geometry["path"]`` resolved (the loader makes it absolute).
-    """
-    pos, nrm, uv, tris = object_arrays(surface.geometry["path"], surface.geometry.get("smooth", True))
-    # a mesh's triangles are its surface: no vertex bends (engine.kinds.tessellate.Mesh)
-    return Mesh(np.ascontiguousarray(sf.transform_points(surface, pos)),
-                np.ascontiguousarray(sf.transform_normals(surface, nrm)), uv, tris, np.zeros(pos.shape[0]),
-                np.zeros((tris.shape[0], 9)))
+    primitive = tuple(int(k) for k in primitive)
+    read_mesh(path, primitive)  # checks the extension; reads the file unless cached
+    return _object_cached(*_file_key(os.path.abspath(os.fspath(path))), bool(smooth), primitive)

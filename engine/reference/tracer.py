@@ -28,19 +28,23 @@ geometry instead of the point store:
   ``max_depth`` refractions (the chain's point max_depth + 1), take
   :func:`engine.trace.environment.environment_color`.
 
-Geometry.  sphere, rectangle (two-sided), box (six rectangles with outward
-normals), disk and cylinder (side, and caps if ``caps``) are intersected
-exactly in the surface's object space: the world ray is mapped with the
-inverse of the affine transform P' = pivot + R (S P - pivot) + translate
-(R = Rz Ry Rx, degrees), which keeps the ray parameter, and the object
-normal goes back to the world as normalize(R (N / scale)) -- so non-uniform
-scale is exact.  (u, v) are solved from each kind's parameterisation
-(docs/scene-format.md).  torus, bezier and hair are traced as fine triangle
+Geometry.  Each surface kind's record (:data:`engine.kinds.KINDS`) says how
+it is traced.  Kinds with exact primitives
+(:attr:`engine.kinds.surfaces.Kind.primitives`: sphere, rectangle (two-sided),
+box (six rectangles with outward normals), disk and cylinder (side, and caps
+if ``caps``)) are intersected exactly in the surface's object space: the
+world ray is mapped with the inverse of the affine transform
+P' = pivot + R (S P - pivot) + translate (R = Rz Ry Rx, degrees), which
+keeps the ray parameter, and the object normal goes back to the world as
+normalize(R (N / scale)) -- so non-uniform scale is exact.  (u, v) are
+solved from each kind's parameterisation (docs/scene-format.md).  The other
+kinds with (u, v) grids (torus, bezier, hair) are traced as fine triangle
 meshes from :func:`engine.kinds.tessellate.tessellate` at a higher resolution
-(:data:`MESH_REFINE` times the surface's, at least :data:`MESH_MIN_RES`),
+(:data:`MESH_REFINE` times the surface's, at least the kind's
+:attr:`engine.kinds.surfaces.Kind.reference_resolution`),
 with normal and (u, v) interpolated barycentrically (Moller-Trumbore), and
-a bounding box per block of :data:`BLOCK` x :data:`BLOCK` quads.  A mesh
-file's triangles (``kind = "mesh"``) are traced as they are, with the
+a bounding box per block of :data:`BLOCK` x :data:`BLOCK` quads.  A kind
+whose triangles are given (``kind = "mesh"``) is traced as they are, with the
 vertices, normals and (u, v) the engine back-projects
 (:func:`engine.store.raster.surface_mesh`), in blocks of :data:`MESH_LEAF`
 triangles that a BVH over them groups (:func:`engine.reference._kernels.build_bvh`).
@@ -62,25 +66,25 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 import engine.reference._kernels as K
-from engine.kinds import surfaces as sf
+from engine.kinds import kind_of
+from engine.kinds.surfaces import affine
 from engine.reference._kernels import (  # noqa: F401  (the table layout, public here as before)
     BI_COUNT, BI_MAT, BI_START, BI_SURFACE, K_CYLINDER, K_DISK, K_RECT, K_SPHERE, PF_COLS, PF_INV,
     PF_NRM, PF_PAR, PI_COLS, PI_KIND, PI_MAT, PI_SURFACE, R_CB, R_CG, R_CR, R_DX, R_DY, R_DZ,
     R_ENTERING, R_IB, R_IG, R_INDEX, R_IR, R_MESH, R_NX, R_NY, R_NZ, R_OPACITY, R_PX, R_PY, R_PZ,
-    R_SURFACE, R_T, R_TIR, R_TX, R_TY, R_TZ, R_U, R_V, REC_COLS, TRI_COLS, Geometry, Occluders, Shading,
-    TraceParams, ViewParams)
-from engine.camera import block_mean, sample_view_of, samples_of
+    R_SURFACE, R_T, R_TIR, R_TX, R_TY, R_TZ, R_U, R_V, REC_COLS, TRI_COLS, Geometry, Occluders,
+    TraceParams)
+from engine.camera import ViewArrays, block_mean, sample_view_of, samples_of
 from engine.samples import base_samples, refine_samples
 from engine.trace.environment import environment_arrays
-from engine.trace.shade import M_OPACITY, NoShadows, light_table, material_table
+from engine.trace.shade import M_OPACITY, NoShadows, Shading, light_table, material_table
 from engine.trace.texture import texture_arrays
 
-#: Triangles of a mesh kind are grouped in blocks of BLOCK x BLOCK quads, one bounding box each.
+#: Triangles of a kind traced as a mesh are grouped in blocks of BLOCK x BLOCK quads, one bounding box each.
 BLOCK = 8
-#: Mesh kinds are traced at this multiple of their own resolution ...
+#: Kinds traced as meshes are tessellated at this multiple of their own
+#: resolution, and at least at their kind's ``reference_resolution``.
 MESH_REFINE = 4
-#: ... and at least at these (u, v) resolutions.
-MESH_MIN_RES = {"torus": (256, 128), "bezier": (64, 64), "hair": (16, 64)}
 #: Triangles of a mesh file per block (a leaf of the BVH over its triangles).
 MESH_LEAF = 4
 #: Hits closer than EPS_REL * scene size along the ray are ignored (self hits).
@@ -121,7 +125,7 @@ class ReferenceTables:
     node_f : ndarray of shape (N, 6), float64
         The BVH over the blocks (:func:`engine.reference._kernels.build_bvh`).
     materials, lights, env_params, env_image, tex_atlas, tex_table : ndarray
-        The shading tables (:class:`engine.reference._kernels.Shading`).
+        The shading tables (:class:`engine.trace.shade.Shading`).
     eps : float
         Self-hit epsilon along a ray, ``EPS_REL * scale``.
     scale : float
@@ -146,7 +150,7 @@ class ReferenceTables:
     tex_table: np.ndarray
 
 
-def _prim_row(kind, a, b, params):
+def _prim_row(code, a, b, params):
     a_inv = np.linalg.inv(a)
     row = np.zeros(PF_COLS)
     inv = np.hstack([a_inv, (-a_inv @ b)[:, None]])
@@ -157,42 +161,11 @@ def _prim_row(kind, a, b, params):
     return row
 
 
-def _analytic_prims(surface):
-    """[(kind, params, object-space corner points for the scene bounds)]."""
-    g = surface.geometry
-    out = []
-    if surface.kind == "sphere":
-        c, r = np.asarray(g["center"], dtype=np.float64), float(g["radius"])
-        out.append((K_SPHERE, [c, [r]], [c + s * r for s in np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T]))
-    elif surface.kind == "rectangle":
-        corner, eu, ev = (np.asarray(g[k], dtype=np.float64) for k in ("corner", "edge_u", "edge_v"))
-        out.append((K_RECT, [corner, eu, ev, _unit(np.cross(eu, ev))], [corner, corner + eu, corner + ev, corner + eu + ev]))
-    elif surface.kind == "box":
-        for corner, eu, ev in sf.box_faces(g["center"], g["size"]):
-            corner, eu, ev = (np.asarray(x, dtype=np.float64) for x in (corner, eu, ev))
-            out.append((K_RECT, [corner, eu, ev, _unit(np.cross(eu, ev))], [corner, corner + eu, corner + ev, corner + eu + ev]))
-    elif surface.kind == "disk":
-        c, r = np.asarray(g["center"], dtype=np.float64), float(g["radius"])
-        e0, e1, n = sf.axis_frame(g["normal"])
-        out.append((K_DISK, [c, e0, e1, n, [r]], [c + r * e0, c - r * e0, c + r * e1, c - r * e1]))
-    elif surface.kind == "cylinder":
-        base, axis, r = np.asarray(g["base"], dtype=np.float64), np.asarray(g["axis"], dtype=np.float64), float(g["radius"])
-        e0, e1, ahat = sf.axis_frame(axis)
-        height = float(np.linalg.norm(axis))
-        top = base + axis
-        rim = [p + s * r * e for p in (base, top) for e in (e0, e1) for s in (-1, 1)]
-        out.append((K_CYLINDER, [base, e0, e1, ahat, [r, height]], rim))
-        if g.get("caps", True):
-            out.append((K_DISK, [base, e0, e1, -ahat, [r]], rim[:4]))
-            out.append((K_DISK, [top, e0, e1, ahat, [r]], rim[4:]))
-    return out
-
-
-def _mesh_patches(surface):
+def _mesh_patches(surface, kind):
     from engine.kinds import tessellate as tess
 
     nu, nv = surface.resolution
-    mu, mv = MESH_MIN_RES.get(surface.kind, (1, 1))
+    mu, mv = kind.reference_resolution
     fine = replace(surface, resolution=(max(MESH_REFINE * int(nu), mu), max(MESH_REFINE * int(nv), mv)))
     return tess.tessellate(fine)
 
@@ -269,9 +242,10 @@ def build_tables(scene) -> ReferenceTables:
     for k, surface in enumerate(scene.surfaces):
         if not surface.visible:
             continue
-        if surface.kind in ("torus", "bezier", "hair", "mesh"):
-            tri, blocks = (_file_mesh_triangles(surface) if surface.kind == "mesh"
-                           else _mesh_triangles(_mesh_patches(surface)))
+        kind = kind_of(surface)
+        if kind.primitives is None:  # traced as triangles: given, or a fine tessellation
+            tri, blocks = (_file_mesh_triangles(surface) if kind.grids is None
+                           else _mesh_triangles(_mesh_patches(surface, kind)))
             for start, count in blocks:
                 pts = tri[start:start + count, 0:9].reshape(-1, 3)
                 blk_i.append((ntri + start, count, k, k))
@@ -281,10 +255,10 @@ def build_tables(scene) -> ReferenceTables:
             tri_parts.append(tri)
             ntri += tri.shape[0]
             continue
-        a, b = sf.affine(surface)
-        for kind, params, pts in _analytic_prims(surface):
-            prim_i.append((kind, k, k))
-            prim_f.append(_prim_row(kind, a, b, params))
+        a, b = affine(surface)
+        for code, params, pts in kind.primitives(surface.geometry):
+            prim_i.append((code, k, k))
+            prim_f.append(_prim_row(code, a, b, params))
             corners.append(np.asarray(pts, dtype=np.float64) @ a.T + b)
     allpts = np.vstack([np.atleast_2d(c) for c in corners])
     size = float(np.max(np.ptp(allpts, axis=0))) if allpts.shape[0] > 1 else 1.0
@@ -386,9 +360,11 @@ def _kernel_tables(scene, tables: ReferenceTables) -> tuple[TraceParams, Shading
     """The kernels' NamedTuples of one scene and its tables: the trace's
     parameters, shading and geometry, and what casts shadows
     (:func:`_occluders`)."""
-    params = TraceParams(int(scene.max_depth), float(tables.eps), float(scene.ambient_ior))
-    shading = Shading(tables.materials, tables.lights, float(scene.ambient), tables.env_params, tables.env_image,
-                      tables.tex_atlas, tables.tex_table)
+    params = TraceParams(float(tables.eps))
+    # material row k is surface k's (build_tables), as in the trace
+    mat_of = np.arange(tables.materials.shape[0], dtype=np.int32)
+    shading = Shading(tables.materials, mat_of, tables.lights, float(scene.ambient), float(scene.ambient_ior),
+                      int(scene.max_depth), tables.env_params, tables.env_image, tables.tex_atlas, tables.tex_table)
     geometry = Geometry(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f, tables.node_i,
                         tables.node_f)
     occ = _occluders(tables) if scene.shadows else NoShadows(0)
@@ -415,18 +391,14 @@ def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceR
     """
     tables = build_tables(scene) if tables is None else tables
     view = sample_view_of(scene.camera, scene.guard_band)
-    rays = ViewParams(eye=np.ascontiguousarray(view.eye, dtype=np.float64),
-                      dirs=np.ascontiguousarray(view.world_directions()),
-                      basis=np.ascontiguousarray(view.basis, dtype=np.float64),
-                      store_a=float(view.store_a), store_b=float(view.store_b), s=float(view.s),
-                      store_width=float(view.store_width), store_height=float(view.store_height))
     h, w = view.height, view.width
     image = np.zeros((h, w, 3))
     on_path = np.zeros((h, w), dtype=np.bool_)
     depth = np.zeros((h, w), dtype=np.int32)
     hit = np.zeros((h, w), dtype=np.int32)
     first_hit = np.zeros((h, w, 4))
-    K.render_kernel(rays, *_kernel_tables(scene, tables), image, on_path, depth, hit, first_hit)
+    K.render_kernel(ViewArrays.of(view), np.ascontiguousarray(view.world_directions()),
+                    *_kernel_tables(scene, tables), image, on_path, depth, hit, first_hit)
     n = samples_of(scene.camera)
     aovs = _aovs(first_hit, hit, n)
     if n == 1:

@@ -1,8 +1,8 @@
 """The one table of scene fields (docs/scene-format.md, formats 1 and 2).
 
 ``FIELDS[table][path]`` is the :class:`Field` of one field of one kind of
-object: ``table`` is ``"scene"``, ``"camera"``, ``"light"`` or ``"surface"``
-(the TOML tables ``[scene]``, ``[camera]``, ``[[light]]``, ``[[surface]]``),
+object: ``table`` is ``"scene"``, ``"camera"``, ``"light"``, ``"surface"`` or ``"import"``
+(the TOML tables ``[scene]``, ``[camera]``, ``[[light]]``, ``[[surface]]``, ``[[import]]``),
 ``path`` the field's name inside it as the format writes it, as messages name
 it and as keys set it (``"fov"``, ``"material.opacity"``,
 ``"environment.kind"``).
@@ -21,14 +21,21 @@ model's (the dataclasses' defaults); the table holds those the model cannot:
 geometry defaults (``caps``).  The guard band's default is a rule,
 :func:`engine.scene.default_guard_band`.
 
-This module imports nothing of the project but :mod:`engine.scene.checks`.
+A surface kind's geometry fields are declared by its module
+(:attr:`engine.kinds.surfaces.Kind.fields`) and gathered here from the
+registry :data:`engine.kinds.KINDS`: the table stays the one table.
+
+This module imports nothing of the project but :mod:`engine.scene.checks`
+and the kinds' registry (:mod:`engine.kinds`).
 """
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import engine.scene.checks as c
+from engine.kinds import KINDS as _KIND_RECORDS
 from engine.scene.checks import FieldCheck
 
 #: How a keyed field gets from one key to the next (docs/scene-format.md
@@ -43,13 +50,16 @@ COLORSPACES = ("srgb", "linear")
 AA_MODES = ("full", "adaptive")
 FALLOFFS = ("none", "inverse_square")
 #: Surface kinds, in the order messages list them.
-KINDS = ("sphere", "rectangle", "box", "disk", "cylinder", "torus", "bezier", "hair", "mesh")
+KINDS = tuple(_KIND_RECORDS)  # the registry's order (engine.kinds.KINDS)
 
 #: ``interpolation`` of a field that blends between keys (when both values
 #: are numbers, or tuples of one shape of them; else it steps).
 LERP = "lerp"
 #: ``interpolation`` of a field that always steps (counts, flags, names).
 STEP = "step"
+#: ``interpolation`` of a rotation quaternion: spherical linear, along the
+#: shorter arc (:func:`engine.kinds.surfaces.slerp`).
+SLERP = "slerp"
 
 
 class Field(NamedTuple):
@@ -61,7 +71,7 @@ class Field(NamedTuple):
         ``check(where, name, value) -> normalised value`` (:mod:`engine.scene.checks`),
         raising SceneError; None for a sub-table (``material``,
         ``environment``, ``keys``), which :mod:`engine.scene.schema` checks as a whole.
-    interpolation : {"lerp", "step"} or None
+    interpolation : {"lerp", "step", "slerp"} or None
         How keys of the field blend; None: the field cannot be keyed.
     required : bool or tuple of str
         Whether a TOML table must give it: always, or for these kinds
@@ -84,10 +94,6 @@ class Field(NamedTuple):
     kinds: tuple[str, ...] = ()
     default: Any = None
     not_keyable: str = ""
-
-
-def _size(w, n, v):
-    return c.vec3(w, n, v, gt=0)
 
 
 def _fov(w, n, v):
@@ -125,9 +131,62 @@ def _nonempty(w, n, v):
     return c.string(w, n, v, nonempty=True)
 
 
-def _geometry(check, *kinds, interpolation=LERP, default=None) -> Field:
-    """A geometry field of these surface kinds: required unless it has a default."""
-    return Field(check, interpolation, required=default is None, kinds=kinds, default=default)
+def _quaternion(w, n, v):
+    """Four finite numbers (x, y, z, w), not all zero: any length rotates alike."""
+    v = c.plain(v)
+    if not c.is_seq(v) or len(v) != 4 or not all(c.is_number(c.plain(x)) for x in v):
+        raise w.error(f"{n} must be 4 numbers (x, y, z, w), got {c.show(v)}")
+    q = tuple(c.number(w, n, x) for x in v)
+    if sum(x * x for x in q) ** 0.5 < c.MIN_POSITIVE:
+        raise w.error(f"{n} must have a length of at least {c.MIN_TEXT}, got {c.show(v)}")
+    return q
+
+
+def _image_index(w, n, v):
+    return None if v is None else c.integer(w, n, v, ge=0)
+
+
+def _animation_choice(w, n, v):
+    """An animation of a glTF file: its name, or its index from 0."""
+    v = c.plain(v)
+    if isinstance(v, str):
+        return v
+    if not c.is_number(v) or isinstance(v, float):
+        raise w.error(f"{n} must be an animation's name or its index, got {c.show(v)}")
+    return c.integer(w, n, v, ge=0)
+
+
+def _kind_fields() -> dict[str, Field]:
+    """The surface kinds' geometry fields (engine.kinds), one entry per name
+    with the kinds that have it.  A name two kinds share is one field: the
+    same check, keys and default.  The entries are in an order that keeps
+    every kind's own (so a kind's keys and messages come in its order)."""
+    out: dict[str, Field] = {}
+    before: dict[str, set[str]] = {}  # the names each name comes after, in some kind
+    for kind in _KIND_RECORDS.values():
+        for i, (name, spec) in enumerate(kind.fields.items()):
+            before.setdefault(name, set()).update(list(kind.fields)[:i])
+            check = getattr(c, spec.check)
+            if spec.interpolation not in (LERP, STEP, None):
+                raise ValueError(f"kind {kind.name!r}: field {name!r} has interpolation {spec.interpolation!r}")
+            if name in out:
+                f = out[name]
+                if ((f.check, f.interpolation, f.default, f.not_keyable) != (check, spec.interpolation, spec.default,
+                                                                               spec.not_keyable) or spec.bounds):
+                    raise ValueError(f"kind {kind.name!r}: field {name!r} differs from that of {f.kinds[0]!r}")
+                out[name] = f._replace(kinds=f.kinds + (kind.name,))
+                continue
+            if spec.bounds:
+                check = functools.partial(check, **spec.bounds)
+            out[name] = Field(check, spec.interpolation, required=spec.default is None, kinds=(kind.name,),
+                              default=spec.default, not_keyable=spec.not_keyable)
+    ordered: list[str] = []
+    while len(ordered) < len(out):  # each time the first name whose predecessors are all placed
+        name = next((n for n in out if n not in ordered and before[n] <= set(ordered)), None)
+        if name is None:
+            raise ValueError(f"the kinds list their shared fields in orders that contradict: {sorted(out)}")
+        ordered.append(name)
+    return {name: out[name] for name in ordered}
 
 
 _SUB_TABLE = Field(None)
@@ -184,25 +243,8 @@ FIELDS: dict[str, dict[str, Field]] = {
     "surface": {
         "id": Field(_nonempty, required=True),
         "kind": Field(_enum(KINDS), required=True),
-        # geometry, in the order each kind lists its fields
-        "center": _geometry(c.point, "sphere", "box", "disk", "torus"),
-        "corner": _geometry(c.point, "rectangle"),
-        "base": _geometry(c.point, "cylinder"),
-        "edge_u": _geometry(c.direction, "rectangle"),
-        "edge_v": _geometry(c.direction, "rectangle"),
-        "normal": _geometry(c.direction, "disk"),
-        "axis": _geometry(c.direction, "cylinder", "torus"),
-        "control": _geometry(c.control_points, "bezier"),
-        "strands": _geometry(c.strands, "hair"),
-        "radius": _geometry(c.positive, "sphere", "disk", "cylinder", "hair"),
-        "size": _geometry(_size, "box"),
-        "caps": _geometry(c.boolean, "cylinder", interpolation=STEP, default=True),
-        "major": _geometry(c.positive, "torus"),
-        "minor": _geometry(c.positive, "torus"),
-        # a mesh file (engine.kinds.meshfile), relative to the scene file; the loader resolves it
-        "path": Field(_nonempty, None, required=True, kinds=("mesh",), not_keyable=(
-            ": a mesh's file is read once; animate its transform (translate, rotate, scale)")),
-        "smooth": _geometry(c.boolean, "mesh", interpolation=STEP, default=True),
+        # geometry: the kinds' own fields (engine.kinds)
+        **_kind_fields(),
         # every kind
         "resolution": Field(c.int_pair, STEP),
         "visible": Field(c.boolean, STEP),
@@ -210,6 +252,7 @@ FIELDS: dict[str, dict[str, Field]] = {
         "rotate": Field(c.point, LERP),
         "translate": Field(c.point, LERP),
         "pivot": Field(c.point, LERP),
+        "quaternion": Field(_quaternion, SLERP),
         "material": _SUB_TABLE,
         "material.color": Field(c.colour, LERP),
         "material.opacity": Field(c.unit_interval, LERP),
@@ -227,11 +270,27 @@ FIELDS: dict[str, dict[str, Field]] = {
             ": the image is read once, when the scene is loaded")),
         "material.texture.repeat": Field(c.positive_pair, LERP),
         "material.texture.colorspace": Field(_enum(COLORSPACES), not_keyable=(
+            ": the image is decoded once, when the scene is loaded")),
+        "material.texture.factor": Field(c.colour, not_keyable=(
+            ": the image is decoded once, when the scene is loaded")),
+        "material.texture.image": Field(_image_index, not_keyable=(
             ": the image is read once, when the scene is loaded")),
         "material.mirror": Field(c.unit_interval, LERP),
         "material.fresnel": Field(c.boolean, STEP),
         "material.absorption": Field(_absorption, LERP),
         "keys": _SUB_TABLE,
+    },
+    # [[import]]: a glTF file's surfaces, camera, lights and animation (engine.scene.gltf_scene)
+    "import": {
+        "path": Field(_nonempty, required=True),
+        "id": Field(_nonempty),
+        "camera": Field(c.boolean),
+        "lights": Field(c.boolean),
+        "animation": Field(_animation_choice),
+        "scale": Field(c.scale3),
+        "rotate": Field(c.point),
+        "translate": Field(c.point),
+        "pivot": Field(c.point),
     },
 }
 
@@ -301,9 +360,8 @@ def not_keyable(table: str) -> dict[str, str]:
     return {p: f.not_keyable for p, f in FIELDS[table].items() if f.interpolation is None}
 
 
-#: Each kind's geometry fields (all required unless KIND_DEFAULTS gives one).
-KIND_FIELDS: dict[str, tuple[str, ...]] = {
-    kind: tuple(p for p, f in FIELDS["surface"].items() if kind in f.kinds) for kind in KINDS}
+#: Each kind's geometry fields, in the kind's order (all required unless KIND_DEFAULTS gives one).
+KIND_FIELDS: dict[str, tuple[str, ...]] = {name: tuple(k.fields) for name, k in _KIND_RECORDS.items()}
 #: Geometry fields that have a default.
 KIND_DEFAULTS: dict[str, dict[str, Any]] = {
     kind: {p: FIELDS["surface"][p].default for p in fields if FIELDS["surface"][p].default is not None}

@@ -19,6 +19,7 @@ from numbers import Real
 from typing import Any, Callable, Mapping
 
 from engine.scene.fields import EASES, KIND_DEFAULTS, KIND_FIELDS, SHADINGS, STEP_FIELDS
+from engine.scene.formats import FORMAT_DEFAULTS, default_colorspace, known_format
 
 Vec3 = tuple[float, float, float]
 
@@ -51,8 +52,13 @@ class Texture:
     repeat: tuple[float, float] = (1.0, 1.0)
     #: "srgb" | "linear" (docs/scene-format.md "Colour management"); None: the
     #: format's default for the image, resolved by validation
-    #: (:func:`engine.scene.schema.check_scene`)
+    #: (:func:`engine.scene.schema.check_scene`); glTF base colours are "srgb"
     colorspace: str | None = None
+    #: multiplies the texel colour (glTF's baseColorFactor); (1, 1, 1) changes nothing
+    factor: Vec3 = (1.0, 1.0, 1.0)
+    #: an image inside a glTF file ``path`` (its index in the file's images);
+    #: None: ``path`` is an image file
+    image: int | None = None
 
 
 @dataclass(frozen=True)
@@ -107,6 +113,9 @@ class Surface:
     material: Material = field(default_factory=Material)
     keys: tuple[Key, ...] = ()
     animators: Mapping[str, Animator] = field(default_factory=dict)
+    #: a rotation (x, y, z, w), any non-zero length, applied after the scale and
+    #: before ``rotate``, around pivot; its keys interpolate spherically
+    quaternion: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
 
     def geometry_state(self):
         """Everything that decides this surface's points (not its material).
@@ -116,7 +125,7 @@ class Surface:
         for thousands of hair strands), and hash once validated (tuples).
         """
         return (self.kind, tuple(sorted(self.geometry.items())), self.resolution, self.visible,
-                self.scale, self.rotate, self.translate, self.pivot)
+                self.scale, self.rotate, self.translate, self.pivot, self.quaternion)
 
 
 @dataclass(frozen=True)
@@ -148,7 +157,8 @@ class Light:
     position: Vec3 = (0.0, 5.0, 0.0)
     color: Vec3 = (1.0, 1.0, 1.0)
     intensity: float = 1.0
-    #: point lights: "none" (E as given) | "inverse_square" (E / r^2)
+    #: point lights: "none" (E as given) | "inverse_square" (E / r^2); glTF's
+    #: point lights are "inverse_square"
     falloff: str = "none"
     keys: tuple[Key, ...] = ()
     animators: Mapping[str, Animator] = field(default_factory=dict)
@@ -210,10 +220,10 @@ class Scene:
         if self.guard_band is None:
             object.__setattr__(self, "guard_band", default_guard_band(self))
         if self.view is None:
-            object.__setattr__(self, "view", FORMAT_DEFAULTS[_known(self.format)]["view"])
+            object.__setattr__(self, "view", FORMAT_DEFAULTS[known_format(self.format)]["view"])
         if isinstance(self.camera, Camera) and self.camera.aa is None:
             object.__setattr__(self, "camera", replace(
-                self.camera, aa=FORMAT_DEFAULTS[_known(self.format)]["aa"]))
+                self.camera, aa=FORMAT_DEFAULTS[known_format(self.format)]["aa"]))
 
     @property
     def frame_count(self) -> int:
@@ -236,23 +246,6 @@ class Scene:
         return replace(self, camera=replace(self.camera, samples=int(samples)))
 
 
-#: The defaults that differ between the format versions (docs/scene-format.md
-#: "Format 2"); an integer image's ``colorspace`` is the third.
-FORMAT_DEFAULTS = {
-    1: {"view": "raw", "aa": "full", "colorspace": "linear"},
-    2: {"view": "srgb", "aa": "adaptive", "colorspace": "srgb"},
-}
-
-
-def _known(fmt: Any) -> int:
-    """``fmt`` if it is a format version, else 1 (validation reports it)."""
-    return fmt if fmt in FORMAT_DEFAULTS and not isinstance(fmt, bool) else 1
-
-
-def default_colorspace(fmt: Any, float_image: bool) -> str:
-    """An image's ``colorspace`` when its table leaves it out: "linear" for a
-    float image (``.exr``), else the format's default."""
-    return "linear" if float_image else FORMAT_DEFAULTS[_known(fmt)]["colorspace"]
 
 
 #: The guard band a scene gets when it does not set one and any surface

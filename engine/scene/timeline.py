@@ -21,6 +21,8 @@ Semantics (docs/scene-format.md, "Animation"):
   is that of the latest key with time <= t.  Tuples interpolate
   component-wise (nested ones too, for example bezier control points or hair
   strands) when both keys have the same shape; otherwise the segment steps.
+  A surface's ``quaternion`` interpolates spherically (:func:`engine.kinds.surfaces.slerp`, the
+  shorter arc), after the ease.
 - An animator (Python scene modules: field path -> function of time) overrides
   the keys of its field.
 
@@ -30,7 +32,7 @@ between (so the driver, which diffs states with ``==``, sees no change).
 Sequences come out as (nested) tuples.
 
 Field paths are those of :data:`engine.scene.fields.FIELDS` whose interpolation is
-not None: for surfaces, the kind's geometry fields, ``scale``, ``rotate``,
+not None: for surfaces, the kind's geometry fields, ``scale``, ``rotate``, ``quaternion``,
 ``translate``, ``pivot``, ``visible``, ``resolution``, ``material.<field>``
 ``material.checker.<field>`` and ``material.texture.repeat``; for the camera ``eye``, ``look_at``, ``up``,
 ``fov`` (the image size is not keyable); for lights ``direction``,
@@ -47,11 +49,12 @@ from dataclasses import dataclass, replace
 from numbers import Real
 from typing import Any, Callable
 
-from engine.scene.fields import EASES, FIELDS, STEP, STEP_FIELDS, keyable
+from engine.kinds.surfaces import slerp
+from engine.scene.fields import EASES, FIELDS, SLERP, STEP, STEP_FIELDS, keyable
 from engine.scene.model import Checker, Key, Scene, Surface
 
 __all__ = ["MISSING", "Timeline", "Track", "build_tracks", "evaluate", "frame_label",
-           "interpolable", "lerp", "smoothstep", "states"]
+           "interpolable", "lerp", "slerp", "smoothstep", "states"]
 
 
 # --------------------------------------------------------------------------
@@ -108,6 +111,9 @@ class Track:
     lerp : tuple of bool
         ``lerp[i]``: the segment from key ``i - 1`` to key ``i`` interpolates
         (false for stepping fields and for values of unlike shapes).
+    spherical : bool
+        The values are rotation quaternions: they interpolate with
+        :func:`slerp` instead of component by component.
     """
 
     path: str
@@ -115,14 +121,16 @@ class Track:
     values: tuple[Any, ...]
     eases: tuple[str, ...]
     lerp: tuple[bool, ...]
+    spherical: bool = False
 
     @classmethod
     def build(cls, path: str, base, keys: list[tuple[float, Any, str]], *,
-              step: bool | None = None) -> "Track":
+              step: bool | None = None, spherical: bool = False) -> "Track":
         """Make the track from the base value (or ``MISSING``) and (time, value, ease) keys.
 
         ``step``: the field always steps (default: ``path`` in
-        :data:`engine.scene.fields.STEP_FIELDS`).
+        :data:`engine.scene.fields.STEP_FIELDS`); ``spherical``: its values
+        are quaternions (:func:`slerp`).
         """
         by_time: dict[float, tuple[Any, str]] = {}
         if base is not MISSING:
@@ -136,7 +144,7 @@ class Track:
         lerp = (False,) + tuple(
             not stepping and eases[i] != "step" and interpolable(values[i - 1], values[i])
             for i in range(1, len(times)))
-        return cls(path, times, values, eases, lerp)
+        return cls(path, times, values, eases, lerp, spherical)
 
     def at(self, time: float):
         """The field's value at ``time`` (seconds)."""
@@ -152,6 +160,8 @@ class Track:
         s = (time - t0) / (times[i] - t0)
         if self.eases[i] == "smooth":
             s = smoothstep(s)
+        if self.spherical:
+            return slerp(values[i - 1], values[i], s)
         return lerp(values[i - 1], values[i], s)
 
     def between(self, time: float) -> bool:
@@ -219,7 +229,8 @@ def build_tracks(table: str, keys: Iterable[Key], base: Callable[[str], Any], *,
         if coerce and value is not MISSING:
             value = _coerce(path, value)
         f = fields.get(path)
-        tracks.append(Track.build(path, value, ks, step=f is not None and f.interpolation == STEP))
+        tracks.append(Track.build(path, value, ks, step=f is not None and f.interpolation == STEP,
+                                  spherical=f is not None and f.interpolation == SLERP))
     return tuple(tracks)
 
 

@@ -86,14 +86,19 @@ FLOAT_SUFFIXES = (".exr",)
 @functools.lru_cache(maxsize=8)
 def _load_cached(path: str, size: int, mtime_ns: int, colorspace: str) -> np.ndarray:
     values, is_float = _read_cached(path, size, mtime_ns)
-    if colorspace == "srgb" and not is_float:
-        from engine.color import decode
-
-        img = np.ascontiguousarray(decode(values), dtype=np.float32)
-    else:
-        img = np.ascontiguousarray(values, dtype=np.float32)
+    img = _as_linear(values, colorspace if not is_float else "linear")
     img.flags.writeable = False
     return img
+
+
+def _as_linear(values: np.ndarray, colorspace: str) -> np.ndarray:
+    """Float values (integers / their maximum) as linear float32: decoded with
+    the sRGB transfer function for ``colorspace = "srgb"``."""
+    if colorspace == "srgb":
+        from engine.color import decode
+
+        return np.ascontiguousarray(decode(values), dtype=np.float32)
+    return np.ascontiguousarray(values, dtype=np.float32)
 
 
 @functools.lru_cache(maxsize=8)
@@ -103,21 +108,31 @@ def _read_cached(path: str, size: int, mtime_ns: int) -> tuple[np.ndarray, bool]
     return values, is_float
 
 
-def _decode(path: str) -> tuple[np.ndarray, bool]:
-    """The file's pixels as (H, W, 3) float64 (integers divided by their
-    type's maximum) and whether they were floats."""
-    if path.lower().endswith(FLOAT_SUFFIXES):
-        img = _read_exr(path)
-    elif (size := _png16_size(path)) is not None:
-        img = _read_png16(path, *size)
+def decode_image(source: bytes, colorspace: str = "linear") -> np.ndarray:
+    """An integer image's bytes (a glTF file's embedded PNG or JPEG) decoded as
+    :func:`load_image` decodes a file (not cached)."""
+    values, _ = _decode(source)
+    return _as_linear(values, colorspace)
+
+
+def _decode(source: str | bytes) -> tuple[np.ndarray, bool]:
+    """The pixels of an image file (its path) or of its bytes as (H, W, 3)
+    float64 (integers divided by their type's maximum) and whether they were
+    floats."""
+    is_path = isinstance(source, str)
+    if is_path and source.lower().endswith(FLOAT_SUFFIXES):
+        img = _read_exr(source)
+    elif is_path and (size := _png16_size(source)) is not None:
+        img = _read_png16(source, *size)
     else:
         import imageio.v3 as iio
 
-        img = np.asarray(iio.imread(path))
+        img = np.asarray(iio.imread(source))
     if img.ndim == 2:
         img = np.repeat(img[:, :, None], 3, axis=2)
     if img.ndim != 3 or img.shape[2] not in (1, 2, 3, 4):
-        raise ValueError(f"image {path!r}: expected (H, W, 3) pixels, got shape {img.shape}")
+        what = f"image {source!r}" if is_path else "image"
+        raise ValueError(f"{what}: expected (H, W, 3) pixels, got shape {img.shape}")
     if img.shape[2] in (1, 2):
         img = np.repeat(img[:, :, :1], 3, axis=2)
     img = img[:, :, :3]
@@ -213,7 +228,7 @@ def environment_arrays(scene) -> tuple[np.ndarray, np.ndarray]:
             path = _resolve_path(env.path, getattr(scene, "source", ""))
             colorspace = env.colorspace
             if colorspace is None:  # not validated: the format's default for this image
-                from engine.scene.model import default_colorspace
+                from engine.scene.formats import default_colorspace
 
                 colorspace = default_colorspace(getattr(scene, "format", 1), is_float_image(path))
             image = load_environment_image(path, colorspace)

@@ -14,10 +14,13 @@ of images):
     Per texture: ``[TEX_OFFSET]`` its first row in the atlas, ``[TEX_W]``
     its width and ``[TEX_H]`` its height in texels.
 
-Texture k is the k-th distinct (``texture.path``, ``texture.colorspace``) in
-the order the materials list them (:func:`texture_keys`); the materials table holds k in its
+Texture k is the k-th distinct texture (:func:`texture_key`: its file, or
+glTF file and image, its colorspace and factor) in the order the materials
+list them (:func:`texture_keys`); the materials table holds k in its
 ``M_TEXTURE`` column (:func:`engine.trace.shade.material_table`), so the two
-tables agree without being passed to each other.
+tables agree without being passed to each other.  A texture's ``factor``
+multiplies its texels when the atlas is built (glTF's baseColorFactor); the
+default (1, 1, 1) leaves them as they are.
 
 Sampling (fixed; scene files depend on it): C at (u, v) is the bilinear
 interpolation of the texels at continuous coordinates
@@ -39,19 +42,22 @@ from engine.trace.environment import is_float_image, load_image
 TEX_OFFSET, TEX_W, TEX_H = range(3)
 TEX_COLS = 3
 
-__all__ = ["TEX_COLS", "TEX_H", "TEX_OFFSET", "TEX_W", "sample_texture", "texture_arrays", "texture_keys",
-           "texture_paths"]
+__all__ = ["TEX_COLS", "TEX_H", "TEX_OFFSET", "TEX_W", "sample_texture", "texture_arrays", "texture_image",
+           "texture_key", "texture_keys", "texture_paths"]
+
+_WHITE = (1.0, 1.0, 1.0)
 
 
-def texture_key(texture) -> tuple[str, str | None]:
-    """What tells one atlas texture from another: the image and how it is decoded."""
-    return texture.path, getattr(texture, "colorspace", None)
+def texture_key(texture) -> tuple:
+    """What decides a texture's texels: (path, glTF image or None, colorspace, factor);
+    colorspace None: the format's default (a scene not validated)."""
+    return (texture.path, getattr(texture, "image", None), getattr(texture, "colorspace", None),
+            tuple(getattr(texture, "factor", _WHITE)))
 
 
-def texture_keys(materials) -> tuple[tuple[str, str | None], ...]:
-    """The distinct (path, colorspace) of the textures of ``materials`` (a
-    sequence of :class:`engine.scene.Material`), in first-seen order:
-    texture k is the k-th."""
+def texture_keys(materials) -> tuple[tuple, ...]:
+    """The distinct :func:`texture_key` of ``materials`` (a sequence of
+    :class:`engine.scene.Material`), in first-seen order: texture k is the k-th."""
     seen: dict[tuple, None] = {}
     for m in materials:
         if m.texture is not None:
@@ -60,8 +66,37 @@ def texture_keys(materials) -> tuple[tuple[str, str | None], ...]:
 
 
 def texture_paths(materials) -> tuple[str, ...]:
-    """The image path of each texture of :func:`texture_keys`."""
-    return tuple(p for p, _ in texture_keys(materials))
+    """The image (or glTF) file of each texture of :func:`texture_keys`."""
+    return tuple(key[0] for key in texture_keys(materials))
+
+
+def _resolved(key: tuple, fmt: int) -> tuple:
+    """``key`` with a colorspace of None replaced by format ``fmt``'s default for
+    its image (:func:`engine.scene.formats.default_colorspace`; a glTF file's
+    images are PNG or JPEG, integers)."""
+    path, image, colorspace, factor = key
+    if colorspace is None:
+        from engine.scene.formats import default_colorspace
+
+        colorspace = default_colorspace(fmt, image is None and is_float_image(path))
+    return path, image, colorspace, factor
+
+
+def texture_image(key: tuple, fmt: int = 1) -> np.ndarray:
+    """The texels of one :func:`texture_key`, (H, W, 3) float32: the image file
+    (:func:`engine.trace.environment.load_image`) or the glTF file's image
+    (:meth:`engine.scene.gltf.Asset.image`), decoded by its colorspace, times
+    ``factor`` (glTF's baseColorFactor multiplies the linear colour)."""
+    path, image, colorspace, factor = _resolved(key, fmt)
+    if image is None:
+        img = load_image(path, colorspace)
+    else:
+        from engine.scene.gltf import read_gltf
+
+        img = read_gltf(path).image(image, colorspace)
+    if tuple(factor) != _WHITE:
+        img = (img.astype(np.float64) * np.asarray(factor, np.float64)).astype(np.float32)
+    return img
 
 
 def texture_arrays(materials, fmt: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -71,11 +106,11 @@ def texture_arrays(materials, fmt: int = 1) -> tuple[np.ndarray, np.ndarray]:
     caches them), and the atlas of one set of files is built once: the same
     arrays come back (read-only) while the files do not change, so frames
     that only key a ``repeat`` neither copy the atlas nor compare it
-    element by element (:meth:`engine.trace.refract.Shading.same_as`).
+    element by element (:meth:`engine.trace.shade.Shading.same_as`).
 
     A texture whose ``colorspace`` is None (a scene not validated) gets the
     default of format ``fmt`` for its image
-    (:func:`engine.scene.model.default_colorspace`).
+    (:func:`engine.scene.formats.default_colorspace`).
 
     Returns
     -------
@@ -85,20 +120,16 @@ def texture_arrays(materials, fmt: int = 1) -> tuple[np.ndarray, np.ndarray]:
     keys = texture_keys(materials)
     stamps = []
     resolved = []
-    for p, colorspace in keys:
-        st = os.stat(p)
+    for key in keys:
+        st = os.stat(key[0])
         stamps.append((st.st_size, st.st_mtime_ns))
-        if colorspace is None:
-            from engine.scene.model import default_colorspace
-
-            colorspace = default_colorspace(fmt, is_float_image(p))
-        resolved.append((p, colorspace))
+        resolved.append(_resolved(key, fmt))
     return _atlas(tuple(resolved), tuple(stamps))
 
 
 @functools.lru_cache(maxsize=4)
-def _atlas(keys: tuple[tuple[str, str], ...], stamps: tuple) -> tuple[np.ndarray, np.ndarray]:
-    images = [load_image(p, colorspace) for p, colorspace in keys]
+def _atlas(keys: tuple[tuple, ...], stamps: tuple) -> tuple[np.ndarray, np.ndarray]:
+    images = [texture_image(k) for k in keys]
     table = np.zeros((len(images), TEX_COLS), dtype=np.int64)
     offset = 0
     for k, img in enumerate(images):

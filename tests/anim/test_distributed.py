@@ -29,7 +29,7 @@ SPIN = ROOT / "tests" / "data" / "anim" / "spin.py"  # a scene module with a lam
 
 def memory_frames(scene, start=0, stop=None):
     """The single-process reference: one driver, one full build at ``start``."""
-    return [to_uint8(image) for _, image, _ in Driver(scene).frames(start, stop)]
+    return [to_uint8(image, scene.view, scene.exposure) for _, image, _ in Driver(scene).frames(start, stop)]
 
 
 @pytest.fixture(scope="module")
@@ -150,6 +150,16 @@ def test_scene_module_with_a_lambda_loads_on_the_workers(client):
     expected = memory_frames(load(SPIN))
     got = list(render_frames(client, ChunkJob(str(SPIN), 0, 4), bounds=[(0, 1), (1, 4)]))
     assert len(got) == 4
+    for k, frame, _ in got:
+        assert np.array_equal(frame, expected[k]), f"frame {k}"
+
+
+def test_gltf_scene_loads_on_the_workers(client):
+    """Each worker reads the glTF file itself (its animators are functions, never pickled)."""
+    path = ROOT / "scenes" / "gltf" / "turntable.glb"
+    expected = memory_frames(load(path).with_size(64, 48), 0, 6)
+    got = list(render_frames(client, ChunkJob(str(path), 0, 6, size=(64, 48)), bounds=[(0, 3), (3, 6)]))
+    assert len(got) == 6
     for k, frame, _ in got:
         assert np.array_equal(frame, expected[k]), f"frame {k}"
 

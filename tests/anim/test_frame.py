@@ -58,6 +58,16 @@ def test_render_frame_with_samples_equals_the_command_line(tmp_path, capsys):
     assert np.array_equal(np.asarray(frame), Driver(anim.load(EDITS).with_samples(2)).render(4)[0])
 
 
+def test_render_frame_view_and_exposure_equal_the_command_line(tmp_path, capsys):
+    assert main(["render", str(EDITS), "-o", str(tmp_path / "f.png"), "--frame", "3", "--view", "srgb",
+                 "--exposure", "1.5", "--quiet"]) == 0
+    frame = anim.render_frame(EDITS, 3, view="srgb", exposure=1.5)
+    assert (frame.view, frame.exposure) == ("srgb", 1.5)
+    assert np.array_equal(iio.imread(tmp_path / "f.png"), frame.to_uint8())
+    # the overrides change what is stored, not the linear image
+    assert np.array_equal(np.asarray(frame), np.asarray(anim.render_frame(EDITS, 3)))
+
+
 def test_render_frame_mistakes():
     with pytest.raises(ValueError, match=r"frame 10: the scene has frames 0\.\.9"):
         anim.render_frame(EDITS, 10)
@@ -66,3 +76,24 @@ def test_render_frame_mistakes():
     for bad in (0, 9, 2.0, True):
         with pytest.raises(ValueError, match=r"samples must be an integer in 1\.\.8, got "):
             anim.render_frame(EDITS, 0, samples=bad)
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"guard_band": 1.5}, r"^guard_band must be a number in \[0, 1\], got 1\.5$"),
+    ({"guard_band": True}, r"^guard_band must be a number in \[0, 1\], got True$"),
+    ({"size": (0, 30)}, r"^size must be two integers in 1\.\.16384, got \(0, 30\)$"),
+    ({"size": (40, 16385)}, r"^size must be two integers in 1\.\.16384, got \(40, 16385\)$"),
+    ({"size": (40.0, 30)}, r"^size must be two integers in 1\.\.16384"),
+    ({"size": 40}, r"^size must be two integers in 1\.\.16384, got 40$"),
+    ({"view": "log"}, r"^view must be one of 'raw', 'srgb', got 'log'$"),
+    ({"exposure": 65.0}, r"^exposure must be a number in \[-64, 64\], got 65\.0$"),
+    ({"exposure": float("nan")}, r"^exposure must be a number in \[-64, 64\], got nan$"),
+])
+def test_render_frame_checks_every_override_as_the_scene_format_bounds_them(tmp_path, overrides, message):
+    """The bounds of docs/scene-format.md ([camera] width and height, [scene]
+    guard_band), checked before the scene is even read: a missing file is not
+    what the message names."""
+    with pytest.raises(ValueError, match=message):
+        anim.render_frame(EDITS, 0, **overrides)
+    with pytest.raises(ValueError, match=message):
+        anim.render_frame(tmp_path / "missing.toml", 0, **overrides)

@@ -113,7 +113,7 @@ def test_a_texture_s_colorspace_cannot_be_keyed(tmp_path):
         '[surface.material.texture]\npath = "t.png"\n[[surface.keys]]\ntime = 1\n'
         'material.texture.colorspace = "linear"'))
     with pytest.raises(SceneError, match=r"keys\[0\].material.texture.colorspace cannot be keyed: the image "
-                                         r"is read once"):
+                                         r"is decoded once"):
         scene_from_dict(tomllib.loads(text), source="f2.toml", base_dir=tmp_path)
 
 
