@@ -24,6 +24,7 @@ one is the only sure test that it can be written).
 from __future__ import annotations
 
 import argparse
+import math
 import numbers
 import os
 import re
@@ -32,7 +33,9 @@ from pathlib import Path
 from typing import NamedTuple
 
 from anim.outputs.video import CRF, OutputPathError, PngSequenceWriter, check_writable, sequence_pattern
-from engine.scene.checks import MAX_SAMPLES, MAX_SIDE, is_number
+from engine.color import VIEWS
+from engine.samples import AOVS
+from engine.scene.checks import MAX_EXPOSURE, MAX_SAMPLES, MAX_SIDE, is_number
 from engine.render import DEFAULT_HIT_TEST, HIT_TESTS
 from engine.scene import Scene
 
@@ -67,12 +70,15 @@ def parse_size(text: str, option: str = "--size", error: type[Exception] = None,
 
 class Overrides(NamedTuple):
     """The command line's changes to a scene (None: the scene's own value):
-    ``--size`` (width, height), ``--samples`` and ``--guard-band``, which
-    :func:`anim.render_frame` takes as ``size``, ``samples`` and ``guard_band``."""
+    ``--size`` (width, height), ``--samples``, ``--guard-band``, ``--view``
+    and ``--exposure``, which :func:`anim.render_frame` takes as ``size``,
+    ``samples``, ``guard_band``, ``view`` and ``exposure``."""
 
     size: tuple[int, int] | None = None
     samples: int | None = None
     guard_band: float | None = None
+    view: str | None = None
+    exposure: float | None = None
 
 
 def _is_integer(v) -> bool:
@@ -82,8 +88,9 @@ def _is_integer(v) -> bool:
 def _check_overrides(overrides: Overrides, options: bool) -> None:
     """Raise on the first override outside the scene format's bounds
     (docs/scene-format.md: ``[camera] width``, ``height`` and ``samples``,
-    ``[scene] guard_band``); see :func:`apply_overrides` for ``options``."""
-    size, samples, guard_band = overrides
+    ``[scene] guard_band``, ``view`` and ``exposure``); see :func:`apply_overrides`
+    for ``options``."""
+    size, samples, guard_band, view, exposure = overrides
 
     def bad(option, keyword, kind, bounds, value):
         # argparse has typed the command line's values: its messages give the bounds only
@@ -97,6 +104,11 @@ def _check_overrides(overrides: Overrides, options: bool) -> None:
         raise bad("--size", "size", "two integers", f"in 1..{MAX_SIDE}", size)
     if samples is not None and not (_is_integer(samples) and 1 <= samples <= MAX_SAMPLES):
         raise bad("--samples", "samples", "an integer", f"in 1..{MAX_SAMPLES}", samples)
+    if view is not None and view not in VIEWS:
+        raise bad("--view", "view", "one of", ", ".join(map(repr, VIEWS)), view)
+    if exposure is not None and not (is_number(exposure) and math.isfinite(exposure)
+                                     and abs(exposure) <= MAX_EXPOSURE):
+        raise bad("--exposure", "exposure", "a number", f"in [-{MAX_EXPOSURE}, {MAX_EXPOSURE}]", exposure)
 
 
 def apply_overrides(scene, overrides: Overrides, *, options: bool = False) -> Scene:
@@ -126,7 +138,11 @@ def apply_overrides(scene, overrides: Overrides, *, options: bool = False) -> Sc
         from anim.sceneio import load
 
         scene = load(scene)
-    size, samples, guard_band = overrides
+    size, samples, guard_band, view, exposure = overrides
+    if view is not None:
+        scene = replace(scene, view=view)
+    if exposure is not None:
+        scene = replace(scene, exposure=float(exposure))
     if size is not None:
         scene = scene.with_size(*size)
     if samples is not None:
@@ -230,6 +246,15 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     r.add_argument("--samples", type=int, metavar="N",
                    help=f"N x N samples per pixel (anti-aliasing), 1..{MAX_SAMPLES}; "
                         "overrides the camera's samples")
+    r.add_argument("--view", choices=VIEWS,
+                   help="what PNGs, videos and GIFs store of the linear colours: raw (the values "
+                        "themselves) or srgb (sRGB-encoded); overrides the scene's view")
+    r.add_argument("--exposure", type=float, metavar="EV",
+                   help=f"scale the linear image by 2^EV before the view (in [-{MAX_EXPOSURE}, "
+                        f"{MAX_EXPOSURE}]); overrides the scene's exposure")
+    r.add_argument("--aov", metavar="NAME,...",
+                   help=f"render outputs the OpenEXR files carry besides the colour: a comma-separated "
+                        f"list of {', '.join(AOVS)} (channels Z; N.X, N.Y, N.Z; surface; A)")
     r.add_argument("--full", action="store_true", help="rebuild the store every frame (reference path)")
     r.add_argument("--hit-test", choices=sorted(HIT_TESTS), default=DEFAULT_HIT_TEST)
     r.add_argument("--guard-band", type=float, help="fraction of the image beyond each side, in [0, 1]")
@@ -263,9 +288,11 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
 
 
 #: Output kinds by suffix; ``.png`` is a still or, with ``#`` in its name, a sequence.
-KINDS = {".mp4": "mp4", ".webm": "webm", ".gif": "gif", ".png": "png"}
+KINDS = {".mp4": "mp4", ".webm": "webm", ".gif": "gif", ".png": "png", ".exr": "exr"}
 #: What messages call the animations.
-_NOUNS = {"mp4": "an MP4", "webm": "a WebM", "gif": "a GIF", "pngs": "a PNG sequence"}
+_NOUNS = {"mp4": "an MP4", "webm": "a WebM", "gif": "a GIF", "pngs": "a PNG sequence", "exrs": "an EXR sequence"}
+#: The kinds that are one frame, and their numbered sequences.
+STILLS = {"png": "pngs", "exr": "exrs"}
 
 
 @dataclass(frozen=True)
@@ -276,10 +303,11 @@ class Output:
     ----------
     path : Path
         As given (``-o``), or ``DIR/frame_####.png`` for ``--png-dir DIR``.
-    kind : {"mp4", "webm", "gif", "png", "pngs"}
-        Video, GIF, a still PNG, or numbered PNGs (``pngs``).
+    kind : {"mp4", "webm", "gif", "png", "pngs", "exr", "exrs"}
+        Video, GIF, a still PNG, numbered PNGs (``pngs``), a still OpenEXR
+        file or numbered ones (``exrs``).
     pattern : str or None
-        ``pngs``: the file name as a ``str.format`` pattern of the frame
+        ``pngs``, ``exrs``: the file name as a ``str.format`` pattern of the frame
         index (``f_{:04d}.png``).
     label : str
         How messages name it: the path as given (``--png-dir``: the folder).
@@ -294,6 +322,11 @@ class Output:
     def is_video(self) -> bool:
         """An MP4 or a WebM (``--crf`` applies)."""
         return self.kind in ("mp4", "webm")
+
+    @property
+    def is_still(self) -> bool:
+        """One frame: a PNG or an OpenEXR file (``--frame``)."""
+        return self.kind in STILLS
 
     def path_of(self, k: int) -> Path:
         """``pngs``: the file of frame ``k``."""
@@ -312,11 +345,11 @@ def parse_output(text: str) -> Output:
     path = Path(text)
     kind = KINDS.get(path.suffix.lower())
     if kind is None:
-        raise OutputPathError(f"{path}: output must be a .mp4, .webm, .gif or .png file "
+        raise OutputPathError(f"{path}: output must be a .mp4, .webm, .gif, .png or .exr file "
                               f"(numbered PNG frames: name_####.png), got extension "
                               f"{path.suffix or '(none)'!r}")
-    pattern = sequence_pattern(path.name) if kind == "png" else None
-    return Output(path, "pngs" if pattern else kind, pattern, str(path))
+    pattern = sequence_pattern(path.name) if kind in STILLS else None
+    return Output(path, STILLS[kind] if pattern else kind, pattern, str(path))
 
 
 @dataclass(frozen=True)
@@ -341,6 +374,8 @@ class Outputs:
         ``--crf`` for the videos (None: each codec's default).
     bit_depth : {8, 16}
         Of the PNGs; video and GIF are 8-bit.
+    aovs : tuple of str
+        ``--aov``: the render outputs the OpenEXR files carry besides the colour.
     """
 
     targets: tuple[Output, ...]
@@ -350,6 +385,7 @@ class Outputs:
     quiet: bool = False
     crf: int | None = None
     bit_depth: int = 8
+    aovs: tuple[str, ...] = ()
 
     @property
     def path(self) -> Path:
@@ -365,6 +401,11 @@ class Outputs:
     def is_png(self) -> bool:
         """The render is one still PNG frame (``--frame``)."""
         return any(t.kind == "png" for t in self.targets)
+
+    @property
+    def exrs(self) -> tuple[Output, ...]:
+        """The OpenEXR outputs, stills and numbered."""
+        return tuple(t for t in self.targets if t.kind in ("exr", "exrs"))
 
     @property
     def sequences(self) -> tuple[Output, ...]:
@@ -414,6 +455,10 @@ class RenderRequest:
         ``--guard-band``.
     samples : int or None
         ``--samples``.
+    view : {"raw", "srgb"} or None
+        ``--view``.
+    exposure : float or None
+        ``--exposure`` (EV).
     full : bool
         Rebuild the store every frame.
     hit_test : {"paper", "surfel"}
@@ -437,6 +482,8 @@ class RenderRequest:
     cluster: Cluster | None = None
     threads: int | None = None
     samples: int | None = None
+    view: str | None = None
+    exposure: float | None = None
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> "RenderRequest":
@@ -458,10 +505,13 @@ class RenderRequest:
             raise UsageError(f"--bit-depth {args.bit_depth} is for PNG output; video and GIF are 8-bit")
         _check_threads(args.threads)
         size = parse_size(args.size) if args.size is not None else None
-        scene = apply_overrides(args.scene, Overrides(size, args.samples, args.guard_band), options=True)
+        view, exposure = getattr(args, "view", None), getattr(args, "exposure", None)
+        scene = apply_overrides(args.scene, Overrides(size, args.samples, args.guard_band, view, exposure),
+                                options=True)
         a, b = _frame_range(args, targets, scene.frame_count)
         outputs = Outputs(targets, args.png_dir, Path(args.stats) if args.stats else None,
-                          args.resume, args.quiet, args.crf, args.bit_depth)
+                          args.resume, args.quiet, args.crf, args.bit_depth,
+                          _aovs(getattr(args, "aov", None), targets))
         if args.resume and not outputs.sequences:
             raise UsageError("--resume needs --png-dir or numbered PNG output (-o frames/f_####.png): "
                              "the frames to keep")
@@ -470,8 +520,12 @@ class RenderRequest:
             check_writable(args.stats, suffixes=STATS_SUFFIXES)
         for seq in outputs.sequences:  # creates each folder, checks it takes files
             PngSequenceWriter(seq.path.parent, seq.pattern, start=a)
+        for t in outputs.exrs:
+            if t.kind == "exrs":
+                _exr_folder(t, a)
         return cls(os.path.abspath(args.scene), scene, range(a, b), outputs, size, args.guard_band,
-                   args.full, args.hit_test, args.max_memory, cluster, args.threads, args.samples)
+                   args.full, args.hit_test, args.max_memory, cluster, args.threads, args.samples,
+                   view, exposure)
 
     @classmethod
     def from_argv(cls, argv: list[str]) -> "RenderRequest":
@@ -480,8 +534,9 @@ class RenderRequest:
 
     @property
     def overrides(self) -> Overrides:
-        """``--size``, ``--samples`` and ``--guard-band``, as :func:`apply_overrides` takes them."""
-        return Overrides(self.size, self.samples, self.guard_band)
+        """``--size``, ``--samples``, ``--guard-band``, ``--view`` and ``--exposure``, as
+        :func:`apply_overrides` takes them."""
+        return Overrides(self.size, self.samples, self.guard_band, self.view, self.exposure)
 
     @property
     def start(self) -> int:
@@ -494,7 +549,7 @@ class RenderRequest:
 
 def _check_frame_option(args, targets: tuple[Output, ...]) -> None:
     """``--frame`` takes a still; a still does not go with a video or a GIF."""
-    still = next((t for t in targets if t.kind == "png"), None)
+    still = next((t for t in targets if t.is_still), None)
     moving = next((t for t in targets if t.kind in ("mp4", "webm", "gif")), None)
     if args.frame is not None and still is None and moving is not None:
         noun = _NOUNS[moving.kind]
@@ -509,7 +564,7 @@ def _check_targets(targets: tuple[Output, ...], png_dir: str | None) -> None:
     """Each file's folder exists and takes files; no output is named twice."""
     seen = {}
     for t in targets:
-        if t.kind != "pngs":
+        if t.kind not in ("pngs", "exrs"):
             check_writable(t.path, suffixes=(t.path.suffix.lower(),))
         key = os.path.abspath(t.path)
         if key in seen:
@@ -518,6 +573,34 @@ def _check_targets(targets: tuple[Output, ...], png_dir: str | None) -> None:
     if png_dir and os.path.abspath(Path(png_dir) / "frame_####.png") in seen:
         raise UsageError(f"--png-dir {png_dir}: the same files as -o "
                          f"{seen[os.path.abspath(Path(png_dir) / 'frame_####.png')]}")
+
+
+def _aovs(text: str | None, targets: tuple[Output, ...]) -> tuple[str, ...]:
+    """``--aov a,b`` -> ("a", "b"): known render outputs, each once, for OpenEXR output."""
+    if text is None:
+        return ()
+    names = tuple(x.strip() for x in text.split(","))
+    bad = [x for x in names if x not in AOVS]
+    if bad or not names:
+        raise UsageError(f"--aov must be a comma-separated list of {', '.join(AOVS)}, got {text!r}")
+    if len(set(names)) != len(names):
+        raise UsageError(f"--aov names a render output twice: {text!r}")
+    if not any(t.kind in ("exr", "exrs") for t in targets):
+        raise UsageError(f"--aov adds channels to OpenEXR output (-o out.exr), got -o "
+                         f"{', '.join(t.label for t in targets)}")
+    return names
+
+
+def _exr_folder(t: Output, start: int) -> None:
+    """The folder of numbered EXRs exists (created) and takes files."""
+    folder = t.path.parent
+    if folder.exists() and not folder.is_dir():
+        raise OutputPathError(f"{folder}: exists and is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputPathError(f"{folder}: cannot create folder ({err.strerror})") from None
+    check_writable(folder / t.pattern.format(start), suffixes=(".exr",))
 
 
 def _check_crf(crf: int | None, targets: tuple[Output, ...]) -> None:
@@ -556,13 +639,16 @@ def _cluster(args, targets: tuple[Output, ...]) -> Cluster:
         if t.kind == "png":
             raise OutputPathError(f"{t.path}: output must be a .mp4, .webm, .gif or numbered PNGs "
                                   f"(name_####.png) with {flag}; one frame is not worth a cluster")
+        if t.kind in ("exr", "exrs"):
+            raise OutputPathError(f"{t.path}: OpenEXR output is written by the render's own process; "
+                                  f"render it without {flag}")
     if args.resume:
         raise UsageError(f"--resume is not supported with {flag}")
     return cluster
 
 
 def _frame_range(args, targets: tuple[Output, ...], count: int) -> tuple[int, int]:
-    still = any(t.kind == "png" for t in targets)
+    still = any(t.is_still for t in targets)
     if not still and args.frame is None:
         return parse_frames(args.frames, count) if args.frames else (0, count)
     if args.frames and still:

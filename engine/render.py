@@ -38,11 +38,14 @@ from typing import NamedTuple
 import numpy as np
 
 from engine.camera import View, block_mean, sample_view_of, samples_of, view_of
+from engine.samples import (adaptive_into, aovs_of, base_offset, display_base, empty_first_points, refine_into,
+                            update_first_points)
 from engine.trace.environment import environment_arrays
 from engine.store.meshpool import MeshPool, MeshTable
 from engine.store.raster import backproject, emit, mesh_arrays, prepare, surface_mesh
 from engine.trace.refract import (DEFAULT_HIT_TEST, DEPTH_MARGIN, HIT_TESTS, ChainPoint, Shading, StoreArrays, Tracer,
                             check_hit_test)
+from engine.trace._refract_kernels import IMAGE_TILE
 from engine.scene import Scene, Surface
 from engine.trace.shade import M_OPACITY, light_table, material_table
 from engine.trace.texture import texture_arrays
@@ -185,7 +188,7 @@ class Renderer:
         if materials != self._materials:  # identical objects compare at once
             self._materials = materials
             self.materials = material_table(list(materials))
-            self.tex_atlas, self.tex_table = texture_arrays(materials)
+            self.tex_atlas, self.tex_table = texture_arrays(materials, scene.format)
             self.mat_of = np.arange(max(len(materials), 1), dtype=np.int32)
             self._opacity = np.ascontiguousarray(self.materials[self.mat_of, M_OPACITY]) if materials else np.ones(1)
         self.lights = light_table(scene.lights)
@@ -222,6 +225,15 @@ class Renderer:
         self.store.build_direct({k: p.n for k, p in prepared.items()},
                                 lambda k, views: emit(prepared[k], views))
         self.tracer = Tracer(self.view, self.hit_test)
+        self.first = empty_first_points(scene.camera.width, scene.camera.height)
+        self._pending = None  # the trace's tiles whose render outputs are stale (None: all)
+        # adaptive: the samples traced since their tile's reads were last reset; the pixels
+        # refined in the last frame survive a rebuild of the same size as the first trace's guess
+        self._traced = None
+        guess = getattr(self, "_first_select", None)
+        self._guess = guess if guess is not None and guess.shape == (self.view.height, self.view.width) else None
+        self._base_mask = None
+        self.last_refined = None
         self.set_tables(scene)
         self._sync_shadows(meshes if changed is None else {k: meshes[k] for k in changed if k in meshes},
                            None, changed)
@@ -305,11 +317,142 @@ class Renderer:
         bit-identical to a full trace.  With N x N samples the trace makes
         the (N height, N width) samples and each pixel is the mean of its
         N x N block, taken in float64 and rounded once to float32
-        (:func:`engine.camera.block_mean`).
+        (:func:`engine.camera.block_mean`); with ``aa = "adaptive"`` only
+        where it is refined, else its base sample (:meth:`_render_adaptive`;
+        ``last_refined`` is the mask).  The render outputs (:meth:`aovs`)
+        are brought up to date with the image.
         """
-        samples = self.tracer.trace(StoreArrays.of(self.store), self.mesh_tables(), self._shading,
-                                    self.light_arrays(), full)
-        return samples if self.samples == 1 else block_mean(samples, self.samples)
+        store, meshes, lights = StoreArrays.of(self.store), self.mesh_tables(), self.light_arrays()
+        n = self.samples
+        if n == 1 or self.scene.camera.aa != "adaptive":
+            samples = self.tracer.trace(store, meshes, self._shading, lights, full)
+            self._mark_first()
+            return samples if n == 1 else block_mean(samples, n)
+        return self._render_adaptive(store, meshes, lights, full)
+
+    def _mark_first(self) -> None:
+        """The render outputs of the last trace's tiles are to be read off the store again."""
+        traced = self.tracer.last_traced
+        if self._pending is not None:
+            if traced.size == self._pending.size:
+                self._pending = None  # every tile: a full update
+            else:
+                self._pending[traced] = True
+
+    def _update_first(self) -> None:
+        """Bring the render outputs up to date: the pixels whose sample tiles
+        a trace traced since the last update (all of them after a rebuild)."""
+        v, t, n = self.view, IMAGE_TILE, self.samples
+        if self._pending is not None and not self._pending.any():
+            return
+        h = v.height // n
+        if self._pending is None:
+            update_first_points(self.first, None, n, StoreArrays.of(self.store), v.guard_x, v.guard_y)
+        else:
+            lo, hi, _, pixels = self._touched(np.flatnonzero(self._pending), 0, h)
+            update_first_points(self.first, pixels, n, StoreArrays.of(self.store), v.guard_x, v.guard_y, (lo, hi))
+        self._pending = np.zeros(-(-v.width // t) * -(-v.height // t), bool)
+
+    def _touched(self, tiles: np.ndarray, lo: int | None = None, hi: int | None = None):
+        """The pixel rows that the trace's image tiles ``tiles`` meet, and their samples.
+
+        Returns ``(lo, hi, samples, pixels)``: pixel rows lo..hi-1 (those
+        given, or the tiles' own span; (0, 0) for none), ``samples`` the
+        sample rows n lo .. n hi - 1 of the sample grid that lie in the
+        tiles ((n (hi - lo), N width) bool), ``pixels`` (height, width) bool:
+        the pixels with a sample in them.
+        """
+        v, t, n = self.view, IMAGE_TILE, self.samples
+        twi, thi = -(-v.width // t), -(-v.height // t)
+        h, w = v.height // n, v.width // n
+        grid = np.zeros(twi * thi, bool)
+        grid[tiles] = True
+        grid = grid.reshape(thi, twi)
+        if lo is None:
+            rows = np.flatnonzero(grid.any(axis=1))
+            if not rows.size:
+                return 0, 0, np.zeros((0, v.width), bool), np.zeros((h, w), bool)
+            lo, hi = rows[0] * t // n, min(h, -(-((rows[-1] + 1) * t) // n))
+        samples = grid[np.arange(lo * n, hi * n) // t][:, np.arange(v.width) // t]
+        pixels = np.zeros((h, w), bool)
+        pixels[lo:hi] = samples.reshape(hi - lo, n, w, n).any(axis=(1, 3))
+        return int(lo), int(hi), samples, pixels
+
+    def _render_adaptive(self, store: StoreArrays, meshes, lights, full: bool) -> np.ndarray:
+        """``aa = "adaptive"`` (docs/scene-format.md): trace the base samples
+        of the tiles that changed, decide which pixels are refined, then
+        trace the refined pixels' other samples that are not traced yet.
+
+        A sample's colour depends only on the store groups its tile's read
+        set records, so a sample traced in an earlier frame whose tile has
+        not been traced again since is still right: ``_traced`` says which
+        these are (a tile traced again starts over from its base samples).
+        The refinement is a function of the base samples alone, so the frame
+        equals a full one bit for bit.  The first trace also traces the
+        samples of the pixels refined in the last frame (where its tiles are
+        traced at all): a guess, which only decides when a sample is traced,
+        never what it holds (it survives a rebuild at the same size: a moving
+        camera's frames refine much the same pixels).  Everything after the trace is done
+        on the pixel rows the traced tiles meet (and one more on each side,
+        the neighbours the rule reads), so an incremental frame costs in
+        proportion to what changed; a change of the rule (view, exposure,
+        threshold) redoes every row.
+        """
+        n, v, scene = self.samples, self.view, self.scene
+        h, w = v.height // n, v.width // n
+        rule = (scene.view, float(scene.exposure), float(scene.camera.aa_threshold))
+        if self._base_mask is None:
+            self._base_mask = np.zeros((v.height, v.width), np.uint8)
+            b = base_offset(n)
+            self._base_mask[b::n, b::n] = 1
+            self._traced = np.zeros((v.height, v.width), bool)
+            self._e = np.zeros((h, w, 3))
+            self._refine = np.zeros((h, w), bool)
+            # what the first trace of a frame traces in the tiles it traces: the base samples and
+            # every sample of the pixels refined last frame, most of which stay refined (one
+            # pass over a tile's samples, as aa = "full" makes, instead of two)
+            self._first_select = self._base_mask.copy() if self._guess is None else self._guess
+            self._guess = None
+            self._out = np.zeros((h, w, 3), np.float32)
+            self._rule = None
+        samples = self.tracer.trace(store, meshes, self._shading, lights, full, select=self._first_select, copy=False)
+        tiles = self.tracer.last_traced
+        if rule != self._rule:
+            lo, hi, touched, pixels = self._touched(tiles, 0, h)
+        else:
+            lo, hi, touched, pixels = self._touched(tiles)
+        self._rule = rule
+        if hi > lo:
+            gx, gy = v.guard_x, v.guard_y
+            update_first_points(self.first, pixels, n, store, gx, gy, (lo, hi))
+            slab = slice(lo * n, hi * n)
+            traced = self._traced[slab]
+            traced[touched] = self._first_select[slab][touched] > 0
+            display_base(samples, n, scene.view, float(scene.exposure), self._e, (lo, hi))
+            lo, hi = max(0, lo - 1), min(h, hi + 1)  # the neighbours read the rows just outside
+            refine_into(self._e, self.first.surface, rule[2], self._refine, (lo, hi))
+            slab = slice(lo * n, hi * n)
+            expanded = np.repeat(np.repeat(self._refine[lo:hi], n, axis=0), n, axis=1)
+            need = expanded & ~self._traced[slab]
+            if need.any():
+                select = np.zeros((v.height, v.width), np.uint8)
+                select[slab] = need
+                self.tracer.trace_more(store, meshes, self._shading, lights, select)
+                self._traced[slab] |= need
+            adaptive_into(self.tracer.image, n, self._refine, self._out, (lo, hi))
+            self._first_select[slab] = self._base_mask[slab] | expanded
+        self.last_refined = self._refine.copy()
+        return self._out.copy()
+
+    def aovs(self) -> dict[str, np.ndarray]:
+        """The render outputs of the last frame by name (docs/scene-format.md
+        "Render outputs"; :func:`engine.samples.aovs_of`): ``depth``,
+        ``normal``, ``surface``, ``alpha``, new arrays of the image's size.
+
+        They are read off the store for the pixels the traces since the last
+        call traced again (every pixel after a rebuild), not before."""
+        self._update_first()
+        return aovs_of(self.first, self.samples)
 
     def light_arrays(self):
         """The light stores as the kernels read them (no face per light

@@ -187,6 +187,7 @@ class Session:
         self._encodings: dict = {}  # and their PNGs: base frame id (or None) -> (png, patch, ms)
         self._serial = 0  # frame ids
         self._last_image = None  # the linear image of the cached frame
+        self._last_shown = None  # the view and exposure its pixels were made with
         self._recent: OrderedDict = OrderedDict()  # id -> pixels of the last RECENT frames
         self._info: dict = {}
         self._executor = RenderThread()
@@ -391,14 +392,17 @@ class Session:
     def _quantise(self, image: np.ndarray) -> np.ndarray:
         """The frame's 8-bit pixels, as render_frame's :meth:`anim.Frame.to_uint8` gives them.
 
-        The conversion is per pixel, so only the rectangle of pixels whose
+        The scene's ``view`` and ``exposure`` apply.  The conversion is per
+        pixel, so (while they stay the same) only the rectangle of pixels whose
         colours differ from the last frame's (bit for bit) is converted again;
         an incremental frame changes a small part of the image, and the whole
         conversion costs 5 ms at 640 x 480.
         """
         last = self._last_image
-        if last is None or last.shape != image.shape or self._rgb is None:
-            return Frame(image).to_uint8()
+        shown = (self.scene.view, float(self.scene.exposure))  # what the pixels store of the colours
+        if last is None or last.shape != image.shape or self._rgb is None or shown != self._last_shown:
+            self._last_shown = shown
+            return Frame(image, view=shown[0], exposure=shown[1]).to_uint8()
         h = image.shape[0]
         differ = image.reshape(h, -1) != last.reshape(h, -1)
         rows = np.flatnonzero(differ.any(axis=1))
@@ -406,7 +410,8 @@ class Session:
         if rows.size:
             cols = np.flatnonzero(differ.any(axis=0)) // image.shape[2]
             y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-            rgb[y0:y1, x0:x1] = Frame(np.ascontiguousarray(image[y0:y1, x0:x1])).to_uint8()
+            rgb[y0:y1, x0:x1] = Frame(np.ascontiguousarray(image[y0:y1, x0:x1]), view=shown[0],
+                                      exposure=shown[1]).to_uint8()
         return rgb
 
     def _chain(self, k: int, orbit: Orbit, x: int, y: int) -> str:

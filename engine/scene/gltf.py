@@ -429,7 +429,7 @@ class Asset:
         self.buffers = [self._buffer(i, b, blob) for i, b in enumerate(doc.buffers)]
         self._accessors: dict[int, np.ndarray] = {}
         self._primitives: dict[tuple[int, int], Primitive] = {}
-        self._images: dict[int, np.ndarray] = {}
+        self._images: dict[tuple[int, str], np.ndarray] = {}
 
     def error(self, cause: str) -> GltfError:
         return GltfError(self.name, cause)
@@ -631,13 +631,15 @@ class Asset:
         return out
 
     # -- images -------------------------------------------------------------
-    def image(self, index: int) -> np.ndarray:
-        """Image ``index`` decoded as a texture file is, (H, W, 3) float32 (cached).
+    def image(self, index: int, colorspace: str = "linear") -> np.ndarray:
+        """Image ``index`` decoded as a texture file of that ``colorspace`` is,
+        (H, W, 3) float32 (cached): values / their type's maximum, then sRGB-decoded
+        for ``"srgb"`` (:func:`engine.trace.environment.load_image`).
 
         Raises GltfError when it cannot be read or decoded.
         """
-        if index in self._images:
-            return self._images[index]
+        if (index, colorspace) in self._images:
+            return self._images[index, colorspace]
         images = self.doc.images
         if not _int(index) or not 0 <= index < len(images):
             raise self.error(f"image {index!r} does not exist ({len(images)} images)")
@@ -658,12 +660,12 @@ class Asset:
         from engine.trace.environment import decode_image
 
         try:
-            pixels = decode_image(raw)
+            pixels = decode_image(raw, colorspace)
         except Exception as exc:  # any decoder failure: not an image we can read
             cause = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise self.error(f"{what} cannot be decoded as an image (PNG, JPEG): {cause}") from None
         pixels.flags.writeable = False
-        self._images[index] = pixels
+        self._images[index, colorspace] = pixels
         return pixels
 
     # -- nodes and animation ------------------------------------------------

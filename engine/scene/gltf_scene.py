@@ -553,7 +553,9 @@ def _lights(asset: Asset, order, poses: _Poses, placement: Placement, notes: _No
 def load_gltf_scene(path: str | os.PathLike) -> Scene:
     """The scene of a glTF file (``render model.glb``): its default scene (else
     scene 0), camera, lights and first animation, validated.  What glTF does
-    not say takes the format's defaults (``ambient``, ``background``, fps 24).
+    not say takes the format's defaults (``ambient``, ``background``, fps 24),
+    those of format 2 where the formats differ (``view = "srgb"``,
+    ``aa = "adaptive"``: docs/scene-format.md "Format 2").
 
     Raises
     ------
@@ -570,7 +572,7 @@ def load_gltf_scene(path: str | os.PathLike) -> Scene:
     if not imported.surfaces:
         raise SceneError(f"{os.path.basename(full)}: its scene has no meshes: nothing to render")
     scene = Scene(camera=imported.camera or Camera(), surfaces=imported.surfaces, lights=imported.lights,
-                  name=imported.name, duration=imported.duration or 0.0, source=full)
+                  name=imported.name, duration=imported.duration or 0.0, source=full, format=2)
     return check_scene(scene, os.path.dirname(full))
 
 

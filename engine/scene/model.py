@@ -1,4 +1,4 @@
-"""The scene model: plain, immutable dataclasses (docs/scene-format.md, version 1).
+"""The scene model: plain, immutable dataclasses (docs/scene-format.md, formats 1 and 2).
 
 A :class:`Scene` holds the base values of every field plus animation
 ``keys``; evaluating a scene at a time is the timeline's job
@@ -19,11 +19,12 @@ from numbers import Real
 from typing import Any, Callable, Mapping
 
 from engine.scene.fields import EASES, KIND_DEFAULTS, KIND_FIELDS, SHADINGS, STEP_FIELDS
+from engine.scene.formats import FORMAT_DEFAULTS, default_colorspace, known_format
 
 Vec3 = tuple[float, float, float]
 
 # The table of the fields (engine.scene.fields) owns these; the model re-exports them.
-__all__ = ["AUTO_GUARD_BAND", "DEFAULT_RESOLUTION", "EASES", "KIND_DEFAULTS", "KIND_FIELDS",
+__all__ = ["AUTO_GUARD_BAND", "DEFAULT_RESOLUTION", "FORMAT_DEFAULTS", "default_colorspace", "EASES", "KIND_DEFAULTS", "KIND_FIELDS",
            "SHADINGS", "STEP_FIELDS", "Animator", "Camera", "Checker", "Environment", "Key",
            "Light", "Material", "Scene", "Surface", "Texture", "Vec3", "default_guard_band"]
 
@@ -49,10 +50,10 @@ class Texture:
 
     path: str  # absolute, or relative to the scene file (resolved by validation)
     repeat: tuple[float, float] = (1.0, 1.0)
-    #: how integer texels become linear colours: "linear" (value / max, format 1)
-    #: or "srgb" (then decoded with the sRGB transfer function); glTF base
-    #: colours are "srgb"
-    colorspace: str = "linear"
+    #: "srgb" | "linear" (docs/scene-format.md "Colour management"); None: the
+    #: format's default for the image, resolved by validation
+    #: (:func:`engine.scene.schema.check_scene`); glTF base colours are "srgb"
+    colorspace: str | None = None
     #: multiplies the texel colour (glTF's baseColorFactor); (1, 1, 1) changes nothing
     factor: Vec3 = (1.0, 1.0, 1.0)
     #: an image inside a glTF file ``path`` (its index in the file's images);
@@ -139,6 +140,12 @@ class Camera:
     #: and the trace run at N width x N height (:func:`engine.camera.sample_view_of`);
     #: not keyable, like the size
     samples: int = 1
+    #: "full" | "adaptive" (docs/scene-format.md "Adaptive anti-aliasing");
+    #: None: the scene's format's default, resolved by :class:`Scene`
+    aa: str | None = None
+    #: adaptive: neighbouring base samples differing by more than this in a
+    #: channel of the displayed value e refine a pixel
+    aa_threshold: float = 2.0 / 255.0
     keys: tuple[Key, ...] = ()
     animators: Mapping[str, Animator] = field(default_factory=dict)
 
@@ -150,11 +157,11 @@ class Light:
     position: Vec3 = (0.0, 5.0, 0.0)
     color: Vec3 = (1.0, 1.0, 1.0)
     intensity: float = 1.0
-    keys: tuple[Key, ...] = ()
-    animators: Mapping[str, Animator] = field(default_factory=dict)
-    #: point lights: "none" (E as given) or "inverse_square" (E / r^2); glTF's
+    #: point lights: "none" (E as given) | "inverse_square" (E / r^2); glTF's
     #: point lights are "inverse_square"
     falloff: str = "none"
+    keys: tuple[Key, ...] = ()
+    animators: Mapping[str, Animator] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -167,6 +174,8 @@ class Environment:
     nadir: Vec3 = (0.2, 0.2, 0.2)
     path: str = ""  # image: absolute, or relative to the scene file (resolved by the loader)
     rotate: float = 0.0  # degrees about +y
+    #: image: "srgb" | "linear"; None: the format's default for the image (as a texture's)
+    colorspace: str | None = None
 
 
 #: ``[scene] shadow_resolution`` when a scene does not set it: pixels per
@@ -196,12 +205,25 @@ class Scene:
     shadows: bool = False
     #: Pixels per side of each light's store face (docs/scene-format.md "Shadows").
     shadow_resolution: int = DEFAULT_SHADOW_RESOLUTION
+    #: The format version the scene follows (docs/scene-format.md "Format 2"):
+    #: it decides the defaults of ``view``, ``[camera] aa`` and images' ``colorspace``.
+    format: int = 1
+    #: "raw" | "srgb": the view transform from linear colour to the stored
+    #: value e (:func:`engine.color.display`); None: the format's default.
+    view: str | None = None
+    #: EV: the linear image is scaled by 2^exposure before the view transform
+    exposure: float = 0.0
     source: str = "<python>"  # file the scene came from, for messages
 
     def __post_init__(self):
+        # frozen: the one place these defaults are resolved
         if self.guard_band is None:
-            # frozen: the one place the default is resolved
             object.__setattr__(self, "guard_band", default_guard_band(self))
+        if self.view is None:
+            object.__setattr__(self, "view", FORMAT_DEFAULTS[known_format(self.format)]["view"])
+        if isinstance(self.camera, Camera) and self.camera.aa is None:
+            object.__setattr__(self, "camera", replace(
+                self.camera, aa=FORMAT_DEFAULTS[known_format(self.format)]["aa"]))
 
     @property
     def frame_count(self) -> int:
@@ -222,6 +244,8 @@ class Scene:
     def with_samples(self, samples: int) -> "Scene":
         """The scene with ``[camera] samples`` replaced (``--samples``)."""
         return replace(self, camera=replace(self.camera, samples=int(samples)))
+
+
 
 
 #: The guard band a scene gets when it does not set one and any surface

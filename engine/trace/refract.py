@@ -143,17 +143,26 @@ class Pyramid(NamedTuple):
     group_m: np.ndarray
 
 
+#: ``TraceOptions.select`` that selects every pixel of the listed tiles.
+EVERY_PIXEL = np.zeros((0, 0), np.uint8)
+
+
 class TraceOptions(NamedTuple):
     """hit_test: ``HIT_TESTS`` code; margin: relative depth margin of a
     candidate (:data:`DEPTH_MARGIN` pixel footprints); kind: the hit test as
     a type (``HIT_KINDS``), so that the kernels compile only the test a
     scene uses; record: the store pixel (flat index) whose chain the trace
-    records (:meth:`Tracer.trace_pixel`), -1 for none."""
+    records (:meth:`Tracer.trace_pixel`), -1 for none; select: the pixels of
+    the listed tiles to trace, (h, w) uint8 non-zero (empty: all of them;
+    adaptive anti-aliasing traces a subset); accumulate: 1 to add the reads
+    to the tiles' read sets instead of starting them anew."""
 
     hit_test: int
     margin: float
     kind: tuple
     record: int = -1
+    select: np.ndarray = EVERY_PIXEL
+    accumulate: int = 0
 
 
 @dataclass(frozen=True)
@@ -272,7 +281,7 @@ class Tracer:
         return self._pyramid
 
     def trace(self, store: StoreArrays, meshes: MeshTable, shading: Shading, lights: LightStoreArrays,
-              full: bool = False) -> np.ndarray:
+              full: bool = False, select: np.ndarray | None = None, copy: bool = True) -> np.ndarray:
         """The frame as linear colours, (height, width, 3) float32 (a new array).
 
         Only the image tiles whose recorded reads meet store tiles changed
@@ -281,6 +290,14 @@ class Tracer:
         ``full``; the result is bit-identical to a full trace.  ``lights``
         are the light stores the shading looks shadows up in (any ``bit0``:
         the tracer sets it).
+
+        ``select`` ((height, width) uint8, non-zero where a pixel is traced):
+        only those pixels of the tiles to trace are traced (adaptive
+        anti-aliasing's base samples); the tiles' read sets start anew all
+        the same, so their other pixels are no longer kept up to date (trace
+        them with :meth:`trace_more`).  The tiles traced are
+        :attr:`last_traced`.  ``copy`` False returns the tracer's own image
+        (read it before the next trace; do not write it).
         """
         v = self.view
         th, tw = self._tile_grid
@@ -301,19 +318,50 @@ class Tracer:
             todo = todo[_interleave(todo.size)]
         self._update_pyramid(store)
         self.last_retraced_tiles = int(todo.size)
-        if todo.size:
-            split_run(todo.size, lambda a, b: RK.trace_tiles(*self.kernel_arguments(todo[a:b], store, meshes, shading,
-                                                                                    lights)))
+        self.last_traced = todo
+        opts = self._opts if select is None else self._opts._replace(select=np.ascontiguousarray(select, np.uint8))
+        self._run(todo, store, meshes, shading, lights, opts)
         self._dirty = np.zeros(th * tw, bool)
         self._light_dirty[:] = False
-        return self._image.copy()
+        return self._image.copy() if copy else self._image
+
+    def _run(self, todo, store, meshes, shading, lights, opts) -> None:
+        if todo.size:
+            split_run(todo.size, lambda a, b: RK.trace_tiles(*self.kernel_arguments(todo[a:b], store, meshes, shading,
+                                                                                    lights, opts)))
+
+    def trace_more(self, store: StoreArrays, meshes: MeshTable, shading: Shading, lights: LightStoreArrays,
+                   select: np.ndarray) -> None:
+        """Trace the pixels ``select`` names ((height, width), non-zero) as well,
+        after :meth:`trace` of the same frame: the image tiles that hold any,
+        their reads added to the tiles' read sets (so a later change that
+        meets what these pixels read traces their tiles again).
+
+        The image is :attr:`image`; the tiles traced are :attr:`last_traced`.
+        """
+        v = self.view
+        twi, thi = -(-v.width // RK.IMAGE_TILE), -(-v.height // RK.IMAGE_TILE)
+        t = RK.IMAGE_TILE
+        mask = np.zeros((thi * t, twi * t), bool)
+        mask[:v.height, :v.width] = select
+        todo = np.flatnonzero(mask.reshape(thi, t, twi, t).any(axis=(1, 3))).astype(np.int64)
+        todo = todo[_interleave(todo.size)]
+        self.last_traced = todo
+        opts = self._opts._replace(select=np.ascontiguousarray(select, np.uint8), accumulate=1)
+        self._run(todo, store, meshes, shading, lights, opts)
+
+    @property
+    def image(self) -> np.ndarray:
+        """The tracer's image as the last trace left it (its own array: do not write it)."""
+        return self._image
 
     def kernel_arguments(self, tiles: np.ndarray, store: StoreArrays, meshes: MeshTable, shading: Shading,
-                         lights: LightStoreArrays) -> tuple:
+                         lights: LightStoreArrays, opts: TraceOptions | None = None) -> tuple:
         """The arguments of :func:`~engine.trace._refract_kernels.trace_tiles`
         that trace the image tiles ``tiles`` (int64) of the current frame
         into this tracer's image, chain lengths and read sets, over its depth
-        pyramid as it stands, with a ray stack of their own.
+        pyramid as it stands, with a ray stack of their own; ``opts``: the
+        tracer's options, or these (adaptive anti-aliasing's pixel selection).
 
         The one place they are put together: :meth:`trace` calls the kernel
         with them, and the compile helper compiles it for their types
@@ -321,7 +369,8 @@ class Tracer:
         """
         gh, gw, _ = self._read_grid
         rows = RK.stack_rows.py_func(int(shading.max_depth))  # the chain's ray stack
-        return (tiles, store, self._pyramid, meshes, self._params, shading, self._opts, lights._replace(bit0=gh * gw),
+        opts = self._opts if opts is None else opts
+        return (tiles, store, self._pyramid, meshes, self._params, shading, opts, lights._replace(bit0=gh * gw),
                 self._image, self.last_depth, self._reads, np.zeros((rows, RK.SCRATCH_COLS)))
 
     def trace_pixel(self, store: StoreArrays, meshes: MeshTable, shading: Shading, lights: LightStoreArrays,

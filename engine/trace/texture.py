@@ -7,7 +7,8 @@ of images):
 ``tex_atlas`` : ndarray of shape (T, 3), float32
     The texels of every texture, one texture after another, each row major
     (texel (x, y) of texture k is row ``offset_k + y * W_k + x``), as linear
-    floats: 8-bit values / 255 (:func:`engine.trace.environment.load_image`).
+    floats: integer values / their type's maximum, sRGB-decoded where the
+    texture's ``colorspace`` is ``"srgb"`` (:func:`engine.trace.environment.load_image`).
     A (1, 3) zero dummy when the scene has no texture.
 ``tex_table`` : ndarray of shape (K, TEX_COLS), int64
     Per texture: ``[TEX_OFFSET]`` its first row in the atlas, ``[TEX_W]``
@@ -36,7 +37,7 @@ import os
 import numpy as np
 
 from engine.jit import njit_inline
-from engine.trace.environment import load_image
+from engine.trace.environment import is_float_image, load_image
 
 TEX_OFFSET, TEX_W, TEX_H = range(3)
 TEX_COLS = 3
@@ -48,14 +49,15 @@ _WHITE = (1.0, 1.0, 1.0)
 
 
 def texture_key(texture) -> tuple:
-    """What decides a texture's texels: (path, glTF image or None, colorspace, factor)."""
-    return (texture.path, getattr(texture, "image", None), getattr(texture, "colorspace", "linear"),
+    """What decides a texture's texels: (path, glTF image or None, colorspace, factor);
+    colorspace None: the format's default (a scene not validated)."""
+    return (texture.path, getattr(texture, "image", None), getattr(texture, "colorspace", None),
             tuple(getattr(texture, "factor", _WHITE)))
 
 
 def texture_keys(materials) -> tuple[tuple, ...]:
-    """The distinct :func:`texture_key` of ``materials``, in first-seen order:
-    texture k is the k-th."""
+    """The distinct :func:`texture_key` of ``materials`` (a sequence of
+    :class:`engine.scene.Material`), in first-seen order: texture k is the k-th."""
     seen: dict[tuple, None] = {}
     for m in materials:
         if m.texture is not None:
@@ -63,34 +65,41 @@ def texture_keys(materials) -> tuple[tuple, ...]:
     return tuple(seen)
 
 
-def texture_image(key: tuple) -> np.ndarray:
+def texture_paths(materials) -> tuple[str, ...]:
+    """The image (or glTF) file of each texture of :func:`texture_keys`."""
+    return tuple(key[0] for key in texture_keys(materials))
+
+
+def _resolved(key: tuple, fmt: int) -> tuple:
+    """``key`` with a colorspace of None replaced by format ``fmt``'s default for
+    its image (:func:`engine.scene.formats.default_colorspace`; a glTF file's
+    images are PNG or JPEG, integers)."""
+    path, image, colorspace, factor = key
+    if colorspace is None:
+        from engine.scene.formats import default_colorspace
+
+        colorspace = default_colorspace(fmt, image is None and is_float_image(path))
+    return path, image, colorspace, factor
+
+
+def texture_image(key: tuple, fmt: int = 1) -> np.ndarray:
     """The texels of one :func:`texture_key`, (H, W, 3) float32: the image file
     (:func:`engine.trace.environment.load_image`) or the glTF file's image
-    (:meth:`engine.scene.gltf.Asset.image`), times ``factor``."""
-    path, image, _colorspace, factor = key
+    (:meth:`engine.scene.gltf.Asset.image`), decoded by its colorspace, times
+    ``factor`` (glTF's baseColorFactor multiplies the linear colour)."""
+    path, image, colorspace, factor = _resolved(key, fmt)
     if image is None:
-        img = load_image(path)
+        img = load_image(path, colorspace)
     else:
         from engine.scene.gltf import read_gltf
 
-        img = read_gltf(path).image(image)
+        img = read_gltf(path).image(image, colorspace)
     if tuple(factor) != _WHITE:
         img = (img.astype(np.float64) * np.asarray(factor, np.float64)).astype(np.float32)
     return img
 
 
-def texture_paths(materials) -> tuple[str, ...]:
-    """The distinct texture paths of ``materials`` (a sequence of
-    :class:`engine.scene.Material`), in first-seen order: texture k is the
-    k-th."""
-    seen: dict[str, None] = {}
-    for m in materials:
-        if m.texture is not None:
-            seen.setdefault(m.texture.path, None)
-    return tuple(seen)
-
-
-def texture_arrays(materials) -> tuple[np.ndarray, np.ndarray]:
+def texture_arrays(materials, fmt: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """The atlas and table of the textures of ``materials`` (module docstring).
 
     Images are decoded once per file (:func:`engine.trace.environment.load_image`
@@ -99,6 +108,10 @@ def texture_arrays(materials) -> tuple[np.ndarray, np.ndarray]:
     that only key a ``repeat`` neither copy the atlas nor compare it
     element by element (:meth:`engine.trace.shade.Shading.same_as`).
 
+    A texture whose ``colorspace`` is None (a scene not validated) gets the
+    default of format ``fmt`` for its image
+    (:func:`engine.scene.formats.default_colorspace`).
+
     Returns
     -------
     tex_atlas : ndarray of shape (T, 3), float32
@@ -106,10 +119,12 @@ def texture_arrays(materials) -> tuple[np.ndarray, np.ndarray]:
     """
     keys = texture_keys(materials)
     stamps = []
+    resolved = []
     for key in keys:
         st = os.stat(key[0])
         stamps.append((st.st_size, st.st_mtime_ns))
-    return _atlas(keys, tuple(stamps))
+        resolved.append(_resolved(key, fmt))
+    return _atlas(tuple(resolved), tuple(stamps))
 
 
 @functools.lru_cache(maxsize=4)

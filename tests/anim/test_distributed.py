@@ -29,7 +29,7 @@ SPIN = ROOT / "tests" / "data" / "anim" / "spin.py"  # a scene module with a lam
 
 def memory_frames(scene, start=0, stop=None):
     """The single-process reference: one driver, one full build at ``start``."""
-    return [to_uint8(image) for _, image, _ in Driver(scene).frames(start, stop)]
+    return [to_uint8(image, scene.view, scene.exposure) for _, image, _ in Driver(scene).frames(start, stop)]
 
 
 @pytest.fixture(scope="module")

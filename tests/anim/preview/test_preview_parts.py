@@ -30,7 +30,7 @@ def elevation(camera) -> float:
 def test_the_identity_orbit_gives_the_camera_itself():
     assert Orbit().apply(CAMERA) is CAMERA
     scene = Scene(camera=CAMERA)
-    assert OrbitTimeline(scene).at(0.0).camera == CAMERA
+    assert OrbitTimeline(scene).at(0.0).camera == scene.camera  # the camera with its format's defaults
 
 
 @settings(max_examples=60, deadline=None)

@@ -159,7 +159,8 @@ ROUGH = 0.3
 
 def _twin(tmp_path) -> tuple[Path, Path]:
     """One scene written twice: as ``model.glb`` and as ``model.toml`` with PLY and PNG
-    files, the TOML's values taken from docs/scene-format.md's mapping rules."""
+    files, the TOML's values taken from docs/scene-format.md's mapping rules (a glTF
+    file alone takes format 2's defaults, so the TOML is format 2)."""
     png = png_bytes(tiles(32, 4))
     (tmp_path / "tiles.png").write_bytes(png)
     b = Builder()
@@ -195,7 +196,7 @@ def _twin(tmp_path) -> tuple[Path, Path]:
     absorption = [-math.log(c) / 2.0 for c in (0.8, 0.9, 0.95)]
     vec = lambda v: "[" + ", ".join(repr(float(x)) for x in v) + "]"  # noqa: E731
     toml = f"""
-format = 1
+format = 2
 [scene]
 name = "model"
 [camera]
@@ -265,7 +266,9 @@ def test_gltf_renders_as_the_same_toml_and_ply(tmp_path):
     image_a = Renderer(replace(a, camera=replace(a.camera, **size))).render()
     image_b = Renderer(replace(b, camera=replace(b.camera, **size))).render()
     assert np.array_equal(image_a, image_b)
-    assert image_a.std() > 0.02  # a picture, not a blank
+    from engine.color import display
+
+    assert a.view == "srgb" and display(image_a, a.view, a.exposure).std() > 0.02  # a picture, not a blank
 
 
 # ---------------------------------------------------------------- animation
@@ -602,8 +605,10 @@ def test_gltf_textures_are_srgb_times_the_base_colour(tmp_path):
     assert (tex.colorspace, tex.factor, tex.image) == ("srgb", (0.5, 1.0, 0.25), 0)
     from engine.trace.texture import texture_image, texture_key
 
-    np.testing.assert_allclose(texture_image(texture_key(tex)),
-                               tiles(8, 2) / 255.0 * np.array([0.5, 1.0, 0.25]), rtol=1e-6)
+    v = tiles(8, 2) / 255.0
+    linear = np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)  # the sRGB standard's decoding
+    np.testing.assert_allclose(texture_image(texture_key(tex)), linear * np.array([0.5, 1.0, 0.25]),
+                               rtol=1e-5, atol=1e-7)
 
 
 def test_glb_header_length_beyond_the_file(tmp_path):
