@@ -37,10 +37,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine.camera import View, block_mean, sample_view_of, samples_of, view_of
+from engine.camera import View, ViewArrays, block_mean, sample_view_of, samples_of, view_of
 from engine.trace.environment import environment_arrays
 from engine.store.meshpool import MeshPool, MeshTable
-from engine.store.raster import backproject, emit, mesh_arrays, prepare, surface_mesh
+from engine.store.raster import (backproject, emit_balanced, mesh_arrays, prepare_rows, run_sizes, surface_mesh,
+                                 surface_meshes, to_view_elementwise)
 from engine.trace.refract import (DEFAULT_HIT_TEST, DEPTH_MARGIN, HIT_TESTS, ChainPoint, Shading, StoreArrays, Tracer,
                             check_hit_test)
 from engine.scene import Scene, Surface
@@ -84,15 +85,20 @@ class Update(NamedTuple):
     rebuilt : bool
         The store was built from scratch.
     surfaces : tuple of int
-        The surfaces (indices) re-tessellated: every visible one after a rebuild.
+        The surfaces (indices) whose points were made anew: every visible
+        one after a rebuild.
     removed, inserted : int
         Points taken out of and put into the store.
+    tessellated : tuple of int
+        Of ``surfaces``, those tessellated anew; a rebuild keeps the mesh of
+        a surface that is the very object the mesh pool holds it for.
     """
 
     rebuilt: bool
     surfaces: tuple[int, ...]
     removed: int
     inserted: int
+    tessellated: tuple[int, ...] = ()
 
 
 class Renderer:
@@ -131,6 +137,7 @@ class Renderer:
         self.precision = np.dtype(precision)
         self.store = None
         self.meshes = MeshPool()
+        self._pooled: dict[int, Surface] = {}  # surface index -> the surface object whose mesh the pool holds
         self.tracer = None
         self.shadows = None
         self._shading = None
@@ -199,8 +206,13 @@ class Renderer:
         self._shading = shading
 
     def rebuild(self, scene: Scene, changed: list[int] | None = None) -> Update:
-        """Full build: every visible surface, the store and the mesh pool from scratch.
+        """Full build: the store of every visible surface from scratch.
 
+        The mesh pool keeps the mesh of a surface that is the very object
+        it was made for (a surface object is immutable); every other visible
+        surface is tessellated, all of them in one batch
+        (:func:`engine.store.raster.surface_meshes`).  Then every triangle
+        of the pool is back-projected in one pass, straight into the store.
         ``changed`` (the surfaces whose geometry changed, if known) lets the
         light stores keep what does not depend on the camera.
         """
@@ -211,27 +223,47 @@ class Renderer:
         size = (self.view.store_width, self.view.store_height)
         if self.store is None or (self.store.width, self.store.height) != size:
             self.store = Store(*size, precision=self.precision)
-        self.meshes.clear()
-        prepared, meshes = {}, {}
-        for k, s in enumerate(scene.surfaces):
-            if s.visible:
-                mesh = meshes[k] = surface_mesh(s)
-                self.meshes.insert(k, mesh)
-                prepared[k] = prepare(self.view, mesh)
-        # points go straight from the rasteriser into the store's pool
-        self.store.build_direct({k: p.n for k, p in prepared.items()},
-                                lambda k, views: emit(prepared[k], views))
+        tessellated = self._pool_meshes(scene)
+        vtx, tris, faces, mid0 = self.meshes.rows()
+        sids, t0, nt = self.meshes.runs()
+        prep = prepare_rows(to_view_elementwise(self.view, vtx[:, 0:3]), ViewArrays.of(self.view), vtx, tris,
+                            faces, mid0, self.view.eye)
+        sizes = run_sizes(prep.counts, t0, nt)
+
+        def fill(views):
+            # points go straight from the rasteriser into the store's pool
+            emit_balanced(prep, views)
+            views.tri[...] -= np.repeat(t0.astype(np.int32), sizes)  # the surface's own triangle index
+
+        self.store.build_runs(sids, sizes, fill)
         self.tracer = Tracer(self.view, self.hit_test)
         self.set_tables(scene)
-        self._sync_shadows(meshes if changed is None else {k: meshes[k] for k in changed if k in meshes},
-                           None, changed)
-        return Update(True, tuple(prepared), removed, self.store.npoints)
+        self._sync_shadows(None, None, changed)
+        return Update(True, tuple(sorted(self._pooled)), removed, self.store.npoints, tessellated)
 
-    def _sync_shadows(self, meshes: dict, receivers: dict | None, changed: list[int] | None) -> None:
+    def _pool_meshes(self, scene: Scene) -> tuple[int, ...]:
+        """Bring the mesh pool to the visible surfaces of ``scene``; the
+        surfaces tessellated (in one batch)."""
+        surfaces = scene.surfaces
+        keep = {k for k, s in self._pooled.items() if k < len(surfaces) and surfaces[k] is s and s.visible}
+        if not keep:
+            self.meshes.clear()
+        else:
+            for k in [k for k in self._pooled if k not in keep]:
+                self.meshes.remove(k)
+        self._pooled = {k: self._pooled[k] for k in sorted(keep)}
+        new = [k for k, s in enumerate(surfaces) if s.visible and k not in keep]
+        if new:
+            self.meshes.insert_many(new, surface_meshes([surfaces[k] for k in new]))
+            self._pooled.update((k, surfaces[k]) for k in new)
+        return tuple(new)
+
+    def _sync_shadows(self, meshes: dict | None, receivers: dict | None, changed: list[int] | None) -> None:
         """Bring the light stores to ``self.scene`` (see
         :meth:`engine.trace.shadow.ShadowStores.sync`) and tell the tracer what they changed.
 
-        ``receivers`` None: every surface's points changed (a new store).
+        ``meshes``: those of the changed surfaces if at hand (else the mesh
+        pool's); ``receivers`` None: every surface's points changed (a new store).
         """
         scene = self.scene
         if not (scene.shadows and scene.lights):
@@ -240,14 +272,12 @@ class Renderer:
             return
         if self.shadows is None or self.shadows.R != scene.shadow_resolution:
             self.shadows = ShadowStores(scene.shadow_resolution, self.precision)
-            if changed is not None:  # a new light store needs every surface
-                meshes = {k: surface_mesh(s) for k, s in enumerate(scene.surfaces) if s.visible}
-                changed = None
+            changed = None  # a new light store needs every surface
             receivers = None
         if receivers is None:  # every surface's points are new: their bounds in one pass over the store
             self.shadows.receivers_of_store(scene, self.store)
             receivers = {}
-        rebuilt, pixels = self.shadows.sync(scene, meshes, receivers, changed)
+        rebuilt, pixels = self.shadows.sync(scene, self.meshes, receivers, changed, meshes)
         self.tracer.set_light_grid(self.shadows.R, self.shadows.read_bits())
         if rebuilt:
             self.tracer.invalidate()
@@ -263,13 +293,16 @@ class Renderer:
             removed = int(handles.size)
             self.tracer.mark_pixels(self.store.pix[handles])
             self.store.remove(index)
+        if index in self.meshes:
             self.meshes.remove(index)
+        self._pooled.pop(index, None)
         inserted = 0
         meshes, receivers = {}, {index: np.zeros((0, 3))}
         if surface.visible:
             batch, mesh = surface_points_and_mesh(self.view, surface, self.precision)
             self.store.insert(index, batch)
             self.meshes.insert(index, mesh)
+            self._pooled[index] = surface
             self.tracer.mark_pixels(batch.pix)
             inserted = len(batch)
             meshes[index], receivers[index] = mesh, batch.pos

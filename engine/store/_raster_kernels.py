@@ -37,6 +37,25 @@ negligible): three zero edge values would bound each exact (vb x vc).d, ...
 by about 30u r^2 |d|_inf (the rounding errors of the cross and dot
 products), hence by Cramer's rule |det M| by about 90u r^3 and the computed
 |det| by about 120u r^3 < 1e-13 r^3.
+
+Tight boxes.  :func:`_bbox` pads the projected box by a pixel for
+rounding; most of a small, far object's triangles cover no pixel centre,
+and testing that padded box was most of their cost.  Where every vertex has
+z >= near (1 + 1e-12), every projected coordinate is within 1e6 pixels and
+|det| >= 1e-12 r^3, :func:`_tight_box` keeps only the centres within
+:data:`TIGHT` of the vertices' projected box P, which holds every centre
+the edge tests accept: for a pixel ray d, the computed edge values differ
+from the exact ones by at most about 10u r^2 |d|_1 (the cross products and
+the dot product), so an accepted d has exact lambda_k >= -10u r^2 |d|_1 /
+|det| (|det| within 1 % of the computed one); d = sum_k lambda_k v_k makes
+the projection of d the affine combination sum_k mu_k p_k of the projected
+vertices p_k, mu_k = lambda_k z_k (sum 1), whose negative parts sum to at
+most 31u (r^3 / |det|) |d|_1 =: e, and such a combination lies within
+e * extent(P) of P.  The kernel takes the box only if that bound (3.4e-15
+(r^3 / |det|) |d|_1 (extent + 1e-6), |d|_1 bounded over the padded box) is
+at most TIGHT / 2; the projections themselves are off by less than 1e-9
+pixels.  So the same pixels are accepted, in the same order, and a
+triangle whose tight box holds no centre is done before its first row.
 """
 
 import math
@@ -58,7 +77,8 @@ SPREAD_FREE = 2.0
 SPREAD_EDGE_ON = 127
 
 class Triangles(NamedTuple):
-    """One surface's triangles and what its points interpolate.
+    """Triangles and what their points interpolate: one surface's, or a
+    table of many (the mesh pool's, :func:`engine.store.raster.prepare_table`).
 
     Attributes
     ----------
@@ -66,16 +86,17 @@ class Triangles(NamedTuple):
         Vertices in view coordinates (coverage and depth).
     tris : ndarray of shape (T, 3), int32
         Vertex rows of each triangle.
-    pos, nrm : ndarray of shape (V, 3), float64
-        World positions and normals of the vertices.
-    uv : ndarray of shape (V, 2), float64
     vtx : ndarray of shape (V, V_COLS), float64
-        The same vertices as rows of position, normal, (u, v) and bend
-        (Phong tessellation's blend, :data:`engine.kinds.tessellate.CURVED`, 0
-        for a flat triangle): what :mod:`engine.store._curved_kernels` reads.
-    mids : ndarray of shape (T, 9), float64
+        The same vertices as rows of world position, unit normal, (u, v) and
+        bend (Phong tessellation's blend, :data:`engine.kinds.tessellate.CURVED`,
+        0 for a flat triangle): what the points interpolate and what
+        :mod:`engine.store._curved_kernels` reads.
+    mids : ndarray of shape (T, M), float64
         Each triangle's edge-midpoint normals
-        (:func:`engine.store._curved_kernels.mid_normals`).
+        (:func:`engine.store._curved_kernels.mid_normals`) in columns
+        ``mid0 : mid0 + 9`` (a mesh's own (T, 9), or the mesh pool's face
+        rows).
+    mid0 : int
     eye : ndarray of shape (3,), float64
         The eye in world coordinates (front or back face; the rays along
         which curved points move).
@@ -83,11 +104,9 @@ class Triangles(NamedTuple):
 
     v: np.ndarray
     tris: np.ndarray
-    pos: np.ndarray
-    nrm: np.ndarray
-    uv: np.ndarray
     vtx: np.ndarray
     mids: np.ndarray
+    mid0: int
     eye: np.ndarray
 
 
@@ -148,6 +167,51 @@ def _bbox(v, tri, view):
     j0 = max(0, int(math.floor(ymin - 0.5)) - 1) if ymin > -1e9 else 0
     j1 = min(height - 1, int(math.ceil(ymax - 0.5)) + 1) if ymax < 1e9 else height - 1
     return i0, i1, j0, j1
+
+
+#: "Tight boxes" (module docstring): pixel centres within this many pixels
+#: of the projected vertices' box are tested, when the rounding bound allows.
+TIGHT = 2.0 ** -10
+
+
+@njit_sub
+def _tight_box(v, tri, view, box, r, det, xy):
+    """``box`` (i0, i1, j0, j1) narrowed to the pixel centres within
+    :data:`TIGHT` of the box of the triangle's projected vertices, where the
+    module docstring's bound ("Tight boxes") holds; else ``box`` as it is.
+
+    ``r`` is the largest |view coordinate| of the vertices, ``det`` their
+    determinant and ``xy`` bounds |x| + |y| of the pixel centres of ``box``
+    on the plane z = 1.
+    """
+    i0, i1, j0, j1 = box
+    a, b, gx, gy, s = view.a, view.b, view.guard_x, view.guard_y, view.s
+    xmin = 1e300
+    xmax = -1e300
+    ymin = 1e300
+    ymax = -1e300
+    for k in range(3):
+        p = tri[k]
+        z = v[p, 2]
+        if not z >= NEAR * (1.0 + 1e-12):  # also NaN: the near plane clips, keep the box
+            return box
+        X = (v[p, 0] / z + a) / s + gx
+        Y = (b - v[p, 1] / z) / s + gy
+        xmin = min(xmin, X)
+        xmax = max(xmax, X)
+        ymin = min(ymin, Y)
+        ymax = max(ymax, Y)
+    if not max(abs(xmin), abs(xmax), abs(ymin), abs(ymax)) <= 1e6:
+        return box
+    r3 = r * r * r
+    if not abs(det) >= 1e-12 * r3:  # also inf and NaN
+        return box
+    # how far outside the vertices' box a centre the edge tests accept can lie
+    slip = 3.4e-15 * (r3 / abs(det)) * (1.0 + xy) * (max(xmax - xmin, ymax - ymin) + 1e-6)
+    if not slip <= 0.5 * TIGHT:
+        return box
+    return (max(i0, int(math.ceil(xmin - TIGHT - 0.5))), min(i1, int(math.floor(xmax + TIGHT - 0.5))),
+            max(j0, int(math.ceil(ymin - TIGHT - 0.5))), min(j1, int(math.floor(ymax + TIGHT - 0.5))))
 
 
 @njit_inline
@@ -248,7 +312,8 @@ def _triangle(src, view, t, out, out_start, limit):
         without writing.
     """
     write = limit >= 0
-    v, tris, wpos, nrm, uv, vtx, eye = src.v, src.tris, src.pos, src.nrm, src.uv, src.vtx, src.eye
+    # world positions, normals and (u, v) are columns of the vertex rows (V_POS, V_NRM, V_UV)
+    v, tris, vtx, eye = src.v, src.tris, src.vtx, src.eye
     a, b, gx, gy, s, near = view.a, view.b, view.guard_x, view.guard_y, view.s, NEAR
     width = view.store_width
     o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri = (out.pix, out.z, out.pos, out.nrm, out.uv,
@@ -258,13 +323,14 @@ def _triangle(src, view, t, out, out_start, limit):
     curved = vtx[ia, V_BEND] > 0.0 or vtx[ib, V_BEND] > 0.0 or vtx[ic, V_BEND] > 0.0
     fnx = fny = fnz = 0.0
     if curved:  # the face normal in world coordinates
-        e1x, e1y, e1z = wpos[ib, 0] - wpos[ia, 0], wpos[ib, 1] - wpos[ia, 1], wpos[ib, 2] - wpos[ia, 2]
-        e2x, e2y, e2z = wpos[ic, 0] - wpos[ia, 0], wpos[ic, 1] - wpos[ia, 1], wpos[ic, 2] - wpos[ia, 2]
+        e1x, e1y, e1z = vtx[ib, 0] - vtx[ia, 0], vtx[ib, 1] - vtx[ia, 1], vtx[ib, 2] - vtx[ia, 2]
+        e2x, e2y, e2z = vtx[ic, 0] - vtx[ia, 0], vtx[ic, 1] - vtx[ia, 1], vtx[ic, 2] - vtx[ia, 2]
         fnx, fny, fnz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
         curved = fnx * fnx + fny * fny + fnz * fnz > 0.0
-    m = src.mids
+    m, m0 = src.mids, src.mid0
     ct = CurvedTriangle(vtx, ia, ib, ic, (fnx, fny, fnz),
-                        (m[t, 0], m[t, 1], m[t, 2], m[t, 3], m[t, 4], m[t, 5], m[t, 6], m[t, 7], m[t, 8]))
+                        (m[t, m0], m[t, m0 + 1], m[t, m0 + 2], m[t, m0 + 3], m[t, m0 + 4], m[t, m0 + 5],
+                         m[t, m0 + 6], m[t, m0 + 7], m[t, m0 + 8]))
     e3 = (eye[0], eye[1], eye[2])
     ax, ay, az = v[ia, 0], v[ia, 1], v[ia, 2]
     bx, by, bz = v[ib, 0], v[ib, 1], v[ib, 2]
@@ -290,6 +356,12 @@ def _triangle(src, view, t, out, out_start, limit):
     spans = (abs(nax) * xm + abs(nay) * ym + abs(naz) < 1e300
              and abs(nbx) * xm + abs(nby) * ym + abs(nbz) < 1e300
              and abs(ncx) * xm + abs(ncy) * ym + abs(ncz) < 1e300)
+    r = max(abs(ax), abs(ay), abs(az), abs(bx), abs(by), abs(bz), abs(cx), abs(cy), abs(cz))
+    # only the pixels the triangle can accept (module docstring, "Tight boxes"):
+    # most of a small object's triangles hold no pixel centre at all
+    i0, i1, j0, j1 = _tight_box(v, tri, view, (i0, i1, j0, j1), r, det, xm + ym)
+    if i0 > i1 or j0 > j1:
+        return 0
     na, nb, nc = (nax, nay, naz), (nbx, nby, nbz), (ncx, ncy, ncz)
     wa, wb, wc = (wax, way, waz), (wbx, wby, wbz), (wcx, wcy, wcz)
     ga0, ga1 = _crossing(na, view)
@@ -297,7 +369,6 @@ def _triangle(src, view, t, out, out_start, limit):
     gc0, gc1 = _crossing(nc, view)
     # whether the counting pass may take every pixel of a span as a point
     # (module docstring, "Counting")
-    r = max(abs(ax), abs(ay), abs(az), abs(bx), abs(by), abs(bz), abs(cx), abs(cy), abs(cz))
     whole = (not write and spans and near >= 1e-100 and min(az, bz, cz) >= near * (1.0 + 1e-12)
              and abs(det) > 1e-13 * r * r * r)
     n = 0
@@ -333,19 +404,19 @@ def _triangle(src, view, t, out, out_start, limit):
                 k = out_start + n
                 o_pix[k] = j * width + i
                 o_z[k] = z
-                px = la * wpos[ia, 0] + lb * wpos[ib, 0] + lc * wpos[ic, 0]
-                py = la * wpos[ia, 1] + lb * wpos[ib, 1] + lc * wpos[ic, 1]
-                pz = la * wpos[ia, 2] + lb * wpos[ib, 2] + lc * wpos[ic, 2]
-                qx = la * nrm[ia, 0] + lb * nrm[ib, 0] + lc * nrm[ic, 0]
-                qy = la * nrm[ia, 1] + lb * nrm[ib, 1] + lc * nrm[ic, 1]
-                qz = la * nrm[ia, 2] + lb * nrm[ib, 2] + lc * nrm[ic, 2]
+                px = la * vtx[ia, 0] + lb * vtx[ib, 0] + lc * vtx[ic, 0]
+                py = la * vtx[ia, 1] + lb * vtx[ib, 1] + lc * vtx[ic, 1]
+                pz = la * vtx[ia, 2] + lb * vtx[ib, 2] + lc * vtx[ic, 2]
+                qx = la * vtx[ia, 3] + lb * vtx[ib, 3] + lc * vtx[ic, 3]
+                qy = la * vtx[ia, 4] + lb * vtx[ib, 4] + lc * vtx[ic, 4]
+                qz = la * vtx[ia, 5] + lb * vtx[ib, 5] + lc * vtx[ic, 5]
                 ql = math.sqrt(qx * qx + qy * qy + qz * qz)
                 if ql > 0.0:
                     qx /= ql
                     qy /= ql
                     qz /= ql
-                hu = la * uv[ia, 0] + lb * uv[ib, 0] + lc * uv[ic, 0]
-                hv = la * uv[ia, 1] + lb * uv[ib, 1] + lc * uv[ic, 1]
+                hu = la * vtx[ia, 6] + lb * vtx[ib, 6] + lc * vtx[ic, 6]
+                hv = la * vtx[ia, 7] + lb * vtx[ib, 7] + lc * vtx[ic, 7]
                 if curved:
                     # along the pixel's ray from the eye onto the curved surface: the
                     # point, its normal and (u, v) there
@@ -355,8 +426,8 @@ def _triangle(src, view, t, out, out_start, limit):
                     px, py, pz = eye[0] + f * dx, eye[1] + f * dy, eye[2] + f * dz
                     z *= f
                     o_z[k] = z
-                    hu = min(max(ma * uv[ia, 0] + mb * uv[ib, 0] + mc * uv[ic, 0], 0.0), 1.0)
-                    hv = min(max(ma * uv[ia, 1] + mb * uv[ib, 1] + mc * uv[ic, 1], 0.0), 1.0)
+                    hu = min(max(ma * vtx[ia, 6] + mb * vtx[ib, 6] + mc * vtx[ic, 6], 0.0), 1.0)
+                    hv = min(max(ma * vtx[ia, 7] + mb * vtx[ib, 7] + mc * vtx[ic, 7], 0.0), 1.0)
                 o_pos[k, 0] = px
                 o_pos[k, 1] = py
                 o_pos[k, 2] = pz
@@ -386,7 +457,10 @@ def raster_points(src, view, counts, offsets, out, t0, t1, emit):
     compiled for it cost a cold start about a second), and ``offsets`` is
     not read.  Emitting returns the number of those triangles whose points
     found differ from ``counts`` (0 unless the two passes disagree; none is
-    written past its own slots either way).  One kernel, with one call of
+    written past its own slots either way); it skips the triangles counted
+    empty (most of a small, far object's): counting takes every pixel the
+    emitting pass could keep, so those have none.  A triangle whose ``counts``
+    entry is set to 0 (a table's stale rows) is skipped alike.  One kernel, with one call of
     :func:`_triangle`, for both passes: each kernel that links it
     re-optimises and re-emits it, which cost a cold start 1-1.5 s.
     Serial: :func:`engine.store.raster.prepare` and :func:`engine.store.raster.emit` run
@@ -394,6 +468,8 @@ def raster_points(src, view, counts, offsets, out, t0, t1, emit):
     """
     bad = 0
     for t in range(t0, t1):
+        if emit and counts[t] == 0:
+            continue  # counting never finds fewer points than emitting
         start = offsets[t] if emit else np.int64(0)
         limit = counts[t] if emit else np.int64(-1)
         n = _triangle(src, view, np.int64(t), out, start, limit)

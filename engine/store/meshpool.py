@@ -23,10 +23,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from engine.kinds.surfaces import Mesh
 from engine.trace import _refract_kernels as RK
 from engine.store._curved_kernels import V_BEND, V_COLS  # V_COLS: columns of a vertex row of MeshTable.v
 
-__all__ = ["V_COLS", "MeshPool", "MeshTable", "triangle_neighbours"]
+__all__ = ["V_COLS", "MeshPool", "MeshTable", "neighbours_many", "triangle_neighbours"]
 
 
 class MeshTable(NamedTuple):
@@ -110,6 +111,67 @@ def triangle_neighbours(pos: np.ndarray, tris: np.ndarray) -> np.ndarray:
     key = key[order]
     same = key[1:] == key[:-1]
     # a pair k, k + 1 of equal keys with no third: both ends differ from their outer neighbours
+    pair = same.copy()
+    pair[1:] &= ~same[:-1]
+    pair[:-1] &= ~same[1:]
+    k = np.nonzero(pair)[0]
+    e0, e1 = order[k], order[k + 1]
+    flat = out.reshape(-1)
+    flat[e0] = e1 // 3
+    flat[e1] = e0 // 3
+    return out
+
+
+def neighbours_many(pos: np.ndarray, tris: np.ndarray, nv: np.ndarray, nt: np.ndarray) -> np.ndarray:
+    """:func:`triangle_neighbours` of many surfaces at once, the same neighbours.
+
+    Parameters
+    ----------
+    pos : ndarray of shape (V, 3), float64
+        The surfaces' vertices one after the other (``nv`` each).
+    tris : ndarray of shape (T, 3), int32
+        Their triangles one after the other (``nt`` each), indexing ``pos``;
+        each surface's use only its own vertices.
+    nv, nt : ndarray of shape (S,), int64
+
+    Returns
+    -------
+    ndarray of shape (T, 3), int32
+        As :func:`triangle_neighbours`, with rows of ``tris``: each surface
+        welds its vertices by its own extent, and no edge joins two surfaces.
+    """
+    T = int(tris.shape[0])
+    out = np.full((T, 3), -1, np.int32)
+    if T == 0:
+        return out
+    pos = np.asarray(pos, np.float64)
+    S = nv.shape[0]
+    vsurf = np.repeat(np.arange(S), nv)
+    # each surface's extent: the largest side of its vertices' box (as triangle_neighbours)
+    extent = np.zeros(S)
+    held = nv > 0
+    if pos.shape[0]:
+        starts = (np.cumsum(nv) - nv)[held]  # runs of the surfaces with vertices, back to back
+        extent[held] = (np.maximum.reduceat(pos, starts) - np.minimum.reduceat(pos, starts)).max(axis=1)
+    scale = WELD * extent
+    q = np.zeros(pos.shape, np.int64)
+    big = np.repeat(extent > 0.0, nv)
+    q[big] = np.rint(pos[big] / np.repeat(scale, nv)[big][:, None]).astype(np.int64)
+    by = np.lexsort((q[:, 2], q[:, 1], q[:, 0], vsurf))
+    qs, ss = q[by], vsurf[by]
+    new = np.ones(by.size, np.int64)
+    new[1:] = (qs[1:] != qs[:-1]).any(axis=1) | (ss[1:] != ss[:-1])
+    weld = np.empty(by.size, np.int64)
+    weld[by] = np.cumsum(new) - 1
+    w = weld[np.asarray(tris, np.int64)]
+    a = w[:, [1, 2, 0]].reshape(-1)
+    b = w[:, [2, 0, 1]].reshape(-1)
+    key = np.minimum(a, b) * (int(weld.max()) + 1) + np.maximum(a, b)
+    flat_tri = (w[:, 0] == w[:, 1]) | (w[:, 1] == w[:, 2]) | (w[:, 2] == w[:, 0])
+    key = np.where(np.repeat(flat_tri, 3), -1 - np.arange(3 * T), key)
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    same = key[1:] == key[:-1]
     pair = same.copy()
     pair[1:] &= ~same[:-1]
     pair[:-1] &= ~same[1:]
@@ -283,10 +345,91 @@ class MeshPool:
         self._freed.pop(sid, None)
         self._write(sid, slot, mesh)
 
+    def insert_many(self, sids, batch) -> None:
+        """Store many surfaces' meshes in one block of rows.
+
+        The same rows, bit for bit, as :meth:`insert` of each surface's own
+        mesh (face normals, midpoint normals and neighbours are per
+        triangle, each surface welded on its own), placed one after the
+        other; a surface already stored is replaced.
+
+        Parameters
+        ----------
+        sids : sequence of int
+            The surfaces, in the batch's order.
+        batch : engine.store.raster.MeshBatch
+            Their meshes (:func:`engine.store.raster.surface_meshes`).
+        """
+        sids = [int(k) for k in sids]
+        if any(k < 0 for k in sids):
+            raise ValueError(f"surface index must be >= 0, got {min(sids)}")
+        for k in sids:
+            if k in self._slots:
+                self.remove(k)
+        mesh = batch.mesh
+        nv, nt = int(mesh.pos.shape[0]), int(mesh.tris.shape[0])
+        v0, t0 = self._take_block(nv, nt)
+        tris = np.ascontiguousarray(mesh.tris, np.int32)
+        self._write_rows(v0, t0, mesh, tris, neighbours_many(mesh.pos, tris, batch.nv, batch.nt))
+        vs, ts = np.cumsum(batch.nv) - batch.nv, np.cumsum(batch.nt) - batch.nt
+        starts = []
+        for k, sid in enumerate(sids):
+            sv, st = int(batch.nv[k]), int(batch.nt[k])
+            # an empty part starts at 0, as insert places it
+            slot = self._slots[sid] = _Slot(v0 + int(vs[k]) if sv else 0, sv, t0 + int(ts[k]) if st else 0, st)
+            starts.append(slot.t0)
+            self._freed.pop(sid, None)
+        if sids:
+            self._grow_offsets(max(sids))
+            self._tri_off[np.array(sids)] = starts
+            self._surfaces = max(self._surfaces, max(sids) + 1)
+
+    def _take_block(self, nv: int, nt: int) -> tuple[int, int]:
+        """Starts of ``nv`` vertex and ``nt`` triangle rows now taken (compacting if need be)."""
+        v0 = self._vx.take(nv) if nv else 0
+        t0 = self._tx.take(nt) if nt else 0
+        if v0 is None or t0 is None:
+            if v0 is not None and nv:
+                self._vx.give(v0, nv)
+            if t0 is not None and nt:
+                self._tx.give(t0, nt)
+            self._compact(nv, nt)
+            v0 = self._vx.take(nv) if nv else 0
+            t0 = self._tx.take(nt) if nt else 0
+        return v0, t0
+
+    def rows(self):
+        """(vertex rows (V, V_COLS), triangle rows (T, 3), face rows (T, N_COLS),
+        the face rows' first midpoint-normal column): the live arrays up to
+        the last used row, for back-projecting every stored surface at once
+        (:func:`engine.store.raster.prepare_rows`).
+
+        Triangle rows that no surface holds are (0, 0, 0), which meet no
+        pixel (:meth:`remove` clears them).
+        """
+        return self._v[:self._vx.tail], self._t[:self._tx.tail], self._n[:self._tx.tail], RK.N_MIDS
+
+    def runs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(surfaces, first triangle rows, triangles), each (S,) int64, of
+        the stored surfaces in the order of their triangle rows."""
+        order = sorted(self._slots.items(), key=lambda item: item[1].t0)
+        sids = np.array([k for k, _ in order], np.int64)
+        t0 = np.array([slot.t0 for _, slot in order], np.int64)
+        nt = np.array([slot.nt for _, slot in order], np.int64)
+        return sids, t0, nt
+
+    def mesh(self, sid: int):
+        """Surface ``sid``'s mesh as :meth:`insert` was given it (copies of its rows)."""
+        v0, nv, t0, nt = self._slots[int(sid)]
+        v = self._v[v0:v0 + nv]
+        return Mesh(v[:, 0:3].copy(), v[:, 3:6].copy(), v[:, 6:8].copy(),
+                    self._t[t0:t0 + nt] - np.int32(v0), v[:, V_BEND].copy(), self._n[t0:t0 + nt, RK.N_MIDS:].copy())
+
     def remove(self, sid: int) -> None:
         """Drop surface ``sid``'s mesh (KeyError if it is not stored)."""
         sid = int(sid)
         slot = self._slots.pop(sid)
+        self._t[slot.t0:slot.t0 + slot.nt] = 0  # a free triangle row meets no pixel (rows())
         self._vx.give(slot.v0, slot.nv)
         self._tx.give(slot.t0, slot.nt)
         self._tri_off[sid] = 0
@@ -294,6 +437,7 @@ class MeshPool:
 
     def clear(self) -> None:
         """Drop every mesh (the capacity stays)."""
+        self._t[:self._tx.tail] = 0  # free triangle rows meet no pixel (rows())
         self._slots.clear()
         self._freed.clear()
         self._vx.reset()
@@ -336,29 +480,35 @@ class MeshPool:
         return _Slot(v0, nv, t0, nt)
 
     def _write(self, sid: int, slot: _Slot, mesh) -> None:
-        pos, nrm, uv, tris, bend = mesh.pos, mesh.nrm, mesh.uv, mesh.tris, mesh.bend
-        v0, nv, t0, nt = slot
+        tris = np.ascontiguousarray(mesh.tris, np.int32)
+        self._write_rows(slot.v0, slot.t0, mesh, tris, triangle_neighbours(mesh.pos, tris) if slot.nt else None)
+        self._grow_offsets(sid)
+        self._tri_off[sid] = slot.t0
+        self._surfaces = max(self._surfaces, sid + 1)
+
+    def _write_rows(self, v0: int, t0: int, mesh, tris: np.ndarray, adj) -> None:
+        """Rows ``v0 :`` and ``t0 :`` from ``mesh`` (``tris`` its triangles as
+        int32, ``adj`` their neighbours, both indexing the mesh's own rows)."""
+        nv, nt = mesh.pos.shape[0], tris.shape[0]
         v = self._v[v0:v0 + nv]
         # the columns: position, normal, uv, bend
-        v[:, 0:3] = pos
-        v[:, 3:6] = nrm
-        v[:, 6:8] = uv
-        v[:, V_BEND] = bend
-        tris = np.ascontiguousarray(tris, np.int32)
+        v[:, 0:3] = mesh.pos
+        v[:, 3:6] = mesh.nrm
+        v[:, 6:8] = mesh.uv
+        v[:, V_BEND] = mesh.bend
         np.add(tris, np.int32(v0), out=self._t[t0:t0 + nt])
         if nt:
             # on the surface's own rows: per triangle the same arithmetic as
             # on a concatenation of every mesh, so the same bits
             self._n[t0:t0 + nt, :RK.N_MIDS] = RK.face_normals(v, tris)
             self._n[t0:t0 + nt, RK.N_MIDS:] = mesh.mids
-            adj = triangle_neighbours(pos, tris)
             self._adj[t0:t0 + nt] = np.where(adj >= 0, adj + np.int32(t0), np.int32(-1))
+
+    def _grow_offsets(self, sid: int) -> None:
         if sid >= self._tri_off.size:
             grown = np.zeros(max(2 * self._tri_off.size, sid + 1), np.int64)
             grown[:self._tri_off.size] = self._tri_off
             self._tri_off = grown
-        self._tri_off[sid] = t0
-        self._surfaces = max(self._surfaces, sid + 1)
 
     def _compact(self, nv: int, nt: int) -> None:
         """Move every surface's rows to the front of new arrays with room for

@@ -236,12 +236,7 @@ class Store:
         slices of length ``sizes[sid]``; ``sid`` and ``idx`` are set here), so
         no second copy of the points is ever held."""
         total = sum(sizes.values())
-        if total > self.capacity:
-            self._alloc_pool(total + total // 16 + 16, free_stack=False)
-        else:
-            self.sid[:] = -1
-        self.surfaces = {}
-        self._pixels = {}
+        self._start_build(total)
         start = 0
         for sid in sorted(sizes):
             n = sizes[sid]
@@ -253,6 +248,39 @@ class Store:
             np.subtract(handles, start, out=self.idx[sl])  # point index, no temporary
             self.surfaces[int(sid)] = handles
             start += n
+        self._finish_build(total)
+
+    def build_runs(self, sids: np.ndarray, sizes: np.ndarray, fill) -> None:
+        """Full rebuild where ``fill(views)`` writes every surface's points at
+        once: ``views`` is a :class:`PointBatch` of the pool's first
+        ``sizes.sum()`` slots, surface ``sids[k]``'s ``sizes[k]`` points the
+        k-th run of them, in its own point order (``sid`` and ``idx`` are
+        set here).  The same content as :meth:`build_direct`, for a table
+        of surfaces back-projected in one pass."""
+        sizes = np.asarray(sizes, np.int64)
+        total = int(sizes.sum())
+        self._start_build(total)
+        fill(PointBatch(self.pix[:total], self.z[:total], self.pos[:total], self.nrm[:total], self.uv[:total],
+                        self.flags[:total], self.tri[:total]))
+        starts = np.cumsum(sizes) - sizes
+        self.sid[:total] = np.repeat(np.asarray(sids, np.int32), sizes)
+        np.subtract(np.arange(total, dtype=np.int32), np.repeat(starts.astype(np.int32), sizes),
+                    out=self.idx[:total])
+        for sid, a, n in zip(np.asarray(sids).tolist(), starts.tolist(), sizes.tolist()):
+            self.surfaces[int(sid)] = np.arange(a, a + n, dtype=np.int32)
+        self._finish_build(total)
+
+    def _start_build(self, total: int) -> None:
+        """An empty pool of at least ``total`` slots, every slot free."""
+        if total > self.capacity:
+            self._alloc_pool(total + total // 16 + 16, free_stack=False)
+        else:
+            self.sid[:] = -1
+        self.surfaces = {}
+        self._pixels = {}
+
+    def _finish_build(self, total: int) -> None:
+        """The free stack and the sequences of a pool whose first ``total`` slots are set."""
         # the free stack holds only the spare slots; removals grow it
         self.free = np.arange(self.capacity - 1, total - 1, -1, dtype=np.int32)
         self.nfree = self.capacity - total

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from engine.store import _raster_kernels as K
@@ -99,6 +100,84 @@ def surface_mesh(surface):
     return mesh_arrays(tessellate(surface))
 
 
+class MeshBatch(NamedTuple):
+    """Many surfaces' meshes as one: what :func:`surface_meshes` makes and
+    :meth:`engine.store.meshpool.MeshPool.insert_many` stores.
+
+    Attributes
+    ----------
+    mesh : engine.kinds.tessellate.Mesh
+        The surfaces' meshes one after the other; ``tris`` index the batch's
+        vertex rows.
+    nv, nt : ndarray of shape (S,), int64
+        Each surface's vertices and triangles.
+    """
+
+    mesh: Mesh
+    nv: np.ndarray
+    nt: np.ndarray
+
+
+def surface_meshes(surfaces) -> MeshBatch:
+    """The meshes of many surfaces in one pass: :func:`surface_mesh` of
+    each, bit for bit, with the per-triangle and per-vertex work of
+    :func:`mesh_arrays` (flat patches, triangle grids, midpoint normals)
+    done once for the batch, not once per surface."""
+    pieces = []  # (positions, normals, uv, grid shape or None, bend or None, tris or None) in order
+    nv, nt = np.zeros(len(surfaces), np.int64), np.zeros(len(surfaces), np.int64)
+    for k, surface in enumerate(surfaces):
+        given = kind_of(surface).triangles
+        if given is not None:
+            m = given(surface)
+            pieces.append((m.pos, m.nrm, m.uv, None, m.bend, m.tris))
+            nv[k], nt[k] = m.pos.shape[0], m.tris.shape[0]
+            continue
+        for p in tessellate(surface):
+            shape = (p.positions.shape[0] - 1, p.positions.shape[1] - 1)
+            pieces.append((p.positions.reshape(-1, 3), p.normals.reshape(-1, 3), p.uv.reshape(-1, 2), shape,
+                           None, None))
+            nv[k] += (shape[0] + 1) * (shape[1] + 1)
+            nt[k] += 2 * shape[0] * shape[1]
+    if not pieces:
+        return MeshBatch(mesh_arrays([]), nv, nt)
+    pos = np.ascontiguousarray(np.concatenate([q[0] for q in pieces]), np.float64)
+    nrm = np.ascontiguousarray(np.concatenate([q[1] for q in pieces]), np.float64)
+    uv = np.ascontiguousarray(np.concatenate([q[2] for q in pieces]), np.float64)
+    pv = np.array([q[0].shape[0] for q in pieces], np.int64)
+    pt = np.array([q[5].shape[0] if q[3] is None else 2 * q[3][0] * q[3][1] for q in pieces], np.int64)
+    vstart, tstart = np.cumsum(pv) - pv, np.cumsum(pt) - pt
+    # a patch is flat when all its normals equal its first (mesh_arrays' test, per vertex at once)
+    first = np.repeat(np.minimum(vstart, max(pos.shape[0] - 1, 0)), pv)
+    differ = np.zeros(pos.shape[0] + 1, np.int64)
+    np.cumsum(~(nrm == nrm[first]).all(axis=1), out=differ[1:])
+    flat = differ[vstart + pv] == differ[vstart]
+    bend = np.repeat(np.where(flat, 0.0, CURVED), pv)
+    tris = np.empty((int(pt.sum()), 3), np.int32)
+    grids = {}
+    for q, piece in enumerate(pieces):
+        if piece[3] is None:  # given triangles and bends
+            bend[vstart[q]:vstart[q] + pv[q]] = piece[4]
+            tris[tstart[q]:tstart[q] + pt[q]] = piece[5] + np.int32(vstart[q])
+        else:
+            grids.setdefault(piece[3], []).append(q)
+    for (gu, gv), qs in grids.items():  # every patch of one grid shape at once
+        template = _grid_triangles(gu, gv, 0).astype(np.int32)
+        qs = np.array(qs)
+        rows = (tstart[qs][:, None] + np.arange(template.shape[0])[None, :]).reshape(-1)
+        tris[rows] = (template[None, :, :] + vstart[qs].astype(np.int32)[:, None, None]).reshape(-1, 3)
+    mesh = with_mids(Mesh(pos, nrm, uv, tris, bend, np.zeros((tris.shape[0], 9))))
+    return MeshBatch(mesh, nv, nt)
+
+
+def batch_mesh(batch: MeshBatch, k: int) -> Mesh:
+    """Surface ``k`` of a :class:`MeshBatch` as its own mesh (copies)."""
+    v0, t0 = int(batch.nv[:k].sum()), int(batch.nt[:k].sum())
+    v1, t1 = v0 + int(batch.nv[k]), t0 + int(batch.nt[k])
+    m = batch.mesh
+    return Mesh(m.pos[v0:v1].copy(), m.nrm[v0:v1].copy(), m.uv[v0:v1].copy(),
+                np.ascontiguousarray(m.tris[t0:t1] - np.int32(v0)), m.bend[v0:v1].copy(), m.mids[t0:t1].copy())
+
+
 def to_view_elementwise(view: View, pos: np.ndarray) -> np.ndarray:
     """View coordinates with elementwise arithmetic (no BLAS), so equal input
     vertices give bit-identical output wherever they sit in the array."""
@@ -147,9 +226,18 @@ def prepare_in(coords: np.ndarray, view: ViewArrays, mesh: Mesh, eye) -> Prepare
     :mod:`engine.trace.shadow`); ``eye`` decides front and back faces, and points
     of curved triangles (``mesh.bend``) move along the line from ``eye``
     onto the curved surface (a far eye for the orthographic face)."""
-    pos, nrm, uv, tris = mesh.pos, mesh.nrm, mesh.uv, mesh.tris
-    vtx = vertex_rows(mesh)
-    src = Triangles(np.ascontiguousarray(coords, np.float64), tris, pos, nrm, uv, vtx, mesh.mids,
+    return prepare_rows(coords, view, vertex_rows(mesh), mesh.tris, mesh.mids, 0, eye)
+
+
+def prepare_rows(coords: np.ndarray, view: ViewArrays, vtx: np.ndarray, tris: np.ndarray, mids: np.ndarray,
+                 mid0: int, eye) -> Prepared:
+    """:func:`prepare_in` of triangles given as rows: ``vtx`` (V, V_COLS)
+    vertex rows (:func:`vertex_rows`), ``tris`` (T, 3) int32 rows of ``vtx``,
+    their midpoint normals in columns ``mid0 : mid0 + 9`` of ``mids`` (T, M):
+    one mesh's, or every surface's of a mesh pool at once
+    (:meth:`engine.store.meshpool.MeshPool.rows`, whose free triangle rows
+    (0, 0, 0) get no point)."""
+    src = Triangles(np.ascontiguousarray(coords, np.float64), tris, vtx, mids, int(mid0),
                     np.ascontiguousarray(eye, np.float64))
     counts = np.zeros(tris.shape[0], np.int64)
     if tris.shape[0]:
@@ -160,14 +248,48 @@ def prepare_in(coords: np.ndarray, view: ViewArrays, mesh: Mesh, eye) -> Prepare
     return Prepared(src, view, counts, offsets, int(counts.sum()))
 
 
+def run_sizes(counts: np.ndarray, t0: np.ndarray, nt: np.ndarray) -> np.ndarray:
+    """Points of each run ``t0[k] : t0[k] + nt[k]`` of triangle rows, (S,)
+    int64, from the per-triangle ``counts`` of :func:`prepare_rows`."""
+    c = np.zeros(counts.shape[0] + 1, np.int64)
+    np.cumsum(counts, out=c[1:])
+    return c[t0 + nt] - c[t0]
+
+
 def emit(prep: Prepared, out: PointBatch) -> None:
     """Write the prepared surface's points into ``out`` (arrays of length ``prep.n``,
     for example slices of the store's pool)."""
     if prep.n:
-        bad = sum(split_run(prep.counts.shape[0], lambda t0, t1: K.raster_points(
-            prep.triangles, prep.view, prep.counts, prep.offsets, out, t0, t1, True), GRAIN))
-        if bad:  # the counting and the emitting pass must agree exactly
-            raise RuntimeError(f"back-projection: {bad} triangle(s) emitted other than counted")
+        _emit_chunks(prep, out, lambda run: split_run(prep.counts.shape[0], run, GRAIN))
+
+
+#: :func:`emit_balanced`: what one triangle costs beside its points, in points.
+TRIANGLE_COST = 4
+
+
+def emit_balanced(prep: Prepared, out: PointBatch) -> None:
+    """:func:`emit` with the triangles split among the threads by their
+    points (and :data:`TRIANGLE_COST` each), not by their number: a table of
+    many surfaces holds a floor's two large triangles beside many small ones.
+    The points are the same whatever the split."""
+    if not prep.n:
+        return
+    threads = max(1, min(numba.get_num_threads(), prep.counts.shape[0]))
+    if threads == 1:
+        _emit_chunks(prep, out, lambda run: [run(0, prep.counts.shape[0])])
+        return
+    work = np.cumsum(prep.counts + TRIANGLE_COST)
+    bounds = np.zeros(threads + 1, np.int64)
+    bounds[1:-1] = np.searchsorted(work, work[-1] * np.arange(1, threads) / threads)
+    bounds[-1] = prep.counts.shape[0]
+    _emit_chunks(prep, out, lambda run: split_run(threads, lambda a, b: run(bounds[a], bounds[b])))
+
+
+def _emit_chunks(prep: Prepared, out: PointBatch, runner) -> None:
+    bad = sum(runner(lambda t0, t1: K.raster_points(prep.triangles, prep.view, prep.counts, prep.offsets, out,
+                                                    t0, t1, True)))
+    if bad:  # the counting and the emitting pass must agree exactly
+        raise RuntimeError(f"back-projection: {bad} triangle(s) emitted other than counted")
 
 
 def backproject(view: View, patches, mesh=None, real=np.float32) -> PointBatch:

@@ -33,7 +33,7 @@ from engine.trace import _shadow_kernels as SK
 from engine.trace._shadow_kernels import FACE_COLS, LightStoreArrays
 from engine.camera import View, ViewArrays, make_view
 from engine.store.meshpool import MeshPool, MeshTable
-from engine.store.raster import emit, prepare, prepare_in
+from engine.store.raster import emit, emit_balanced, prepare_in, prepare_rows, run_sizes, to_view_elementwise
 from engine.scene import Scene
 from engine.store.pointstore import PointBatch, Store, empty_batch
 
@@ -121,7 +121,6 @@ class ShadowStores:
         self._views = []  # per face: the engine.camera.View of a perspective face, None for orthographic
         self.rebuilds = 0
         self._lights = None
-        self._meshes = {}  # surface index -> its mesh (engine.store.raster.mesh_arrays)
         self._bounds = {}  # surface index -> (L, 4) receivers' bounds per light (lo x, hi x, lo y, hi y)
 
     # -- faces --------------------------------------------------------------
@@ -189,25 +188,35 @@ class ShadowStores:
         self._bounds = {s: bounds[s] for s in range(len(scene.surfaces))}
 
     # -- points -------------------------------------------------------------
+    def _face_view(self, f: int):
+        """(view arrays, eye) of face f: its grid and the eye that decides its
+        points' front faces and the line curved points move along."""
+        face = self.faces[f]
+        if face[SK.F_KIND] != SK.ORTHO:
+            return ViewArrays.of(self._views[f]), self._views[f].eye
+        R = self.R
+        # the orthographic face's grid: its coordinates map the window to [-1, 1]^2 on z = 1;
+        # the eye (no lookup reads the front-face flag) far back along the light, so that
+        # "front" means facing the light
+        ortho = ViewArrays.of(View(np.zeros(3), np.eye(3), 1.0, 1.0, 2.0 / R, R, R))
+        centre = face[SK.F_CX] * face[SK.F_RX:SK.F_RZ + 1] + face[SK.F_CY] * face[SK.F_UX:SK.F_UZ + 1]
+        return ortho, centre - 1e6 * max(face[SK.F_HALF], 1.0) * face[SK.F_FX:SK.F_FZ + 1]
+
+    def _face_coords(self, f: int, pos: np.ndarray) -> np.ndarray:
+        """Vertices ``pos`` (V, 3) in face f's coordinates."""
+        face = self.faces[f]
+        if face[SK.F_KIND] == SK.ORTHO:
+            return self._ortho_coords(face, pos)
+        return to_view_elementwise(self._views[f], pos)
+
     def _prepare_surface(self, mesh) -> list:
         """(face, :class:`engine.store.raster.Prepared`) of one surface's mesh in
         every face it has points in."""
-        R = self.R
-        # the orthographic face's grid: its coordinates map the window to [-1, 1]^2 on z = 1
-        ortho = ViewArrays.of(View(np.zeros(3), np.eye(3), 1.0, 1.0, 2.0 / R, R, R))
         preps = []
         if mesh.tris.shape[0]:
             for f in range(self.faces.shape[0]):
-                face = self.faces[f]
-                if face[SK.F_KIND] == SK.ORTHO:
-                    # the eye decides the points' front-face flag (no lookup reads it) and the
-                    # line curved points move along: far back along the light, so that
-                    # "front" means facing the light
-                    centre = face[SK.F_CX] * face[SK.F_RX:SK.F_RZ + 1] + face[SK.F_CY] * face[SK.F_UX:SK.F_UZ + 1]
-                    eye = centre - 1e6 * max(face[SK.F_HALF], 1.0) * face[SK.F_FX:SK.F_FZ + 1]
-                    prep = prepare_in(self._ortho_coords(face, mesh.pos), ortho, mesh, eye)
-                else:
-                    prep = prepare(self._views[f], mesh)
+                view, eye = self._face_view(f)
+                prep = prepare_in(self._face_coords(f, mesh.pos), view, mesh, eye)
                 if prep.n:
                     preps.append((f, prep))
         return preps
@@ -245,21 +254,23 @@ class ShadowStores:
         return out
 
     # -- state --------------------------------------------------------------
-    def sync(self, scene: Scene, meshes: dict, receivers: dict, changed=None) -> tuple[bool, np.ndarray]:
+    def sync(self, scene: Scene, pool: MeshPool, receivers: dict, changed=None,
+             meshes: dict | None = None) -> tuple[bool, np.ndarray]:
         """Bring the light stores to ``scene``.
 
         Parameters
         ----------
         scene : Scene
-        meshes : dict of int to mesh
-            The meshes (:func:`engine.store.raster.mesh_arrays`) of the visible
-            surfaces in ``changed`` (every visible surface if ``changed`` is None).
+        pool : MeshPool
+            The meshes of every visible surface of ``scene`` (the renderer's).
         receivers : dict of int to ndarray of shape (N, 3)
             The camera store points of the surfaces whose points changed
             (all of them after a camera store rebuild); a surface missing
-            from ``meshes`` is invisible.
+            from ``pool`` is invisible.
         changed : list of int, optional
             Surfaces whose geometry changed; None: anything may have.
+        meshes : dict of int to mesh, optional
+            Meshes of changed surfaces at hand (else they are read from ``pool``).
 
         Returns
         -------
@@ -269,12 +280,6 @@ class ShadowStores:
         """
         lights = (_light_state(scene), len(scene.surfaces))
         rebuild = changed is None or lights != self._lights or self.store is None
-        if changed is None:
-            self._meshes = {}
-        for k in (range(len(scene.surfaces)) if changed is None else changed):
-            self._meshes.pop(k, None)
-            if k in meshes:
-                self._meshes[k] = meshes[k]
         bases = self._directional_bases(scene)
         for k, pos in receivers.items():
             self._bounds[k] = self._receiver_bounds(bases, len(scene.lights), pos)
@@ -282,27 +287,62 @@ class ShadowStores:
         if rebuild or not np.array_equal(faces, self.faces):
             self._lights = lights
             self.faces, self.light_face, self._views = faces, light_face, views
-            self._build()
+            self._build(pool)
             return True, np.zeros(0, np.int32)
         dirty = []
         for k in changed:
             if k in self.store.surfaces:
                 dirty.append(self.store.pix[self.store.surfaces[k]])
                 self.store.remove(k)
-            if k in self._meshes:
-                batch = self._surface_batch(self._meshes[k])
+            if k in pool:
+                mesh = meshes[k] if meshes is not None and k in meshes else pool.mesh(k)
+                batch = self._surface_batch(mesh)
                 self.store.insert(k, batch)
                 dirty.append(batch.pix)
         return False, (np.concatenate(dirty) if dirty else np.zeros(0, np.int32))
 
-    def _build(self):
+    def _build(self, pool: MeshPool):
+        """Every face of every light from scratch: each face back-projects
+        every surface of ``pool`` in one pass, straight into the store, where
+        each surface's points are its faces' one after the other (as
+        :meth:`_surface_batch` stacks them)."""
         R, F = self.R, self.faces.shape[0]
         if self.store is None or (self.store.width, self.store.height) != (R, R * max(F, 1)):
             self.store = Store(R, R * max(F, 1), precision=self.precision)
-        preps = {k: self._prepare_surface(m) for k, m in self._meshes.items()}
-        # points go straight from the rasteriser into the store's pool
-        self.store.build_direct({k: sum(p.n for _, p in v) for k, v in preps.items()},
-                                lambda k, views: self._emit_surface(preps[k], views))
+        vtx, tris, rows, mid0 = pool.rows()
+        sids, t0, nt = pool.runs()
+        preps, n = [], np.zeros((sids.size, F), np.int64)
+        for f in range(F):
+            view, eye = self._face_view(f)
+            prep = prepare_rows(self._face_coords(f, vtx[:, 0:3]), view, vtx, tris, rows, mid0, eye)
+            n[:, f] = run_sizes(prep.counts, t0, nt)
+            preps.append(prep)
+        sizes = n.sum(axis=1)
+        # where surface k's points of face f start: after its points of the faces before
+        start = (np.cumsum(sizes) - sizes)[:, None] + (np.cumsum(n, axis=1) - n)
+        live = np.repeat(t0 - (np.cumsum(nt) - nt), nt) + np.arange(int(nt.sum()))  # rows of the runs
+        face_of = np.repeat(np.tile(np.arange(F, dtype=np.int32), sids.size), n.reshape(-1))
+
+        def fill(views):
+            for f, prep in enumerate(preps):
+                if not prep.n:
+                    continue
+                first = np.zeros(prep.counts.size + 1, np.int64)  # points before each row
+                np.cumsum(prep.counts, out=first[1:])
+                offsets = prep.offsets.copy()  # moved to each run's start in the store
+                offsets[live] += np.repeat(start[:, f] - first[t0], nt)
+                emit_balanced(prep._replace(offsets=offsets), views)
+            views.tri[...] -= np.repeat(np.repeat(t0.astype(np.int32), F), n.reshape(-1))
+            views.pix[...] += face_of * np.int32(R * R)
+            for f in range(F):
+                face = self.faces[f]
+                if face[SK.F_KIND] == SK.ORTHO:  # depth along the light, from the exact position
+                    sel = np.flatnonzero(face_of == f)
+                    z = np.empty(sel.size, views.z.dtype)
+                    SK.light_depths(views.pos[sel], face[SK.F_FX], face[SK.F_FY], face[SK.F_FZ], z)
+                    views.z[sel] = z
+
+        self.store.build_runs(sids, sizes, fill)
         self.rebuilds += 1
 
     def arrays(self, opacity: np.ndarray, bit0: int, mesh: MeshTable) -> LightStoreArrays:
