@@ -65,7 +65,7 @@ import numpy as np
 
 from engine.camera import NEAR
 from engine.store._curved_kernels import V_BEND, CurvedTriangle, curved_crossing
-from engine.jit import njit, njit_force, njit_inline, njit_sub
+from engine.jit import njit, njit_force, njit_inline, njit_nonrt_sub, njit_sub
 
 FRONT = 1  # flags bit: the eye sees the side the normal points to
 #: Flags bits 1-7 hold a point's *spread class* c (:func:`spread_class`):
@@ -124,7 +124,7 @@ def _inside(e, wx, wy, wz):
     return wz > 0.0
 
 
-@njit_sub
+@njit_force
 def _bbox(v, tri, view):
     """Store pixel bounds (i0, i1, j0, j1) inclusive of a triangle clipped to
     z >= near (``view`` an :class:`engine.camera.ViewArrays`)."""
@@ -174,44 +174,52 @@ def _bbox(v, tri, view):
 TIGHT = 2.0 ** -10
 
 
-@njit_sub
-def _tight_box(v, tri, view, box, r, det, xy):
-    """``box`` (i0, i1, j0, j1) narrowed to the pixel centres within
-    :data:`TIGHT` of the box of the triangle's projected vertices, where the
-    module docstring's bound ("Tight boxes") holds; else ``box`` as it is.
+@njit_force
+def _tight_box(v, tri, view, r, det):
+    """(True, (i0, i1, j0, j1)): the store pixels whose centres lie within
+    :data:`TIGHT` of the box of the triangle's projected vertices, which
+    hold every pixel the edge tests accept, where the module docstring's
+    bound ("Tight boxes") holds; else (False, any box).
 
-    ``r`` is the largest |view coordinate| of the vertices, ``det`` their
-    determinant and ``xy`` bounds |x| + |y| of the pixel centres of ``box``
-    on the plane z = 1.
+    ``r`` is the largest |view coordinate| of the vertices and ``det`` their
+    determinant.
     """
-    i0, i1, j0, j1 = box
     a, b, gx, gy, s = view.a, view.b, view.guard_x, view.guard_y, view.s
+    no = (False, (0, -1, 0, -1))
     xmin = 1e300
     xmax = -1e300
     ymin = 1e300
     ymax = -1e300
+    xy = 0.0  # max |x| + max |y| of the projected vertices on the plane z = 1
+    xabs = 0.0
     for k in range(3):
         p = tri[k]
         z = v[p, 2]
-        if not z >= NEAR * (1.0 + 1e-12):  # also NaN: the near plane clips, keep the box
-            return box
-        X = (v[p, 0] / z + a) / s + gx
-        Y = (b - v[p, 1] / z) / s + gy
+        if not z >= NEAR * (1.0 + 1e-12):  # also NaN: the near plane clips
+            return no
+        px = v[p, 0] / z
+        py = v[p, 1] / z
+        xabs = max(xabs, abs(px))
+        xy = max(xy, abs(py))
+        X = (px + a) / s + gx
+        Y = (b - py) / s + gy
         xmin = min(xmin, X)
         xmax = max(xmax, X)
         ymin = min(ymin, Y)
         ymax = max(ymax, Y)
     if not max(abs(xmin), abs(xmax), abs(ymin), abs(ymax)) <= 1e6:
-        return box
+        return no
     r3 = r * r * r
     if not abs(det) >= 1e-12 * r3:  # also inf and NaN
-        return box
+        return no
+    # |d|_1 over the padded box of _bbox (2.5 pixels beyond the vertices, at most)
+    d1 = 1.0 + xabs + xy + 5.0 * s
     # how far outside the vertices' box a centre the edge tests accept can lie
-    slip = 3.4e-15 * (r3 / abs(det)) * (1.0 + xy) * (max(xmax - xmin, ymax - ymin) + 1e-6)
+    slip = 3.4e-15 * (r3 / abs(det)) * d1 * (max(xmax - xmin, ymax - ymin) + 1e-6)
     if not slip <= 0.5 * TIGHT:
-        return box
-    return (max(i0, int(math.ceil(xmin - TIGHT - 0.5))), min(i1, int(math.floor(xmax + TIGHT - 0.5))),
-            max(j0, int(math.ceil(ymin - TIGHT - 0.5))), min(j1, int(math.floor(ymax + TIGHT - 0.5))))
+        return no
+    return True, (int(math.ceil(xmin - TIGHT - 0.5)), int(math.floor(xmax + TIGHT - 0.5)),
+                  int(math.ceil(ymin - TIGHT - 0.5)), int(math.floor(ymax + TIGHT - 0.5)))
 
 
 @njit_inline
@@ -260,7 +268,7 @@ def _edge_span(lo, hi, guess, n, ny_y, sg, w, view):
     return lo, f - 1
 
 
-@njit_sub
+@njit_force
 def _crossing(n, view):
     """(c0, c1): the line of the edge plane normal ``n`` (3 floats),
     n . (x, y, 1) = 0, crosses row j at store pixel c0 + c1 j."""
@@ -292,7 +300,7 @@ def spread_class(h, tot, s):
     return min(int(c), SPREAD_EDGE_ON)
 
 
-@njit_sub
+@njit_force
 def _triangle(src, view, t, out, out_start, limit):
     """Count (``limit`` < 0) or emit the points of triangle t; returns the count.
 
@@ -320,18 +328,6 @@ def _triangle(src, view, t, out, out_start, limit):
                                                       out.flags, out.tri)
     tri = tris[t]
     ia, ib, ic = tri[0], tri[1], tri[2]
-    curved = vtx[ia, V_BEND] > 0.0 or vtx[ib, V_BEND] > 0.0 or vtx[ic, V_BEND] > 0.0
-    fnx = fny = fnz = 0.0
-    if curved:  # the face normal in world coordinates
-        e1x, e1y, e1z = vtx[ib, 0] - vtx[ia, 0], vtx[ib, 1] - vtx[ia, 1], vtx[ib, 2] - vtx[ia, 2]
-        e2x, e2y, e2z = vtx[ic, 0] - vtx[ia, 0], vtx[ic, 1] - vtx[ia, 1], vtx[ic, 2] - vtx[ia, 2]
-        fnx, fny, fnz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
-        curved = fnx * fnx + fny * fny + fnz * fnz > 0.0
-    m, m0 = src.mids, src.mid0
-    ct = CurvedTriangle(vtx, ia, ib, ic, (fnx, fny, fnz),
-                        (m[t, m0], m[t, m0 + 1], m[t, m0 + 2], m[t, m0 + 3], m[t, m0 + 4], m[t, m0 + 5],
-                         m[t, m0 + 6], m[t, m0 + 7], m[t, m0 + 8]))
-    e3 = (eye[0], eye[1], eye[2])
     ax, ay, az = v[ia, 0], v[ia, 1], v[ia, 2]
     bx, by, bz = v[ib, 0], v[ib, 1], v[ib, 2]
     cx, cy, cz = v[ic, 0], v[ic, 1], v[ic, 2]
@@ -344,6 +340,25 @@ def _triangle(src, view, t, out, out_start, limit):
     det = nax * ax + nay * ay + naz * az
     if det == 0.0 or not math.isfinite(det):
         return 0
+    r = max(abs(ax), abs(ay), abs(az), abs(bx), abs(by), abs(bz), abs(cx), abs(cy), abs(cz))
+    # only the pixels the triangle can accept (module docstring, "Tight boxes"):
+    # most of a small object's triangles hold no pixel centre at all, and are
+    # done here
+    tight, (k0, k1, l0, l1) = _tight_box(v, tri, view, r, det)
+    if tight and (k0 > k1 or l0 > l1 or k1 < 0 or l1 < 0 or k0 >= view.store_width or l0 >= view.store_height):
+        return 0
+    curved = vtx[ia, V_BEND] > 0.0 or vtx[ib, V_BEND] > 0.0 or vtx[ic, V_BEND] > 0.0
+    fnx = fny = fnz = 0.0
+    if curved:  # the face normal in world coordinates
+        e1x, e1y, e1z = vtx[ib, 0] - vtx[ia, 0], vtx[ib, 1] - vtx[ia, 1], vtx[ib, 2] - vtx[ia, 2]
+        e2x, e2y, e2z = vtx[ic, 0] - vtx[ia, 0], vtx[ic, 1] - vtx[ia, 1], vtx[ic, 2] - vtx[ia, 2]
+        fnx, fny, fnz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+        curved = fnx * fnx + fny * fny + fnz * fnz > 0.0
+    m, m0 = src.mids, src.mid0
+    ct = CurvedTriangle(vtx, ia, ib, ic, (fnx, fny, fnz),
+                        (m[t, m0], m[t, m0 + 1], m[t, m0 + 2], m[t, m0 + 3], m[t, m0 + 4], m[t, m0 + 5],
+                         m[t, m0 + 6], m[t, m0 + 7], m[t, m0 + 8]))
+    e3 = (eye[0], eye[1], eye[2])
     sg = 1.0 if det > 0.0 else -1.0
     wax, way, waz = sg * nax, sg * nay, sg * naz  # oriented normals: the tie rule's
     wbx, wby, wbz = sg * nbx, sg * nby, sg * nbz
@@ -356,12 +371,8 @@ def _triangle(src, view, t, out, out_start, limit):
     spans = (abs(nax) * xm + abs(nay) * ym + abs(naz) < 1e300
              and abs(nbx) * xm + abs(nby) * ym + abs(nbz) < 1e300
              and abs(ncx) * xm + abs(ncy) * ym + abs(ncz) < 1e300)
-    r = max(abs(ax), abs(ay), abs(az), abs(bx), abs(by), abs(bz), abs(cx), abs(cy), abs(cz))
-    # only the pixels the triangle can accept (module docstring, "Tight boxes"):
-    # most of a small object's triangles hold no pixel centre at all
-    i0, i1, j0, j1 = _tight_box(v, tri, view, (i0, i1, j0, j1), r, det, xm + ym)
-    if i0 > i1 or j0 > j1:
-        return 0
+    if tight:
+        i0, i1, j0, j1 = max(i0, k0), min(i1, k1), max(j0, l0), min(j1, l1)
     na, nb, nc = (nax, nay, naz), (nbx, nby, nbz), (ncx, ncy, ncz)
     wa, wb, wc = (wax, way, waz), (wbx, wby, wbz), (wcx, wcy, wcz)
     ga0, ga1 = _crossing(na, view)
