@@ -41,7 +41,7 @@ from engine.camera import View, ViewArrays, block_mean, sample_view_of, samples_
 from engine.trace.environment import environment_arrays
 from engine.store.meshpool import MeshPool, MeshTable
 from engine.store.raster import (backproject, emit_balanced, mesh_arrays, prepare_rows, run_sizes, surface_mesh,
-                                 surface_meshes, to_view_elementwise)
+                                 rows_in_view, surface_meshes)
 from engine.trace.refract import (DEFAULT_HIT_TEST, DEPTH_MARGIN, HIT_TESTS, ChainPoint, Shading, StoreArrays, Tracer,
                             check_hit_test)
 from engine.scene import Scene, Surface
@@ -226,8 +226,8 @@ class Renderer:
         tessellated = self._pool_meshes(scene)
         vtx, tris, faces, mid0 = self.meshes.rows()
         sids, t0, nt = self.meshes.runs()
-        prep = prepare_rows(to_view_elementwise(self.view, vtx[:, 0:3]), ViewArrays.of(self.view), vtx, tris,
-                            faces, mid0, self.view.eye)
+        prep = prepare_rows(rows_in_view(self.view, vtx), ViewArrays.of(self.view), vtx, tris, faces, mid0,
+                            self.view.eye)
         sizes = run_sizes(prep.counts, t0, nt)
 
         def fill(views):

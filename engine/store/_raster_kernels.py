@@ -169,6 +169,8 @@ def _bbox(v, tri, view):
     return i0, i1, j0, j1
 
 
+#: Boxes of at most this many pixels are tested pixel by pixel, not in spans.
+FEW_PIXELS = 16
 #: "Tight boxes" (module docstring): pixel centres within this many pixels
 #: of the projected vertices' box are tested, when the rounding bound allows.
 TIGHT = 2.0 ** -10
@@ -186,6 +188,7 @@ def _tight_box(v, tri, view, r, det):
     """
     a, b, gx, gy, s = view.a, view.b, view.guard_x, view.guard_y, view.s
     no = (False, (0, -1, 0, -1))
+    inv_s = 1.0 / s
     xmin = 1e300
     xmax = -1e300
     ymin = 1e300
@@ -197,12 +200,13 @@ def _tight_box(v, tri, view, r, det):
         z = v[p, 2]
         if not z >= NEAR * (1.0 + 1e-12):  # also NaN: the near plane clips
             return no
-        px = v[p, 0] / z
-        py = v[p, 1] / z
+        iz = 1.0 / z
+        px = v[p, 0] * iz
+        py = v[p, 1] * iz
         xabs = max(xabs, abs(px))
         xy = max(xy, abs(py))
-        X = (px + a) / s + gx
-        Y = (b - py) / s + gy
+        X = (px + a) * inv_s + gx
+        Y = (b - py) * inv_s + gy
         xmin = min(xmin, X)
         xmax = max(xmax, X)
         ymin = min(ymin, Y)
@@ -344,35 +348,40 @@ def _triangle(src, view, t, out, out_start, limit):
     # only the pixels the triangle can accept (module docstring, "Tight boxes"):
     # most of a small object's triangles hold no pixel centre at all, and are
     # done here
-    tight, (k0, k1, l0, l1) = _tight_box(v, tri, view, r, det)
-    if tight and (k0 > k1 or l0 > l1 or k1 < 0 or l1 < 0 or k0 >= view.store_width or l0 >= view.store_height):
-        return 0
-    curved = vtx[ia, V_BEND] > 0.0 or vtx[ib, V_BEND] > 0.0 or vtx[ic, V_BEND] > 0.0
-    fnx = fny = fnz = 0.0
-    if curved:  # the face normal in world coordinates
-        e1x, e1y, e1z = vtx[ib, 0] - vtx[ia, 0], vtx[ib, 1] - vtx[ia, 1], vtx[ib, 2] - vtx[ia, 2]
-        e2x, e2y, e2z = vtx[ic, 0] - vtx[ia, 0], vtx[ic, 1] - vtx[ia, 1], vtx[ic, 2] - vtx[ia, 2]
-        fnx, fny, fnz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
-        curved = fnx * fnx + fny * fny + fnz * fnz > 0.0
-    m, m0 = src.mids, src.mid0
-    ct = CurvedTriangle(vtx, ia, ib, ic, (fnx, fny, fnz),
-                        (m[t, m0], m[t, m0 + 1], m[t, m0 + 2], m[t, m0 + 3], m[t, m0 + 4], m[t, m0 + 5],
-                         m[t, m0 + 6], m[t, m0 + 7], m[t, m0 + 8]))
+    tight, (i0, i1, j0, j1) = _tight_box(v, tri, view, r, det)
+    if tight:  # on the store, and within _bbox's box (module docstring)
+        i0, i1, j0, j1 = max(i0, 0), min(i1, width - 1), max(j0, 0), min(j1, view.store_height - 1)
+        if i0 > i1 or j0 > j1:
+            return 0
+    else:
+        i0, i1, j0, j1 = _bbox(v, tri, view)
+    curved = False
+    fn = (0.0, 0.0, 0.0)
+    mids = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    if write:  # counting never moves a point onto the curved surface
+        curved = vtx[ia, V_BEND] > 0.0 or vtx[ib, V_BEND] > 0.0 or vtx[ic, V_BEND] > 0.0
+        if curved:  # the face normal in world coordinates
+            e1x, e1y, e1z = vtx[ib, 0] - vtx[ia, 0], vtx[ib, 1] - vtx[ia, 1], vtx[ib, 2] - vtx[ia, 2]
+            e2x, e2y, e2z = vtx[ic, 0] - vtx[ia, 0], vtx[ic, 1] - vtx[ia, 1], vtx[ic, 2] - vtx[ia, 2]
+            fn = (e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x)
+            curved = fn[0] * fn[0] + fn[1] * fn[1] + fn[2] * fn[2] > 0.0
+        m, m0 = src.mids, src.mid0
+        mids = (m[t, m0], m[t, m0 + 1], m[t, m0 + 2], m[t, m0 + 3], m[t, m0 + 4], m[t, m0 + 5],
+                m[t, m0 + 6], m[t, m0 + 7], m[t, m0 + 8])
+    ct = CurvedTriangle(vtx, ia, ib, ic, fn, mids)
     e3 = (eye[0], eye[1], eye[2])
     sg = 1.0 if det > 0.0 else -1.0
     wax, way, waz = sg * nax, sg * nay, sg * naz  # oriented normals: the tie rule's
     wbx, wby, wbz = sg * nbx, sg * nby, sg * nbz
     wcx, wcy, wcz = sg * ncx, sg * ncy, sg * ncz
-    i0, i1, j0, j1 = _bbox(v, tri, view)
     # spans need monotone edge values: |n_x x| + |n_y y| + |n_z| over the box
-    # far from overflow (false for inf and NaN)
+    # far from overflow (false for inf and NaN); a few pixels are cheaper tested one by one
     xm = max(abs(-a + (i0 - gx + 0.5) * s), abs(-a + (i1 - gx + 0.5) * s))
     ym = max(abs(b - (j0 - gy + 0.5) * s), abs(b - (j1 - gy + 0.5) * s))
-    spans = (abs(nax) * xm + abs(nay) * ym + abs(naz) < 1e300
+    spans = ((i1 - i0 + 1) * (j1 - j0 + 1) > FEW_PIXELS
+             and abs(nax) * xm + abs(nay) * ym + abs(naz) < 1e300
              and abs(nbx) * xm + abs(nby) * ym + abs(nbz) < 1e300
              and abs(ncx) * xm + abs(ncy) * ym + abs(ncz) < 1e300)
-    if tight:
-        i0, i1, j0, j1 = max(i0, k0), min(i1, k1), max(j0, l0), min(j1, l1)
     na, nb, nc = (nax, nay, naz), (nbx, nby, nbz), (ncx, ncy, ncz)
     wa, wb, wc = (wax, way, waz), (wbx, wby, wbz), (wcx, wcy, wcz)
     ga0, ga1 = _crossing(na, view)
@@ -489,3 +498,30 @@ def raster_points(src, view, counts, offsets, out, t0, t1, emit):
         elif n != counts[t]:
             bad += 1
     return bad
+
+
+@njit
+def view_coords(vtx, eye, basis, out, lo, hi):
+    """Rows lo <= q < hi of ``out`` (V, 3): the view coordinates of vertex
+    rows ``vtx`` (positions in columns 0-2) for ``eye`` and ``basis`` (rows
+    r, up', f), with :func:`engine.store.raster.to_view_elementwise`'s
+    arithmetic, so the same bits."""
+    for q in range(lo, hi):
+        dx = vtx[q, 0] - eye[0]
+        dy = vtx[q, 1] - eye[1]
+        dz = vtx[q, 2] - eye[2]
+        for r in range(3):
+            out[q, r] = dx * basis[r, 0] + dy * basis[r, 1] + dz * basis[r, 2]
+
+
+@njit
+def plane_coords(vtx, right, up, centre, half, out, lo, hi):
+    """Rows lo <= q < hi of ``out`` (V, 3): vertex rows ``vtx`` on an
+    orthographic face's plane z = 1, its window (``centre`` (2,) along
+    ``right`` and ``up``, ``half`` its half side) mapped to [-1, 1]^2, with
+    the arithmetic of ``engine.trace.shadow.ShadowStores._ortho_coords``."""
+    for q in range(lo, hi):
+        px, py, pz = vtx[q, 0], vtx[q, 1], vtx[q, 2]
+        out[q, 0] = (px * right[0] + py * right[1] + pz * right[2] - centre[0]) / half
+        out[q, 1] = (px * up[0] + py * up[1] + pz * up[2] - centre[1]) / half
+        out[q, 2] = 1.0

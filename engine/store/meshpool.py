@@ -309,6 +309,7 @@ class MeshPool:
         self._tri_off = np.zeros(16, np.int64)
         self._surfaces = 1  # length of the table's tri_off: max surface index + 1, at least 1
         self._slots: dict[int, _Slot] = {}
+        self._runs = None  # runs(), until the slots change
         self._freed: dict[int, _Slot] = {}  # where removed surfaces were: their slots, if still free
         self.compactions = 0
 
@@ -342,6 +343,7 @@ class MeshPool:
                 self.remove(sid)
             slot = self._place(sid, nv, nt)
         self._slots[sid] = slot
+        self._runs = None
         self._freed.pop(sid, None)
         self._write(sid, slot, mesh)
 
@@ -372,6 +374,7 @@ class MeshPool:
         tris = np.ascontiguousarray(mesh.tris, np.int32)
         self._write_rows(v0, t0, mesh, tris, neighbours_many(mesh.pos, tris, batch.nv, batch.nt))
         vs, ts = np.cumsum(batch.nv) - batch.nv, np.cumsum(batch.nt) - batch.nt
+        self._runs = None
         starts = []
         for k, sid in enumerate(sids):
             sv, st = int(batch.nv[k]), int(batch.nt[k])
@@ -411,12 +414,16 @@ class MeshPool:
 
     def runs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(surfaces, first triangle rows, triangles), each (S,) int64, of
-        the stored surfaces in the order of their triangle rows."""
-        order = sorted(self._slots.items(), key=lambda item: item[1].t0)
-        sids = np.array([k for k, _ in order], np.int64)
-        t0 = np.array([slot.t0 for _, slot in order], np.int64)
-        nt = np.array([slot.nt for _, slot in order], np.int64)
-        return sids, t0, nt
+        the stored surfaces in the order of their triangle rows (kept until
+        the pool changes: read-only)."""
+        if self._runs is None:
+            order = sorted(self._slots.items(), key=lambda item: item[1].t0)
+            runs = (np.array([k for k, _ in order], np.int64), np.array([slot.t0 for _, slot in order], np.int64),
+                    np.array([slot.nt for _, slot in order], np.int64))
+            for a in runs:
+                a.flags.writeable = False
+            self._runs = runs
+        return self._runs
 
     def mesh(self, sid: int):
         """Surface ``sid``'s mesh as :meth:`insert` was given it (copies of its rows)."""
@@ -429,6 +436,7 @@ class MeshPool:
         """Drop surface ``sid``'s mesh (KeyError if it is not stored)."""
         sid = int(sid)
         slot = self._slots.pop(sid)
+        self._runs = None
         self._t[slot.t0:slot.t0 + slot.nt] = 0  # a free triangle row meets no pixel (rows())
         self._vx.give(slot.v0, slot.nv)
         self._tx.give(slot.t0, slot.nt)
@@ -439,6 +447,7 @@ class MeshPool:
         """Drop every mesh (the capacity stays)."""
         self._t[:self._tx.tail] = 0  # free triangle rows meet no pixel (rows())
         self._slots.clear()
+        self._runs = None
         self._freed.clear()
         self._vx.reset()
         self._tx.reset()
@@ -534,5 +543,6 @@ class MeshPool:
             self._tri_off[sid] = u0
             self._slots[sid] = _Slot(w0, sv, u0, st)
         self._v, self._t, self._n, self._adj = v, t, n, adj
+        self._runs = None
         self._freed.clear()
         self.compactions += 1

@@ -266,8 +266,10 @@ class Store:
         self.sid[:total] = np.repeat(np.asarray(sids, np.int32), sizes)
         np.subtract(np.arange(total, dtype=np.int32), np.repeat(starts.astype(np.int32), sizes),
                     out=self.idx[:total])
+        handles = np.arange(total, dtype=np.int32)
+        handles.flags.writeable = False  # each surface's handles are a view of it
         for sid, a, n in zip(np.asarray(sids).tolist(), starts.tolist(), sizes.tolist()):
-            self.surfaces[int(sid)] = np.arange(a, a + n, dtype=np.int32)
+            self.surfaces[sid] = handles[a:a + n]
         self._finish_build(total)
 
     def _start_build(self, total: int) -> None:

@@ -188,6 +188,29 @@ def to_view_elementwise(view: View, pos: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Fewest vertices per thread of :func:`rows_in_view` and :func:`rows_on_plane`.
+VERTEX_GRAIN = 4096
+
+
+def rows_in_view(view: View, vtx: np.ndarray) -> np.ndarray:
+    """:func:`to_view_elementwise` of vertex rows ``vtx`` (V, V_COLS) (the
+    same bits), in a kernel on the numba threads."""
+    out = np.empty((vtx.shape[0], 3))
+    eye, basis = np.ascontiguousarray(view.eye, np.float64), np.ascontiguousarray(view.basis, np.float64)
+    split_run(vtx.shape[0], lambda lo, hi: K.view_coords(vtx, eye, basis, out, lo, hi), VERTEX_GRAIN)
+    return out
+
+
+def rows_on_plane(vtx: np.ndarray, right, up, centre, half: float) -> np.ndarray:
+    """Vertex rows ``vtx`` (V, V_COLS) on an orthographic face's plane
+    (:func:`engine.store._raster_kernels.plane_coords`), on the numba threads."""
+    out = np.empty((vtx.shape[0], 3))
+    right, up, centre = (np.ascontiguousarray(a, np.float64) for a in (right, up, centre))
+    split_run(vtx.shape[0], lambda lo, hi: K.plane_coords(vtx, right, up, centre, float(half), out, lo, hi),
+              VERTEX_GRAIN)
+    return out
+
+
 class Prepared(NamedTuple):
     """A surface ready to emit its points: how many, and where each triangle's go.
 

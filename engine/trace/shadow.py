@@ -33,7 +33,8 @@ from engine.trace import _shadow_kernels as SK
 from engine.trace._shadow_kernels import FACE_COLS, LightStoreArrays
 from engine.camera import View, ViewArrays, make_view
 from engine.store.meshpool import MeshPool, MeshTable
-from engine.store.raster import emit, emit_balanced, prepare_in, prepare_rows, run_sizes, to_view_elementwise
+from engine.store.raster import (emit, emit_balanced, prepare_in, prepare_rows, rows_in_view, rows_on_plane, run_sizes,
+                                 to_view_elementwise)
 from engine.scene import Scene
 from engine.store.pointstore import PointBatch, Store, empty_batch
 
@@ -209,6 +210,14 @@ class ShadowStores:
             return self._ortho_coords(face, pos)
         return to_view_elementwise(self._views[f], pos)
 
+    def _face_rows(self, f: int, vtx: np.ndarray) -> np.ndarray:
+        """:meth:`_face_coords` of vertex rows (V, V_COLS), in a kernel (the same bits)."""
+        face = self.faces[f]
+        if face[SK.F_KIND] == SK.ORTHO:
+            return rows_on_plane(vtx, face[SK.F_RX:SK.F_RZ + 1], face[SK.F_UX:SK.F_UZ + 1],
+                                 face[[SK.F_CX, SK.F_CY]], face[SK.F_HALF])
+        return rows_in_view(self._views[f], vtx)
+
     def _prepare_surface(self, mesh) -> list:
         """(face, :class:`engine.store.raster.Prepared`) of one surface's mesh in
         every face it has points in."""
@@ -314,7 +323,7 @@ class ShadowStores:
         preps, n = [], np.zeros((sids.size, F), np.int64)
         for f in range(F):
             view, eye = self._face_view(f)
-            prep = prepare_rows(self._face_coords(f, vtx[:, 0:3]), view, vtx, tris, rows, mid0, eye)
+            prep = prepare_rows(self._face_rows(f, vtx), view, vtx, tris, rows, mid0, eye)
             n[:, f] = run_sizes(prep.counts, t0, nt)
             preps.append(prep)
         sizes = n.sum(axis=1)
