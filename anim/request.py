@@ -176,7 +176,8 @@ def check_memory(scene: Scene, a: int, b: int, max_memory: str | None) -> None:
         ks.update(min(max(round(key.time * scene.fps), a), b - 1) for key in keyed.keys)
     ks = sorted(ks)
     ks = ks[:: max(1, len(ks) // 32)]
-    worst = max((estimate_memory(timeline.at(scene.frame_time(k))) for k in ks),
+    cache = {}  # the surfaces the states share are estimated once
+    worst = max((estimate_memory(timeline.at(scene.frame_time(k)), cache) for k in ks),
                 key=lambda e: e.total)
     if worst.total > limit:
         sid, mesh = worst.largest_mesh

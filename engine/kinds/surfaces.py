@@ -295,13 +295,13 @@ def around(e0, e1, u):
 
 def perpendiculars(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors perpendicular to each (non-zero) row of ``t`` (N, 3),
-    with :func:`axis_frame`'s choice of ``h`` (numpy's norm and cross: the
-    memory estimate's boxes, not a kind's grid)."""
-    a = t / np.linalg.norm(t, axis=1, keepdims=True)
+    with :func:`axis_frame`'s choice of ``h`` (the memory estimate's boxes,
+    not a kind's grid)."""
+    a = t / np.sqrt(np.sum(t * t, axis=1, keepdims=True))
     h = np.where(np.abs(a[:, :1]) <= 0.9, [[1.0, 0.0, 0.0]], [[0.0, 0.0, -1.0]])
     e0 = h - np.sum(h * a, axis=1, keepdims=True) * a
-    e0 /= np.linalg.norm(e0, axis=1, keepdims=True)
-    return e0, np.cross(a, e0)
+    e0 /= np.sqrt(np.sum(e0 * e0, axis=1, keepdims=True))
+    return e0, cross(a, e0)
 
 
 def row(x) -> np.ndarray:

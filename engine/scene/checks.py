@@ -171,8 +171,17 @@ def suggestion(name: str, choices: Iterable[str], cutoff: float = 0.6) -> str:
 
 # ---------------------------------------------------------------- checkers
 
+def _fine(x: float, positive: bool, gt=None, ge=None, lt=None, le=None) -> bool:
+    """Whether float ``x`` passes every check of :func:`number` (the fast paths
+    of the checkers: a scene of a thousand surfaces makes some 30,000 calls)."""
+    return (math.isfinite(x) and _in_bounds(x, gt, ge, lt, le) and abs(x) <= MAX_MAGNITUDE
+            and not (positive and x < MIN_POSITIVE))
+
+
 def number(where: Where, name: str, value: Any, *, gt=None, ge=None, lt=None, le=None) -> float:
     """A finite real number (not a bool) within the given bounds, as float."""
+    if type(value) is float and _fine(value, gt is not None and gt == 0, gt, ge, lt, le):
+        return value  # what the checks below return for it
     value = plain(value)
     if not is_number(value):
         raise where.error(f"{name} must be a number, got {show(value)}")
@@ -244,6 +253,13 @@ def enum(where: Where, name: str, value: Any, choices: Sequence[str]) -> str:
 def vec3(where: Where, name: str, value: Any, *, nonzero: bool = False,
          gt=None, ge=None, le=None) -> tuple[float, float, float]:
     """Three finite numbers, optionally not all zero, each within bounds."""
+    if (type(value) is tuple or type(value) is list) and len(value) == 3:
+        x, y, z = value
+        if type(x) is float and type(y) is float and type(z) is float:
+            positive = gt is not None and gt == 0
+            if (_fine(x, positive, gt=gt, ge=ge, le=le) and _fine(y, positive, gt=gt, ge=ge, le=le)
+                    and _fine(z, positive, gt=gt, ge=ge, le=le) and not (nonzero and math.hypot(x, y, z) == 0.0)):
+                return x, y, z  # what the checks below return for them
     value = plain(value)
     if not is_seq(value) or len(value) != 3 or not all(is_number(plain(x)) for x in value):
         raise where.error(f"{name} must be 3 numbers, got {show(value)}")

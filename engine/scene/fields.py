@@ -32,7 +32,8 @@ and the kinds' registry (:mod:`engine.kinds`).
 from __future__ import annotations
 
 import functools
-from typing import Any, NamedTuple
+from types import MappingProxyType
+from typing import Any, Mapping, NamedTuple
 
 import engine.scene.checks as c
 from engine.kinds import KINDS as _KIND_RECORDS
@@ -232,8 +233,10 @@ FIELDS: dict[str, dict[str, Field]] = {
 # ---------------------------------------------------------------- views of the table
 
 
-def children(table: str, prefix: str = "", kind: str | None = None) -> dict[str, Field]:
-    """The keys of one (sub-)table and their fields, in table order.
+@functools.lru_cache(maxsize=None)
+def children(table: str, prefix: str = "", kind: str | None = None) -> Mapping[str, Field]:
+    """The keys of one (sub-)table and their fields, in table order (read-only:
+    computed once, every surface of a scene asks).
 
     Parameters
     ----------
@@ -248,7 +251,7 @@ def children(table: str, prefix: str = "", kind: str | None = None) -> dict[str,
 
     Returns
     -------
-    dict
+    mapping
         Key (without the prefix) -> Field.
     """
     out = {}
@@ -258,9 +261,10 @@ def children(table: str, prefix: str = "", kind: str | None = None) -> dict[str,
         if kind is not None and f.kinds and kind not in f.kinds:
             continue
         out[path[len(prefix):]] = f
-    return out
+    return MappingProxyType(out)
 
 
+@functools.lru_cache(maxsize=None)
 def required_keys(table: str, prefix: str = "", kind: str | None = None) -> tuple[str, ...]:
     """The keys a (sub-)table must give, in table order: those every object
     needs and, for ``kind``, those of the kind (None: no kind's)."""
@@ -284,15 +288,22 @@ def attributes(table: str, prefix: str = "") -> dict[str, FieldCheck]:
     return out
 
 
-def keyable(table: str, kind: str | None = None) -> dict[str, FieldCheck]:
-    """Path -> check of every field keys and animators may set, for ``kind``."""
-    return {p: f.check for p, f in FIELDS[table].items()
-            if f.interpolation is not None and (kind is None or not f.kinds or kind in f.kinds)}
+@functools.lru_cache(maxsize=None)
+def keyable(table: str, kind: str | None = None) -> Mapping[str, FieldCheck]:
+    """Path -> check of every field keys and animators may set, for ``kind``
+    (read-only: computed once)."""
+    return MappingProxyType({p: f.check for p, f in FIELDS[table].items()
+                             if f.interpolation is not None and (kind is None or not f.kinds or kind in f.kinds)})
 
 
 def not_keyable(table: str) -> dict[str, str]:
-    """Path -> message ending of the fields that cannot be keyed."""
-    return {p: f.not_keyable for p, f in FIELDS[table].items() if f.interpolation is None}
+    """Path -> message ending of the fields that cannot be keyed (a new dict)."""
+    return dict(_not_keyable(table))
+
+
+@functools.lru_cache(maxsize=None)
+def _not_keyable(table: str) -> Mapping[str, str]:
+    return MappingProxyType({p: f.not_keyable for p, f in FIELDS[table].items() if f.interpolation is None})
 
 
 #: Each kind's geometry fields, in the kind's order (all required unless KIND_DEFAULTS gives one).

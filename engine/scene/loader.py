@@ -34,6 +34,8 @@ FORMAT_VERSION = 1
 TOP_KEYS = ("format", *FIELDS)
 #: Surface table keys that are not geometry (these map onto Surface attributes).
 SURFACE_COMMON = tuple(attributes("surface"))
+#: Surface table keys of every kind (the rest of a table is its kind's geometry).
+_EVERY_SURFACE = frozenset(k for k, f in children("surface").items() if not f.kinds)
 
 
 def load_scene(path: str | os.PathLike) -> Scene:
@@ -185,7 +187,7 @@ def _surface(top: Where, t: Mapping, index: int) -> Surface:
     kind = FIELDS["surface"]["kind"].check(where, "kind", t["kind"])
     # the table's keys every surface has go to Surface's attributes, the rest
     # is the kind's geometry (validation names what does not belong there)
-    every = {k for k, f in children("surface").items() if not f.kinds}
+    every = _EVERY_SURFACE
     common = {k: t[k] for k in SURFACE_COMMON if k in t}
     geometry = {k: x for k, x in t.items() if k not in every}
     material = _material(where, t["material"]) if "material" in t else Material()

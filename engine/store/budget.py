@@ -67,7 +67,6 @@ import numpy as np
 
 from engine.camera import sample_view_of
 from engine.kinds import kind_of
-from engine.kinds.surfaces import affine
 from engine.store.raster import NEAR
 from engine.scene import Scene, Surface
 from engine.store.pointstore import POOL_FIELDS, SLACK, Store
@@ -209,21 +208,58 @@ def _projected_areas(faces: np.ndarray, view) -> np.ndarray:
     return np.where(np.isfinite(area), np.minimum(area, 4.0 * a * b), 4.0 * a * b)
 
 
-def _coverage(view, surfaces) -> tuple[np.ndarray, np.ndarray]:
+def _local_boxes_of(surface: Surface, cache: dict | None) -> np.ndarray:
+    """:func:`_local_boxes`; ``cache`` (id -> (surface, boxes)) keeps them for
+    the same surface object in other states of the scene."""
+    hit = cache.get(id(surface)) if cache is not None else None
+    if hit is not None and hit[0] is surface:
+        return hit[1]
+    boxes = _local_boxes(surface)
+    if cache is not None:
+        cache[id(surface)] = (surface, boxes)
+    return boxes
+
+
+def _cos_sin(degrees: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of angles in degrees, exact at multiples of 90
+    (:func:`engine.kinds.surfaces.rotation_matrix`'s rule, for many at once)."""
+    q = degrees / 90.0
+    exact = q == np.round(q)
+    r = np.radians(degrees)
+    quarter = np.where(exact, np.round(q), 0.0).astype(np.int64) % 4
+    return (np.where(exact, np.array([1.0, 0.0, -1.0, 0.0])[quarter], np.cos(r)),
+            np.where(exact, np.array([0.0, 1.0, 0.0, -1.0])[quarter], np.sin(r)))
+
+
+def _affines(surfaces) -> tuple[np.ndarray, np.ndarray]:
+    """(M (S, 3, 3), offset (S, 3)) of :func:`engine.kinds.surfaces.affine` for
+    many surfaces at once (the same matrices, up to rounding)."""
+    n = len(surfaces)
+    rotate = np.array([s.rotate for s in surfaces], np.float64).reshape(n, 3)
+    scale = np.array([s.scale if isinstance(s.scale, tuple) else np.broadcast_to(np.asarray(s.scale, np.float64), (3,))
+                      for s in surfaces], np.float64).reshape(n, 3)
+    pivot = np.array([s.pivot for s in surfaces], np.float64).reshape(n, 3)
+    translate = np.array([s.translate for s in surfaces], np.float64).reshape(n, 3)
+    c, si = _cos_sin(rotate)
+    one, zero = np.ones(n), np.zeros(n)
+    rx = np.stack([one, zero, zero, zero, c[:, 0], -si[:, 0], zero, si[:, 0], c[:, 0]], 1).reshape(n, 3, 3)
+    ry = np.stack([c[:, 1], zero, si[:, 1], zero, one, zero, -si[:, 1], zero, c[:, 1]], 1).reshape(n, 3, 3)
+    rz = np.stack([c[:, 2], -si[:, 2], zero, si[:, 2], c[:, 2], zero, zero, zero, one], 1).reshape(n, 3, 3)
+    rot = rz @ ry @ rx
+    offset = (pivot - np.einsum("sij,sj->si", rot, pivot)) + translate
+    return rot * scale[:, None, :], offset
+
+
+def _coverage(view, surfaces, cache: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per surface: expected points and covered store pixels (float arrays)."""
-    boxes, owner = [], []
-    for k, s in enumerate(surfaces):
-        m, offset = affine(s)
-        local = _local_boxes(s)
-        world = local @ m.T
-        world[:, 0] += offset
-        boxes.append(world)
-        owner.append(np.full(len(local), k))
     n = len(surfaces)
     if not n:
         return np.zeros(0), np.zeros(0)
-    boxes = np.concatenate(boxes)
-    owner = np.concatenate(owner)
+    local = [_local_boxes_of(s, cache) for s in surfaces]
+    owner = np.repeat(np.arange(n), [len(b) for b in local])
+    m, offset = _affines(surfaces)
+    boxes = np.einsum("bij,bkj->bki", m[owner], np.concatenate(local).reshape(-1, 4, 3))
+    boxes[:, 0] += offset[owner]
     faces = _box_faces(boxes).reshape(-1, 4, 3)
     areas = _projected_areas(faces, view) / (view.s * view.s)
     faces_sum = np.bincount(np.repeat(owner, 6), weights=areas, minlength=n)
@@ -234,15 +270,17 @@ def _coverage(view, surfaces) -> tuple[np.ndarray, np.ndarray]:
 
 # ---------------------------------------------------------------- estimates
 
-def estimate_points(scene: Scene) -> tuple[int, int]:
+def estimate_points(scene: Scene, cache: dict | None = None) -> tuple[int, int]:
     """(store points, covered store pixels) of a full build of ``scene``.
 
-    ``scene`` is a static, validated state (a timeline's ``at(t)``).
+    ``scene`` is a static, validated state (a timeline's ``at(t)``);
+    ``cache``, a dict kept between the states of one scene, holds what a
+    surface object that they share gives.
     """
     view = sample_view_of(scene.camera, scene.guard_band)
     npix = view.store_width * view.store_height
     with np.errstate(all="ignore"):  # huge coordinates overflow; the areas say so
-        points, covered = _coverage(view, [s for s in scene.surfaces if s.visible])
+        points, covered = _coverage(view, [s for s in scene.surfaces if s.visible], cache)
     return int(math.ceil(points.sum())), int(min(math.ceil(covered.sum()), npix))
 
 
@@ -317,11 +355,12 @@ def estimate_light_bytes(scene: Scene, points: int | None = None, covered: int |
     return _store_bytes(int(math.ceil(layers * npix)), npix, npix) + 4 * _grown(int(layers * npix)) + reads
 
 
-def estimate_memory(scene: Scene) -> MemoryEstimate:
-    """Store, meshes and frame buffers of one static scene state, in bytes."""
+def estimate_memory(scene: Scene, cache: dict | None = None) -> MemoryEstimate:
+    """Store, meshes and frame buffers of one static scene state, in bytes
+    (``cache``: as for :func:`estimate_points`)."""
     view = sample_view_of(scene.camera, scene.guard_band)
     npix = view.store_width * view.store_height
-    points, covered = estimate_points(scene)
+    points, covered = estimate_points(scene, cache)
     store = _store_bytes(points, covered, npix)
     # the free-slot stack (int32): the spare slots after a full build; frames
     # that replace surfaces push their handles back, up to about the pool's size
