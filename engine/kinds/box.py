@@ -83,6 +83,41 @@ def grids(g, u, v):
     ]
 
 
+def grids_many(geometries, u, v):
+    """:func:`grids` of many boxes at once, bit for bit (the same lattices,
+    one row per box)."""
+    c = np.array([vec3(g["center"]) for g in geometries]).reshape(-1, 3)
+    s = np.array([vec3(g["size"]) for g in geometries]).reshape(-1, 3)
+    lo = c - s / 2.0
+    nu, nv = len(u) - 1, len(v) - 1
+    S = c.shape[0]
+
+    def lattice(k, n):  # (S, n + 1), as grids' lattice
+        return lo[:, k, None] + s[:, k, None] * (np.arange(n + 1, dtype=np.float64) / n)[None, :]
+
+    lx_u, ly_v, lz_u, lz_v = lattice(0, nu), lattice(1, nv), lattice(2, nu), lattice(2, nv)
+    end = [lattice(k, 1) for k in range(3)]
+    shape = (S, nu + 1, nv + 1)
+    col = (slice(None), slice(None), None)  # varies with i (u)
+    row_ = (slice(None), None, slice(None))  # varies with j (v)
+    side = (slice(None), None, None)  # one number per box
+
+    def face(x, y, z, normal):
+        p = np.empty(shape + (3,))
+        p[..., 0], p[..., 1], p[..., 2] = x, y, z
+        return p, np.broadcast_to(np.asarray(normal, np.float64), shape + (3,))
+
+    faces = [
+        face(end[0][:, 1][side], ly_v[row_], lz_u[:, ::-1][col], (1.0, 0.0, 0.0)),
+        face(end[0][:, 0][side], ly_v[row_], lz_u[col], (-1.0, 0.0, 0.0)),
+        face(lx_u[col], end[1][:, 1][side], lz_v[:, ::-1][row_], (0.0, 1.0, 0.0)),
+        face(lx_u[col], end[1][:, 0][side], lz_v[row_], (0.0, -1.0, 0.0)),
+        face(lx_u[col], ly_v[row_], end[2][:, 1][side], (0.0, 0.0, 1.0)),
+        face(lx_u[:, ::-1][col], ly_v[row_], end[2][:, 0][side], (0.0, 0.0, -1.0)),
+    ]
+    return np.stack([p for p, _ in faces], axis=1), np.stack([n for _, n in faces], axis=1)
+
+
 def bounds(g):
     """The box itself."""
     c, s = row(g["center"]), row(g["size"])
@@ -105,5 +140,6 @@ KIND = Kind(
     bounds=bounds,
     mesh_size=grid_mesh_size(_six),
     grids=grids,
+    grids_many=grids_many,
     primitives=primitives,
 )

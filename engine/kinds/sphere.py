@@ -52,6 +52,28 @@ def grids(g, u, v):
     return [(p, n)]
 
 
+def grids_many(geometries, u, v):
+    """:func:`grids` of many spheres at once, bit for bit: :func:`evaluate`'s
+    unit directions once, then each centre plus radius times them."""
+    phi = TAU * np.asarray(u, np.float64)[:, None]
+    theta = math.pi * np.asarray(v, np.float64)[None, :]
+    phi, theta = np.broadcast_arrays(phi, theta)
+    st = np.sin(theta)
+    d = np.stack([st * np.cos(phi), np.cos(theta), -(st * np.sin(phi))], axis=-1)
+    c = np.array([vec3(g["center"]) for g in geometries]).reshape(-1, 3)
+    r = np.array([float(g["radius"]) for g in geometries])
+    p = c[:, None, None, :] + r[:, None, None, None] * d[None]
+    n = np.broadcast_to(normalize(d), p.shape).copy()
+    for j, y in ((0, 1.0), (-1, -1.0)):
+        pole = np.zeros((len(r), 3))
+        pole[:, 1] = r * y
+        p[:, :, j] = (c + pole)[:, None, :]
+        n[:, :, j] = (0.0, y, 0.0)
+    p[:, -1] = p[:, 0]  # close_u
+    n[:, -1] = n[:, 0]
+    return p[:, None], n[:, None]
+
+
 def bounds(g):
     """The cube around the sphere."""
     c, r = row(g["center"]), float(g["radius"])
@@ -72,5 +94,6 @@ KIND = Kind(
     bounds=bounds,
     mesh_size=grid_mesh_size(one_grid),
     grids=grids,
+    grids_many=grids_many,
     primitives=primitives,
 )

@@ -130,6 +130,11 @@ class Kind(NamedTuple):
         :data:`Grid` with seams copied (:mod:`engine.kinds.tessellate`), at
         the grid parameters ``u`` (nu+1,) and ``v`` (nv+1,).  None: its
         triangles are given (``triangles``).
+    grids_many : callable or None
+        ``grids_many(geometries, u, v)``: ``grids`` of many surfaces of the
+        kind at once, bit for bit, as (positions, normals), each
+        (S, G, nu+1, nv+1, 3) (G grids each); None: ``grids`` one by one
+        (:func:`engine.kinds.tessellate.tessellate_many`).
     triangles : callable or None
         ``triangles(surface)``: the kind's own triangles in world space, a
         :class:`Mesh` (a mesh: its file's, read once and cached).  None: they
@@ -164,6 +169,7 @@ class Kind(NamedTuple):
     bounds: Callable[[Mapping[str, Any]], np.ndarray]
     mesh_size: Callable[[Mapping[str, Any], tuple[int, int]], tuple[int, int]]
     grids: Callable[[Mapping[str, Any], np.ndarray, np.ndarray], list[Grid]] | None = None
+    grids_many: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None
     triangles: Callable[[Any], Mesh] | None = None
     primitives: Callable[[Mapping[str, Any]], list] | None = None
     reference_resolution: tuple[int, int] = (1, 1)
@@ -373,8 +379,11 @@ def _scale3(surface):
 
 
 def _is_identity(surface):
-    return (np.all(_scale3(surface) == 1.0) and np.all(vec3(surface.rotate) == 0.0)
-            and np.all(vec3(surface.translate) == 0.0))
+    scale, rotate, translate = surface.scale, surface.rotate, surface.translate
+    if type(scale) is tuple and type(rotate) is tuple and type(translate) is tuple:  # a validated surface
+        return scale == (1.0, 1.0, 1.0) and rotate == (0.0, 0.0, 0.0) and translate == (0.0, 0.0, 0.0)
+    return (np.all(_scale3(surface) == 1.0) and np.all(vec3(rotate) == 0.0)
+            and np.all(vec3(translate) == 0.0))
 
 
 def affine(surface):

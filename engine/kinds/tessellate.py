@@ -27,9 +27,9 @@ from typing import NamedTuple
 import numpy as np
 
 from engine.kinds import kind_of
-from engine.kinds.surfaces import Mesh, transform_normals, transform_points
+from engine.kinds.surfaces import Mesh, _is_identity, transform_normals, transform_points
 
-__all__ = ["CURVED", "Mesh", "Patch", "tessellate"]
+__all__ = ["CURVED", "Mesh", "Patch", "tessellate", "tessellate_many"]
 
 
 class Patch(NamedTuple):
@@ -111,3 +111,45 @@ def tessellate(surface) -> list[Patch]:
     return [Patch(np.ascontiguousarray(transform_points(surface, p)),
                   np.ascontiguousarray(transform_normals(surface, n)), uv.copy())
             for p, n in grids]
+
+
+def tessellate_many(surfaces) -> list[list[Patch]]:
+    """:func:`tessellate` of many surfaces, bit for bit, one pass per kind
+    and resolution where the kind evaluates many at once
+    (:attr:`engine.kinds.surfaces.Kind.grids_many`), else one by one.
+
+    Parameters
+    ----------
+    surfaces : sequence of engine.scene.Surface
+        Of kinds with a (u, v) grid.
+
+    Returns
+    -------
+    list of list of Patch
+        Each surface's patches, in the order given.
+    """
+    out: list = [None] * len(surfaces)
+    groups: dict = {}
+    for k, surface in enumerate(surfaces):
+        kind = kind_of(surface)
+        nu, nv = (int(r) for r in surface.resolution)
+        if kind.grids_many is None or nu < 1 or nv < 1:
+            out[k] = tessellate(surface)
+        else:
+            groups.setdefault((kind.name, nu, nv), []).append(k)
+    for (name, nu, nv), ks in groups.items():
+        kind = kind_of(surfaces[ks[0]])
+        u, v = _params(nu, nv)
+        uv = np.empty((nu + 1, nv + 1, 2))
+        uv[..., 0] = u[:, None]
+        uv[..., 1] = v[None, :]
+        uv.flags.writeable = False  # shared by the patches, as tessellate shares one surface's
+        ps, ns = kind.grids_many([surfaces[k].geometry for k in ks], u, v)
+        for i, k in enumerate(ks):
+            surface = surfaces[k]
+            if _is_identity(surface):  # tessellate's copy: these rows are the batch's own
+                p, n = ps[i], ns[i]
+            else:
+                p, n = transform_points(surface, ps[i]), transform_normals(surface, ns[i])
+            out[k] = [Patch(p[g], n[g], uv) for g in range(p.shape[0])]
+    return out

@@ -26,7 +26,9 @@ outside a silhouette has no crossing for the Newton steps to find).
 :func:`curved_crossing`, which the kernels call, is compiled once and inlined
 by LLVM (``njit_force``); IR-inlining it into the hit test and the
 rasteriser cost a cold start about 20 s of compiling.  The midpoint normals
-are computed with numpy (:func:`mid_normals`), once per mesh.
+(:func:`mid_normals`) are computed once per mesh, or per batch of meshes, by
+a kernel that sums in the order numpy's einsum did when they were numpy (the
+same bits; 10 times faster for a full build's batch).
 """
 
 import math
@@ -34,7 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine.jit import njit_force, njit_inline
+from engine.jit import njit, njit_force, njit_inline, split_run
 
 #: :func:`graze_step`: below this cosine between a line and the plane's
 #: normal, the step onto the plane is that of this cosine.
@@ -112,7 +114,8 @@ def curved_offset(tri, lam, p, g):
 def mid_normals(v: np.ndarray, tris: np.ndarray) -> np.ndarray:
     """(T, 9) float64: each triangle's curved-surface unit normals at the
     midpoints of its edges ab, bc and ca (:attr:`CurvedTriangle.mids`),
-    zeros for a triangle with no bend.  numpy, once per mesh (no compile).
+    zeros for a triangle with no bend; once per mesh, or for a batch of
+    meshes at once (:func:`_mid_normal_rows`, on the numba threads).
 
     The curved point C(l) = P + sum_k w_k N_k, w_k = bend_k l_k ((V_k - P).N_k),
     P = sum_k l_k V_k; its tangents along barycentric directions e = (-1, 1, 0)
@@ -120,33 +123,79 @@ def mid_normals(v: np.ndarray, tris: np.ndarray) -> np.ndarray:
     s_k = bend_k (P - V_k).N_k, and the normal is their cross product,
     turned to the side of N_i + N_j for edge (i, j).
     """
-    tris = np.asarray(tris, np.int64)
+    v = np.ascontiguousarray(v, np.float64)
+    tris = np.ascontiguousarray(tris, np.int32)
     out = np.zeros((tris.shape[0], 9))
-    if not tris.shape[0]:
-        return out
-    bend = v[tris, V_BEND]  # (T, 3)
-    curved = (bend > 0.0).any(axis=1)
-    t = tris[curved]
-    pos, nrm, bend = v[t, 0:3], v[t, 3:6], v[t, V_BEND]  # (C, 3, 3), (C, 3, 3), (C, 3)
-    for m, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
-        lam = np.zeros(3)
-        lam[i] = lam[j] = 0.5
-        p = 0.5 * (pos[:, i] + pos[:, j])  # (C, 3)
-        s = bend * np.einsum("ckd,ckd->ck", p[:, None, :] - pos, nrm)  # (C, 3)
-        tangents = []
-        for e in ((-1.0, 1.0, 0.0), (-1.0, 0.0, 1.0)):
-            e = np.asarray(e)
-            d = np.einsum("k,ckd->cd", e, pos)  # (C, 3)
-            w = e[None, :] * s + lam[None, :] * bend * np.einsum("cd,ckd->ck", d, nrm)
-            tangents.append(d - np.einsum("ck,ckd->cd", w, nrm))
-        g = np.cross(tangents[0], tangents[1])
-        q = nrm[:, i] + nrm[:, j]
-        gl = np.linalg.norm(g, axis=1)
-        gl = np.where(np.einsum("cd,cd->c", g, q) < 0.0, -gl, gl)
-        ok = gl != 0.0
-        g = np.where(ok[:, None], g / np.where(ok, gl, 1.0)[:, None], q)
-        out[np.flatnonzero(curved), 3 * m:3 * m + 3] = g
+    if tris.shape[0]:
+        split_run(tris.shape[0], lambda lo, hi: _mid_normal_rows(v, tris, out, lo, hi), MID_GRAIN)
     return out
+
+
+#: Fewest triangles per thread of :func:`mid_normals`.
+MID_GRAIN = 4096
+
+
+@njit_inline
+def _in3(a0, a1, a2):
+    """A sum of three products in the order numpy's einsum took it over a
+    contiguous axis (lanes 0 and 2 first, measured), so :func:`mid_normals`
+    keeps the numbers it had when it was numpy, bit for bit."""
+    return (a0 + a2) + a1
+
+
+@njit_inline
+def _tangent(v, ids, lam, s, e):
+    """The curved surface's tangent along barycentric direction ``e`` at
+    barycentrics ``lam`` (``s`` the vertices' s_k: :func:`mid_normals`)."""
+    ia, ib, ic = ids
+    # d = sum_k e_k V_k (over the vertices: numpy's order)
+    dx = (e[0] * v[ia, 0] + e[1] * v[ib, 0]) + e[2] * v[ic, 0]
+    dy = (e[0] * v[ia, 1] + e[1] * v[ib, 1]) + e[2] * v[ic, 1]
+    dz = (e[0] * v[ia, 2] + e[1] * v[ib, 2]) + e[2] * v[ic, 2]
+    wa = e[0] * s[0] + lam[0] * v[ia, V_BEND] * _in3(dx * v[ia, 3], dy * v[ia, 4], dz * v[ia, 5])
+    wb = e[1] * s[1] + lam[1] * v[ib, V_BEND] * _in3(dx * v[ib, 3], dy * v[ib, 4], dz * v[ib, 5])
+    wc = e[2] * s[2] + lam[2] * v[ic, V_BEND] * _in3(dx * v[ic, 3], dy * v[ic, 4], dz * v[ic, 5])
+    return (dx - ((wa * v[ia, 3] + wb * v[ib, 3]) + wc * v[ic, 3]),
+            dy - ((wa * v[ia, 4] + wb * v[ib, 4]) + wc * v[ic, 4]),
+            dz - ((wa * v[ia, 5] + wb * v[ib, 5]) + wc * v[ic, 5]))
+
+
+@njit_inline
+def _s(v, q, px, py, pz):
+    """s_k = bend_k (P - V_k).N_k of vertex row q."""
+    return v[q, V_BEND] * _in3((px - v[q, 0]) * v[q, 3], (py - v[q, 1]) * v[q, 4], (pz - v[q, 2]) * v[q, 5])
+
+
+@njit
+def _mid_normal_rows(v, tris, out, lo, hi):
+    """Rows lo <= t < hi of :func:`mid_normals` (``out`` zeros beforehand)."""
+    for t in range(lo, hi):
+        ia, ib, ic = tris[t, 0], tris[t, 1], tris[t, 2]
+        if not (v[ia, V_BEND] > 0.0 or v[ib, V_BEND] > 0.0 or v[ic, V_BEND] > 0.0):
+            continue
+        ids = (ia, ib, ic)
+        for m in range(3):
+            vi, vj = ids[m], ids[(m + 1) % 3]
+            lam = (0.5 if m != 1 else 0.0, 0.5 if m != 2 else 0.0, 0.5 if m != 0 else 0.0)
+            px = 0.5 * (v[vi, 0] + v[vj, 0])
+            py = 0.5 * (v[vi, 1] + v[vj, 1])
+            pz = 0.5 * (v[vi, 2] + v[vj, 2])
+            s = (_s(v, ia, px, py, pz), _s(v, ib, px, py, pz), _s(v, ic, px, py, pz))
+            ax, ay, az = _tangent(v, ids, lam, s, (-1.0, 1.0, 0.0))
+            bx, by, bz = _tangent(v, ids, lam, s, (-1.0, 0.0, 1.0))
+            gx = ay * bz - az * by
+            gy = az * bx - ax * bz
+            gz = ax * by - ay * bx
+            qx = v[vi, 3] + v[vj, 3]
+            qy = v[vi, 4] + v[vj, 4]
+            qz = v[vi, 5] + v[vj, 5]
+            gl = math.sqrt((gx * gx + gy * gy) + gz * gz)
+            if _in3(gx * qx, gy * qy, gz * qz) < 0.0:
+                gl = -gl
+            if gl != 0.0:
+                out[t, 3 * m], out[t, 3 * m + 1], out[t, 3 * m + 2] = gx / gl, gy / gl, gz / gl
+            else:
+                out[t, 3 * m], out[t, 3 * m + 1], out[t, 3 * m + 2] = qx, qy, qz
 
 
 @njit_inline

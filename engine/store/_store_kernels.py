@@ -258,3 +258,38 @@ def group_batch(handles, b_pix, b_z, order):
         grouped[k] = handles[order[k]]
         gpix[k] = b_pix[order[k]]
     return grouped, gpix, group_starts(gpix)
+
+
+@njit
+def pair_edges(w, big, tstart, nt, out, lo, hi):
+    """Edge neighbours of surfaces lo <= s < hi (``engine.store.meshpool.neighbours_many``):
+    ``w`` (T, 3) int64 welded vertex ids of every triangle (each surface's
+    its own, all below ``big``), surface s's triangles rows ``tstart[s] : tstart[s] + nt[s]``;
+    ``out`` (T, 3) int32 (-1 beforehand) gets, in column e, the row of the
+    one other triangle of the surface with the edge opposite vertex e, if
+    exactly two have it.  A triangle with a repeated vertex pairs with
+    none.  Each surface's edges are sorted on their own: no edge joins two
+    surfaces."""
+    for s in range(lo, hi):
+        t0, n = tstart[s], nt[s]
+        if n == 0:
+            continue
+        keys = np.empty(3 * n, np.int64)
+        for t in range(n):
+            a, b, c = w[t0 + t, 0], w[t0 + t, 1], w[t0 + t, 2]
+            flat = a == b or b == c or c == a
+            for e in range(3):
+                p = w[t0 + t, (e + 1) % 3]
+                q = w[t0 + t, (e + 2) % 3]
+                keys[3 * t + e] = -1 - (3 * t + e) if flat else min(p, q) * big + max(p, q)
+        order = np.argsort(keys)
+        k = 0
+        while k < 3 * n:
+            m = k + 1
+            while m < 3 * n and keys[order[m]] == keys[order[k]]:
+                m += 1
+            if m - k == 2:  # exactly two triangles share the edge
+                e0, e1 = order[k], order[k + 1]
+                out[t0 + e0 // 3, e0 % 3] = t0 + e1 // 3
+                out[t0 + e1 // 3, e1 % 3] = t0 + e0 // 3
+            k = m

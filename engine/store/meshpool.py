@@ -23,7 +23,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from engine.jit import split_run
 from engine.kinds.surfaces import Mesh
+from engine.store import _store_kernels as SK
 from engine.trace import _refract_kernels as RK
 from engine.store._curved_kernels import V_BEND, V_COLS  # V_COLS: columns of a vertex row of MeshTable.v
 
@@ -164,23 +166,14 @@ def neighbours_many(pos: np.ndarray, tris: np.ndarray, nv: np.ndarray, nt: np.nd
     weld = np.empty(by.size, np.int64)
     weld[by] = np.cumsum(new) - 1
     w = weld[np.asarray(tris, np.int64)]
-    a = w[:, [1, 2, 0]].reshape(-1)
-    b = w[:, [2, 0, 1]].reshape(-1)
-    key = np.minimum(a, b) * (int(weld.max()) + 1) + np.maximum(a, b)
-    flat_tri = (w[:, 0] == w[:, 1]) | (w[:, 1] == w[:, 2]) | (w[:, 2] == w[:, 0])
-    key = np.where(np.repeat(flat_tri, 3), -1 - np.arange(3 * T), key)
-    order = np.argsort(key, kind="stable")
-    key = key[order]
-    same = key[1:] == key[:-1]
-    pair = same.copy()
-    pair[1:] &= ~same[:-1]
-    pair[:-1] &= ~same[1:]
-    k = np.nonzero(pair)[0]
-    e0, e1 = order[k], order[k + 1]
-    flat = out.reshape(-1)
-    flat[e0] = e1 // 3
-    flat[e1] = e0 // 3
+    tstart = np.cumsum(nt) - nt
+    big = np.int64(weld.max() + 1)
+    split_run(S, lambda lo, hi: SK.pair_edges(w, big, tstart, nt, out, lo, hi), PAIR_GRAIN)
     return out
+
+
+#: Fewest surfaces per thread of :func:`neighbours_many`.
+PAIR_GRAIN = 16
 
 
 class _Slot(NamedTuple):

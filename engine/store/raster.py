@@ -21,7 +21,7 @@ from engine.store._raster_kernels import Triangles
 from engine.camera import NEAR, View, ViewArrays
 from engine.kinds import kind_of
 from engine.store.pointstore import PointBatch, empty_batch
-from engine.kinds.tessellate import CURVED, Mesh, tessellate
+from engine.kinds.tessellate import CURVED, Mesh, tessellate, tessellate_many
 
 #: Fewest triangles per thread of the back-projection kernels (``split_run``):
 #: one, as one triangle of a floor may cover half the image (8 ms to emit).
@@ -120,11 +120,15 @@ class MeshBatch(NamedTuple):
 
 def surface_meshes(surfaces) -> MeshBatch:
     """The meshes of many surfaces in one pass: :func:`surface_mesh` of
-    each, bit for bit, with the per-triangle and per-vertex work of
-    :func:`mesh_arrays` (flat patches, triangle grids, midpoint normals)
-    done once for the batch, not once per surface."""
+    each, bit for bit, tessellated one pass per kind and resolution
+    (:func:`engine.kinds.tessellate.tessellate_many`) and with the
+    per-triangle and per-vertex work of :func:`mesh_arrays` (flat patches,
+    triangle grids, midpoint normals) done once for the batch, not once per
+    surface."""
     pieces = []  # (positions, normals, uv, grid shape or None, bend or None, tris or None) in order
     nv, nt = np.zeros(len(surfaces), np.int64), np.zeros(len(surfaces), np.int64)
+    gridded = [s for s in surfaces if kind_of(s).triangles is None]
+    patches = iter(tessellate_many(gridded))
     for k, surface in enumerate(surfaces):
         given = kind_of(surface).triangles
         if given is not None:
@@ -132,7 +136,7 @@ def surface_meshes(surfaces) -> MeshBatch:
             pieces.append((m.pos, m.nrm, m.uv, None, m.bend, m.tris))
             nv[k], nt[k] = m.pos.shape[0], m.tris.shape[0]
             continue
-        for p in tessellate(surface):
+        for p in next(patches):
             shape = (p.positions.shape[0] - 1, p.positions.shape[1] - 1)
             pieces.append((p.positions.reshape(-1, 3), p.normals.reshape(-1, 3), p.uv.reshape(-1, 2), shape,
                            None, None))
