@@ -37,6 +37,13 @@ Scenes (built here, so the benchmark does not drift with the demo files):
 ``--fresnel`` measures the glass scene with Fresnel reflection on its ball
 against without, alternating in one run.
 
+``--scaling [PNG]`` instead measures frames against the number of surfaces
+(issue 32): one small sphere moves among N static surfaces holding about the
+same points, for each N of ``SCALING_COUNTS``; the incremental frame, the
+full frame and a cold build, with ratios to the first N from the same run.
+``--loading [N]`` times loading and validating a scene file of N surfaces,
+stage by stage.
+
 ``--shadows`` instead measures what shadows cost: the ``glass`` scene with
 and without them, alternating in one run (full frame, trace, and the
 incremental frame in which the small opaque ball moves), for each
@@ -396,7 +403,7 @@ def scene_markdown(rows) -> str:
 
 
 #: Static surfaces of the scaling benchmark (``--scaling``).
-SCALING_COUNTS = (20, 80, 320)
+SCALING_COUNTS = (20, 80, 320, 1280)
 
 
 def _ball(sid: str, x: float, z: float, size: float, material: Material) -> Surface:
@@ -466,7 +473,15 @@ def scaling_rows(width: int = 640, height: int = 480, frames: int = 7, counts=SC
     """Per ``n`` of ``counts``: ms per incremental frame (frame k after k - 1,
     one sphere moved) against ms per full frame (rebuilt), through
     :class:`anim.driver.Driver`, medians over ``frames`` frames after the
-    first (the two drivers alternate frame by frame)."""
+    first (the two drivers alternate frame by frame), each with its store
+    and trace parts; and ms per cold build (a new :class:`engine.render.Renderer`:
+    every surface tessellated too), medians of ``min(frames, 3)``.
+
+    A full frame rebuilds the store, the back-projection, the light stores
+    and the trace; it tessellates only the surfaces that are not the very
+    objects the renderer's mesh pool holds (here the moving sphere), as a
+    camera move does.
+    """
     from anim.driver import Driver
 
     warm = Driver(scaling_scene(counts[0], 64, 48, 3))  # load the kernels of both paths
@@ -477,7 +492,7 @@ def scaling_rows(width: int = 640, height: int = 480, frames: int = 7, counts=SC
         scene = scaling_scene(n, width, height, frames + 1)
         drivers = {"full": Driver(scene, full=True), "incremental": Driver(scene)}
         times = {"full": [], "incremental": []}
-        parts = {"ms_evaluate": [], "ms_store": [], "ms_trace": []}
+        parts = {name: {"ms_evaluate": [], "ms_store": [], "ms_trace": []} for name in drivers}
         tiles = []
         for k in range(frames + 1):
             for name, d in drivers.items():
@@ -485,36 +500,51 @@ def scaling_rows(width: int = 640, height: int = 480, frames: int = 7, counts=SC
                 _, stats = d.render(k)
                 if k:
                     times[name].append(time.perf_counter() - t)
+                    for key in parts[name]:
+                        parts[name][key].append(getattr(stats, key))
                     if name == "incremental":
-                        for key in parts:
-                            parts[key].append(getattr(stats, key))
                         tiles.append(getattr(d.renderer, "last_retraced_tiles", 0))
         inc = drivers["incremental"]
+        state = drivers["full"].state(0)
+        cold = []
+        for _ in range(min(frames, 3)):
+            t = time.perf_counter()
+            Renderer(state)
+            cold.append(time.perf_counter() - t)
         row = {"surfaces": n, "size": f"{width}x{height}", "points": inc.renderer.store.npoints,
+               "triangles": int(inc.renderer.meshes.rows()[1].shape[0]),
                "incremental_ms": 1e3 * statistics.median(times["incremental"]),
-               "full_ms": 1e3 * statistics.median(times["full"])}
+               "full_ms": 1e3 * statistics.median(times["full"]), "cold_ms": 1e3 * statistics.median(cold)}
         row["incremental_over_full"] = row["incremental_ms"] / row["full_ms"]
-        row.update({key: statistics.median(v) for key, v in parts.items()})
+        row.update({key: statistics.median(v) for key, v in parts["incremental"].items()})
+        row.update({f"full_{key}": statistics.median(v) for key, v in parts["full"].items()})
         row["retraced_tiles"] = statistics.median(tiles)
         rows.append(row)
         print(f"  {n} surfaces done", file=sys.stderr)
+    first = rows[0]
+    for row in rows:  # the goals' ratios, within this run
+        row["full_vs_first"] = row["full_ms"] / first["full_ms"]
+        row["incremental_vs_first"] = row["incremental_ms"] / first["incremental_ms"]
     return rows
 
 
 def scaling_markdown(rows) -> str:
-    out = ["| static surfaces | size | points | incremental ms/frame | of which store ms | of which trace ms "
-           "| image tiles retraced | full ms/frame | incremental/full |",
-           "|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
+    out = ["| static surfaces | points | triangles | incremental ms/frame | of which store ms | of which trace ms "
+           "| full ms/frame | of which store ms | of which trace ms | full vs first | incremental vs first "
+           "| cold build ms |",
+           "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        out.append(f"| {r['surfaces']} | {r['size']} | {r['points']:,} | {r['incremental_ms']:.1f} | "
-                   f"{r['ms_store']:.1f} | {r['ms_trace']:.1f} | {r['retraced_tiles']:g} | "
-                   f"{r['full_ms']:.1f} | {r['incremental_over_full']:.3f} |")
+        out.append(f"| {r['surfaces']} | {r['points']:,} | {r['triangles']:,} | {r['incremental_ms']:.1f} | "
+                   f"{r['ms_store']:.1f} | {r['ms_trace']:.1f} | {r['full_ms']:.1f} | {r['full_ms_store']:.1f} | "
+                   f"{r['full_ms_trace']:.1f} | {r['full_vs_first']:.2f} | {r['incremental_vs_first']:.2f} | "
+                   f"{r['cold_ms']:.0f} |")
     return "\n".join(out)
 
 
-def plot_scaling(rows, path) -> bool:
-    """Plot ms per frame against the static surfaces to the PNG ``path``;
-    False (and nothing written) if matplotlib is not installed."""
+def plot_scaling(rows, path, before=None) -> bool:
+    """Plot ms per full and per incremental frame against the static
+    surfaces to the PNG ``path`` (``before``: rows of another version, drawn
+    dashed); False (and nothing written) if matplotlib is not installed."""
     try:
         import matplotlib
     except ImportError:
@@ -522,25 +552,32 @@ def plot_scaling(rows, path) -> bool:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9.5, 4), dpi=100)
+    for data, style, label in ((before, "--", " (before)"), (rows, "-", "")):
+        if not data:
+            continue
+        n = [r["surfaces"] for r in data]
+        left.plot(n, [r["full_ms"] for r in data], "o" + style, color="C3", label="full frame" + label)
+        left.plot(n, [r["incremental_ms"] for r in data], "s" + style, color="C0", label="incremental frame" + label)
+        right.plot(n, [r["full_ms"] / data[0]["full_ms"] for r in data], "o" + style, color="C3",
+                   label="full frame" + label)
+        right.plot(n, [r["incremental_ms"] / data[0]["incremental_ms"] for r in data], "s" + style, color="C0",
+                   label="incremental frame" + label)
     n = [r["surfaces"] for r in rows]
-    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 4), dpi=100)
-    left.plot(n, [r["incremental_ms"] for r in rows], "o-", label="incremental frame")
-    left.plot(n, [r["ms_trace"] for r in rows], "s--", label="  of which trace")
-    left.plot(n, [r["ms_store"] for r in rows], "^--", label="  of which store")
-    left.set_ylim(bottom=0)
+    left.set_yscale("log")
     left.set_ylabel("ms per frame")
-    left.set_title("one small sphere moves")
-    right.plot(n, [r["full_ms"] for r in rows], "o-", color="C3", label="full frame (rebuilt)")
+    left.set_title("frame time")
     right.set_ylim(bottom=0)
-    right.set_title("every surface rebuilt")
+    right.set_ylabel(f"time / time at {n[0]} surfaces")
+    right.set_title("against the first count (same run)")
     for ax in (left, right):
         ax.set_xscale("log")
         ax.set_xticks(n, [str(k) for k in n])
         ax.minorticks_off()
-        ax.set_xlabel("static surfaces")
+        ax.set_xlabel("static surfaces (about the same points)")
         ax.grid(True, alpha=0.3)
-        ax.legend()
-    fig.suptitle(f"{rows[0]['size']}: frame time against the scene's surfaces")
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{rows[0]['size']}: one small sphere moves among N static surfaces")
     fig.tight_layout()
     tmp = f"{path}.partial.png"
     fig.savefig(tmp)
@@ -549,6 +586,92 @@ def plot_scaling(rows, path) -> bool:
 
     os.replace(tmp, path)
     return True
+
+
+#: Surfaces of the loading benchmark (``--loading``).
+LOADING_SURFACES = 1000
+
+
+def loading_scene_text(n: int) -> str:
+    """A scene file of ``n`` surfaces: spheres, boxes, cylinders and tori
+    with materials, every fifth one glass, every tenth one keyed, and shadows."""
+    rng = np.random.default_rng(5)
+    lines = ["format = 1", "[scene]", "fps = 24", "duration = 1.0", "shadows = true",
+             "[camera]", "eye = [0.0, 2.0, 8.0]", "look_at = [0.0, 0.0, 0.0]", "fov = 50.0",
+             "[[light]]", 'kind = "directional"', "direction = [-1.0, -2.0, -1.0]"]
+    for k in range(n):
+        x, z = rng.uniform(-5.0, 5.0, 2)
+        kind = ("sphere", "box", "cylinder", "torus")[k % 4]
+        lines += ["[[surface]]", f'id = "s{k}"', f'kind = "{kind}"']
+        if kind == "sphere":
+            lines += [f"center = [{x:.3f}, 0.3, {z:.3f}]", "radius = 0.2", "resolution = [24, 12]"]
+        elif kind == "box":
+            lines += [f"center = [{x:.3f}, 0.3, {z:.3f}]", "size = [0.3, 0.3, 0.3]", "rotate = [0.0, 30.0, 0.0]",
+                      "resolution = [2, 2]"]
+        elif kind == "cylinder":
+            lines += [f"base = [{x:.3f}, 0.0, {z:.3f}]", "axis = [0.0, 0.6, 0.0]", "radius = 0.15",
+                      "resolution = [16, 2]"]
+        else:
+            lines += [f"center = [{x:.3f}, 0.3, {z:.3f}]", "axis = [0.0, 1.0, 0.0]", "major = 0.2",
+                      "minor = 0.06", "resolution = [16, 8]"]
+        lines += ["[surface.material]", f"color = [{rng.uniform():.3f}, 0.5, 0.5]",
+                  f"opacity = {0.3 if k % 5 == 1 else 1.0}", "ior = 1.4"]
+        if k % 10 == 0:
+            lines += ["[[surface.keys]]", "time = 1.0", "translate = [0.0, 0.5, 0.0]"]
+    return "\n".join(lines) + "\n"
+
+
+def loading_rows(n: int, repeat: int) -> dict:
+    """ms to load and validate a scene file of ``n`` surfaces
+    (:func:`loading_scene_text`), per stage, medians of ``repeat``: reading and
+    parsing the TOML, building the model, the format's checks, compiling
+    its timeline, and the command line's memory estimate (anim.request)."""
+    import tempfile
+    import tomllib
+
+    from anim.request import check_memory
+    from anim.timeline import Timeline
+    from engine.scene import loader
+
+    stages = ("parse", "build", "check", "timeline", "memory estimate")
+    times = {k: [] for k in (*stages, "total")}
+    with tempfile.TemporaryDirectory() as folder:
+        path = os.path.join(folder, f"surfaces_{n}.toml")
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(loading_scene_text(n))
+        check = loader.check_scene
+        for _ in range(repeat + 1):
+            marks = {}
+
+            def timed_check(scene, base=None):
+                marks["built"] = time.perf_counter()
+                return check(scene, base)
+
+            t0 = time.perf_counter()
+            with open(path, "rb") as f:
+                doc = tomllib.loads(f.read().decode("utf-8-sig"))
+            t1 = time.perf_counter()
+            loader.check_scene = timed_check  # the one seam between building and checking
+            try:
+                scene = loader.scene_from_dict(doc, source=path, base_dir=folder)
+            finally:
+                loader.check_scene = check
+            t2 = time.perf_counter()
+            Timeline(scene)
+            t3 = time.perf_counter()
+            check_memory(scene, 0, scene.frame_count, "1T")
+            t4 = time.perf_counter()
+            for key, dt in zip(stages, (t1 - t0, marks["built"] - t1, t2 - marks["built"], t3 - t2, t4 - t3)):
+                times[key].append(dt)
+            times["total"].append(t4 - t0)
+    return {"surfaces": n, **{k: 1e3 * statistics.median(v[1:]) for k, v in times.items()}}
+
+
+def loading_markdown(row: dict) -> str:
+    keys = [k for k in row if k != "surfaces"]
+    return "\n".join([f"| surfaces | {' | '.join(f'{k} ms' for k in keys)} |",
+                      "|---:|" + "---:|" * len(keys),
+                      f"| {row['surfaces']:,} | {' | '.join(f'{row[k]:.0f}' for k in keys)} |"])
 
 
 def markdown(rows) -> str:
@@ -816,9 +939,14 @@ def _main(argv: list[str] | None) -> int:
                                   "and plot it to this PNG")
     add_readme_option(p, README_SECTION)
     p.add_argument("--scaling", nargs="?", const="", metavar="PNG",
-                   help="instead: ms per incremental frame (one small sphere moves) and per full "
-                        f"frame among {', '.join(map(str, SCALING_COUNTS))} static surfaces, at "
-                        "640x480 or the first --sizes entry given; PNG: also plot it there")
+                   help="instead: ms per incremental frame (one small sphere moves), per full "
+                        f"frame and per cold build among {', '.join(map(str, SCALING_COUNTS))} static "
+                        "surfaces, at 640x480 or the first --sizes entry given; PNG: also plot it there")
+    p.add_argument("--scaling-before", metavar="JSON",
+                   help="with --scaling PNG: also plot these rows (another version's --json) dashed")
+    p.add_argument("--loading", nargs="?", const=LOADING_SURFACES, type=int, metavar="N",
+                   help=f"instead: ms to load and validate a scene file of N (default {LOADING_SURFACES}) "
+                        "surfaces, per stage")
     p.add_argument("--shadows", action="store_true",
                    help="instead: the glass scene with and without shadows, alternating (full frame, "
                         "trace, incremental frame), at the first --sizes entry given or 640x480")
@@ -846,7 +974,7 @@ def _main(argv: list[str] | None) -> int:
     except ValueError:
         raise ToolError(f"--sizes must be a comma-separated list of WxH, got {args.sizes!r}") from None
     if args.readme is not None:
-        if args.scene_files or args.scaling is not None:
+        if args.scene_files or args.scaling is not None or args.loading is not None:
             raise ToolError("--readme writes the performance table, not the --scene-files or --scaling one")
         check_section(args.readme, README_SECTION)
     if args.compile:
@@ -894,11 +1022,27 @@ def _main(argv: list[str] | None) -> int:
             with open(args.json, "w") as f:
                 json.dump(rows, f, indent=1)
         return 0
+    if args.loading is not None:
+        if args.loading < 1:
+            raise ToolError(f"--loading must be at least 1 surface, got {args.loading}")
+        row = loading_rows(args.loading, args.repeat)
+        print(loading_markdown(row))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(row, f, indent=1)
+        return 0
     if args.scaling is not None:
         size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
+        before = None
+        if args.scaling_before:
+            try:
+                with open(args.scaling_before) as f:
+                    before = json.load(f)
+            except (OSError, ValueError) as exc:
+                raise ToolError(f"--scaling-before {args.scaling_before}: cannot read its rows: {exc}") from None
         rows = scaling_rows(*size, frames=args.repeat)
         print(scaling_markdown(rows))
-        if args.scaling and not plot_scaling(rows, args.scaling):
+        if args.scaling and not plot_scaling(rows, args.scaling, before):
             print("note: matplotlib is not installed: no plot written", file=sys.stderr)
         if args.json:
             with open(args.json, "w") as f:

@@ -209,14 +209,16 @@ def _projected_areas(faces: np.ndarray, view) -> np.ndarray:
 
 
 def _local_boxes_of(surface: Surface, cache: dict | None) -> np.ndarray:
-    """:func:`_local_boxes`; ``cache`` (id -> (surface, boxes)) keeps them for
-    the same surface object in other states of the scene."""
-    hit = cache.get(id(surface)) if cache is not None else None
-    if hit is not None and hit[0] is surface:
-        return hit[1]
+    """:func:`_local_boxes`; ``cache`` (id -> (geometry, kind, boxes)) keeps
+    them for the same geometry mapping in other states of the scene (a
+    timeline keeps a surface's mapping while no geometry field is keyed)."""
+    geometry = surface.geometry
+    hit = cache.get(id(geometry)) if cache is not None else None
+    if hit is not None and hit[0] is geometry and hit[1] == surface.kind:
+        return hit[2]
     boxes = _local_boxes(surface)
     if cache is not None:
-        cache[id(surface)] = (surface, boxes)
+        cache[id(geometry)] = (geometry, surface.kind, boxes)
     return boxes
 
 
@@ -319,14 +321,21 @@ def estimate_mesh_bytes(scene: Scene) -> int:
     return sum(_mesh_bytes(scene).values())
 
 
-def _mesh_bytes(scene: Scene) -> dict[str, int]:
-    """Each visible surface's tessellation and mesh tables, in bytes, by id."""
+def _mesh_bytes(scene: Scene, cache: dict | None = None) -> dict[str, int]:
+    """Each visible surface's tessellation and mesh tables, in bytes, by id
+    (``cache``: as for :func:`estimate_points`, by surface object)."""
     out = {}
     for s in scene.surfaces:
         if s.visible:
+            hit = cache.get(("mesh", id(s))) if cache is not None else None
+            if hit is not None and hit[0] is s:
+                out[s.id] = hit[1]
+                continue
             verts, tris = kind_of(s).mesh_size(s.geometry, s.resolution)
             # a triangle is half a quad
             out[s.id] = verts * MESH_BYTES_PER_VERTEX + (tris * MESH_BYTES_PER_QUAD + 1) // 2
+            if cache is not None:
+                cache[("mesh", id(s))] = (s, out[s.id])
     return out
 
 
@@ -369,7 +378,7 @@ def estimate_memory(scene: Scene, cache: dict | None = None) -> MemoryEstimate:
     # (float32 rgb, uint8 conversion; with samples the float64 block mean)
     c = scene.camera
     frame = view.width * view.height * (3 * 4 + 4 + 3 * 4) + c.width * c.height * (3 * 4 + 3 * 8)
-    meshes = _mesh_bytes(scene)
+    meshes = _mesh_bytes(scene, cache)
     largest = max(meshes.items(), key=lambda item: item[1], default=("", 0))
     return MemoryEstimate(points, covered, store, sum(meshes.values()), 4 * cap + frame,
                           view.store_width, view.store_height, largest, estimate_light_bytes(scene, points, covered))
