@@ -160,3 +160,43 @@ def test_triangle_neighbours_join_a_closed_surface_across_its_seam_and_patches()
     # an open rectangle: its border edges have none
     pos, _, _, t = mesh_arrays(tessellate(SURFACES[3]))[:4]
     assert (triangle_neighbours(pos, t) < 0).sum() == 2 * (3 + 2)
+
+
+@settings(max_examples=40, deadline=None)
+@given(ops=st.lists(st.tuples(st.lists(st.tuples(st.integers(0, 7), st.integers(0, len(MESHES) - 1)), max_size=5),
+                              st.lists(st.integers(0, 7), max_size=2)), max_size=8),
+       small=st.booleans())
+def test_batches_inserted_at_once_read_as_a_fresh_concatenation(ops, small):
+    """insert_many (a full build's one block of rows, surfaces replaced in
+    it) between removals: the same triangles as a fresh concatenation, and
+    the free rows meet no pixel (they are zero)."""
+    from engine.store.raster import MeshBatch
+
+    pool = MeshPool(1, 1) if small else MeshPool()
+    meshes = {}
+    for inserts, removals in ops:
+        chosen = dict(inserts)  # one mesh per surface in a batch
+        sids = sorted(chosen)
+        parts = [MESHES[chosen[k]] for k in sids]
+        nv = np.array([m.pos.shape[0] for m in parts], np.int64)
+        base = np.cumsum(nv) - nv
+        cat = [np.concatenate([getattr(m, f) for m in parts]) if parts else getattr(MESHES[-1], f)
+               for f in ("pos", "nrm", "uv")]
+        tris = np.concatenate([m.tris + b for m, b in zip(parts, base)]) if parts else MESHES[-1].tris
+        bend = np.concatenate([m.bend for m in parts]) if parts else MESHES[-1].bend
+        mids = np.concatenate([m.mids for m in parts]) if parts else MESHES[-1].mids
+        pool.insert_many(sids, MeshBatch(type(MESHES[0])(*cat, tris.astype(np.int32), bend, mids), nv,
+                                         np.array([m.tris.shape[0] for m in parts], np.int64)))
+        meshes.update({k: MESHES[chosen[k]] for k in sids})
+        for k in removals:
+            if k in meshes:
+                pool.remove(k)
+                del meshes[k]
+        _assert_same_triangles(pool, meshes)
+        _, t, _, _ = pool.rows()
+        held = np.zeros(t.shape[0], bool)
+        for k, slot in pool._slots.items():
+            held[slot.t0:slot.t0 + slot.nt] = True
+        assert not t[~held].any()
+        sids_, t0, nt = pool.runs()
+        assert sorted(sids_.tolist()) == sorted(meshes) and np.all(np.diff(t0) >= 0)

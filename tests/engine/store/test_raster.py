@@ -167,6 +167,47 @@ def test_row_spans_cover_exactly_the_pixels_of_the_per_pixel_rule(seed):
             set(_brute_force_pixels(v, tris[t], view, NEAR).tolist()), f"triangle {t}"
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_tight_boxes_keep_exactly_the_pixels_of_the_per_pixel_rule(seed):
+    """Most triangles of a small, far object cover no pixel centre, and the
+    rasteriser tests only the centres next to a triangle's projected
+    vertices (the tight box); a centre just off an edge or a vertex must
+    still be decided as testing every pixel of the store decides it."""
+    view = make_view((0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0), 50.0, 48, 36, 0.25)
+    rng = np.random.default_rng(100 + seed)
+    n = 60
+    # pixel centres on the plane z = -3, moved by a few ulps to a tenth of a pixel
+    k = rng.integers(0, 48, size=(n, 2))
+    x = (-view.a + (k[:, 0] - view.guard_x + 0.5) * view.s) * 3.0
+    y = (view.b - (k[:, 1] - view.guard_y + 0.5) * view.s) * 3.0
+    nudge = rng.choice([0.0, 1e-15, -1e-15, 1e-12, 0.1 * view.s], size=(n, 2)) * 3.0
+    centres = np.stack([x + nudge[:, 0], y + nudge[:, 1], np.full(n, -3.0)], axis=1)
+    # sub-pixel and pixel-sized triangles around them, and slivers along a row of centres
+    tris, world = [], [centres]
+    for scale in (0.2, 0.6, 1.5):
+        offsets = rng.normal(size=(n, 2, 3)) * scale * view.s * 3.0
+        offsets[:, :, 2] = rng.normal(size=(n, 2)) * 0.01
+        world.append((centres[:, None, :] + offsets).reshape(-1, 3))
+    pts = np.concatenate(world)
+    base = n
+    for q in range(3):
+        for i in range(n):
+            tris.append((i, base + 2 * i, base + 2 * i + 1))
+        base += 2 * n
+    tris += [(i, (i + 1) % n, (i + 7) % n) for i in range(n)]  # centre to centre: edges through centres
+    tris = np.array(tris, np.int32)
+    mesh = Mesh(pts, np.tile([0.0, 0.0, 1.0], (len(pts), 1)), np.zeros((len(pts), 2)), tris,
+                np.zeros(len(pts)), np.zeros((len(tris), 9)))
+    batch = backproject(view, None, mesh)
+    v = to_view_elementwise(view, pts)
+    found = 0
+    for t in range(tris.shape[0]):
+        expected = set(_brute_force_pixels(v, tris[t], view, NEAR).tolist())
+        assert set(batch.pix[batch.tri == t].tolist()) == expected, f"triangle {t}"
+        found += len(expected)
+    assert found > 0
+
+
 @pytest.mark.parametrize("surface", [
     Surface("floor", "rectangle", {"corner": (-10.0, 0.0, 6.0), "edge_u": (20.0, 0.0, 0.0),
                                    "edge_v": (0.0, 0.0, -30.0)}, (4, 4)),
