@@ -512,7 +512,7 @@ def scaling_rows(width: int = 640, height: int = 480, frames: int = 7, counts=SC
             Renderer(state)
             cold.append(time.perf_counter() - t)
         row = {"surfaces": n, "size": f"{width}x{height}", "points": inc.renderer.store.npoints,
-               "triangles": int(inc.renderer.meshes.rows()[1].shape[0]),
+               "triangles": int(inc.renderer.mesh_tables().t.shape[0]),
                "incremental_ms": 1e3 * statistics.median(times["incremental"]),
                "full_ms": 1e3 * statistics.median(times["full"]), "cold_ms": 1e3 * statistics.median(cold)}
         row["incremental_over_full"] = row["incremental_ms"] / row["full_ms"]
@@ -599,21 +599,18 @@ def loading_scene_text(n: int) -> str:
     lines = ["format = 1", "[scene]", "fps = 24", "duration = 1.0", "shadows = true",
              "[camera]", "eye = [0.0, 2.0, 8.0]", "look_at = [0.0, 0.0, 0.0]", "fov = 50.0",
              "[[light]]", 'kind = "directional"', "direction = [-1.0, -2.0, -1.0]"]
+    shapes = (("sphere", "center = [{x}, 0.3, {z}]", "radius = 0.2", "resolution = [24, 12]"),
+              ("box", "center = [{x}, 0.3, {z}]", "size = [0.3, 0.3, 0.3]", "rotate = [0.0, 30.0, 0.0]",
+               "resolution = [2, 2]"),
+              ("cylinder", "base = [{x}, 0.0, {z}]", "axis = [0.0, 0.6, 0.0]", "radius = 0.15",
+               "resolution = [16, 2]"),
+              ("torus", "center = [{x}, 0.3, {z}]", "axis = [0.0, 1.0, 0.0]", "major = 0.2", "minor = 0.06",
+               "resolution = [16, 8]"))
     for k in range(n):
         x, z = rng.uniform(-5.0, 5.0, 2)
-        kind = ("sphere", "box", "cylinder", "torus")[k % 4]
+        kind, *fields = shapes[k % len(shapes)]
         lines += ["[[surface]]", f'id = "s{k}"', f'kind = "{kind}"']
-        if kind == "sphere":
-            lines += [f"center = [{x:.3f}, 0.3, {z:.3f}]", "radius = 0.2", "resolution = [24, 12]"]
-        elif kind == "box":
-            lines += [f"center = [{x:.3f}, 0.3, {z:.3f}]", "size = [0.3, 0.3, 0.3]", "rotate = [0.0, 30.0, 0.0]",
-                      "resolution = [2, 2]"]
-        elif kind == "cylinder":
-            lines += [f"base = [{x:.3f}, 0.0, {z:.3f}]", "axis = [0.0, 0.6, 0.0]", "radius = 0.15",
-                      "resolution = [16, 2]"]
-        else:
-            lines += [f"center = [{x:.3f}, 0.3, {z:.3f}]", "axis = [0.0, 1.0, 0.0]", "major = 0.2",
-                      "minor = 0.06", "resolution = [16, 8]"]
+        lines += [f.format(x=f"{x:.3f}", z=f"{z:.3f}") for f in fields]
         lines += ["[surface.material]", f"color = [{rng.uniform():.3f}, 0.5, 0.5]",
                   f"opacity = {0.3 if k % 5 == 1 else 1.0}", "ior = 1.4"]
         if k % 10 == 0:
