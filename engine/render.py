@@ -18,7 +18,9 @@ only the surfaces listed as changed, in the store and in the mesh pool, and
 tells the tracer which store pixels (and light-store pixels) changed; it rebuilds everything when the
 view changes, when surfaces come or go, or when the changed surfaces hold
 most of the store's points.  Nothing in an incremental frame costs in
-proportion to the surfaces that did not change.
+proportion to the surfaces that did not change, and a rebuild batches its
+surfaces (:meth:`Renderer.rebuild`): its cost follows the points and
+triangles, not the number of surfaces.
 
 Anti-aliasing (``[camera] samples = N``): the store, the mesh pool's
 back-projection, the light stores' receivers and the trace all run at the

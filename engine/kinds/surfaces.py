@@ -379,6 +379,9 @@ def _scale3(surface):
 
 
 def _is_identity(surface):
+    # a surface without a quaternion field turns by none (the field's default)
+    if tuple(getattr(surface, "quaternion", (0.0, 0.0, 0.0, 1.0))) != (0.0, 0.0, 0.0, 1.0):
+        return False
     scale, rotate, translate = surface.scale, surface.rotate, surface.translate
     if type(scale) is tuple and type(rotate) is tuple and type(translate) is tuple:  # a validated surface
         return scale == (1.0, 1.0, 1.0) and rotate == (0.0, 0.0, 0.0) and translate == (0.0, 0.0, 0.0)

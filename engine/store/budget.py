@@ -67,6 +67,7 @@ import numpy as np
 
 from engine.camera import sample_view_of
 from engine.kinds import kind_of
+from engine.kinds.surfaces import affine
 from engine.store.raster import NEAR
 from engine.scene import Scene, Surface
 from engine.store.pointstore import POOL_FIELDS, SLACK, Store
@@ -249,7 +250,11 @@ def _affines(surfaces) -> tuple[np.ndarray, np.ndarray]:
     rz = np.stack([c[:, 2], -si[:, 2], zero, si[:, 2], c[:, 2], zero, zero, zero, one], 1).reshape(n, 3, 3)
     rot = rz @ ry @ rx
     offset = (pivot - np.einsum("sij,sj->si", rot, pivot)) + translate
-    return rot * scale[:, None, :], offset
+    m = rot * scale[:, None, :]
+    for k, s in enumerate(surfaces):  # a quaternion turns first: affine knows how
+        if tuple(getattr(s, "quaternion", (0.0, 0.0, 0.0, 1.0))) != (0.0, 0.0, 0.0, 1.0):
+            m[k], offset[k] = affine(s)
+    return m, offset
 
 
 def _coverage(view, surfaces, cache: dict | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -6,12 +6,16 @@ reuse, a slice per surface, so that inserting or removing a surface costs
 in proportion to that surface's vertices and triangles, never to the scene.
 Face normals are computed once, when a surface is inserted.  :meth:`table`
 hands the trace kernels the live arrays as a :class:`MeshTable`, without
-copying.
+copying.  A full build inserts all its new surfaces at once
+(:meth:`insert_many`, one block of rows) and back-projects every stored
+triangle in one pass over :meth:`rows`, each surface's run of rows given by
+:meth:`runs`; rows no surface holds are zero, so they meet no pixel.
 
 Usage (the renderer's side)::
 
     pool = MeshPool()
     pool.insert(k, mesh_arrays(tessellate(surface)))   # also replaces k
+    pool.insert_many(ks, surface_meshes(surfaces))     # many at once
     pool.remove(k)
     mesh_v, mesh_t, mesh_n, tri_off, adj = pool.table()
 """
