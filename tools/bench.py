@@ -473,9 +473,10 @@ def scaling_rows(width: int = 640, height: int = 480, frames: int = 7, counts=SC
     """Per ``n`` of ``counts``: ms per incremental frame (frame k after k - 1,
     one sphere moved) against ms per full frame (rebuilt), through
     :class:`anim.driver.Driver`, medians over ``frames`` frames after the
-    first (the two drivers alternate frame by frame), each with its store
-    and trace parts; and ms per cold build (a new :class:`engine.render.Renderer`:
-    every surface tessellated too), medians of ``min(frames, 3)``.
+    first (every count's two drivers alternate frame by frame), each with
+    its store and trace parts; and ms per cold build (a new
+    :class:`engine.render.Renderer`: every surface tessellated too), medians
+    of ``min(frames, 3)``, the counts alternating.
 
     A full frame rebuilds the store, the back-projection, the light stores
     and the trace; it tessellates only the surfaces that are not the very
@@ -487,40 +488,41 @@ def scaling_rows(width: int = 640, height: int = 480, frames: int = 7, counts=SC
     warm = Driver(scaling_scene(counts[0], 64, 48, 3))  # load the kernels of both paths
     for k in range(3):
         warm.render(k)
-    rows = []
-    for n in counts:
-        scene = scaling_scene(n, width, height, frames + 1)
-        drivers = {"full": Driver(scene, full=True), "incremental": Driver(scene)}
-        times = {"full": [], "incremental": []}
-        parts = {name: {"ms_evaluate": [], "ms_store": [], "ms_trace": []} for name in drivers}
-        tiles = []
-        for k in range(frames + 1):
-            for name, d in drivers.items():
+    drivers = {n: {"full": Driver(scaling_scene(n, width, height, frames + 1), full=True),
+                   "incremental": Driver(scaling_scene(n, width, height, frames + 1))} for n in counts}
+    times = {n: {"full": [], "incremental": [], "cold": []} for n in counts}
+    parts = {n: {name: {"ms_evaluate": [], "ms_store": [], "ms_trace": []} for name in drivers[n]} for n in counts}
+    tiles = {n: [] for n in counts}
+    # every count's frames alternate, so that a change of the machine's speed
+    # (it is shared) falls on all of them alike
+    for k in range(frames + 1):
+        for n in counts:
+            for name, d in drivers[n].items():
                 t = time.perf_counter()
                 _, stats = d.render(k)
                 if k:
-                    times[name].append(time.perf_counter() - t)
-                    for key in parts[name]:
-                        parts[name][key].append(getattr(stats, key))
+                    times[n][name].append(time.perf_counter() - t)
+                    for key in parts[n][name]:
+                        parts[n][name][key].append(getattr(stats, key))
                     if name == "incremental":
-                        tiles.append(getattr(d.renderer, "last_retraced_tiles", 0))
-        inc = drivers["incremental"]
-        state = drivers["full"].state(0)
-        cold = []
-        for _ in range(min(frames, 3)):
+                        tiles[n].append(getattr(d.renderer, "last_retraced_tiles", 0))
+    for _ in range(min(frames, 3)):
+        for n in counts:
+            state = drivers[n]["full"].state(0)
             t = time.perf_counter()
             Renderer(state)
-            cold.append(time.perf_counter() - t)
+            times[n]["cold"].append(time.perf_counter() - t)
+    rows = []
+    for n in counts:
+        inc = drivers[n]["incremental"]
         row = {"surfaces": n, "size": f"{width}x{height}", "points": inc.renderer.store.npoints,
                "triangles": int(inc.renderer.mesh_tables().t.shape[0]),
-               "incremental_ms": 1e3 * statistics.median(times["incremental"]),
-               "full_ms": 1e3 * statistics.median(times["full"]), "cold_ms": 1e3 * statistics.median(cold)}
+               **{f"{name}_ms": 1e3 * statistics.median(times[n][name]) for name in ("incremental", "full", "cold")}}
         row["incremental_over_full"] = row["incremental_ms"] / row["full_ms"]
-        row.update({key: statistics.median(v) for key, v in parts["incremental"].items()})
-        row.update({f"full_{key}": statistics.median(v) for key, v in parts["full"].items()})
-        row["retraced_tiles"] = statistics.median(tiles)
+        row.update({key: statistics.median(v) for key, v in parts[n]["incremental"].items()})
+        row.update({f"full_{key}": statistics.median(v) for key, v in parts[n]["full"].items()})
+        row["retraced_tiles"] = statistics.median(tiles[n])
         rows.append(row)
-        print(f"  {n} surfaces done", file=sys.stderr)
     first = rows[0]
     for row in rows:  # the goals' ratios, within this run
         row["full_vs_first"] = row["full_ms"] / first["full_ms"]
