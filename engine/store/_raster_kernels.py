@@ -84,6 +84,9 @@ class Triangles(NamedTuple):
     ----------
     v : ndarray of shape (V, 3), float64
         Vertices in view coordinates (coverage and depth).
+    proj : ndarray of shape (V, 2), float64
+        Their projections (x / z, y / z) on the plane z = 1, NaN where z <
+        near (1 + 1e-12) (:func:`project`; only the tight boxes read them).
     tris : ndarray of shape (T, 3), int32
         Vertex rows of each triangle.
     vtx : ndarray of shape (V, V_COLS), float64
@@ -103,6 +106,7 @@ class Triangles(NamedTuple):
     """
 
     v: np.ndarray
+    proj: np.ndarray
     tris: np.ndarray
     vtx: np.ndarray
     mids: np.ndarray
@@ -177,18 +181,18 @@ TIGHT = 2.0 ** -10
 
 
 @njit_force
-def _tight_box(v, tri, view, r, det):
+def _tight_box(v, proj, tri, view, r, det):
     """(True, (i0, i1, j0, j1)): the store pixels whose centres lie within
     :data:`TIGHT` of the box of the triangle's projected vertices, which
     hold every pixel the edge tests accept, where the module docstring's
     bound ("Tight boxes") holds; else (False, any box).
 
-    ``r`` is the largest |view coordinate| of the vertices and ``det`` their
-    determinant.
+    ``proj`` holds the vertices' projections (:func:`project`), ``r`` is the
+    largest |view coordinate| of the vertices and ``det`` their determinant.
     """
-    a, b, gx, gy, s = view.a, view.b, view.guard_x, view.guard_y, view.s
+    a, b, gx, gy = view.a, view.b, view.guard_x, view.guard_y
     no = (False, (0, -1, 0, -1))
-    inv_s = 1.0 / s
+    inv_s = 1.0 / view.s
     xmin = 1e300
     xmax = -1e300
     ymin = 1e300
@@ -197,12 +201,10 @@ def _tight_box(v, tri, view, r, det):
     xabs = 0.0
     for k in range(3):
         p = tri[k]
-        z = v[p, 2]
-        if not z >= NEAR * (1.0 + 1e-12):  # also NaN: the near plane clips
+        if not v[p, 2] >= NEAR * (1.0 + 1e-12):  # also NaN: the near plane clips
             return no
-        iz = 1.0 / z
-        px = v[p, 0] * iz
-        py = v[p, 1] * iz
+        px = proj[p, 0]
+        py = proj[p, 1]
         xabs = max(xabs, abs(px))
         xy = max(xy, abs(py))
         X = (px + a) * inv_s + gx
@@ -211,16 +213,16 @@ def _tight_box(v, tri, view, r, det):
         xmax = max(xmax, X)
         ymin = min(ymin, Y)
         ymax = max(ymax, Y)
-    if not max(abs(xmin), abs(xmax), abs(ymin), abs(ymax)) <= 1e6:
+    if not max(abs(xmin), abs(xmax), abs(ymin), abs(ymax)) <= 1e6:  # also NaN
         return no
     r3 = r * r * r
     if not abs(det) >= 1e-12 * r3:  # also inf and NaN
         return no
     # |d|_1 over the padded box of _bbox (2.5 pixels beyond the vertices, at most)
-    d1 = 1.0 + xabs + xy + 5.0 * s
-    # how far outside the vertices' box a centre the edge tests accept can lie
-    slip = 3.4e-15 * (r3 / abs(det)) * d1 * (max(xmax - xmin, ymax - ymin) + 1e-6)
-    if not slip <= 0.5 * TIGHT:
+    d1 = 1.0 + xabs + xy + 5.0 * view.s
+    # how far outside the vertices' box a centre the edge tests accept can lie,
+    # 3.4e-15 (r^3 / |det|) d1 (extent + 1e-6), at most TIGHT / 2
+    if not 3.4e-15 * r3 * d1 * (max(xmax - xmin, ymax - ymin) + 1e-6) <= 0.5 * TIGHT * abs(det):
         return no
     return True, (int(math.ceil(xmin - TIGHT - 0.5)), int(math.floor(xmax + TIGHT - 0.5)),
                   int(math.ceil(ymin - TIGHT - 0.5)), int(math.floor(ymax + TIGHT - 0.5)))
@@ -348,7 +350,7 @@ def _triangle(src, view, t, out, out_start, limit):
     # only the pixels the triangle can accept (module docstring, "Tight boxes"):
     # most of a small object's triangles hold no pixel centre at all, and are
     # done here
-    tight, (i0, i1, j0, j1) = _tight_box(v, tri, view, r, det)
+    tight, (i0, i1, j0, j1) = _tight_box(v, src.proj, tri, view, r, det)
     if tight:  # on the store, and within _bbox's box (module docstring)
         i0, i1, j0, j1 = max(i0, 0), min(i1, width - 1), max(j0, 0), min(j1, view.store_height - 1)
         if i0 > i1 or j0 > j1:
@@ -525,3 +527,17 @@ def plane_coords(vtx, right, up, centre, half, out, lo, hi):
         out[q, 0] = (px * right[0] + py * right[1] + pz * right[2] - centre[0]) / half
         out[q, 1] = (px * up[0] + py * up[1] + pz * up[2] - centre[1]) / half
         out[q, 2] = 1.0
+
+
+@njit
+def project(v, proj, lo, hi):
+    """Rows lo <= q < hi of ``proj`` (V, 2): (x / z, y / z) of the view
+    coordinates ``v`` (V, 3), NaN where z < near (1 + 1e-12)."""
+    for q in range(lo, hi):
+        z = v[q, 2]
+        if z >= NEAR * (1.0 + 1e-12):
+            proj[q, 0] = v[q, 0] / z
+            proj[q, 1] = v[q, 1] / z
+        else:
+            proj[q, 0] = math.nan
+            proj[q, 1] = math.nan

@@ -264,8 +264,10 @@ def prepare_rows(coords: np.ndarray, view: ViewArrays, vtx: np.ndarray, tris: np
     one mesh's, or every surface's of a mesh pool at once
     (:meth:`engine.store.meshpool.MeshPool.rows`, whose free triangle rows
     (0, 0, 0) get no point)."""
-    src = Triangles(np.ascontiguousarray(coords, np.float64), tris, vtx, mids, int(mid0),
-                    np.ascontiguousarray(eye, np.float64))
+    coords = np.ascontiguousarray(coords, np.float64)
+    proj = np.empty((coords.shape[0], 2))
+    split_run(coords.shape[0], lambda lo, hi: K.project(coords, proj, lo, hi), VERTEX_GRAIN)
+    src = Triangles(coords, proj, tris, vtx, mids, int(mid0), np.ascontiguousarray(eye, np.float64))
     counts = np.zeros(tris.shape[0], np.int64)
     if tris.shape[0]:
         split_run(tris.shape[0], lambda t0, t1: K.raster_points(src, view, counts, counts, _COUNT_ONLY, t0, t1,
