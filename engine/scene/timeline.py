@@ -417,6 +417,10 @@ class Timeline:
                      paths=set(keyable("surface", s.kind)) | set(s.geometry),
                      base=_surface_base, apply=_surface_apply)
             for s in scene.surfaces)
+        # what at() gives every surface that nothing animates (the object itself),
+        # so that a frame evaluates only the animated ones
+        self._still = tuple(a.obj for a in self._surfaces)
+        self._animated = tuple(k for k, a in enumerate(self._surfaces) if a.tracks or a.animators or a.obj.keys)
 
     @property
     def frame_count(self) -> int:
@@ -435,11 +439,17 @@ class Timeline:
         time = float(time)
         if not math.isfinite(time):
             raise ValueError(f"time must be finite, got {time!r}")
+        surfaces = self._still
+        if self._animated:
+            surfaces = list(surfaces)
+            for k in self._animated:
+                surfaces[k] = self._surfaces[k].at(time)
+            surfaces = tuple(surfaces)
         return replace(
             self.scene,
             camera=self._camera.at(time),
             lights=tuple(a.at(time) for a in self._lights),
-            surfaces=tuple(a.at(time) for a in self._surfaces),
+            surfaces=surfaces,
         )
 
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[tuple[int, float, Scene]]:
