@@ -37,6 +37,25 @@ negligible): three zero edge values would bound each exact (vb x vc).d, ...
 by about 30u r^2 |d|_inf (the rounding errors of the cross and dot
 products), hence by Cramer's rule |det M| by about 90u r^3 and the computed
 |det| by about 120u r^3 < 1e-13 r^3.
+
+Tight boxes.  :func:`_bbox` pads the projected box by a pixel for
+rounding; most of a small, far object's triangles cover no pixel centre,
+and testing that padded box was most of their cost.  Where every vertex has
+z >= near (1 + 1e-12), every projected coordinate is within 1e6 pixels and
+|det| >= 1e-12 r^3, :func:`_tight_box` keeps only the centres within
+:data:`TIGHT` of the vertices' projected box P, which holds every centre
+the edge tests accept: for a pixel ray d, the computed edge values differ
+from the exact ones by at most about 10u r^2 |d|_1 (the cross products and
+the dot product), so an accepted d has exact lambda_k >= -10u r^2 |d|_1 /
+|det| (|det| within 1 % of the computed one); d = sum_k lambda_k v_k makes
+the projection of d the affine combination sum_k mu_k p_k of the projected
+vertices p_k, mu_k = lambda_k z_k (sum 1), whose negative parts sum to at
+most 31u (r^3 / |det|) |d|_1 =: e, and such a combination lies within
+e * extent(P) of P.  The kernel takes the box only if that bound (3.4e-15
+(r^3 / |det|) |d|_1 (extent + 1e-6), |d|_1 bounded over the padded box) is
+at most TIGHT / 2; the projections themselves are off by less than 1e-9
+pixels.  So the same pixels are accepted, in the same order, and a
+triangle whose tight box holds no centre is done before its first row.
 """
 
 import math
@@ -46,7 +65,7 @@ import numpy as np
 
 from engine.camera import NEAR
 from engine.store._curved_kernels import V_BEND, CurvedTriangle, curved_crossing
-from engine.jit import njit, njit_force, njit_inline, njit_sub
+from engine.jit import njit, njit_force, njit_inline, njit_nonrt_sub, njit_sub
 
 FRONT = 1  # flags bit: the eye sees the side the normal points to
 #: Flags bits 1-7 hold a point's *spread class* c (:func:`spread_class`):
@@ -58,36 +77,40 @@ SPREAD_FREE = 2.0
 SPREAD_EDGE_ON = 127
 
 class Triangles(NamedTuple):
-    """One surface's triangles and what its points interpolate.
+    """Triangles and what their points interpolate: one surface's, or a
+    table of many (the mesh pool's, :func:`engine.store.raster.prepare_table`).
 
     Attributes
     ----------
     v : ndarray of shape (V, 3), float64
         Vertices in view coordinates (coverage and depth).
+    proj : ndarray of shape (V, 2), float64
+        Their projections (x / z, y / z) on the plane z = 1, NaN where z <
+        near (1 + 1e-12) (:func:`project`; only the tight boxes read them).
     tris : ndarray of shape (T, 3), int32
         Vertex rows of each triangle.
-    pos, nrm : ndarray of shape (V, 3), float64
-        World positions and normals of the vertices.
-    uv : ndarray of shape (V, 2), float64
     vtx : ndarray of shape (V, V_COLS), float64
-        The same vertices as rows of position, normal, (u, v) and bend
-        (Phong tessellation's blend, :data:`engine.kinds.tessellate.CURVED`, 0
-        for a flat triangle): what :mod:`engine.store._curved_kernels` reads.
-    mids : ndarray of shape (T, 9), float64
+        The same vertices as rows of world position, unit normal, (u, v) and
+        bend (Phong tessellation's blend, :data:`engine.kinds.tessellate.CURVED`,
+        0 for a flat triangle): what the points interpolate and what
+        :mod:`engine.store._curved_kernels` reads.
+    mids : ndarray of shape (T, M), float64
         Each triangle's edge-midpoint normals
-        (:func:`engine.store._curved_kernels.mid_normals`).
+        (:func:`engine.store._curved_kernels.mid_normals`) in columns
+        ``mid0 : mid0 + 9`` (a mesh's own (T, 9), or the mesh pool's face
+        rows).
+    mid0 : int
     eye : ndarray of shape (3,), float64
         The eye in world coordinates (front or back face; the rays along
         which curved points move).
     """
 
     v: np.ndarray
+    proj: np.ndarray
     tris: np.ndarray
-    pos: np.ndarray
-    nrm: np.ndarray
-    uv: np.ndarray
     vtx: np.ndarray
     mids: np.ndarray
+    mid0: int
     eye: np.ndarray
 
 
@@ -105,7 +128,7 @@ def _inside(e, wx, wy, wz):
     return wz > 0.0
 
 
-@njit_sub
+@njit_force
 def _bbox(v, tri, view):
     """Store pixel bounds (i0, i1, j0, j1) inclusive of a triangle clipped to
     z >= near (``view`` an :class:`engine.camera.ViewArrays`)."""
@@ -148,6 +171,61 @@ def _bbox(v, tri, view):
     j0 = max(0, int(math.floor(ymin - 0.5)) - 1) if ymin > -1e9 else 0
     j1 = min(height - 1, int(math.ceil(ymax - 0.5)) + 1) if ymax < 1e9 else height - 1
     return i0, i1, j0, j1
+
+
+#: Boxes of at most this many pixels are tested pixel by pixel, not in spans.
+FEW_PIXELS = 16
+#: "Tight boxes" (module docstring): pixel centres within this many pixels
+#: of the projected vertices' box are tested, when the rounding bound allows.
+TIGHT = 2.0 ** -10
+
+
+@njit_force
+def _tight_box(v, proj, tri, view, r, det):
+    """(True, (i0, i1, j0, j1)): the store pixels whose centres lie within
+    :data:`TIGHT` of the box of the triangle's projected vertices, which
+    hold every pixel the edge tests accept, where the module docstring's
+    bound ("Tight boxes") holds; else (False, any box).
+
+    ``proj`` holds the vertices' projections (:func:`project`), ``r`` is the
+    largest |view coordinate| of the vertices and ``det`` their determinant.
+    """
+    a, b, gx, gy = view.a, view.b, view.guard_x, view.guard_y
+    no = (False, (0, -1, 0, -1))
+    inv_s = 1.0 / view.s
+    xmin = 1e300
+    xmax = -1e300
+    ymin = 1e300
+    ymax = -1e300
+    xy = 0.0  # max |x| + max |y| of the projected vertices on the plane z = 1
+    xabs = 0.0
+    for k in range(3):
+        p = tri[k]
+        if not v[p, 2] >= NEAR * (1.0 + 1e-12):  # also NaN: the near plane clips
+            return no
+        px = proj[p, 0]
+        py = proj[p, 1]
+        xabs = max(xabs, abs(px))
+        xy = max(xy, abs(py))
+        X = (px + a) * inv_s + gx
+        Y = (b - py) * inv_s + gy
+        xmin = min(xmin, X)
+        xmax = max(xmax, X)
+        ymin = min(ymin, Y)
+        ymax = max(ymax, Y)
+    if not max(abs(xmin), abs(xmax), abs(ymin), abs(ymax)) <= 1e6:  # also NaN
+        return no
+    r3 = r * r * r
+    if not abs(det) >= 1e-12 * r3:  # also inf and NaN
+        return no
+    # |d|_1 over the padded box of _bbox (2.5 pixels beyond the vertices, at most)
+    d1 = 1.0 + xabs + xy + 5.0 * view.s
+    # how far outside the vertices' box a centre the edge tests accept can lie,
+    # 3.4e-15 (r^3 / |det|) d1 (extent + 1e-6), at most TIGHT / 2
+    if not 3.4e-15 * r3 * d1 * (max(xmax - xmin, ymax - ymin) + 1e-6) <= 0.5 * TIGHT * abs(det):
+        return no
+    return True, (int(math.ceil(xmin - TIGHT - 0.5)), int(math.floor(xmax + TIGHT - 0.5)),
+                  int(math.ceil(ymin - TIGHT - 0.5)), int(math.floor(ymax + TIGHT - 0.5)))
 
 
 @njit_inline
@@ -196,7 +274,7 @@ def _edge_span(lo, hi, guess, n, ny_y, sg, w, view):
     return lo, f - 1
 
 
-@njit_sub
+@njit_force
 def _crossing(n, view):
     """(c0, c1): the line of the edge plane normal ``n`` (3 floats),
     n . (x, y, 1) = 0, crosses row j at store pixel c0 + c1 j."""
@@ -228,7 +306,7 @@ def spread_class(h, tot, s):
     return min(int(c), SPREAD_EDGE_ON)
 
 
-@njit_sub
+@njit_force
 def _triangle(src, view, t, out, out_start, limit):
     """Count (``limit`` < 0) or emit the points of triangle t; returns the count.
 
@@ -248,24 +326,14 @@ def _triangle(src, view, t, out, out_start, limit):
         without writing.
     """
     write = limit >= 0
-    v, tris, wpos, nrm, uv, vtx, eye = src.v, src.tris, src.pos, src.nrm, src.uv, src.vtx, src.eye
+    # world positions, normals and (u, v) are columns of the vertex rows (V_POS, V_NRM, V_UV)
+    v, tris, vtx, eye = src.v, src.tris, src.vtx, src.eye
     a, b, gx, gy, s, near = view.a, view.b, view.guard_x, view.guard_y, view.s, NEAR
     width = view.store_width
     o_pix, o_z, o_pos, o_nrm, o_uv, o_flags, o_tri = (out.pix, out.z, out.pos, out.nrm, out.uv,
                                                       out.flags, out.tri)
     tri = tris[t]
     ia, ib, ic = tri[0], tri[1], tri[2]
-    curved = vtx[ia, V_BEND] > 0.0 or vtx[ib, V_BEND] > 0.0 or vtx[ic, V_BEND] > 0.0
-    fnx = fny = fnz = 0.0
-    if curved:  # the face normal in world coordinates
-        e1x, e1y, e1z = wpos[ib, 0] - wpos[ia, 0], wpos[ib, 1] - wpos[ia, 1], wpos[ib, 2] - wpos[ia, 2]
-        e2x, e2y, e2z = wpos[ic, 0] - wpos[ia, 0], wpos[ic, 1] - wpos[ia, 1], wpos[ic, 2] - wpos[ia, 2]
-        fnx, fny, fnz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
-        curved = fnx * fnx + fny * fny + fnz * fnz > 0.0
-    m = src.mids
-    ct = CurvedTriangle(vtx, ia, ib, ic, (fnx, fny, fnz),
-                        (m[t, 0], m[t, 1], m[t, 2], m[t, 3], m[t, 4], m[t, 5], m[t, 6], m[t, 7], m[t, 8]))
-    e3 = (eye[0], eye[1], eye[2])
     ax, ay, az = v[ia, 0], v[ia, 1], v[ia, 2]
     bx, by, bz = v[ib, 0], v[ib, 1], v[ib, 2]
     cx, cy, cz = v[ic, 0], v[ic, 1], v[ic, 2]
@@ -278,16 +346,42 @@ def _triangle(src, view, t, out, out_start, limit):
     det = nax * ax + nay * ay + naz * az
     if det == 0.0 or not math.isfinite(det):
         return 0
+    r = max(abs(ax), abs(ay), abs(az), abs(bx), abs(by), abs(bz), abs(cx), abs(cy), abs(cz))
+    # only the pixels the triangle can accept (module docstring, "Tight boxes"):
+    # most of a small object's triangles hold no pixel centre at all, and are
+    # done here
+    tight, (i0, i1, j0, j1) = _tight_box(v, src.proj, tri, view, r, det)
+    if tight:  # on the store, and within _bbox's box (module docstring)
+        i0, i1, j0, j1 = max(i0, 0), min(i1, width - 1), max(j0, 0), min(j1, view.store_height - 1)
+        if i0 > i1 or j0 > j1:
+            return 0
+    else:
+        i0, i1, j0, j1 = _bbox(v, tri, view)
+    curved = False
+    fn = (0.0, 0.0, 0.0)
+    mids = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    if write:  # counting never moves a point onto the curved surface
+        curved = vtx[ia, V_BEND] > 0.0 or vtx[ib, V_BEND] > 0.0 or vtx[ic, V_BEND] > 0.0
+        if curved:  # the face normal in world coordinates
+            e1x, e1y, e1z = vtx[ib, 0] - vtx[ia, 0], vtx[ib, 1] - vtx[ia, 1], vtx[ib, 2] - vtx[ia, 2]
+            e2x, e2y, e2z = vtx[ic, 0] - vtx[ia, 0], vtx[ic, 1] - vtx[ia, 1], vtx[ic, 2] - vtx[ia, 2]
+            fn = (e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x)
+            curved = fn[0] * fn[0] + fn[1] * fn[1] + fn[2] * fn[2] > 0.0
+        m, m0 = src.mids, src.mid0
+        mids = (m[t, m0], m[t, m0 + 1], m[t, m0 + 2], m[t, m0 + 3], m[t, m0 + 4], m[t, m0 + 5],
+                m[t, m0 + 6], m[t, m0 + 7], m[t, m0 + 8])
+    ct = CurvedTriangle(vtx, ia, ib, ic, fn, mids)
+    e3 = (eye[0], eye[1], eye[2])
     sg = 1.0 if det > 0.0 else -1.0
     wax, way, waz = sg * nax, sg * nay, sg * naz  # oriented normals: the tie rule's
     wbx, wby, wbz = sg * nbx, sg * nby, sg * nbz
     wcx, wcy, wcz = sg * ncx, sg * ncy, sg * ncz
-    i0, i1, j0, j1 = _bbox(v, tri, view)
     # spans need monotone edge values: |n_x x| + |n_y y| + |n_z| over the box
-    # far from overflow (false for inf and NaN)
+    # far from overflow (false for inf and NaN); a few pixels are cheaper tested one by one
     xm = max(abs(-a + (i0 - gx + 0.5) * s), abs(-a + (i1 - gx + 0.5) * s))
     ym = max(abs(b - (j0 - gy + 0.5) * s), abs(b - (j1 - gy + 0.5) * s))
-    spans = (abs(nax) * xm + abs(nay) * ym + abs(naz) < 1e300
+    spans = ((i1 - i0 + 1) * (j1 - j0 + 1) > FEW_PIXELS
+             and abs(nax) * xm + abs(nay) * ym + abs(naz) < 1e300
              and abs(nbx) * xm + abs(nby) * ym + abs(nbz) < 1e300
              and abs(ncx) * xm + abs(ncy) * ym + abs(ncz) < 1e300)
     na, nb, nc = (nax, nay, naz), (nbx, nby, nbz), (ncx, ncy, ncz)
@@ -297,7 +391,6 @@ def _triangle(src, view, t, out, out_start, limit):
     gc0, gc1 = _crossing(nc, view)
     # whether the counting pass may take every pixel of a span as a point
     # (module docstring, "Counting")
-    r = max(abs(ax), abs(ay), abs(az), abs(bx), abs(by), abs(bz), abs(cx), abs(cy), abs(cz))
     whole = (not write and spans and near >= 1e-100 and min(az, bz, cz) >= near * (1.0 + 1e-12)
              and abs(det) > 1e-13 * r * r * r)
     n = 0
@@ -333,19 +426,19 @@ def _triangle(src, view, t, out, out_start, limit):
                 k = out_start + n
                 o_pix[k] = j * width + i
                 o_z[k] = z
-                px = la * wpos[ia, 0] + lb * wpos[ib, 0] + lc * wpos[ic, 0]
-                py = la * wpos[ia, 1] + lb * wpos[ib, 1] + lc * wpos[ic, 1]
-                pz = la * wpos[ia, 2] + lb * wpos[ib, 2] + lc * wpos[ic, 2]
-                qx = la * nrm[ia, 0] + lb * nrm[ib, 0] + lc * nrm[ic, 0]
-                qy = la * nrm[ia, 1] + lb * nrm[ib, 1] + lc * nrm[ic, 1]
-                qz = la * nrm[ia, 2] + lb * nrm[ib, 2] + lc * nrm[ic, 2]
+                px = la * vtx[ia, 0] + lb * vtx[ib, 0] + lc * vtx[ic, 0]
+                py = la * vtx[ia, 1] + lb * vtx[ib, 1] + lc * vtx[ic, 1]
+                pz = la * vtx[ia, 2] + lb * vtx[ib, 2] + lc * vtx[ic, 2]
+                qx = la * vtx[ia, 3] + lb * vtx[ib, 3] + lc * vtx[ic, 3]
+                qy = la * vtx[ia, 4] + lb * vtx[ib, 4] + lc * vtx[ic, 4]
+                qz = la * vtx[ia, 5] + lb * vtx[ib, 5] + lc * vtx[ic, 5]
                 ql = math.sqrt(qx * qx + qy * qy + qz * qz)
                 if ql > 0.0:
                     qx /= ql
                     qy /= ql
                     qz /= ql
-                hu = la * uv[ia, 0] + lb * uv[ib, 0] + lc * uv[ic, 0]
-                hv = la * uv[ia, 1] + lb * uv[ib, 1] + lc * uv[ic, 1]
+                hu = la * vtx[ia, 6] + lb * vtx[ib, 6] + lc * vtx[ic, 6]
+                hv = la * vtx[ia, 7] + lb * vtx[ib, 7] + lc * vtx[ic, 7]
                 if curved:
                     # along the pixel's ray from the eye onto the curved surface: the
                     # point, its normal and (u, v) there
@@ -355,8 +448,8 @@ def _triangle(src, view, t, out, out_start, limit):
                     px, py, pz = eye[0] + f * dx, eye[1] + f * dy, eye[2] + f * dz
                     z *= f
                     o_z[k] = z
-                    hu = min(max(ma * uv[ia, 0] + mb * uv[ib, 0] + mc * uv[ic, 0], 0.0), 1.0)
-                    hv = min(max(ma * uv[ia, 1] + mb * uv[ib, 1] + mc * uv[ic, 1], 0.0), 1.0)
+                    hu = min(max(ma * vtx[ia, 6] + mb * vtx[ib, 6] + mc * vtx[ic, 6], 0.0), 1.0)
+                    hv = min(max(ma * vtx[ia, 7] + mb * vtx[ib, 7] + mc * vtx[ic, 7], 0.0), 1.0)
                 o_pos[k, 0] = px
                 o_pos[k, 1] = py
                 o_pos[k, 2] = pz
@@ -386,7 +479,10 @@ def raster_points(src, view, counts, offsets, out, t0, t1, emit):
     compiled for it cost a cold start about a second), and ``offsets`` is
     not read.  Emitting returns the number of those triangles whose points
     found differ from ``counts`` (0 unless the two passes disagree; none is
-    written past its own slots either way).  One kernel, with one call of
+    written past its own slots either way); it skips the triangles counted
+    empty (most of a small, far object's): counting takes every pixel the
+    emitting pass could keep, so those have none.  A triangle whose ``counts``
+    entry is set to 0 (a table's stale rows) is skipped alike.  One kernel, with one call of
     :func:`_triangle`, for both passes: each kernel that links it
     re-optimises and re-emits it, which cost a cold start 1-1.5 s.
     Serial: :func:`engine.store.raster.prepare` and :func:`engine.store.raster.emit` run
@@ -394,6 +490,8 @@ def raster_points(src, view, counts, offsets, out, t0, t1, emit):
     """
     bad = 0
     for t in range(t0, t1):
+        if emit and counts[t] == 0:
+            continue  # counting never finds fewer points than emitting
         start = offsets[t] if emit else np.int64(0)
         limit = counts[t] if emit else np.int64(-1)
         n = _triangle(src, view, np.int64(t), out, start, limit)
@@ -402,3 +500,44 @@ def raster_points(src, view, counts, offsets, out, t0, t1, emit):
         elif n != counts[t]:
             bad += 1
     return bad
+
+
+@njit
+def view_coords(vtx, eye, basis, out, lo, hi):
+    """Rows lo <= q < hi of ``out`` (V, 3): the view coordinates of vertex
+    rows ``vtx`` (positions in columns 0-2) for ``eye`` and ``basis`` (rows
+    r, up', f), with :func:`engine.store.raster.to_view_elementwise`'s
+    arithmetic, so the same bits."""
+    for q in range(lo, hi):
+        dx = vtx[q, 0] - eye[0]
+        dy = vtx[q, 1] - eye[1]
+        dz = vtx[q, 2] - eye[2]
+        for r in range(3):
+            out[q, r] = dx * basis[r, 0] + dy * basis[r, 1] + dz * basis[r, 2]
+
+
+@njit
+def plane_coords(vtx, right, up, centre, half, out, lo, hi):
+    """Rows lo <= q < hi of ``out`` (V, 3): vertex rows ``vtx`` on an
+    orthographic face's plane z = 1, its window (``centre`` (2,) along
+    ``right`` and ``up``, ``half`` its half side) mapped to [-1, 1]^2, with
+    the arithmetic of ``engine.trace.shadow.ShadowStores._ortho_coords``."""
+    for q in range(lo, hi):
+        px, py, pz = vtx[q, 0], vtx[q, 1], vtx[q, 2]
+        out[q, 0] = (px * right[0] + py * right[1] + pz * right[2] - centre[0]) / half
+        out[q, 1] = (px * up[0] + py * up[1] + pz * up[2] - centre[1]) / half
+        out[q, 2] = 1.0
+
+
+@njit
+def project(v, proj, lo, hi):
+    """Rows lo <= q < hi of ``proj`` (V, 2): (x / z, y / z) of the view
+    coordinates ``v`` (V, 3), NaN where z < near (1 + 1e-12)."""
+    for q in range(lo, hi):
+        z = v[q, 2]
+        if z >= NEAR * (1.0 + 1e-12):
+            proj[q, 0] = v[q, 0] / z
+            proj[q, 1] = v[q, 1] / z
+        else:
+            proj[q, 0] = math.nan
+            proj[q, 1] = math.nan
