@@ -37,6 +37,13 @@ Scenes (built here, so the benchmark does not drift with the demo files):
 ``--fresnel`` measures the glass scene with Fresnel reflection on its ball
 against without, alternating in one run.
 
+``--mitsuba`` measures the glass scene's full frame (the store rebuilt, as
+in every frame of a camera orbit) against Mitsuba 3's ``llvm_ad_rgb``
+variant rendering the same scene at 1 sample per pixel, alternating in one
+run, and their ratio (issue 33's goal: at most 1.0x, stretch 0.5x).  Mitsuba
+is an optional extra (``pip install mitsuba``, plus the system's libLLVM for
+the LLVM variant); without it the reason is printed instead.
+
 ``--shadows`` instead measures what shadows cost: the ``glass`` scene with
 and without them, alternating in one run (full frame, trace, and the
 incremental frame in which the small opaque ball moves), for each
@@ -186,6 +193,46 @@ def fresnel_markdown(width: int, height: int, repeat: int) -> str:
              f"{ms['on', 'full'] / ms['off', 'full']:.2f} | {ms['off', 'trace']:.1f} / {ms['on', 'trace']:.1f} | "
              f"{ms['on', 'trace'] / ms['off', 'trace']:.2f} |"]
     return "\n".join(lines)
+
+
+def mitsuba_rows(width: int, height: int, repeat: int, spp: int = 1) -> dict:
+    """The glass scene's full frame (store rebuilt, as every frame of a
+    camera orbit) against Mitsuba's ``llvm_ad_rgb`` render of the same scene
+    at ``spp`` samples per pixel (:mod:`tools._mitsuba`), alternating in one
+    run; ``{"reason": ...}`` when Mitsuba cannot be had."""
+    from tools._mitsuba import VARIANT, load_mitsuba, mitsuba_dict, render_ms
+    mi, reason = load_mitsuba()
+    if mi is None:
+        return {"reason": reason}
+    scene = glass_scene(width, height)
+    loaded = mi.load_dict(mitsuba_dict(scene))
+    r = Renderer(scene)
+
+    def full_frame():
+        t = time.perf_counter()
+        r.rebuild(scene)
+        r.render()
+        return 1e3 * (time.perf_counter() - t)
+
+    for _ in range(2):  # warm-up: numba's and DrJit's kernels compiled or loaded
+        full_frame()
+        render_ms(mi, loaded, spp)
+    ours, theirs = [], []
+    for _ in range(repeat):
+        ours.append(full_frame())
+        theirs.append(render_ms(mi, loaded, spp))
+    ms, mits = statistics.median(ours), statistics.median(theirs)
+    return {"size": f"{width}x{height}", "variant": VARIANT, "spp": spp, "full_frame_ms": ms, "mitsuba_ms": mits,
+            "ratio": ms / mits, "ratios_of_pairs": statistics.median(a / b for a, b in zip(ours, theirs))}
+
+
+def mitsuba_markdown(res: dict) -> str:
+    if "reason" in res:
+        return f"Mitsuba not measured: {res['reason']}"
+    return ("| size | full frame ms (store rebuilt) | Mitsuba " + res["variant"] + f" {res['spp']} spp ms | "
+            "ratio | median ratio of pairs |\n|---|---:|---:|---:|---:|\n"
+            f"| {res['size']} | {res['full_frame_ms']:.1f} | {res['mitsuba_ms']:.1f} | {res['ratio']:.2f} | "
+            f"{res['ratios_of_pairs']:.2f} |")
 
 
 def shadow_markdown(rows) -> str:
@@ -824,6 +871,10 @@ def _main(argv: list[str] | None) -> int:
                         "trace, incremental frame), at the first --sizes entry given or 640x480")
     p.add_argument("--fresnel", action="store_true",
                    help="instead: the glass scene with and without Fresnel reflection on its ball, alternating")
+    p.add_argument("--mitsuba", action="store_true",
+                   help="instead: the glass scene's full frame (store rebuilt, as in a camera orbit) against "
+                        "Mitsuba llvm_ad_rgb at 1 sample per pixel, alternating, at the first --sizes entry "
+                        "given or 640x480 (needs the optional mitsuba package; says why when it is absent)")
     p.add_argument("--shadow-resolutions", default="",
                    help="comma-separated shadow_resolution values for --shadows (default: the engine's)")
     p.add_argument("--meshes", action="store_true",
@@ -859,6 +910,14 @@ def _main(argv: list[str] | None) -> int:
     if args.fresnel:
         size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
         print(fresnel_markdown(*size, args.repeat))
+        return 0
+    if args.mitsuba:
+        size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
+        res = mitsuba_rows(*size, args.repeat)
+        print(mitsuba_markdown(res))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(res, f, indent=1)
         return 0
     if args.meshes:
         size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
