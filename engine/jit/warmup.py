@@ -64,8 +64,7 @@ def trace_example(precision=np.float32, hit_test: str = "surfel") -> tuple:
     view = view_of(scene.camera, scene.guard_band)
     tracer = Tracer(view, hit_test)
     store = StoreArrays.of(Store(view.store_width, view.store_height, capacity=1, precision=precision))
-    layers = np.zeros((1, 1, RK.TILE_LAYERS, 2), np.float32)
-    pyramid = Pyramid(layers, layers.copy(), np.zeros((1, 1)), np.zeros((1, 1)))
+    pyramid = Pyramid.empty(1, 1, 1, 1, precision)
     materials = [Material()]
     shading = Shading(material_table(materials), np.zeros(1, np.int32), light_table(scene.lights),
                       float(scene.ambient), float(scene.ambient_ior), int(scene.max_depth),

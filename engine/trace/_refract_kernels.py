@@ -41,7 +41,7 @@ from typing import NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from engine.jit import OVERLOAD_FORCE_OPTIONS, njit, njit_force, njit_inline, njit_nonrt, njit_nonrt_sub, njit_sub
+from engine.jit import OVERLOAD_FORCE_OPTIONS, njit, njit_force, njit_inline, njit_nonrt, njit_sub
 from engine.store._curved_kernels import (EXTEND, V_BEND, CurvedTriangle, barycentrics, curved_crossing, curved_gap,
                                      smooth_normal)
 from engine.store._curved_kernels import sub_area as _sub_area
@@ -103,6 +103,17 @@ ON_SURFACE = 0.01
 #: grazing angle converges more slowly.  Measured as ON_SURFACE: 0 lost up to
 #: 0.007 points, 3 was within 0.002 points of 1.
 MORE_STEPS = 1
+#: Entries of a pixel's sequence held in its record of ``Pyramid.cells``
+#: (handles, then depths): the march reads a pixel of up to this many points
+#: from that one record, without the sequence or the pool's depths.
+CELL_ENTRIES = 3
+#: Columns (R_*) of a record: the length, CELL_ENTRIES handles, CELL_ENTRIES depths
+#: and the last entry's depth (the depths as float32, in ``Pyramid.cell_z``).
+R_LEN = 0
+R_H = 1
+R_Z = 1 + CELL_ENTRIES
+R_LAST = 1 + 2 * CELL_ENTRIES
+CELL_COLS = 2 + 2 * CELL_ENTRIES
 # chain record columns (trace_pixel)
 C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, C_PJ = range(12)
 CHAIN_COLS = 12
@@ -781,7 +792,7 @@ def _segment(view, opts, ray):
                    opts.kind)
 
 
-@njit_nonrt_sub
+@njit_force
 def march(store, pyramid, mesh, view, opts, ray, reads_row):
     """First point along ``ray`` (a :class:`Ray`), found on its checking segment.
 
@@ -803,13 +814,21 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
     The three levels are written out here, not as IR-inlined helpers: numba
     copies an inlined function's IR twice at each level it is inlined
     through, which was 2.3 s of a cold start's compiling (of about 33 s,
-    one process), all of it on the compile helper's critical path.
+    one process), all of it on the compile helper's critical path.  The
+    march compiles once on its own and LLVM inlines it into the trace
+    (``njit_force``): called, each march copied its arguments (the tuples'
+    arrays, some 370 instructions) onto the stack, 5 % of the trace.
+
+    A pixel is read from its record (``pyramid.cells``, one 32-byte load):
+    its length and first entries, so that a pixel of up to CELL_ENTRIES
+    points reads neither the sequence nor the pool's depths.
 
     Returns a :class:`Hit`.
     """
     groups, group_m = pyramid.groups, pyramid.group_m
     tiles, tile_m = pyramid.tiles, pyramid.tile_m
     seq, zs, sid, nrm = store.seq, store.z, store.sid, store.nrm
+    cells, cell_z, exact = pyramid.cells, pyramid.cell_z, pyramid.exact
     seg = _segment(view, opts, ray)
     best = _no_hit()
     t_stop = 2.0
@@ -859,6 +878,7 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
                     cj = min(max(int(math.floor(ys)), j_lo), j_hi)
                     step_i, tmaxi, tdi = _dda_setup(ci, seg.sx, seg.dx)
                     step_j, tmaxj, tdj = _dda_setup(cj, seg.sy, seg.dy)
+                    c_base = (tj * tiles.shape[1] + ti) * (TILE * TILE)
                     t_in = tc_in
                     while True:  # -- pixels
                         t_out = min(tmaxi, tmaxj, tc_out)
@@ -868,24 +888,35 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
                         # stretch (inverse depths inv_lo..inv_hi, relative depths c_lo..c_hi)
                         inv_lo = min(ia, ib)
                         inv_hi = max(ia, ib)
-                        p = cj * view.store_width + ci
-                        s0 = store.seq_start[p]
-                        n = store.seq_len[p]
-                        k0 = 0
-                        # sequences are sorted by z: skip what lies in front, stop behind
-                        while k0 < n and zs[seq[s0 + k0]] * inv_hi < c_lo:
-                            k0 += 1
-                        cur = ray.cur
-                        for k in range(k0, n):
-                            g = seq[s0 + k]
-                            if inv_lo > 0.0 and zs[g] * inv_lo > c_hi:
-                                break
-                            if g == cur:
-                                continue
-                            if sid[g] == sid[cur] and ray.side * (ray.tx * nrm[g, 0] + ray.ty * nrm[g, 1]
-                                                                  + ray.tz * nrm[g, 2]) < 0.0:
-                                continue
-                            best = test_candidate(seg.kind, store, mesh, view, ray, seg, g, (ci, cj), best)
+                        # the pixel's record (one 32-byte load): length, first entries, last depth
+                        c = c_base + (cj - j_lo) * TILE + (ci - i_lo)
+                        n = cells[c, R_LEN]
+                        # sequences are sorted by z: none near if the last lies in front or the first behind
+                        if n > 0 and not (cell_z[c, R_LAST] * inv_hi < c_lo
+                                          or (inv_lo > 0.0 and cell_z[c, R_Z] * inv_lo > c_hi)):
+                            cur = ray.cur
+                            # entries past the record's (or all of a float64 store's) from the sequence
+                            k_seq = CELL_ENTRIES if exact else 0
+                            s0 = store.seq_start[cj * view.store_width + ci] if n > k_seq else 0
+                            k0 = 0
+                            # skip what lies in front, stop behind
+                            while k0 < n and (cell_z[c, R_Z + k0] if k0 < k_seq else zs[seq[s0 + k0]]) * inv_hi < c_lo:
+                                k0 += 1
+                            for k in range(k0, n):
+                                if k < k_seq:
+                                    g = np.int64(cells[c, R_H + k])
+                                    zg = cell_z[c, R_Z + k]
+                                else:
+                                    g = np.int64(seq[s0 + k])
+                                    zg = zs[g]
+                                if inv_lo > 0.0 and zg * inv_lo > c_hi:
+                                    break
+                                if g == cur:
+                                    continue
+                                if sid[g] == sid[cur] and ray.side * (ray.tx * nrm[g, 0] + ray.ty * nrm[g, 1]
+                                                                      + ray.tz * nrm[g, 2]) < 0.0:
+                                    continue
+                                best = test_candidate(seg.kind, store, mesh, view, ray, seg, g, (ci, cj), best)
                         if had < 0 and best.h >= 0:
                             t_stop = t_out + (seg.pix_t if seg.hit_test == HIT_PAPER or _off_cell(view, best, ci, cj)
                                               else 0.0)
@@ -1128,7 +1159,7 @@ def tile_intervals(tile_ids, store, view, pyramid):
     many.
     """
     seq, seq_start, seq_len, zs, flags = store.seq, store.seq_start, store.seq_len, store.z, store.flags
-    tiles, tile_m = pyramid.tiles, pyramid.tile_m
+    tiles, tile_m, cells, cell_z = pyramid.tiles, pyramid.tile_m, pyramid.cells, pyramid.cell_z
     s, W, H = view.s, view.store_width, view.store_height
     TW, KL = tiles.shape[1], tiles.shape[2]
     for q in range(tile_ids.shape[0]):
@@ -1142,6 +1173,14 @@ def tile_intervals(tile_ids, store, view, pyramid):
             for i in range(ti * TILE, min(ti * TILE + TILE, W)):
                 p = j * W + i
                 s0 = seq_start[p]
+                c = cell_index(TW, i, j)
+                n = seq_len[p]
+                cells[c, R_LEN] = n
+                for k in range(min(n, CELL_ENTRIES)):
+                    cells[c, R_H + k] = seq[s0 + k]
+                    cell_z[c, R_Z + k] = _f32_down(zs[seq[s0 + k]])
+                if n > 0:
+                    cell_z[c, R_LAST] = _f32_up(zs[seq[s0 + n - 1]])
                 for k in range(seq_len[p]):
                     g = seq[s0 + k]
                     z = zs[g]
@@ -1152,6 +1191,28 @@ def tile_intervals(tile_ids, store, view, pyramid):
                     if z > tiles[tj, ti, L, 1]:
                         tiles[tj, ti, L, 1] = z
         tile_m[tj, ti] = spread(cls, s)
+
+
+@njit_inline
+def cell_index(TW, i, j):
+    """Row of store pixel (i, j) in ``Pyramid.cells`` (TW tiles a row): tile
+    order, the TILE x TILE pixels of a tile together, row by row, so that a
+    walk's next pixels share its cache lines in either direction."""
+    return ((j // TILE) * TW + i // TILE) * (TILE * TILE) + (j % TILE) * TILE + i % TILE
+
+
+@njit_inline
+def _f32_down(z):
+    """The largest float32 not above ``z`` (``z`` itself for a float32)."""
+    f = np.float32(z)
+    return np.nextafter(f, np.float32(-np.inf)) if f > z else f
+
+
+@njit_inline
+def _f32_up(z):
+    """The smallest float32 not below ``z`` (``z`` itself for a float32)."""
+    f = np.float32(z)
+    return np.nextafter(f, np.float32(np.inf)) if f < z else f
 
 
 @njit_inline

@@ -136,12 +136,37 @@ class Pyramid(NamedTuple):
         The same over groups of GROUP x GROUP tiles.
     tile_m, group_m : ndarray of shape (TH, TW) and (GH, GW), float64
         Their points' largest relative depth spread.
+    cells : ndarray of shape (TH * TW * TILE * TILE, CELL_COLS), int32
+        Per store pixel, in tile order (the TILE x TILE pixels of a tile
+        together, row by row: :func:`engine.trace._refract_kernels.cell_index`),
+        what the march reads of it, in one 32-byte record: its sequence's
+        length, the handles of its first CELL_ENTRIES entries, and (as
+        float32, in ``cell_z``, a view of the same memory) their depths and
+        the last entry's depth.
+    cell_z : ndarray of shape (TH * TW * TILE * TILE, CELL_COLS), float32
+        ``cells`` viewed as float32.  The depths are the store's own for a
+        float32 store; for a float64 store they are rounded outwards (down,
+        the last up), so they only tell the march what it may skip.
+    exact : bool
+        Whether ``cell_z`` holds the store's depths exactly (a float32 store).
     """
 
     tiles: np.ndarray
     groups: np.ndarray
     tile_m: np.ndarray
     group_m: np.ndarray
+    cells: np.ndarray
+    cell_z: np.ndarray
+    exact: bool
+
+    @classmethod
+    def empty(cls, th: int, tw: int, gh: int, gw: int, precision=np.float32) -> Pyramid:
+        """An uninitialised pyramid of TH x TW tiles and GH x GW groups over
+        a store of ``precision`` (the records of every pixel empty)."""
+        cells = np.zeros((th * tw * RK.TILE * RK.TILE, RK.CELL_COLS), np.int32)
+        return cls(np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32),
+                   np.empty((gh, gw, RK.TILE_LAYERS, 2), np.float32), np.empty((th, tw)), np.empty((gh, gw)),
+                   cells, cells.view(np.float32), np.dtype(precision) == np.float32)
 
 
 class TraceOptions(NamedTuple):
@@ -243,9 +268,7 @@ class Tracer:
         th, tw = self._tile_grid
         gh, gw, _ = self._read_grid
         if self._pyramid is None or self._dirty is None:
-            self._pyramid = Pyramid(np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32),
-                                    np.empty((gh, gw, RK.TILE_LAYERS, 2), np.float32),
-                                    np.empty((th, tw)), np.empty((gh, gw)))
+            self._pyramid = Pyramid.empty(th, tw, gh, gw, store.z.dtype)
             ids = np.arange(th * tw, dtype=np.int64)
             group_ids = np.arange(gh * gw, dtype=np.int64)
         else:
