@@ -1009,8 +1009,7 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, ou
     every kernel level re-optimises and re-emits the machine code of all
     the trace it links, which cost a cold start 3-4 s for the chain's.
     """
-    seq, seq_start, seq_len, pos, nrm, uv, sid = (store.seq, store.seq_start, store.seq_len, store.pos,
-                                                  store.nrm, store.uv, store.sid)
+    pos, nrm, uv, sid, cells = store.pos, store.nrm, store.uv, store.sid, pyramid.cells
     materials, light_rows, ambient = shading.materials, shading.lights, shading.ambient
     h_img, w_img = out.shape[0], out.shape[1]
     twi = (w_img + IMAGE_TILE - 1) // IMAGE_TILE
@@ -1032,11 +1031,12 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, ou
                 p = sj * view.store_width + si
                 dx, dy, dz = pixel_ray(view, si, sj)
                 found = 0
-                if seq_len[p] == 0:
+                c = cell_index(pyramid.tiles.shape[1], si, sj)  # the pixel's record: its length, first handle
+                if cells[c, R_LEN] == 0:
                     acc = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
                 else:
                     record = p == opts.record
-                    cur = np.int64(seq[seq_start[p]])
+                    cur = np.int64(cells[c, R_H])
                     px = f64(pos[cur, 0])
                     py = f64(pos[cur, 1])
                     pz = f64(pos[cur, 2])
