@@ -1170,20 +1170,21 @@ def tile_intervals(tile_ids, store, view, pyramid):
             tiles[tj, ti, L, 1] = -np.inf
         cls = 0
         for j in range(tj * TILE, min(tj * TILE + TILE, H)):
+            row = cell_index(TW, ti * TILE, j) - ti * TILE  # the records of row j of the tile: row + i
             for i in range(ti * TILE, min(ti * TILE + TILE, W)):
                 p = j * W + i
                 s0 = seq_start[p]
-                c = cell_index(TW, i, j)
+                c = row + i
                 n = seq_len[p]
                 cells[c, R_LEN] = n
-                for k in range(min(n, CELL_ENTRIES)):
-                    cells[c, R_H + k] = seq[s0 + k]
-                    cell_z[c, R_Z + k] = _f32_down(zs[seq[s0 + k]])
                 if n > 0:
                     cell_z[c, R_LAST] = _f32_up(zs[seq[s0 + n - 1]])
-                for k in range(seq_len[p]):
+                for k in range(n):
                     g = seq[s0 + k]
                     z = zs[g]
+                    if k < CELL_ENTRIES:
+                        cells[c, R_H + k] = g
+                        cell_z[c, R_Z + k] = _f32_down(z)
                     cls = max(cls, flags[g] >> 1)
                     L = min(k, KL - 1)
                     if z < tiles[tj, ti, L, 0]:
