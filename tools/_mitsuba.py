@@ -4,14 +4,16 @@ Mitsuba is an optional extra (``pip install mitsuba``; its ``llvm_ad_rgb``
 variant also needs the system's libLLVM, found by DrJit itself or named by
 ``DRJIT_LIBLLVM_PATH``).  :func:`mitsuba_dict` writes an engine
 :class:`engine.scene.Scene` with Mitsuba's Python dict API: the same camera,
-spheres and rectangles, lights and background, with diffuse surfaces
-(checkers as Mitsuba's checkerboard texture) and glass as a smooth
-dielectric.  The two renderers shade differently (Mitsuba path-traces), so
-only their times compare, not their pixels.
+lights and background, and every surface as the triangles the engine
+back-projects, with diffuse surfaces (checkers as Mitsuba's checkerboard
+texture) and glass as a smooth dielectric.  The two renderers shade
+differently (Mitsuba path-traces), so only their times compare, not their
+pixels.
 """
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -33,11 +35,6 @@ def load_mitsuba(variant: str = VARIANT):
         return None, (f"Mitsuba's {variant} variant does not load ({exc}); it needs the system's libLLVM "
                       "(apt-get install libllvm19, or DRJIT_LIBLLVM_PATH naming it)")
     return mi, None
-
-
-def _unit(v):
-    v = np.asarray(v, float)
-    return v / np.linalg.norm(v)
 
 
 def _bsdf(material):
@@ -65,15 +62,29 @@ def _scale(su, sv):
     return mi.ScalarTransform4f().scale([su, sv, 1.0])
 
 
-def _matrix(m):
-    import mitsuba as mi
-    return mi.ScalarTransform4f(np.asarray(m, float).tolist())
+def write_ply(path, mesh) -> None:
+    """A binary PLY of an engine :class:`engine.kinds.surfaces.Mesh` (float32
+    positions, normals and (u, v); int32 triangles), as Mitsuba's ``ply`` reads it."""
+    v = np.empty(mesh.pos.shape[0], [("p", "<f4", 3), ("n", "<f4", 3), ("uv", "<f4", 2)])
+    v["p"], v["n"], v["uv"] = mesh.pos, mesh.nrm, mesh.uv
+    f = np.empty(mesh.tris.shape[0], [("k", "u1"), ("t", "<i4", 3)])
+    f["k"], f["t"] = 3, mesh.tris
+    props = "".join(f"property float {c}\n" for c in ("x", "y", "z", "nx", "ny", "nz", "u", "v"))
+    head = (f"ply\nformat binary_little_endian 1.0\nelement vertex {v.size}\n{props}"
+            f"element face {f.size}\nproperty list uchar int vertex_indices\nend_header\n")
+    with open(path, "wb") as out:
+        out.write(head.encode("ascii"))
+        out.write(v.tobytes())
+        out.write(f.tobytes())
 
 
-def mitsuba_dict(scene, integrator_depth: int | None = None) -> dict:
-    """The Mitsuba scene dict of an engine scene of spheres and rectangles
-    (surfaces of other kinds, and transforms of surfaces, are not supported:
-    ValueError naming the surface)."""
+def mitsuba_dict(scene, folder, integrator_depth: int | None = None) -> dict:
+    """The Mitsuba scene dict of an engine scene: its camera, lights and
+    background, and each visible surface as the triangles the engine
+    back-projects (:func:`engine.store.raster.surface_mesh`, written as a PLY
+    file into ``folder``, which must outlive ``mitsuba.load_dict``)."""
+    from engine.store.raster import surface_mesh
+
     cam = scene.camera
     d = {"type": "scene",
          "integrator": {"type": "path", "max_depth": int(integrator_depth or scene.max_depth + 1)},
@@ -91,26 +102,12 @@ def mitsuba_dict(scene, integrator_depth: int | None = None) -> dict:
         else:
             d[f"light{k}"] = {"type": "point", "position": list(map(float, light.position)),
                               "intensity": {"type": "rgb", "value": value}}
-    for s in scene.surfaces:
+    for k, s in enumerate(scene.surfaces):
         if not s.visible:
             continue
-        if s.scale != (1.0, 1.0, 1.0) or s.rotate != (0.0, 0.0, 0.0) or s.translate != (0.0, 0.0, 0.0):
-            raise ValueError(f"surface {s.id!r}: transforms are not written for Mitsuba")
-        g = s.geometry
-        if s.kind == "sphere":
-            shape = {"type": "sphere", "center": list(map(float, g["center"])), "radius": float(g["radius"])}
-        elif s.kind == "rectangle":
-            c, u, v = (np.asarray(g[k], float) for k in ("corner", "edge_u", "edge_v"))
-            n = _unit(np.cross(u, v))
-            t = c + 0.5 * u + 0.5 * v
-            # Mitsuba's rectangle is [-1, 1]^2 in the xy plane, uv (0, 0) at (-1, -1)
-            m = np.eye(4)
-            m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = 0.5 * u, 0.5 * v, n, t
-            shape = {"type": "rectangle", "to_world": _matrix(m)}
-        else:
-            raise ValueError(f"surface {s.id!r}: kind {s.kind!r} is not written for Mitsuba")
-        shape["bsdf"] = _bsdf(s.material)
-        d[s.id] = shape
+        path = os.path.join(folder, f"surface{k}.ply")
+        write_ply(path, surface_mesh(s))
+        d[f"surface{k}"] = {"type": "ply", "filename": path, "face_normals": False, "bsdf": _bsdf(s.material)}
     return d
 
 
@@ -131,4 +128,4 @@ def render_ms(mi, loaded, spp: int = 1) -> float:
     return 1e3 * (time.perf_counter() - t)
 
 
-__all__ = ["VARIANT", "load_mitsuba", "mitsuba_dict", "render_ms"]
+__all__ = ["VARIANT", "load_mitsuba", "mitsuba_dict", "render_ms", "write_ply"]

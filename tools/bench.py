@@ -204,8 +204,10 @@ def mitsuba_rows(width: int, height: int, repeat: int, spp: int = 1) -> dict:
     mi, reason = load_mitsuba()
     if mi is None:
         return {"reason": reason}
+    import tempfile
     scene = glass_scene(width, height)
-    loaded = mi.load_dict(mitsuba_dict(scene))
+    with tempfile.TemporaryDirectory() as folder:
+        loaded = mi.load_dict(mitsuba_dict(scene, folder))
     r = Renderer(scene)
 
     def full_frame():

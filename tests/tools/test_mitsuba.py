@@ -2,7 +2,6 @@
 
 import builtins
 import json
-import math
 
 import numpy as np
 import pytest
@@ -30,30 +29,29 @@ def test_without_mitsuba_the_bench_says_why(monkeypatch, capsys, tmp_path):
     assert "pip install mitsuba" in json.loads(out.read_text())["reason"]
 
 
-def test_the_mitsuba_scene_is_the_engine_scene():
+def test_the_mitsuba_scene_is_the_engine_scene(tmp_path):
     mi, reason = _mitsuba.load_mitsuba()
     if mi is None:
         pytest.skip(reason)
+    from engine.store.raster import surface_mesh
+
     scene = bench.glass_scene(64, 48)
-    d = _mitsuba.mitsuba_dict(scene)
-    shapes = {k: v for k, v in d.items() if isinstance(v, dict) and v.get("type") in ("sphere", "rectangle")}
-    assert set(shapes) == {s.id for s in scene.surfaces}
-    ball = scene.surfaces[0]
-    assert shapes["ball"]["center"] == list(ball.geometry["center"]) and shapes["ball"]["radius"] == 0.8
-    assert shapes["ball"]["bsdf"] == {"type": "dielectric", "int_ior": 1.5}
-    # the rectangle's corners: Mitsuba's (-1, -1) and (1, 1) map to the engine's corner and opposite corner
-    floor = scene.surfaces[1].geometry
-    m = np.array(shapes["floor"]["to_world"].matrix)
-    c = np.asarray(floor["corner"])
-    far = c + np.asarray(floor["edge_u"]) + np.asarray(floor["edge_v"])
-    assert np.allclose((m @ [-1, -1, 0, 1])[:3], c) and np.allclose((m @ [1, 1, 0, 1])[:3], far)
+    d = _mitsuba.mitsuba_dict(scene, str(tmp_path))
+    loaded = mi.load_dict(d)
+    # every surface, as the triangles the engine back-projects: read back from Mitsuba's own scene
+    shapes = {s.id(): s for s in loaded.shapes()}
+    assert len(shapes) == len(scene.surfaces)
+    for k, surface in enumerate(scene.surfaces):
+        mesh, shape = surface_mesh(surface), shapes[f"surface{k}"]
+        assert shape.vertex_count() == mesh.pos.shape[0] and shape.face_count() == mesh.tris.shape[0]
+        box = shape.bbox()
+        assert np.allclose([box.min, box.max], [mesh.pos.min(axis=0), mesh.pos.max(axis=0)], atol=1e-5)
+    assert d["surface0"]["bsdf"] == {"type": "dielectric", "int_ior": 1.5}
     # the camera: Mitsuba's view direction is the engine's, its horizontal field of view the engine's
     cam = scene.camera
     to_world = np.array(d["sensor"]["to_world"].matrix)
     forward = (np.asarray(cam.look_at) - cam.eye) / np.linalg.norm(np.subtract(cam.look_at, cam.eye))
     assert np.allclose(to_world[:3, 2], forward) and np.allclose(to_world[:3, 3], cam.eye)
     assert d["sensor"]["fov"] == cam.fov and d["sensor"]["fov_axis"] == "x"
-    # it renders: the wall's colour behind the scene's top left, nothing undefined
-    img = np.array(mi.render(mi.load_dict(d), spp=4))
-    assert img.shape == (48, 64, 3) and np.isfinite(img).all()
-    assert not math.isclose(float(img.mean()), 0.0)
+    img = np.array(mi.render(loaded, spp=4))
+    assert img.shape == (48, 64, 3) and np.isfinite(img).all() and float(img.mean()) > 0.0
