@@ -135,12 +135,37 @@ class Pyramid(NamedTuple):
         The same over groups of GROUP x GROUP tiles.
     tile_m, group_m : ndarray of shape (TH, TW) and (GH, GW), float64
         Their points' largest relative depth spread.
+    cells : ndarray of shape (TH * TW * TILE * TILE, CELL_COLS), int32
+        Per store pixel, in tile order (the TILE x TILE pixels of a tile
+        together, row by row: :func:`engine.trace._refract_kernels.cell_index`),
+        what the march reads of it, in one 32-byte record: its sequence's
+        length, the handles of its first CELL_ENTRIES entries, and (as
+        float32, in ``cell_z``, a view of the same memory) their depths and
+        the last entry's depth.
+    cell_z : ndarray of shape (TH * TW * TILE * TILE, CELL_COLS), float32
+        ``cells`` viewed as float32.  The depths are the store's own for a
+        float32 store; for a float64 store they are rounded outwards (down,
+        the last up), so they only tell the march what it may skip.
+    exact : bool
+        Whether ``cell_z`` holds the store's depths exactly (a float32 store).
     """
 
     tiles: np.ndarray
     groups: np.ndarray
     tile_m: np.ndarray
     group_m: np.ndarray
+    cells: np.ndarray
+    cell_z: np.ndarray
+    exact: bool
+
+    @classmethod
+    def empty(cls, th: int, tw: int, gh: int, gw: int, precision=np.float32) -> Pyramid:
+        """An uninitialised pyramid of TH x TW tiles and GH x GW groups over
+        a store of ``precision`` (the records of every pixel empty)."""
+        cells = np.zeros((th * tw * RK.TILE * RK.TILE, RK.CELL_COLS), np.int32)
+        return cls(np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32),
+                   np.empty((gh, gw, RK.TILE_LAYERS, 2), np.float32), np.empty((th, tw)), np.empty((gh, gw)),
+                   cells, cells.view(np.float32), np.dtype(precision) == np.float32)
 
 
 #: ``TraceOptions.select`` that selects every pixel of the listed tiles.
@@ -255,19 +280,18 @@ class Tracer:
         self.last_depth = np.zeros((v.height, v.width), np.int32)
         self._reads = np.zeros((twi * thi, self._read_grid[2]), np.uint64)
 
-    def _new_pyramid(self) -> Pyramid:
-        """A depth pyramid of the store's tiles, not yet computed."""
+    def _new_pyramid(self, precision=np.float32) -> Pyramid:
+        """A depth pyramid of the store's tiles over a store of ``precision``, not yet computed."""
         th, tw = self._tile_grid
         gh, gw, _ = self._read_grid
-        return Pyramid(np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32),
-                       np.empty((gh, gw, RK.TILE_LAYERS, 2), np.float32), np.empty((th, tw)), np.empty((gh, gw)))
+        return Pyramid.empty(th, tw, gh, gw, precision)
 
     def _update_pyramid(self, store: StoreArrays) -> Pyramid:
         """The depth pyramid, brought up to date for the changed store tiles."""
         th, tw = self._tile_grid
         gh, gw, _ = self._read_grid
         if self._dirty is None:
-            self._pyramid = self._new_pyramid()
+            self._pyramid = self._new_pyramid(store.z.dtype)
             ids = np.arange(th * tw, dtype=np.int64)
             group_ids = np.arange(gh * gw, dtype=np.int64)
         else:
