@@ -261,7 +261,7 @@ def vec3(where: Where, name: str, value: Any, *, nonzero: bool = False,
         if type(x) is float and type(y) is float and type(z) is float:
             positive = gt is not None and gt == 0
             if (_fine(x, positive, gt=gt, ge=ge, le=le) and _fine(y, positive, gt=gt, ge=ge, le=le)
-                    and _fine(z, positive, gt=gt, ge=ge, le=le) and not (nonzero and math.hypot(x, y, z) == 0.0)):
+                    and _fine(z, positive, gt=gt, ge=ge, le=le) and not (nonzero and math.hypot(x, y, z) < MIN_POSITIVE)):
                 return x, y, z  # what the checks below return for them
     value = plain(value)
     if not is_seq(value) or len(value) != 3 or not all(is_number(plain(x)) for x in value):
