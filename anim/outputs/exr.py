@@ -11,8 +11,16 @@ surface index + 1, 0 where none).
 The file is not compressed: at 1920 x 1080 with every render output a
 compressed write took 0.25-1.2 s (ZIP, PIZ, ZSTD, RLE) where an
 uncompressed one takes well under the 100 ms a frame may spend on it
-(docs/performance.md); compress afterwards if size matters.  Like every
-output, the file is written beside the target and renamed when complete.
+(docs/performance.md); compress afterwards if size matters.  It is tiled,
+in tiles of whole rows (:data:`TILE_ROWS` rows the full width): the
+library writes those in two thirds of the time it takes for the same
+pixels as scan lines (one line per chunk uncompressed); every OpenEXR
+reader reads either layout.  The library's threads are not used: for an
+uncompressed file they only copy pixels, and cost more than they save on
+a machine whose cores are busy, so the write is one thread whatever
+``OpenEXR.set_global_thread_count`` says (the same bytes either way).
+Like every output, the file is written beside the target and renamed when
+complete.
 """
 
 from __future__ import annotations
@@ -22,7 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["AOV_CHANNELS", "exr_channels", "write_exr"]
+__all__ = ["AOV_CHANNELS", "TILE_ROWS", "exr_channels", "write_exr"]
+
+#: Rows of a tile (a tile is the image's full width): 16 to 128 rows wrote
+#: as fast as each other, 8 rows and 256 x 256 or 64 x 64 tiles slower, one
+#: tile of the whole image slowest (docs/performance.md).
+TILE_ROWS = 32
 
 #: The EXR channels of each render output.
 AOV_CHANNELS = {"depth": ("Z",), "normal": ("N.X", "N.Y", "N.Z"), "surface": ("surface",), "alpha": ("A",)}
@@ -74,10 +87,12 @@ def write_exr(path, image: np.ndarray, aovs: dict | None = None) -> Path:
 
     path = Path(path)
     channels = exr_channels(image, aovs)
-    header = {"compression": OpenEXR.NO_COMPRESSION, "type": OpenEXR.scanlineimage}
+    tiles = OpenEXR.TileDescription()
+    tiles.xSize, tiles.ySize, tiles.mode = channels["RGB"].shape[1], TILE_ROWS, OpenEXR.ONE_LEVEL
+    header = {"compression": OpenEXR.NO_COMPRESSION, "type": OpenEXR.tiledimage, "tiles": tiles}
     tmp = _partial(path, ".exr")
     try:
-        with OpenEXR.File(header, channels) as f:
+        with OpenEXR.File(header, channels, num_threads=0) as f:
             f.write(str(tmp))
         os.replace(tmp, path)
     except BaseException:

@@ -133,3 +133,48 @@ def test_a_broken_exr_is_named(tmp_path):
     with pytest.raises(SceneError, match=r"environment.path must name an image file .*\"sky.exr\", which cannot "
                                          r"be decoded as one"):
         scene_from_dict(tomllib.loads(SCENE.format(env="", tex="")), "s.toml", tmp_path)
+
+
+def _frame_of_noise(height: int, width: int):
+    """A colour and every render output, of seeded noise (none where depth is +inf)."""
+    rng = np.random.default_rng(29)
+    image = rng.random((height, width, 3), dtype=np.float32) * 4
+    surface = rng.integers(-1, 5, (height, width)).astype(np.int32)
+    depth = np.where(surface < 0, np.inf, rng.random((height, width)) * 10).astype(np.float32)
+    normal = rng.normal(size=(height, width, 3)).astype(np.float32)
+    alpha = rng.random((height, width), dtype=np.float32)
+    return image, {"depth": depth, "normal": normal, "surface": surface, "alpha": alpha}
+
+
+def test_exr_bytes_do_not_depend_on_openexrs_thread_count(tmp_path):
+    import OpenEXR
+
+    from anim.outputs.exr import exr_channels, write_exr
+
+    # 70 rows: two whole tiles and a part of one; 45 columns: a width of no round number
+    image, aovs = _frame_of_noise(70, 45)
+    before = OpenEXR.global_thread_count()
+    try:
+        files = []
+        for threads in (0, 1, 3):
+            OpenEXR.set_global_thread_count(threads)
+            files.append(write_exr(tmp_path / f"g{threads}.exr", image, aovs).read_bytes())
+        # the library itself, told to use threads, writes the same header and pixels into the same bytes
+        with OpenEXR.File(str(tmp_path / "g0.exr")) as f:
+            header = {k: f.header()[k] for k in ("compression", "type", "tiles")}
+        assert header["type"] == OpenEXR.tiledimage and header["tiles"].xSize == 45
+        with OpenEXR.File(header, exr_channels(image, aovs), num_threads=2) as f:
+            f.write(str(tmp_path / "threads.exr"))
+        files.append((tmp_path / "threads.exr").read_bytes())
+    finally:
+        OpenEXR.set_global_thread_count(before)
+    assert all(b == files[0] for b in files[1:])
+    # and those bytes hold the frame, as a reader in another process sees it
+    got = read_elsewhere(tmp_path / "g3.exr")
+    for i, k in enumerate("RGB"):
+        assert np.array_equal(got[k][1], image[..., i].astype(float))
+    assert np.array_equal(got["Z"][1], aovs["depth"].astype(float)) and np.isinf(got["Z"][1]).any()
+    for i, k in enumerate(("N.X", "N.Y", "N.Z")):
+        assert np.array_equal(got[k][1], aovs["normal"][..., i].astype(float))
+    assert np.array_equal(got["surface"][1], aovs["surface"] + 1.0) and got["surface"][1].min() == 0
+    assert np.array_equal(got["A"][1], aovs["alpha"].astype(float))
