@@ -47,7 +47,8 @@ full frame (a rebuild of a scene rendered before: the pixels refined last frame
 are traced with the base samples), the trace and the incremental frame, and
 of a new renderer's first frame (nothing to guess from) (goals: at most 0.5
 at 2, 0.35 at 3, full frame at 640 x 480).  ``--exr`` measures writing a
-1920 x 1080 OpenEXR frame with every render output (goal: 100 ms).
+1920 x 1080 OpenEXR frame with every render output (goal: 100 ms),
+alternating with numpy writing the same pixel bytes, and the load average.
 
 ``--fresnel`` measures the glass scene with Fresnel reflection on its ball
 against without, alternating in one run.
@@ -370,20 +371,41 @@ def adaptive_markdown(rows) -> str:
 def exr_ms(width: int, height: int, repeat: int) -> dict:
     """Median ms to write a width x height OpenEXR frame with every render
     output (:func:`anim.outputs.exr.write_exr`), from a render of the glass
-    scene, to new files in a temporary folder (as ``-o f_####.exr`` writes them)."""
+    scene, to new files in a temporary folder (as ``-o f_####.exr`` writes them),
+    alternating with numpy writing the same pixel bytes to a new file (what
+    the disk and the kernel cost, so a busy machine shows in both), and the
+    1-minute load average before and after."""
     import tempfile
 
-    from anim.outputs.exr import write_exr
+    from anim.outputs.exr import exr_channels, write_exr
 
     r = Renderer(glass_scene(width, height))
     image = r.render()
     aovs = r.aovs()
+    planes = [np.ascontiguousarray(c) for c in exr_channels(image, aovs).values()]
+    load = [os.getloadavg()[0]]
+    exr, raw = [], []
     with tempfile.TemporaryDirectory() as folder:
-        # new files, as a numbered sequence writes them (replacing a file also frees the old one's pages)
-        names = (os.path.join(folder, f"frame_{k:04d}.exr") for k in range(10 ** 6))
-        ms = _median_ms(lambda: write_exr(next(names), image, aovs), repeat)
+        def write_raw(name):
+            with open(name, "wb") as f:
+                for plane in planes:
+                    plane.tofile(f)
+
+        # new files, as a numbered sequence writes them (replacing a file also frees the old one's pages);
+        # the numpy copy is removed at once, so the page cache holds what the EXR files alone would
+        for k in range(repeat + 1):  # the first of each is a warm-up
+            name = os.path.join(folder, f"frame_{k:04d}.exr")
+            t = time.perf_counter()
+            write_exr(name, image, aovs)
+            exr.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            write_raw(os.path.join(folder, "raw"))
+            raw.append(time.perf_counter() - t)
+            os.unlink(os.path.join(folder, "raw"))
         size = os.path.getsize(os.path.join(folder, "frame_0000.exr"))
-    return {"size": f"{width}x{height}", "exr_ms": ms, "bytes": size}
+    load.append(os.getloadavg()[0])
+    return {"size": f"{width}x{height}", "exr_ms": 1e3 * statistics.median(exr[1:]),
+            "raw_ms": 1e3 * statistics.median(raw[1:]), "bytes": size, "load": load}
 
 
 def _median_ms(fn, repeat):
@@ -1322,8 +1344,9 @@ def _main(argv: list[str] | None) -> int:
     if args.exr:
         size = sizes[0] if args.sizes != p.get_default("sizes") else (1920, 1080)
         row = exr_ms(*size, args.repeat)
-        print(f"| size | EXR write ms (RGB + Z, N, surface, A) | file MB |\n|---|---:|---:|\n"
-              f"| {row['size']} | {row['exr_ms']:.1f} | {row['bytes'] / 1e6:.1f} |")
+        print(f"| size | EXR write ms (RGB + Z, N, surface, A) | numpy, same bytes, ms | file MB | load |\n"
+              f"|---|---:|---:|---:|---|\n| {row['size']} | {row['exr_ms']:.1f} | {row['raw_ms']:.1f} "
+              f"| {row['bytes'] / 1e6:.1f} | {row['load'][0]:.1f} - {row['load'][1]:.1f} |")
         return 0
     if args.fresnel:
         size = sizes[0] if args.sizes != p.get_default("sizes") else (640, 480)
