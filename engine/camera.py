@@ -202,6 +202,25 @@ def sample_view_of(camera, guard_band: float = 0.0) -> View:
                      camera.width * n, camera.height * n, guard_band)
 
 
+def base_view_of(camera, guard_band: float = 0.0) -> View:
+    """The :class:`View` whose pixel centres are the *base samples* of a
+    camera's N x N sample grid (docs/scene-format.md "Adaptive
+    anti-aliasing"): the image's own size, its pixel grid moved by
+    (N // 2 + 1/2) / N - 1/2 of a pixel right and down, so that pixel (i, j)'s
+    centre is sample (N i + N // 2, N j + N // 2)'s.  (``a`` and ``b`` are
+    then the moved grid's, not the image's half-width and half-height: the
+    kernels take them as the pixel grid's origin only.)  The store of
+    adaptive anti-aliasing runs at this view, with ``guard_band`` of the
+    image's size; :func:`view_of` itself when N is 1 or odd."""
+    view = view_of(camera, guard_band)
+    n = samples_of(camera)
+    shift = ((n // 2 + 0.5) / n - 0.5) * view.s
+    if shift == 0.0:
+        return view
+    return View(view.eye, view.basis, view.a - shift, view.b - shift, view.s, view.width, view.height,
+                view.guard_x, view.guard_y)
+
+
 def block_mean(image: np.ndarray, n: int, dtype=np.float32) -> np.ndarray:
     """The mean of each n x n block of an image (the box filter of supersampling).
 

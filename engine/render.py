@@ -31,6 +31,14 @@ N x N samples (:func:`engine.camera.block_mean`).  So incremental equals
 full at any N, and whatever holds of the grid holds of the samples: the
 renderer's ``view``, ``last_depth``, ``last_retraced_tiles`` and
 :meth:`Renderer.trace_pixel` are in sample-grid pixels.
+
+Adaptive anti-aliasing (``aa = "adaptive"``) traces the same sample grid,
+but over a store of one point per *image* pixel, at the base samples
+(``store_view``, :func:`engine.camera.base_view_of`): most pixels take their
+base sample alone, so the store, the back-projection and the light stores'
+receivers cost what one sample costs; a refined pixel's other samples find
+their first points among the stored ones around them
+(:func:`engine.trace._refract_kernels.sample_hit`).
 """
 
 from __future__ import annotations
@@ -39,9 +47,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine.camera import View, ViewArrays, block_mean, sample_view_of, samples_of, view_of
+from engine.camera import View, ViewArrays, base_view_of, block_mean, sample_view_of, samples_of, view_of
 from engine.samples import (adaptive_into, aovs_of, base_offset, display_base, empty_first_points, refine_into,
-                            update_first_points)
+                            update_cover, update_first_points)
 from engine.trace.environment import environment_arrays
 from engine.store.meshpool import MeshPool, MeshTable
 from engine.store.raster import (backproject, emit_balanced, mesh_arrays, prepare_rows, run_sizes, surface_mesh,
@@ -79,7 +87,13 @@ def surface_points_and_mesh(view: View, surface: Surface, real=np.float32):
 def _view_state(scene: Scene):
     """What decides the store's view: a change rebuilds the store."""
     c = scene.camera
-    return (c.eye, c.look_at, c.up, c.fov, c.width, c.height, samples_of(c), scene.guard_band)
+    return (c.eye, c.look_at, c.up, c.fov, c.width, c.height, samples_of(c), _sparse(c), scene.guard_band)
+
+
+def _sparse(camera) -> bool:
+    """Whether the store holds one point per image pixel under an N x N
+    sample grid (adaptive anti-aliasing with N >= 2; module docstring)."""
+    return samples_of(camera) > 1 and getattr(camera, "aa", "full") == "adaptive"
 
 
 class Update(NamedTuple):
@@ -127,6 +141,12 @@ class Renderer:
     view : View
         The view of the sample grid (:func:`engine.camera.sample_view_of`):
         ``view.width`` is N times the image's.
+    store_view : View
+        The view the store is built at: ``view``, or with adaptive
+        anti-aliasing the base samples' (:func:`engine.camera.base_view_of`).
+    store_step : int
+        Samples per store pixel side: 1, or N with adaptive anti-aliasing
+        (sample (x, y) lies in store pixel (x // step, y // step) + guard).
     store : Store
     meshes : MeshPool
     tracer : Tracer
@@ -225,14 +245,17 @@ class Renderer:
         self.scene = scene
         self.samples = samples_of(scene.camera)
         self.view = sample_view_of(scene.camera, scene.guard_band)
-        size = (self.view.store_width, self.view.store_height)
+        sparse = _sparse(scene.camera)
+        self.store_view = base_view_of(scene.camera, scene.guard_band) if sparse else self.view
+        self.store_step = self.samples if sparse else 1
+        sv = self.store_view
+        size = (sv.store_width, sv.store_height)
         if self.store is None or (self.store.width, self.store.height) != size:
             self.store = Store(*size, precision=self.precision)
         tessellated = self._pool_meshes(scene)
         vtx, tris, faces, mid0 = self.meshes.rows()
         sids, t0, nt = self.meshes.runs()
-        prep = prepare_rows(rows_in_view(self.view, vtx), ViewArrays.of(self.view), vtx, tris, faces, mid0,
-                            self.view.eye)
+        prep = prepare_rows(rows_in_view(sv, vtx), ViewArrays.of(sv), vtx, tris, faces, mid0, sv.eye)
         sizes = run_sizes(prep.counts, t0, nt)
 
         def fill(views):
@@ -241,8 +264,10 @@ class Renderer:
             views.tri[...] -= np.repeat(t0.astype(np.int32), sizes)  # the surface's own triangle index
 
         self.store.build_runs(sids, sizes, fill)
-        self.tracer = Tracer(self.view, self.hit_test)
+        self.tracer = Tracer(sv, self.hit_test, self.store_step)
         self.first = empty_first_points(scene.camera.width, scene.camera.height)
+        # pixels whose alpha is stale, where the store holds only base samples (read when asked for)
+        self._uncovered = np.zeros((scene.camera.height, scene.camera.width), bool)
         self._pending = None  # the trace's tiles whose render outputs are stale (None: all)
         # adaptive: the samples traced since their tile's reads were last reset; the pixels
         # refined in the last frame survive a rebuild of the same size as the first trace's guess
@@ -313,7 +338,7 @@ class Renderer:
         inserted = 0
         meshes, receivers = {}, {index: np.zeros((0, 3))}
         if surface.visible:
-            batch, mesh = surface_points_and_mesh(self.view, surface, self.precision)
+            batch, mesh = surface_points_and_mesh(self.store_view, surface, self.precision)
             self.store.insert(index, batch)
             self.meshes.insert(index, mesh)
             self._pooled[index] = surface
@@ -378,15 +403,24 @@ class Renderer:
         """Bring the render outputs up to date: the pixels whose sample tiles
         a trace traced since the last update (all of them after a rebuild)."""
         v, t, n = self.view, IMAGE_TILE, self.samples
-        if self._pending is not None and not self._pending.any():
-            return
-        h = v.height // n
-        if self._pending is None:
-            update_first_points(self.first, None, n, StoreArrays.of(self.store), v.guard_x, v.guard_y)
-        else:
-            lo, hi, _, pixels = self._touched(np.flatnonzero(self._pending), 0, h)
-            update_first_points(self.first, pixels, n, StoreArrays.of(self.store), v.guard_x, v.guard_y, (lo, hi))
-        self._pending = np.zeros(-(-v.width // t) * -(-v.height // t), bool)
+        sv, step = self.store_view, self.store_step
+        store = StoreArrays.of(self.store)
+        if self._pending is None or self._pending.any():
+            h = v.height // n
+            if self._pending is None:
+                update_first_points(self.first, None, n // step, store, sv.guard_x, sv.guard_y)
+                self._uncovered[:] = step > 1
+            else:
+                lo, hi, _, pixels = self._touched(np.flatnonzero(self._pending), 0, h)
+                update_first_points(self.first, pixels, n // step, store, sv.guard_x, sv.guard_y, (lo, hi))
+                if step > 1:
+                    self._uncovered[lo:hi] |= pixels[lo:hi]
+            self._pending = np.zeros(-(-v.width // t) * -(-v.height // t), bool)
+        if self._uncovered.any():  # alpha of a store of the base samples: the other samples' first points
+            rows = np.flatnonzero(self._uncovered.any(axis=1))
+            update_cover(self.first, self._uncovered, n, store, self.mesh_tables(), ViewArrays.of(sv),
+                         (int(rows[0]), int(rows[-1]) + 1))
+            self._uncovered[:] = False
 
     def _touched(self, tiles: np.ndarray, lo: int | None = None, hi: int | None = None):
         """The pixel rows that the trace's image tiles ``tiles`` meet, and their samples.
@@ -458,8 +492,9 @@ class Renderer:
             lo, hi, touched, pixels = self._touched(tiles)
         self._rule = rule
         if hi > lo:
-            gx, gy = v.guard_x, v.guard_y
-            update_first_points(self.first, pixels, n, store, gx, gy, (lo, hi))
+            sv = self.store_view  # one point per pixel: its base sample's
+            update_first_points(self.first, pixels, 1, store, sv.guard_x, sv.guard_y, (lo, hi))
+            self._uncovered[lo:hi] |= pixels[lo:hi]  # alpha: read when asked for (_update_first)
             slab = slice(lo * n, hi * n)
             traced = self._traced[slab]
             traced[touched] = self._first_select[slab][touched] > 0

@@ -27,11 +27,12 @@ from typing import NamedTuple
 import numpy as np
 
 from engine._sample_kernels import adaptive_rows, display_rows, first_points, refine_rows
+from engine.trace._refract_kernels import GROUP, TILE, sample_cover
 from engine.color import VIEWS, exposure_scale
 from engine.jit import split_run
 
 __all__ = ["AOVS", "FirstPoints", "adaptive_into", "aovs_of", "base_offset", "base_samples", "display_base",
-           "empty_first_points", "refine_into", "refine_samples", "update_first_points"]
+           "empty_first_points", "refine_into", "refine_samples", "update_cover", "update_first_points"]
 
 #: Rows per thread of the adaptive kernels (below that a thread costs more than it saves).
 _ROWS = 16
@@ -140,6 +141,24 @@ def update_first_points(out: FirstPoints, pixels: np.ndarray | None, n: int, sto
     lo, hi = (0, out.depth.shape[0]) if rows is None else rows
     split_run(hi - lo, lambda a, b: first_points(mask, int(n), store, int(guard_x), int(guard_y), lo + a, lo + b,
                                                  out), _ROWS)
+
+
+def update_cover(out: FirstPoints, pixels: np.ndarray, n: int, store, mesh, view,
+                 rows: tuple[int, int] | None = None) -> None:
+    """Rewrite ``out.hits`` (how many of a pixel's n x n samples meet a
+    surface) for the pixels ``pixels`` names ((h, w) bool) in rows ``rows``
+    (default all), where the store holds one point per pixel at the base
+    samples (adaptive anti-aliasing: ``view`` its
+    :class:`engine.camera.ViewArrays`, ``mesh`` the mesh pool's table), on
+    the numba threads (:func:`engine.trace._refract_kernels.sample_cover`)."""
+    mask = np.ascontiguousarray(pixels, np.bool_)
+    lo, hi = (0, out.hits.shape[0]) if rows is None else rows
+    words = view.store_width // (TILE * GROUP) // 64 + 1
+
+    def run(a, b):
+        sample_cover(mask, int(n), store, mesh, view, lo + a, lo + b, out.hits, np.zeros(words, np.uint64))
+
+    split_run(hi - lo, run, _ROWS)
 
 
 def aovs_of(points: FirstPoints, n: int) -> dict[str, np.ndarray]:

@@ -42,9 +42,9 @@ def pixel_report(renderer, x: int, y: int, colour, chain) -> str:
         opacity, face, normal) and a table of the chain's points (surface,
         opacity, hit-test threshold, pixel whose sequence held it, position).
     """
-    v, st = renderer.view, renderer.store
+    v, st, step = renderer.store_view, renderer.store, renderer.store_step
     ids = [s.id for s in renderer.scene.surfaces]
-    si, sj = x + v.guard_x, y + v.guard_y
+    si, sj = x // step + v.guard_x, y // step + v.guard_y
     seq = st.sequence(si, sj)
     lines = [f"pixel ({x}, {y}) [store ({si}, {sj})]: colour ({colour[0]:.4f}, {colour[1]:.4f}, "
              f"{colour[2]:.4f}), sequence of {seq.size} point(s)"]

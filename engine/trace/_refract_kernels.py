@@ -77,6 +77,10 @@ N_COLS = 12
 #: Edge neighbours a surfel crossing in a neighbouring pixel may walk to
 #: from the point's own triangle (:func:`hit_surfel`).
 WALK = 4
+#: Edge neighbours :func:`sample_hit` may walk to from a candidate's triangle
+#: towards the sample (a store pixel holds points of triangles up to a pixel
+#: away, several where they are small or seen obliquely).
+SAMPLE_WALK = 12
 #: Crossings of two surfaces this close along a ray (in units of the self-hit
 #: distance, a twentieth of a pixel footprint at the ray's start) coincide:
 #: the surface first in the scene wins (:func:`_bound`).
@@ -942,6 +946,164 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
 
 
 @njit_inline
+def sample_ray(view, n, i, j):
+    """Unit world direction of sample (i, j) of an n x n sample grid laid
+    over a store of one point per pixel at the base samples (``view`` from
+    :func:`engine.camera.base_view_of`): its centre lies (i - n // 2) / n
+    store pixels from store pixel i // n's centre (and rows alike)."""
+    basis = view.basis
+    b = n // 2
+    x = -view.a + ((i - b) / n + 0.5) * view.s
+    y = view.b - ((j - b) / n + 0.5) * view.s
+    dx = basis[0, 0] * x + basis[1, 0] * y + basis[2, 0]
+    dy = basis[0, 1] * x + basis[1, 1] * y + basis[2, 1]
+    dz = basis[0, 2] * x + basis[1, 2] * y + basis[2, 2]
+    r = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return dx / r, dy / r, dz / r
+
+
+@njit_inline
+def _eye_crossing(view, mesh, dx, dy, dz, T):
+    """Where the eye ray of direction (dx, dy, dz) crosses triangle ``T``'s
+    plane: (lam, x, y, z, view depth); lam <= 0 where it does not cross it
+    ahead (or parallel)."""
+    nx, ny, nz = mesh.n[T, 0], mesh.n[T, 1], mesh.n[T, 2]
+    den = dx * nx + dy * ny + dz * nz
+    if den == 0.0:
+        return -1.0, 0.0, 0.0, 0.0, 0.0
+    va = mesh.t[T, 0]
+    e = view.eye
+    lam = ((mesh.v[va, 0] - e[0]) * nx + (mesh.v[va, 1] - e[1]) * ny + (mesh.v[va, 2] - e[2]) * nz) / den
+    cx = e[0] + lam * dx
+    cy = e[1] + lam * dy
+    cz = e[2] + lam * dz
+    uz = _to_view(view, cx, cy, cz)[2]
+    if uz <= NEAR:
+        return -1.0, 0.0, 0.0, 0.0, 0.0
+    return lam, cx, cy, cz, uz
+
+
+@njit_inline
+def _onto_curved_as_stored(mesh, e, lam, cx, cy, cz, la, lb, lc, T):
+    """The eye ray's crossing C = E + lam d of triangle ``T``'s plane, inside
+    it at barycentric areas (la, lb, lc) (:func:`_on_triangle`), moved onto
+    its curved surface as back-projection moves a stored point (one
+    :func:`engine.store._curved_kernels.curved_crossing` from C, along E C):
+    (curved, lam, x, y, z, normal x, y, z, u, v); not curved (False, and
+    the rest unused) for a flat triangle."""
+    mv, mn = mesh.v, mesh.n
+    ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
+    fx, fy, fz = mn[T, 0], mn[T, 1], mn[T, 2]
+    if not (mv[ia, V_BEND] > 0.0 or mv[ib, V_BEND] > 0.0 or mv[ic, V_BEND] > 0.0) or fx * fx + fy * fy + fz * fz == 0.0:
+        return False, lam, cx, cy, cz, 0.0, 0.0, 0.0, 0.0, 0.0
+    tot = la + lb + lc
+    la /= tot
+    lb /= tot
+    lc /= tot
+    qx, qy, qz, ql = _blend_normal(mv, ia, ib, ic, la, lb, lc)
+    if ql > 0.0:
+        qx /= ql
+        qy /= ql
+        qz /= ql
+    mids = (mn[T, N_MIDS], mn[T, N_MIDS + 1], mn[T, N_MIDS + 2], mn[T, N_MIDS + 3], mn[T, N_MIDS + 4],
+            mn[T, N_MIDS + 5], mn[T, N_MIDS + 6], mn[T, N_MIDS + 7], mn[T, N_MIDS + 8])
+    ct = CurvedTriangle(mv, ia, ib, ic, (fx, fy, fz), mids)
+    ux, uy, uz = cx - e[0], cy - e[1], cz - e[2]
+    f, (ma, mb, mc), (qx, qy, qz) = curved_crossing(ct, (e[0], e[1], e[2]), (ux, uy, uz), 1.0, (la, lb, lc),
+                                                    (qx, qy, qz))
+    hu = min(max(ma * mv[ia, 6] + mb * mv[ib, 6] + mc * mv[ic, 6], 0.0), 1.0)
+    hv = min(max(ma * mv[ia, 7] + mb * mv[ib, 7] + mc * mv[ic, 7], 0.0), 1.0)
+    return True, lam * f, e[0] + f * ux, e[1] + f * uy, e[2] + f * uz, qx, qy, qz, hu, hv
+
+
+@njit_force
+def sample_hit(store, mesh, view, n, i, j, dx, dy, dz, reads_row, rgw):
+    """The first point of sample (i, j)'s eye ray (direction (dx, dy, dz),
+    :func:`sample_ray`) where the store holds one point per pixel, at the
+    base samples (docs/scene-format.md "Adaptive anti-aliasing"), as a
+    :class:`Hit` (``h`` -1: none).
+
+    A triangle that covers the sample covers the store pixel centres near
+    it, so the candidates are the triangles of the points of the 2 x 2
+    store pixels whose centres surround the sample: the eye ray's nearest
+    crossing that lies on one of them, or on one up to :data:`SAMPLE_WALK` edge
+    neighbours away (``mesh.adj``, across the edge the crossing lies beyond:
+    a triangle smaller than a pixel), is the point, moved onto the
+    triangle's curved surface where it has one as back-projection moves
+    its points (:func:`_onto_curved_as_stored`).  Crossings that coincide (:data:`COINCIDENT`) go to the
+    surface first in the scene, as in :func:`_bound`.  The point's handle is
+    the candidate's, as a march's hit is.  Marks the groups of the four
+    pixels in ``reads_row`` (``rgw`` groups a row).
+    """
+    seq, seq_start, seq_len, sid, tri, z = store.seq, store.seq_start, store.seq_len, store.sid, store.tri, store.z
+    b = n // 2
+    X = (i - b) / n + 0.5 + view.guard_x  # the sample in continuous store pixels
+    Y = (j - b) / n + 0.5 + view.guard_y
+    i0 = int(math.floor(X - 0.5))
+    j0 = int(math.floor(Y - 0.5))
+    W = view.store_width
+    e = view.eye
+    best = _no_hit()
+    best_z = np.inf
+    s = view.s
+    for cj in range(j0, j0 + 2):
+        if cj < 0 or cj >= view.store_height:
+            continue
+        for ci in range(i0, i0 + 2):
+            if ci < 0 or ci >= W:
+                continue
+            _mark(reads_row, (cj // TILE // GROUP) * rgw + ci // TILE // GROUP)
+            p = cj * W + ci
+            start = seq_start[p]
+            last_T = np.int64(-1)
+            for k in range(seq_len[p]):
+                g = np.int64(seq[start + k])
+                # sorted by depth: a point this much deeper than the best cannot be nearer within
+                # the two pixels its triangle's plane is followed over
+                if z[g] * (1.0 - min(3.0 * spread(store.flags[g] >> 1, s), 0.9)) > best_z:
+                    break
+                T = np.int64(mesh.tri_off[sid[g]] + tri[g])
+                if T == last_T:
+                    continue
+                last_T = T
+                lam, cx, cy, cz, uz = _eye_crossing(view, mesh, dx, dy, dz, T)
+                if lam <= 0.0:
+                    continue
+                la, lb, lc, ok = _on_triangle(mesh, T, cx, cy, cz)
+                hops = 0
+                while not ok and hops < SAMPLE_WALK:
+                    hops += 1
+                    N = np.int64(mesh.adj[T, 0 if la <= lb and la <= lc else (1 if lb <= lc else 2)])
+                    if N < 0:
+                        break
+                    T = N
+                    lam, cx, cy, cz, uz = _eye_crossing(view, mesh, dx, dy, dz, T)
+                    if lam <= 0.0:
+                        break
+                    la, lb, lc, ok = _on_triangle(mesh, T, cx, cy, cz)
+                if not ok:
+                    continue
+                curved, lam, cx, cy, cz, hnx, hny, hnz, hu, hv = _onto_curved_as_stored(mesh, e, lam, cx, cy, cz,
+                                                                                     la, lb, lc, T)
+                if curved:
+                    uz = _to_view(view, cx, cy, cz)[2]
+                    if lam <= 0.0 or uz <= NEAR:
+                        continue
+                if best.h >= 0:
+                    tol = COINCIDENT * 0.05 * s * uz
+                    a, c = sid[g], sid[best.h]
+                    bound = best.lam if a == c else (best.lam + tol if a < c else best.lam - tol)
+                    if lam >= bound:
+                        continue
+                if not curved:
+                    hnx, hny, hnz, hu, hv = _interpolate(mesh.v, mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2], cx, cy,
+                                                         cz, mesh.n[T, 0], mesh.n[T, 1], mesh.n[T, 2])
+                best = Hit(g, lam, cx, cy, cz, 0.0, ci, cj, hnx, hny, hnz, hu, hv)
+                best_z = uz
+    return best
+
+
+@njit_inline
 def _record(chain, depth, p, n, sid, opacity, thr, handle, cell):
     """Row ``depth`` of the chain record (columns C_*)."""
     chain[depth, C_X] = p[0]
@@ -986,10 +1148,18 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, ou
     environment untraced; a ray weighing less than :data:`BRANCH_CUTOFF`
     adds nothing.  Refracted rays are followed first, reflected ones wait on
     a stack: the first :func:`stack_rows` rows of ``chain`` (SCRATCH_COLS
-    columns, float64), zeroed per tile.  For the store pixel
-    ``opts.record`` (a flat index; -1 for none) the points found go, in
+    columns, float64), zeroed per tile.  For the image pixel
+    ``opts.record`` (a flat index j w + i; -1 for none) the points found go, in
     that order, to the rows of ``chain`` after the stack (CHAIN_COLS
     columns; as many as fit): :meth:`engine.trace.refract.Tracer.trace_pixel`.
+
+    With ``opts.sub`` N > 1 the image is an N x N sample grid over a store
+    of one point per pixel at its base samples (adaptive anti-aliasing,
+    :func:`engine.camera.base_view_of`): image pixel (i, j) is a sample of
+    store pixel (i // N, j // N) (plus the guard band); the base sample's
+    first point is the pixel's first, another's is found among its
+    neighbours' points (:func:`sample_hit`), and the rays it sends march
+    over the same store.
 
     ``opts.select`` (h, w) uint8, if not empty, names the pixels to trace
     (non-zero); the others keep what ``out`` and ``depth_out`` hold.  With
@@ -1024,6 +1194,8 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, ou
     f64 = np.float64  # the chain carries the hits' float64 and int64 values from the start
     select = opts.select
     some = select.shape[0] > 0
+    sub = opts.sub  # samples per store pixel side: 1, or N with one stored point per pixel (adaptive)
+    bo = sub // 2
     for q in range(tile_list.shape[0]):
         tile = tile_list[q]
         row = reads[tile]
@@ -1036,29 +1208,43 @@ def trace_tiles(tile_list, store, pyramid, mesh, view, shading, opts, lights, ou
             for i in range(oi * IMAGE_TILE, min(oi * IMAGE_TILE + IMAGE_TILE, w_img)):
                 if some and select[j, i] == 0:
                     continue  # not asked for (adaptive anti-aliasing): its pixel and reads stay as they are
-                si = i + view.guard_x
-                sj = j + view.guard_y
-                _mark(row, (sj // TILE // GROUP) * rgw + si // TILE // GROUP)
-                p = sj * view.store_width + si
-                dx, dy, dz = pixel_ray(view, si, sj)
+                si = i // sub + view.guard_x
+                sj = j // sub + view.guard_y
                 found = 0
-                c = cell_index(pyramid.tiles.shape[1], si, sj)  # the pixel's record: its length, first handle
-                if cells[c, R_LEN] == 0:
-                    acc = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
-                else:
-                    record = p == opts.record
-                    cur = np.int64(cells[c, R_H])
-                    px = f64(pos[cur, 0])
-                    py = f64(pos[cur, 1])
-                    pz = f64(pos[cur, 2])
-                    nx = f64(nrm[cur, 0])
-                    ny = f64(nrm[cur, 1])
-                    nz = f64(nrm[cur, 2])
-                    cu = f64(uv[cur, 0])
-                    cv = f64(uv[cur, 1])
-                    thr = 0.0
+                if sub == 1 or (i % sub == bo and j % sub == bo):
+                    # the store pixel's own sample: its first point is its sequence's first
+                    _mark(row, (sj // TILE // GROUP) * rgw + si // TILE // GROUP)
+                    dx, dy, dz = pixel_ray(view, si, sj)
+                    c = cell_index(pyramid.tiles.shape[1], si, sj)  # the pixel's record: its length, first handle
+                    met = cells[c, R_LEN] > 0
+                    cur = np.int64(-1)
+                    px = py = pz = nx = ny = nz = cu = cv = 0.0
+                    if met:
+                        cur = np.int64(cells[c, R_H])
+                        px = f64(pos[cur, 0])
+                        py = f64(pos[cur, 1])
+                        pz = f64(pos[cur, 2])
+                        nx = f64(nrm[cur, 0])
+                        ny = f64(nrm[cur, 1])
+                        nz = f64(nrm[cur, 2])
+                        cu = f64(uv[cur, 0])
+                        cv = f64(uv[cur, 1])
                     ci = si
                     cj = sj
+                else:  # another sample of the pixel (adaptive anti-aliasing): found among its neighbours' points
+                    dx, dy, dz = sample_ray(view, sub, i, j)
+                    first = sample_hit(store, mesh, view, sub, i, j, dx, dy, dz, row, rgw)
+                    met = first.h >= 0
+                    cur = first.h
+                    px, py, pz = first.x, first.y, first.z
+                    nx, ny, nz = first.nx, first.ny, first.nz
+                    cu, cv = first.u, first.v
+                    ci, cj = first.i, first.j
+                if not met:
+                    acc = environment_color(shading.env_params, shading.env_image, dx, dy, dz)
+                else:
+                    record = j * w_img + i == opts.record
+                    thr = 0.0
                     acc = (0.0, 0.0, 0.0)
                     w = (1.0, 1.0, 1.0)
                     events = 0
@@ -1273,3 +1459,32 @@ def mark_tiles(pix, W, tw, dirty):
     for k in range(pix.shape[0]):
         p = pix[k]
         dirty[(p // W // TILE) * tw + (p % W) // TILE] = True
+
+
+@njit
+def sample_cover(mask, n, store, mesh, view, lo, hi, hits, scratch):
+    """Rows ``lo..hi-1`` of ``hits`` (h, w) int32, for the pixels ``mask``
+    ((h, w) bool) names: how many of the pixel's n x n samples meet a
+    surface, over a store of one point per pixel at the base samples
+    (:func:`sample_hit`; the base sample: whether its pixel's sequence is
+    empty).  ``scratch`` takes the reads :func:`sample_hit` marks (a row of
+    at least store_width // (TILE GROUP) // 64 + 1 words)."""
+    W = view.store_width
+    b = n // 2
+    for pj in range(lo, hi):
+        for pi in range(hits.shape[1]):
+            if not mask[pj, pi]:
+                continue
+            count = 0
+            for a in range(n):
+                j = pj * n + a
+                for c in range(n):
+                    i = pi * n + c
+                    if a == b and c == b:
+                        if store.seq_len[(pj + view.guard_y) * W + pi + view.guard_x] > 0:
+                            count += 1
+                    else:
+                        dx, dy, dz = sample_ray(view, n, i, j)
+                        if sample_hit(store, mesh, view, n, i, j, dx, dy, dz, scratch, 0).h >= 0:
+                            count += 1
+            hits[pj, pi] = count

@@ -180,7 +180,9 @@ class TraceOptions(NamedTuple):
     records (:meth:`Tracer.trace_pixel`), -1 for none; select: the pixels of
     the listed tiles to trace, (h, w) uint8 non-zero (empty: all of them;
     adaptive anti-aliasing traces a subset); accumulate: 1 to add the reads
-    to the tiles' read sets instead of starting them anew."""
+    to the tiles' read sets instead of starting them anew; sub: samples per
+    store pixel side (1; N: the image is an N x N sample grid over a store
+    of one point per pixel, :func:`~engine.trace._refract_kernels.trace_tiles`)."""
 
     hit_test: int
     margin: float
@@ -188,6 +190,7 @@ class TraceOptions(NamedTuple):
     record: int = -1
     select: np.ndarray = EVERY_PIXEL
     accumulate: int = 0
+    sub: int = 1
 
 
 @dataclass(frozen=True)
@@ -213,22 +216,29 @@ class Tracer:
     Parameters
     ----------
     view : engine.camera.View
+        The store's.
     hit_test : {"paper", "surfel"}
+    sub : int
+        Samples per store pixel side: the image is ``sub`` times the view's
+        width and height (:attr:`TraceOptions.sub`; 1: the view's own pixels).
 
     Attributes
     ----------
+    width, height : int
+        The image's size.
     last_depth : ndarray of shape (height, width), int32
         Chain length of every pixel in the last trace (0: nothing stored).
     last_retraced_tiles : int
         Image tiles (IMAGE_TILE x IMAGE_TILE pixels) the last trace traced.
     """
 
-    def __init__(self, view: View, hit_test: str = DEFAULT_HIT_TEST):
+    def __init__(self, view: View, hit_test: str = DEFAULT_HIT_TEST, sub: int = 1):
         check_hit_test(hit_test)
         self.view = view
         self.hit_test = hit_test
+        self.width, self.height = view.width * int(sub), view.height * int(sub)
         self._params = ViewArrays.of(view)
-        self._opts = TraceOptions(HIT_TESTS[hit_test], DEPTH_MARGIN * view.s, HIT_KINDS[hit_test])
+        self._opts = TraceOptions(HIT_TESTS[hit_test], DEPTH_MARGIN * view.s, HIT_KINDS[hit_test], sub=int(sub))
         th, tw = -(-view.store_height // RK.TILE), -(-view.store_width // RK.TILE)
         self._tile_grid = th, tw
         gh, gw = -(-th // RK.GROUP), -(-tw // RK.GROUP)
@@ -274,10 +284,10 @@ class Tracer:
 
     def _new_frame(self) -> None:
         """Zeroed outputs of a full trace: the image, the chain lengths and the read sets."""
-        v = self.view
-        twi, thi = -(-v.width // RK.IMAGE_TILE), -(-v.height // RK.IMAGE_TILE)
-        self._image = np.zeros((v.height, v.width, 3), np.float32)
-        self.last_depth = np.zeros((v.height, v.width), np.int32)
+        w, h = self.width, self.height
+        twi, thi = -(-w // RK.IMAGE_TILE), -(-h // RK.IMAGE_TILE)
+        self._image = np.zeros((h, w, 3), np.float32)
+        self.last_depth = np.zeros((h, w), np.int32)
         self._reads = np.zeros((twi * thi, self._read_grid[2]), np.uint64)
 
     def _new_pyramid(self, precision=np.float32) -> Pyramid:
@@ -323,10 +333,9 @@ class Tracer:
         :attr:`last_traced`.  ``copy`` False returns the tracer's own image
         (read it before the next trace; do not write it).
         """
-        v = self.view
         th, tw = self._tile_grid
         gh, gw, words = self._read_grid
-        twi, thi = -(-v.width // RK.IMAGE_TILE), -(-v.height // RK.IMAGE_TILE)
+        twi, thi = -(-self.width // RK.IMAGE_TILE), -(-self.height // RK.IMAGE_TILE)
         g = RK.GROUP
         if full or self._dirty is None:
             self._new_frame()
@@ -363,11 +372,10 @@ class Tracer:
 
         The image is :attr:`image`; the tiles traced are :attr:`last_traced`.
         """
-        v = self.view
-        twi, thi = -(-v.width // RK.IMAGE_TILE), -(-v.height // RK.IMAGE_TILE)
+        twi, thi = -(-self.width // RK.IMAGE_TILE), -(-self.height // RK.IMAGE_TILE)
         t = RK.IMAGE_TILE
         mask = np.zeros((thi * t, twi * t), bool)
-        mask[:v.height, :v.width] = select
+        mask[:self.height, :self.width] = select
         todo = np.flatnonzero(mask.reshape(thi, t, twi, t).any(axis=(1, 3))).astype(np.int64)
         todo = todo[_interleave(todo.size)]
         self.last_traced = todo
@@ -407,9 +415,9 @@ class Tracer:
         The pyramid is brought up to date; the image and read sets are not
         touched.
         """
-        v = self.view
-        if not (0 <= x < v.width and 0 <= y < v.height):
-            raise ValueError(f"pixel ({x}, {y}) is outside the {v.width}x{v.height} image")
+        w, h = self.width, self.height
+        if not (0 <= x < w and 0 <= y < h):
+            raise ValueError(f"pixel ({x}, {y}) is outside the {w}x{h} image")
         # the ray stack, then the points found: a chain of max_depth events and what the last finds,
         # and as many again for the branches of mirrors and Fresnel interfaces
         base = RK.stack_rows(int(shading.max_depth))
@@ -418,11 +426,11 @@ class Tracer:
         gh, gw, words = self._read_grid
         # the trace of the pixel's image tile, recording the pixel's chain (pixels traced after it use
         # the stack rows only), into images of its own
-        twi = -(-v.width // RK.IMAGE_TILE)
+        twi = -(-w // RK.IMAGE_TILE)
         tile = (y // RK.IMAGE_TILE) * twi + x // RK.IMAGE_TILE
-        image = np.zeros((v.height, v.width, 3), np.float32)
-        depth = np.zeros((v.height, v.width), np.int32)
-        opts = self._opts._replace(record=(y + v.guard_y) * v.store_width + x + v.guard_x)
+        image = np.zeros((h, w, 3), np.float32)
+        depth = np.zeros((h, w), np.int32)
+        opts = self._opts._replace(record=y * w + x)
         RK.trace_tiles(np.array([tile], np.int64), store, pyramid, meshes, self._params, shading, opts,
                        lights._replace(bit0=gh * gw), image, depth, np.zeros((tile + 1, words), np.uint64), chain)
         (r, g, b), n = image[y, x].tolist(), int(depth[y, x])

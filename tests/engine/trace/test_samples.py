@@ -194,24 +194,30 @@ def naive_refined(e, surface, threshold):
 @pytest.mark.parametrize("view", ["raw", "srgb"])
 @pytest.mark.parametrize("n", [2, 3])
 def test_adaptive_is_the_mean_where_refined_and_the_base_sample_elsewhere(n, view):
+    """The rule and the mean, exactly, on the adaptive trace's own samples;
+    and the samples themselves, traced over a store of the base samples,
+    against every sample traced as one plain image (its store at every sample)."""
     from engine.color import display
 
     scene = adaptive(SCENE, n, view=view)
     r = Renderer(scene)
     image = r.render()
-    big = Renderer(SCENE.with_size(n * W, n * H)).render()  # every sample, traced as one plain image
+    samples = r.tracer.image
     b = n // 2
-    base = big[b::n, b::n]
+    base = samples[b::n, b::n]
     surface = r.aovs()["surface"]
     refine = naive_refined(display(base, view), surface, 2 / 255)
     assert np.array_equal(r.last_refined, refine)
     assert 0.05 < refine.mean() < 0.95
-    assert np.array_equal(image[refine], box_filter(big, n)[refine])
+    assert np.array_equal(image[refine], box_filter(samples, n)[refine])
     assert np.array_equal(image[~refine], base[~refine])
-    # surface ids of the base samples are the big image's first points
-    plain = Renderer(SCENE.with_size(n * W, n * H))
-    plain.render()
-    assert np.array_equal(surface, plain.aovs()["surface"][b::n, b::n])
+    big = Renderer(SCENE.with_size(n * W, n * H))  # every sample, traced as one plain image
+    e8 = lambda c: np.rint(display(c, view) * 255)  # noqa: E731
+    full = box_filter(big.render(), n)
+    full[~refine] = big.tracer.image[b::n, b::n][~refine]
+    assert (np.abs(e8(image) - e8(full)).max(axis=-1) <= 8).mean() >= 0.995
+    # the base samples' first points are the big image's at the same samples
+    assert (surface == big.aovs()["surface"][b::n, b::n]).mean() >= 0.999
 
 
 def test_adaptive_pays_only_for_the_refined_samples():
@@ -316,10 +322,11 @@ def test_aovs_against_the_reference_s_first_hits(n):
     assert np.allclose(np.linalg.norm(a["normal"][~none], axis=-1), 1.0, atol=1e-5)
 
 
-def test_alpha_is_the_share_of_samples_that_meet_a_surface():
+@pytest.mark.parametrize("aa", ["full", "adaptive"])
+def test_alpha_is_the_share_of_samples_that_meet_a_surface(aa):
     ball = Surface("ball", "sphere", {"center": (0.0, 0.0, -5.0), "radius": 1.0}, (32, 16))
     from engine.scene import Scene
-    scene = Scene(camera=Camera(width=24, height=18, samples=3), surfaces=(ball,))
+    scene = Scene(camera=Camera(width=24, height=18, samples=3, aa=aa), surfaces=(ball,))
     r = Renderer(scene)
     r.render()
     alpha = r.aovs()["alpha"]
