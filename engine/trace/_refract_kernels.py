@@ -1046,6 +1046,9 @@ def sample_hit(store, mesh, view, n, i, j, dx, dy, dz, reads_row, rgw):
     best = _no_hit()
     best_z = np.inf
     s = view.s
+    # the last four triangles tested: the same triangle tested again gives the same crossing, which
+    # can no longer win (a big triangle's points fill all four pixels)
+    t0 = t1 = t2 = t3 = np.int64(-1)
     for cj in range(j0, j0 + 2):
         if cj < 0 or cj >= view.store_height:
             continue
@@ -1055,7 +1058,6 @@ def sample_hit(store, mesh, view, n, i, j, dx, dy, dz, reads_row, rgw):
             _mark(reads_row, (cj // TILE // GROUP) * rgw + ci // TILE // GROUP)
             p = cj * W + ci
             start = seq_start[p]
-            last_T = np.int64(-1)
             for k in range(seq_len[p]):
                 g = np.int64(seq[start + k])
                 # sorted by depth: a point this much deeper than the best cannot be nearer within
@@ -1063,9 +1065,9 @@ def sample_hit(store, mesh, view, n, i, j, dx, dy, dz, reads_row, rgw):
                 if z[g] * (1.0 - min(3.0 * spread(store.flags[g] >> 1, s), 0.9)) > best_z:
                     break
                 T = np.int64(mesh.tri_off[sid[g]] + tri[g])
-                if T == last_T:
+                if T == t0 or T == t1 or T == t2 or T == t3:
                     continue
-                last_T = T
+                t0, t1, t2, t3 = T, t0, t1, t2
                 lam, cx, cy, cz, uz = _eye_crossing(view, mesh, dx, dy, dz, T)
                 if lam <= 0.0:
                     continue
