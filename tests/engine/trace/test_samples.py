@@ -222,6 +222,37 @@ def test_adaptive_is_the_mean_where_refined_and_the_base_sample_elsewhere(n, vie
     assert (surface == big.aovs()["surface"][b::n, b::n]).mean() >= 0.999
 
 
+@pytest.mark.parametrize("n", [2, 3])
+def test_a_refined_sample_s_first_point_is_the_one_back_projection_gives_it(n):
+    """The first point a refined pixel's other sample finds among the stored
+    base samples' points (engine.trace._refract_kernels.sample_hit) against
+    the first of its own sequence in a store of every sample (the raster)."""
+    scene = adaptive(SCENE, n)
+    r = Renderer(scene)
+    r.render()
+    big = Renderer(SCENE.with_size(n * W, n * H))
+    v = big.view
+    b = n // 2
+    ids = [s.id for s in scene.surfaces]
+    refined = np.argwhere(np.repeat(np.repeat(r.last_refined, n, axis=0), n, axis=1))
+    others = [(int(x), int(y)) for y, x in refined if x % n != b or y % n != b]
+    assert len(others) > 200
+    same = near = 0
+    for x, y in others:
+        seq = big.store.sequence(x + v.guard_x, y + v.guard_y)
+        chain = r.trace_pixel(x, y)[1]
+        if not seq.size or not chain:
+            same += not seq.size and not chain
+            near += not seq.size and not chain
+            continue
+        first = seq[0]
+        same += chain[0].surface_id == ids[big.store.sid[first]]
+        # the same point, to float32 rounding (the raster's is stored as float32)
+        near += np.linalg.norm(np.subtract(chain[0].position, big.store.pos[first])) <= 1e-6 * big.store.z[first]
+    assert same / len(others) >= 0.995
+    assert near / len(others) >= 0.995
+
+
 def test_adaptive_pays_only_for_the_refined_samples():
     """The trace runs on the base samples and on the refined pixels' samples only."""
     scene = adaptive(SCENE, 3)
