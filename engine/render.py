@@ -442,8 +442,11 @@ class Renderer:
             if not rows.size:
                 return 0, 0, np.zeros((0, v.width), bool), np.zeros((h, w), bool)
             lo, hi = rows[0] * t // n, min(h, -(-((rows[-1] + 1) * t) // n))
-        samples = grid[np.arange(lo * n, hi * n) // t][:, np.arange(v.width) // t]
         pixels = np.zeros((h, w), bool)
+        if tiles.size == grid.size:  # every tile (a full frame): every sample of the rows
+            pixels[lo:hi] = True
+            return int(lo), int(hi), np.ones(((hi - lo) * n, v.width), bool), pixels
+        samples = grid[np.arange(lo * n, hi * n) // t][:, np.arange(v.width) // t]
         pixels[lo:hi] = samples.reshape(hi - lo, n, w, n).any(axis=(1, 3))
         return int(lo), int(hi), samples, pixels
 
@@ -497,7 +500,7 @@ class Renderer:
             self._uncovered[lo:hi] |= pixels[lo:hi]  # alpha: read when asked for (_update_first)
             slab = slice(lo * n, hi * n)
             traced = self._traced[slab]
-            traced[touched] = self._first_select[slab][touched] > 0
+            np.greater(self._first_select[slab], 0, out=traced, where=touched)
             display_base(samples, n, scene.view, float(scene.exposure), self._e, (lo, hi))
             lo, hi = max(0, lo - 1), min(h, hi + 1)  # the neighbours read the rows just outside
             refine_into(self._e, self.first.surface, rule[2], self._refine, (lo, hi))
