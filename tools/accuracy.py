@@ -327,7 +327,7 @@ def _timed_render(scene: Scene, hit_test: str):
 
 def _guard_row(scene, hit_test, renderer, image, exact_image, on_path, times) -> dict:
     stats = renderer.store.stats()
-    v = renderer.view
+    v = renderer.store_view
     return {
         **compare(scene, hit_test, image, exact_image, on_path),
         "guard_band": float(scene.guard_band),

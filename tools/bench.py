@@ -398,7 +398,7 @@ def _median_ms(fn, repeat):
 
 def bench_scene(name, scene, repeat, moving=None, reference=True):
     r = Renderer(scene)
-    v = r.view
+    v = r.store_view
     batches = {k: surface_points(v, s) for k, s in enumerate(scene.surfaces)}
     row = {"scene": name, "size": f"{v.width}x{v.height}"}
     row["tessellate_backproject_ms"] = _median_ms(

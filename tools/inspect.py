@@ -225,7 +225,7 @@ def summary(renderer, max_points: int) -> str:
     st = renderer.store
     stats = st.stats()
     ids = [s.id for s in renderer.scene.surfaces]
-    v = renderer.view
+    v = renderer.store_view
     lines = [f"store {st.width}x{st.height} (image {v.width}x{v.height}, guard {v.guard_x}x{v.guard_y}): "
              f"{stats['points']} points, {stats['surfaces']} surfaces, hit test {renderer.hit_test}"]
     for k in sorted(st.surfaces):
