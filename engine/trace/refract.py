@@ -286,9 +286,16 @@ class Tracer:
         """Zeroed outputs of a full trace: the image, the chain lengths and the read sets."""
         w, h = self.width, self.height
         twi, thi = -(-w // RK.IMAGE_TILE), -(-h // RK.IMAGE_TILE)
+        reads = (twi * thi, self._read_grid[2])
+        if getattr(self, "_reads", None) is not None and self._reads.shape == reads:
+            # the same arrays zeroed in place: a new 33 MB image (3 x 3 samples) costs its page faults again
+            self._image.fill(0.0)
+            self.last_depth.fill(0)
+            self._reads.fill(0)
+            return
         self._image = np.zeros((h, w, 3), np.float32)
         self.last_depth = np.zeros((h, w), np.int32)
-        self._reads = np.zeros((twi * thi, self._read_grid[2]), np.uint64)
+        self._reads = np.zeros(reads, np.uint64)
 
     def _new_pyramid(self, precision=np.float32) -> Pyramid:
         """A depth pyramid of the store's tiles over a store of ``precision``, not yet computed."""
