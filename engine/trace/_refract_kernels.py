@@ -493,6 +493,16 @@ def hit_paper(view, ray, seg, q, r, zq, cell, blam):
     return d2 < thr * thr, lam, thr
 
 
+@njit_inline
+def _curved_of(mesh, T, ia, ib, ic):
+    """Triangle ``T`` of ``mesh`` (vertices ia, ib, ic) as a :class:`CurvedTriangle`:
+    its face normal and edge-midpoint normals (``mesh.n``, N_MIDS on)."""
+    mn = mesh.n
+    mids = (mn[T, N_MIDS], mn[T, N_MIDS + 1], mn[T, N_MIDS + 2], mn[T, N_MIDS + 3], mn[T, N_MIDS + 4],
+            mn[T, N_MIDS + 5], mn[T, N_MIDS + 6], mn[T, N_MIDS + 7], mn[T, N_MIDS + 8])
+    return CurvedTriangle(mesh.v, ia, ib, ic, (mn[T, 0], mn[T, 1], mn[T, 2]), mids)
+
+
 @njit_force
 def _onto_curved(mesh, T, ray, lam, c, tol):
     """A plane's crossing ``lam`` (point ``c``) of triangle ``T``'s ray moved
@@ -503,13 +513,11 @@ def _onto_curved(mesh, T, ray, lam, c, tol):
     it (on: whether the plane's crossing lies within ``tol`` of the curved
     surface's extension); followed, ``on`` says whether the crossing found
     lies within ``tol`` of the surface."""
-    mv, mn = mesh.v, mesh.n
+    mv = mesh.v
     ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
     if not (mv[ia, V_BEND] > 0.0 or mv[ib, V_BEND] > 0.0 or mv[ic, V_BEND] > 0.0):
         return False, True, lam, 0.0, 0.0, 0.0, 0.0, 0.0
-    mids = (mn[T, N_MIDS], mn[T, N_MIDS + 1], mn[T, N_MIDS + 2], mn[T, N_MIDS + 3], mn[T, N_MIDS + 4],
-            mn[T, N_MIDS + 5], mn[T, N_MIDS + 6], mn[T, N_MIDS + 7], mn[T, N_MIDS + 8])
-    ct = CurvedTriangle(mv, ia, ib, ic, (mn[T, 0], mn[T, 1], mn[T, 2]), mids)
+    ct = _curved_of(mesh, T, ia, ib, ic)
     o = (ray.px, ray.py, ray.pz)
     d = (ray.tx, ray.ty, ray.tz)
     lam3 = barycentrics(ct, c)
@@ -993,8 +1001,8 @@ def _onto_curved_as_stored(mesh, e, lam, cx, cy, cz, la, lb, lc, T):
     the rest unused) for a flat triangle."""
     mv, mn = mesh.v, mesh.n
     ia, ib, ic = mesh.t[T, 0], mesh.t[T, 1], mesh.t[T, 2]
-    fx, fy, fz = mn[T, 0], mn[T, 1], mn[T, 2]
-    if not (mv[ia, V_BEND] > 0.0 or mv[ib, V_BEND] > 0.0 or mv[ic, V_BEND] > 0.0) or fx * fx + fy * fy + fz * fz == 0.0:
+    flat = mn[T, 0] == 0.0 and mn[T, 1] == 0.0 and mn[T, 2] == 0.0  # degenerate: no plane to leave
+    if flat or not (mv[ia, V_BEND] > 0.0 or mv[ib, V_BEND] > 0.0 or mv[ic, V_BEND] > 0.0):
         return False, lam, cx, cy, cz, 0.0, 0.0, 0.0, 0.0, 0.0
     tot = la + lb + lc
     la /= tot
@@ -1005,9 +1013,7 @@ def _onto_curved_as_stored(mesh, e, lam, cx, cy, cz, la, lb, lc, T):
         qx /= ql
         qy /= ql
         qz /= ql
-    mids = (mn[T, N_MIDS], mn[T, N_MIDS + 1], mn[T, N_MIDS + 2], mn[T, N_MIDS + 3], mn[T, N_MIDS + 4],
-            mn[T, N_MIDS + 5], mn[T, N_MIDS + 6], mn[T, N_MIDS + 7], mn[T, N_MIDS + 8])
-    ct = CurvedTriangle(mv, ia, ib, ic, (fx, fy, fz), mids)
+    ct = _curved_of(mesh, T, ia, ib, ic)
     ux, uy, uz = cx - e[0], cy - e[1], cz - e[2]
     f, (ma, mb, mc), (qx, qy, qz) = curved_crossing(ct, (e[0], e[1], e[2]), (ux, uy, uz), 1.0, (la, lb, lc),
                                                     (qx, qy, qz))
