@@ -114,6 +114,19 @@ R_H = 1
 R_Z = 1 + CELL_ENTRIES
 R_LAST = 1 + 2 * CELL_ENTRIES
 CELL_COLS = 2 + 2 * CELL_ENTRIES
+#: Columns (O_*) of a tile layer's row of ``Pyramid.tile_own``: the box of its
+#: points' normals (lowest and highest x, y, z), and their surface id (as a
+#: float32; O_MIXED for several surfaces, O_NONE for an empty layer).
+O_NX = 0
+O_NY = 2
+O_NZ = 4
+O_SID = 6
+OWN_COLS = 8
+O_MIXED = -1.0
+O_NONE = -2.0
+#: ``own_sid`` of :func:`_near_not_own` that no layer holds (the layers of a
+#: float64 store are never left out: their depths are the store's rounded).
+O_OFF = -3.0
 # chain record columns (trace_pixel)
 C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, C_PJ = range(12)
 CHAIN_COLS = 12
@@ -395,6 +408,37 @@ def _near(iv, r, c, ia, ib, c_lo, c_hi):
     for L in range(iv.shape[2]):
         if iv[r, c, L, 1] * inv_hi >= c_lo and (inv_lo <= 0.0 or iv[r, c, L, 0] * inv_lo <= c_hi):
             return True
+    return False
+
+
+@njit_inline
+def _near_not_own(tiles, own, r, c, ia, ib, c_lo, c_hi, own_sid, f):
+    """:func:`_near` for a tile, leaving out its layers that hold only points
+    of the ray's own surface (``own_sid``) whose normals all face away from
+    the side the ray leaves on (``f``: the ray's direction times its side),
+    which the march would skip one by one (see :func:`march`).
+
+    The layer's normals lie in the box of ``own`` (see :func:`tile_intervals`),
+    so f.n over the box is at most the sum of each axis' larger product; in
+    floating point too, as each product and the sum round monotonically: a
+    sum below zero means every point's f.n is below zero, as the march
+    computes it.  Every point the march would look at in the tile lies in a
+    layer that is near, so the tile is skipped only where all of them would
+    have been skipped.
+    """
+    inv_hi = max(ia, ib)
+    inv_lo = min(ia, ib)
+    if inv_hi <= 0.0:
+        return False
+    for L in range(tiles.shape[2]):
+        if tiles[r, c, L, 1] * inv_hi >= c_lo and (inv_lo <= 0.0 or tiles[r, c, L, 0] * inv_lo <= c_hi):
+            if own[r, c, L, O_SID] != own_sid:
+                return True
+            facing = (max(f[0] * own[r, c, L, O_NX], f[0] * own[r, c, L, O_NX + 1])
+                      + max(f[1] * own[r, c, L, O_NY], f[1] * own[r, c, L, O_NY + 1])
+                      + max(f[2] * own[r, c, L, O_NZ], f[2] * own[r, c, L, O_NZ + 1]))
+            if not facing < 0.0:
+                return True
     return False
 
 
@@ -826,11 +870,15 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
     Returns a :class:`Hit`.
     """
     groups, group_m = pyramid.groups, pyramid.group_m
-    tiles, tile_m = pyramid.tiles, pyramid.tile_m
+    tiles, tile_m, tile_own = pyramid.tiles, pyramid.tile_m, pyramid.tile_own
     seq, zs, sid, nrm = store.seq, store.z, store.sid, store.nrm
     cells, cell_z, exact = pyramid.cells, pyramid.cell_z, pyramid.exact
     seg = _segment(view, opts, ray)
     best = _no_hit()
+    # the ray's own surface, and its direction times its side: the points of that surface it skips
+    # (below), and the tile layers that hold nothing else (_near_not_own)
+    own_sid = np.float64(sid[ray.cur]) if exact else O_OFF
+    away = (ray.side * ray.tx, ray.side * ray.ty, ray.side * ray.tz)
     t_stop = 2.0
     GW = groups.shape[1]
     GH = groups.shape[0]
@@ -866,7 +914,7 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
                 c_lo = 1.0 - mt
                 c_hi = 1.0 + mt
                 tia, tib = _inverse_depths(seg, tc_in, tc_out)
-                if _near(tiles, tj, ti, tia, tib, c_lo, c_hi):
+                if _near_not_own(tiles, tile_own, tj, ti, tia, tib, c_lo, c_hi, own_sid, away):
                     # the pixels of tile (ti, tj) that the segment crosses over [tc_in, tc_out], in order
                     xs = seg.sx + tc_in * seg.dx
                     ys = seg.sy + tc_in * seg.dy
@@ -1170,7 +1218,8 @@ def tile_intervals(tile_ids, store, view, pyramid):
     many.
     """
     seq, seq_start, seq_len, zs, flags = store.seq, store.seq_start, store.seq_len, store.z, store.flags
-    tiles, tile_m, cells, cell_z = pyramid.tiles, pyramid.tile_m, pyramid.cells, pyramid.cell_z
+    sid, nrm = store.sid, store.nrm
+    tiles, tile_m, cells, cell_z, own = pyramid.tiles, pyramid.tile_m, pyramid.cells, pyramid.cell_z, pyramid.tile_own
     s, W, H = view.s, view.store_width, view.store_height
     TW, KL = tiles.shape[1], tiles.shape[2]
     for q in range(tile_ids.shape[0]):
@@ -1179,6 +1228,11 @@ def tile_intervals(tile_ids, store, view, pyramid):
         for L in range(KL):
             tiles[tj, ti, L, 0] = np.inf
             tiles[tj, ti, L, 1] = -np.inf
+            for q in range(3):
+                own[tj, ti, L, O_NX + 2 * q] = np.inf
+                own[tj, ti, L, O_NX + 2 * q + 1] = -np.inf
+            own[tj, ti, L, O_SID] = O_NONE
+            own[tj, ti, L, OWN_COLS - 1] = 0.0
         cls = 0
         for j in range(tj * TILE, min(tj * TILE + TILE, H)):
             row = cell_index(TW, ti * TILE, j) - ti * TILE  # the records of row j of the tile: row + i
@@ -1202,6 +1256,19 @@ def tile_intervals(tile_ids, store, view, pyramid):
                         tiles[tj, ti, L, 0] = z
                     if z > tiles[tj, ti, L, 1]:
                         tiles[tj, ti, L, 1] = z
+                    s_g = np.float32(sid[g])
+                    if own[tj, ti, L, O_SID] == O_NONE:
+                        own[tj, ti, L, O_SID] = s_g
+                    elif own[tj, ti, L, O_SID] != s_g:
+                        own[tj, ti, L, O_SID] = O_MIXED
+                    for q in range(3):
+                        v = nrm[g, q]
+                        if not v == v:  # a NaN normal is in no box: the layer is never left out
+                            own[tj, ti, L, O_SID] = O_MIXED
+                        if v < own[tj, ti, L, O_NX + 2 * q]:
+                            own[tj, ti, L, O_NX + 2 * q] = v
+                        if v > own[tj, ti, L, O_NX + 2 * q + 1]:
+                            own[tj, ti, L, O_NX + 2 * q + 1] = v
         tile_m[tj, ti] = spread(cls, s)
 
 
