@@ -413,7 +413,7 @@ def _near(iv, r, c, ia, ib, c_lo, c_hi):
 
 @njit_inline
 def _near_not_own(tiles, own, r, c, ia, ib, c_lo, c_hi, own_sid, f):
-    """:func:`_near` for a tile, leaving out its layers that hold only points
+    """:func:`_near` for a tile (or group), leaving out its layers that hold only points
     of the ray's own surface (``own_sid``) whose normals all face away from
     the side the ray leaves on (``f``: the ray's direction times its side),
     which the march would skip one by one (see :func:`march`).
@@ -869,7 +869,7 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
 
     Returns a :class:`Hit`.
     """
-    groups, group_m = pyramid.groups, pyramid.group_m
+    groups, group_m, group_own = pyramid.groups, pyramid.group_m, pyramid.group_own
     tiles, tile_m, tile_own = pyramid.tiles, pyramid.tile_m, pyramid.tile_own
     seq, zs, sid, nrm = store.seq, store.z, store.sid, store.nrm
     cells, cell_z, exact = pyramid.cells, pyramid.cell_z, pyramid.exact
@@ -895,7 +895,7 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
         _mark(reads_row, gj * GW + gi)
         mg = max(seg.margin, group_m[gj, gi])
         gia, gib = _inverse_depths(seg, tg_in, tg_out)
-        if _near(groups, gj, gi, gia, gib, 1.0 - mg, 1.0 + mg):
+        if _near_not_own(groups, group_own, gj, gi, gia, gib, 1.0 - mg, 1.0 + mg, own_sid, away):
             # the tiles of group (gi, gj) that the segment crosses over [tg_in, tg_out]
             fx = seg.sx / TILE
             fy = seg.sy / TILE
@@ -1313,6 +1313,7 @@ def group_intervals(group_ids, pyramid):
     :func:`tile_intervals`), for the listed groups (flat indices
     gj * GW + gi): the march's coarsest level."""
     tiles, groups, tile_m, group_m = pyramid.tiles, pyramid.groups, pyramid.tile_m, pyramid.group_m
+    tile_own, group_own = pyramid.tile_own, pyramid.group_own
     TH, TW, KL = tiles.shape[0], tiles.shape[1], tiles.shape[2]
     GW = groups.shape[1]
     for q in range(group_ids.shape[0]):
@@ -1321,10 +1322,24 @@ def group_intervals(group_ids, pyramid):
         for L in range(KL):
             lo = np.float32(np.inf)
             hi = np.float32(-np.inf)
+            for c in range(OWN_COLS - 1):
+                group_own[gj, gi, L, c] = np.inf if c % 2 == 0 else -np.inf
+            group_own[gj, gi, L, O_SID] = O_NONE
+            group_own[gj, gi, L, OWN_COLS - 1] = 0.0
             for tj in range(gj * GROUP, min(gj * GROUP + GROUP, TH)):
                 for ti in range(gi * GROUP, min(gi * GROUP + GROUP, TW)):
                     lo = min(lo, tiles[tj, ti, L, 0])
                     hi = max(hi, tiles[tj, ti, L, 1])
+                    # the union of the tiles' normal boxes, and their one surface (if one)
+                    t_sid = tile_own[tj, ti, L, O_SID]
+                    g_sid = group_own[gj, gi, L, O_SID]
+                    if g_sid == O_NONE or t_sid == O_MIXED:
+                        group_own[gj, gi, L, O_SID] = t_sid
+                    elif t_sid != O_NONE and t_sid != g_sid:
+                        group_own[gj, gi, L, O_SID] = O_MIXED
+                    for c in range(0, OWN_COLS - 2, 2):
+                        group_own[gj, gi, L, c] = min(group_own[gj, gi, L, c], tile_own[tj, ti, L, c])
+                        group_own[gj, gi, L, c + 1] = max(group_own[gj, gi, L, c + 1], tile_own[tj, ti, L, c + 1])
             groups[gj, gi, L, 0] = lo
             groups[gj, gi, L, 1] = hi
         m = 0.0

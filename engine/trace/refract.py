@@ -135,10 +135,10 @@ class Pyramid(NamedTuple):
         The same over groups of GROUP x GROUP tiles.
     tile_m, group_m : ndarray of shape (TH, TW) and (GH, GW), float64
         Their points' largest relative depth spread.
-    tile_own : ndarray of shape (TH, TW, TILE_LAYERS, OWN_COLS), float32
-        Per tile layer, the box of its points' normals and their surface id
-        (columns ``O_*``): the march leaves out a layer of its ray's own
-        surface that faces away from it
+    tile_own, group_own : ndarray of shape (TH, TW, TILE_LAYERS, OWN_COLS) and (GH, GW, ...), float32
+        Per tile (and group) layer, the box of its points' normals and their
+        surface id (columns ``O_*``): the march leaves out a layer of its
+        ray's own surface that faces away from it
         (:func:`engine.trace._refract_kernels._near_not_own`).
     cells : ndarray of shape (TH * TW * TILE * TILE, CELL_COLS), int32
         Per store pixel, in tile order (the TILE x TILE pixels of a tile
@@ -160,6 +160,7 @@ class Pyramid(NamedTuple):
     tile_m: np.ndarray
     group_m: np.ndarray
     tile_own: np.ndarray
+    group_own: np.ndarray
     cells: np.ndarray
     cell_z: np.ndarray
     exact: bool
@@ -172,6 +173,7 @@ class Pyramid(NamedTuple):
         return cls(np.empty((th, tw, RK.TILE_LAYERS, 2), np.float32),
                    np.empty((gh, gw, RK.TILE_LAYERS, 2), np.float32), np.empty((th, tw)), np.empty((gh, gw)),
                    np.empty((th, tw, RK.TILE_LAYERS, RK.OWN_COLS), np.float32),
+                   np.empty((gh, gw, RK.TILE_LAYERS, RK.OWN_COLS), np.float32),
                    cells, cells.view(np.float32), np.dtype(precision) == np.float32)
 
 
