@@ -1218,7 +1218,6 @@ def tile_intervals(tile_ids, store, view, pyramid):
     many.
     """
     seq, seq_start, seq_len, zs, flags = store.seq, store.seq_start, store.seq_len, store.z, store.flags
-    sid, nrm = store.sid, store.nrm
     tiles, tile_m, cells, cell_z, own = pyramid.tiles, pyramid.tile_m, pyramid.cells, pyramid.cell_z, pyramid.tile_own
     s, W, H = view.s, view.store_width, view.store_height
     TW, KL = tiles.shape[1], tiles.shape[2]
@@ -1228,11 +1227,6 @@ def tile_intervals(tile_ids, store, view, pyramid):
         for L in range(KL):
             tiles[tj, ti, L, 0] = np.inf
             tiles[tj, ti, L, 1] = -np.inf
-            for q in range(3):
-                own[tj, ti, L, O_NX + 2 * q] = np.inf
-                own[tj, ti, L, O_NX + 2 * q + 1] = -np.inf
-            own[tj, ti, L, O_SID] = O_NONE
-            own[tj, ti, L, OWN_COLS - 1] = 0.0
         cls = 0
         for j in range(tj * TILE, min(tj * TILE + TILE, H)):
             row = cell_index(TW, ti * TILE, j) - ti * TILE  # the records of row j of the tile: row + i
@@ -1256,20 +1250,52 @@ def tile_intervals(tile_ids, store, view, pyramid):
                         tiles[tj, ti, L, 0] = z
                     if z > tiles[tj, ti, L, 1]:
                         tiles[tj, ti, L, 1] = z
-                    s_g = np.float32(sid[g])
-                    if own[tj, ti, L, O_SID] == O_NONE:
-                        own[tj, ti, L, O_SID] = s_g
-                    elif own[tj, ti, L, O_SID] != s_g:
-                        own[tj, ti, L, O_SID] = O_MIXED
-                    for q in range(3):
-                        v = nrm[g, q]
-                        if not v == v:  # a NaN normal is in no box: the layer is never left out
-                            own[tj, ti, L, O_SID] = O_MIXED
-                        if v < own[tj, ti, L, O_NX + 2 * q]:
-                            own[tj, ti, L, O_NX + 2 * q] = v
-                        if v > own[tj, ti, L, O_NX + 2 * q + 1]:
-                            own[tj, ti, L, O_NX + 2 * q + 1] = v
         tile_m[tj, ti] = spread(cls, s)
+        for L in range(KL):
+            _own_layer(store, view, tj, ti, L, KL, own)
+
+
+@njit_inline
+def _own_layer(store, view, tj, ti, L, KL, own):
+    """Row ``own[tj, ti, L]`` (see ``Pyramid.tile_own``): the box of the
+    normals of the tile's entries in layer L (the L-th of each sequence; from
+    KL-1 on, all the rest) and their surface id, kept in locals (one pass a
+    layer) rather than updated in the array point by point."""
+    seq, seq_start, seq_len, sid, nrm = store.seq, store.seq_start, store.seq_len, store.sid, store.nrm
+    W, H = view.store_width, view.store_height
+    one = O_NONE
+    x0 = y0 = z0 = np.float32(np.inf)
+    x1 = y1 = z1 = np.float32(-np.inf)
+    for j in range(tj * TILE, min(tj * TILE + TILE, H)):
+        for i in range(ti * TILE, min(ti * TILE + TILE, W)):
+            p = j * W + i
+            s0 = seq_start[p]
+            for k in range(L, seq_len[p] if L == KL - 1 else min(L + 1, seq_len[p])):
+                g = seq[s0 + k]
+                s_g = np.float32(sid[g])
+                if one == O_NONE:
+                    one = s_g
+                elif one != s_g:
+                    one = O_MIXED
+                nx = nrm[g, 0]
+                ny = nrm[g, 1]
+                nz = nrm[g, 2]
+                if not (nx == nx and ny == ny and nz == nz):  # a NaN normal is in no box: never left out
+                    one = O_MIXED
+                x0 = min(x0, nx)
+                x1 = max(x1, nx)
+                y0 = min(y0, ny)
+                y1 = max(y1, ny)
+                z0 = min(z0, nz)
+                z1 = max(z1, nz)
+    own[tj, ti, L, O_NX] = x0
+    own[tj, ti, L, O_NX + 1] = x1
+    own[tj, ti, L, O_NY] = y0
+    own[tj, ti, L, O_NY + 1] = y1
+    own[tj, ti, L, O_NZ] = z0
+    own[tj, ti, L, O_NZ + 1] = z1
+    own[tj, ti, L, O_SID] = one
+    own[tj, ti, L, OWN_COLS - 1] = 0.0
 
 
 @njit_inline
