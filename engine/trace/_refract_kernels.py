@@ -118,6 +118,19 @@ R_H = 1
 R_Z = 1 + CELL_ENTRIES
 R_LAST = 1 + 2 * CELL_ENTRIES
 CELL_COLS = 2 + 2 * CELL_ENTRIES
+#: Columns (O_*) of a tile layer's row of ``Pyramid.tile_own``: the box of its
+#: points' normals (lowest and highest x, y, z), and their surface id (as a
+#: float32; O_MIXED for several surfaces, O_NONE for an empty layer).
+O_NX = 0
+O_NY = 2
+O_NZ = 4
+O_SID = 6
+OWN_COLS = 8
+O_MIXED = -1.0
+O_NONE = -2.0
+#: ``own_sid`` of :func:`_near_not_own` that no layer holds (the layers of a
+#: float64 store are never left out: their depths are the store's rounded).
+O_OFF = -3.0
 # chain record columns (trace_pixel)
 C_X, C_Y, C_Z, C_SID, C_OPACITY, C_NX, C_NY, C_NZ, C_THRESHOLD, C_HANDLE, C_PI, C_PJ = range(12)
 CHAIN_COLS = 12
@@ -399,6 +412,37 @@ def _near(iv, r, c, ia, ib, c_lo, c_hi):
     for L in range(iv.shape[2]):
         if iv[r, c, L, 1] * inv_hi >= c_lo and (inv_lo <= 0.0 or iv[r, c, L, 0] * inv_lo <= c_hi):
             return True
+    return False
+
+
+@njit_inline
+def _near_not_own(tiles, own, r, c, ia, ib, c_lo, c_hi, own_sid, f):
+    """:func:`_near` for a tile (or group), leaving out its layers that hold only points
+    of the ray's own surface (``own_sid``) whose normals all face away from
+    the side the ray leaves on (``f``: the ray's direction times its side),
+    which the march would skip one by one (see :func:`march`).
+
+    The layer's normals lie in the box of ``own`` (see :func:`tile_intervals`),
+    so f.n over the box is at most the sum of each axis' larger product; in
+    floating point too, as each product and the sum round monotonically: a
+    sum below zero means every point's f.n is below zero, as the march
+    computes it.  Every point the march would look at in the tile lies in a
+    layer that is near, so the tile is skipped only where all of them would
+    have been skipped.
+    """
+    inv_hi = max(ia, ib)
+    inv_lo = min(ia, ib)
+    if inv_hi <= 0.0:
+        return False
+    for L in range(tiles.shape[2]):
+        if tiles[r, c, L, 1] * inv_hi >= c_lo and (inv_lo <= 0.0 or tiles[r, c, L, 0] * inv_lo <= c_hi):
+            if own[r, c, L, O_SID] != own_sid:
+                return True
+            facing = (max(f[0] * own[r, c, L, O_NX], f[0] * own[r, c, L, O_NX + 1])
+                      + max(f[1] * own[r, c, L, O_NY], f[1] * own[r, c, L, O_NY + 1])
+                      + max(f[2] * own[r, c, L, O_NZ], f[2] * own[r, c, L, O_NZ + 1]))
+            if not facing < 0.0:
+                return True
     return False
 
 
@@ -837,12 +881,16 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
 
     Returns a :class:`Hit`.
     """
-    groups, group_m = pyramid.groups, pyramid.group_m
-    tiles, tile_m = pyramid.tiles, pyramid.tile_m
+    groups, group_m, group_own = pyramid.groups, pyramid.group_m, pyramid.group_own
+    tiles, tile_m, tile_own = pyramid.tiles, pyramid.tile_m, pyramid.tile_own
     seq, zs, sid, nrm = store.seq, store.z, store.sid, store.nrm
     cells, cell_z, exact = pyramid.cells, pyramid.cell_z, pyramid.exact
     seg = _segment(view, opts, ray)
     best = _no_hit()
+    # the ray's own surface, and its direction times its side: the points of that surface it skips
+    # (below), and the tile layers that hold nothing else (_near_not_own)
+    own_sid = np.float64(sid[ray.cur]) if exact else O_OFF
+    away = (ray.side * ray.tx, ray.side * ray.ty, ray.side * ray.tz)
     t_stop = 2.0
     GW = groups.shape[1]
     GH = groups.shape[0]
@@ -859,7 +907,7 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
         _mark(reads_row, gj * GW + gi)
         mg = max(seg.margin, group_m[gj, gi])
         gia, gib = _inverse_depths(seg, tg_in, tg_out)
-        if _near(groups, gj, gi, gia, gib, 1.0 - mg, 1.0 + mg):
+        if _near_not_own(groups, group_own, gj, gi, gia, gib, 1.0 - mg, 1.0 + mg, own_sid, away):
             # the tiles of group (gi, gj) that the segment crosses over [tg_in, tg_out]
             fx = seg.sx / TILE
             fy = seg.sy / TILE
@@ -878,7 +926,7 @@ def march(store, pyramid, mesh, view, opts, ray, reads_row):
                 c_lo = 1.0 - mt
                 c_hi = 1.0 + mt
                 tia, tib = _inverse_depths(seg, tc_in, tc_out)
-                if _near(tiles, tj, ti, tia, tib, c_lo, c_hi):
+                if _near_not_own(tiles, tile_own, tj, ti, tia, tib, c_lo, c_hi, own_sid, away):
                     # the pixels of tile (ti, tj) that the segment crosses over [tc_in, tc_out], in order
                     xs = seg.sx + tc_in * seg.dx
                     ys = seg.sy + tc_in * seg.dy
@@ -1364,7 +1412,7 @@ def tile_intervals(tile_ids, store, view, pyramid):
     many.
     """
     seq, seq_start, seq_len, zs, flags = store.seq, store.seq_start, store.seq_len, store.z, store.flags
-    tiles, tile_m, cells, cell_z = pyramid.tiles, pyramid.tile_m, pyramid.cells, pyramid.cell_z
+    tiles, tile_m, cells, cell_z, own = pyramid.tiles, pyramid.tile_m, pyramid.cells, pyramid.cell_z, pyramid.tile_own
     s, W, H = view.s, view.store_width, view.store_height
     TW, KL = tiles.shape[1], tiles.shape[2]
     for q in range(tile_ids.shape[0]):
@@ -1397,6 +1445,51 @@ def tile_intervals(tile_ids, store, view, pyramid):
                     if z > tiles[tj, ti, L, 1]:
                         tiles[tj, ti, L, 1] = z
         tile_m[tj, ti] = spread(cls, s)
+        for L in range(KL):
+            _own_layer(store, view, tj, ti, L, KL, own)
+
+
+@njit_inline
+def _own_layer(store, view, tj, ti, L, KL, own):
+    """Row ``own[tj, ti, L]`` (see ``Pyramid.tile_own``): the box of the
+    normals of the tile's entries in layer L (the L-th of each sequence; from
+    KL-1 on, all the rest) and their surface id, kept in locals (one pass a
+    layer) rather than updated in the array point by point."""
+    seq, seq_start, seq_len, sid, nrm = store.seq, store.seq_start, store.seq_len, store.sid, store.nrm
+    W, H = view.store_width, view.store_height
+    one = O_NONE
+    x0 = y0 = z0 = np.float32(np.inf)
+    x1 = y1 = z1 = np.float32(-np.inf)
+    for j in range(tj * TILE, min(tj * TILE + TILE, H)):
+        for i in range(ti * TILE, min(ti * TILE + TILE, W)):
+            p = j * W + i
+            s0 = seq_start[p]
+            for k in range(L, seq_len[p] if L == KL - 1 else min(L + 1, seq_len[p])):
+                g = seq[s0 + k]
+                s_g = np.float32(sid[g])
+                if one == O_NONE:
+                    one = s_g
+                elif one != s_g:
+                    one = O_MIXED
+                nx = nrm[g, 0]
+                ny = nrm[g, 1]
+                nz = nrm[g, 2]
+                if not (nx == nx and ny == ny and nz == nz):  # a NaN normal is in no box: never left out
+                    one = O_MIXED
+                x0 = min(x0, nx)
+                x1 = max(x1, nx)
+                y0 = min(y0, ny)
+                y1 = max(y1, ny)
+                z0 = min(z0, nz)
+                z1 = max(z1, nz)
+    own[tj, ti, L, O_NX] = x0
+    own[tj, ti, L, O_NX + 1] = x1
+    own[tj, ti, L, O_NY] = y0
+    own[tj, ti, L, O_NY + 1] = y1
+    own[tj, ti, L, O_NZ] = z0
+    own[tj, ti, L, O_NZ + 1] = z1
+    own[tj, ti, L, O_SID] = one
+    own[tj, ti, L, OWN_COLS - 1] = 0.0
 
 
 @njit_inline
@@ -1440,6 +1533,7 @@ def group_intervals(group_ids, pyramid):
     :func:`tile_intervals`), for the listed groups (flat indices
     gj * GW + gi): the march's coarsest level."""
     tiles, groups, tile_m, group_m = pyramid.tiles, pyramid.groups, pyramid.tile_m, pyramid.group_m
+    tile_own, group_own = pyramid.tile_own, pyramid.group_own
     TH, TW, KL = tiles.shape[0], tiles.shape[1], tiles.shape[2]
     GW = groups.shape[1]
     for q in range(group_ids.shape[0]):
@@ -1448,10 +1542,24 @@ def group_intervals(group_ids, pyramid):
         for L in range(KL):
             lo = np.float32(np.inf)
             hi = np.float32(-np.inf)
+            for c in range(OWN_COLS - 1):
+                group_own[gj, gi, L, c] = np.inf if c % 2 == 0 else -np.inf
+            group_own[gj, gi, L, O_SID] = O_NONE
+            group_own[gj, gi, L, OWN_COLS - 1] = 0.0
             for tj in range(gj * GROUP, min(gj * GROUP + GROUP, TH)):
                 for ti in range(gi * GROUP, min(gi * GROUP + GROUP, TW)):
                     lo = min(lo, tiles[tj, ti, L, 0])
                     hi = max(hi, tiles[tj, ti, L, 1])
+                    # the union of the tiles' normal boxes, and their one surface (if one)
+                    t_sid = tile_own[tj, ti, L, O_SID]
+                    g_sid = group_own[gj, gi, L, O_SID]
+                    if g_sid == O_NONE or t_sid == O_MIXED:
+                        group_own[gj, gi, L, O_SID] = t_sid
+                    elif t_sid != O_NONE and t_sid != g_sid:
+                        group_own[gj, gi, L, O_SID] = O_MIXED
+                    for c in range(0, OWN_COLS - 2, 2):
+                        group_own[gj, gi, L, c] = min(group_own[gj, gi, L, c], tile_own[tj, ti, L, c])
+                        group_own[gj, gi, L, c + 1] = max(group_own[gj, gi, L, c + 1], tile_own[tj, ti, L, c + 1])
             groups[gj, gi, L, 0] = lo
             groups[gj, gi, L, 1] = hi
         m = 0.0
