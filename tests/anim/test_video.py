@@ -177,6 +177,25 @@ def test_to_uint8_rounds_exactly():
     assert np.array_equal(to_uint8(c32), ref)
 
 
+def test_a_tall_image_converts_as_each_value_does():
+    """Images taller than a conversion chunk: each value by the format's rule
+    (docs/scene-format.md "Colour management"), written out one by one."""
+    import math
+
+    c = np.random.default_rng(2).normal(0.4, 0.6, (150, 9, 3)).astype(np.float32)
+    c[3, 4, 1] = np.nan
+
+    def srgb(x):
+        x = min(max(x * 2.0, 0.0), 1.0)  # exposure 1 EV
+        return 12.92 * x if x <= 0.0031308 else 1.055 * math.pow(x, 1 / 2.4) - 0.055
+
+    e = [srgb(float(x)) if x == x else math.nan for x in c.ravel()]
+    ref8 = [round(min(max(v, 0.0), 1.0) * 255) if v == v else 0 for v in e]
+    ref16 = [round(min(max(v, 0.0), 1.0) * 65535) if v == v else 0 for v in e]
+    assert to_uint8(c, "srgb", 1.0).ravel().tolist() == ref8
+    assert to_uint16(c, "srgb", 1.0).ravel().tolist() == ref16
+
+
 def test_write_png_roundtrip_and_atomic(tmp_path):
     img = np.random.default_rng(0).integers(0, 256, (H, W, 3), dtype=np.uint8)
     out = write_png(tmp_path / "f.png", img)
