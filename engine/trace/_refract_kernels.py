@@ -1415,6 +1415,7 @@ def tile_intervals(tile_ids, store, view, pyramid):
     tiles, tile_m, cells, cell_z, own = pyramid.tiles, pyramid.tile_m, pyramid.cells, pyramid.cell_z, pyramid.tile_own
     s, W, H = view.s, view.store_width, view.store_height
     TW, KL = tiles.shape[1], tiles.shape[2]
+    sid, nrm = store.sid, store.nrm
     for q in range(tile_ids.shape[0]):
         tj = tile_ids[q] // TW
         ti = tile_ids[q] % TW
@@ -1422,6 +1423,8 @@ def tile_intervals(tile_ids, store, view, pyramid):
             tiles[tj, ti, L, 0] = np.inf
             tiles[tj, ti, L, 1] = -np.inf
         cls = 0
+        # the layers' normal boxes and surface ids (Pyramid.tile_own), in locals, in the same pass
+        b0 = b1 = b2 = b3 = _EMPTY_BOX
         for j in range(tj * TILE, min(tj * TILE + TILE, H)):
             row = cell_index(TW, ti * TILE, j) - ti * TILE  # the records of row j of the tile: row + i
             for i in range(ti * TILE, min(ti * TILE + TILE, W)):
@@ -1444,44 +1447,47 @@ def tile_intervals(tile_ids, store, view, pyramid):
                         tiles[tj, ti, L, 0] = z
                     if z > tiles[tj, ti, L, 1]:
                         tiles[tj, ti, L, 1] = z
+                    s_g = np.float32(sid[g])
+                    if L == 0:
+                        b0 = _box_add(b0, s_g, nrm[g, 0], nrm[g, 1], nrm[g, 2])
+                    elif L == 1:
+                        b1 = _box_add(b1, s_g, nrm[g, 0], nrm[g, 1], nrm[g, 2])
+                    elif L == 2:
+                        b2 = _box_add(b2, s_g, nrm[g, 0], nrm[g, 1], nrm[g, 2])
+                    else:
+                        b3 = _box_add(b3, s_g, nrm[g, 0], nrm[g, 1], nrm[g, 2])
         tile_m[tj, ti] = spread(cls, s)
-        for L in range(KL):
-            _own_layer(store, view, tj, ti, L, KL, own)
+        _put_box(own, tj, ti, 0, b0)
+        _put_box(own, tj, ti, 1, b1)
+        _put_box(own, tj, ti, 2, b2)
+        _put_box(own, tj, ti, 3, b3)
+
+
+# tile_intervals keeps one box per layer in locals, b0..b3
+assert TILE_LAYERS == 4, "tile_intervals' layer boxes are written out for four layers"
+#: An empty layer's box (``Pyramid.tile_own``): surface id O_NONE, (min, max) of each normal component.
+_EMPTY_BOX = (O_NONE, np.float32(np.inf), np.float32(-np.inf), np.float32(np.inf), np.float32(-np.inf),
+              np.float32(np.inf), np.float32(-np.inf))
 
 
 @njit_inline
-def _own_layer(store, view, tj, ti, L, KL, own):
-    """Row ``own[tj, ti, L]`` (see ``Pyramid.tile_own``): the box of the
-    normals of the tile's entries in layer L (the L-th of each sequence; from
-    KL-1 on, all the rest) and their surface id, kept in locals (one pass a
-    layer) rather than updated in the array point by point."""
-    seq, seq_start, seq_len, sid, nrm = store.seq, store.seq_start, store.seq_len, store.sid, store.nrm
-    W, H = view.store_width, view.store_height
-    one = O_NONE
-    x0 = y0 = z0 = np.float32(np.inf)
-    x1 = y1 = z1 = np.float32(-np.inf)
-    for j in range(tj * TILE, min(tj * TILE + TILE, H)):
-        for i in range(ti * TILE, min(ti * TILE + TILE, W)):
-            p = j * W + i
-            s0 = seq_start[p]
-            for k in range(L, seq_len[p] if L == KL - 1 else min(L + 1, seq_len[p])):
-                g = seq[s0 + k]
-                s_g = np.float32(sid[g])
-                if one == O_NONE:
-                    one = s_g
-                elif one != s_g:
-                    one = O_MIXED
-                nx = nrm[g, 0]
-                ny = nrm[g, 1]
-                nz = nrm[g, 2]
-                if not (nx == nx and ny == ny and nz == nz):  # a NaN normal is in no box: never left out
-                    one = O_MIXED
-                x0 = min(x0, nx)
-                x1 = max(x1, nx)
-                y0 = min(y0, ny)
-                y1 = max(y1, ny)
-                z0 = min(z0, nz)
-                z1 = max(z1, nz)
+def _box_add(box, s_g, nx, ny, nz):
+    """A layer's box (surface id, then the normals' (min, max) per component)
+    with one more entry, of surface ``s_g`` (float32) and normal n."""
+    one, x0, x1, y0, y1, z0, z1 = box
+    if one == O_NONE:
+        one = s_g
+    elif one != s_g:
+        one = O_MIXED
+    if not (nx == nx and ny == ny and nz == nz):  # a NaN normal is in no box: never left out
+        one = O_MIXED
+    return (one, min(x0, nx), max(x1, nx), min(y0, ny), max(y1, ny), min(z0, nz), max(z1, nz))
+
+
+@njit_inline
+def _put_box(own, tj, ti, L, box):
+    """Row ``own[tj, ti, L]`` (see ``Pyramid.tile_own``) from a layer's box (:func:`_box_add`)."""
+    one, x0, x1, y0, y1, z0, z1 = box
     own[tj, ti, L, O_NX] = x0
     own[tj, ti, L, O_NX + 1] = x1
     own[tj, ti, L, O_NY] = y0
