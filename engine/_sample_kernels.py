@@ -52,11 +52,12 @@ def first_points(mask, n, store, gx, gy, lo, hi, out):
     mask : ndarray of shape (h, w), bool
         The pixels to write (the others keep their values); shape (0, 0): all.
     n : int
-        Samples per pixel side; a pixel's base sample is its sub-pixel
-        (n // 2, n // 2).
+        Store pixels per image pixel side (N over a store of the N x N
+        sample grid, 1 over a store of the base samples); a pixel's base
+        sample is its store pixel (n // 2, n // 2).
     store : engine.trace.refract.StoreArrays
     gx, gy : int
-        The store's guard band in samples.
+        The store's guard band in store pixels.
     lo, hi : int
         The rows this call writes (disjoint between threads).
     out : engine.samples.FirstPoints

@@ -13,8 +13,10 @@ each side at the same pixel density; the image is the central
 
 Anti-aliasing (``[camera] samples = N``, docs/scene-format.md) is a camera N
 times wider and higher: :func:`sample_view_of` is the view of its N width x
-N height *sample grid*, which the store and the trace run at (the guard band
-is a fraction of that grid's size, so it scales with N), and
+N height *sample grid*, which the trace runs at, and with ``aa = "full"``
+the store too (the guard band is a fraction of that grid's size, so it
+scales with N); with ``aa = "adaptive"`` the store runs at
+:func:`base_view_of`, one pixel per image pixel at its base sample.
 :func:`block_mean` averages the N x N samples of each image pixel.  Sample
 (I, J) lies in image pixel (I // N, J // N), at the centre of its sub-pixel
 (I % N, J % N).
@@ -193,10 +195,12 @@ def view_of(camera, guard_band: float = 0.0) -> View:
 def sample_view_of(camera, guard_band: float = 0.0) -> View:
     """The :class:`View` of a camera's sample grid: :func:`view_of` the same
     camera at ``samples`` times its width and height (itself when
-    ``samples`` is 1).  The store, the trace and the exact tracer run at
-    this view; the guard band is ``guard_band`` of the grid's size, exactly
-    as for a camera of that size with one sample, so a supersampled frame is
-    the box-filtered frame of that camera, bit for bit."""
+    ``samples`` is 1).  The trace and the exact tracer run at this view,
+    and with ``aa = "full"`` the store too (with ``aa = "adaptive"`` it runs
+    at :func:`base_view_of`); the guard band is ``guard_band`` of the grid's
+    size, exactly as for a camera of that size with one sample, so an
+    ``aa = "full"`` frame is the box-filtered frame of that camera, bit for
+    bit."""
     n = samples_of(camera)
     return make_view(camera.eye, camera.look_at, camera.up, camera.fov,
                      camera.width * n, camera.height * n, guard_band)

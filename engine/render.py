@@ -22,23 +22,26 @@ proportion to the surfaces that did not change, and a rebuild batches its
 surfaces (:meth:`Renderer.rebuild`): its cost follows the points and
 triangles, not the number of surfaces.
 
-Anti-aliasing (``[camera] samples = N``): the store, the mesh pool's
-back-projection, the light stores' receivers and the trace all run at the
-camera's N width x N height *sample grid* (:func:`engine.camera.sample_view_of`,
-guard band included), exactly as for a camera of that size with one sample;
-only :meth:`Renderer.render` differs, returning the mean of each pixel's
-N x N samples (:func:`engine.camera.block_mean`).  So incremental equals
-full at any N, and whatever holds of the grid holds of the samples: the
-renderer's ``view``, ``last_depth``, ``last_retraced_tiles`` and
-:meth:`Renderer.trace_pixel` are in sample-grid pixels.
+Anti-aliasing (``[camera] samples = N``): the trace runs at the camera's
+N width x N height *sample grid* (:func:`engine.camera.sample_view_of`), and
+the renderer's ``view``, ``last_depth``, ``last_retraced_tiles`` and
+:meth:`Renderer.trace_pixel` are in sample-grid pixels.  With
+``aa = "full"`` the store, the mesh pool's back-projection and the light
+stores' receivers run at that grid too (guard band included), exactly as
+for a camera of that size with one sample; only :meth:`Renderer.render`
+differs, returning the mean of each pixel's N x N samples
+(:func:`engine.camera.block_mean`).  So incremental equals full at any N.
 
 Adaptive anti-aliasing (``aa = "adaptive"``) traces the same sample grid,
 but over a store of one point per *image* pixel, at the base samples
-(``store_view``, :func:`engine.camera.base_view_of`): most pixels take their
-base sample alone, so the store, the back-projection and the light stores'
-receivers cost what one sample costs; a refined pixel's other samples find
-their first points among the stored ones around them
-(:func:`engine.trace._refract_kernels.sample_hit`).
+(``store_view``, :func:`engine.camera.base_view_of`; ``store_step`` = N
+samples per store pixel side): most pixels take their base sample alone,
+so the store, the back-projection and the light stores' receivers cost
+what one sample costs; a refined pixel's other samples find their first
+points among the stored ones around them
+(:func:`engine.trace._refract_kernels.sample_hit`), and the render outputs'
+``alpha`` is computed the same way when they are asked for
+(:func:`engine.samples.update_cover`).
 """
 
 from __future__ import annotations
@@ -539,7 +542,8 @@ class Renderer:
 
         (x, y) is a pixel of the sample grid (``view``), the image pixel
         itself with one sample; with N x N samples, image pixel (i, j) is the
-        mean of samples (N i + a, N j + b), 0 <= a, b < N.
+        mean of samples (N i + a, N j + b), 0 <= a, b < N (with
+        ``aa = "adaptive"``, where it is refined; else its base sample).
         """
         return self.tracer.trace_pixel(StoreArrays.of(self.store), self.mesh_tables(), self._shading,
                                        self.light_arrays(), x, y,

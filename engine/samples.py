@@ -14,10 +14,14 @@ none counts as different).
 The render outputs come from the base sample's eye ray, whose first point is
 the first of its store sequence (the nearest): its view depth, its normal
 (the surface's own, outward), its surface, and the share of the pixel's
-samples whose sequence is not empty.  :class:`FirstPoints` holds them per
+samples whose eye ray meets a surface.  :class:`FirstPoints` holds them per
 pixel; :func:`update_first_points` brings them up to date for the sample
 tiles a trace traced (a store pixel that changed always makes its own tile
-traced again), so they are incremental like the colour.
+traced again), so they are incremental like the colour.  Over a store of
+the full sample grid a sample meets a surface when its sequence is not
+empty; over the base samples' store (``aa = "adaptive"``) the other samples'
+first points are searched for among the stored points around them, for
+the pixels whose count is stale (:func:`update_cover`).
 """
 
 from __future__ import annotations
@@ -135,8 +139,10 @@ def update_first_points(out: FirstPoints, pixels: np.ndarray | None, n: int, sto
                         guard_y: int, rows: tuple[int, int] | None = None) -> None:
     """Rewrite ``out`` for the pixels ``pixels`` names ((h, w) bool; None:
     every pixel) in rows ``rows`` (lo, hi; default all) from ``store``
-    (:class:`engine.trace.refract.StoreArrays` of the sample grid, with this
-    guard band), on the numba threads."""
+    (:class:`engine.trace.refract.StoreArrays`, with this guard band), on
+    the numba threads.  ``n``: store pixels per image pixel side (N over a
+    store of the sample grid, 1 over the base samples'; then ``hits`` is
+    only the base sample's, :func:`update_cover` counts the others)."""
     mask = np.zeros((0, 0), np.bool_) if pixels is None else np.ascontiguousarray(pixels, np.bool_)
     lo, hi = (0, out.depth.shape[0]) if rows is None else rows
     split_run(hi - lo, lambda a, b: first_points(mask, int(n), store, int(guard_x), int(guard_y), lo + a, lo + b,

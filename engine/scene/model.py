@@ -136,9 +136,9 @@ class Camera:
     fov: float = 40.0
     width: int = 640
     height: int = 480
-    #: N x N samples per pixel (docs/scene-format.md "Anti-aliasing"): the store
-    #: and the trace run at N width x N height (:func:`engine.camera.sample_view_of`);
-    #: not keyable, like the size
+    #: N x N samples per pixel (docs/scene-format.md "Anti-aliasing"): the trace
+    #: runs at N width x N height (:func:`engine.camera.sample_view_of`), and the
+    #: store too with aa = "full"; not keyable, like the size
     samples: int = 1
     #: "full" | "adaptive" (docs/scene-format.md "Adaptive anti-aliasing");
     #: None: the scene's format's default, resolved by :class:`Scene`

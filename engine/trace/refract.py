@@ -19,7 +19,8 @@ Where each step of the paper is done (kernels in ``engine/trace/_refract_kernels
     screen: :func:`~engine.trace._refract_kernels.checking_segment`.
     The march visits every pixel it crosses, in order (a grid traversal
     that misses none), over a depth pyramid of tiles and groups of tiles
-    that lets it skip what cannot lie near the ray:
+    that lets it skip what cannot lie near the ray, and the layers that
+    hold only the ray's own surface facing away from it (:class:`Pyramid`):
     :func:`~engine.trace._refract_kernels.march` (groups of tiles, tiles,
     pixels, each pixel's candidates), the pyramid
     :func:`~engine.trace._refract_kernels.tile_intervals` and
@@ -185,8 +186,9 @@ class TraceOptions(NamedTuple):
     """hit_test: ``HIT_TESTS`` code; margin: relative depth margin of a
     candidate (:data:`DEPTH_MARGIN` pixel footprints); kind: the hit test as
     a type (``HIT_KINDS``), so that the kernels compile only the test a
-    scene uses; record: the store pixel (flat index) whose chain the trace
-    records (:meth:`Tracer.trace_pixel`), -1 for none; select: the pixels of
+    scene uses; record: the image pixel (flat index j w + i, w the image's
+    width) whose chain the trace records (:meth:`Tracer.trace_pixel`), -1
+    for none; select: the pixels of
     the listed tiles to trace, (h, w) uint8 non-zero (empty: all of them;
     adaptive anti-aliasing traces a subset); accumulate: 1 to add the reads
     to the tiles' read sets instead of starting them anew; sub: samples per
