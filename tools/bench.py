@@ -78,7 +78,7 @@ page, against the renderer's incremental frame time; and scrubbing the demo,
 frames per second in the page against the renderer alone.
 
 ``--samples 1,2,3`` instead measures what anti-aliasing costs: the ``glass``
-scene at each ``[camera] samples`` value, alternating in one run (full
+scene (format 1: ``aa = "full"``) at each ``[camera] samples`` value, alternating in one run (full
 frame, trace, and the incremental frame in which the small opaque ball
 moves), and each one's ratio to the first value's (issue 18's goal:
 ``samples = 2`` at most 4.4x the frame without it, at 640 x 480).

@@ -23,7 +23,11 @@ def vec_text(v) -> str:
 
 
 def pixel_report(renderer, x: int, y: int, colour, chain) -> str:
-    """The store sequence of pixel (x, y) and the chain its trace found.
+    """The store sequence that holds sample (x, y) and the chain its trace found.
+
+    The sequence is that of store pixel (x // step, y // step) plus the
+    guard band, ``step`` the renderer's ``store_step`` (1, or N with
+    adaptive anti-aliasing, whose store holds the base samples only).
 
     Parameters
     ----------
@@ -40,7 +44,8 @@ def pixel_report(renderer, x: int, y: int, colour, chain) -> str:
     str
         One line for the pixel, a table of its sequence (depth, surface,
         opacity, face, normal) and a table of the chain's points (surface,
-        opacity, hit-test threshold, pixel whose sequence held it, position).
+        opacity, hit-test threshold, the store pixel whose sequence held it
+        less the guard band, position).
     """
     v, st, step = renderer.store_view, renderer.store, renderer.store_step
     ids = [s.id for s in renderer.scene.surfaces]

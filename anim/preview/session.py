@@ -293,8 +293,8 @@ class Session:
     def chain(self, k: int, orbit: Orbit, x: int, y: int) -> str:
         """The refraction chain of image pixel (x, y) in frame ``k`` (:func:`anim.preview.chain.pixel_report`).
 
-        With N x N samples per pixel, the chain is that of the sample nearest
-        the pixel's centre, (N x + N // 2, N y + N // 2) of the sample grid.
+        With N x N samples per pixel, the chain is that of the pixel's base
+        sample, (N x + N // 2, N y + N // 2) of the sample grid.
         """
         return self._run(self._chain, k, orbit, x, y)
 
