@@ -225,6 +225,23 @@ def base_view_of(camera, guard_band: float = 0.0) -> View:
                 view.guard_x, view.guard_y)
 
 
+def store_step_of(camera) -> int:
+    """Samples per store pixel side of a camera: N with ``aa = "adaptive"``
+    and N >= 2 samples (the store holds the base samples,
+    :func:`base_view_of`), else 1 (the store is the sample grid)."""
+    n = samples_of(camera)
+    return n if n > 1 and getattr(camera, "aa", "full") == "adaptive" else 1
+
+
+def store_view_of(camera, guard_band: float = 0.0) -> View:
+    """The :class:`View` a camera's store is built at: :func:`base_view_of`
+    with adaptive anti-aliasing (:func:`store_step_of` > 1), else
+    :func:`sample_view_of`."""
+    if store_step_of(camera) > 1:
+        return base_view_of(camera, guard_band)
+    return sample_view_of(camera, guard_band)
+
+
 def block_mean(image: np.ndarray, n: int, dtype=np.float32) -> np.ndarray:
     """The mean of each n x n block of an image (the box filter of supersampling).
 

@@ -50,7 +50,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine.camera import View, ViewArrays, base_view_of, block_mean, sample_view_of, samples_of, view_of
+from engine.camera import (View, ViewArrays, block_mean, sample_view_of, samples_of, store_step_of, store_view_of,
+                           view_of)
 from engine.samples import (adaptive_into, aovs_of, base_offset, display_base, empty_first_points, refine_into,
                             update_cover, update_first_points)
 from engine.trace.environment import environment_arrays
@@ -90,13 +91,7 @@ def surface_points_and_mesh(view: View, surface: Surface, real=np.float32):
 def _view_state(scene: Scene):
     """What decides the store's view: a change rebuilds the store."""
     c = scene.camera
-    return (c.eye, c.look_at, c.up, c.fov, c.width, c.height, samples_of(c), _sparse(c), scene.guard_band)
-
-
-def _sparse(camera) -> bool:
-    """Whether the store holds one point per image pixel under an N x N
-    sample grid (adaptive anti-aliasing with N >= 2; module docstring)."""
-    return samples_of(camera) > 1 and getattr(camera, "aa", "full") == "adaptive"
+    return (c.eye, c.look_at, c.up, c.fov, c.width, c.height, samples_of(c), store_step_of(c), scene.guard_band)
 
 
 class Update(NamedTuple):
@@ -248,9 +243,8 @@ class Renderer:
         self.scene = scene
         self.samples = samples_of(scene.camera)
         self.view = sample_view_of(scene.camera, scene.guard_band)
-        sparse = _sparse(scene.camera)
-        self.store_view = base_view_of(scene.camera, scene.guard_band) if sparse else self.view
-        self.store_step = self.samples if sparse else 1
+        self.store_step = store_step_of(scene.camera)
+        self.store_view = store_view_of(scene.camera, scene.guard_band) if self.store_step > 1 else self.view
         sv = self.store_view
         size = (sv.store_width, sv.store_height)
         if self.store is None or (self.store.width, self.store.height) != size:

@@ -561,16 +561,18 @@ def build_plotter(renderer, image, *, color: str = "rgb", pixels=(), max_points:
                                  font_size=12, show_points=False, shape_opacity=0.4, always_visible=True)
         # the pixels where each hit was found: their view rays out to the hit's depth,
         # and their footprints on the image plane
-        hit_ij = np.array([(c.pixel[0] - v.guard_x, c.pixel[1] - v.guard_y) for c in chain], np.float64)
+        # (store pixels: the base samples' with adaptive anti-aliasing, whose pixels are the image's)
+        sv = renderer.store_view
+        hit_ij = np.array([(c.pixel[0] - sv.guard_x, c.pixel[1] - sv.guard_y) for c in chain], np.float64)
         hz = v.to_view(positions)[:, 2]
-        hx, hy = _pixel_xy(v, hit_ij[:, 0], hit_ij[:, 1])
+        hx, hy = _pixel_xy(sv, hit_ij[:, 0], hit_ij[:, 1])
         n = len(chain)
         ends = _on_plane(v, hx, hy, hz)
         entry["rays"] = _lines(np.vstack([v.eye, ends]), [(0, k + 1) for k in range(n)])
         actors[key + "_rays"] = plotter.add_mesh(entry["rays"], color=tint, line_width=1, opacity=0.5,
                                                  pickable=False)
         lift = 0.999 * geo.plane  # just in front of the textured plane
-        h = 0.5 * v.s
+        h = 0.5 * sv.s
         sq_x = np.stack([hx - h, hx + h, hx + h, hx - h], axis=1).ravel()
         sq_y = np.stack([hy - h, hy - h, hy + h, hy + h], axis=1).ravel()
         sq = _on_plane(v, sq_x, sq_y, np.full(sq_x.shape, lift))

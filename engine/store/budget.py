@@ -50,11 +50,12 @@ camera store's mean layers (points per covered pixel, at least 1): the
 same store model then gives their bytes.  The read sets grow by one bit
 per 32 x 32 light pixels per image tile.
 
-Anti-aliasing (``[camera] samples = N``): the store, the trace's frame
-buffers and its tiles are those of the camera's N width x N height sample
-grid (:func:`engine.camera.sample_view_of`), so the store's pixels, and
-about its points, grow N^2-fold; the image the frame returns is the
-camera's size.
+Anti-aliasing (``[camera] samples = N``): the trace's frame buffers and
+its tiles are those of the camera's N width x N height sample grid
+(:func:`engine.camera.sample_view_of`); so is the store with ``aa = "full"``,
+whose pixels, and about its points, grow N^2-fold.  With ``aa = "adaptive"``
+the store holds the base samples only (:func:`engine.camera.store_view_of`),
+the image's own size.  The image the frame returns is the camera's size.
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine.camera import sample_view_of
+from engine.camera import sample_view_of, store_view_of
 from engine.kinds import kind_of
 from engine.kinds.surfaces import affine
 from engine.store.raster import NEAR
@@ -284,7 +285,7 @@ def estimate_points(scene: Scene, cache: dict | None = None) -> tuple[int, int]:
     ``cache``, a dict kept between the states of one scene, holds what a
     surface object that they share gives.
     """
-    view = sample_view_of(scene.camera, scene.guard_band)
+    view = store_view_of(scene.camera, scene.guard_band)
     npix = view.store_width * view.store_height
     with np.errstate(all="ignore"):  # huge coordinates overflow; the areas say so
         points, covered = _coverage(view, [s for s in scene.surfaces if s.visible], cache)
@@ -316,7 +317,7 @@ def estimate_store_bytes(scene: Scene) -> int:
     int
         See the module notes for the model and its accuracy.
     """
-    view = sample_view_of(scene.camera, scene.guard_band)
+    view = store_view_of(scene.camera, scene.guard_band)
     points, covered = estimate_points(scene)
     return _store_bytes(points, covered, view.store_width * view.store_height)
 
@@ -372,7 +373,8 @@ def estimate_light_bytes(scene: Scene, points: int | None = None, covered: int |
 def estimate_memory(scene: Scene, cache: dict | None = None) -> MemoryEstimate:
     """Store, meshes and frame buffers of one static scene state, in bytes
     (``cache``: as for :func:`estimate_points`)."""
-    view = sample_view_of(scene.camera, scene.guard_band)
+    view = store_view_of(scene.camera, scene.guard_band)
+    grid = sample_view_of(scene.camera, scene.guard_band)  # the trace's frame buffers
     npix = view.store_width * view.store_height
     points, covered = estimate_points(scene, cache)
     store = _store_bytes(points, covered, npix)
@@ -382,7 +384,7 @@ def estimate_memory(scene: Scene, cache: dict | None = None) -> MemoryEstimate:
     # the trace's float32 rgb, depth and copy of the samples, and the frame
     # (float32 rgb, uint8 conversion; with samples the float64 block mean)
     c = scene.camera
-    frame = view.width * view.height * (3 * 4 + 4 + 3 * 4) + c.width * c.height * (3 * 4 + 3 * 8)
+    frame = grid.width * grid.height * (3 * 4 + 4 + 3 * 4) + c.width * c.height * (3 * 4 + 3 * 8)
     meshes = _mesh_bytes(scene, cache)
     largest = max(meshes.items(), key=lambda item: item[1], default=("", 0))
     return MemoryEstimate(points, covered, store, sum(meshes.values()), 4 * cap + frame,

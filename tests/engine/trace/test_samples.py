@@ -162,10 +162,12 @@ def test_estimate_grows_with_the_square_of_the_samples():
         assert 0.75 * n * n <= more.total / one.total <= n * n
 
 
-def test_estimate_with_samples_is_within_a_factor_of_the_real_store():
+@pytest.mark.parametrize("aa, size", [("full", (320, 240)), ("adaptive", (160, 120))])
+def test_estimate_with_samples_is_within_a_factor_of_the_real_store(aa, size):
     scene = validate_scene(replace(glass_scene(160, 120), lights=(Light(),))).with_samples(2)
+    scene = replace(scene, camera=replace(scene.camera, aa=aa))
     estimate, real = estimate_memory(scene), Renderer(scene).store
-    assert (estimate.store_width, estimate.store_height) == (real.width, real.height) == (320, 240)
+    assert (estimate.store_width, estimate.store_height) == (real.width, real.height) == size
     assert 0.5 * real.stats()["bytes"] <= estimate.store <= 3 * real.stats()["bytes"]
 
 
