@@ -261,7 +261,8 @@ class Renderer:
             views.tri[...] -= np.repeat(t0.astype(np.int32), sizes)  # the surface's own triangle index
 
         self.store.build_runs(sids, sizes, fill)
-        self.tracer = Tracer(sv, self.hit_test, self.store_step)
+        if self.tracer is None or not self.tracer.rebind(sv, self.hit_test, self.store_step):
+            self.tracer = Tracer(sv, self.hit_test, self.store_step)
         self.first = empty_first_points(scene.camera.width, scene.camera.height)
         # pixels whose alpha is stale, where the store holds only base samples (read when asked for)
         self._uncovered = np.zeros((scene.camera.height, scene.camera.width), bool)

@@ -265,6 +265,21 @@ class Tracer:
         self._new_frame()
         self._pyramid = self._new_pyramid()
 
+    def rebind(self, view: View, hit_test: str, sub: int = 1) -> bool:
+        """Take ``view`` (a rebuilt store's) if it has this tracer's sizes,
+        keeping the arrays (the next trace traces everything); False, and
+        nothing changed, if not (make a new tracer)."""
+        v = self.view
+        same = (hit_test == self.hit_test and int(sub) == self._opts.sub
+                and (view.width, view.height, view.guard_x, view.guard_y) == (v.width, v.height, v.guard_x, v.guard_y))
+        if not same:
+            return False
+        self.view = view
+        self._params = ViewArrays.of(view)
+        self._opts = self._opts._replace(margin=DEPTH_MARGIN * view.s)
+        self._dirty = None
+        return True
+
     def mark_pixels(self, pix: np.ndarray) -> None:
         """Store pixels (flat indices, int32) whose sequences changed."""
         if self._dirty is not None and pix.size:
@@ -319,7 +334,10 @@ class Tracer:
         th, tw = self._tile_grid
         gh, gw, _ = self._read_grid
         if self._dirty is None:
-            self._pyramid = self._new_pyramid(store.z.dtype)
+            if self._pyramid.exact != (np.dtype(store.z.dtype) == np.float32):
+                self._pyramid = self._new_pyramid(store.z.dtype)
+            # else the same arrays: every tile and group is written again (a record's entries past
+            # its length are never read), without a new 12 MB's page faults at 640 x 480
             ids = np.arange(th * tw, dtype=np.int64)
             group_ids = np.arange(gh * gw, dtype=np.int64)
         else:
