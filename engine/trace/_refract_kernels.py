@@ -1114,10 +1114,10 @@ def sample_hit(store, mesh, view, n, i, j, dx, dy, dz, reads_row, rgw):
             start = seq_start[p]
             for k in range(seq_len[p]):
                 g = np.int64(seq[start + k])
-                # sorted by depth: a point this much deeper than the best cannot be nearer within
-                # the two pixels its triangle's plane is followed over
+                # a point this much deeper than the best cannot be nearer within the two pixels its
+                # triangle's plane is followed over (not a break: a deeper point may spread further)
                 if z[g] * (1.0 - min(3.0 * spread(store.flags[g] >> 1, s), 0.9)) > best_z:
-                    break
+                    continue
                 T = np.int64(mesh.tri_off[sid[g]] + tri[g])
                 if T == t0 or T == t1 or T == t2 or T == t3:
                     continue
