@@ -1168,7 +1168,7 @@ def gltf_rows(width, height, repeat):
         big, moving, toml = _gltf_files(tmp)
 
         def cold():
-            gltf._read_cached.cache_clear()
+            gltf.clear_cache()
             meshfile._gltf_cached.cache_clear()
             meshfile._object_cached.cache_clear()
             return load(big)

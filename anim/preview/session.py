@@ -48,12 +48,13 @@ from anim.preview.png import encode_png
 from anim.preview.watch import Watcher, file_stamp
 from anim.request import UsageError, check_memory
 from anim.sceneio import load
+from engine.scene.gltf import GltfError, is_gltf, read_gltf
 from engine.kinds import kind_of
 from engine.render import DEFAULT_HIT_TEST
 from engine.scene import Scene
 from engine.scene.loader import SceneError
 
-__all__ = ["BadRequest", "Session", "named_files"]
+__all__ = ["BadRequest", "Session", "named_files", "with_resources"]
 
 #: Frames kept to encode the next ones against (:meth:`Session.frame`'s ``base``).
 RECENT = 4
@@ -69,7 +70,8 @@ class BadRequest(ValueError):
 
 def named_files(scene: Scene) -> list[str]:
     """The absolute paths of the files ``scene`` names: meshes, textures, the environment image
-    (a glTF file its surfaces or textures come from is named as their ``path``)."""
+    (a glTF file its surfaces or textures come from is named as their ``path``, with the files
+    beside it that it reads: :func:`with_resources`)."""
     paths = []
     for s in scene.surfaces:
         path = s.geometry.get("path") if isinstance(s.geometry, Mapping) else None
@@ -84,12 +86,26 @@ def named_files(scene: Scene) -> list[str]:
         if not os.path.isabs(path) and not os.path.exists(path) and scene.source:
             path = os.path.join(os.path.dirname(os.path.abspath(scene.source)), path)
         paths.append(path)
-    return list(dict.fromkeys(os.path.abspath(p) for p in paths))
+    return with_resources(dict.fromkeys(os.path.abspath(p) for p in paths))
+
+
+def with_resources(paths) -> list[str]:
+    """``paths`` and, after each glTF file, the external files it reads (a ``.gltf``'s ``.bin``
+    and images: ``engine.scene.gltf.Asset.files``), each once."""
+    out = {}
+    for p in paths:
+        out[p] = None
+        if is_gltf(p):
+            try:
+                out.update(dict.fromkeys(read_gltf(p).files))
+            except (GltfError, OSError):  # a broken file: the scene's own load says what is wrong
+                pass
+    return list(out)
 
 
 def _texture_paths(scene: Scene) -> set[str]:
-    return {os.path.abspath(s.material.texture.path) for s in scene.surfaces
-            if getattr(s.material, "texture", None) is not None}
+    return set(with_resources(os.path.abspath(s.material.texture.path) for s in scene.surfaces
+                              if getattr(s.material, "texture", None) is not None))
 
 
 class RenderThread:
@@ -493,7 +509,7 @@ class Session:
         forced = []
         for index, (a, b) in enumerate(zip(old.surfaces, new.surfaces)):
             path = a.geometry.get("path") if kind_of(a).load is not None else None  # a kind that reads a file
-            if path is not None and os.path.abspath(path) in touched \
+            if path is not None and touched.intersection(with_resources([os.path.abspath(path)])) \
                     and a.geometry_state() == b.geometry_state():
                 renderer.update_surface(index, a)
                 forced.append(b.id)

@@ -267,7 +267,7 @@ def _gltf_mesh(full: str, primitive: tuple[int, int]) -> MeshFile:
 
 
 @functools.lru_cache(maxsize=256)  # a glTF scene has a mesh per primitive
-def _gltf_cached(path: str, size: int, mtime_ns: int, primitive: tuple[int, int]) -> MeshFile:
+def _gltf_cached(path: str, size: int, mtime_ns, primitive: tuple[int, int]) -> MeshFile:
     """A glTF primitive (:meth:`engine.scene.gltf.Asset.primitive`) as a mesh file: its
     normals and (u, v) taken as a file's (:func:`unit_normals`, :func:`wrap_uv`)."""
     from engine.scene.gltf import GltfError, read_gltf
@@ -286,8 +286,19 @@ def _gltf_cached(path: str, size: int, mtime_ns: int, primitive: tuple[int, int]
     return out
 
 
-def _file_key(full: str) -> tuple[str, int, int]:
+def _file_key(full: str) -> tuple:
+    """(path, size, mtime): what the caches of a file's meshes are keyed by.
+    A glTF file's meshes also change with its external files (a ``.bin``
+    beside a ``.gltf``): its mtime comes with the asset's generation
+    (:func:`engine.scene.gltf.read_gltf` reads a changed asset again)."""
     st = os.stat(full)
+    if os.path.splitext(full)[1].lower() in GLTF_EXTENSIONS:
+        from engine.scene.gltf import GltfError, read_gltf
+
+        try:
+            return full, st.st_size, (st.st_mtime_ns, read_gltf(full).generation)
+        except GltfError as exc:
+            raise MeshFileError(exc.cause) from None
     return full, st.st_size, st.st_mtime_ns
 
 
@@ -388,7 +399,7 @@ def _vertex_normals(pos: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=256)  # a glTF scene has a mesh per primitive
-def _object_cached(path: str, size: int, mtime_ns: int, smooth: bool, primitive=(0, 0)):
+def _object_cached(path: str, size: int, mtime_ns, smooth: bool, primitive=(0, 0)):
     ext = os.path.splitext(path)[1].lower()
     mesh = _gltf_mesh(path, primitive) if ext in GLTF_EXTENSIONS else _read_cached(path, size, mtime_ns)
     pos, faces, uv = mesh.positions, mesh.faces, mesh.uv

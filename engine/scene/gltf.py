@@ -24,7 +24,10 @@ dicts); everything binary is decoded here with numpy:
 :func:`read_gltf` caches an :class:`Asset` by the file's absolute path, size
 and modification time (as mesh files are cached), and every buffer is read
 when the asset is: after that no frame reads a file.  Decoded accessors,
-primitives and images are cached in the asset.
+primitives and images are cached in the asset.  The asset remembers the
+external files it read (``Asset.files``: buffers and images beside a
+``.gltf``) and is read again when one of them changes; its ``generation``
+tells the caches built on it (meshes, texture atlases) a re-read apart.
 
 Transforms are ``(T, Q, S)``: translation (3), unit rotation quaternion
 (x, y, z, w) and scale (3), tuples of floats, the node's ``T R S``.
@@ -36,7 +39,7 @@ name (``gem.glb: accessor 3 is out of range: ...``).
 from __future__ import annotations
 
 import base64
-import functools
+import itertools
 import json
 import math
 import os
@@ -122,8 +125,8 @@ def read_gltf(path: str | os.PathLike) -> "Asset":
     """The glTF file at ``path``, parsed, its buffers read (cached).
 
     The cache is keyed by the absolute path, the size and the modification
-    time of the file itself: an edited ``.gltf`` is read again (an edited
-    ``.bin`` beside an unchanged ``.gltf`` is not noticed).
+    time of the file itself, and an asset whose external files (a ``.bin``,
+    images) changed since they were read is read again too.
 
     Raises
     ------
@@ -138,11 +141,37 @@ def read_gltf(path: str | os.PathLike) -> "Asset":
         raise GltfError(name, f"file not found (looked for {full})") from None
     except OSError as exc:
         raise GltfError(name, f"cannot be read: {exc.strerror or exc}") from None
-    return _read_cached(full, st.st_size, st.st_mtime_ns)
+    key = (full, st.st_size, st.st_mtime_ns)
+    asset = _ASSETS.get(key)
+    if asset is None or not asset.fresh():
+        asset = _read(full)
+        _ASSETS[key] = asset
+        while len(_ASSETS) > _ASSET_LIMIT:  # the oldest first (dicts keep insertion order)
+            del _ASSETS[next(iter(_ASSETS))]
+    return asset
 
 
-@functools.lru_cache(maxsize=32)  # a scene's imports stay cached together (frames read no file)
-def _read_cached(full: str, size: int, mtime_ns: int) -> "Asset":
+#: Assets read, by (path, size, mtime); at most _ASSET_LIMIT (a scene's imports stay cached together).
+_ASSETS: dict = {}
+_ASSET_LIMIT = 32
+_generations = itertools.count()
+
+
+def clear_cache() -> None:
+    """Forget every asset read (benchmarks of a cold load)."""
+    _ASSETS.clear()
+
+
+def file_stamp(path: str):
+    """What tells a change of the file at ``path``: (size, mtime_ns, inode), None if it is missing."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_size, st.st_mtime_ns, st.st_ino
+
+
+def _read(full: str) -> "Asset":
     name = os.path.basename(full)
     try:
         with open(full, "rb") as f:
@@ -426,6 +455,10 @@ class Asset:
         self.name = os.path.basename(path)
         self.folder = os.path.dirname(path)
         self.doc = doc
+        #: the external files read (absolute path -> :func:`file_stamp` before reading)
+        self.files: dict[str, Any] = {}
+        #: unique per asset read: a re-read file is a new generation
+        self.generation = next(_generations)
         self.buffers = [self._buffer(i, b, blob) for i, b in enumerate(doc.buffers)]
         self._accessors: dict[int, np.ndarray] = {}
         self._primitives: dict[tuple[int, int], Primitive] = {}
@@ -434,9 +467,14 @@ class Asset:
     def error(self, cause: str) -> GltfError:
         return GltfError(self.name, cause)
 
+    def fresh(self) -> bool:
+        """Whether the external files it read are as they were then."""
+        return all(file_stamp(p) == stamp for p, stamp in self.files.items())
+
     # -- buffers ------------------------------------------------------------
     def _file(self, uri: str, what: str) -> bytes:
         full = os.path.normpath(os.path.join(self.folder, urllib.parse.unquote(uri)))
+        self.files[full] = file_stamp(full)  # stamped before reading: a later write is seen
         try:
             with open(full, "rb") as f:
                 return f.read()

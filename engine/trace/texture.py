@@ -122,9 +122,17 @@ def texture_arrays(materials, fmt: int = 1) -> tuple[np.ndarray, np.ndarray]:
     resolved = []
     for key in keys:
         st = os.stat(key[0])
-        stamps.append((st.st_size, st.st_mtime_ns))
+        stamps.append((st.st_size, st.st_mtime_ns, _generation(key[0])))
         resolved.append(_resolved(key, fmt))
     return _atlas(tuple(resolved), tuple(stamps))
+
+
+def _generation(path: str) -> int:
+    """A glTF file's asset generation (its images may be files beside it, read
+    again when they change: :func:`engine.scene.gltf.read_gltf`); -1 for an image file."""
+    from engine.scene.gltf import is_gltf, read_gltf
+
+    return read_gltf(path).generation if is_gltf(path) else -1
 
 
 @functools.lru_cache(maxsize=4)

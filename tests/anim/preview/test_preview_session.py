@@ -151,6 +151,41 @@ def test_a_changed_mesh_file_re_tessellates_that_mesh_and_a_texture_rebuilds(tmp
         with_files.close()
 
 
+def test_a_changed_bin_beside_a_gltf_re_tessellates_its_mesh(tmp_path):
+    """The files a .gltf reads are watched too (its .bin here): the edit reaches the page as
+    the same frame a fresh render of the files on disk gives."""
+    import os
+
+    from scenes.gltf.make_gltf import Builder, box
+
+    def gltf(folder, size):
+        b = Builder()
+        pos, nrm, uv, tris = box((size, size, size))
+        b.add_node("box", mesh=b.add_mesh([b.primitive(pos, tris, normals=nrm, uv=uv)]))
+        b.add_node("camera", camera=b.add_camera(0.8, W / H), translation=(0.0, 0.0, 3.0))
+        return b.save(folder / "m.gltf", "bin")
+
+    path = gltf(tmp_path, 0.8)
+    (tmp_path / "small").mkdir()
+    gltf(tmp_path / "small", 0.4)
+    events = queue.Queue()
+    s = Session(str(path), publish=lambda kind, data: events.put((kind, data)), stream=io.StringIO())
+    assert str(tmp_path / "m.bin") in named_files(s.scene)
+    s.start()
+    try:
+        before = decode(s.frame(0)[0])
+        assert np.array_equal(before, fresh(path, 0))
+        stamp = (tmp_path / "m.bin").stat().st_mtime_ns + 10**9  # an editor's write, a second later
+        (tmp_path / "m.bin").write_bytes((tmp_path / "small" / "m.bin").read_bytes())
+        os.utime(tmp_path / "m.bin", ns=(stamp, stamp))
+        info = wait_event(events, "frame")
+        assert info["retessellated"] == ["m/box/0"] and not info["rebuilt"]
+        after = decode(s.frame(0)[0])
+        assert np.array_equal(after, fresh(path, 0)) and not np.array_equal(after, before)
+    finally:
+        s.close()
+
+
 def test_an_orbit_is_a_camera_change_and_the_identity_gives_the_scene_back(session):
     orbit = Orbit(yaw=25.0, pitch=12.0, dolly=1.3)
     png, info = session.frame(K, orbit)

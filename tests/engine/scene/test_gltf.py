@@ -18,6 +18,7 @@ What each test compares with:
 from __future__ import annotations
 
 import math
+import os
 import struct
 import warnings
 from dataclasses import replace
@@ -142,6 +143,45 @@ def test_asset_is_read_once(tmp_path, monkeypatch):
     read_mesh(path, (0, 0))
     placed_mesh(scene.surfaces[0])
     assert opened == []
+
+
+def _touch(path: Path, data: bytes) -> None:
+    """Rewrite ``path`` with ``data``, its mtime a second later (a file system's clock may not
+    tick between two writes of a test; an editor's writes are seconds apart)."""
+    before = path.stat().st_mtime_ns
+    path.write_bytes(data)
+    os.utime(path, ns=(before + 10**9, before + 10**9))
+
+
+def test_a_changed_bin_or_image_beside_an_unchanged_gltf_is_read_again(tmp_path):
+    """A .gltf's .bin and image files are part of what its caches are keyed by; the preview
+    watches them (anim.preview.session.named_files)."""
+    from anim.preview.session import named_files
+    from engine.kinds.meshfile import object_arrays
+
+    png = png_bytes(tiles(16, 2))
+    (tmp_path / "t.png").write_bytes(png)
+    b = Builder()
+    b.add_image(png, embed="file", uri="t.png")
+    b.add_node("box", mesh=b.add_mesh([_box_prim(b)]))
+    path = b.save(tmp_path / "m.gltf", "bin")
+    first = read_mesh(path, (0, 0)).positions.copy()
+    arrays = object_arrays(path, True, (0, 0))[0].copy()
+    np.testing.assert_array_equal(read_gltf(path).image(0) * 255.0, tiles(16, 2))
+    assert {str(tmp_path / "m.bin"), str(tmp_path / "t.png")} <= set(named_files(load(path)))
+    # the same layout with a box half the size, written over m.bin alone
+    (tmp_path / "o").mkdir()
+    other = Builder()
+    other.add_image(png, embed="file", uri="t.png")
+    other.add_node("box", mesh=other.add_mesh([_box_prim(other, size=0.3)]))
+    other.save(tmp_path / "o" / "m.gltf", "bin")
+    gltf_bytes = Path(path).read_bytes()
+    _touch(tmp_path / "m.bin", (tmp_path / "o" / "m.bin").read_bytes())
+    assert Path(path).read_bytes() == gltf_bytes
+    np.testing.assert_allclose(read_mesh(path, (0, 0)).positions, 0.5 * first, rtol=1e-6)
+    np.testing.assert_allclose(object_arrays(path, True, (0, 0))[0], 0.5 * arrays, rtol=1e-6)
+    _touch(tmp_path / "t.png", png_bytes(tiles(16, 4)))
+    np.testing.assert_array_equal(read_gltf(path).image(0) * 255.0, tiles(16, 4))
 
 
 def _counting(real, log):
