@@ -113,17 +113,11 @@ class ReferenceTables:
 
     Attributes
     ----------
-    prim_i : ndarray of shape (P, PI_COLS), int64
-    prim_f : ndarray of shape (P, PF_COLS), float64
-        The analytic primitives (:class:`engine.reference._kernels.Geometry`).
-    tri : ndarray of shape (T, TRI_COLS), float64
-    blk_i : ndarray of shape (B, 4), int64
-    blk_f : ndarray of shape (B, 6), float64
-        The mesh kinds' triangles and their blocks' bounding boxes
-        (xmin, ymin, zmin, xmax, ymax, zmax), in the BVH's leaf order.
-    node_i : ndarray of shape (N, 3), int64
-    node_f : ndarray of shape (N, 6), float64
-        The BVH over the blocks (:func:`engine.reference._kernels.build_bvh`).
+    geometry : engine.reference._kernels.Geometry
+        The analytic primitives, the mesh kinds' triangles and their blocks'
+        bounding boxes (xmin, ymin, zmin, xmax, ymax, zmax) in the BVH's
+        leaf order, and the BVH over the blocks
+        (:func:`engine.reference._kernels.build_bvh`), as the kernels read them.
     materials, lights, env_params, env_image, tex_atlas, tex_table : ndarray
         The shading tables (:class:`engine.trace.shade.Shading`).
     eps : float
@@ -133,13 +127,7 @@ class ReferenceTables:
         (the eye included).
     """
 
-    prim_i: np.ndarray
-    prim_f: np.ndarray
-    tri: np.ndarray
-    blk_i: np.ndarray
-    blk_f: np.ndarray
-    node_i: np.ndarray
-    node_f: np.ndarray
+    geometry: Geometry
     materials: np.ndarray
     lights: np.ndarray
     env_params: np.ndarray
@@ -273,13 +261,14 @@ def build_tables(scene) -> ReferenceTables:
     perm, node_i, node_f = K.build_bvh(np.ascontiguousarray(blk_f[:, :3]), np.ascontiguousarray(blk_f[:, 3:]), 1)
     blk_i, blk_f = blk_i[perm], blk_f[perm]
     return ReferenceTables(
-        prim_i=np.ascontiguousarray(np.array(prim_i, dtype=np.int64).reshape(-1, PI_COLS)),
-        prim_f=np.ascontiguousarray(np.array(prim_f, dtype=np.float64).reshape(-1, PF_COLS)),
-        tri=np.ascontiguousarray(np.vstack(tri_parts) if tri_parts else np.zeros((0, TRI_COLS))),
-        blk_i=np.ascontiguousarray(blk_i),
-        blk_f=np.ascontiguousarray(blk_f),
-        node_i=np.ascontiguousarray(node_i),
-        node_f=np.ascontiguousarray(node_f),
+        geometry=Geometry(
+            prim_i=np.ascontiguousarray(np.array(prim_i, dtype=np.int64).reshape(-1, PI_COLS)),
+            prim_f=np.ascontiguousarray(np.array(prim_f, dtype=np.float64).reshape(-1, PF_COLS)),
+            tri=np.ascontiguousarray(np.vstack(tri_parts) if tri_parts else np.zeros((0, TRI_COLS))),
+            blk_i=np.ascontiguousarray(blk_i),
+            blk_f=np.ascontiguousarray(blk_f),
+            node_i=np.ascontiguousarray(node_i),
+            node_f=np.ascontiguousarray(node_f)),
         materials=materials if materials.shape[0] else np.zeros((1, materials.shape[1])),
         lights=np.ascontiguousarray(lights),
         env_params=env_params,
@@ -365,19 +354,15 @@ def _kernel_tables(scene, tables: ReferenceTables) -> tuple[TraceParams, Shading
     mat_of = np.arange(tables.materials.shape[0], dtype=np.int32)
     shading = Shading(tables.materials, mat_of, tables.lights, float(scene.ambient), float(scene.ambient_ior),
                       int(scene.max_depth), tables.env_params, tables.env_image, tables.tex_atlas, tables.tex_table)
-    geometry = Geometry(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f, tables.node_i,
-                        tables.node_f)
     occ = _occluders(tables) if scene.shadows else NoShadows(0)
-    return params, shading, geometry, occ
+    return params, shading, tables.geometry, occ
 
 
 def _occluders(tables: ReferenceTables) -> Occluders:
     """Exact shadow rays through the tables' geometry (the kernels' occluders
     with ``[scene] shadows = true``; without, :class:`engine.trace.shade.NoShadows`)."""
     opacity = np.ascontiguousarray(tables.materials[:, M_OPACITY], dtype=np.float64)
-    return Occluders(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f, tables.node_i,
-                     tables.node_f, opacity,
-                     tables.lights, float(tables.eps))
+    return Occluders(*tables.geometry, opacity, tables.lights, float(tables.eps))
 
 
 def render_reference(scene, tables: ReferenceTables | None = None) -> ReferenceResult:

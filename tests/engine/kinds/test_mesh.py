@@ -274,9 +274,8 @@ def test_reference_bvh_matches_a_linear_scan():
 
     scene = _scene([Surface("ball", "mesh", {"path": str(MESHES / "icosphere.ply")}, translate=(0.1, 0.0, 0.0))])
     tables = build_tables(scene)
-    assert tables.node_i.shape[0] > 100
-    geometry = K.Geometry(tables.prim_i, tables.prim_f, tables.tri, tables.blk_i, tables.blk_f,
-                          tables.node_i, tables.node_f)
+    geometry = tables.geometry
+    assert geometry.node_i.shape[0] > 100
     rng = np.random.default_rng(7)
     for _ in range(200):
         o = rng.normal(size=3) * 3.0
@@ -284,6 +283,6 @@ def test_reference_bvh_matches_a_linear_scan():
         d /= np.linalg.norm(d)
         t = K.nearest(geometry, tuple(o), tuple(d), 1e-9)[0]
         best = np.inf
-        for k in range(tables.tri.shape[0]):
-            best = min(best, K._hit_triangle(tables.tri, k, *o, *d, 1e-9, np.inf)[0])
+        for k in range(geometry.tri.shape[0]):
+            best = min(best, K._hit_triangle(geometry.tri, k, *o, *d, 1e-9, np.inf)[0])
         assert t == best
