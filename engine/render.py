@@ -237,9 +237,15 @@ class Renderer:
         (:func:`engine.store.raster.surface_meshes`).  Then every triangle
         of the pool is back-projected in one pass, straight into the store.
         ``changed`` (the surfaces whose geometry changed, if known) lets the
-        light stores keep what does not depend on the camera.
+        light stores keep what does not depend on the camera.  Without it,
+        and with as many surfaces as before, the surfaces that are the very
+        objects pooled before (immutable, so of the same geometry) are taken
+        as unchanged: a camera move rebuilt by a caller who does not say what
+        changed keeps the light stores as the driver's does.
         """
         removed = self.store.npoints if self.store is not None else 0
+        before = dict(self._pooled)
+        same_count = getattr(self, "scene", None) is not None and len(self.scene.surfaces) == len(scene.surfaces)
         self.scene = scene
         self.samples = samples_of(scene.camera)
         self.view = sample_view_of(scene.camera, scene.guard_band)
@@ -250,6 +256,9 @@ class Renderer:
         if self.store is None or (self.store.width, self.store.height) != size:
             self.store = Store(*size, precision=self.precision)
         tessellated = self._pool_meshes(scene)
+        if changed is None and same_count:
+            changed = sorted(k for k in before.keys() | self._pooled.keys()
+                             if before.get(k) is not self._pooled.get(k))
         vtx, tris, faces, mid0 = self.meshes.rows()
         sids, t0, nt = self.meshes.runs()
         prep = prepare_rows(rows_in_view(sv, vtx), ViewArrays.of(sv), vtx, tris, faces, mid0, sv.eye)

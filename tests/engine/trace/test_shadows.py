@@ -244,6 +244,30 @@ def test_moving_a_light_or_the_camera():
     assert np.array_equal(renderer.render(), Renderer(lit).render())
 
 
+
+def test_a_rebuild_not_told_what_changed_keeps_the_light_store_of_the_same_surfaces():
+    """``rebuild(scene)`` without ``changed`` takes the surfaces that are the
+    very objects it holds as unchanged: a camera move keeps a point light's
+    cube, a new surface object is replaced in it, and both give a fresh
+    renderer's light store and image."""
+    point_only = replace(SHADOWED, lights=SHADOWED.lights[1:])
+    renderer = Renderer(point_only)
+    renderer.render()
+    orbit = replace(point_only, camera=replace(point_only.camera, eye=(1.5, 2.2, 4.6)))
+    renderer.rebuild(orbit)
+    assert renderer.shadows.rebuilds == 1
+    fresh = Renderer(orbit)
+    assert renderer.shadows.store.digest() == fresh.shadows.store.digest()
+    assert np.array_equal(renderer.render(), fresh.render())
+    k = [s.id for s in orbit.surfaces].index("small")
+    moved = replace(orbit, surfaces=orbit.surfaces[:k] + (replace(orbit.surfaces[k], translate=(0.3, 0, 0)),)
+                    + orbit.surfaces[k + 1:])
+    renderer.update(moved)  # nothing said: a rebuild
+    assert renderer.shadows.rebuilds == 1
+    fresh = Renderer(moved)
+    assert renderer.shadows.store.digest() == fresh.shadows.store.digest()
+    assert np.array_equal(renderer.render(), fresh.render())
+
 def test_shadows_off_or_no_lights_build_no_light_store():
     assert Renderer(replace(SHADOWED, shadows=False)).shadows is None
     assert Renderer(replace(SHADOWED, lights=())).shadows is None
