@@ -187,7 +187,7 @@ class Renderer:
         if (changed is None or _view_state(state) != _view_state(self.scene)
                 or len(state.surfaces) != len(self.scene.surfaces) or self._holds_most(changed)):
             self.last_update = self.rebuild(state, None if len(state.surfaces) != len(self.scene.surfaces)
-                                            else changed)
+                                            else changed, infer=False)
             return self.last_update
         self.set_tables(state)
         removed = inserted = 0
@@ -228,7 +228,7 @@ class Renderer:
             self.tracer.invalidate()  # every colour may change: trace everything again
         self._shading = shading
 
-    def rebuild(self, scene: Scene, changed: list[int] | None = None) -> Update:
+    def rebuild(self, scene: Scene, changed: list[int] | None = None, infer: bool = True) -> Update:
         """Full build: the store of every visible surface from scratch.
 
         The mesh pool keeps the mesh of a surface that is the very object
@@ -237,15 +237,21 @@ class Renderer:
         (:func:`engine.store.raster.surface_meshes`).  Then every triangle
         of the pool is back-projected in one pass, straight into the store.
         ``changed`` (the surfaces whose geometry changed, if known) lets the
-        light stores keep what does not depend on the camera.  Without it,
-        and with as many surfaces as before, the surfaces that are the very
+        light stores keep what does not depend on the camera.  Without it
+        (and unless ``infer`` is False, as for :meth:`update` told nothing),
+        with as many surfaces as before, the surfaces that are the very
         objects pooled before (immutable, so of the same geometry) are taken
         as unchanged: a camera move rebuilt by a caller who does not say what
-        changed keeps the light stores as the driver's does.
+        changed keeps the light stores as the driver's does.  Where the
+        others hold most of the points, the light stores are built anew.
         """
         removed = self.store.npoints if self.store is not None else 0
-        before = dict(self._pooled)
-        same_count = getattr(self, "scene", None) is not None and len(self.scene.surfaces) == len(scene.surfaces)
+        if changed is None and infer and getattr(self, "scene", None) is not None \
+                and len(self.scene.surfaces) == len(scene.surfaces):
+            # a visible surface changed unless it is the object pooled; a hidden one if it was pooled
+            changed = [k for k, s in enumerate(scene.surfaces) if self._pooled.get(k) is not (s if s.visible else None)]
+            if self._holds_most(changed):
+                changed = None
         self.scene = scene
         self.samples = samples_of(scene.camera)
         self.view = sample_view_of(scene.camera, scene.guard_band)
@@ -256,9 +262,6 @@ class Renderer:
         if self.store is None or (self.store.width, self.store.height) != size:
             self.store = Store(*size, precision=self.precision)
         tessellated = self._pool_meshes(scene)
-        if changed is None and same_count:
-            changed = sorted(k for k in before.keys() | self._pooled.keys()
-                             if before.get(k) is not self._pooled.get(k))
         vtx, tris, faces, mid0 = self.meshes.rows()
         sids, t0, nt = self.meshes.runs()
         prep = prepare_rows(rows_in_view(sv, vtx), ViewArrays.of(sv), vtx, tris, faces, mid0, sv.eye)

@@ -249,7 +249,7 @@ def test_a_rebuild_not_told_what_changed_keeps_the_light_store_of_the_same_surfa
     """``rebuild(scene)`` without ``changed`` takes the surfaces that are the
     very objects it holds as unchanged: a camera move keeps a point light's
     cube, a new surface object is replaced in it, and both give a fresh
-    renderer's light store and image."""
+    renderer's light store and image; ``update`` told nothing rebuilds it."""
     point_only = replace(SHADOWED, lights=SHADOWED.lights[1:])
     renderer = Renderer(point_only)
     renderer.render()
@@ -262,10 +262,18 @@ def test_a_rebuild_not_told_what_changed_keeps_the_light_store_of_the_same_surfa
     k = [s.id for s in orbit.surfaces].index("small")
     moved = replace(orbit, surfaces=orbit.surfaces[:k] + (replace(orbit.surfaces[k], translate=(0.3, 0, 0)),)
                     + orbit.surfaces[k + 1:])
-    renderer.update(moved)  # nothing said: a rebuild
+    renderer.rebuild(moved)
     assert renderer.shadows.rebuilds == 1
     fresh = Renderer(moved)
     assert renderer.shadows.store.digest() == fresh.shadows.store.digest()
+    assert np.array_equal(renderer.render(), fresh.render())
+    hidden = replace(moved, surfaces=moved.surfaces[:k] + (replace(moved.surfaces[k], visible=False),)
+                     + moved.surfaces[k + 1:])
+    renderer.rebuild(hidden)
+    assert renderer.shadows.rebuilds == 1
+    assert renderer.shadows.store.digest() == Renderer(hidden).shadows.store.digest()
+    renderer.update(moved)  # told nothing (the driver's full=True): everything from scratch
+    assert renderer.shadows.rebuilds == 2
     assert np.array_equal(renderer.render(), fresh.render())
 
 def test_shadows_off_or_no_lights_build_no_light_store():
