@@ -162,9 +162,10 @@ def shadow_scene(width=640, height=480, resolution=None) -> Scene:
     return scene if resolution is None else replace(scene, shadow_resolution=int(resolution))
 
 
-def _alternating(scenes: dict, repeat: int, moving: str = "mover") -> dict:
+def _alternating(scenes: dict, repeat: int, moving: str = "mover", raw: bool = False) -> dict:
     """Median ms of the full frame, the trace and the incremental frame (the
-    surface ``moving`` moves) of each scene, measured alternating in one run."""
+    surface ``moving`` moves) of each scene, measured alternating in one run
+    (with ``raw``, also each repetition's seconds under ``"raw"``)."""
     index = [s.id for s in next(iter(scenes.values())).surfaces].index(moving)
     renderers = {k: Renderer(s) for k, s in scenes.items()}
     for r in renderers.values():
@@ -187,6 +188,8 @@ def _alternating(scenes: dict, repeat: int, moving: str = "mover") -> dict:
             times[k, "incremental"].append(time.perf_counter() - t)
     out = {key: 1e3 * statistics.median(v) for key, v in times.items()}
     out["renderers"] = renderers
+    if raw:
+        out["raw"] = times  # seconds, one a repetition: (scene, measurement) -> list
     return out
 
 
@@ -325,8 +328,9 @@ def adaptive_rows(width: int, height: int, samples, repeat: int) -> list[dict]:
         base = replace(base, view="srgb")
         scenes = {(aa, n): replace(base, camera=replace(base.camera, samples=n, aa=aa))
                   for n in samples for aa in ("full", "adaptive")}
-        ms = _alternating(scenes, repeat, moving)
+        ms = _alternating(scenes, repeat, moving, raw=True)
         renderers = ms.pop("renderers")
+        raw = ms.pop("raw")
         first = _first_frames(scenes, repeat)  # no earlier frame to guess the refined pixels from
         for n in samples:
             refined = renderers["adaptive", n].last_refined
@@ -336,6 +340,10 @@ def adaptive_rows(width: int, height: int, samples, repeat: int) -> list[dict]:
                             for m in ("full", "trace", "incremental")},
                          **{f"{m}_ratio": ms[("adaptive", n), m] / ms[("full", n), m]
                             for m in ("full", "trace", "incremental")},
+                         # the two frames of a repetition were measured a moment apart: their ratio
+                         # drifts less with the machine's load than the medians' ratio does
+                         "full_pair_ratio": statistics.median(
+                             a / f for a, f in zip(raw[("adaptive", n), "full"], raw[("full", n), "full"])),
                          "full_first_ms": first["full", n], "adaptive_first_ms": first["adaptive", n],
                          "first_ratio": first["adaptive", n] / first["full", n]})
     return rows
@@ -355,13 +363,14 @@ def _first_frames(scenes: dict, repeat: int) -> dict:
 
 def adaptive_markdown(rows) -> str:
     head = ("| scene | size | samples | refined | first frame ms full / adaptive | adaptive/full "
-            "| full frame ms full / adaptive | adaptive/full | trace ms full / "
+            "| full frame ms full / adaptive | adaptive/full | median of pairs | trace ms full / "
             "adaptive | adaptive/full | incr. ms full / adaptive | adaptive/full |\n"
-            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     lines = [head] + [
         f"| {r['scene']} | {r['size']} | {r['samples']} | {r['refined']:.1%} | {r['full_first_ms']:.1f} / "
         f"{r['adaptive_first_ms']:.1f} | {r['first_ratio']:.2f} | {r['full_full_ms']:.1f} / "
-        f"{r['adaptive_full_ms']:.1f} | {r['full_ratio']:.2f} | {r['full_trace_ms']:.1f} / {r['adaptive_trace_ms']:.1f} "
+        f"{r['adaptive_full_ms']:.1f} | {r['full_ratio']:.2f} | {r['full_pair_ratio']:.2f} | {r['full_trace_ms']:.1f} / "
+        f"{r['adaptive_trace_ms']:.1f} "
         f"| {r['trace_ratio']:.2f} | {r['full_incremental_ms']:.1f} / {r['adaptive_incremental_ms']:.1f} "
         f"| {r['incremental_ratio']:.2f} |"
         for r in rows]
