@@ -15,9 +15,11 @@ The transfer function is IEC 61966-2-1's, with its breakpoints:
 - encode (linear c to v): 12.92 c for c <= 0.0031308, else
   1.055 c^(1/2.4) - 0.055, on clip(c, 0, 1).
 
-All of it is numpy in float64 (the kernels never see encoded values: images
-are decoded before they reach them, and the view transform runs on the
-finished frame).
+The numpy functions work in float64 (the trace never sees encoded values:
+images are decoded before they reach it, and the view transform runs on the
+finished frame); :func:`encode1` and :func:`display1` are the same formulas
+for kernels, those of adaptive anti-aliasing's rule and of
+:func:`stored_integers`, the integers an 8- or 16-bit file stores.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["DECODE_BREAK", "ENCODE_BREAK", "VIEWS", "decode", "display", "display1", "encode", "encode1", "exposure_scale",
-           "from_srgb"]
+           "from_srgb", "stored_integers"]
 
 #: The breakpoints of IEC 61966-2-1: encoded values at or below DECODE_BREAK
 #: and linear ones at or below ENCODE_BREAK lie on the straight segment.
@@ -90,7 +92,7 @@ def display(image, view: str = "raw", exposure: float = 0.0) -> np.ndarray:
 
 # -- for kernels (numba), the same functions on one value --------------------------------
 
-from engine.jit import njit_inline  # noqa: E402  (after the numpy API, which needs no numba)
+from engine.jit import njit, njit_inline, split_run  # noqa: E402  (after the numpy API, which needs no numba)
 
 
 @njit_inline
@@ -108,6 +110,56 @@ def display1(c, srgb, scale):
     2^exposure (:func:`exposure_scale`), ``srgb`` the view ("srgb": 1, "raw": 0)."""
     c = c * scale
     return encode1(c) if srgb else c
+
+
+@njit
+def quantised_rows(image, srgb, scale, scaled, top, lo, hi, out):
+    """Rows ``lo..hi-1`` of ``out`` (rows, k) unsigned integers: round(clip(e,
+    0, 1) top) of each value of ``image`` (rows, k) float, e its displayed
+    value (:func:`display1`; ``scaled``: times ``scale`` first, as
+    :func:`display` scales only for an exposure), rounded half to even, NaN
+    0: :func:`stored_integers`."""
+    for r in range(lo, hi):
+        for q in range(image.shape[1]):
+            c = np.float64(image[r, q])
+            if scaled:
+                c = c * scale
+            e = encode1(c) if srgb else c
+            if e != e:  # NaN
+                out[r, q] = 0
+            else:
+                out[r, q] = np.rint(min(max(e, 0.0), 1.0) * top)
+
+
+#: Rows of :func:`stored_integers` a thread takes at least.
+_ROWS = 16
+
+
+def stored_integers(image, view: str, exposure: float, top: int, dtype) -> np.ndarray:
+    """What an integer image file stores of the linear image c:
+    round(clip(e, 0, 1) * top) as ``dtype`` (``top`` 255 for 8 bits, 65535
+    for 16), e = :func:`display` (c, view, exposure), rounded half to even,
+    NaN 0 (docs/scene-format.md "Colour management").
+
+    A float32 or float64 image goes through one kernel on the numba threads,
+    without float64 temporaries of the whole image; the bits are those of
+    :func:`display` followed by numpy's clip, product and rounding, which
+    other inputs take."""
+    image = np.asarray(image)
+    if view not in VIEWS:
+        raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
+    if image.dtype not in (np.float32, np.float64) or image.size == 0:
+        x = np.clip(np.asarray(display(image, view, exposure), dtype=np.float64), 0.0, 1.0)
+        x *= float(top)
+        np.rint(x, out=x)
+        x[np.isnan(x)] = 0.0
+        return x.astype(dtype)
+    flat = np.ascontiguousarray(image).reshape(image.shape[0] if image.ndim > 1 else 1, -1)
+    out = np.empty(flat.shape, dtype)
+    srgb, scale = view == "srgb", exposure_scale(exposure)
+    scaled = float(exposure) != 0.0
+    split_run(flat.shape[0], lambda a, b: quantised_rows(flat, srgb, scale, scaled, float(top), a, b, out), _ROWS)
+    return out.reshape(image.shape)
 
 
 def from_srgb(r: float, g: float, b: float) -> tuple[float, float, float]:

@@ -457,7 +457,12 @@ class Renderer:
             pixels[lo:hi] = True
             return int(lo), int(hi), np.ones(((hi - lo) * n, v.width), bool), pixels
         samples = grid[np.arange(lo * n, hi * n) // t][:, np.arange(v.width) // t]
-        pixels[lo:hi] = samples.reshape(hi - lo, n, w, n).any(axis=(1, 3))
+        # a pixel's n x n samples (n <= t) meet the tiles of at most two tile rows and columns:
+        # those of its first and its last sample row and column
+        first, last = np.arange(lo, hi) * n, np.arange(lo, hi) * n + n - 1
+        c0, c1 = np.arange(w) * n // t, (np.arange(w) * n + n - 1) // t
+        g0, g1 = grid[first // t], grid[last // t]
+        pixels[lo:hi] = g0[:, c0] | g0[:, c1] | g1[:, c0] | g1[:, c1]
         return int(lo), int(hi), samples, pixels
 
     def _render_adaptive(self, store: StoreArrays, meshes, lights, full: bool) -> np.ndarray:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.color import display
+from engine.color import stored_integers
 
 __all__ = [
     "CRF",
@@ -126,7 +126,7 @@ def to_uint8(image, view: str = "raw", exposure: float = 0.0) -> np.ndarray:
         product is taken in float64, so for float32 input it is exact and
         the result does not depend on the input's precision.  NaN becomes 0.
     """
-    return _displayed(image, view, exposure, 255, np.uint8)
+    return stored_integers(image, view, exposure, 255, np.uint8)
 
 
 def to_uint16(image, view: str = "raw", exposure: float = 0.0) -> np.ndarray:
@@ -144,36 +144,7 @@ def to_uint16(image, view: str = "raw", exposure: float = 0.0) -> np.ndarray:
         Rounded half to even; the product is exact in float64 for float32
         input.  NaN becomes 0.
     """
-    return _displayed(image, view, exposure, 65535, np.uint16)
-
-
-#: Rows of an image converted at a time (:func:`_displayed`): the float64
-#: temporaries of the view transform stay a few MB (a whole 1920 x 1080 frame's
-#: were 200 MB, the largest part of the 3000-strand hair's peak memory).
-_ROWS = 64
-
-
-def _displayed(image, view: str, exposure: float, top: int, dtype) -> np.ndarray:
-    """:func:`_quantise` of :func:`engine.color.display`, ``_ROWS`` rows at a
-    time (every step is per value, so the result is the same)."""
-    image = np.asarray(image)
-    if image.ndim < 2 or image.shape[0] <= _ROWS:
-        return _quantise(display(image, view, exposure), top, dtype)
-    out = np.empty(image.shape, dtype)
-    for lo in range(0, image.shape[0], _ROWS):
-        out[lo:lo + _ROWS] = _quantise(display(image[lo:lo + _ROWS], view, exposure), top, dtype)
-    return out
-
-
-def _quantise(image, top: int, dtype) -> np.ndarray:
-    """round(clip(c, 0, 1) * top) as ``dtype``, in float64, NaN as 0."""
-    x = np.clip(np.asarray(image, dtype=np.float64), 0.0, 1.0)
-    x *= float(top)
-    np.rint(x, out=x)
-    nan = np.isnan(x)
-    if nan.any():
-        x[nan] = 0.0
-    return x.astype(dtype)
+    return stored_integers(image, view, exposure, 65535, np.uint16)
 
 
 def even_size(width: int, height: int) -> tuple[int, int, str | None]:

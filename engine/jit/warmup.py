@@ -202,6 +202,15 @@ def compile_edits(precision=np.float32) -> None:
         pass
 
 
+def compile_outputs() -> None:
+    """Compile (or load from the cache) the kernel of 8-bit outputs
+    (:func:`engine.color.stored_integers`), which every image and video
+    file written needs once the first frame is traced."""
+    from engine.color import stored_integers
+
+    stored_integers(np.zeros((1, 3), np.float32), "srgb", 0.0, 255, np.uint8)
+
+
 def compile_trace(precision=np.float32, hit_test: str = "surfel") -> None:
     """Compile (or load from the cache) the trace kernels for these types."""
     from engine.trace import _refract_kernels as RK
@@ -228,8 +237,8 @@ def start(precision=np.float32, hit_test: str = "surfel", animated: bool = False
     cached (or that cannot be told) or numba runs one thread; whether a
     helper was started.  Compiles :func:`leaf_examples` here meanwhile, and,
     while the first frame waits for the helper
-    (:func:`engine.jit._compiling.while_waiting`), :func:`compile_pyramid`
-    and for an ``animated`` render :func:`compile_edits`.
+    (:func:`engine.jit._compiling.while_waiting`), :func:`compile_pyramid`,
+    :func:`compile_outputs` and for an ``animated`` render :func:`compile_edits`.
 
     The helper is ``sys.executable`` running this module, with this
     process's environment (so the same ``NUMBA_CACHE_DIR``) and this
@@ -251,6 +260,7 @@ def start(precision=np.float32, hit_test: str = "surfel", animated: bool = False
     except OSError:  # no helper: this process compiles, as without one
         return False
     while_waiting(lambda: compile_pyramid(precision, hit_test))
+    while_waiting(compile_outputs)
     if animated:
         while_waiting(lambda: compile_edits(precision))
     compile_leaves(precision, hit_test)

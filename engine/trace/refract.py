@@ -412,7 +412,10 @@ class Tracer:
         t = RK.IMAGE_TILE
         mask = np.zeros((thi * t, twi * t), bool)
         mask[:self.height, :self.width] = select
-        todo = np.flatnonzero(mask.reshape(thi, t, twi, t).any(axis=(1, 3))).astype(np.int64)
+        # a tile's t pixels of a row are one 64-bit word (t = 8): which tiles hold any
+        assert t == 8 and mask.dtype.itemsize == 1
+        words = mask.view(np.uint64).reshape(thi, t, twi)
+        todo = np.flatnonzero((words != 0).any(axis=1)).astype(np.int64)
         todo = todo[_interleave(todo.size)]
         self.last_traced = todo
         opts = self._opts._replace(select=np.ascontiguousarray(select, np.uint8), accumulate=1)

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from engine.color import DECODE_BREAK, ENCODE_BREAK, decode, display, encode
+from engine.color import DECODE_BREAK, ENCODE_BREAK, decode, display, encode, stored_integers
 from engine.trace.environment import load_image
 
 
@@ -81,3 +81,32 @@ def test_images_decode_by_colorspace(tmp_path):
     np.testing.assert_allclose(load_image(str(tmp_path / "b.png"), "srgb"),
                                np.vectorize(standard_decode)(codes16 / 65535.0), rtol=1e-6, atol=1e-9)
     assert math.isclose(float(srgb[8, 0, 0]), standard_decode(128 / 255), rel_tol=1e-6)
+
+
+def _stored_by_numpy(image, view, exposure, top):
+    """The stored integer rule in numpy, value by value: round(clip(e, 0, 1) top), NaN 0."""
+    x = np.clip(np.asarray(display(image, view, exposure), dtype=np.float64), 0.0, 1.0) * top
+    x = np.rint(x)
+    x[np.isnan(x)] = 0.0
+    return x
+
+
+@pytest.mark.parametrize("view", ["raw", "srgb"])
+@pytest.mark.parametrize("exposure", [0.0, 1.0, -0.7])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_stored_integers_are_the_rule_for_every_code_and_odd_values(view, exposure, dtype):
+    """The kernel's integers equal numpy's display and rounding: every 16-bit
+    code's value, values around the breakpoint and 1, above and below the
+    range, NaN and infinities; 8 and 16 bits; images of any shape and stride."""
+    codes = np.arange(65536) / 65535
+    odd = [np.nan, np.inf, -np.inf, -0.0, -1e-30, ENCODE_BREAK, np.nextafter(ENCODE_BREAK, 1.0), 0.5 / 255,
+           0.5 / 65535, 1.0, np.nextafter(1.0, 2.0), 1.7, 1e30]
+    rng = np.random.default_rng(7)
+    values = np.concatenate([codes, odd, rng.random(30_000) ** 3, rng.random(30_000) * 1.4 - 0.2]).astype(dtype)
+    image = values[:values.size // 3 * 3].reshape(-1, 1, 3)
+    with np.errstate(invalid="ignore", over="ignore"):
+        for top, out in ((255, np.uint8), (65535, np.uint16)):
+            for im in (image, image[:, 0], image[::3, :, ::2], image[0, 0]):
+                got = stored_integers(im, view, exposure, top, out)
+                assert got.dtype == out and got.shape == im.shape
+                assert np.array_equal(got, _stored_by_numpy(im, view, exposure, top))
