@@ -24,6 +24,8 @@ for kernels, those of adaptive anti-aliasing's rule and of
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["DECODE_BREAK", "ENCODE_BREAK", "VIEWS", "decode", "display", "display1", "encode", "encode1", "exposure_scale",
@@ -112,18 +114,69 @@ def display1(c, srgb, scale):
     return encode1(c) if srgb else c
 
 
+#: Buckets of the 8-bit sRGB table per octave of c (:func:`quantised_rows`), and
+#: its octaves: c in [2^-9, 1), frexp exponents -8..0.
+_BUCKET_BITS = 11
+_OCTAVES = 9
+#: A table entry's distance from the nearest rounding boundary, in units of
+#: the stored integers, below which the bucket is evaluated value by value
+#: (far above the few ulps by which ``pow`` and the formula's rounding may
+#: move e).
+_SAFE = 1e-9
+
+
 @njit
-def quantised_rows(image, srgb, scale, scaled, top, lo, hi, out):
+def quantised_table(top, out):
+    """For :func:`quantised_rows`: per bucket of c (``out`` int16 of
+    _OCTAVES 2^_BUCKET_BITS), the stored integer round(encode1(c) top) that
+    every c of the bucket has, or -1 where it may differ within the bucket
+    (a rounding boundary within _SAFE of the bucket's range, or the
+    formula's breakpoint inside it).  e is increasing in c, so a bucket's
+    values lie between those of its first and last c."""
+    nb = 1 << _BUCKET_BITS
+    for o in range(_OCTAVES):
+        ex = o - (_OCTAVES - 1)
+        for j in range(nb):
+            first = math.ldexp(0.5 + j / (2.0 * nb), ex)
+            end = math.ldexp(0.5 + (j + 1) / (2.0 * nb), ex)
+            last = np.nextafter(end, 0.0)
+            lo = encode1(first) * top
+            hi = encode1(last) * top
+            a = math.floor(lo - _SAFE + 0.5)
+            b = math.floor(hi + _SAFE + 0.5)
+            crosses = first <= ENCODE_BREAK and ENCODE_BREAK < last
+            out[o * nb + j] = -1 if a != b or crosses else a
+
+
+@njit
+def quantised_rows(image, bits, srgb, scale, scaled, top, table, lo, hi, out):
     """Rows ``lo..hi-1`` of ``out`` (rows, k) unsigned integers: round(clip(e,
     0, 1) top) of each value of ``image`` (rows, k) float, e its displayed
     value (:func:`display1`; ``scaled``: times ``scale`` first, as
     :func:`display` scales only for an exposure), rounded half to even, NaN
-    0: :func:`stored_integers`."""
+    0: :func:`stored_integers`.  With sRGB and a ``table``
+    (:func:`quantised_table`; empty: none), c in [2^-9, 1) takes its bucket's
+    integer where the table has one, without the ``pow``; its bucket from
+    ``bits`` (the float32 image's bits as uint32) where given, else from
+    ``math.frexp``."""
+    nb = 1 << _BUCKET_BITS
+    lookup = srgb and table.size > 0
     for r in range(lo, hi):
         for q in range(image.shape[1]):
             c = np.float64(image[r, q])
             if scaled:
                 c = c * scale
+            if lookup and c >= 0.001953125 and c < 1.0:  # 2^-9
+                if bits.size > 0:  # float32, not scaled: its exponent and first mantissa bits
+                    b = bits[r, q]
+                    k = ((b >> 23) - (127 - _OCTAVES)) * nb + ((b >> (23 - _BUCKET_BITS)) & (nb - 1))
+                else:
+                    m, ex = math.frexp(c)
+                    k = (ex + _OCTAVES - 1) * nb + int((m - 0.5) * (2 * nb))
+                t = table[k]
+                if t >= 0:
+                    out[r, q] = t
+                    continue
             e = encode1(c) if srgb else c
             if e != e:  # NaN
                 out[r, q] = 0
@@ -133,6 +186,8 @@ def quantised_rows(image, srgb, scale, scaled, top, lo, hi, out):
 
 #: Rows of :func:`stored_integers` a thread takes at least.
 _ROWS = 16
+#: :func:`quantised_table` of 8-bit sRGB outputs, made on first use.
+_TABLES: dict = {}
 
 
 def stored_integers(image, view: str, exposure: float, top: int, dtype) -> np.ndarray:
@@ -144,7 +199,8 @@ def stored_integers(image, view: str, exposure: float, top: int, dtype) -> np.nd
     A float32 or float64 image goes through one kernel on the numba threads,
     without float64 temporaries of the whole image; the bits are those of
     :func:`display` followed by numpy's clip, product and rounding, which
-    other inputs take."""
+    other inputs take.  8-bit sRGB reads most values' integers from a table
+    of c's buckets instead of computing the ``pow`` (:func:`quantised_table`)."""
     image = np.asarray(image)
     if view not in VIEWS:
         raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
@@ -158,7 +214,15 @@ def stored_integers(image, view: str, exposure: float, top: int, dtype) -> np.nd
     out = np.empty(flat.shape, dtype)
     srgb, scale = view == "srgb", exposure_scale(exposure)
     scaled = float(exposure) != 0.0
-    split_run(flat.shape[0], lambda a, b: quantised_rows(flat, srgb, scale, scaled, float(top), a, b, out), _ROWS)
+    table = np.zeros(0, np.int16)
+    if srgb and top == 255:
+        table = _TABLES.get(top)
+        if table is None:
+            table = _TABLES[top] = np.empty(_OCTAVES << _BUCKET_BITS, np.int16)
+            quantised_table(float(top), table)
+    bits = flat.view(np.uint32) if flat.dtype == np.float32 and not scaled else np.zeros((0, 0), np.uint32)
+    split_run(flat.shape[0], lambda a, b: quantised_rows(flat, bits, srgb, scale, scaled, float(top), table, a, b, out),
+              _ROWS)
     return out.reshape(image.shape)
 
 

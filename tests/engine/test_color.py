@@ -110,3 +110,16 @@ def test_stored_integers_are_the_rule_for_every_code_and_odd_values(view, exposu
                 got = stored_integers(im, view, exposure, top, out)
                 assert got.dtype == out and got.shape == im.shape
                 assert np.array_equal(got, _stored_by_numpy(im, view, exposure, top))
+
+
+def test_8_bit_srgb_at_every_rounding_boundary():
+    """Around each 8-bit code's boundary (the linear value whose encoding is
+    (k - 1/2) / 255), 200 float32 neighbours on each side: the table of
+    buckets that 8-bit sRGB reads gives numpy's integers."""
+    half = (np.arange(1, 256) - 0.5) / 255
+    edges = decode(half).astype(np.float32)
+    steps = np.arange(-200, 201, dtype=np.int32)
+    values = (edges.view(np.int32)[:, None] + steps[None, :]).ravel().view(np.float32)
+    for exposure in (0.0, 0.5):
+        got = stored_integers(values, "srgb", exposure, 255, np.uint8)
+        assert np.array_equal(got, _stored_by_numpy(values, "srgb", exposure, 255))
