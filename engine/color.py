@@ -118,6 +118,7 @@ def display1(c, srgb, scale):
 #: its octaves: c in [2^-9, 1), frexp exponents -8..0.
 _BUCKET_BITS = 11
 _OCTAVES = 9
+_TABLE_LO = 2.0 ** -_OCTAVES  # the table's smallest c
 #: A table entry's distance from the nearest rounding boundary, in units of
 #: the stored integers, below which the bucket is evaluated value by value
 #: (far above the few ulps by which ``pow`` and the formula's rounding may
@@ -166,7 +167,7 @@ def quantised_rows(image, bits, srgb, scale, scaled, top, table, lo, hi, out):
             c = np.float64(image[r, q])
             if scaled:
                 c = c * scale
-            if lookup and c >= 0.001953125 and c < 1.0:  # 2^-9
+            if lookup and c >= _TABLE_LO and c < 1.0:
                 if bits.size > 0:  # float32, not scaled: its exponent and first mantissa bits
                     b = bits[r, q]
                     k = ((b >> 23) - (127 - _OCTAVES)) * nb + ((b >> (23 - _BUCKET_BITS)) & (nb - 1))

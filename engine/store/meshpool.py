@@ -384,10 +384,11 @@ class MeshPool:
             self._tri_off[np.array(sids)] = starts
             self._surfaces = max(self._surfaces, max(sids) + 1)
 
-    def _take_block(self, nv: int, nt: int) -> tuple[int, int]:
-        """Starts of ``nv`` vertex and ``nt`` triangle rows now taken (compacting if need be)."""
-        v0 = self._vx.take(nv) if nv else 0
-        t0 = self._tx.take(nt) if nt else 0
+    def _take_block(self, nv: int, nt: int, at_v: int | None = None, at_t: int | None = None) -> tuple[int, int]:
+        """Starts of ``nv`` vertex and ``nt`` triangle rows now taken (at
+        ``at_v`` and ``at_t`` where those runs are free; compacting if need be)."""
+        v0 = self._vx.take(nv, at_v) if nv else 0
+        t0 = self._tx.take(nt, at_t) if nt else 0
         if v0 is None or t0 is None:
             if v0 is not None and nv:
                 self._vx.give(v0, nv)
@@ -473,16 +474,7 @@ class MeshPool:
         hint = self._freed.get(sid)
         at_v, at_t = (hint.v0, hint.t0) if hint is not None and (hint.nv, hint.nt) == (nv, nt) \
             else (None, None)
-        v0 = self._vx.take(nv, at_v) if nv else 0
-        t0 = self._tx.take(nt, at_t) if nt else 0
-        if v0 is None or t0 is None:
-            if v0 is not None and nv:
-                self._vx.give(v0, nv)
-            if t0 is not None and nt:
-                self._tx.give(t0, nt)
-            self._compact(nv, nt)
-            v0 = self._vx.take(nv) if nv else 0
-            t0 = self._tx.take(nt) if nt else 0
+        v0, t0 = self._take_block(nv, nt, at_v, at_t)
         return _Slot(v0, nv, t0, nt)
 
     def _write(self, sid: int, slot: _Slot, mesh) -> None:
